@@ -1,0 +1,10 @@
+"""activemount: active engine-mount models with symbolically derived, generated Numba kernels."""
+
+from .errors import ActivemountError
+from .model import FrequencyResponse, ModalResult, Mode, Model, available_topologies
+from .params import Parameters, default_parameters
+
+__version__ = "0.1.0"
+
+__all__ = ["ActivemountError", "FrequencyResponse", "ModalResult", "Mode", "Model",
+           "Parameters", "available_topologies", "default_parameters", "__version__"]

@@ -1,0 +1,209 @@
+"""Model parameters: Table 1 defaults, unit strings via pint, files and overrides, validation."""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from collections.abc import Iterable, Mapping
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ActivemountError
+
+#: SI unit of each parameter kind (what every value is converted to).
+KIND_UNITS = {
+    "mass": "kg",
+    "inertia": "kg*m**2",
+    "stiffness": "N/m",
+    "damping": "N*s/m",
+    "length": "m",
+    "force": "N",
+    "frequency": "Hz",
+}
+#: Display units for reports (the paper's).
+DISPLAY_UNITS = {
+    "mass": "kg",
+    "inertia": "g*m**2",
+    "stiffness": "kN/mm",
+    "damping": "N*s/m",
+    "length": "mm",
+}
+_UREG = None
+
+
+def _ureg():
+    global _UREG
+    if _UREG is None:
+        import pint  # imported lazily: plain numbers never pay for it
+
+        _UREG = pint.UnitRegistry()
+    return _UREG
+
+
+def suggest(name: str, choices: Iterable[str]) -> str:
+    """`` (did you mean 'x'?)`` for the closest choice, or an empty string."""
+    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.5)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def to_si(value, kind: str, field: str) -> float:
+    """Convert a number (already SI) or a unit string such as ``"5.46 kN/mm"`` to SI.
+
+    Raises
+    ------
+    ActivemountError
+        Non-numeric, non-finite, or of the wrong dimension; the message names ``field``.
+    """
+    unit = KIND_UNITS[kind]
+    if isinstance(value, bool):
+        raise ActivemountError(f"{field}: expected a number or a value with units, got {value!r}")
+    if isinstance(value, int | float):
+        out = float(value)
+    elif isinstance(value, str):
+        text = value.strip()
+        try:
+            out = float(text)
+        except ValueError:
+            out = _parse_quantity(text, unit, kind, field)
+    else:
+        raise ActivemountError(f"{field}: expected a number or a string such as '1.5 {unit}', "
+                               f"got {value!r}")
+    if not math.isfinite(out):
+        raise ActivemountError(f"{field}: value {value!r} is not finite; give a finite number")
+    return out
+
+
+def _parse_quantity(text: str, unit: str, kind: str, field: str) -> float:
+    import pint
+
+    ureg = _ureg()
+    try:
+        q = ureg.Quantity(text)
+    except (pint.errors.PintError, ValueError, TypeError, AttributeError, SyntaxError,
+            KeyError, ZeroDivisionError):
+        raise ActivemountError(
+            f"{field}: cannot read {text!r}; give a number in {unit} or a value with units, "
+            f"e.g. '1.5 {unit}'"
+        ) from None
+    if not isinstance(q, pint.Quantity):
+        return float(q)
+    try:
+        return float(q.to(unit).magnitude)
+    except pint.errors.DimensionalityError:
+        raise ActivemountError(
+            f"{field}: {text!r} is not a {kind}; give it in {unit} or a compatible unit"
+        ) from None
+
+
+def validate(name: str, kind: str, value: float, field: str | None = None) -> None:
+    """Physical range checks: masses and inertias > 0, stiffness and damping >= 0."""
+    field = field or name
+    if kind in ("mass", "inertia") and not value > 0:
+        raise ActivemountError(f"{field}: {kind} must be > 0, got {value:g}; give a positive value")
+    if kind in ("stiffness", "damping") and value < 0:
+        raise ActivemountError(f"{field}: {kind} must be >= 0, got {value:g}; give a value >= 0")
+
+
+class Parameters(Mapping):
+    """An ordered, validated set of model parameters in SI units.
+
+    Behaves as a read-only mapping ``name -> float``; :meth:`array` gives the vector the
+    generated kernels take.
+
+    Parameters
+    ----------
+    names, kinds : sequence of str
+        Parameter symbols (the paper's, e.g. ``k_m1z``) and their kinds (see KIND_UNITS).
+    values : mapping
+        SI value of every name.
+    """
+
+    def __init__(self, names, kinds, values: Mapping[str, float]):
+        self.names = tuple(names)
+        self.kinds = dict(zip(self.names, kinds, strict=True))
+        missing = [n for n in self.names if n not in values]
+        if missing:
+            raise ActivemountError(f"parameters: no value for {', '.join(missing)}; "
+                                   f"set it with --set NAME=VALUE or in the parameter file")
+        self._values = {n: float(values[n]) for n in self.names}
+        for n in self.names:
+            validate(n, self.kinds[n], self._values[n])
+
+    def __getitem__(self, key):
+        return self._values[key]
+
+    def __iter__(self):
+        return iter(self.names)
+
+    def __len__(self):
+        return len(self.names)
+
+    def __repr__(self):
+        body = ", ".join(f"{n}={v:g}" for n, v in self._values.items())
+        return f"Parameters({body})"
+
+    def array(self) -> np.ndarray:
+        """Values as a float64 vector in the kernels' order."""
+        return np.array([self._values[n] for n in self.names], dtype=np.float64)
+
+    def unit(self, name: str) -> str:
+        return KIND_UNITS[self.kinds[name]]
+
+    def replace(self, overrides: Mapping | None = None, source: str = "--set", **kw) -> Parameters:
+        """A copy with some values replaced; values may be SI numbers or unit strings."""
+        new = dict(self._values)
+        for name, value in {**(overrides or {}), **kw}.items():
+            if name not in self.kinds:
+                raise ActivemountError(
+                    f"{source}: unknown parameter {name!r}{suggest(name, self.names)}; "
+                    f"`activemount info` lists them"
+                )
+            new[name] = to_si(value, self.kinds[name], f"{source} {name}")
+            validate(name, self.kinds[name], new[name], f"{source} {name}")
+        return Parameters(self.names, [self.kinds[n] for n in self.names], new)
+
+    def with_file(self, path: str | Path) -> Parameters:
+        """A copy updated from a TOML file of ``name = value`` lines (a ``[parameters]`` table
+        is also accepted)."""
+        return self.replace(read_parameter_file(path), source=str(path))
+
+
+def read_parameter_file(path: str | Path) -> dict:
+    """Raw ``name -> value`` pairs of a TOML parameter file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ActivemountError(f"--params: file {str(path)!r} does not exist; give an existing "
+                               f"TOML file")
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        msg = str(exc).splitlines()[0]
+        raise ActivemountError(f"{path}: not valid TOML ({msg}); write name = value lines") \
+            from None
+    if "parameters" in raw and isinstance(raw["parameters"], dict):
+        raw = raw["parameters"]
+    for key, value in raw.items():
+        if isinstance(value, dict | list):
+            raise ActivemountError(f"{path}: {key} must be a number or a string with units")
+    return raw
+
+
+def table1() -> dict:
+    """Table 1 of the paper as raw values with units (``name -> str``)."""
+    text = resources.files("activemount").joinpath("data/table1.toml").read_text("utf-8")
+    return tomllib.loads(text)
+
+
+def default_parameters(names, kinds) -> Parameters:
+    """Table 1 defaults in SI for the given parameter names and kinds."""
+    raw = table1()
+    values = {}
+    for name, kind in zip(names, kinds, strict=True):
+        if name not in raw:
+            raise ActivemountError(f"parameters: Table 1 has no value for {name!r}; "
+                                   f"give one with --set {name}=VALUE")
+        values[name] = to_si(raw[name], kind, f"table1.toml {name}")
+    return Parameters(names, kinds, values)
