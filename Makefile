@@ -1,22 +1,40 @@
-# activemount developer tasks.  PYTHON may point at a virtual environment's interpreter.
-PYTHON ?= python3
+# activemount developer tasks.  Everything runs in a local virtual environment, .venv/,
+# created on first use from pyproject.toml (override with VENV=/path/to/venv).
+VENV ?= .venv
+PY := $(VENV)/bin/python
+AM := $(VENV)/bin/activemount
+STAMP := $(VENV)/.installed
 
-.PHONY: install derive check-derive test lint bench reproduce clean
+.PHONY: run check install derive check-derive test lint clean
 
-install:
-	$(PYTHON) -m pip install -e '.[test]'
+$(STAMP): pyproject.toml
+	python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
 
-derive:            ## regenerate generated/ from derivation/topologies/*.toml
-	$(PYTHON) -m derivation
+install: $(STAMP)
 
-check-derive:      ## exit 1 with a diff if generated/ is stale
-	$(PYTHON) -m derivation --check
+## The main job: Table 1 parameters, the paper's 6-DOF and 5-coordinate models at 400 Hz, 10 N.
+run: $(STAMP)
+	$(AM) info --topology paper
+	$(AM) response --topology paper
+	$(AM) response --topology paper-5dof
 
-test:
-	$(PYTHON) -m pytest -q
+## Everything CI runs: lint, generated/ up to date, the test suite.
+check: $(STAMP) lint check-derive test
 
-lint:
-	$(PYTHON) -m ruff check src derivation tests
+derive: $(STAMP)       ## regenerate generated/ from derivation/topologies/*.toml
+	$(PY) -m derivation
+
+check-derive: $(STAMP) ## exit 1 with a diff if generated/ is stale
+	$(PY) -m derivation --check
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(PY) -m ruff check src derivation tests
 
 clean:
 	rm -rf build dist *.egg-info .pytest_cache .ruff_cache

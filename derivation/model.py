@@ -175,8 +175,9 @@ def derive(topo: Topology) -> SymbolicModel:
             raise TopologyError(f"{topo.path.name}: {where}: has a constant term; outputs are "
                                 f"displacements and must vanish at rest")
         L_rows.append([sp.expand(sp.diff(expr, qi).subs(zero)) for qi in q])
-        Qs.append(sp.Matrix(len(q), len(q),
-                            lambda i, j: sp.expand(sp.diff(expr, q[i], q[j]) / 2)))
+        n = len(q)
+        Qs.append(sp.Matrix(n, n, [sp.expand(sp.diff(expr, q[i], q[j]) / 2)
+                                   for i in range(n) for j in range(n)]))
     L = sp.Matrix(L_rows)
 
     T = Pi = None

@@ -1,0 +1,208 @@
+"""Command-line interface: ``activemount info | response``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+from .errors import ActivemountError
+
+DEFAULT_TOPOLOGY = "paper"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit code 2, no usage dump)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _model_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--topology", "-t", default=DEFAULT_TOPOLOGY,
+                   help=f"topology name (default: {DEFAULT_TOPOLOGY}); "
+                        "see derivation/topologies/")
+    p.add_argument("--params", metavar="FILE",
+                   help="TOML file of NAME = VALUE overrides (numbers in SI or unit strings)")
+    p.add_argument("--set", dest="overrides", metavar="NAME=VALUE", action="append",
+                   default=[], help="override one parameter, e.g. --set k_m1z='5 kN/mm' or "
+                                    "--set m_1=1.8 (SI); repeatable, applied after --params")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+
+def _finite_float(name: str, positive: bool = False):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        if positive and value <= 0:
+            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text!r}")
+        return value
+
+    return parse
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="activemount",
+                 description="Active engine-mount models (Hong, Moon & Kim 2024) with "
+                             "generated Numba kernels.")
+    from . import __version__
+
+    ap.add_argument("--version", action="version", version=f"activemount {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser,
+                            metavar="COMMAND")
+    p = sub.add_parser("info", help="DOFs, inputs, positions, parameters with units, modes",
+                       description="Show a topology: DOFs, inputs, named positions, "
+                                   "parameters (SI and paper units) and its modes, with "
+                                   "zero-stiffness modes flagged.")
+    _model_args(p)
+    p = sub.add_parser("response", help="steady-state response at P1..P5 to a harmonic force",
+                       description="Steady-state response of every named position to the "
+                                   "harmonic excitation W cos(omega t) (no control).")
+    _model_args(p)
+    p.add_argument("--freq", type=_finite_float("--freq", positive=True), default=400.0,
+                   metavar="HZ", help="excitation frequency [Hz] (default: 400)")
+    p.add_argument("--force", type=_finite_float("--force"), default=10.0, metavar="N",
+                   help="excitation amplitude W [N] (default: 10)")
+    return ap
+
+
+def _load_model(args):
+    from .model import Model
+
+    model = Model(args.topology)
+    params = model.params
+    if args.params:
+        params = params.with_file(args.params)
+    overrides = {}
+    for item in args.overrides:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise ActivemountError(f"--set: expected NAME=VALUE, got {item!r}")
+        overrides[name.strip()] = value.strip()
+    if overrides:
+        params = params.replace(overrides, source="--set")
+    return model.with_params(params)
+
+
+def _json_float(x: float):
+    return None if not math.isfinite(x) else float(x)
+
+
+def cmd_info(args) -> int:
+    from .params import DISPLAY_UNITS, KIND_UNITS, _ureg
+
+    model = _load_model(args)
+    k = model.kernels
+    modal = model.modes()
+    params = model.params
+    if args.json:
+        out = {
+            "topology": model.topology,
+            "description": k.DESCRIPTION,
+            "derivation_hash": k.DERIVATION_HASH,
+            "dofs": list(model.dofs),
+            "inputs": [{"name": n, "kind": kind}
+                       for n, kind in zip(k.INPUT_NAMES, k.INPUT_KINDS, strict=True)],
+            "positions": list(model.outputs),
+            "mount_coordinates": list(model.mount_coordinates),
+            "parameters": {n: {"value": params[n], "unit": KIND_UNITS[params.kinds[n]],
+                               "kind": params.kinds[n]} for n in params},
+            "modes": [{"freq_hz": m.freq_hz, "damping_ratio": _json_float(m.damping_ratio),
+                       "zero_stiffness": m.zero_stiffness,
+                       "shape": dict(zip(model.dofs, map(float, m.shape), strict=True))}
+                      for m in modal.modes],
+            "zero_stiffness_remedies": modal.remedies,
+        }
+        print(json.dumps(out, indent=2))
+        return 0
+    ureg = _ureg()
+    print(f"topology {model.topology}: {k.DESCRIPTION}")
+    print(f"derivation hash {k.DERIVATION_HASH[:16]}")
+    print(f"DOFs (q): {', '.join(model.dofs)}")
+    print(f"mount coordinates (q'): {', '.join(model.mount_coordinates)}")
+    inputs = ", ".join(f"{n} ({kind})" for n, kind in zip(k.INPUT_NAMES, k.INPUT_KINDS,
+                                                          strict=True))
+    print(f"inputs: {inputs}")
+    print(f"positions: {', '.join(model.outputs)}")
+    print("\nparameters")
+    for n in params:
+        kind = params.kinds[n]
+        si = KIND_UNITS[kind]
+        disp = DISPLAY_UNITS.get(kind, si)
+        shown = ureg.Quantity(params[n], si).to(disp).magnitude
+        print(f"  {n:<8} {params[n]:>12.6g} {si:<8} = {shown:>10.6g} {disp:<7} ({kind})")
+    print("\nmodes (undamped natural frequency, modal damping estimate)")
+    for i, m in enumerate(modal.modes, 1):
+        flag = "  ZERO-STIFFNESS MODE" if m.zero_stiffness else ""
+        zeta = "    -" if not math.isfinite(m.damping_ratio) else f"{m.damping_ratio:.4f}"
+        print(f"  {i}: {m.freq_hz:10.3f} Hz  zeta {zeta}{flag}")
+    if modal.zero_stiffness:
+        fix = (f"; a non-zero {' or '.join(modal.remedies)} removes it" if modal.remedies
+               else "")
+        print(f"\nwarning: {len(modal.zero_stiffness)} zero-stiffness mode(s): the structure "
+              f"can move with no restoring force, so a time simulation from rest drifts{fix} "
+              f"(see ERRATA.md)")
+    return 0
+
+
+def response_payload(model, freq_hz: float, force_n: float) -> dict:
+    """The JSON document of ``activemount response``."""
+    fr = model.frequency_response(freq=[freq_hz], force=force_n)
+    rms = fr.rms[0]
+    positions = {}
+    for j, name in enumerate(fr.outputs):
+        y1 = complex(fr.y1[0, j])
+        entry = {"amplitude_m": abs(y1), "phase_deg": math.degrees(math.atan2(y1.imag, y1.real)),
+                 "rms_um": float(rms[j]) * 1e6}
+        if fr.quadratic[j]:
+            y2 = complex(fr.y2[0, j])
+            entry.update({"quadratic": True, "mean_m": float(fr.y0[0, j]),
+                          "amplitude_2f_m": abs(y2),
+                          "phase_2f_deg": math.degrees(math.atan2(y2.imag, y2.real))})
+        positions[name] = entry
+    return {"topology": model.topology, "freq_hz": freq_hz, "force_n": force_n,
+            "derivation_hash": model.kernels.DERIVATION_HASH, "positions": positions}
+
+
+def cmd_response(args) -> int:
+    model = _load_model(args)
+    out = response_payload(model, args.freq, args.force)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"topology {model.topology}: steady-state response to W = {args.force:g} N "
+          f"at {args.freq:g} Hz (phase relative to W)")
+    print(f"  {'position':<10}{'amplitude [m]':>15}{'phase [deg]':>13}{'RMS [um]':>13}")
+    for name, e in out["positions"].items():
+        note = ""
+        if e.get("quadratic"):
+            note = (f"   quadratic: mean {e['mean_m']:.3e} m, "
+                    f"2f amplitude {e['amplitude_2f_m']:.3e} m")
+        print(f"  {name:<10}{e['amplitude_m']:>15.4e}{e['phase_deg']:>13.2f}"
+              f"{e['rms_um']:>13.5g}{note}")
+    return 0
+
+
+COMMANDS = {"info": cmd_info, "response": cmd_response}
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except ActivemountError as exc:
+        msg = " ".join(str(exc).split())
+        print(f"activemount: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("activemount: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
