@@ -1,0 +1,416 @@
+"""Symbolic side: the derived matrices against the paper's equations, closed forms, topology
+validation, generated-file staleness, and the runtime's independence from sympy/jinja2."""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from derivation import (
+    TopologyError,
+    closed_form,
+    compliance_entry,
+    derive,
+    kappa_values,
+    load_topology,
+)
+from derivation.codegen import GENERATED_DIR, ROOT, TOPOLOGY_DIR, module_name, render_all, stale_files
+
+TOPOLOGY_FILES = {"paper": "paper.toml", "paper-5dof": "paper-5dof.toml",
+                  "both-active": "both-active.toml"}
+
+
+def S(name: str) -> sp.Symbol:
+    return sp.Symbol(name, real=True)
+
+
+@pytest.fixture(scope="module")
+def models():
+    return {name: derive(load_topology(TOPOLOGY_DIR / f)) for name, f in TOPOLOGY_FILES.items()}
+
+
+def _zero(mat: sp.Matrix) -> bool:
+    return mat.applyfunc(sp.expand).is_zero_matrix
+
+
+def eq4(prefix: str) -> sp.Matrix:
+    """Eq. 4 (damping, prefix 'c') or the same pattern for K (prefix 'k'), order
+    [eps_1z, eps_2z, eps_ac1z, eps_ac1x, theta_1y, theta_2y]."""
+    m1z, m2z, m2x, m2zx, m3z, m3x, m3zx, b1z, b2z = (
+        S(f"{prefix}_{s}") for s in ("m1z", "m2z", "m2x", "m2zx", "m3z", "m3x", "m3zx", "b1z", "b2z"))
+    l_s1, l_s2, l_s3 = S("l_s1"), S("l_s2"), S("l_s3")
+    l_r1, l_r2, l_r3, l_r4, l_r5 = (S(f"l_r{i}") for i in range(1, 6))
+    r26 = m1z * l_r3 + m3z * l_r4 - b1z * l_r1 + b2z * l_r2 - m3zx * l_r5
+    return sp.Matrix([
+        [m1z + m2z, -m1z, -m2z, m2zx, m2z * l_s2 - m1z * l_s1 - m2zx * l_s3, -m1z * l_r3],
+        [-m1z, m1z + m3z + b1z + b2z, -m3z, m3zx, m1z * l_s1, r26],
+        [-m2z, -m3z, m2z + m3z, -m2zx - m3zx, -m2z * l_s2 + m2zx * l_s3,
+         -m3z * l_r4 + m3zx * l_r5],
+        [m2zx, m3zx, -m2zx - m3zx, m2x + m3x, -m2x * l_s3 + m2zx * l_s2,
+         -m3x * l_r5 + m3zx * l_r4],
+        [m2z * l_s2 - m2zx * l_s3 - m1z * l_s1, m1z * l_s1, -m2z * l_s2 + m2zx * l_s3,
+         m2zx * l_s2 - m2x * l_s3,
+         m1z * l_s1**2 + m2z * l_s2**2 + m2x * l_s3**2 - 2 * m2zx * l_s2 * l_s3, m1z * l_s1 * l_r3],
+        [-m1z * l_r3, r26, -m3z * l_r4 + m3zx * l_r5, m3zx * l_r4 - m3x * l_r5, m1z * l_s1 * l_r3,
+         m1z * l_r3**2 + m3z * l_r4**2 + m3x * l_r5**2 + b1z * l_r1**2 + b2z * l_r2**2
+         - 2 * m3zx * l_r4 * l_r5],
+    ])
+
+
+def drop(mat: sp.Matrix, k: int) -> sp.Matrix:
+    keep = [i for i in range(mat.rows) if i != k]
+    return mat.extract(keep, keep)
+
+
+# --- 1. M, C, K, B against Eq. 4-7 ---------------------------------------------------------------
+
+def test_paper_q_order(models):
+    assert [str(s) for s in models["paper"].q] == [
+        "eps_1z", "eps_2z", "eps_ac1z", "eps_ac1x", "theta_1y", "theta_2y"]
+    assert all(s.is_real for s in models["paper"].q)
+
+
+def test_paper_damping_equals_eq4(models):
+    m = models["paper"]
+    diff = (m.C - eq4("c")).applyfunc(sp.expand)
+    bad = {(i, j): diff[i, j] for i in range(6) for j in range(6) if diff[i, j] != 0}
+    assert not bad, f"C differs from Eq. 4 at {bad}"
+
+
+def test_paper_stiffness_equals_eq4_pattern(models):
+    m = models["paper"]
+    diff = (m.K - eq4("k")).applyfunc(sp.expand)
+    bad = {(i, j): diff[i, j] for i in range(6) for j in range(6) if diff[i, j] != 0}
+    assert not bad, f"K differs from the Eq. 4 pattern at {bad}"
+
+
+@pytest.mark.parametrize("name", list(TOPOLOGY_FILES))
+def test_c_k_symmetric(models, name):
+    m = models[name]
+    assert _zero(m.C - m.C.T)
+    assert _zero(m.K - m.K.T)
+    assert _zero(m.M - m.M.T)
+
+
+def test_paper_mass_matrix(models):
+    m = models["paper"]
+    expected = sp.diag(S("m_1"), S("m_2"), S("m_ac1"), S("m_ac1"), S("I_1"), S("I_2"))
+    assert _zero(m.M - expected)
+
+
+def test_paper_forcing_columns(models):
+    m = models["paper"]
+    assert m.input_names == ["W", "f_ac1"]
+    W = sp.Matrix([1, 0, 0, 0, S("d"), 0])  # Eq. 6
+    f_ac1 = sp.Matrix([0, 0, 0, 1, 0, 0])  # Eq. 7: on eps_ac1x
+    assert _zero(m.B[:, 0] - W)
+    assert _zero(m.B[:, 1] - f_ac1)
+
+
+def test_paper_5dof_matrices(models):
+    m = models["paper-5dof"]
+    assert [str(s) for s in m.q] == ["eps_1z", "eps_2z", "eps_ac1z", "theta_1y", "theta_2y"]
+    assert _zero(m.C - drop(eq4("c"), 3))
+    assert _zero(m.K - drop(eq4("k"), 3))
+    assert _zero(m.M - sp.diag(S("m_1"), S("m_2"), S("m_ac1"), S("I_1"), S("I_2")))
+    assert _zero(m.B[:, 0] - sp.Matrix([1, 0, 0, S("d"), 0]))
+    assert _zero(m.B[:, 1] - sp.Matrix([0, 0, 1, 0, 0]))  # f_ac1 on eps_ac1z (Eq. 19, 26)
+
+
+def test_both_active_second_actuator(models):
+    m = models["both-active"]
+    base = models["paper-5dof"]
+    assert m.input_names == ["W", "f_ac1", "f_ac2"]
+    eps_1z, eps_2z, _, theta_1y, theta_2y = m.q
+    deflection = eps_1z - eps_2z - S("l_s1") * theta_1y - S("l_r3") * theta_2y
+    grad = sp.Matrix([sp.diff(deflection, qi) for qi in m.q])
+    assert _zero(m.B[:, 2] - grad)
+    # The rest of the model is paper-5dof's.
+    for attr in ("M", "C", "K", "L", "T"):
+        assert _zero(getattr(m, attr) - getattr(base, attr)), attr
+    assert _zero(m.B[:, :2] - base.B)
+
+
+# --- 2. Pi against Eq. 9 -------------------------------------------------------------------------
+
+def eq9() -> sp.Matrix:
+    l_s1, l_s2, l_r3, l_r4 = S("l_s1"), S("l_s2"), S("l_r3"), S("l_r4")
+    s, r = l_s1 + l_s2, l_r3 + l_r4
+    return sp.Matrix([
+        [l_s2 / s, l_s1 / s, 0, 0, 0],
+        [0, 0, 0, l_r4 / r, l_r3 / r],
+        [0, 0, 1, 0, 0],
+        [-1 / s, 1 / s, 0, 0, 0],
+        [0, 0, 0, -1 / r, 1 / r],
+    ])
+
+
+def test_pi_equals_eq9_with_lr3_flipped(models):
+    m = models["paper-5dof"]
+    assert m.mount_names == ["P1", "P2", "eps_ac1z", "P4", "P5_vert"]
+    l_r3 = S("l_r3")
+    expected = eq9().xreplace({l_r3: -l_r3})
+    assert (m.Pi - expected).applyfunc(sp.simplify).is_zero_matrix
+
+
+def test_pi_equals_eq9_when_lr3_zero(models):
+    m = models["paper-5dof"]
+    z = {S("l_r3"): 0}
+    assert (m.Pi.xreplace(z) - eq9().xreplace(z)).applyfunc(sp.simplify).is_zero_matrix
+    # ... and differs from Eq. 9 as printed for l_r3 != 0 (the documented sign reading).
+    assert not (m.Pi - eq9()).applyfunc(sp.simplify).is_zero_matrix
+
+
+@pytest.mark.parametrize("name", list(TOPOLOGY_FILES))
+def test_t_pi_inverse(models, name):
+    m = models[name]
+    eye = sp.eye(m.n)
+    assert (m.T * m.Pi - eye).applyfunc(sp.simplify).is_zero_matrix
+    assert (m.Pi * m.T - eye).applyfunc(sp.simplify).is_zero_matrix
+
+
+# --- 3. outputs ----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", list(TOPOLOGY_FILES))
+def test_outputs_p3_p5_horiz(models, name):
+    m = models[name]
+    out = m.output_names
+    i2, i3, i5h = out.index("P2"), out.index("P3"), out.index("P5_horiz")
+    l_s2, l_s3 = S("l_s2"), S("l_s3")
+    assert _zero(m.L[i3, :] - (l_s3 / l_s2) * m.L[i2, :])
+    assert not m.Q[i3].is_zero_matrix
+    assert m.Q[i2].is_zero_matrix
+    assert m.L[i5h, :].is_zero_matrix
+    assert not m.Q[i5h].is_zero_matrix
+    # The whole of P3 is (theta_1y/2 + l_s3/l_s2) * P2.
+    q = sp.Matrix(m.q)
+    theta_1y = m.q[[str(s) for s in m.q].index("theta_1y")]
+    p2 = (m.L[i2, :] * q)[0]
+    p3 = (m.L[i3, :] * q)[0] + (q.T * m.Q[i3] * q)[0]
+    assert sp.expand(p3 - (theta_1y / 2 + l_s3 / l_s2) * p2) == 0
+    for Qo in m.Q:
+        assert _zero(Qo - Qo.T)
+
+
+# --- generated coefficients equal the symbolic matrices -----------------------------------------
+
+def _random_values(model, rng) -> dict:
+    ranges = {"mass": (0.05, 5.0), "inertia": (1e-3, 0.1), "stiffness": (1e4, 1e7),
+              "damping": (1.0, 500.0), "length": (0.01, 0.3)}
+    vals = {}
+    for sym in model.params:
+        kind = model.topology.parameters[str(sym)]
+        lo, hi = ranges[kind]
+        vals[sym] = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+    for pre in ("k", "c"):
+        for mount in ("m2", "m3"):
+            z, x = vals[S(f"{pre}_{mount}z")], vals[S(f"{pre}_{mount}x")]
+            vals[S(f"{pre}_{mount}zx")] = float(rng.uniform(-0.5, 0.5) * np.sqrt(z * x))
+    return vals
+
+
+@pytest.mark.parametrize("name", list(TOPOLOGY_FILES))
+def test_generated_coefficients_match_symbolic(models, name):
+    m = models[name]
+    kern = importlib.import_module(f"activemount.generated.{module_name(name)}")
+    assert tuple(str(s) for s in m.params) == kern.PARAM_NAMES
+    rng = np.random.default_rng(1234)
+    n, n_in, n_out = m.n, m.B.shape[1], len(m.output_names)
+    for _ in range(3):
+        vals = _random_values(m, rng)
+        p = np.array([vals[s] for s in m.params])
+        c = np.empty(kern.NCOEF)
+        kern.coefficients(p, c)
+
+        def num(mat, vals=vals):
+            return np.array(mat.xreplace(vals).evalf(), dtype=float)
+
+        blocks = [("M", kern.OFF_M, m.M), ("C", kern.OFF_C, m.C), ("K", kern.OFF_K, m.K),
+                  ("B", kern.OFF_B, m.B), ("L", kern.OFF_L, m.L), ("T", kern.OFF_T, m.T),
+                  ("Pi", kern.OFF_PI, m.Pi)]
+        for label, off, mat in blocks:
+            ref = num(mat)
+            got = c[off:off + ref.size].reshape(ref.shape)
+            np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max(),
+                                       err_msg=f"{name}: block {label}")
+        Q = c[kern.OFF_Q:kern.OFF_Q + n_out * n * n].reshape(n_out, n, n)
+        for o in range(n_out):
+            np.testing.assert_allclose(Q[o], num(m.Q[o]), rtol=1e-13, atol=1e-15)
+    assert (kern.NDOF, kern.NINPUT, kern.NOUTPUT) == (n, n_in, n_out)
+    assert kern.FORCE_COLUMNS == tuple(closed_form(m).columns)
+
+
+# --- 4. closed form ------------------------------------------------------------------------------
+
+def test_closed_form_det_and_compliance(models):
+    m = models["paper-5dof"]
+    cf = closed_form(m)
+    omega = sp.Symbol("omega", positive=True)
+    kv = kappa_values(m, cf, omega)
+    rng = np.random.default_rng(2024)
+    vals = _random_values(m, rng)
+    M = np.array(m.M.xreplace(vals).evalf(), dtype=float)
+    C = np.array(m.C.xreplace(vals).evalf(), dtype=float)
+    K = np.array(m.K.xreplace(vals).evalf(), dtype=float)
+    T = np.array(m.T.xreplace(vals).evalf(), dtype=float)
+    det_expr = cf.expand(cf.det)
+    assert det_expr.free_symbols <= set(cf.entries)
+    entries = {(j, k): compliance_entry(m, cf, j, k) for j in range(m.n) for k in cf.columns}
+    entries = {key: (cf.expand(num), cf.expand(den)) for key, (num, den) in entries.items()}
+    for f_hz in (37.0, 400.0, 2100.0):
+        w = 2 * np.pi * f_hz
+        kap_num = {s: complex(v.xreplace(vals).xreplace({omega: w}).evalf())
+                   for s, v in kv.items()}
+        kappa = -w**2 * M + 1j * w * C + K
+        det_ref = np.linalg.det(kappa)
+        det_cf = complex(det_expr.xreplace(kap_num).evalf())
+        assert abs(det_cf - det_ref) < 1e-10 * abs(det_ref), (f_hz, det_cf, det_ref)
+        H = T @ np.linalg.inv(kappa)
+        scale = np.abs(H[:, cf.columns]).max()
+        for (j, k), (num, den) in entries.items():
+            # The numerator carries T's parameters as well as kap_i_j symbols.
+            h = (complex(num.xreplace(vals).xreplace(kap_num).evalf())
+                 / complex(den.xreplace(kap_num).evalf()))
+            assert abs(h - H[j, k]) < 1e-10 * scale, (f_hz, j, k, h, H[j, k])
+
+
+# --- 5. malformed topology files -----------------------------------------------------------------
+
+BASE_TEXT = (TOPOLOGY_DIR / "paper-5dof.toml").read_text(encoding="utf-8")
+
+
+def _edit(old: str, new: str, text: str = BASE_TEXT) -> str:
+    assert text.count(old) == 1, f"edit anchor {old!r} not unique"
+    return text.replace(old, new)
+
+
+DISCONNECTED = _edit(
+    '[points]\n',
+    '[[bodies]]\nname = "loose"\nmass = "m_1"\ndofs = { z = "eps_loose" }\n\n'
+    '[points]\nloose_p = { body = "loose" }\n',
+    _edit('dof_order = ["eps_1z", "eps_2z", "eps_ac1z", "theta_1y", "theta_2y"]',
+          'dof_order = ["eps_1z", "eps_2z", "eps_ac1z", "theta_1y", "theta_2y", "eps_loose"]',
+          _edit('names = ["P1", "P2", "eps_ac1z", "P4", "P5_vert"]',
+                'names = ["P1", "P2", "eps_ac1z", "P4", "P5_vert", "eps_loose"]')),
+)
+
+
+MALFORMED = {
+    "unknown_body": (_edit('src_m1 = { body = "source", x = "l_s1" }',
+                           'src_m1 = { body = "sourse", x = "l_s1" }'), ["sourse", "src_m1"]),
+    "unknown_point": (_edit('a = "src_m1"\nb = "rcv_m1"', 'a = "src_m1"\nb = "rcv_mX"'),
+                      ["rcv_mX", "mount_1"]),
+    "disconnected_body": (DISCONNECTED, ["loose"]),
+    "unknown_kind": (_edit('l_r5 = "length"', 'l_r5 = "lengths"'), ["l_r5", "lengths"]),
+    "undeclared_output_name": (_edit('P1 = "uz(src_m1)"', 'P1 = "uz(src_m1) + foo * theta_1y"'),
+                               ["foo", "P1"]),
+    "cubic_output": (_edit('P1 = "uz(src_m1)"', 'P1 = "uz(src_m1) * theta_1y**2"'),
+                     ["P1", "3"]),
+}
+
+
+def test_disconnected_fixture_is_valid_toml():
+    import tomllib
+
+    raw = tomllib.loads(DISCONNECTED)
+    assert [b["name"] for b in raw["bodies"]][-1] == "loose"
+    assert raw["dof_order"][-1] == "eps_loose"
+
+
+@pytest.mark.parametrize("case", list(MALFORMED))
+def test_malformed_topology(tmp_path, case):
+    text, names = MALFORMED[case]
+    path = tmp_path / f"{case}.toml"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(TopologyError) as info:
+        derive(load_topology(path))
+    msg = str(info.value)
+    assert "\n" not in msg, msg
+    assert path.name in msg, msg
+    for n in names:
+        assert n in msg, f"{n!r} not in {msg!r}"
+
+
+def test_unmodified_copy_loads(tmp_path):
+    path = tmp_path / "ok.toml"
+    path.write_text(BASE_TEXT, encoding="utf-8")
+    assert derive(load_topology(path)).n == 5
+
+
+# --- 6. staleness and golden properties ----------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def rendered():
+    return render_all()
+
+
+def test_generated_up_to_date(rendered):
+    stale = stale_files(rendered)
+    assert stale == {}, "generated/ is stale:\n" + "".join(stale.values())[:4000]
+
+
+def test_render_deterministic(rendered):
+    assert render_all() == rendered
+
+
+def test_generated_headers(rendered):
+    files = sorted(GENERATED_DIR.glob("*.py"))
+    assert {f"generated/{f.name}" for f in files} == set(rendered)
+    for f in files:
+        head = "".join(f.read_text(encoding="utf-8").splitlines(True)[:6])
+        assert "Do not edit by hand" in head, f.name
+        template = "index.py.j2" if f.name == "__init__.py" else "kernels.py.j2"
+        assert f"derivation/templates/{template}" in head, f.name
+        assert "sha256" in head, f.name
+        assert re.search(r"\b[0-9a-f]{64}\b", head), f.name
+
+
+# --- 7. the runtime does not need the symbolic side ----------------------------------------------
+
+def test_runtime_does_not_import_sympy(tmp_path):
+    code = ("import sys, activemount; from activemount import Model; m = Model('paper'); "
+            "m.frequency_response(freq=[400.0]); m.modes(); "
+            "bad=[k for k in sys.modules if k.split('.')[0] in ('sympy','jinja2','derivation')]; "
+            "print(bad); sys.exit(1 if bad else 0)")
+    assert Path(tmp_path).resolve() != ROOT
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+FORBIDDEN = ("sympy", "jinja2", "derivation")
+
+
+def _forbidden_imports(path: Path) -> list[str]:
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    bad = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            bad += [a.name for a in node.names if a.name.split(".")[0] in FORBIDDEN]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level == 0 and node.module and node.module.split(".")[0] in FORBIDDEN:
+                bad.append(node.module)
+        elif isinstance(node, ast.Call):
+            fn = node.func
+            fname = fn.attr if isinstance(fn, ast.Attribute) else getattr(fn, "id", "")
+            if fname in ("import_module", "__import__") and node.args:
+                arg = node.args[0]
+                if (isinstance(arg, ast.Constant) and isinstance(arg.value, str)
+                        and arg.value.split(".")[0] in FORBIDDEN):
+                    bad.append(arg.value)
+    return bad
+
+
+def test_runtime_sources_have_no_symbolic_imports():
+    files = sorted((ROOT / "src" / "activemount").rglob("*.py")) + sorted(GENERATED_DIR.glob("*.py"))
+    assert len(files) >= 5
+    bad = {str(f.relative_to(ROOT)): b for f in files if (b := _forbidden_imports(f))}
+    assert bad == {}
