@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 AM := $(VENV)/bin/activemount
 STAMP := $(VENV)/.installed
 
-.PHONY: run check install derive check-derive test lint clean
+.PHONY: run check install derive check-derive test lint bench clean
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -39,3 +39,6 @@ lint: $(STAMP)
 clean:
 	rm -rf build dist *.egg-info .pytest_cache .ruff_cache
 	find . -name __pycache__ -prune -exec rm -rf {} +
+
+bench: $(STAMP)        ## speed vs numpy / scipy baselines (one run, ratios)
+	$(PY) bench/bench_frequency.py

@@ -125,3 +125,44 @@ def kappa_values(model: SymbolicModel, cf: ClosedForm, omega: sp.Symbol) -> dict
     """``kap_i_j`` -> -omega^2 M_ij + i omega C_ij + K_ij."""
     return {s: -omega**2 * model.M[i, j] + sp.I * omega * model.C[i, j] + model.K[i, j]
             for s, (i, j) in cf.entries.items()}
+
+
+def transfer_function(model: SymbolicModel, position: str, column: str, omega=None,
+                      expand: bool = True):
+    """Closed-form H'_jk(omega) = N(omega) / D(omega) in the model's parameters.
+
+    Parameters
+    ----------
+    model : SymbolicModel
+    position : str
+        A mount coordinate (``model.mount_names``), e.g. ``"P1"``.
+    column : str
+        A DOF whose equation the force loads, e.g. ``"eps_1z"`` (the paper's H'_j1),
+        ``"theta_1y"`` (H'_j4) or ``"eps_ac1z"`` (H'_j3).
+    omega : Symbol, optional
+        Frequency symbol [rad/s]; default ``omega`` (positive).
+    expand : bool
+        Substitute the memoised minors and kappa entries (the full rational function);
+        otherwise return it in terms of ``kap_i_j`` symbols.
+
+    Returns
+    -------
+    (num, den) : tuple of Expr
+    """
+    omega = omega if omega is not None else sp.Symbol("omega", positive=True)
+    names = model.mount_names or [str(q) for q in model.q]
+    dofs = [str(q) for q in model.q]
+    if position not in names:
+        raise KeyError(f"{position!r} is not a mount coordinate; choose from {names}")
+    if column not in dofs:
+        raise KeyError(f"{column!r} is not a DOF; choose from {dofs}")
+    cf = closed_form(model)
+    k = dofs.index(column)
+    if k not in cf.columns:
+        raise KeyError(f"no input loads equation {column!r}; loaded: "
+                       f"{[dofs[c] for c in cf.columns]}")
+    num, den = compliance_entry(model, cf, names.index(position), k)
+    if not expand:
+        return num, den
+    sub = kappa_values(model, cf, omega)
+    return cf.expand(num).xreplace(sub), cf.expand(den).xreplace(sub)

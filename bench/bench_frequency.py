@@ -1,0 +1,126 @@
+"""Frequency-response throughput: generated batched kernel vs numpy / scipy baselines.
+
+Run with ``make bench``.  One run, ratios from the same run; JSON written to
+bench/results/frequency.json.  Not a test: nothing here asserts a time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+import activemount as am
+
+
+def _best(fn, repeat=3):
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--topology", default="paper")
+    ap.add_argument("--sets", type=int, default=2000)
+    ap.add_argument("--freqs", type=int, default=200)
+    ap.add_argument("--out", default=str(Path(__file__).with_name("results") / "frequency.json"))
+    args = ap.parse_args(argv)
+
+    model = am.Model(args.topology)
+    k = model.kernels
+    rng = np.random.default_rng(0)
+    base = model.params.array()
+    P = base * rng.uniform(0.8, 1.2, size=(args.sets, base.size))
+    omega = 2 * np.pi * np.linspace(10.0, 2000.0, args.freqs)
+    u = model.input_vector(force=10.0)
+    n_pts = args.sets * args.freqs
+
+    y1 = np.empty((args.sets, args.freqs, k.NOUTPUT), np.complex128)
+    y0 = np.empty((args.sets, args.freqs, k.NOUTPUT))
+    y2 = np.empty_like(y1)
+    t0 = time.perf_counter()
+    k.frequency_response_batch(omega, P[:2], u, y1[:2], y0[:2], y2[:2])
+    first_call = time.perf_counter() - t0  # compile or cache load
+    t_kernel = _best(lambda: k.frequency_response_batch(omega, P, u, y1, y0, y2))
+
+    # numpy baseline: matrices per set (from the same generated coefficients, so only the
+    # solve is compared), then one batched np.linalg.solve over all points.
+    n = k.NDOF
+    Ms, Cs, Ks, Bs, Ls = [], [], [], [], []
+    c = np.empty(k.NCOEF)
+    for p in P:
+        k.coefficients(p, c)
+        Ms.append(c[k.OFF_M:k.OFF_M + n * n].reshape(n, n).copy())
+        Cs.append(c[k.OFF_C:k.OFF_C + n * n].reshape(n, n).copy())
+        Ks.append(c[k.OFF_K:k.OFF_K + n * n].reshape(n, n).copy())
+        Bs.append(c[k.OFF_B:k.OFF_B + n * k.NINPUT].reshape(n, k.NINPUT) @ u)
+        Ls.append(c[k.OFF_L:k.OFF_L + k.NOUTPUT * n].reshape(k.NOUTPUT, n).copy())
+    Ms, Cs, Ks, Bs, Ls = map(np.array, (Ms, Cs, Ks, Bs, Ls))
+
+    def numpy_solve():
+        w = omega[None, :, None, None]
+        kap = Ks[:, None] - w**2 * Ms[:, None] + 1j * w * Cs[:, None]
+        rhs = np.broadcast_to(Bs[:, None, :, None], kap.shape[:-1] + (1,))
+        x = np.linalg.solve(kap, rhs)[..., 0]
+        return np.einsum("soi,swi->swo", Ls, x)
+
+    y_np = numpy_solve()
+    err = float(np.max(np.abs(y_np - y1)) / np.max(np.abs(y1)))
+    t_numpy = _best(numpy_solve)
+
+    # scipy.signal.freqresp per system (state space), on a subset: it is slow.
+    import warnings
+
+    import scipy.signal as sig
+
+    warnings.simplefilter("ignore", sig.BadCoefficients)
+
+    n_sub = max(1, min(50, args.sets))
+
+    def scipy_freqresp():
+        for s in range(n_sub):
+            Minv = np.linalg.inv(Ms[s])
+            A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ Ks[s], -Minv @ Cs[s]]])
+            B = np.concatenate([np.zeros(n), Minv @ Bs[s].real])[:, None]
+            # freqresp is SISO: one output (P1) per system, so this baseline does less work
+            C = np.concatenate([Ls[s, :1], np.zeros((1, n))], axis=1)
+            sig.freqresp(sig.StateSpace(A, B, C, np.zeros((1, 1))), w=omega)
+
+    t_scipy = _best(scipy_freqresp, repeat=1) * args.sets / n_sub
+
+    import numba
+
+    res = {
+        "topology": args.topology, "parameter_sets": args.sets, "frequencies": args.freqs,
+        "points": n_pts, "numba_threads": numba.get_num_threads(), "cpu_count": os.cpu_count(),
+        "machine": platform.machine(), "first_call_s": first_call,
+        "kernel_s": t_kernel, "numpy_batched_solve_s": t_numpy,
+        "scipy_freqresp_s_extrapolated": t_scipy,
+        "kernel_points_per_s": n_pts / t_kernel, "numpy_points_per_s": n_pts / t_numpy,
+        "speedup_vs_numpy": t_numpy / t_kernel, "speedup_vs_scipy_freqresp": t_scipy / t_kernel,
+        "max_rel_diff_vs_numpy": err,
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(res, indent=2) + "\n")
+    print(f"frequency response, topology {args.topology}: {args.sets} parameter sets x "
+          f"{args.freqs} frequencies = {n_pts:,} points, {res['numba_threads']} threads")
+    print(f"  {'method':<36}{'time [s]':>10}{'points/s':>14}{'ratio':>9}")
+    for name, t in [("generated kernel (batch, prange)", t_kernel),
+                    ("numpy batched np.linalg.solve", t_numpy),
+                    (f"scipy freqresp, P1 only (x{args.sets // n_sub})", t_scipy)]:
+        print(f"  {name:<36}{t:>10.4f}{n_pts / t:>14.3e}{t / t_kernel:>8.1f}x")
+    print(f"  first call (compile/cache load): {first_call:.2f} s; max rel. diff vs numpy "
+          f"{err:.1e}; results in {args.out}")
+
+
+if __name__ == "__main__":
+    main()
