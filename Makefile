@@ -34,7 +34,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 lint: $(STAMP)
-	$(PY) -m ruff check src derivation tests
+	$(PY) -m ruff check src derivation tests bench
 
 clean:
 	rm -rf build dist *.egg-info .pytest_cache .ruff_cache
