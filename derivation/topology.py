@@ -7,7 +7,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-KINDS = ("mass", "inertia", "stiffness", "damping", "length")
+KINDS = ("mass", "inertia", "stiffness", "damping", "coupling_stiffness", "coupling_damping", "length")
 DOF_AXES = ("z", "x", "pitch")
 DIRECTIONS = ("z", "x")
 GROUND = "ground"

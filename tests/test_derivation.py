@@ -204,7 +204,8 @@ def test_outputs_p3_p5_horiz(models, name):
 
 def _random_values(model, rng) -> dict:
     ranges = {"mass": (0.05, 5.0), "inertia": (1e-3, 0.1), "stiffness": (1e4, 1e7),
-              "damping": (1.0, 500.0), "length": (0.01, 0.3)}
+              "damping": (1.0, 500.0), "length": (0.01, 0.3),
+              "coupling_stiffness": (1e4, 1e7), "coupling_damping": (1.0, 500.0)}
     vals = {}
     for sym in model.params:
         kind = model.topology.parameters[str(sym)]

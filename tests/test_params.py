@@ -53,3 +53,8 @@ def test_replace_validates_and_suggests():
         p.replace(m_2=0)
     with pytest.raises(ActivemountError, match=">= 0"):
         p.replace(k_b1z=-1.0)
+
+
+def test_coupling_terms_may_be_negative():
+    p = am.Model("paper").params.replace(k_m2zx="-0.2 kN/mm", c_m2zx=-50)
+    assert p["k_m2zx"] == pytest.approx(-2e5) and p["c_m2zx"] == -50.0

@@ -348,7 +348,7 @@ class Model:
             v = phi[:, r]
             v = v / v[np.argmax(np.abs(v))]
             zero = lam[r] < zero_tol * lam_max
-            wn = np.sqrt(max(lam[r], 0.0))
+            wn = 0.0 if zero else np.sqrt(max(lam[r], 0.0))
             zeta = (v @ C @ v) / (2 * wn * (v @ M @ v)) if not zero else float("nan")
             modes.append(Mode(float(wn / (2 * np.pi)), float(zeta), v, bool(zero)))
         n = M.shape[0]

@@ -19,6 +19,8 @@ KIND_UNITS = {
     "inertia": "kg*m**2",
     "stiffness": "N/m",
     "damping": "N*s/m",
+    "coupling_stiffness": "N/m",
+    "coupling_damping": "N*s/m",
     "length": "m",
     "force": "N",
     "frequency": "Hz",
@@ -29,6 +31,8 @@ DISPLAY_UNITS = {
     "inertia": "g*m**2",
     "stiffness": "kN/mm",
     "damping": "N*s/m",
+    "coupling_stiffness": "kN/mm",
+    "coupling_damping": "N*s/m",
     "length": "mm",
 }
 _UREG = None
@@ -99,7 +103,10 @@ def _parse_quantity(text: str, unit: str, kind: str, field: str) -> float:
 
 
 def validate(name: str, kind: str, value: float, field: str | None = None) -> None:
-    """Physical range checks: masses and inertias > 0, stiffness and damping >= 0."""
+    """Physical range checks: masses and inertias > 0, stiffness and damping >= 0.
+
+    z-x coupling terms (kinds ``coupling_stiffness``, ``coupling_damping``) may have either sign.
+    """
     field = field or name
     if kind in ("mass", "inertia") and not value > 0:
         raise ActivemountError(f"{field}: {kind} must be > 0, got {value:g}; give a positive value")
