@@ -68,6 +68,18 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="HZ", help="excitation frequency [Hz] (default: 400)")
     p.add_argument("--force", type=_finite_float("--force"), default=10.0, metavar="N",
                    help="excitation amplitude W [N] (default: 10)")
+    p = sub.add_parser("cases", help="the paper's Cases 1-4: control force zeroing one position",
+                       description="Secondary-path input (Eq. 24-32) that zeroes P1 (Case 1), "
+                                   "P4 (Case 2), P2 (Case 3) or P5_vert (Case 4) at one "
+                                   "frequency, and the steady-state RMS of every position "
+                                   "before and after control (frequency domain).")
+    _model_args(p)
+    p.add_argument("--freq", type=_finite_float("--freq", positive=True), default=400.0,
+                   metavar="HZ", help="excitation frequency [Hz] (default: 400)")
+    p.add_argument("--force", type=_finite_float("--force"), default=10.0, metavar="N",
+                   help="excitation amplitude W [N] (default: 10)")
+    p.add_argument("--actuator", default=None,
+                   help="actuator that acts (default: the topology's first, f_ac1)")
     return ap
 
 
@@ -188,7 +200,54 @@ def cmd_response(args) -> int:
     return 0
 
 
-COMMANDS = {"info": cmd_info, "response": cmd_response}
+def cases_payload(model, freq_hz: float, force_n: float, actuator=None) -> dict:
+    """The JSON document of ``activemount cases``."""
+    from .control import CASE_LABELS, run_cases
+
+    cases = []
+    for r in run_cases(model, freq_hz, force_n, actuator):
+        c = r.control
+        names = r.positions
+        cases.append({
+            "case": r.case, "target": c.target, "label": CASE_LABELS[r.case],
+            "actuator": c.actuator,
+            "control_force": {"amplitude_n": c.amplitude_n, "phase_deg": c.phase_deg,
+                              "signed_amplitude_n": c.signed_amplitude_n,
+                              "paper_phase_deg": c.paper_phase_deg},
+            "rms_before_um": {n: float(v) * 1e6 for n, v in zip(names, r.rms_before, strict=True)},
+            "rms_after_um": {n: float(v) * 1e6 for n, v in zip(names, r.rms_after, strict=True)},
+            "change_pct": {n: _json_float(float(v)) for n, v in zip(names, r.change_pct,
+                                                                    strict=True)},
+        })
+    return {"topology": model.topology, "freq_hz": freq_hz, "force_n": force_n,
+            "derivation_hash": model.kernels.DERIVATION_HASH, "cases": cases}
+
+
+def cmd_cases(args) -> int:
+    model = _load_model(args)
+    out = cases_payload(model, args.freq, args.force, args.actuator)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"topology {model.topology}: W = {args.force:g} N at {args.freq:g} Hz; steady-state "
+          f"RMS [um], frequency domain")
+    for c in out["cases"]:
+        f = c["control_force"]
+        print(f"\nCase {c['case']}: zero {c['target']} ({c['label']}) with {c['actuator']}: "
+              f"{f['amplitude_n']:.4f} N at {f['phase_deg']:.2f} deg "
+              f"(paper convention {f['signed_amplitude_n']:.4f} N, phase "
+              f"{f['paper_phase_deg']:.2f} deg)")
+        names = list(c["rms_before_um"])
+        print("  " + f"{'':<8}" + "".join(f"{n:>12}" for n in names))
+        for label, key in (("before", "rms_before_um"), ("after", "rms_after_um")):
+            print("  " + f"{label:<8}" + "".join(f"{c[key][n]:>12.4g}" for n in names))
+        print("  " + f"{'change':<8}" + "".join(
+            f"{'':>12}" if c["change_pct"][n] is None else f"{c['change_pct'][n]:>+11.2f}%"
+            for n in names))
+    return 0
+
+
+COMMANDS = {"info": cmd_info, "response": cmd_response, "cases": cmd_cases}
 
 
 def main(argv=None) -> int:
@@ -202,6 +261,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("activemount: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `activemount cases --json | head`
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":
