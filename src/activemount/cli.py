@@ -31,6 +31,13 @@ def _model_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
+def _excitation_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--freq", type=_finite_float("--freq", positive=True), default=400.0,
+                   metavar="HZ", help="excitation frequency [Hz] (default: 400)")
+    p.add_argument("--force", type=_finite_float("--force"), default=10.0, metavar="N",
+                   help="excitation amplitude W [N] (default: 10)")
+
+
 def _finite_float(name: str, positive: bool = False):
     def parse(text: str) -> float:
         try:
@@ -64,20 +71,14 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Steady-state response of every named position to the "
                                    "harmonic excitation W cos(omega t) (no control).")
     _model_args(p)
-    p.add_argument("--freq", type=_finite_float("--freq", positive=True), default=400.0,
-                   metavar="HZ", help="excitation frequency [Hz] (default: 400)")
-    p.add_argument("--force", type=_finite_float("--force"), default=10.0, metavar="N",
-                   help="excitation amplitude W [N] (default: 10)")
+    _excitation_args(p)
     p = sub.add_parser("cases", help="the paper's Cases 1-4: control force zeroing one position",
                        description="Secondary-path input (Eq. 24-32) that zeroes P1 (Case 1), "
                                    "P4 (Case 2), P2 (Case 3) or P5_vert (Case 4) at one "
                                    "frequency, and the steady-state RMS of every position "
                                    "before and after control (frequency domain).")
     _model_args(p)
-    p.add_argument("--freq", type=_finite_float("--freq", positive=True), default=400.0,
-                   metavar="HZ", help="excitation frequency [Hz] (default: 400)")
-    p.add_argument("--force", type=_finite_float("--force"), default=10.0, metavar="N",
-                   help="excitation amplitude W [N] (default: 10)")
+    _excitation_args(p)
     p.add_argument("--actuator", default=None,
                    help="actuator that acts (default: the topology's first, f_ac1)")
     return ap

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ActivemountError
+from .model import check_positive
 from .params import suggest
 
 #: The paper's four cases (Section 3.1): case number -> target position.
@@ -160,7 +161,4 @@ def run_cases(model, freq_hz: float = 400.0, force: float = 10.0, actuator: str 
 
 
 def _check_freq(freq_hz) -> float:
-    f = float(freq_hz)
-    if not math.isfinite(f) or f <= 0:
-        raise ActivemountError(f"--freq: must be finite and > 0 Hz, got {freq_hz!r}")
-    return f
+    return check_positive(freq_hz, "--freq", "Hz")

@@ -380,11 +380,16 @@ class Model:
         return out
 
 
+def check_positive(value, field: str, unit: str) -> float:
+    """``float(value)``, or a one-line error unless it is finite and > 0."""
+    v = float(value)
+    if not np.isfinite(v) or v <= 0:
+        raise ActivemountError(f"{field}: must be finite and > 0 {unit}, got {value!r}")
+    return v
+
+
 def _check_omega(omega) -> float:
-    w = float(omega)
-    if not np.isfinite(w) or w <= 0:
-        raise ActivemountError(f"frequency must be finite and > 0, got {omega!r}")
-    return w
+    return check_positive(omega, "omega", "rad/s")
 
 
 def _omega_grid(freq, omega) -> np.ndarray:
