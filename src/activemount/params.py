@@ -181,6 +181,8 @@ class Parameters(Mapping):
 def read_parameter_file(path: str | Path) -> dict:
     """Raw ``name -> value`` pairs of a TOML parameter file."""
     path = Path(path)
+    if path.is_dir():
+        raise ActivemountError(f"--params: {str(path)!r} is a directory; give a TOML file")
     if not path.is_file():
         raise ActivemountError(f"--params: file {str(path)!r} does not exist; give an existing "
                                f"TOML file")
