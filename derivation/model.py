@@ -59,8 +59,9 @@ class SymbolicModel:
 def _parse(expr: str, names: dict, where: str, topo: Topology) -> sp.Expr:
     try:
         value = sp.sympify(expr, locals=names)
-    except (sp.SympifyError, SyntaxError, TypeError) as exc:
-        raise TopologyError(f"{topo.path.name}: {where}: cannot parse {expr!r} ({exc})") from None
+    except (sp.SympifyError, SyntaxError, TypeError, ValueError):
+        raise TopologyError(f"{topo.path.name}: {where}: cannot parse {expr!r}; write a SymPy "
+                            f"expression of the declared parameters") from None
     unknown = sorted(str(s) for s in value.free_symbols if str(s) not in names)
     if unknown:
         raise TopologyError(
@@ -162,8 +163,9 @@ def derive(topo: Topology) -> SymbolicModel:
             expr = sp.expand(sp.sympify(text, locals=loc))
         except TopologyError:
             raise
-        except (sp.SympifyError, SyntaxError, TypeError, KeyError) as exc:
-            raise TopologyError(f"{topo.path.name}: {where}: cannot parse {text!r} ({exc})") from None
+        except (sp.SympifyError, SyntaxError, TypeError, KeyError, ValueError):
+            raise TopologyError(f"{topo.path.name}: {where}: cannot parse {text!r}; write an "
+                                f"expression of uz(point), ux(point), DOFs and parameters") from None
         extra = sorted(str(s) for s in expr.free_symbols if str(s) not in loc)
         if extra:
             raise TopologyError(f"{topo.path.name}: {where}: unknown name(s) {', '.join(extra)}")

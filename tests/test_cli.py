@@ -90,6 +90,13 @@ BAD = [
     (["response", "--force", "abc"], "--force"),
     (["response", "--topology", "papr"], "did you mean 'paper'"),
     (["info", "--params", "/nonexistent/params.toml"], "does not exist"),
+    (["response", "--set", "m_1=(1"], "cannot read"),
+    (["response", "--set", "m_1=1 +"], "cannot read"),
+    (["response", "--set", "m_1=10**400 kg"], "out of range"),
+    (["response", "--set", "l_s2=0"], "degenerate"),
+    (["response", "-t", "paper-5dof", "--set", "l_r3=0.2", "--set", "l_r4=0.2"], "degenerate"),
+    (["response", "--force", "1e300"], "not finite"),
+    (["cases", "--actuator", "f_ac3"], "did you mean 'f_ac1'"),
 ]
 
 

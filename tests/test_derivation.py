@@ -355,7 +355,8 @@ def rendered():
 
 def test_generated_up_to_date(rendered):
     stale = stale_files(rendered)
-    assert stale == {}, "generated/ is stale:\n" + "".join(stale.values())[:4000]
+    assert stale == {}, ("generated/ is stale; run `make derive` and commit generated/:\n"
+                         + "".join(stale.values())[:4000])
 
 
 def test_render_deterministic(rendered):

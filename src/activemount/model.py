@@ -172,6 +172,7 @@ class Model:
         self.params = params if params is not None else self.default_parameters()
         if tuple(self.params.names) != tuple(k.PARAM_NAMES):
             raise ActivemountError(f"parameters do not match topology {topology!r}")
+        _ = self._coef  # computes and validates the geometry once (finite M, C, K, Pi, ...)
 
     # --- metadata -------------------------------------------------------------------------
     @property
@@ -210,6 +211,14 @@ class Model:
     def _coef(self) -> np.ndarray:
         c = np.empty(self.kernels.NCOEF)
         self.kernels.coefficients(self.params.array(), c)
+        if not np.all(np.isfinite(c)):
+            k = self.kernels
+            lengths = [n for n, kind in zip(k.PARAM_NAMES, k.PARAM_KINDS, strict=True)
+                       if kind == "length"]
+            raise ActivemountError(
+                "parameters: the geometry is degenerate (a position formula or the mount-"
+                "coordinate transform Pi divides by zero); check the lengths "
+                f"{', '.join(lengths)} (e.g. l_s2 != 0, l_s1 + l_s2 != 0, l_r3 != l_r4)")
         return c
 
     def _block(self, off: int, rows: int, cols: int) -> np.ndarray:
@@ -319,6 +328,10 @@ class Model:
         y0 = np.empty((w.size, k.NOUTPUT))
         y2 = np.empty((w.size, k.NOUTPUT), dtype=np.complex128)
         k.frequency_response(w, self.params.array(), u, y1, y0, y2)
+        if not (np.all(np.isfinite(y1)) and np.all(np.isfinite(y0)) and np.all(np.isfinite(y2))):
+            raise ActivemountError(
+                "response is not finite (floating-point overflow): the frequency or the force "
+                "is out of range for this model; use a smaller --freq or --force")
         return FrequencyResponse(self.topology, w, k.OUTPUT_NAMES, y1, y0, y2,
                                  dict(zip(k.INPUT_NAMES, u, strict=True)),
                                  k.OUTPUT_IS_QUADRATIC)

@@ -86,20 +86,21 @@ def _parse_quantity(text: str, unit: str, kind: str, field: str) -> float:
     ureg = _ureg()
     try:
         q = ureg.Quantity(text)
-    except (pint.errors.PintError, ValueError, TypeError, AttributeError, SyntaxError,
-            KeyError, ZeroDivisionError):
+    except Exception:  # pint's parser raises many types (TokenError, AssertionError, ...)
         raise ActivemountError(
             f"{field}: cannot read {text!r}; give a number in {unit} or a value with units, "
             f"e.g. '1.5 {unit}'"
         ) from None
-    if not isinstance(q, pint.Quantity):
-        return float(q)
     try:
+        if not isinstance(q, pint.Quantity):
+            return float(q)
         return float(q.to(unit).magnitude)
     except pint.errors.DimensionalityError:
         raise ActivemountError(
             f"{field}: {text!r} is not a {kind}; give it in {unit} or a compatible unit"
         ) from None
+    except (OverflowError, TypeError, ValueError):
+        raise ActivemountError(f"{field}: {text!r} is out of range; give a finite value") from None
 
 
 def validate(name: str, kind: str, value: float, field: str | None = None) -> None:
