@@ -146,6 +146,15 @@ def kernel_context(model: SymbolicModel) -> dict:
         else:
             yq_out.append((o, "0.0", "0j"))
 
+    # instantaneous (real) outputs for the time simulation: y = L q + q^T Q q
+    yr_out = []
+    for o in range(n_out):
+        terms = [f"c[{off['L'] + o * n + i}] * q[{i}]" for i in range(n) if model.L[o, i] != 0]
+        Q = model.Q[o]
+        terms += [f"c[{off['Q'] + o * n * n + i * n + j}] * q[{i}] * q[{j}]"
+                  for i in range(n) for j in range(n) if Q[i, j] != 0]
+        yr_out.append((o, " + ".join(terms) if terms else "0.0"))
+
     inputs = topo.inputs
     return {
         "template": f"derivation/templates/{KERNEL_TEMPLATE}",
@@ -171,7 +180,7 @@ def kernel_context(model: SymbolicModel) -> dict:
         "coef_cse": coef_cse, "coef_out": coef_out,
         "kappa_defs": kappa_defs, "minor_steps": minor_steps, "adj_out": adj_out,
         "det": code(cf.det), "force_defs": force_defs, "x_out": x_out,
-        "y1_out": y1_out, "yq_out": yq_out,
+        "y1_out": y1_out, "yq_out": yq_out, "yr_out": yr_out,
     }
 
 

@@ -1,0 +1,160 @@
+"""Excitation signals: sine (Eq. 40), AM (Eq. 41), FM (Eq. 45), seeded noise, sampled files."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ActivemountError
+
+
+@dataclass(frozen=True)
+class Signal:
+    """A force signal f(t) [N] that can be evaluated at any time [s].
+
+    Attributes
+    ----------
+    name : str
+        ``sine``, ``am``, ``fm``, ``noise`` or ``file``.
+    max_freq_hz : float
+        Highest frequency with significant content [Hz] (for the sampling check).
+    """
+
+    name: str
+    max_freq_hz: float
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class Sine(Signal):
+    """``amplitude * cos(2 pi freq t + phase)`` — Eq. 40 up to the phase origin."""
+
+    amplitude: float = 10.0
+    freq_hz: float = 400.0
+    phase: float = 0.0  # rad
+
+    def __call__(self, t):
+        return self.amplitude * np.cos(2 * np.pi * self.freq_hz * np.asarray(t) + self.phase)
+
+
+@dataclass(frozen=True)
+class AM(Signal):
+    """Eq. 41: ``a sin(2 pi fc t) (1 + cos(2 pi fm t))``, components fc and fc +- fm."""
+
+    amplitude: float = 5.0
+    carrier_hz: float = 400.0
+    mod_hz: float = 20.0
+
+    def __call__(self, t):
+        t = np.asarray(t)
+        return (self.amplitude * np.sin(2 * np.pi * self.carrier_hz * t)
+                * (1 + np.cos(2 * np.pi * self.mod_hz * t)))
+
+
+@dataclass(frozen=True)
+class FM(Signal):
+    """Eq. 45: ``a cos(2 pi fc t + beta sin(2 pi fm t))``."""
+
+    amplitude: float = 10.0
+    carrier_hz: float = 400.0
+    mod_hz: float = 20.0
+    index: float = 1.0
+
+    def __call__(self, t):
+        t = np.asarray(t)
+        return self.amplitude * np.cos(2 * np.pi * self.carrier_hz * t
+                                       + self.index * np.sin(2 * np.pi * self.mod_hz * t))
+
+
+@dataclass(frozen=True)
+class Sampled(Signal):
+    """A sampled signal, linearly interpolated between samples, zero outside them."""
+
+    values: np.ndarray = None
+    fs: float = 15000.0
+
+    def __call__(self, t):
+        tt = np.arange(self.values.size) / self.fs
+        return np.interp(np.asarray(t), tt, self.values, left=0.0, right=0.0)
+
+
+def sine(amplitude=10.0, freq_hz=400.0, phase=0.0) -> Sine:
+    _positive(freq_hz, "--freq")
+    return Sine("sine", float(freq_hz), float(amplitude), float(freq_hz), float(phase))
+
+
+def am(amplitude=5.0, carrier_hz=400.0, mod_hz=20.0) -> AM:
+    _positive(carrier_hz, "carrier_hz")
+    _positive(mod_hz, "mod_hz")
+    return AM("am", carrier_hz + mod_hz, float(amplitude), float(carrier_hz), float(mod_hz))
+
+
+def fm(amplitude=10.0, carrier_hz=400.0, mod_hz=20.0, index=1.0) -> FM:
+    _positive(carrier_hz, "carrier_hz")
+    _positive(mod_hz, "mod_hz")
+    # Carson's rule: 98 % of the power lies within fc +- (index + 1) fm
+    return FM("fm", carrier_hz + (index + 1) * mod_hz, float(amplitude), float(carrier_hz),
+              float(mod_hz), float(index))
+
+
+def noise(rms=10.0, duration=4.05, fs=15000.0, seed=0, band_hz=None) -> Sampled:
+    """Gaussian noise of the given RMS [N], seeded; optionally low-passed below ``band_hz``."""
+    _positive(fs, "--fs")
+    _positive(duration, "--duration")
+    rng = np.random.default_rng(seed)
+    n = int(np.ceil(duration * fs)) + 2
+    x = rng.standard_normal(n)
+    top = fs / 2
+    if band_hz is not None:
+        _positive(band_hz, "band_hz")
+        spec = np.fft.rfft(x)
+        spec[np.fft.rfftfreq(n, 1 / fs) > band_hz] = 0
+        x = np.fft.irfft(spec, n)
+        top = min(band_hz, top)
+    x *= rms / np.sqrt(np.mean(x**2))
+    return Sampled("noise", float(top), np.ascontiguousarray(x), float(fs))
+
+
+def from_file(path, fs=15000.0) -> Sampled:
+    """Load a force signal [N]: ``.npy`` (1-D) or ``.csv`` (one column, or time,value)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ActivemountError(f"--signal: file {str(path)!r} does not exist; give a .csv or "
+                               f".npy file or one of sine, am, fm, noise")
+    try:
+        if path.suffix == ".npy":
+            data = np.load(path, allow_pickle=False)
+        else:
+            data = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
+    except (ValueError, OSError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ActivemountError(f"--signal: cannot read {path.name} ({msg}); give numbers, "
+                               f"one per line or time,value per line") from None
+    data = np.asarray(data, dtype=float)
+    if data.ndim == 2 and data.shape[1] == 2:
+        t, v = data[:, 0], data[:, 1]
+        dt = np.diff(t)
+        if t.size < 2 or np.any(dt <= 0) or not np.allclose(dt, dt[0], rtol=1e-6):
+            raise ActivemountError(f"--signal: {path.name}: the time column must be uniformly "
+                                   f"increasing")
+        fs = 1.0 / dt[0]
+        if abs(t[0]) > 1e-12:
+            raise ActivemountError(f"--signal: {path.name}: the time column must start at 0")
+    elif data.ndim == 2 and data.shape[1] == 1 or data.ndim == 1:
+        v = data.reshape(-1)
+    else:
+        raise ActivemountError(f"--signal: {path.name}: expected one column (force) or two "
+                               f"(time, force), got shape {data.shape}")
+    if v.size < 2 or not np.all(np.isfinite(v)):
+        raise ActivemountError(f"--signal: {path.name}: needs at least 2 finite samples")
+    return Sampled("file", float(fs) / 2, np.ascontiguousarray(v), float(fs))
+
+
+def _positive(value, field):
+    v = float(value)
+    if not np.isfinite(v) or v <= 0:
+        raise ActivemountError(f"{field}: must be finite and > 0, got {value!r}")

@@ -1,0 +1,267 @@
+"""State-space time simulation (Eq. 33-37): exact discretisation, generated stepping kernels."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ActivemountError
+
+HOLDS = ("zoh", "quadratic")
+#: Modal stepping is used when the eigenvector matrix of Phi is better conditioned than this.
+MODAL_COND_MAX = 1e8
+
+
+@dataclass
+class StateSpace:
+    """Continuous state space x' = A x + B u, y = C x (D = 0) with x = [q, q_dot].
+
+    ``C`` holds the linear part of every named position; the quadratic positions (horizontal
+    trends) add ``q^T Q_j q`` (see :attr:`Q`).  Inputs are the topology's excitations and
+    actuators in order.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    Q: np.ndarray
+    inputs: tuple
+    outputs: tuple
+    states: tuple
+
+
+def state_space(model) -> StateSpace:
+    """A, B, C, D of Eq. 35-36 from the generated M, C, K, forcing and output matrices."""
+    M, Cd, K, Bf, L = model.M, model.C, model.K, model.B, model.L
+    n = M.shape[0]
+    MinvK = np.linalg.solve(M, K)
+    MinvC = np.linalg.solve(M, Cd)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-MinvK, -MinvC]])
+    B = np.vstack([np.zeros((n, Bf.shape[1])), np.linalg.solve(M, Bf)])
+    C = np.hstack([L, np.zeros_like(L)])
+    D = np.zeros((L.shape[0], Bf.shape[1]))
+    states = tuple(model.dofs) + tuple(f"{d}_dot" for d in model.dofs)
+    return StateSpace(A, B, C, D, model.Q, model.inputs, model.outputs, states)
+
+
+@dataclass
+class Discretization:
+    """x_{k+1} = Phi x_k + sum_t G[t] u[stride k + t] at sampling frequency ``fs`` [Hz]."""
+
+    fs: float
+    hold: str
+    Phi: np.ndarray
+    G: np.ndarray
+    stride: int
+    modal: tuple | None = field(default=None, repr=False)  # (lam, Gm, Vq, Vinv_rows)
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.fs
+
+
+def discretize(ss: StateSpace, fs: float, hold: str = "quadratic") -> Discretization:
+    """Exact discretisation by the matrix exponential of an augmented matrix.
+
+    ``hold="zoh"``: the input is held constant over each step (a DAC; equals
+    scipy.signal.cont2discrete(method="zoh")).  ``hold="quadratic"``: the input is the
+    quadratic through its values at t_k, t_k + dt/2 and t_k + dt — exact for piecewise-
+    quadratic inputs and accurate to O((omega dt)^3) for smooth ones, so the sampled response
+    matches the continuous-time steady state (a ZOH staircase attenuates a sine by
+    sinc(f/fs), about 1.2e-3 at 400 Hz and 15 kHz).
+    """
+    from scipy.linalg import expm
+
+    if hold not in HOLDS:
+        raise ActivemountError(f"--hold: must be one of {', '.join(HOLDS)}, got {hold!r}")
+    dt = 1.0 / fs
+    ns, ni = ss.B.shape
+    if hold == "zoh":
+        E = expm(np.block([[ss.A, ss.B], [np.zeros((ni, ns + ni))]]) * dt)
+        Phi, G, stride = E[:ns, :ns], E[:ns, ns:][None], 1
+    else:
+        # [[A h, B h, 0, 0], [0, 0, I, 0], [0, 0, 0, I], [0, 0, 0, 0]]: blocks give
+        # M_m = int_0^1 e^{A h (1 - s)} B h s^m / m! ds, m = 0, 1, 2.
+        z = np.zeros
+        big = np.block([
+            [ss.A * dt, ss.B * dt, z((ns, ni)), z((ns, ni))],
+            [z((ni, ns)), z((ni, ni)), np.eye(ni), z((ni, ni))],
+            [z((ni, ns)), z((ni, ni)), z((ni, ni)), np.eye(ni)],
+            [z((ni, ns)), z((ni, ni)), z((ni, ni)), z((ni, ni))],
+        ])
+        E = expm(big)
+        Phi = E[:ns, :ns]
+        M0, M1, M2 = (E[:ns, ns + m * ni: ns + (m + 1) * ni] for m in range(3))
+        # u(s) = a0 + a1 s + a2 s^2 through u(0), u(1/2), u(1)
+        G = np.stack([M0 - 3 * M1 + 4 * M2, 4 * M1 - 8 * M2, -M1 + 4 * M2])
+        stride = 2
+    disc = Discretization(float(fs), hold, Phi, np.ascontiguousarray(G), stride)
+    disc.modal = _modal(Phi, G, ss.A.shape[0] // 2)
+    return disc
+
+
+def _modal(Phi, G, ndof):
+    lam, V = np.linalg.eig(Phi)
+    if not np.all(np.isfinite(V)) or np.linalg.cond(V) > MODAL_COND_MAX:
+        return None
+    Vinv = np.linalg.inv(V)
+    keep, weight = [], []
+    used = np.zeros(lam.size, bool)
+    for r in range(lam.size):
+        if used[r]:
+            continue
+        used[r] = True
+        if abs(lam[r].imag) <= 1e-12 * max(abs(lam[r]), 1e-300):
+            keep.append(r)
+            weight.append(1.0)
+            continue
+        # its conjugate partner
+        partner = np.argmin(np.where(used, np.inf, np.abs(lam - lam[r].conjugate())))
+        used[partner] = True
+        r_pos = r if lam[r].imag > 0 else partner
+        keep.append(r_pos)
+        weight.append(2.0)
+    keep = np.array(keep)
+    w = np.array(weight)
+    lam_k = np.ascontiguousarray(lam[keep])
+    Gm = np.ascontiguousarray(np.einsum("rs,tsi->tri", Vinv[keep], G).astype(np.complex128))
+    Vq = np.ascontiguousarray(V[:ndof, keep] * w[None, :])
+    return lam_k, Gm, Vq, np.ascontiguousarray(Vinv[keep])
+
+
+@dataclass
+class SimulationResult:
+    """Sampled response of every named position.
+
+    Attributes
+    ----------
+    timepts : ndarray (NT,)
+        Sample times [s].
+    y : ndarray (NT, NOUT)
+        Positions [m].
+    u : ndarray (NT, NINPUT)
+        Inputs at the sample times [N].
+    """
+
+    topology: str
+    timepts: np.ndarray
+    outputs: tuple
+    inputs: tuple
+    y: np.ndarray
+    u: np.ndarray
+    fs: float
+    hold: str
+    method: str
+    state_end: np.ndarray = field(repr=False)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.y[:, self.outputs.index(name)]
+
+    def window(self, t_start: float, t_stop: float | None = None) -> slice:
+        """Sample slice of [t_start, t_stop) [s]."""
+        t_stop = self.timepts[-1] + 0.5 / self.fs if t_stop is None else t_stop
+        if not (t_start < t_stop):
+            raise ActivemountError(f"--window: start {t_start:g} s must be before stop "
+                                   f"{t_stop:g} s")
+        if t_stop > self.timepts[-1] + 1.0 / self.fs + 1e-12:
+            raise ActivemountError(
+                f"--window: ends at {t_stop:g} s, after the simulation ({self.timepts[-1]:g} s);"
+                f" make --duration longer than the RMS window")
+        i0 = int(math.ceil(t_start * self.fs - 1e-9))
+        i1 = int(math.ceil(t_stop * self.fs - 1e-9))
+        return slice(i0, i1)
+
+    def rms(self, t_start: float, t_stop: float | None = None) -> np.ndarray:
+        """RMS [m] of every position over [t_start, t_stop)."""
+        sl = self.window(t_start, t_stop)
+        return np.sqrt(np.mean(self.y[sl] ** 2, axis=0))
+
+
+def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: str = "quadratic",
+             method: str = "auto", disc: Discretization | None = None) -> SimulationResult:
+    """Simulate from rest.
+
+    Parameters
+    ----------
+    model : Model
+    inputs : dict
+        Input name (``W``, ``f_ac1``, ...) -> callable f(t) [N] (see :mod:`activemount.signals`)
+        or an array of samples at the step times (``hold="zoh"`` only).
+    duration : float
+        [s]; the last sample is at ``floor(duration fs) / fs``.
+    fs : float
+        Sampling frequency [Hz] (default 15 kHz as in the paper).
+    hold : {"quadratic", "zoh"}
+    method : {"auto", "modal", "dense"}
+        ``auto`` takes the modal kernel when the eigenvectors of Phi are well conditioned.
+    """
+    k = model.kernels
+    fs = _positive(fs, "--fs")
+    duration = _positive(duration, "--duration")
+    for name, sig in inputs.items():
+        if name not in k.INPUT_NAMES:
+            from .params import suggest
+
+            raise ActivemountError(f"input: unknown input {name!r}{suggest(name, k.INPUT_NAMES)}")
+        top = getattr(sig, "max_freq_hz", None)
+        if top is not None and fs < 2 * top:
+            raise ActivemountError(
+                f"--fs: {fs:g} Hz is below twice the highest excitation frequency "
+                f"({top:g} Hz); use --fs {math.ceil(2.5 * top):d} or more")
+    modal_result = model.modes()
+    if modal_result.zero_stiffness:
+        fix = modal_result.remedies
+        warnings.warn(
+            f"{model.topology}: zero-stiffness mode; the time response drifts"
+            + (f" (a non-zero {' or '.join(fix)} removes the mode)" if fix else ""),
+            RuntimeWarning, stacklevel=2)
+    nt = int(math.floor(duration * fs + 1e-9)) + 1
+    timepts = np.arange(nt) / fs
+    disc = disc or discretize(state_space(model), fs, hold)
+    if abs(disc.fs - fs) > 1e-9 * fs or disc.hold != hold:
+        raise ActivemountError("disc: discretisation does not match fs/hold")
+    rows = disc.stride * (nt - 1) + disc.G.shape[0]
+    t_rows = np.arange(rows) / (fs * disc.stride)
+    u = np.zeros((rows, k.NINPUT))
+    for name, sig in inputs.items():
+        col = k.INPUT_NAMES.index(name)
+        if callable(sig):
+            u[:, col] = sig(t_rows)
+        else:
+            arr = np.asarray(sig, dtype=float)
+            if disc.stride != 1 or arr.shape != (nt,):
+                raise ActivemountError(f"input {name}: sampled arrays need hold='zoh' and "
+                                       f"{nt} samples")
+            u[:, col] = arr
+    y = np.empty((nt, k.NOUTPUT))
+    c = model._coef
+    use_modal = method == "modal" or (method == "auto" and disc.modal is not None)
+    if use_modal:
+        if disc.modal is None:
+            raise ActivemountError("--method: modal stepping is ill-conditioned here; use dense")
+        lam, Gm, Vq, _ = disc.modal
+        z_end = np.empty(lam.size, np.complex128)
+        k.simulate_modal(lam, Gm, Vq, disc.stride, c, u, np.zeros(lam.size, np.complex128), y,
+                         z_end)
+        state = z_end
+    else:
+        x_end = np.empty(2 * k.NDOF)
+        k.simulate_dense(disc.Phi, disc.G, disc.stride, c, u, np.zeros(2 * k.NDOF), y, x_end)
+        state = x_end
+    if not np.all(np.isfinite(y)):
+        raise ActivemountError("simulation diverged (non-finite response); check the model's "
+                               "modes with `activemount info`")
+    return SimulationResult(model.topology, timepts, k.OUTPUT_NAMES, k.INPUT_NAMES, y,
+                            u[::disc.stride][:nt], fs, hold, "modal" if use_modal else "dense",
+                            state)
+
+
+def _positive(value, field) -> float:
+    v = float(value)
+    if not np.isfinite(v) or v <= 0:
+        raise ActivemountError(f"{field}: must be finite and > 0, got {value!r}")
+    return v

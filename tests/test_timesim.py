@@ -1,0 +1,115 @@
+"""Time simulation: exact discretisation, modal vs dense stepping, time vs phasor steady state."""
+
+import warnings
+
+import numpy as np
+import pytest
+import scipy.signal as sig
+from scipy.integrate import solve_ivp
+
+import activemount as am
+from activemount import signals, timesim
+from activemount.control import CASES, zeroing_force
+from activemount.errors import ActivemountError
+
+FS = 15000.0
+
+
+@pytest.fixture(scope="module")
+def m5():
+    return am.Model("paper-5dof")
+
+
+def test_zoh_matches_cont2discrete(m5):
+    ss = timesim.state_space(m5)
+    disc = timesim.discretize(ss, FS, hold="zoh")
+    Ad, Bd, *_ = sig.cont2discrete((ss.A, ss.B, ss.C, ss.D), 1 / FS, method="zoh")
+    assert np.abs(disc.Phi - Ad).max() <= 1e-12 * np.abs(Ad).max()
+    assert np.abs(disc.G[0] - Bd).max() <= 1e-10 * np.abs(Bd).max()
+
+
+def test_quadratic_hold_exact_for_quadratic_input(m5):
+    """One step with u(t) = a + b t + c t^2 against an accurate ODE solution."""
+    ss = timesim.state_space(m5)
+    h = 1e-3  # a long step, so the hold matters
+    disc = timesim.discretize(ss, 1 / h, hold="quadratic")
+    rng = np.random.default_rng(1)
+    a, b, c = rng.normal(size=(3, ss.B.shape[1]))
+    u = lambda t: a + b * t / h + c * (t / h) ** 2  # noqa: E731
+    x0 = rng.normal(size=ss.A.shape[0]) * 1e-6
+    sol = solve_ivp(lambda t, x: ss.A @ x + ss.B @ u(t), (0, h), x0, rtol=1e-12, atol=1e-18,
+                    method="DOP853")
+    x1 = disc.Phi @ x0 + sum(disc.G[i] @ u(t) for i, t in enumerate((0, h / 2, h)))
+    assert np.abs(x1 - sol.y[:, -1]).max() <= 1e-8 * np.abs(sol.y[:, -1]).max()
+
+
+@pytest.mark.parametrize("topology", ["paper-5dof", "both-active"])
+def test_modal_equals_dense(topology):
+    model = am.Model(topology)
+    inp = {"W": signals.am(), model.actuators[0]: signals.sine(3.0, 410.0, 0.3)}
+    a = timesim.simulate(model, inp, duration=0.2, method="modal")
+    b = timesim.simulate(model, inp, duration=0.2, method="dense")
+    assert a.method == "modal" and b.method == "dense"
+    assert np.abs(a.y - b.y).max() <= 1e-9 * np.abs(b.y).max()
+
+
+@pytest.mark.parametrize("topology", ["paper-5dof", "both-active"])
+@pytest.mark.parametrize("freq", [120.0, 400.0, 1000.0])
+def test_time_domain_rms_equals_phasor_rms(topology, freq):
+    """Steady-state RMS over an integer number of periods after 4 s (transients decayed)."""
+    model = am.Model(topology)
+    t0, t1 = 4.0, 4.0 + 20 / freq
+    res = timesim.simulate(model, {"W": signals.sine(10.0, freq)}, duration=t1)
+    rms_t = res.rms(t0, t1)
+    rms_f = model.frequency_response(freq=[freq], force=10.0).rms[0]
+    # tolerance 1e-4 (the issue's); the quadratic hold's O((omega dt)^3) error is ~1e-6 here
+    assert np.all(np.abs(rms_t / rms_f - 1) < 1e-4), rms_t / rms_f - 1
+
+
+def test_zoh_staircase_error_is_sinc(m5):
+    """ZOH of a sine attenuates it by sinc(f/fs): the documented reason for the default hold."""
+    res = timesim.simulate(m5, {"W": signals.sine(10.0, 400.0)}, duration=4.05, hold="zoh")
+    ratio = res.rms(4.0, 4.05)[0] / m5.frequency_response(freq=[400.0]).rms[0, 0]
+    assert ratio == pytest.approx(np.sinc(400.0 / FS), rel=2e-5)
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_time_domain_zeroing(m5, case):
+    target = CASES[case]
+    c = zeroing_force(m5, target, 400.0, 10.0)
+    ctl = signals.sine(abs(c.force), 400.0, float(np.angle(c.force)))
+    before = timesim.simulate(m5, {"W": signals.sine(10.0, 400.0)}, duration=4.05)
+    after = timesim.simulate(m5, {"W": signals.sine(10.0, 400.0), "f_ac1": ctl}, duration=4.05)
+    j = m5.outputs.index(target)
+    assert after.rms(4.0, 4.05)[j] < 1e-6 * before.rms(4.0, 4.05)[j]
+
+
+def test_zero_stiffness_mode_warns():
+    with pytest.warns(RuntimeWarning, match="k_m3x"):
+        timesim.simulate(am.Model("paper"), {"W": signals.sine()}, duration=0.01)
+
+
+def test_bad_input(m5):
+    with pytest.raises(ActivemountError, match="twice the highest"):
+        timesim.simulate(m5, {"W": signals.sine(10, 400)}, duration=0.1, fs=700)
+    res = timesim.simulate(m5, {"W": signals.sine()}, duration=0.1)
+    with pytest.raises(ActivemountError, match="longer than the RMS window"):
+        res.rms(4.0, 4.05)
+    with pytest.raises(ActivemountError, match="unknown input"):
+        timesim.simulate(m5, {"X": signals.sine()}, duration=0.1)
+    with pytest.raises(ActivemountError, match="--duration"):
+        timesim.simulate(m5, {"W": signals.sine()}, duration=0)
+
+
+def test_signals_match_paper_equations():
+    t = np.linspace(0, 0.1, 1001)
+    assert np.allclose(signals.am()(t), 5 * np.sin(2 * np.pi * 400 * t)
+                       * (1 + np.cos(2 * np.pi * 20 * t)))
+    assert np.allclose(signals.fm()(t), 10 * np.cos(2 * np.pi * 400 * t
+                                                    + np.sin(2 * np.pi * 20 * t)))
+    n1, n2 = signals.noise(seed=3), signals.noise(seed=3)
+    assert np.array_equal(n1.values, n2.values)
+    assert np.sqrt(np.mean(n1.values**2)) == pytest.approx(10.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert signals.sine().max_freq_hz == 400.0
