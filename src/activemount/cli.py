@@ -81,6 +81,32 @@ def build_parser() -> argparse.ArgumentParser:
     _excitation_args(p)
     p.add_argument("--actuator", default=None,
                    help="actuator that acts (default: the topology's first, f_ac1)")
+
+    p = sub.add_parser("simulate", help="state-space time simulation, optionally with a Case",
+                       description="Time simulation from rest of the excitation alone and, "
+                                   "with --control caseN, with the Case N control force; "
+                                   "prints the steady-state RMS per position over --window.")
+    _model_args(p)
+    _excitation_args(p)
+    p.add_argument("--signal", default="sine", metavar="sine|am|fm|noise|FILE",
+                   help="excitation: sine (Eq. 40), am (Eq. 41), fm (Eq. 45), seeded noise "
+                        "(--force is its RMS), or a .csv/.npy file of forces [N] (default sine)")
+    p.add_argument("--control", default="none", metavar="none|case1..case4",
+                   help="Case N control force of Eq. 32 at the (carrier) frequency")
+    p.add_argument("--actuator", default=None, help="actuator for the control (default f_ac1)")
+    p.add_argument("--duration", type=_finite_float("--duration", positive=True), default=4.05,
+                   metavar="S", help="simulated time [s] (default 4.05)")
+    p.add_argument("--fs", type=_finite_float("--fs", positive=True), default=15000.0,
+                   metavar="HZ", help="sampling frequency [Hz] (default 15000)")
+    p.add_argument("--window", default="4.0:4.05", metavar="START:STOP",
+                   help="steady-state RMS window [s] (default 4.0:4.05, the paper's)")
+    p.add_argument("--hold", default="quadratic", choices=("quadratic", "zoh"),
+                   help="input hold of the exact discretisation (default quadratic)")
+    p.add_argument("--switch-on", type=_finite_float("--switch-on"), default=0.0, metavar="S",
+                   help="control starts at this time [s]; > 0 reports settling times")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--out", metavar="FILE.csv|.npz", help="write the time series")
+    p.add_argument("--plot", metavar="FILE.png", help="plot steady-state traces")
     return ap
 
 
@@ -248,7 +274,92 @@ def cmd_cases(args) -> int:
     return 0
 
 
-COMMANDS = {"info": cmd_info, "response": cmd_response, "cases": cmd_cases}
+def _parse_window(text: str) -> tuple[float, float]:
+    a, sep, b = text.partition(":")
+    try:
+        t0, t1 = float(a), float(b)
+    except ValueError:
+        raise ActivemountError(f"--window: expected START:STOP in seconds, got {text!r}") from None
+    if not sep or not (math.isfinite(t0) and math.isfinite(t1)):
+        raise ActivemountError(f"--window: expected START:STOP in seconds, got {text!r}")
+    return t0, t1
+
+
+def simulate_payload(sc) -> dict:
+    names = sc.outputs
+    out = {"topology": sc.topology, "signal": sc.signal, "control": sc.control_name,
+           "fs_hz": sc.before.fs, "duration_s": float(sc.before.timepts[-1]),
+           "hold": sc.before.hold, "method": sc.before.method, "window_s": list(sc.window),
+           "rms_before_um": {n: float(v) * 1e6 for n, v in zip(names, sc.rms_before, strict=True)}}
+    if sc.control is not None:
+        c = sc.control
+        out["control_force"] = {"actuator": c.actuator, "freq_hz": c.freq_hz,
+                                "amplitude_n": c.amplitude_n, "phase_deg": c.phase_deg,
+                                "signed_amplitude_n": c.signed_amplitude_n,
+                                "paper_phase_deg": c.paper_phase_deg}
+        out["rms_after_um"] = {n: float(v) * 1e6 for n, v in zip(names, sc.rms_after,
+                                                                  strict=True)}
+        out["change_pct"] = {n: _json_float(float(v)) for n, v in zip(names, sc.change_pct,
+                                                                       strict=True)}
+        out["switch_on_s"] = sc.switch_on
+        out["settling_time_s"] = sc.settling_time
+    return out
+
+
+def cmd_simulate(args) -> int:
+    import warnings
+
+    from .scenarios import run_scenario, write_timeseries
+
+    model = _load_model(args)
+    window = _parse_window(args.window)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        sc = run_scenario(model, args.signal, args.control, args.force, args.freq,
+                          args.duration, args.fs, window, args.hold, args.seed, args.switch_on,
+                          args.actuator)
+    for w in caught:
+        print(f"activemount: warning: {w.message}", file=sys.stderr)
+    if args.out:
+        write_timeseries(sc, args.out)
+    if args.plot:
+        from .plots import time_traces
+
+        title = (f"{sc.topology}: {sc.signal} excitation"
+                 + (f", {sc.control_name} control" if sc.control else ""))
+        time_traces(sc.before, sc.after, sc.window, title=title, path=args.plot)
+    doc = simulate_payload(sc)
+    if args.json:
+        print(json.dumps(doc, indent=2))
+        return 0
+    print(f"topology {sc.topology}: {sc.signal} excitation, {sc.before.timepts[-1]:g} s at "
+          f"{sc.before.fs:g} Hz ({sc.before.hold} hold, {sc.before.method} stepping); RMS [um] "
+          f"over {window[0]:g}-{window[1]:g} s")
+    if sc.control is not None:
+        c = sc.control
+        print(f"control {sc.control_name}: zero {c.target} with {c.actuator}, "
+              f"{c.amplitude_n:.4f} N at {c.phase_deg:.2f} deg, {c.freq_hz:g} Hz")
+    names = list(doc["rms_before_um"])
+    print("  " + f"{'':<9}" + "".join(f"{n:>12}" for n in names))
+    print("  " + f"{'before':<9}" + "".join(f"{doc['rms_before_um'][n]:>12.4g}" for n in names))
+    if sc.control is not None:
+        print("  " + f"{'after':<9}" + "".join(f"{doc['rms_after_um'][n]:>12.4g}"
+                                              for n in names))
+        print("  " + f"{'change':<9}" + "".join(
+            f"{'':>12}" if doc["change_pct"][n] is None else f"{doc['change_pct'][n]:>+11.2f}%"
+            for n in names))
+        if sc.settling_time:
+            print("  " + f"{'settle s':<9}" + "".join(
+                f"{'n/a':>12}" if sc.settling_time[n] is None else f"{sc.settling_time[n]:>12.4f}"
+                for n in names))
+    for label, path in (("time series", args.out), ("plot", args.plot)):
+        if path:
+            print(f"wrote {label} to {path}")
+    return 0
+
+
+COMMANDS = {"info": cmd_info, "response": cmd_response, "cases": cmd_cases,
+            "simulate": cmd_simulate}
 
 
 def main(argv=None) -> int:

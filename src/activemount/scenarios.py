@@ -1,0 +1,198 @@
+"""Time-domain scenarios: an excitation, optionally a Case 1-4 control, RMS and settling."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import signals as sg
+from .control import CASES, ControlForce, zeroing_force
+from .errors import ActivemountError
+from .timesim import SimulationResult, discretize, simulate, state_space
+
+SIGNALS = ("sine", "am", "fm", "noise")
+CONTROLS = ("none",) + tuple(f"case{c}" for c in CASES)
+SETTLE_TOL = 0.02
+
+
+def build_signal(spec: str, force: float = 10.0, freq_hz: float = 400.0,
+                 duration: float = 4.05, fs: float = 15000.0, seed: int = 0) -> sg.Signal:
+    """The excitation W(t) [N] named by ``spec``: sine, am, fm, noise, or a .csv/.npy file.
+
+    ``force`` is the sine and FM amplitude, the AM carrier amplitude (Eq. 41 has 5 N with
+    the 1 + cos envelope, peak 10 N) and the noise RMS; ``freq_hz`` the (carrier) frequency.
+    """
+    if spec == "sine":
+        return sg.sine(force, freq_hz)
+    if spec == "am":
+        return sg.am(force / 2, freq_hz)
+    if spec == "fm":
+        return sg.fm(force, freq_hz)
+    if spec == "noise":
+        return sg.noise(force, duration, fs, seed)
+    if Path(spec).suffix in (".csv", ".npy", ".txt") or Path(spec).exists():
+        return sg.from_file(spec, fs)
+    raise ActivemountError(f"--signal: {spec!r} is not one of {', '.join(SIGNALS)} nor a "
+                           f".csv/.npy file")
+
+
+def _carrier(signal) -> tuple[float, float] | None:
+    """(frequency [Hz], amplitude [N]) of the harmonic component a Case control targets."""
+    if isinstance(signal, sg.Sine):
+        return signal.freq_hz, signal.amplitude
+    if isinstance(signal, sg.AM):
+        return signal.carrier_hz, signal.amplitude
+    if isinstance(signal, sg.FM):
+        return signal.carrier_hz, signal.amplitude
+    return None
+
+
+@dataclass
+class ScenarioResult:
+    """Before/after time simulations of one scenario.
+
+    Attributes
+    ----------
+    rms_before, rms_after : ndarray (NOUT,)
+        Steady-state RMS [m] over ``window``.
+    settling_time : dict or None
+        Position -> time [s] after control switch-on until the response stays within
+        2 % (of the larger of the before/after steady-state amplitude) of its controlled
+        steady state; sine excitation with a switch-on time only.
+    """
+
+    topology: str
+    signal: str
+    control_name: str
+    control: ControlForce | None
+    window: tuple
+    before: SimulationResult
+    after: SimulationResult | None
+    rms_before: np.ndarray
+    rms_after: np.ndarray | None
+    switch_on: float = 0.0
+    settling_time: dict | None = None
+
+    @property
+    def outputs(self) -> tuple:
+        return self.before.outputs
+
+    @property
+    def change_pct(self) -> np.ndarray | None:
+        if self.rms_after is None:
+            return None
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return 100.0 * (self.rms_after - self.rms_before) / self.rms_before
+
+
+def run_scenario(model, signal_spec: str = "sine", control: str = "none", force: float = 10.0,
+                 freq_hz: float = 400.0, duration: float = 4.05, fs: float = 15000.0,
+                 window=(4.0, 4.05), hold: str = "quadratic", seed: int = 0,
+                 switch_on: float = 0.0, actuator: str | None = None) -> ScenarioResult:
+    """Simulate the excitation alone and, for ``control="caseN"``, with the Case N force.
+
+    The Case N force is Eq. 32 evaluated at the excitation's (carrier) frequency and
+    amplitude, applied as a sine from ``switch_on`` [s] (0: from the start, as the paper).
+    """
+    if control not in CONTROLS:
+        raise ActivemountError(f"--control: must be one of {', '.join(CONTROLS)}, got "
+                               f"{control!r}")
+    t0, t1 = (float(w) for w in window)
+    if not (0 <= t0 < t1):
+        raise ActivemountError(f"--window: need 0 <= start < stop, got {t0:g}:{t1:g}")
+    if duration + 0.5 / fs < t1:
+        raise ActivemountError(f"--duration: {duration:g} s is shorter than the RMS window end "
+                               f"({t1:g} s); make --duration at least {t1:g}")
+    if not (0 <= switch_on < duration):
+        raise ActivemountError(f"--switch-on: must be in [0, duration), got {switch_on:g}")
+    signal = build_signal(signal_spec, force, freq_hz, duration, fs, seed)
+    exc = model.inputs[0]
+    disc = discretize(state_space(model), fs, hold)
+    before = simulate(model, {exc: signal}, duration, fs, hold, disc=disc)
+    rms_b = before.rms(t0, t1)
+    if control == "none":
+        return ScenarioResult(model.topology, signal_spec, control, None, (t0, t1), before, None,
+                              rms_b, None)
+    carrier = _carrier(signal)
+    if carrier is None:
+        raise ActivemountError(f"--control: {control} needs a harmonic excitation (sine, am, "
+                               f"fm) to compute Eq. 32; got {signal_spec}")
+    case = int(control[4:])
+    f_c, amp = carrier
+    ctl = zeroing_force(model, CASES[case], f_c, amp, actuator)
+    csig = sg.sine(abs(ctl.force), f_c, float(np.angle(ctl.force)))
+    if switch_on > 0:
+        base = csig
+
+        def csig(t, base=base, t_on=switch_on):
+            t = np.asarray(t)
+            return np.where(t >= t_on, base(t), 0.0)
+
+        csig.max_freq_hz = base.max_freq_hz
+    after = simulate(model, {exc: signal, ctl.actuator: csig}, duration, fs, hold, disc=disc)
+    rms_a = after.rms(t0, t1)
+    settle = None
+    if switch_on > 0 and isinstance(signal, sg.Sine):
+        settle = settling_times(model, after, signal, ctl, switch_on)
+    return ScenarioResult(model.topology, signal_spec, control, ctl, (t0, t1), before, after,
+                          rms_b, rms_a, switch_on, settle)
+
+
+def settling_times(model, result, signal, ctl: ControlForce, t_on: float,
+                   tol: float = SETTLE_TOL) -> dict:
+    """Per position: time after ``t_on`` [s] until |y - y_ss| stays below tol x reference.
+
+    y_ss is the controlled steady state from the phasors; the reference is the larger of the
+    uncontrolled and controlled steady-state peak of that position.  ``None`` when the
+    response has not settled by the end of the simulation.
+    """
+    w = 2 * np.pi * signal.freq_hz
+    ph = np.exp(1j * signal.phase)
+    fb = model.frequency_response(freq=[signal.freq_hz], force=signal.amplitude * ph)
+    fa = model.frequency_response(freq=[signal.freq_hz], force=signal.amplitude * ph,
+                                  controls={ctl.actuator: ctl.force})
+    t = result.timepts
+    e1, e2 = np.exp(1j * w * t), np.exp(2j * w * t)
+    peaks = [np.abs(f.y0[0]) + np.abs(f.y1[0]) + np.abs(f.y2[0]) for f in (fb, fa)]
+    out = {}
+    for j, name in enumerate(result.outputs):
+        y_ss = fa.y0[0, j] + (fa.y1[0, j] * e1).real + (fa.y2[0, j] * e2).real
+        ref = max(peaks[0][j], peaks[1][j])
+        err = np.abs(result.y[:, j] - y_ss)
+        bad = np.nonzero((err > tol * ref) & (t >= t_on))[0]
+        if bad.size == 0:
+            out[name] = 0.0
+        elif bad[-1] >= t.size - max(2, int(0.05 * result.fs / signal.freq_hz)):
+            out[name] = None
+        else:
+            out[name] = float(t[bad[-1] + 1] - t_on)
+    return out
+
+
+def write_timeseries(scenario: ScenarioResult, path) -> Path:
+    """Write the before/after traces to .csv or .npz atomically (temp file + rename)."""
+    import os
+
+    path = Path(path)
+    if path.suffix not in (".csv", ".npz"):
+        raise ActivemountError(f"--out: {path.name} must end in .csv or .npz")
+    b, a = scenario.before, scenario.after
+    cols = {"time_s": b.timepts}
+    for i, name in enumerate(b.inputs):
+        cols[f"{name}_N"] = (a.u if a is not None else b.u)[:, i]
+    for j, name in enumerate(b.outputs):
+        cols[f"{name}_before_m"] = b.y[:, j]
+        if a is not None:
+            cols[f"{name}_after_m"] = a.y[:, j]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    if path.suffix == ".npz":
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **cols)
+    else:
+        data = np.column_stack(list(cols.values()))
+        np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
+    os.replace(tmp, path)
+    return path
