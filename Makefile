@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 AM := $(VENV)/bin/activemount
 STAMP := $(VENV)/.installed
 
-.PHONY: run check install derive check-derive test lint bench clean
+.PHONY: run docs check install derive check-derive test lint bench clean
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -15,11 +15,15 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-## The main job: Table 1 parameters, the paper's 6-DOF and 5-coordinate models at 400 Hz, 10 N.
+## The main job: the paper's Section 3.1 on Table 1 (Cases 1-4, 400 Hz, 10 N), tables and
+## figures written to out/reproduction/.
 run: $(STAMP)
 	$(AM) info --topology paper
-	$(AM) response --topology paper
-	$(AM) response --topology paper-5dof
+	$(AM) reproduce --out out/reproduction
+
+## Regenerate docs/reproduction.md, docs/tables/ and docs/figures/ (committed).
+docs: $(STAMP)
+	$(AM) reproduce --out docs
 
 ## Everything CI runs: lint, generated/ up to date, the test suite.
 check: $(STAMP) lint check-derive test

@@ -107,6 +107,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     p.add_argument("--out", metavar="FILE.csv|.npz", help="write the time series")
     p.add_argument("--plot", metavar="FILE.png", help="plot steady-state traces")
+
+    p = sub.add_parser("reproduce", help="the paper's Section 3.1 on Table 1: tables, figures",
+                       description="Run the paper's Section 3.1 analysis (Cases 1-4, Tables "
+                                   "2-5, Figures 8 and 10-13) on Table 1, print the tables, "
+                                   "and write CSV/JSON/Markdown tables, PNG figures and "
+                                   "reproduction.md (ours beside the paper's) into --out.")
+    p.add_argument("--out", default="reproduction", metavar="DIR",
+                   help="output folder (default ./reproduction)")
+    p.add_argument("--topology", "-t", default="paper-5dof",
+                   help="topology for the time-domain runs (default paper-5dof)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     return ap
 
 
@@ -358,8 +369,22 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_reproduce(args) -> int:
+    from pathlib import Path
+
+    from .model import Model
+    from .reproduce import run
+
+    Model(args.topology)  # validates the name
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ActivemountError(f"--out: {args.out!r} exists and is not a folder; give a folder")
+    run(out, args.topology, plots=not args.no_plots)
+    return 0
+
+
 COMMANDS = {"info": cmd_info, "response": cmd_response, "cases": cmd_cases,
-            "simulate": cmd_simulate}
+            "simulate": cmd_simulate, "reproduce": cmd_reproduce}
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,263 @@
+"""Reproduce the paper's Section 3.1 (Tables 2-5, Figures 8, 10-13) and write the report."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tomllib
+import warnings
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .control import CASE_LABELS, CASES, run_cases
+from .model import Model
+from .scenarios import run_scenario
+
+FREQ_HZ, FORCE_N = 400.0, 10.0
+WINDOW = (4.0, 4.05)
+DURATION = 4.05
+
+
+def paper_tables() -> dict:
+    text = resources.files("activemount").joinpath("data/paper_tables.toml").read_text("utf-8")
+    return tomllib.loads(text)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _pct(before, after):
+    return None if before == 0 else 100.0 * (after - before) / before
+
+
+def _fmt(x, digits=4):
+    if x is None:
+        return "—"
+    if x == 0:
+        return "0"
+    if abs(x) < 1e-3:
+        return f"{x:.3g}"
+    return f"{x:.{digits}g}"
+
+
+def _fmt_pct(x):
+    return "—" if x is None or not np.isfinite(x) else f"{x:+.2f}%"
+
+
+def run(out_dir, topology: str = "paper-5dof", plots: bool = True, echo=print) -> dict:
+    """Run Section 3.1 on Table 1 and write tables (CSV/JSON/Markdown), figures and the
+    report ``reproduction.md`` into ``out_dir``.
+
+    Frequency domain (phasors) and time domain (15 kHz, 4.05 s, RMS over 4.0-4.05 s as in
+    the paper) for ``topology``; the 6-DOF ``paper`` topology is reported in the frequency
+    domain only (its zero-stiffness mode makes the time response drift, ERRATA.md).
+    """
+    out_dir = Path(out_dir)
+    ref = paper_tables()
+    names = ref["positions"]
+    model = Model(topology)
+    rows, doc_cases = [], []
+    echo(f"reproducing Section 3.1: topology {topology}, Table 1, W = {FORCE_N:g} N at "
+         f"{FREQ_HZ:g} Hz, fs 15 kHz, RMS over {WINDOW[0]}-{WINDOW[1]} s")
+    fd = {r.case: r for r in run_cases(model, FREQ_HZ, FORCE_N)}
+    fd6 = {r.case: r for r in run_cases(Model("paper"), FREQ_HZ, FORCE_N)}
+    before_sc = None
+    checks = {"max_target_residual_time": 0.0, "max_time_vs_phasor_rel": 0.0,
+              "max_superposition_rel": 0.0, "p3_over_p2": None}
+    for case in sorted(CASES):
+        echo(f"  Case {case}/4 (Table {ref[f'case{case}']['table']}): zero {CASES[case]}, "
+             f"{CASE_LABELS[case]}")
+        sc = run_scenario(model, "sine", f"case{case}", FORCE_N, FREQ_HZ, DURATION,
+                          window=WINDOW)
+        before_sc = before_sc or sc
+        r = fd[case]
+        c = sc.control
+        j = names.index(CASES[case])
+        checks["max_target_residual_time"] = max(checks["max_target_residual_time"],
+                                                 float(sc.rms_after[j] / sc.rms_before[j]))
+        # compare where the phasor RMS is not itself round-off (zeroed targets and their
+        # quadratic trends are compared above as residuals)
+        keep = r.rms_after > 1e-6 * r.rms_after.max()
+        rel = max(np.abs(sc.rms_before / r.rms_before - 1).max(),
+                  np.abs(sc.rms_after[keep] / r.rms_after[keep] - 1).max())
+        checks["max_time_vs_phasor_rel"] = max(checks["max_time_vs_phasor_rel"], float(rel))
+        # superposition in the time domain: after = before + control alone (linear positions)
+        lin = [i for i, q in enumerate(model.kernels.OUTPUT_IS_QUADRATIC) if not q]
+        ctl_only = run_scenario_control_only(model, sc)
+        sup = np.abs(sc.after.y[:, lin] - sc.before.y[:, lin] - ctl_only[:, lin]).max()
+        checks["max_superposition_rel"] = max(checks["max_superposition_rel"],
+                                              float(sup / np.abs(sc.after.y[:, lin]).max()))
+        paper = ref[f"case{case}"]
+        entry = {"case": case, "table": paper["table"], "target": CASES[case],
+                 "label": CASE_LABELS[case],
+                 "control_force": {"amplitude_n": c.amplitude_n, "phase_deg": c.phase_deg,
+                                   "signed_amplitude_n": c.signed_amplitude_n,
+                                   "paper_phase_deg": c.paper_phase_deg,
+                                   "paper_signed_amplitude_n": paper["force_n"],
+                                   "six_dof_signed_amplitude_n":
+                                       fd6[case].control.signed_amplitude_n},
+                 "positions": {}}
+        for i, n in enumerate(names):
+            e = {"rms_before_um": float(sc.rms_before[i]) * 1e6,
+                 "rms_after_um": float(sc.rms_after[i]) * 1e6,
+                 "change_pct": _pct(sc.rms_before[i], sc.rms_after[i]),
+                 "rms_before_phasor_um": float(r.rms_before[i]) * 1e6,
+                 "rms_after_phasor_um": float(r.rms_after[i]) * 1e6,
+                 "six_dof_rms_before_um": float(fd6[case].rms_before[i]) * 1e6,
+                 "six_dof_rms_after_um": float(fd6[case].rms_after[i]) * 1e6,
+                 "paper_before_um": ref["before"][i], "paper_after_um": paper["after"][i],
+                 "paper_change_pct": _pct(ref["before"][i], paper["after"][i])}
+            entry["positions"][n] = e
+            rows.append({"case": case, "position": n, **e})
+        doc_cases.append(entry)
+        if plots:
+            from .plots import time_traces
+
+            time_traces(sc.before, sc.after, WINDOW,
+                        title=f"Case {case}: zero {CASES[case]} ({CASE_LABELS[case]}), "
+                              f"{topology}", path=out_dir / "figures" / f"case{case}.png")
+        echo(_case_text(entry, names))
+    if plots:
+        from .plots import time_traces
+
+        time_traces(before_sc.before, None, WINDOW,
+                    title=f"Steady state, excitation only ({topology}) — cf. Figure 8",
+                    path=out_dir / "figures" / "before.png")
+    fr = model.frequency_response(freq=[FREQ_HZ], force=FORCE_N)
+    checks["p3_over_p2"] = float(abs(fr["P3"][0] / fr["P2"][0]))
+    checks["l_s3_over_l_s2"] = model.params["l_s3"] / model.params["l_s2"]
+    doc = {"topology": topology, "freq_hz": FREQ_HZ, "force_n": FORCE_N,
+           "window_s": list(WINDOW), "fs_hz": 15000.0, "hold": "quadratic",
+           "derivation_hash": model.kernels.DERIVATION_HASH, "cases": doc_cases,
+           "checks": checks}
+    _write_atomic(out_dir / "tables" / "cases.json", json.dumps(doc, indent=2) + "\n")
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    _write_atomic(out_dir / "tables" / "cases.csv", buf.getvalue())
+    md = report_markdown(doc, names)
+    _write_atomic(out_dir / "tables" / "cases.md", "\n\n".join(_case_md(c, names)
+                                                             for c in doc_cases) + "\n")
+    _write_atomic(out_dir / "reproduction.md", md)
+    echo(f"wrote {out_dir / 'reproduction.md'}, tables/ (csv, json, md)"
+         + (" and figures/ (png)" if plots else ""))
+    return doc
+
+
+def run_scenario_control_only(model, sc) -> np.ndarray:
+    """Response to the control force alone (same discretisation) for the superposition check."""
+    from . import signals as sg
+    from .timesim import simulate
+
+    c = sc.control
+    sig = sg.sine(abs(c.force), c.freq_hz, float(np.angle(c.force)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = simulate(model, {c.actuator: sig}, DURATION, sc.before.fs, sc.before.hold)
+    return res.y
+
+
+def _case_text(c, names) -> str:
+    f = c["control_force"]
+    lines = [f"    control force {f['signed_amplitude_n']:.4f} N (paper convention; paper: "
+             f"{f['paper_signed_amplitude_n']} N), phase {f['paper_phase_deg']:.2f} deg",
+             "    " + f"{'':<16}" + "".join(f"{n:>11}" for n in names)]
+    for label, key in (("before", "rms_before_um"), ("after", "rms_after_um"),
+                       ("paper before", "paper_before_um"), ("paper after", "paper_after_um")):
+        lines.append("    " + f"{label:<16}" + "".join(f"{_fmt(c['positions'][n][key]):>11}"
+                                                       for n in names))
+    lines.append("    " + f"{'change':<16}" + "".join(
+        f"{_fmt_pct(c['positions'][n]['change_pct']):>11}" for n in names))
+    lines.append("    " + f"{'paper change':<16}" + "".join(
+        f"{_fmt_pct(c['positions'][n]['paper_change_pct']):>11}" for n in names))
+    return "\n".join(lines)
+
+
+def _case_md(c, names) -> str:
+    f = c["control_force"]
+    head = (f"### Case {c['case']} (Table {c['table']}): zero {c['target']} — {c['label']}\n\n"
+            f"Control force (paper's signed convention, −|f| with the phase of Eq. 30): "
+            f"**{f['signed_amplitude_n']:.4f} N** at {f['paper_phase_deg']:.2f}° "
+            f"(6-DOF `paper` topology: {f['six_dof_signed_amplitude_n']:.4f} N); "
+            f"paper: {f['paper_signed_amplitude_n']} N.\n\n")
+    cols = "| [µm] | " + " | ".join(names) + " |\n|---|" + "---|" * len(names) + "\n"
+    body = ""
+    for label, key, fmt in (
+            ("before (ours, time domain)", "rms_before_um", _fmt),
+            ("after (ours, time domain)", "rms_after_um", _fmt),
+            ("change (ours)", "change_pct", _fmt_pct),
+            ("before (ours, 6-DOF phasor)", "six_dof_rms_before_um", _fmt),
+            ("after (ours, 6-DOF phasor)", "six_dof_rms_after_um", _fmt),
+            ("before (paper)", "paper_before_um", _fmt),
+            ("after (paper)", "paper_after_um", _fmt),
+            ("change (paper)", "paper_change_pct", _fmt_pct)):
+        body += f"| {label} | " + " | ".join(fmt(c["positions"][n][key]) for n in names) + " |\n"
+    return head + cols + body
+
+
+def _force_sentence(doc) -> str:
+    ours = {c["case"]: abs(c["control_force"]["signed_amplitude_n"]) for c in doc["cases"]}
+    paper = {c["case"]: abs(c["control_force"]["paper_signed_amplitude_n"])
+             for c in doc["cases"]}
+    order = lambda d: sorted(d, key=d.get)  # noqa: E731
+    o, p = order(ours), order(paper)
+    same = "the same" if o == p else "a different"
+    return ("- Control-force magnitudes, ours: "
+            + ", ".join(f"Case {k} {ours[k]:.2f} N" for k in sorted(ours))
+            + "; paper: " + ", ".join(f"Case {k} {paper[k]:g} N" for k in sorted(paper))
+            + f". Ranked from smallest, ours {o}, the paper's {p} ({same} order); in both "
+            f"the smallest force is Case {o[0]}'s{'' if o[0] == p[0] else ' / ' + str(p[0])}"
+            " and all are reported in the paper's signed convention (negative).\n")
+
+
+def report_markdown(doc, names) -> str:
+    ch = doc["checks"]
+    parts = [
+        "# Reproduction of Section 3.1 (Tables 2–5)\n",
+        "Generated by `activemount reproduce` — do not edit by hand. Table 1 parameters, "
+        f"excitation {doc['force_n']:g} N at {doc['freq_hz']:g} Hz, topology "
+        f"`{doc['topology']}` (the 5-coordinate model the paper computes with), exact "
+        f"discretisation at {doc['fs_hz']:g} Hz ({doc['hold']} hold), steady-state RMS over "
+        f"{doc['window_s'][0]}–{doc['window_s'][1]} s as in the paper. Derivation hash "
+        f"`{doc['derivation_hash'][:16]}`.\n",
+        "## What agrees\n",
+        f"- **Zeroing**: each Case drives its target to "
+        f"{ch['max_target_residual_time']:.1e} of its uncontrolled RMS in the time domain "
+        "(machine precision in the frequency domain).",
+        f"- **Time domain = phasors**: every steady-state RMS matches the frequency-domain "
+        f"phasor RMS to {ch['max_time_vs_phasor_rel']:.1e} (relative).",
+        f"- **Superposition**: controlled response = excitation response + control response "
+        f"to {ch['max_superposition_rel']:.1e} (relative), as the paper's tables imply.",
+        f"- **P3/P2** = {ch['p3_over_p2']:.6f} = l_s3/l_s2 = {ch['l_s3_over_l_s2']:.6f} "
+        "(the paper's 0.2827 in every table; Eq. 14/15 print the inverse ratio, ERRATA).",
+        _force_sentence(doc),
+        "## What does not agree, and why\n",
+        "- The **absolute values** do not reproduce. From Table 1 the receiver moves more "
+        "than the source (P4/P1 ≈ 2.2 here; the paper has P4/P1 = 0.13). ERRATA.md records "
+        "that no plausible reading of units, signs, transforms or RMS windows recovers "
+        "Tables 2–5, and that matching them needs about six simultaneous, implausible "
+        "parameter changes. No parameter has been tuned here.",
+        "- Consequently the control forces and the % changes of the untargeted positions "
+        "differ from the paper's. The paper's Case 1 text (23.92 %, 43.34 %) also disagrees "
+        "with its own Table 2 (3.54 %, 42.66 %).",
+        "- **P5_horiz** is the RMS of the product (θ2y/2)·ζm4z (Eq. 17): quadratic in the "
+        "amplitude, so its % change is not a linear reduction; it is ≈1e-7 µm in both works.",
+        "- The 6-DOF `paper` topology (εac1x kept) is shown in the frequency domain only: "
+        "with Table 1 it has a zero-stiffness mode (k_m3x = 0 removes the restoring force of "
+        "εac1x), so a time simulation from rest drifts.\n",
+        "## Tables\n",
+    ]
+    for c in doc["cases"]:
+        parts.append(_case_md(c, names))
+        parts.append(f"![Case {c['case']}](figures/case{c['case']}.png)\n")
+    parts.append("Excitation only (cf. Figure 8):\n\n![before](figures/before.png)\n")
+    return "\n".join(parts)
