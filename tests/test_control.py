@@ -90,3 +90,14 @@ def test_cases_json(capsys):
         if c["target"] != "P2":
             ratio = c["rms_after_um"]["P3"] / c["rms_after_um"]["P2"]
             assert ratio == pytest.approx(50.686 / 179.314, rel=1e-4)
+
+
+def test_failure_cli(capsys):
+    assert main(["failure", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    j = doc["objective_m2"]
+    # the healthy pair of actuators does better than the horizontal one alone
+    assert j["healthy"] < j["damaged"] < j["uncontrolled"]
+    assert {r["position"] for r in doc["table"]} >= {"P1", "P2", "P4", "P5_vert"}
+    assert main(["failure", "--topology", "paper"]) == 2
+    assert "both-active" in capsys.readouterr().err

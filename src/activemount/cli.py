@@ -108,6 +108,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="FILE.csv|.npz", help="write the time series")
     p.add_argument("--plot", metavar="FILE.png", help="plot steady-state traces")
 
+    p = sub.add_parser("failure", help="healthy vs damaged vertical actuator (least squares)",
+                       description="Least-squares control of the both-active model with both "
+                                   "actuators (healthy) and with the vertical actuator f_ac2 "
+                                   "at --authority (damaged; 0 = off, the paper's case): RMS "
+                                   "per position and the force each actuator needs.")
+    _model_args(p)
+    p.set_defaults(topology="both-active")
+    _excitation_args(p)
+    p.add_argument("--positions", default="P1,P4,P2,P5_vert", metavar="P1,P4,...",
+                   help="positions in the objective sum w |y|^2 (default P1,P4,P2,P5_vert)")
+    p.add_argument("--weights", default=None, metavar="W1,W2,...",
+                   help="weights of the positions (default all 1)")
+    p.add_argument("--authority", type=_finite_float("--authority"), default=0.0,
+                   metavar="A", help="damaged vertical actuator authority in [0, 1] (default 0)")
+    p.add_argument("--force-limit", type=_finite_float("--force-limit", positive=True),
+                   default=None, metavar="N", help="maximum |force| of each actuator [N]")
+
     p = sub.add_parser("reproduce", help="the paper's Section 3.1 on Table 1: tables, figures",
                        description="Run the paper's Section 3.1 analysis (Cases 1-4, Tables "
                                    "2-5, Figures 8 and 10-13) on Table 1, print the tables, "
@@ -369,6 +386,45 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_failure(args) -> int:
+    from .optimize import failure_analysis
+
+    if args.topology != "both-active":
+        raise ActivemountError(f"--topology: failure analysis needs both-active (healthy "
+                               f"reference), got {args.topology!r}")
+    model = _load_model(args)
+    positions = [p.strip() for p in args.positions.split(",") if p.strip()]
+    weights = None
+    if args.weights is not None:
+        try:
+            weights = [float(w) for w in args.weights.split(",")]
+        except ValueError:
+            raise ActivemountError(f"--weights: expected comma-separated numbers, got "
+                                   f"{args.weights!r}") from None
+    rep = failure_analysis(args.freq, args.force, tuple(positions), weights, args.authority,
+                           args.force_limit, model=model)
+    if args.json:
+        h, d = rep.healthy, rep.damaged
+        doc = {"topology": model.topology, "freq_hz": args.freq, "force_n": args.force,
+               "positions": positions, "authority_vertical": args.authority,
+               "force_limit_n": args.force_limit,
+               "objective_m2": {"uncontrolled": h.objective_before, "healthy": h.objective_after,
+                                "damaged": d.objective_after},
+               "table": rep.to_table(), "forces": rep.force_table()}
+        print(json.dumps(doc, indent=2, default=_json_default))
+        return 0
+    print(rep.to_markdown(), end="")
+    return 0
+
+
+def _json_default(x):
+    if isinstance(x, complex):
+        return {"re": x.real, "im": x.imag}
+    if hasattr(x, "item"):
+        return x.item()
+    raise TypeError(type(x).__name__)
+
+
 def cmd_reproduce(args) -> int:
     from pathlib import Path
 
@@ -384,7 +440,7 @@ def cmd_reproduce(args) -> int:
 
 
 COMMANDS = {"info": cmd_info, "response": cmd_response, "cases": cmd_cases,
-            "simulate": cmd_simulate, "reproduce": cmd_reproduce}
+            "simulate": cmd_simulate, "failure": cmd_failure, "reproduce": cmd_reproduce}
 
 
 def main(argv=None) -> int:

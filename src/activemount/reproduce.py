@@ -131,13 +131,23 @@ def run(out_dir, topology: str = "paper-5dof", plots: bool = True, echo=print) -
         time_traces(before_sc.before, None, WINDOW,
                     title=f"Steady state, excitation only ({topology}) — cf. Figure 8",
                     path=out_dir / "figures" / "before.png")
+    from .optimize import failure_analysis
+
+    echo("  failure analysis: both-active, least squares over P1, P4, P2, P5_vert")
+    failure = failure_analysis(FREQ_HZ, FORCE_N)
+    echo("    " + failure.to_markdown().replace("\n", "\n    ").rstrip())
     fr = model.frequency_response(freq=[FREQ_HZ], force=FORCE_N)
     checks["p3_over_p2"] = float(abs(fr["P3"][0] / fr["P2"][0]))
     checks["l_s3_over_l_s2"] = model.params["l_s3"] / model.params["l_s2"]
     doc = {"topology": topology, "freq_hz": FREQ_HZ, "force_n": FORCE_N,
            "window_s": list(WINDOW), "fs_hz": 15000.0, "hold": "quadratic",
            "derivation_hash": model.kernels.DERIVATION_HASH, "cases": doc_cases,
-           "checks": checks}
+           "checks": checks,
+           "failure": {"table": failure.to_table(),
+                       "objective_m2": {"uncontrolled": failure.healthy.objective_before,
+                                        "healthy": failure.healthy.objective_after,
+                                        "damaged": failure.damaged.objective_after}},
+           "failure_markdown": failure.to_markdown()}
     _write_atomic(out_dir / "tables" / "cases.json", json.dumps(doc, indent=2) + "\n")
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(rows[0]))
@@ -260,4 +270,9 @@ def report_markdown(doc, names) -> str:
         parts.append(_case_md(c, names))
         parts.append(f"![Case {c['case']}](figures/case{c['case']}.png)\n")
     parts.append("Excitation only (cf. Figure 8):\n\n![before](figures/before.png)\n")
+    parts += ["## Beyond the paper: healthy against damaged vertical actuator\n",
+              "The paper's premise is a failed vertical actuator. `both-active` keeps it "
+              "working (f_ac2 across mount 1); both scenarios minimise the same objective, "
+              "the sum of squared fundamental amplitudes at P1, P4, P2 and P5_vert, by least "
+              "squares (`activemount failure`).\n", doc["failure_markdown"]]
     return "\n".join(parts)
