@@ -44,5 +44,7 @@ clean:
 	rm -rf build dist *.egg-info .pytest_cache .ruff_cache
 	find . -name __pycache__ -prune -exec rm -rf {} +
 
-bench: $(STAMP)        ## speed vs numpy / scipy baselines (one run, ratios)
+bench: $(STAMP)        ## speed vs numpy / scipy / python-control baselines (one run, ratios)
+	$(PY) -m pip install --quiet control
 	$(PY) bench/bench_frequency.py
+	$(PY) bench/bench_timesim.py

@@ -154,6 +154,28 @@ def kernel_context(model: SymbolicModel) -> dict:
         terms += [f"c[{off['Q'] + o * n * n + i * n + j}] * q[{i}] * q[{j}]"
                   for i in range(n) for j in range(n) if Q[i, j] != 0]
         yr_out.append((o, " + ".join(terms) if terms else "0.0"))
+    # the same with the displacements as scalars q0, q1, ... (register-resident stepping)
+    yr_scalar = [(o, re.sub(r"q\[(\d+)\]", r"q\1", rhs)) for o, rhs in yr_out]
+    used_q = sorted({int(m) for _, rhs in yr_out for m in re.findall(r"q\[(\d+)\]", rhs)})
+    ns = 2 * n
+    block_kernels = []
+    for hold, ntap, stride in (("zoh", 1, 1), ("quadratic", 3, 2)):
+        loads = [f"a{b}_{i}{j} = Ab[{b}, {i}, {j}]" for b in range(n) for i in range(2)
+                 for j in range(2)]
+        loads += [f"g{t}_{r}_{m} = Gb[{t}, {r}, {m}]" for t in range(ntap) for r in range(ns)
+                  for m in range(n_in)]
+        loads += [f"v{i}_{r} = Vb[{i}, {r}]" for i in used_q for r in range(ns)]
+        qs = [f"q{i} = " + " + ".join(f"v{i}_{r} * s{r}" for r in range(ns)) for i in used_q]
+        us = [f"u{t}_{m} = u[{stride} * k + {t}, {m}]" for t in range(ntap) for m in range(n_in)]
+        upd = []
+        for b in range(n):
+            for i in range(2):
+                r = 2 * b + i
+                terms = [f"a{b}_{i}{j} * s{2 * b + j}" for j in range(2)]
+                terms += [f"g{t}_{r}_{m} * u{t}_{m}" for t in range(ntap) for m in range(n_in)]
+                upd.append(f"n{r} = " + " + ".join(terms))
+        block_kernels.append({"hold": hold, "ntap": ntap, "stride": stride, "loads": loads,
+                              "qs": qs, "us": us, "updates": upd, "ns": ns})
 
     inputs = topo.inputs
     return {
@@ -180,7 +202,8 @@ def kernel_context(model: SymbolicModel) -> dict:
         "coef_cse": coef_cse, "coef_out": coef_out,
         "kappa_defs": kappa_defs, "minor_steps": minor_steps, "adj_out": adj_out,
         "det": code(cf.det), "force_defs": force_defs, "x_out": x_out,
-        "y1_out": y1_out, "yq_out": yq_out, "yr_out": yr_out,
+        "y1_out": y1_out, "yq_out": yq_out, "yr_out": yr_out, "yr_scalar": yr_scalar,
+        "block_kernels": block_kernels,
     }
 
 

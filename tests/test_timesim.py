@@ -44,13 +44,19 @@ def test_quadratic_hold_exact_for_quadratic_input(m5):
 
 
 @pytest.mark.parametrize("topology", ["paper-5dof", "both-active"])
-def test_modal_equals_dense(topology):
+@pytest.mark.parametrize("hold", ["zoh", "quadratic"])
+def test_block_and_modal_equal_dense(topology, hold):
     model = am.Model(topology)
     inp = {"W": signals.am(), model.actuators[0]: signals.sine(3.0, 410.0, 0.3)}
-    a = timesim.simulate(model, inp, duration=0.2, method="modal")
-    b = timesim.simulate(model, inp, duration=0.2, method="dense")
-    assert a.method == "modal" and b.method == "dense"
-    assert np.abs(a.y - b.y).max() <= 1e-9 * np.abs(b.y).max()
+    ref = timesim.simulate(model, inp, duration=0.2, hold=hold, method="dense")
+    for method in ("blocks", "modal"):
+        res = timesim.simulate(model, inp, duration=0.2, hold=hold, method=method)
+        assert res.method == method
+        # both are similarity transforms of the same recursion: round-off only
+        assert np.abs(res.y - ref.y).max() <= 1e-9 * np.abs(ref.y).max()
+    assert timesim.simulate(model, inp, duration=0.01, hold=hold).method == "blocks"
+    end = timesim.simulate(model, inp, duration=0.2, hold=hold, method="blocks").state_end
+    assert np.abs(end - ref.state_end).max() <= 1e-8 * np.abs(ref.state_end).max()
 
 
 @pytest.mark.parametrize("topology", ["paper-5dof", "both-active"])

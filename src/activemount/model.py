@@ -344,6 +344,11 @@ class Model:
         return out
 
     # --- modes ----------------------------------------------------------------------------
+    @cached_property
+    def modal(self) -> ModalResult:
+        """:meth:`modes` with the default tolerance, computed once per model."""
+        return self.modes()
+
     def modes(self, zero_tol: float = 1e-9) -> ModalResult:
         """Modal analysis: undamped modes of (K, M), modal damping estimates, damped poles.
 

@@ -58,6 +58,7 @@ class Discretization:
     G: np.ndarray
     stride: int
     modal: tuple | None = field(default=None, repr=False)  # (lam, Gm, Vq, Vinv_rows)
+    blocks: tuple | None = field(default=None, repr=False)  # (Ab, Gb, Vb, Winv)
 
     @property
     def dt(self) -> float:
@@ -101,7 +102,42 @@ def discretize(ss: StateSpace, fs: float, hold: str = "quadratic") -> Discretiza
         stride = 2
     disc = Discretization(float(fs), hold, Phi, np.ascontiguousarray(G), stride)
     disc.modal = _modal(Phi, G, ss.A.shape[0] // 2)
+    disc.blocks = _real_blocks(Phi, G, ss.A.shape[0] // 2)
     return disc
+
+
+def _real_blocks(Phi, G, ndof):
+    """Real block-diagonal form Phi = W blockdiag(Ab) W^-1 with NDOF 2x2 blocks.
+
+    A complex pair a +- ib with eigenvector vr +- i vi gives the block [[a, b], [-b, a]] in the
+    basis [vr, vi]; real eigenvalues are paired into diagonal blocks.  ``None`` when the basis
+    is ill-conditioned (cond > MODAL_COND_MAX).
+    """
+    lam, V = np.linalg.eig(Phi)
+    if not np.all(np.isfinite(V)):
+        return None
+    tol = 1e-12
+    real = [r for r in range(lam.size) if abs(lam[r].imag) <= tol * max(abs(lam[r]), 1e-300)]
+    cplx = [r for r in range(lam.size) if lam[r].imag > tol * max(abs(lam[r]), 1e-300)]
+    if len(real) % 2 or 2 * len(cplx) + len(real) != lam.size:
+        return None
+    cols, blocks = [], []
+    for r in cplx:
+        a, b = lam[r].real, lam[r].imag
+        cols += [V[:, r].real, V[:, r].imag]
+        blocks.append([[a, b], [-b, a]])
+    for i in range(0, len(real), 2):
+        r1, r2 = real[i], real[i + 1]
+        cols += [V[:, r1].real, V[:, r2].real]
+        blocks.append([[lam[r1].real, 0.0], [0.0, lam[r2].real]])
+    W = np.column_stack(cols)
+    if np.linalg.cond(W) > MODAL_COND_MAX:
+        return None
+    Winv = np.linalg.inv(W)
+    Ab = np.ascontiguousarray(np.array(blocks, dtype=float))
+    Gb = np.ascontiguousarray(np.einsum("rs,tsi->tri", Winv, G))
+    Vb = np.ascontiguousarray(W[:ndof])
+    return Ab, Gb, Vb, Winv
 
 
 def _modal(Phi, G, ndof):
@@ -196,8 +232,10 @@ def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: st
     fs : float
         Sampling frequency [Hz] (default 15 kHz as in the paper).
     hold : {"quadratic", "zoh"}
-    method : {"auto", "modal", "dense"}
-        ``auto`` takes the modal kernel when the eigenvectors of Phi are well conditioned.
+    method : {"auto", "blocks", "modal", "dense"}
+        ``blocks``: real modal 2x2 blocks with the state in registers (fastest); ``modal``:
+        complex modal coordinates; ``dense``: x_{k+1} = Phi x_k + ... .  ``auto`` takes
+        ``blocks`` when the eigenvectors of Phi are well conditioned, else ``dense``.
     """
     k = model.kernels
     fs = _positive(fs, "--fs")
@@ -212,7 +250,7 @@ def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: st
             raise ActivemountError(
                 f"--fs: {fs:g} Hz is below twice the highest excitation frequency "
                 f"({top:g} Hz); use --fs {math.ceil(2.5 * top):d} or more")
-    modal_result = model.modes()
+    modal_result = model.modal
     if modal_result.zero_stiffness:
         fix = modal_result.remedies
         warnings.warn(
@@ -239,10 +277,19 @@ def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: st
             u[:, col] = arr
     y = np.empty((nt, k.NOUTPUT))
     c = model._coef
-    use_modal = method == "modal" or (method == "auto" and disc.modal is not None)
-    if use_modal:
-        if disc.modal is None:
-            raise ActivemountError("--method: modal stepping is ill-conditioned here; use dense")
+    if method not in ("auto", "blocks", "modal", "dense"):
+        raise ActivemountError(f"--method: must be auto, blocks, modal or dense, got {method!r}")
+    if method == "auto":
+        method = "blocks" if disc.blocks is not None else "dense"
+    if method in ("blocks", "modal") and getattr(disc, method) is None:
+        raise ActivemountError(f"--method: {method} stepping is ill-conditioned here; use dense")
+    if method == "blocks":
+        Ab, Gb, Vb, Winv = disc.blocks
+        s_end = np.empty(2 * k.NDOF)
+        kern = k.simulate_blocks_zoh if hold == "zoh" else k.simulate_blocks_quadratic
+        kern(Ab, Gb, Vb, c, u, np.zeros(2 * k.NDOF), y, s_end)
+        state = np.linalg.solve(Winv, s_end)  # back to x = [q, q_dot]
+    elif method == "modal":
         lam, Gm, Vq, _ = disc.modal
         z_end = np.empty(lam.size, np.complex128)
         k.simulate_modal(lam, Gm, Vq, disc.stride, c, u, np.zeros(lam.size, np.complex128), y,
@@ -256,8 +303,7 @@ def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: st
         raise ActivemountError("simulation diverged (non-finite response); check the model's "
                                "modes with `activemount info`")
     return SimulationResult(model.topology, timepts, k.OUTPUT_NAMES, k.INPUT_NAMES, y,
-                            u[::disc.stride][:nt], fs, hold, "modal" if use_modal else "dense",
-                            state)
+                            u[::disc.stride][:nt], fs, hold, method, state)
 
 
 def _positive(value, field) -> float:
