@@ -129,3 +129,13 @@ def test_subprocess_exit_code_and_no_traceback(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "activemount", "response", "--help"],
                           capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 0 and "--freq" in proc.stdout
+
+
+def test_cases_not_controllable_cli(capsys):
+    detach = [f"{k}=0" for k in ("k_m2z", "k_m2x", "k_m2zx", "c_m2z", "c_m2x", "c_m2zx",
+                                 "k_m3z", "k_m3x", "k_m3zx", "c_m3z", "c_m3x", "c_m3zx")]
+    argv = ["cases", "-t", "paper-5dof"]
+    for item in detach:
+        argv += ["--set", item]
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and out == "" and err.count("\n") == 1 and "not controllable" in err
