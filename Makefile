@@ -45,6 +45,7 @@ clean:
 	find . -name __pycache__ -prune -exec rm -rf {} +
 
 bench: $(STAMP)        ## speed vs numpy / scipy / python-control baselines (one run, ratios)
-	$(PY) -m pip install --quiet control
+	$(PY) -m pip install --quiet control padasip
 	$(PY) bench/bench_frequency.py
 	$(PY) bench/bench_timesim.py
+	$(PY) bench/bench_adaptive.py

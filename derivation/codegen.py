@@ -24,6 +24,7 @@ TEMPLATE_DIR = ROOT / "derivation" / "templates"
 GENERATED_DIR = ROOT / "generated"
 KERNEL_TEMPLATE = "kernels.py.j2"
 INDEX_TEMPLATE = "index.py.j2"
+ADAPTIVE_TEMPLATE = "adaptive.py.j2"
 RESERVED = {"p", "c", "u", "x", "adj", "omega", "w2", "det", "inv_det", "out", "np", "njit",
             "prange", "complex", "acc", "y0", "y1", "y2", "params", "s", "w", "i", "j", "k"}
 RESERVED_PATTERN = re.compile(r"^((kap|mnr|cse)_\d.*|b\d+|OFF_.*|N[A-Z]+)$")
@@ -219,6 +220,8 @@ def render_all() -> dict[str, str]:
         mod = module_name(topo.name)
         files[f"generated/{mod}.py"] = env.get_template(KERNEL_TEMPLATE).render(**ctx)
         entries.append((topo.name, mod, ctx["hash"], ctx["topology_file"]))
+    files["generated/adaptive.py"] = env.get_template(ADAPTIVE_TEMPLATE).render(
+        template=f"derivation/templates/{ADAPTIVE_TEMPLATE}", hash=derivation_hash(""))
     h = hashlib.sha256("".join(e[2] for e in entries).encode()).hexdigest()
     files["generated/__init__.py"] = env.get_template(INDEX_TEMPLATE).render(
         template=f"derivation/templates/{INDEX_TEMPLATE}", entries=entries, hash=h)

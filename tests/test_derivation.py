@@ -369,7 +369,8 @@ def test_generated_headers(rendered):
     for f in files:
         head = "".join(f.read_text(encoding="utf-8").splitlines(True)[:6])
         assert "Do not edit by hand" in head, f.name
-        template = "index.py.j2" if f.name == "__init__.py" else "kernels.py.j2"
+        template = {"__init__.py": "index.py.j2", "adaptive.py": "adaptive.py.j2"}.get(
+            f.name, "kernels.py.j2")
         assert f"derivation/templates/{template}" in head, f.name
         assert "sha256" in head, f.name
         assert re.search(r"\b[0-9a-f]{64}\b", head), f.name

@@ -108,6 +108,50 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="FILE.csv|.npz", help="write the time series")
     p.add_argument("--plot", metavar="FILE.png", help="plot steady-state traces")
 
+    p = sub.add_parser("nlms", help="adaptive control: LMS, NLMS, multi-NLMS, FxLMS",
+                       description="Closed-loop adaptive control (Section 3.2) of sine (Eq. "
+                                   "40), AM (Eq. 41) or FM (Eq. 45) excitation, against the "
+                                   "same run without control: steady-state and band RMS per "
+                                   "position, and the convergence of the error sensor.")
+    _model_args(p)
+    p.set_defaults(topology="paper-5dof")
+    _excitation_args(p)
+    p.add_argument("--signal", default="sine", metavar="sine|am|fm|FILE",
+                   help="excitation (default sine); noise is not a tonal reference")
+    p.add_argument("--algorithm", default="auto",
+                   help="lms | nlms | multi-nlms | fxlms | multi-fxlms (default: nlms for "
+                        "sine, multi-nlms for am/fm, as the paper)")
+    p.add_argument("--mu", type=_finite_float("--mu", positive=True), default=None,
+                   help="step size (default: 2e4 N/m for (multi-)NLMS, 2e-3 for FxLMS, 1e4 LMS)")
+    p.add_argument("--length", type=int, default=2, help="taps per reference component (2)")
+    p.add_argument("--leakage", type=_finite_float("--leakage"), default=1.0,
+                   help="LeakageFactor in (0, 1], 1 = none (default)")
+    p.add_argument("--offset", type=_finite_float("--offset"), default=0.0,
+                   help="regularisation delta of Eq. 39 (default 0)")
+    p.add_argument("--ref-freqs", default=None, metavar="F1,F2,...",
+                   help="reference components [Hz] (default: carrier; 380,400,420 for multi-)")
+    p.add_argument("--error-sensor", default="P1", help="position used as error (default P1)")
+    p.add_argument("--actuator", default=None, help="actuator driven (default f_ac1)")
+    p.add_argument("--snr-db", type=_finite_float("--snr-db"), default=None,
+                   help="measurement noise on the error sensor at this SNR [dB] (default none)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--sp-gain", type=_finite_float("--sp-gain", positive=True), default=1.0,
+                   help="FxLMS: secondary-path estimate gain error factor (default 1)")
+    p.add_argument("--sp-phase-deg", type=_finite_float("--sp-phase-deg"), default=0.0,
+                   help="FxLMS: secondary-path estimate phase error [deg] (default 0)")
+    p.add_argument("--duration", type=_finite_float("--duration", positive=True), default=4.05,
+                   metavar="S", help="simulated time [s] (default 4.05)")
+    p.add_argument("--fs", type=_finite_float("--fs", positive=True), default=15000.0,
+                   metavar="HZ", help="sampling frequency [Hz] (default 15000)")
+    p.add_argument("--window", default="4.0:4.05", metavar="START:STOP",
+                   help="steady-state RMS window [s] (default 4.0:4.05, the paper's)")
+    p.add_argument("--band", default="350:450", metavar="LO:HI",
+                   help="band of the FFT-based RMS [Hz] over the last 1 s (default 350:450)")
+    p.add_argument("--switch-on", type=_finite_float("--switch-on"), default=0.0, metavar="S",
+                   help="controller start [s] (default 0)")
+    p.add_argument("--plot", metavar="FILE.png", help="error signal and its moving RMS")
+    p.add_argument("--spectra", metavar="FILE.png", help="spectra before/after per position")
+
     p = sub.add_parser("failure", help="healthy vs damaged vertical actuator (least squares)",
                        description="Least-squares control of the both-active model with both "
                                    "actuators (healthy) and with the vertical actuator f_ac2 "
@@ -386,6 +430,108 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def nlms_payload(r) -> dict:
+    b, a = r.rms()
+    bb, ba = r.band_rms(r.band) if hasattr(r, "band") else r.band_rms()
+    pos = {}
+    quad = None
+    from .model import Model
+
+    quad = Model(r.topology).kernels.OUTPUT_IS_QUADRATIC
+    for j, n in enumerate(r.outputs):
+        pos[n] = {"rms_before_um": float(b[j]) * 1e6, "rms_after_um": float(a[j]) * 1e6,
+                  "change_pct": _json_float(100 * (a[j] - b[j]) / b[j]) if b[j] else None}
+        if not quad[j]:
+            pos[n].update({"band_rms_before_um": float(bb[j]) * 1e6,
+                           "band_rms_after_um": float(ba[j]) * 1e6,
+                           "band_change_pct": _json_float(100 * (ba[j] - bb[j]) / bb[j])
+                           if bb[j] else None})
+    s = r.settings
+    return {"topology": r.topology, "signal": r.signal, "algorithm": s.algorithm,
+            "error_sensor": s.error_sensor, "actuator": s.actuator,
+            "settings": {"step_size": s.step_size, "length": s.length, "leakage": s.leakage,
+                         "offset": s.offset, "reference_hz": list(s.frequencies_hz),
+                         "secondary_path_gain": s.secondary_path_gain,
+                         "secondary_path_phase_deg": s.secondary_path_phase_deg,
+                         "snr_db": r.snr_db, "fs_hz": r.fs, "switch_on_s": r.switch_on,
+                         "window_s": list(r.window), "band_hz": list(getattr(r, "band", ()))},
+            "positions": pos, "convergence": r.convergence()}
+
+
+def cmd_nlms(args) -> int:
+    from .adaptive import AdaptiveSettings, run_adaptive
+    from .scenarios import build_signal
+
+    model = _load_model(args)
+    if args.signal == "noise":
+        raise ActivemountError("--signal: noise has no tonal reference for the NLMS filters; "
+                               "use sine, am, fm or a file (and --ref-freqs)")
+    window = _parse_window(args.window)
+    band = _parse_window(args.band.replace("-", ":") if ":" not in args.band else args.band)
+    if not 0 <= band[0] < band[1]:
+        raise ActivemountError(f"--band: need 0 <= LO < HI [Hz], got {args.band!r}")
+    algorithm = args.algorithm
+    if algorithm == "auto":
+        algorithm = "nlms" if args.signal == "sine" else "multi-nlms"
+    freqs = None
+    if args.ref_freqs:
+        try:
+            freqs = tuple(float(f) for f in args.ref_freqs.split(","))
+        except ValueError:
+            raise ActivemountError(f"--ref-freqs: expected comma-separated Hz, got "
+                                   f"{args.ref_freqs!r}") from None
+    signal = build_signal(args.signal, args.force, args.freq, args.duration, args.fs, args.seed)
+    settings = AdaptiveSettings(algorithm, args.mu, args.length, args.leakage, args.offset,
+                                freqs, args.error_sensor, args.actuator, args.sp_gain,
+                                args.sp_phase_deg)
+    r = run_adaptive(model, signal, settings, args.duration, args.fs, window, args.switch_on,
+                     args.snr_db, args.seed, args.freq, args.signal)
+    if r.diverged_at is not None:
+        raise ActivemountError(
+            f"--mu: the {r.settings.algorithm} controller diverged at {r.diverged_at:.4g} s "
+            f"(|force| > {r.settings.max_force:g} N) with step size {r.settings.step_size:g}; "
+            f"lower --mu")
+    r.band = band
+    if args.plot:
+        from .plots import error_convergence
+
+        error_convergence(r, f"{model.topology}: {algorithm}, {args.signal} excitation, error "
+                             f"sensor {r.settings.error_sensor}", path=args.plot)
+    if args.spectra:
+        from .plots import spectra
+
+        spectra(r, band=(max(band[0] - 50, 0), band[1] + 50), path=args.spectra,
+                title=f"{model.topology}: {algorithm}, {args.signal} excitation")
+    doc = nlms_payload(r)
+    if args.json:
+        print(json.dumps(doc, indent=2))
+        return 0
+    cv = doc["convergence"]
+    st = doc["settings"]
+    print(f"topology {model.topology}: {algorithm} on {args.signal} excitation, error sensor "
+          f"{r.settings.error_sensor}, actuator {r.settings.actuator}, mu {st['step_size']:g}, "
+          f"{st['length']} taps x {len(st['reference_hz'])} component(s) "
+          f"{', '.join(f'{f:g}' for f in st['reference_hz'])} Hz")
+    names = list(doc["positions"])
+    print(f"  RMS [um] over {window[0]:g}-{window[1]:g} s; band RMS {band[0]:g}-{band[1]:g} Hz "
+          f"over the last 1 s")
+    print("  " + f"{'':<13}" + "".join(f"{n:>12}" for n in names))
+    for label, key in (("before", "rms_before_um"), ("after", "rms_after_um"),
+                       ("change %", "change_pct"), ("band before", "band_rms_before_um"),
+                       ("band after", "band_rms_after_um"), ("band change", "band_change_pct")):
+        cells = []
+        for n in names:
+            v = doc["positions"][n].get(key)
+            cells.append(f"{'—':>12}" if v is None else
+                         (f"{v:>+11.2f}%" if "change" in key else f"{v:>12.4g}"))
+        print("  " + f"{label:<13}" + "".join(cells))
+    t90 = cv["time_to_90pct_s"]
+    print(f"  convergence: final attenuation {cv['final_attenuation_db']:.1f} dB at "
+          f"{r.settings.error_sensor}; 90 % reached "
+          + ("never" if t90 is None else f"{t90:.3f} s after switch-on"))
+    return 0
+
+
 def cmd_failure(args) -> int:
     from .optimize import failure_analysis
 
@@ -440,7 +586,8 @@ def cmd_reproduce(args) -> int:
 
 
 COMMANDS = {"info": cmd_info, "response": cmd_response, "cases": cmd_cases,
-            "simulate": cmd_simulate, "failure": cmd_failure, "reproduce": cmd_reproduce}
+            "simulate": cmd_simulate, "nlms": cmd_nlms, "failure": cmd_failure,
+            "reproduce": cmd_reproduce}
 
 
 def main(argv=None) -> int:

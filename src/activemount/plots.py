@@ -92,3 +92,71 @@ def rms_bars(names, before_um, after_um, title="", path=None):
         save_atomic(fig, path)
         plt.close(fig)
     return fig
+
+
+def error_convergence(result, title="", path=None):
+    """Error-sensor signal before/after control and its moving RMS (cf. Figures 15-16)."""
+    plt = _plt()
+    t = result.timepts[:result.n_done]
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    ax1.plot(t, result.error_before[:result.n_done] * 1e6, color="0.6", lw=0.6,
+             label="without control")
+    ax1.plot(t, result.error[:result.n_done] * 1e6, color="C3", lw=0.6, label="with control")
+    ax1.set_ylabel(f"error {result.settings.error_sensor} [µm]")
+    ax1.legend(loc="upper right", fontsize=8)
+    te, b, a = result.envelope()
+    ax2.semilogy(te, b * 1e6, color="0.45", label="without control")
+    ax2.semilogy(te, np.maximum(a, 1e-30) * 1e6, color="C3", label="with control")
+    ax2.set_ylabel("moving RMS, 50 ms [µm]")
+    ax2.set_xlabel("time [s]")
+    for ax in (ax1, ax2):
+        if result.switch_on > 0:
+            ax.axvline(result.switch_on, color="k", ls="--", lw=0.8)
+        ax.grid(alpha=0.3)
+    ax2.legend(loc="lower left", fontsize=8)
+    fig.suptitle(title or f"{result.settings.algorithm}: error convergence", fontsize=11)
+    fig.tight_layout()
+    if path is not None:
+        save_atomic(fig, path)
+        plt.close(fig)
+    return fig
+
+
+def spectra(result, positions=None, band=(300.0, 500.0), seconds=1.0, title="", path=None):
+    """Amplitude spectra before/after control per position (cf. Figures 18-21)."""
+    plt = _plt()
+    positions = list(positions or [p for p, q in zip(result.outputs, _quadratic(result),
+                                                     strict=True) if not q])
+    t1 = result.window[1]
+    sl = result._slice(max(t1 - seconds, 0.0), t1)
+    n = sl.stop - sl.start
+    win = np.hanning(n)
+    f = np.fft.rfftfreq(n, 1 / result.fs)
+    sel = (f >= band[0]) & (f <= band[1])
+    fig, axes = plt.subplots(len(positions), 1, figsize=(8, 1.9 * len(positions)), sharex=True,
+                             squeeze=False)
+    for ax, name in zip(axes[:, 0], positions, strict=True):
+        j = result.outputs.index(name)
+        for y, color, label in ((result.y_before, "0.45", "without control"),
+                                (result.y_after, "C3", "with control")):
+            amp = 2 * np.abs(np.fft.rfft(y[sl, j] * win)) / win.sum()
+            ax.semilogy(f[sel], np.maximum(amp[sel], 1e-30) * 1e6, color=color, lw=1,
+                        label=label)
+        ax.set_ylabel("[µm]")
+        ax.set_title(POSITION_LABELS.get(name, name), fontsize=9, loc="left")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("frequency [Hz]")
+    fig.suptitle(title or "amplitude spectra (Hann window, last "
+                 f"{seconds:g} s)", fontsize=11)
+    fig.tight_layout()
+    if path is not None:
+        save_atomic(fig, path)
+        plt.close(fig)
+    return fig
+
+
+def _quadratic(result):
+    from .model import Model
+
+    return Model(result.topology).kernels.OUTPUT_IS_QUADRATIC

@@ -1,0 +1,172 @@
+"""Adaptive filters and closed-loop control (Section 3.2): behavioural tests, seeded."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import activemount as am
+from activemount import signals
+from activemount.adaptive import AdaptiveSettings, nlms_identify, run_adaptive, secondary_path
+from activemount.cli import main
+from activemount.errors import ActivemountError
+from activemount.timesim import discretize, state_space
+
+SINE = signals.sine(10.0, 400.0, -math.pi / 2)  # Eq. 40: 10 sin(2 pi 400 t)
+
+
+@pytest.fixture(scope="module")
+def m5():
+    return am.Model("paper-5dof")
+
+
+def _att_db(r, j=0):
+    b, a = r.rms()
+    return 20 * math.log10(b[j] / a[j])
+
+
+@pytest.mark.parametrize("normalized,mu", [(True, 0.5), (False, 0.05)])
+def test_identifies_known_fir(normalized, mu):
+    rng = np.random.default_rng(7)
+    h = rng.normal(size=8)
+    x = rng.normal(size=20000)
+    d = np.convolve(x, h)[: x.size]
+    w, y, e = nlms_identify(x, d, 8, mu, normalized=normalized)
+    # noise-free data: the error decays geometrically; 1e-6 leaves a wide margin
+    assert np.abs(w - h).max() < 1e-6 * np.abs(h).max()
+    assert np.sqrt(np.mean(e[-1000:] ** 2)) < 1e-6 * np.sqrt(np.mean(d**2))
+
+
+def test_identification_divergence_is_reported():
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=5000)
+    with pytest.raises(ActivemountError, match="diverged"):
+        nlms_identify(x, x, 4, 50.0, normalized=False)
+
+
+def test_secondary_path_estimate_matches_discrete_plant(m5):
+    """S^ = closed-form H'_j3 x ZOH factor vs the exact ZOH-discretised transfer function."""
+    fs = 15000.0
+    ss = state_space(m5)
+    disc = discretize(ss, fs, "zoh")
+    act = m5.inputs.index("f_ac1")
+    for sensor in ("P1", "P2", "P4"):
+        j = m5.outputs.index(sensor)
+        for f in (380.0, 400.0, 420.0):
+            z = np.exp(2j * np.pi * f / fs)
+            exact = ss.C[j] @ np.linalg.solve(z * np.eye(ss.A.shape[0]) - disc.Phi,
+                                              disc.G[0][:, act])
+            est = secondary_path(m5, "f_ac1", sensor, [f], fs)[0]
+            # the estimate neglects aliased images of the held tone (~(f/fs)^3 here)
+            assert abs(est - exact) < 1e-4 * abs(exact)
+
+
+def test_single_tone_nlms_attenuates_error_sensor(m5):
+    r = run_adaptive(m5, SINE, AdaptiveSettings("nlms"), signal_name="sine")
+    assert r.diverged_at is None
+    assert _att_db(r) > 40.0  # stated: at least 40 dB at P1 in the 4.0-4.05 s window
+    # it converges to the Case 1 solution (P1 zeroed), so the other positions follow it
+    from activemount.control import run_cases
+
+    case1 = run_cases(m5, 400.0, 10.0, cases=[1])[0]
+    b, a = r.rms()
+    assert a[1] / b[1] == pytest.approx(case1.rms_after[1] / case1.rms_before[1], rel=1e-3)
+    cv = r.convergence()
+    assert cv["final_attenuation_db"] > 40 and 0 < cv["time_to_90pct_s"] < 2.0
+
+
+def test_sine_attenuated_more_than_am_and_fm(m5):
+    """The paper's finding, with one NLMS filter at the carrier (same settings for all)."""
+    s = AdaptiveSettings("nlms")
+    att = {name: _att_db(run_adaptive(m5, sig, s)) for name, sig in
+           (("sine", SINE), ("am", signals.am()), ("fm", signals.fm()))}
+    assert att["sine"] > att["am"] > 0 and att["sine"] > att["fm"] > 0
+
+
+def test_multi_nlms_cancels_am_completely_unlike_the_paper(m5):
+    """Eq. 41 is exactly the three reference tones 380/400/420 Hz: multi-NLMS removes it.
+    The paper's weaker AM result (17.67 %) is not reproduced; FM (infinitely many
+    components) stays partly uncancelled."""
+    s = AdaptiveSettings("multi-nlms")
+    assert _att_db(run_adaptive(m5, signals.am(), s)) > 40.0
+    assert 0 < _att_db(run_adaptive(m5, signals.fm(), s)) < 20.0
+
+
+def test_fxlms_converges_where_nlms_does_not(m5):
+    """At P4 the secondary path's phase (about -68 deg at 400 Hz) is more than 90 deg away
+    from the -180 deg that Eq. 39's sign assumes: plain NLMS drives the error up until the
+    guard stops it; FxLMS with the model's S^ converges."""
+    nl = run_adaptive(m5, SINE, AdaptiveSettings("nlms", error_sensor="P4"))
+    assert nl.diverged_at is not None
+    assert not np.isnan(nl.error[: nl.n_done]).any()
+    with pytest.raises(ActivemountError, match="diverged"):
+        nl.rms()
+    fx = run_adaptive(m5, SINE, AdaptiveSettings("fxlms", 1e-3, error_sensor="P4"))
+    assert fx.diverged_at is None and _att_db(fx, 3) > 20.0
+
+
+@pytest.mark.parametrize("phase,converges", [(60.0, True), (120.0, False)])
+def test_fxlms_phase_mismatch(m5, phase, converges):
+    s = AdaptiveSettings("fxlms", 1e-3, secondary_path_phase_deg=phase)
+    r = run_adaptive(m5, SINE, s, duration=2.05, window=(2.0, 2.05))
+    if converges:
+        assert r.diverged_at is None and _att_db(r) > 20.0
+    else:
+        assert r.diverged_at is not None or _att_db(r) < 0.0
+
+
+def test_noise_limits_attenuation(m5):
+    r = run_adaptive(m5, SINE, AdaptiveSettings("fxlms", 1e-2), snr_db=20.0, seed=3)
+    att = r.convergence()["final_attenuation_db"]
+    # the moving RMS of the *measured* error cannot drop below the 20 dB noise floor
+    assert 15.0 < att < 21.0
+    assert _att_db(r) > 20.0  # the true position is attenuated further
+
+
+def test_unstable_step_is_reported_not_nan(m5):
+    r = run_adaptive(m5, SINE, AdaptiveSettings("lms", 1e9))
+    assert r.diverged_at is not None and r.diverged_at < 0.01
+    assert r.convergence()["diverged_at_s"] == r.diverged_at
+
+
+@pytest.mark.parametrize("kw,needle", [
+    ({"algorithm": "rls"}, "--algorithm"),
+    ({"step_size": 0.0}, "--mu"),
+    ({"step_size": -1.0}, "--mu"),
+    ({"step_size": float("nan")}, "--mu"),
+    ({"length": 0}, "--length"),
+    ({"leakage": 1.5}, "--leakage"),
+    ({"error_sensor": "P6"}, "did you mean"),
+    ({"error_sensor": "P5_horiz"}, "quadratic"),
+    ({"actuator": "f_ac9"}, "--actuator"),
+    ({"frequencies_hz": (0.0,)}, "--ref-freqs"),
+])
+def test_bad_settings(m5, kw, needle):
+    with pytest.raises(ActivemountError, match=needle) as exc:
+        run_adaptive(m5, SINE, AdaptiveSettings(**kw), duration=0.1, window=(0.05, 0.1))
+    assert "\n" not in str(exc.value)
+
+
+def test_nlms_cli_json(capsys):
+    assert main(["nlms", "--signal", "am", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["signal"] == "am" and doc["algorithm"] == "multi-nlms"
+    assert doc["error_sensor"] == "P1" and set(doc["positions"]) >= {"P1", "P2", "P4"}
+    assert set(doc["positions"]["P1"]) >= {"rms_before_um", "rms_after_um", "change_pct"}
+    assert doc["convergence"]["final_attenuation_db"] > 40
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--mu", "0"], "--mu"), (["--mu", "abc"], "--mu"), (["--mu", "-2"], "--mu"),
+    (["--algorithm", "lms", "--mu", "1e9"], "diverged"),
+    (["--signal", "noise"], "tonal reference"),
+    (["--error-sensor", "P9"], "--error-sensor"),
+])
+def test_nlms_cli_errors(capsys, argv, needle):
+    try:
+        code = main(["nlms", "--duration", "0.2", "--window", "0.1:0.15", *argv])
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    assert code == 2 and out == "" and err.count("\n") == 1 and needle in err
