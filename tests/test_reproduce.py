@@ -32,6 +32,13 @@ def test_report_checks(fresh):
     for k in (2, 3, 4, 5):
         assert f"(Table {k})" in md
     assert "No parameter has been tuned" in md
+    for k in (6, 8, 9):
+        assert f"### Table {k}:" in md
+    assert "Table 7 after (paper)" in md
+    sig = {e["signal"]: e for e in doc["nlms"]}
+    assert set(sig) == {"sine", "am", "fm"}
+    for e in doc["nlms"]:
+        assert e["convergence"]["final_attenuation_db"] > 0
     rows = (out / "tables" / "cases.csv").read_text().splitlines()
     assert len(rows) == 1 + 4 * 6
 

@@ -131,6 +131,7 @@ def run(out_dir, topology: str = "paper-5dof", plots: bool = True, echo=print) -
         time_traces(before_sc.before, None, WINDOW,
                     title=f"Steady state, excitation only ({topology}) — cf. Figure 8",
                     path=out_dir / "figures" / "before.png")
+    nlms_doc = _section_3_2(model, ref, names, out_dir, plots, echo)
     from .optimize import failure_analysis
 
     echo("  failure analysis: both-active, least squares over P1, P4, P2, P5_vert")
@@ -147,7 +148,7 @@ def run(out_dir, topology: str = "paper-5dof", plots: bool = True, echo=print) -
                        "objective_m2": {"uncontrolled": failure.healthy.objective_before,
                                         "healthy": failure.healthy.objective_after,
                                         "damaged": failure.damaged.objective_after}},
-           "failure_markdown": failure.to_markdown()}
+           "failure_markdown": failure.to_markdown(), "nlms": nlms_doc}
     _write_atomic(out_dir / "tables" / "cases.json", json.dumps(doc, indent=2) + "\n")
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(rows[0]))
@@ -161,6 +162,86 @@ def run(out_dir, topology: str = "paper-5dof", plots: bool = True, echo=print) -
     echo(f"wrote {out_dir / 'reproduction.md'}, tables/ (csv, json, md)"
          + (" and figures/ (png)" if plots else ""))
     return doc
+
+
+NLMS_SIGNALS = (("sine", "nlms"), ("am", "multi-nlms"), ("fm", "multi-nlms"))
+
+
+def _section_3_2(model, ref, names, out_dir, plots, echo) -> list:
+    """Tables 6-9: the paper's adaptive runs with our default settings."""
+    import math
+
+    from . import signals as sg
+    from .adaptive import AdaptiveSettings, run_adaptive
+
+    sigs = {"sine": sg.sine(FORCE_N, FREQ_HZ, -math.pi / 2), "am": sg.am(), "fm": sg.fm()}
+    quad = model.kernels.OUTPUT_IS_QUADRATIC
+    out = []
+    for name, algorithm in NLMS_SIGNALS:
+        echo(f"  Section 3.2: {algorithm} on {name} excitation, error sensor P1")
+        r = run_adaptive(model, sigs[name], AdaptiveSettings(algorithm), DURATION,
+                         window=WINDOW, signal_name=name)
+        b, a = r.rms()
+        bb, ba = r.band_rms((350.0, 450.0))
+        paper = ref["nlms"][name]
+        entry = {"signal": name, "table": paper["table"], "algorithm": algorithm,
+                 "step_size": r.settings.step_size, "error_sensor": r.settings.error_sensor,
+                 "reference_hz": list(r.settings.frequencies_hz),
+                 "convergence": r.convergence(), "positions": {}}
+        for i, n in enumerate(names):
+            entry["positions"][n] = {
+                "rms_before_um": float(b[i]) * 1e6, "rms_after_um": float(a[i]) * 1e6,
+                "change_pct": _pct(b[i], a[i]),
+                # band RMS only for displacements: a quadratic trend's power is at 0 and 2f
+                "band_rms_before_um": None if quad[i] else float(bb[i]) * 1e6,
+                "band_rms_after_um": None if quad[i] else float(ba[i]) * 1e6,
+                "paper_before_um": paper["before"][i], "paper_after_um": paper["after"][i],
+                "paper_change_pct": _pct(paper["before"][i], paper["after"][i])}
+        if name == "sine":
+            band = ref["nlms"]["sine_band"]
+            for i, n in enumerate(band["positions"]):
+                entry["positions"][n].update({"paper_band_before": band["before"][i],
+                                              "paper_band_after": band["after"][i]})
+        out.append(entry)
+        echo("    " + "  ".join(f"{n} {entry['positions'][n]['change_pct']:+.1f}% (paper "
+                                f"{entry['positions'][n]['paper_change_pct']:+.1f}%)"
+                                for n in names[:5]))
+        if plots:
+            from .plots import error_convergence, spectra
+
+            error_convergence(r, f"{algorithm}, {name} excitation, error sensor P1 "
+                                 f"({model.topology})",
+                              path=out_dir / "figures" / f"nlms_{name}_error.png")
+            spectra(r, band=(300.0, 500.0), path=out_dir / "figures" / f"nlms_{name}_spectra.png",
+                    title=f"{algorithm}, {name} excitation: spectra before/after ({model.topology})")
+    return out
+
+
+def _nlms_md(e, names) -> str:
+    cv = e["convergence"]
+    t90 = cv["time_to_90pct_s"]
+    head = (f"### Table {e['table']}: {e['algorithm']} on {e['signal']} excitation\n\n"
+            f"Error sensor {e['error_sensor']}, references "
+            f"{', '.join(f'{f:g}' for f in e['reference_hz'])} Hz, step size "
+            f"{e['step_size']:g}; final attenuation at the error sensor "
+            f"{cv['final_attenuation_db']:.1f} dB, 90 % reached "
+            + ("never" if t90 is None else f"{t90:.2f} s") + " after switch-on.\n\n")
+    cols = "| [µm] | " + " | ".join(names) + " |\n|---|" + "---|" * len(names) + "\n"
+    body = ""
+    rows = [("before (ours)", "rms_before_um", _fmt), ("after (ours)", "rms_after_um", _fmt),
+            ("change (ours)", "change_pct", _fmt_pct),
+            ("before (paper)", "paper_before_um", _fmt), ("after (paper)", "paper_after_um", _fmt),
+            ("change (paper)", "paper_change_pct", _fmt_pct)]
+    if e["signal"] == "sine":
+        rows += [("band 350–450 Hz before (ours)", "band_rms_before_um", _fmt),
+                 ("band 350–450 Hz after (ours)", "band_rms_after_um", _fmt),
+                 ("Table 7 before (paper)", "paper_band_before", _fmt),
+                 ("Table 7 after (paper)", "paper_band_after", _fmt)]
+    for label, key, fmt in rows:
+        body += f"| {label} | " + " | ".join(fmt(e["positions"][n].get(key)) for n in names)
+        body += " |\n"
+    return head + cols + body + (f"\n![error](figures/nlms_{e['signal']}_error.png)\n"
+                                 f"![spectra](figures/nlms_{e['signal']}_spectra.png)\n")
 
 
 def run_scenario_control_only(model, sc) -> np.ndarray:
@@ -270,6 +351,22 @@ def report_markdown(doc, names) -> str:
         parts.append(_case_md(c, names))
         parts.append(f"![Case {c['case']}](figures/case{c['case']}.png)\n")
     parts.append("Excitation only (cf. Figure 8):\n\n![before](figures/before.png)\n")
+    parts += ["## Section 3.2: adaptive control (Tables 6–9)\n",
+              "Our defaults: plain NLMS (Eq. 39 as printed, the secondary path ignored) at the "
+              "carrier for the sine, multi-NLMS with 380/400/420 Hz references (Eq. 42–44) for "
+              "AM and FM, 2 taps per component, error sensor P1 (the paper monitors the source "
+              "next to the vertical mount), controller on from t = 0, steady-state RMS over "
+              "4.0–4.05 s. The paper does not give μ, δ, filter lengths or the error sensor "
+              "(ERRATA.md).\n",
+              "- A single-sensor NLMS converges to the Case 1 solution: P1 is cancelled and "
+              "the other positions follow Case 1 — unlike the paper's Table 6, which reduces "
+              "P2 most; the paper's run evidently did not drive its error to zero.",
+              "- Eq. 41 (AM) is exactly the sum of the three reference tones, so multi-NLMS "
+              "cancels AM as completely as the sine; the paper's weaker AM result is not "
+              "reproduced. FM (Eq. 45) has components beyond 380/400/420 Hz and stays partly "
+              "uncancelled, as in the paper. With one NLMS filter at the carrier and the same "
+              "settings, sine is attenuated more than AM and FM (tests/test_adaptive.py).\n"]
+    parts += [_nlms_md(e, names) for e in doc["nlms"]]
     parts += ["## Beyond the paper: healthy against damaged vertical actuator\n",
               "The paper's premise is a failed vertical actuator. `both-active` keeps it "
               "working (f_ac2 across mount 1); both scenarios minimise the same objective, "
