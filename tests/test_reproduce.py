@@ -55,3 +55,11 @@ def test_committed_report_is_current(fresh):
                 assert ref == pytest.approx(e[key], rel=1e-6, abs=1e-9), (name, key,
                                                                           "run `make docs`")
     assert np.isclose(committed["checks"]["p3_over_p2"], doc["checks"]["p3_over_p2"])
+
+
+def test_reproduce_refuses_drifting_topology(capsys, tmp_path):
+    from activemount.cli import main
+
+    assert main(["reproduce", "-t", "paper", "--out", str(tmp_path / "r")]) == 2
+    assert "zero-stiffness" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()

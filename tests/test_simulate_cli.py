@@ -55,12 +55,43 @@ def test_simulate_settling(capsys):
     (["--signal", "square"], "--signal"),
     (["--signal", "/nonexistent.csv"], "does not exist"),
     (["--out", "x.txt"], "--out"),
+    (["--plot", "x.jpgg"], "--plot"),
+    (["--out", "/proc/x.csv"], "cannot write"),
+    (["--out", "ok.csv", "--plot", "/proc/x.png"], "cannot write"),
+    (["--signal", "noise", "--seed=-1"], "--seed"),
+    (["--fs", "1e15"], "limit"),
+    (["--switch-on", "1"], "--control"),
+    (["--window", "-1:2"], "--option=VALUE"),
 ])
 def test_simulate_bad_input(capsys, tmp_path, argv, needle, monkeypatch):
     monkeypatch.chdir(tmp_path)
     code, out, err = run(capsys, "simulate", "-t", "paper-5dof", "--duration", "4.05", *argv)
     assert code == 2 and err.count("\n") == 1 and needle in err, err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("signal", ["am", "fm"])
+def test_case_control_of_modulated_signals_cancels_the_carrier(capsys, signal):
+    """The Case force is computed for the carrier line of Eq. 41 (5 sin) / Eq. 45 (10 J0(1) cos):
+    the zeroed position's carrier line vanishes, so its RMS falls."""
+    code, out, _ = run(capsys, "simulate", "--signal", signal, "--control", "case1", "--json")
+    doc = json.loads(out)
+    assert code == 0 and doc["rms_after_um"]["P1"] < 0.8 * doc["rms_before_um"]["P1"]
+
+
+def test_signal_file_checks(capsys, tmp_path):
+    short = tmp_path / "short.csv"
+    short.write_text("1\n2\n3\n")
+    code, _, err = run(capsys, "simulate", "-t", "paper-5dof", "--signal", str(short))
+    assert code == 2 and "covers" in err
+    hdr = tmp_path / "hdr.csv"
+    fs = 15000.0
+    t = np.arange(int(0.12 * fs)) / fs
+    hdr.write_text("time,force\n" + "\n".join(f"{a:.10g},{10 * np.cos(2 * np.pi * 400 * a):.10g}"
+                                               for a in t) + "\n")
+    code, out, err = run(capsys, "simulate", "-t", "paper-5dof", "--signal", str(hdr),
+                         "--duration", "0.1", "--window", "0.05:0.1", "--json")
+    assert code == 0, err
 
 
 def test_simulate_user_signal_file(capsys, tmp_path):

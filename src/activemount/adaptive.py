@@ -34,7 +34,7 @@ import numpy as np
 
 from .errors import ActivemountError
 from .params import suggest
-from .timesim import discretize, state_space
+from .timesim import check_steps, discretize, state_space
 
 ALGORITHMS = ("lms", "nlms", "multi-nlms", "fxlms", "multi-fxlms")
 #: reference components of the paper (Eq. 42-44) for AM and FM excitation
@@ -298,12 +298,12 @@ def run_adaptive(model, signal, settings: AdaptiveSettings, duration: float = 4.
     if not (0 <= switch_on < duration):
         raise ActivemountError(f"--switch-on: must be in [0, duration), got {switch_on!r}")
     k = model.kernels
+    nt = check_steps(duration, fs)
     disc = discretize(state_space(model), fs, "zoh")
     if disc.blocks is None:
         raise ActivemountError(f"{model.topology}: the discretised plant is ill-conditioned "
                                f"for modal stepping")
     Ab, Gb, Vb, _ = disc.blocks
-    nt = int(math.floor(duration * fs + 1e-9)) + 1
     t = np.arange(nt) / fs
     exc = model.inputs[0]
     u0 = np.zeros((nt, k.NINPUT))

@@ -16,13 +16,14 @@ class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (exit code 2, no usage dump)."""
 
     def error(self, message):
+        if "expected one argument" in message:
+            message += "; for a value starting with '-', write it as --option=VALUE"
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
-def _model_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--topology", "-t", default=DEFAULT_TOPOLOGY,
-                   help=f"topology name (default: {DEFAULT_TOPOLOGY}); "
-                        "see derivation/topologies/")
+def _model_args(p: argparse.ArgumentParser, default: str = DEFAULT_TOPOLOGY) -> None:
+    p.add_argument("--topology", "-t", default=default,
+                   help=f"topology name (default: {default}); see derivation/topologies/")
     p.add_argument("--params", metavar="FILE",
                    help="TOML file of NAME = VALUE overrides (numbers in SI or unit strings)")
     p.add_argument("--set", dest="overrides", metavar="NAME=VALUE", action="append",
@@ -36,6 +37,52 @@ def _excitation_args(p: argparse.ArgumentParser) -> None:
                    metavar="HZ", help="excitation frequency [Hz] (default: 400)")
     p.add_argument("--force", type=_finite_float("--force"), default=10.0, metavar="N",
                    help="excitation amplitude W [N] (default: 10)")
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seed must be an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"--seed must be an integer >= 0, got {text!r}")
+    return v
+
+
+def check_output(path, suffixes, flag: str):
+    """Validate an output file path before any work: suffix, folder, writability."""
+    import os
+    from pathlib import Path
+
+    if path is None:
+        return None
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        raise ActivemountError(f"{flag}: {p.name!r} must end in {' or '.join(suffixes)}")
+    if p.is_dir():
+        raise ActivemountError(f"{flag}: {str(p)!r} is a folder; give a file name")
+    parent = p.parent
+    probe = parent
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ActivemountError(f"{flag}: {str(probe)!r} is a file, not a folder; choose another "
+                               f"path")
+    if not os.access(probe, os.W_OK | os.X_OK) or not _can_create(probe):
+        raise ActivemountError(f"{flag}: cannot write in {str(probe)!r}; choose a writable folder")
+    return p
+
+
+def _can_create(folder) -> bool:
+    """Try to create (and remove) a file in ``folder``: the only reliable writability test."""
+    import tempfile
+
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".activemount-probe-"):
+            pass
+    except OSError:
+        return False
+    return True
 
 
 def _finite_float(name: str, positive: bool = False):
@@ -85,8 +132,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="state-space time simulation, optionally with a Case",
                        description="Time simulation from rest of the excitation alone and, "
                                    "with --control caseN, with the Case N control force; "
-                                   "prints the steady-state RMS per position over --window.")
-    _model_args(p)
+                                   "prints the steady-state RMS per position over --window "
+                                   "(default topology paper-5dof: the 6-DOF paper model has "
+                                   "a zero-stiffness mode and drifts in time).")
+    _model_args(p, "paper-5dof")
     _excitation_args(p)
     p.add_argument("--signal", default="sine", metavar="sine|am|fm|noise|FILE",
                    help="excitation: sine (Eq. 40), am (Eq. 41), fm (Eq. 45), seeded noise "
@@ -104,7 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="input hold of the exact discretisation (default quadratic)")
     p.add_argument("--switch-on", type=_finite_float("--switch-on"), default=0.0, metavar="S",
                    help="control starts at this time [s]; > 0 reports settling times")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="noise seed, an integer >= 0 (default 0)")
     p.add_argument("--out", metavar="FILE.csv|.npz", help="write the time series")
     p.add_argument("--plot", metavar="FILE.png", help="plot steady-state traces")
 
@@ -113,8 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "40), AM (Eq. 41) or FM (Eq. 45) excitation, against the "
                                    "same run without control: steady-state and band RMS per "
                                    "position, and the convergence of the error sensor.")
-    _model_args(p)
-    p.set_defaults(topology="paper-5dof")
+    _model_args(p, "paper-5dof")
     _excitation_args(p)
     p.add_argument("--signal", default="sine", metavar="sine|am|fm|FILE",
                    help="excitation (default sine); noise is not a tonal reference")
@@ -134,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--actuator", default=None, help="actuator driven (default f_ac1)")
     p.add_argument("--snr-db", type=_finite_float("--snr-db"), default=None,
                    help="measurement noise on the error sensor at this SNR [dB] (default none)")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="noise seed, an integer >= 0 (default 0)")
     p.add_argument("--sp-gain", type=_finite_float("--sp-gain", positive=True), default=1.0,
                    help="FxLMS: secondary-path estimate gain error factor (default 1)")
     p.add_argument("--sp-phase-deg", type=_finite_float("--sp-phase-deg"), default=0.0,
@@ -157,8 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "actuators (healthy) and with the vertical actuator f_ac2 "
                                    "at --authority (damaged; 0 = off, the paper's case): RMS "
                                    "per position and the force each actuator needs.")
-    _model_args(p)
-    p.set_defaults(topology="both-active")
+    _model_args(p, "both-active")
     _excitation_args(p)
     p.add_argument("--positions", default="P1,P4,P2,P5_vert", metavar="P1,P4,...",
                    help="positions in the objective sum w |y|^2 (default P1,P4,P2,P5_vert)")
@@ -379,27 +426,33 @@ def simulate_payload(sc) -> dict:
 
 
 def cmd_simulate(args) -> int:
-    import warnings
 
     from .scenarios import run_scenario, write_timeseries
 
+    check_output(args.out, (".csv", ".npz"), "--out")
+    check_output(args.plot, (".png", ".pdf", ".svg"), "--plot")
     model = _load_model(args)
     window = _parse_window(args.window)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", RuntimeWarning)
-        sc = run_scenario(model, args.signal, args.control, args.force, args.freq,
-                          args.duration, args.fs, window, args.hold, args.seed, args.switch_on,
-                          args.actuator)
-    for w in caught:
-        print(f"activemount: warning: {w.message}", file=sys.stderr)
-    if args.out:
-        write_timeseries(sc, args.out)
-    if args.plot:
-        from .plots import time_traces
+    if args.switch_on > 0 and args.control == "none":
+        raise ActivemountError("--switch-on: needs --control case1..case4")
+    sc = run_scenario(model, args.signal, args.control, args.force, args.freq,
+                      args.duration, args.fs, window, args.hold, args.seed, args.switch_on,
+                      args.actuator)
+    written = []
+    try:
+        if args.plot:
+            from .plots import time_traces
 
-        title = (f"{sc.topology}: {sc.signal} excitation"
-                 + (f", {sc.control_name} control" if sc.control else ""))
-        time_traces(sc.before, sc.after, sc.window, title=title, path=args.plot)
+            title = (f"{sc.topology}: {sc.signal} excitation"
+                     + (f", {sc.control_name} control" if sc.control else ""))
+            time_traces(sc.before, sc.after, sc.window, title=title, path=args.plot)
+            written.append(args.plot)
+        if args.out:
+            write_timeseries(sc, args.out)
+            written.append(args.out)
+    except BaseException:
+        _remove(written)  # all outputs or none
+        raise
     doc = simulate_payload(sc)
     if args.json:
         print(json.dumps(doc, indent=2))
@@ -462,6 +515,8 @@ def cmd_nlms(args) -> int:
     from .adaptive import AdaptiveSettings, run_adaptive
     from .scenarios import build_signal
 
+    check_output(args.plot, (".png", ".pdf", ".svg"), "--plot")
+    check_output(args.spectra, (".png", ".pdf", ".svg"), "--spectra")
     model = _load_model(args)
     if args.signal == "noise":
         raise ActivemountError("--signal: noise has no tonal reference for the NLMS filters; "
@@ -577,10 +632,15 @@ def cmd_reproduce(args) -> int:
     from .model import Model
     from .reproduce import run
 
-    Model(args.topology)  # validates the name
+    model = Model(args.topology)  # validates the name
+    if model.modal.zero_stiffness:
+        raise ActivemountError(f"--topology: {args.topology} has a zero-stiffness mode, so its "
+                               f"time response drifts; use paper-5dof (the paper's Section 3 "
+                               f"model) or both-active")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ActivemountError(f"--out: {args.out!r} exists and is not a folder; give a folder")
+    check_output(out / "reproduction.md", (".md",), "--out")
     run(out, args.topology, plots=not args.no_plots)
     return 0
 
@@ -591,21 +651,46 @@ COMMANDS = {"info": cmd_info, "response": cmd_response, "cases": cmd_cases,
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return COMMANDS[args.command](args)
-    except ActivemountError as exc:
-        msg = " ".join(str(exc).split())
-        print(f"activemount: error: {msg}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("activemount: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # e.g. `activemount cases --json | head`
-        import os
+    import warnings
 
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
+    args = build_parser().parse_args(argv)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            code = COMMANDS[args.command](args)
+        except ActivemountError as exc:
+            code = _fail(" ".join(str(exc).split()))
+        except KeyboardInterrupt:
+            print("activemount: interrupted", file=sys.stderr)
+            code = 130
+        except BrokenPipeError:  # e.g. `activemount cases --json | head`
+            import os
+
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            code = 0
+        except OSError as exc:  # a file system refusal while writing outputs
+            where = f" {exc.filename!r}" if getattr(exc, "filename", None) else ""
+            code = _fail(f"cannot write{where}: {exc.strerror or exc}; choose another path")
+        finally:
+            seen = set()
+            for w in caught:
+                msg = " ".join(str(w.message).split())
+                if issubclass(w.category, (RuntimeWarning, UserWarning)) and msg not in seen:
+                    seen.add(msg)
+                    print(f"activemount: warning: {msg}", file=sys.stderr)
+    return code
+
+
+def _remove(paths) -> None:
+    from pathlib import Path
+
+    for p in paths:
+        Path(p).unlink(missing_ok=True)
+
+
+def _fail(msg: str) -> int:
+    print(f"activemount: error: {msg}", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":

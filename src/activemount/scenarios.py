@@ -33,19 +33,32 @@ def build_signal(spec: str, force: float = 10.0, freq_hz: float = 400.0,
     if spec == "noise":
         return sg.noise(force, duration, fs, seed)
     if Path(spec).suffix in (".csv", ".npy", ".txt") or Path(spec).exists():
-        return sg.from_file(spec, fs)
+        sig = sg.from_file(spec, fs)
+        covered = (sig.values.size - 1) / sig.fs
+        if covered + 0.5 / fs < duration:
+            raise ActivemountError(f"--signal: {Path(spec).name} covers {covered:g} s, shorter "
+                                   f"than --duration {duration:g} s; give a longer signal or a "
+                                   f"shorter --duration")
+        return sig
     raise ActivemountError(f"--signal: {spec!r} is not one of {', '.join(SIGNALS)} nor a "
                            f".csv/.npy file")
 
 
-def _carrier(signal) -> tuple[float, float] | None:
-    """(frequency [Hz], amplitude [N]) of the harmonic component a Case control targets."""
+def _carrier(signal) -> tuple[float, complex] | None:
+    """(frequency [Hz], complex amplitude [N]) of the carrier component a Case control
+    cancels, in the phasor convention W(t) = Re(W e^{i omega t}).
+
+    Sine: amplitude e^{i phase}; AM (Eq. 41, a sin(wt)(1 + cos(wm t))): the carrier line
+    a sin(wt) = Re(-i a e^{iwt}); FM (Eq. 45): the carrier line a J0(beta) cos(wt).
+    """
     if isinstance(signal, sg.Sine):
-        return signal.freq_hz, signal.amplitude
+        return signal.freq_hz, signal.amplitude * complex(np.exp(1j * signal.phase))
     if isinstance(signal, sg.AM):
-        return signal.carrier_hz, signal.amplitude
+        return signal.carrier_hz, -1j * signal.amplitude
     if isinstance(signal, sg.FM):
-        return signal.carrier_hz, signal.amplitude
+        from scipy.special import j0
+
+        return signal.carrier_hz, complex(signal.amplitude * j0(signal.index))
     return None
 
 
@@ -121,7 +134,7 @@ def run_scenario(model, signal_spec: str = "sine", control: str = "none", force:
                                f"fm) to compute Eq. 32; got {signal_spec}")
     case = int(control[4:])
     f_c, amp = carrier
-    ctl = zeroing_force(model, CASES[case], f_c, amp, actuator)
+    ctl = zeroing_force(model, CASES[case], f_c, amp, actuator)  # Eq. 32 with complex W
     csig = sg.sine(abs(ctl.force), f_c, float(np.angle(ctl.force)))
     if switch_on > 0:
         base = csig

@@ -122,6 +122,8 @@ def noise(rms=10.0, duration=4.05, fs=15000.0, seed=0, band_hz=None) -> Sampled:
 def from_file(path, fs=15000.0) -> Sampled:
     """Load a force signal [N]: ``.npy`` (1-D) or ``.csv`` (one column, or time,value)."""
     path = Path(path)
+    if path.is_dir():
+        raise ActivemountError(f"--signal: {str(path)!r} is a folder; give a .csv or .npy file")
     if not path.is_file():
         raise ActivemountError(f"--signal: file {str(path)!r} does not exist; give a .csv or "
                                f".npy file or one of sine, am, fm, noise")
@@ -129,7 +131,10 @@ def from_file(path, fs=15000.0) -> Sampled:
         if path.suffix == ".npy":
             data = np.load(path, allow_pickle=False)
         else:
-            data = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
+            first = path.read_text(encoding="utf-8", errors="replace").split("\n", 1)[0]
+            has_header = not all(_is_float(x) for x in first.split(",") if x.strip())
+            data = np.loadtxt(path, delimiter=",", ndmin=2, comments="#",
+                              skiprows=1 if has_header else 0)
     except (ValueError, OSError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ActivemountError(f"--signal: cannot read {path.name} ({msg}); give numbers, "
@@ -149,9 +154,21 @@ def from_file(path, fs=15000.0) -> Sampled:
     else:
         raise ActivemountError(f"--signal: {path.name}: expected one column (force) or two "
                                f"(time, force), got shape {data.shape}")
-    if v.size < 2 or not np.all(np.isfinite(v)):
-        raise ActivemountError(f"--signal: {path.name}: needs at least 2 finite samples")
+    if v.size < 2:
+        raise ActivemountError(f"--signal: {path.name}: needs at least 2 samples")
+    if not np.all(np.isfinite(v)):
+        bad = int(np.nonzero(~np.isfinite(v))[0][0])
+        raise ActivemountError(f"--signal: {path.name}: sample {bad} is not finite; give "
+                               f"finite forces in N")
     return Sampled("file", float(fs) / 2, np.ascontiguousarray(v), float(fs))
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _positive(value, field):

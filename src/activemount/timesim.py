@@ -257,7 +257,7 @@ def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: st
             f"{model.topology}: zero-stiffness mode; the time response drifts"
             + (f" (a non-zero {' or '.join(fix)} removes the mode)" if fix else ""),
             RuntimeWarning, stacklevel=2)
-    nt = int(math.floor(duration * fs + 1e-9)) + 1
+    nt = check_steps(duration, fs)
     timepts = np.arange(nt) / fs
     disc = disc or discretize(state_space(model), fs, hold)
     if abs(disc.fs - fs) > 1e-9 * fs or disc.hold != hold:
@@ -304,6 +304,19 @@ def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: st
                                "modes with `activemount info`")
     return SimulationResult(model.topology, timepts, k.OUTPUT_NAMES, k.INPUT_NAMES, y,
                             u[::disc.stride][:nt], fs, hold, method, state)
+
+
+#: the largest simulation held in memory at once (samples); about 5 GB of outputs
+MAX_STEPS = 50_000_000
+
+
+def check_steps(duration: float, fs: float) -> int:
+    """Number of samples of a run, or a one-line error when it would not fit in memory."""
+    nt = int(math.floor(duration * fs + 1e-9)) + 1
+    if nt > MAX_STEPS:
+        raise ActivemountError(f"--fs/--duration: {nt:,} samples exceed the {MAX_STEPS:,} "
+                               f"limit; lower --fs or --duration")
+    return nt
 
 
 def _positive(value, field) -> float:
