@@ -379,10 +379,22 @@ def test_generated_headers(rendered):
 # --- 7. the runtime does not need the symbolic side ----------------------------------------------
 
 def test_runtime_does_not_import_sympy(tmp_path):
-    code = ("import sys, activemount; from activemount import Model; m = Model('paper'); "
-            "m.frequency_response(freq=[400.0]); m.modes(); "
-            "bad=[k for k in sys.modules if k.split('.')[0] in ('sympy','jinja2','derivation')]; "
-            "print(bad); sys.exit(1 if bad else 0)")
+    """The runtime works with sympy, jinja2 and derivation made unimportable.
+
+    (Blocking is the precise test: pint imports dask when it is installed, and dask's widgets
+    import jinja2 — a third-party optional path, not ours.)"""
+    code = ("import sys\n"
+            "for name in ('sympy', 'jinja2', 'derivation'):\n"
+            "    sys.modules[name] = None  # any import of them now raises ImportError\n"
+            "import activemount\n"
+            "from activemount import Model, signals, timesim\n"
+            "m = Model('paper-5dof')\n"
+            "m.frequency_response(freq=[400.0]); m.modes()\n"
+            "timesim.simulate(m, {'W': signals.sine()}, duration=0.01)\n"
+            "from activemount.control import run_cases; run_cases(m)\n"
+            "bad = [k for k in sys.modules if k.split('.')[0] in ('sympy', 'derivation')\n"
+            "       and sys.modules[k] is not None]\n"
+            "sys.exit(1 if bad else 0)\n")
     assert Path(tmp_path).resolve() != ROOT
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                           text=True, timeout=120)
