@@ -7,6 +7,8 @@ import json
 import math
 import sys
 
+import numpy as np
+
 from .errors import ActivemountError
 
 DEFAULT_TOPOLOGY = "paper"
@@ -199,6 +201,40 @@ def build_parser() -> argparse.ArgumentParser:
                    help="controller start [s] (default 0)")
     p.add_argument("--plot", metavar="FILE.png", help="error signal and its moving RMS")
     p.add_argument("--spectra", metavar="FILE.png", help="spectra before/after per position")
+
+    p = sub.add_parser("sweep", help="parameter sweeps: grid/random/LHS, resumable, Dask",
+                       description="Evaluate a quantity over a parameter grid or sample in the "
+                                   "batched generated kernels (parallel over parameter sets), "
+                                   "chunked to disk so that an interrupted sweep resumes; "
+                                   "writes a labelled netCDF dataset and a flat CSV/Parquet "
+                                   "table.")
+    _model_args(p, "paper-5dof")
+    p.add_argument("--vary", action="append", default=[], metavar="NAME=START:STOP:N[:log]",
+                   help="a parameter to vary (repeatable); values in SI or with units, "
+                        "e.g. --vary k_m2z='0.1 kN/mm:2 kN/mm:50:log'")
+    p.add_argument("--freq", default="400", metavar="START:STOP:N[:log]",
+                   help="frequencies [Hz] (default 400)")
+    p.add_argument("--force", type=_finite_float("--force"), default=10.0, metavar="N",
+                   help="excitation amplitude W [N] (default 10)")
+    p.add_argument("--sample", default="grid", choices=("grid", "random", "lhs"),
+                   help="grid (default), seeded random or Latin-hypercube sampling")
+    p.add_argument("--count", type=int, default=None, help="samples for random/lhs")
+    p.add_argument("--seed", type=_seed, default=0, help="sampling seed (default 0)")
+    p.add_argument("--quantity", default="response",
+                   help="response | control-force | cases | modes (default response)")
+    p.add_argument("--positions", default=None, metavar="P1,P4,...",
+                   help="positions to report (default all)")
+    p.add_argument("--actuator", default=None, help="actuator of the cases (default f_ac1)")
+    p.add_argument("--out", default=None, metavar="FILE.nc",
+                   help="netCDF output (+ FILE.csv); chunks kept in FILE.nc.parts/ for resume")
+    p.add_argument("--table", default="auto", choices=("auto", "csv", "parquet", "none"),
+                   help="flat table next to --out (auto: CSV up to 10^6 rows)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    p.add_argument("--workers", type=int, default=None,
+                   help="threads in-process, or Dask worker processes with --scheduler local")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS|local",
+                   help="run the chunks on a Dask cluster (\"local\" starts a LocalCluster)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("failure", help="healthy vs damaged vertical actuator (least squares)",
                        description="Least-squares control of the both-active model with both "
@@ -587,6 +623,45 @@ def cmd_nlms(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    import time
+
+    from .sweep import sweep
+
+    if args.out:
+        check_output(args.out, (".nc",), "--out")
+    if args.workers is not None and args.workers < 1:
+        raise ActivemountError(f"--workers: must be >= 1, got {args.workers}")
+    model = _load_model(args)
+    positions = [p.strip() for p in args.positions.split(",")] if args.positions else None
+    t0 = time.perf_counter()
+    try:
+        ds = sweep(model, args.vary, args.freq, args.quantity,
+                   positions, args.sample, args.count, args.seed, args.force, args.actuator,
+                   args.out, args.overwrite, args.scheduler, args.workers,
+                   progress=not args.no_progress, command=" ".join(["activemount"]
+                                                                    + sys.argv[1:]))
+    except KeyboardInterrupt as exc:
+        print(f"activemount: {exc}", file=sys.stderr)
+        return 130
+    dt = time.perf_counter() - t0
+    points = int(np.prod([ds.sizes[d] for d in ds.dims if d not in ("position", "case",
+                                                                       "mode")]))
+    if args.json:
+        doc = {"topology": model.topology, "quantity": args.quantity, "points": points,
+               "seconds": dt, "out": args.out, "dims": dict(ds.sizes),
+               "variables": list(ds.data_vars)}
+        print(json.dumps(doc, indent=2))
+        return 0
+    print(f"sweep {model.topology}: {args.quantity}, {points:,} points in {dt:.2f} s "
+          f"({points / dt:,.0f} points/s); dims {dict(ds.sizes)}")
+    if args.out:
+        print(f"wrote {args.out}")
+    else:
+        print(ds)
+    return 0
+
+
 def cmd_failure(args) -> int:
     from .optimize import failure_analysis
 
@@ -646,7 +721,8 @@ def cmd_reproduce(args) -> int:
 
 
 COMMANDS = {"info": cmd_info, "response": cmd_response, "cases": cmd_cases,
-            "simulate": cmd_simulate, "nlms": cmd_nlms, "failure": cmd_failure,
+            "simulate": cmd_simulate, "nlms": cmd_nlms, "sweep": cmd_sweep,
+            "failure": cmd_failure,
             "reproduce": cmd_reproduce}
 
 
