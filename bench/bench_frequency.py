@@ -27,6 +27,17 @@ def _best(fn, repeat=3):
     return best
 
 
+def _cpu_ghz() -> float:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("cpu MHz"):
+                    return float(line.split(":")[1]) / 1000
+    except OSError:
+        pass
+    return 3.0
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--topology", default="paper")
@@ -51,6 +62,12 @@ def main(argv=None):
     k.frequency_response_batch(omega, P[:2], u, y1[:2], y0[:2], y2[:2])
     first_call = time.perf_counter() - t0  # compile or cache load
     t_kernel = _best(lambda: k.frequency_response_batch(omega, P, u, y1, y0, y2))
+    import numba
+
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    t_kernel_1 = _best(lambda: k.frequency_response_batch(omega, P, u, y1, y0, y2))
+    numba.set_num_threads(threads)
 
     # numpy baseline: matrices per set (from the same generated coefficients, so only the
     # solve is compared), then one batched np.linalg.solve over all points.
@@ -97,7 +114,33 @@ def main(argv=None):
 
     t_scipy = _best(scipy_freqresp, repeat=1) * args.sets / n_sub
 
-    import numba
+    t_ctrl = None
+    try:
+        import control
+
+        def ctrl_freqresp():
+            for s in range(n_sub):
+                Minv = np.linalg.inv(Ms[s])
+                A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ Ks[s], -Minv @ Cs[s]]])
+                B = np.concatenate([np.zeros(n), Minv @ Bs[s].real])[:, None]
+                C = np.concatenate([Ls[s], np.zeros_like(Ls[s])], axis=1)
+                control.frequency_response(control.ss(A, B, C, 0), omega)
+
+        t_ctrl = _best(ctrl_freqresp, repeat=1) * args.sets / n_sub
+    except ImportError:
+        pass
+
+    # arithmetic of one point (kernel's own loops, counted analytically; real flops):
+    # build kappa 3 n^2; LU: per pivot k, (n-k-1) multipliers (6) + (n-k-1)(n-k) MACs (8),
+    # one reciprocal (~7); back substitution n(n-1)/2 MACs (8) + n products (6);
+    # outputs ~8 per linear-output term.
+    flops = 3 * n * n + sum(6 * (n - kk - 1) + 8 * (n - kk - 1) * (n - kk) + 7
+                            for kk in range(n)) + 4 * n * (n - 1) + 6 * n
+    flops += 8 * int(np.count_nonzero(Ls[0])) + 16
+    ghz = _cpu_ghz()
+    peak_scalar = 2 * ghz * 1e9 * 2 * (os.cpu_count() or 1)  # 2 FMA ports, no SIMD
+    peak_simd = peak_scalar * 8  # AVX-512: 8 doubles per FMA
+    gflops = flops * n_pts / t_kernel
 
     res = {
         "topology": args.topology, "parameter_sets": args.sets, "frequencies": args.freqs,
@@ -107,6 +150,12 @@ def main(argv=None):
         "scipy_freqresp_s_extrapolated": t_scipy,
         "kernel_points_per_s": n_pts / t_kernel, "numpy_points_per_s": n_pts / t_numpy,
         "speedup_vs_numpy": t_numpy / t_kernel, "speedup_vs_scipy_freqresp": t_scipy / t_kernel,
+        "python_control_s_extrapolated": t_ctrl,
+        "speedup_vs_python_control": None if t_ctrl is None else t_ctrl / t_kernel,
+        "kernel_1_thread_s": t_kernel_1, "thread_speedup": t_kernel_1 / t_kernel,
+        "flops_per_point": flops, "achieved_gflops": gflops / 1e9,
+        "fraction_of_scalar_peak": gflops / peak_scalar,
+        "fraction_of_simd_peak": gflops / peak_simd, "cpu_ghz": ghz,
         "max_rel_diff_vs_numpy": err,
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -114,10 +163,18 @@ def main(argv=None):
     print(f"frequency response, topology {args.topology}: {args.sets} parameter sets x "
           f"{args.freqs} frequencies = {n_pts:,} points, {res['numba_threads']} threads")
     print(f"  {'method':<36}{'time [s]':>10}{'points/s':>14}{'ratio':>9}")
-    for name, t in [("generated kernel (batch, prange)", t_kernel),
-                    ("numpy batched np.linalg.solve", t_numpy),
-                    (f"scipy freqresp, P1 only (x{args.sets // n_sub})", t_scipy)]:
+    rows = [("generated kernel (batch, prange)", t_kernel),
+            ("  same, 1 thread", t_kernel_1),
+            ("numpy batched np.linalg.solve", t_numpy),
+            (f"scipy freqresp, P1 only (x{args.sets // n_sub})", t_scipy)]
+    if t_ctrl is not None:
+        rows.append((f"python-control freq. resp. (x{args.sets // n_sub})", t_ctrl))
+    for name, t in rows:
         print(f"  {name:<36}{t:>10.4f}{n_pts / t:>14.3e}{t / t_kernel:>8.1f}x")
+    print(f"  2-thread speed-up {t_kernel_1 / t_kernel:.2f}x; {flops} flops/point -> "
+          f"{gflops / 1e9:.2f} GFLOP/s = {100 * gflops / peak_scalar:.0f} % of the scalar "
+          f"FMA peak, {100 * gflops / peak_simd:.1f} % of the AVX-512 peak "
+          f"({ghz:.2f} GHz x {os.cpu_count()} cores)")
     print(f"  first call (compile/cache load): {first_call:.2f} s; max rel. diff vs numpy "
           f"{err:.1e}; results in {args.out}")
 
