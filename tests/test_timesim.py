@@ -20,6 +20,19 @@ def m5():
     return am.Model("paper-5dof")
 
 
+@pytest.mark.parametrize("topology", ["paper", "paper-5dof", "both-active"])
+def test_generated_state_space_matches_numpy(topology):
+    model = am.Model(topology)
+    ss = timesim.state_space(model)
+    M, C, K, B, L = model.M, model.C, model.K, model.B, model.L
+    n = M.shape[0]
+    A = np.block([[np.zeros((n, n)), np.eye(n)],
+                  [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+    assert np.allclose(ss.A, A, rtol=1e-13, atol=1e-13 * np.abs(A).max())
+    assert np.allclose(ss.B[n:], np.linalg.solve(M, B), rtol=1e-13)
+    assert np.all(ss.B[:n] == 0) and np.array_equal(ss.C[:, :n], L) and np.all(ss.C[:, n:] == 0)
+
+
 def test_zoh_matches_cont2discrete(m5):
     ss = timesim.state_space(m5)
     disc = timesim.discretize(ss, FS, hold="zoh")

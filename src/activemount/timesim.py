@@ -35,15 +35,14 @@ class StateSpace:
 
 
 def state_space(model) -> StateSpace:
-    """A, B, C, D of Eq. 35-36 from the generated M, C, K, forcing and output matrices."""
-    M, Cd, K, Bf, L = model.M, model.C, model.K, model.B, model.L
-    n = M.shape[0]
-    MinvK = np.linalg.solve(M, K)
-    MinvC = np.linalg.solve(M, Cd)
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-MinvK, -MinvC]])
-    B = np.vstack([np.zeros((n, Bf.shape[1])), np.linalg.solve(M, Bf)])
-    C = np.hstack([L, np.zeros_like(L)])
-    D = np.zeros((L.shape[0], Bf.shape[1]))
+    """A, B, C, D of Eq. 35-36 from the topology's generated ``state_space`` kernel."""
+    k = model.kernels
+    ns = 2 * k.NDOF
+    A = np.empty((ns, ns))
+    B = np.empty((ns, k.NINPUT))
+    C = np.empty((k.NOUTPUT, ns))
+    k.state_space(model.params.array(), A, B, C)
+    D = np.zeros((k.NOUTPUT, k.NINPUT))
     states = tuple(model.dofs) + tuple(f"{d}_dot" for d in model.dofs)
     return StateSpace(A, B, C, D, model.Q, model.inputs, model.outputs, states)
 
