@@ -92,20 +92,21 @@ def main(argv=None):
     ss, d, t, w_exc = plant_arrays(model, fs, nt)
     Ab, Gb, Vb, _ = d.blocks
     refs = reference_signals((380.0, 400.0, 420.0), t)
-    xf = np.ascontiguousarray(-refs)
+    xf = np.ascontiguousarray(-refs[:, None, None, :])
     u = np.zeros((nt, k.NINPUT))
     u[:, 0] = w_exc
-    buf = [np.empty((nt, k.NOUTPUT)), np.zeros(nt), np.zeros(nt), np.zeros((3, 2)),
-           np.empty(2 * k.NDOF)]
+    buf = [np.empty((nt, k.NOUTPUT)), np.zeros((nt, 1)), np.zeros((nt, 1)),
+           np.zeros((1, 3, 2)), np.empty(2 * k.NDOF)]
+    acts, errs = np.array([1]), np.array([0])
 
     def kernel():
         buf[3][:] = 0
-        return k.adaptive_blocks_zoh(Ab, Gb, Vb, model._coef, u.copy(), 1, 0, refs, xf, 2, mu,
-                                     0.0, 1.0, True, 0, np.zeros(nt), 1e4, buf[0], buf[1],
-                                     buf[2], buf[3], np.zeros(2 * k.NDOF), buf[4])
+        return k.adaptive_blocks_zoh(Ab, Gb, Vb, model._coef, u.copy(), acts, errs, refs, xf,
+                                     2, mu, 0.0, 1.0, True, 0, np.zeros((nt, 1)), 1e4, buf[0],
+                                     buf[1], buf[2], buf[3], np.zeros(2 * k.NDOF), buf[4])
     kernel()
     t_kernel = min(_time(kernel) for _ in range(5))
-    e_kernel = buf[2].copy()
+    e_kernel = buf[2][:, 0].copy()
 
     t0 = time.perf_counter()
     e_numpy = python_loop(model, fs, nt, mu, use_padasip=False)

@@ -170,3 +170,27 @@ def test_nlms_cli_errors(capsys, argv, needle):
         code = exc.code
     out, err = capsys.readouterr()
     assert code == 2 and out == "" and err.count("\n") == 1 and needle in err
+
+
+def test_multichannel_fxlms_zeroes_two_sensors_with_two_actuators():
+    """both-active, sensors P1 and P4, actuators f_ac1 and f_ac2: a square 2x2 problem, so
+    the controller converges to the least-squares (here exact) solution zeroing both."""
+    from activemount.optimize import least_squares_control
+
+    model = am.Model("both-active")
+    s = AdaptiveSettings("multi-fxlms", 1e-2, frequencies_hz=(400.0,),
+                         error_sensor=("P1", "P4"), actuator=("f_ac1", "f_ac2"))
+    # the 2x2 path matrix is ill-conditioned: its weak direction converges slowly (8 s)
+    r = run_adaptive(model, SINE, s, duration=8.05, window=(8.0, 8.05))
+    assert r.diverged_at is None and r.errors.shape[1] == 2 and r.forces.shape[1] == 2
+    assert _att_db(r, 0) > 40.0 and _att_db(r, 3) > 40.0
+    ls = least_squares_control(model, 400.0, ["P1", "P4"])
+    b, a = r.rms()
+    assert np.allclose(a[[1, 4]] / b[[1, 4]], ls.rms_after[[1, 4]] / ls.rms_before[[1, 4]],
+                       rtol=1e-2)
+
+
+def test_multichannel_needs_fxlms(m5):
+    with pytest.raises(ActivemountError, match="fxlms"):
+        run_adaptive(m5, SINE, AdaptiveSettings("nlms", error_sensor=("P1", "P2")),
+                     duration=0.1, window=(0.05, 0.1))

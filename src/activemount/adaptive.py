@@ -63,10 +63,12 @@ class AdaptiveSettings:
     frequencies_hz : tuple or None
         Reference components; None: the excitation carrier for single-component algorithms,
         380/400/420 Hz (the paper's) for multi-component ones.
-    error_sensor : str
-        Named position measured as the error (default P1).
-    actuator : str or None
-        Actuator driven (default the topology's first, f_ac1).
+    error_sensor : str or tuple of str
+        Named position(s) measured as the error (default P1). Several sensors and/or
+        actuators make the controller multi-channel (FxLMS only): every actuator's filters
+        minimise the sum of squared errors through the estimated paths to every sensor.
+    actuator : str, tuple of str or None
+        Actuator(s) driven (default the topology's first, f_ac1).
     secondary_path_gain, secondary_path_phase_deg : float
         Mistuning of S^ for FxLMS: S^ = gain * e^{i phase} * S_model.
     max_force : float
@@ -84,6 +86,17 @@ class AdaptiveSettings:
     secondary_path_gain: float = 1.0
     secondary_path_phase_deg: float = 0.0
     max_force: float = 1e4
+
+    @property
+    def sensors(self) -> tuple:
+        """Error sensors as a tuple."""
+        return (self.error_sensor,) if isinstance(self.error_sensor, str) \
+            else tuple(self.error_sensor)
+
+    @property
+    def actuator_list(self) -> tuple:
+        """Actuators as a tuple (after :meth:`validated`)."""
+        return (self.actuator,) if isinstance(self.actuator, str) else tuple(self.actuator)
 
     def validated(self, model, carrier_hz: float) -> AdaptiveSettings:
         if self.algorithm not in ALGORITHMS:
@@ -103,17 +116,32 @@ class AdaptiveSettings:
         if not (math.isfinite(self.max_force) and self.max_force > 0):
             raise ActivemountError(f"max_force: must be > 0, got {self.max_force!r}")
         outs = model.outputs
-        if self.error_sensor not in outs:
-            raise ActivemountError(f"--error-sensor: unknown position {self.error_sensor!r}"
-                                   f"{suggest(self.error_sensor, outs)}; positions: "
-                                   f"{', '.join(outs)}")
-        if model.kernels.OUTPUT_IS_QUADRATIC[outs.index(self.error_sensor)]:
-            raise ActivemountError(f"--error-sensor: {self.error_sensor} is a quadratic trend; "
-                                   f"choose a displacement such as P1 or P2")
-        act = self.actuator or (model.actuators[0] if model.actuators else None)
-        if act not in model.actuators:
-            raise ActivemountError(f"--actuator: {act!r} is not an actuator of {model.topology}"
-                                   f"{suggest(str(act), model.actuators)}")
+        sensors = (self.error_sensor,) if isinstance(self.error_sensor, str) \
+            else tuple(self.error_sensor)
+        if not sensors or len(set(sensors)) != len(sensors):
+            raise ActivemountError("--error-sensor: give one or more distinct positions")
+        for sen in sensors:
+            if sen not in outs:
+                raise ActivemountError(f"--error-sensor: unknown position {sen!r}"
+                                       f"{suggest(sen, outs)}; positions: {', '.join(outs)}")
+            if model.kernels.OUTPUT_IS_QUADRATIC[outs.index(sen)]:
+                raise ActivemountError(f"--error-sensor: {sen} is a quadratic trend; choose a "
+                                       f"displacement such as P1 or P2")
+        acts = self.actuator
+        if acts is None:
+            acts = (model.actuators[0],) if model.actuators else ()
+        acts = (acts,) if isinstance(acts, str) else tuple(acts)
+        if not acts or len(set(acts)) != len(acts):
+            raise ActivemountError(f"--actuator: give one or more distinct actuators of "
+                                   f"{model.topology}")
+        for act in acts:
+            if act not in model.actuators:
+                raise ActivemountError(f"--actuator: {act!r} is not an actuator of "
+                                       f"{model.topology}{suggest(str(act), model.actuators)}")
+        if (len(sensors) > 1 or len(acts) > 1) and not self.algorithm.endswith("fxlms"):
+            raise ActivemountError(f"--algorithm: several sensors or actuators need the "
+                                   f"secondary paths: use fxlms or multi-fxlms, not "
+                                   f"{self.algorithm}")
         freqs = self.frequencies_hz
         if freqs is None:
             freqs = (PAPER_COMPONENTS_HZ if self.algorithm.startswith("multi")
@@ -124,8 +152,10 @@ class AdaptiveSettings:
                                    f"{freqs!r}")
         if not (math.isfinite(self.secondary_path_gain) and self.secondary_path_gain > 0):
             raise ActivemountError("--sp-gain: secondary-path gain must be > 0")
+        sensor = sensors[0] if len(sensors) == 1 else sensors
+        act = acts[0] if len(acts) == 1 else acts
         return AdaptiveSettings(self.algorithm, float(mu), self.length, float(self.leakage),
-                                float(self.offset), freqs, self.error_sensor, act,
+                                float(self.offset), freqs, sensor, act,
                                 float(self.secondary_path_gain),
                                 float(self.secondary_path_phase_deg), float(self.max_force))
 
@@ -157,10 +187,11 @@ class AdaptiveResult:
     y_before, y_after : ndarray (NT, NOUT) [m]
         Positions without control and with the controller switched on at ``switch_on``.
     error : ndarray (NT,) [m]
-        Measured error signal (sensor + noise) of the controlled run.
+        Measured error signal (sensor + noise) of the controlled run; with several sensors,
+        their RMS across sensors, sqrt(mean_s e_s^2) (``errors`` holds each).
     force : ndarray (NT,) [N]
-        Actuator force.
-    weights : ndarray (NCOMP, LENGTH)
+        Force of the first actuator (``forces`` holds each, (NT, NA)).
+    weights : ndarray (NA, NCOMP, LENGTH)
         Final filter weights.
     diverged_at : float or None
         Time [s] at which the divergence guard stopped the run (outputs after it are not
@@ -184,6 +215,8 @@ class AdaptiveResult:
     n_done: int
     snr_db: float | None = None
     secondary_path_estimate: np.ndarray = field(default=None, repr=False)
+    errors: np.ndarray = field(default=None, repr=False)
+    forces: np.ndarray = field(default=None, repr=False)
 
     @property
     def diverged_at(self) -> float | None:
@@ -309,46 +342,53 @@ def run_adaptive(model, signal, settings: AdaptiveSettings, duration: float = 4.
     u0 = np.zeros((nt, k.NINPUT))
     u0[:, k.INPUT_NAMES.index(exc)] = signal(t)
     refs = reference_signals(s.frequencies_hz, t)
+    sensors, acts = s.sensors, s.actuator_list
+    ne, na, nc = len(sensors), len(acts), len(s.frequencies_hz)
     if s.algorithm.endswith("fxlms"):
-        S = secondary_path(model, s.actuator, s.error_sensor, s.frequencies_hz, fs)
+        S = np.empty((ne, na, nc), complex)
+        for i, sen in enumerate(sensors):
+            for j, act in enumerate(acts):
+                S[i, j] = secondary_path(model, act, sen, s.frequencies_hz, fs)
         S_hat = S * s.secondary_path_gain * np.exp(1j * math.radians(s.secondary_path_phase_deg))
-        xf = np.ascontiguousarray(np.imag(S_hat[None, :] * np.exp(
-            2j * np.pi * np.outer(t, s.frequencies_hz))))
+        phasor = np.exp(2j * np.pi * np.outer(t, s.frequencies_hz))  # (NT, NC)
+        xf = np.ascontiguousarray(np.imag(S_hat[None, :, :, :] * phasor[:, None, None, :]))
     else:
-        S_hat = -np.ones(len(s.frequencies_hz), complex)  # Eq. 38/39: the path is ignored
-        xf = np.ascontiguousarray(-refs)
-    err = k.OUTPUT_NAMES.index(s.error_sensor)
-    act = k.INPUT_NAMES.index(s.actuator)
+        S_hat = -np.ones((1, 1, nc), complex)  # Eq. 38/39: the path is ignored
+        xf = np.ascontiguousarray(-refs[:, None, None, :])
+    errs = np.array([k.OUTPUT_NAMES.index(x) for x in sensors], dtype=np.int64)
+    act_idx = np.array([k.INPUT_NAMES.index(x) for x in acts], dtype=np.int64)
     c = model._coef
 
     def run(k_on, noise):
         y = np.empty((nt, k.NOUTPUT))
-        f = np.zeros(nt)
-        e = np.zeros(nt)
-        w = np.zeros((len(s.frequencies_hz), s.length))
+        f = np.zeros((nt, na))
+        e = np.zeros((nt, ne))
+        w = np.zeros((na, nc, s.length))
         st = np.empty(2 * k.NDOF)
-        done = k.adaptive_blocks_zoh(Ab, Gb, Vb, c, u0.copy(), act, err, refs, xf, s.length,
-                                     s.step_size, s.offset, s.leakage,
+        done = k.adaptive_blocks_zoh(Ab, Gb, Vb, c, u0.copy(), act_idx, errs, refs, xf,
+                                     s.length, s.step_size, s.offset, s.leakage,
                                      s.algorithm != "lms", k_on, noise, s.max_force, y, f, e,
                                      w, np.zeros(2 * k.NDOF), st)
         return y, f, e, w, done
 
-    noise = np.zeros(nt)
+    noise = np.zeros((nt, ne))
     y_b, _, e_b, _, _ = run(nt, noise)
     if snr_db is not None:
         if not math.isfinite(snr_db):
             raise ActivemountError(f"--snr-db: must be finite, got {snr_db!r}")
-        p_sig = np.mean(y_b[:, err] ** 2)
         rng = np.random.default_rng(seed)
-        noise = rng.standard_normal(nt) * math.sqrt(p_sig / 10 ** (snr_db / 10))
-        e_b = y_b[:, err] + noise
+        p_sig = np.mean(y_b[:, errs] ** 2, axis=0)
+        noise = rng.standard_normal((nt, ne)) * np.sqrt(p_sig / 10 ** (snr_db / 10))[None, :]
+        e_b = y_b[:, errs] + noise
     k_on = int(math.ceil(switch_on * fs - 1e-9))
     y_a, f, e, w, done = run(k_on, noise)
     if done < nt:
         y_a[done:] = np.nan  # never reported: every metric refuses a diverged run
-    return AdaptiveResult(model.topology, signal_name, s, fs, t, k.OUTPUT_NAMES, y_b, y_a, e,
-                          e_b, f, w, float(switch_on), (float(t0), float(t1)), int(done),
-                          snr_db, S_hat)
+    combined = (lambda x: x[:, 0]) if ne == 1 else (  # noqa: E731
+        lambda x: np.sqrt(np.mean(x**2, axis=1)))
+    return AdaptiveResult(model.topology, signal_name, s, fs, t, k.OUTPUT_NAMES, y_b, y_a,
+                          combined(e), combined(e_b), f[:, 0], w, float(switch_on),
+                          (float(t0), float(t1)), int(done), snr_db, S_hat, e, f)
 
 
 def nlms_identify(x, d, length: int, step_size: float = 0.5, offset: float = 1e-8,

@@ -180,8 +180,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="regularisation delta of Eq. 39 (default 0)")
     p.add_argument("--ref-freqs", default=None, metavar="F1,F2,...",
                    help="reference components [Hz] (default: carrier; 380,400,420 for multi-)")
-    p.add_argument("--error-sensor", default="P1", help="position used as error (default P1)")
-    p.add_argument("--actuator", default=None, help="actuator driven (default f_ac1)")
+    p.add_argument("--error-sensor", default="P1", metavar="P1[,P4,...]",
+                   help="position(s) used as error (default P1); several: multi-channel FxLMS")
+    p.add_argument("--actuator", default=None, metavar="A[,B]",
+                   help="actuator(s) driven (default f_ac1); several: multi-channel FxLMS")
     p.add_argument("--snr-db", type=_finite_float("--snr-db"), default=None,
                    help="measurement noise on the error sensor at this SNR [dB] (default none)")
     p.add_argument("--seed", type=_seed, default=0, help="noise seed, an integer >= 0 (default 0)")
@@ -536,8 +538,9 @@ def nlms_payload(r) -> dict:
                            "band_change_pct": _json_float(100 * (ba[j] - bb[j]) / bb[j])
                            if bb[j] else None})
     s = r.settings
+    one = (lambda v: v if isinstance(v, str) else list(v))  # noqa: E731
     return {"topology": r.topology, "signal": r.signal, "algorithm": s.algorithm,
-            "error_sensor": s.error_sensor, "actuator": s.actuator,
+            "error_sensor": one(s.error_sensor), "actuator": one(s.actuator),
             "settings": {"step_size": s.step_size, "length": s.length, "leakage": s.leakage,
                          "offset": s.offset, "reference_hz": list(s.frequencies_hz),
                          "secondary_path_gain": s.secondary_path_gain,
@@ -572,8 +575,12 @@ def cmd_nlms(args) -> int:
             raise ActivemountError(f"--ref-freqs: expected comma-separated Hz, got "
                                    f"{args.ref_freqs!r}") from None
     signal = build_signal(args.signal, args.force, args.freq, args.duration, args.fs, args.seed)
+    sensors = tuple(x.strip() for x in args.error_sensor.split(",") if x.strip())
+    acts = (tuple(x.strip() for x in args.actuator.split(",") if x.strip())
+            if args.actuator else None)
     settings = AdaptiveSettings(algorithm, args.mu, args.length, args.leakage, args.offset,
-                                freqs, args.error_sensor, args.actuator, args.sp_gain,
+                                freqs, sensors[0] if len(sensors) == 1 else sensors,
+                                acts[0] if acts and len(acts) == 1 else acts, args.sp_gain,
                                 args.sp_phase_deg)
     r = run_adaptive(model, signal, settings, args.duration, args.fs, window, args.switch_on,
                      args.snr_db, args.seed, args.freq, args.signal)
@@ -587,7 +594,7 @@ def cmd_nlms(args) -> int:
         from .plots import error_convergence
 
         error_convergence(r, f"{model.topology}: {algorithm}, {args.signal} excitation, error "
-                             f"sensor {r.settings.error_sensor}", path=args.plot)
+                             f"sensor {','.join(r.settings.sensors)}", path=args.plot)
     if args.spectra:
         from .plots import spectra
 
@@ -600,7 +607,8 @@ def cmd_nlms(args) -> int:
     cv = doc["convergence"]
     st = doc["settings"]
     print(f"topology {model.topology}: {algorithm} on {args.signal} excitation, error sensor "
-          f"{r.settings.error_sensor}, actuator {r.settings.actuator}, mu {st['step_size']:g}, "
+          f"{','.join(r.settings.sensors)}, actuator {','.join(r.settings.actuator_list)}, "
+          f"mu {st['step_size']:g}, "
           f"{st['length']} taps x {len(st['reference_hz'])} component(s) "
           f"{', '.join(f'{f:g}' for f in st['reference_hz'])} Hz")
     names = list(doc["positions"])
@@ -617,8 +625,9 @@ def cmd_nlms(args) -> int:
                          (f"{v:>+11.2f}%" if "change" in key else f"{v:>12.4g}"))
         print("  " + f"{label:<13}" + "".join(cells))
     t90 = cv["time_to_90pct_s"]
+    where = ",".join(r.settings.sensors)
     print(f"  convergence: final attenuation {cv['final_attenuation_db']:.1f} dB at "
-          f"{r.settings.error_sensor}; 90 % reached "
+          f"{where}; 90 % reached "
           + ("never" if t90 is None else f"{t90:.3f} s after switch-on"))
     return 0
 

@@ -102,7 +102,7 @@ def error_convergence(result, title="", path=None):
     ax1.plot(t, result.error_before[:result.n_done] * 1e6, color="0.6", lw=0.6,
              label="without control")
     ax1.plot(t, result.error[:result.n_done] * 1e6, color="C3", lw=0.6, label="with control")
-    ax1.set_ylabel(f"error {result.settings.error_sensor} [µm]")
+    ax1.set_ylabel(f"error {','.join(result.settings.sensors)} [µm]")
     ax1.legend(loc="upper right", fontsize=8)
     te, b, a = result.envelope()
     ax2.semilogy(te, b * 1e6, color="0.45", label="without control")
