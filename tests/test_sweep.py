@@ -21,17 +21,15 @@ def m5():
 def test_response_equals_point_evaluations(m5):
     ds = sw.sweep(m5, {"k_m2z": "1e5:2e6:4", "m_1": "1.5 kg:2 kg:3"}, "50:1500:7:log",
                   progress=False)
-    assert ds["amplitude_m"].dims == ("k_m2z", "m_1", "freq", "position")
+    assert ds["response_re_m"].dims == ("k_m2z", "m_1", "freq", "position")
     for kv in ds.k_m2z.values[[0, 3]]:
         for mv in ds.m_1.values[[0, 2]]:
             fr = m5.with_params(k_m2z=float(kv), m_1=float(mv)).frequency_response(
                 freq=ds.freq.values, force=10.0)
             sel = ds.sel(k_m2z=kv, m_1=mv)
-            assert np.allclose(sel["amplitude_m"].values, np.abs(fr.y1), rtol=1e-12, atol=0)
+            z = sel["response_re_m"].values + 1j * sel["response_im_m"].values
+            assert np.all(np.abs(z - fr.y1) <= 1e-12 * np.abs(fr.y1).max(axis=1)[:, None])
             assert np.allclose(sel["rms_m"].values, fr.rms, rtol=1e-12, atol=0)
-            ph = np.degrees(np.angle(fr.y1))
-            lin = ~np.array(m5.kernels.OUTPUT_IS_QUADRATIC)
-            assert np.allclose(sel["phase_deg"].values[:, lin], ph[:, lin], atol=1e-9)
 
 
 def test_cases_equal_run_cases(m5):
@@ -62,7 +60,7 @@ def test_sampling_is_seeded_and_lhs_stratified(m5):
                  seed=5, progress=False)
     b = sw.sweep(m5, {"k_m2z": "1e5:1e6", "d": "0.01:0.1"}, "400", sample="lhs", count=16,
                  seed=5, progress=False)
-    assert a.identical(b) and a["amplitude_m"].dims[0] == "sample"
+    assert a.identical(b) and a["rms_m"].dims[0] == "sample"
     u = (a.k_m2z.values - 1e5) / 9e5
     assert sorted(np.floor(u * 16).astype(int)) == list(range(16))  # one per stratum
     r = sw.sweep(m5, {"k_m2z": "1e5:1e6:log"}, "400", sample="random", count=50, seed=1,
@@ -93,7 +91,7 @@ def test_resume_after_interruption_equals_uninterrupted(m5, tmp_path, monkeypatc
     monkeypatch.setattr(sw, "evaluate_chunk", real)
     ds = sw.sweep(m5, out=out, **args)
     assert ds.identical(ref.assign_attrs(ds.attrs))
-    assert xr.load_dataset(out, engine="scipy")["amplitude_m"].equals(ref["amplitude_m"])
+    assert xr.load_dataset(out, engine="scipy")["rms_m"].equals(ref["rms_m"])
     assert not (tmp_path / "run.nc.parts").exists()
 
 
@@ -107,7 +105,7 @@ def test_metadata_round_trips(m5, tmp_path):
     assert back.attrs["command"] == "activemount sweep ..."
     assert json.loads(back.attrs["fixed_parameters_si"])["c_m1z"] == 30.0
     assert back.attrs["activemount_version"] == am.__version__
-    assert back["amplitude_m"].attrs["units"] == "m"
+    assert back["response_re_m"].attrs["units"] == "m"
     assert np.array_equal(back["rms_m"].values, ds["rms_m"].values)
     assert (tmp_path / "s.csv").read_text().splitlines()[0].startswith("k_m2z,freq,position")
 

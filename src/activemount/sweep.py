@@ -153,7 +153,8 @@ def _output_layout(model, spec: SweepSpec):
     if spec.quantity == "modes":
         return {"natural_frequency_hz": ("mode",)}
     if spec.quantity == "response":
-        return {"amplitude_m": ("position",), "phase_deg": ("position",), "rms_m": ("position",)}
+        return {"response_re_m": ("position",), "response_im_m": ("position",),
+                "rms_m": ("position",)}
     if spec.quantity == "control-force":
         return {"force_amplitude_n": ("case",), "force_phase_deg": ("case",)}
     return {"force_amplitude_n": ("case",), "force_phase_deg": ("case",),
@@ -182,9 +183,9 @@ def evaluate_chunk(topology: str, params: np.ndarray, freq_hz: np.ndarray, quant
     u = model.input_vector(force)
     if quantity == "response":
         shape = (ns, omega.size, pos_idx.size)
-        amp, phase, rms = np.empty(shape), np.empty(shape), np.empty(shape)
-        k.response_batch(omega, params, u, pos_idx, amp, phase, rms)
-        return {"amplitude_m": amp, "phase_deg": phase, "rms_m": rms}
+        re, im, rms = np.empty(shape), np.empty(shape), np.empty(shape)
+        k.response_batch(omega, params, u, pos_idx, re, im, rms)
+        return {"response_re_m": re, "response_im_m": im, "rms_m": rms}
     act = actuator or model.actuators[0]
     ua = np.zeros(k.NINPUT, np.complex128)
     ua[k.INPUT_NAMES.index(act)] = 1.0
@@ -283,7 +284,8 @@ def sweep(model, vary: dict | list, freq="400", quantity: str = "response", posi
     freq : str
         ``START:STOP:N[:log]`` in Hz, or one value (ignored for ``quantity="modes"``).
     quantity : {"response", "control-force", "cases", "modes"}
-        Fundamental amplitude/phase and RMS per position; the Case 1-4 zeroing forces; those
+        Fundamental phasor (``response_re_m`` + i ``response_im_m``, phase relative to the
+        excitation) and RMS per position; the Case 1-4 zeroing forces; those
         plus RMS before/after per position; undamped natural frequencies.
     positions : sequence of str, optional
         Positions reported (default all).
@@ -470,7 +472,7 @@ def sweep(model, vary: dict | list, freq="400", quantity: str = "response", posi
 
 
 def _units(name: str) -> str:
-    return {"amplitude_m": "m", "rms_m": "m", "rms_before_m": "m", "rms_after_m": "m",
+    return {"response_re_m": "m", "response_im_m": "m", "rms_m": "m", "rms_before_m": "m", "rms_after_m": "m",
             "phase_deg": "deg", "force_phase_deg": "deg", "force_amplitude_n": "N",
             "natural_frequency_hz": "Hz"}[name]
 
