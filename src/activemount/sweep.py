@@ -450,6 +450,12 @@ def sweep(model, vary: dict | list, freq="400", quantity: str = "response", posi
         arr = arr.reshape(shape)
         dvars[name] = (lead + dims, arr, {"units": _units(name)})
     ds = xr.Dataset(dvars, coords=coords)
+    from .params import KIND_UNITS
+
+    for r in ranges:
+        ds[r.name].attrs["units"] = KIND_UNITS[model.params.kinds[r.name]]
+    if "freq" in ds.coords:
+        ds["freq"].attrs["units"] = "Hz"
     ds.attrs.update({
         "title": f"activemount sweep of {model.topology}: {quantity}",
         "topology": model.topology, "derivation_hash": k.DERIVATION_HASH,
