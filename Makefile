@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 AM := $(VENV)/bin/activemount
 STAMP := $(VENV)/.installed
 
-.PHONY: run docs check install derive check-derive test lint bench clean
+.PHONY: run docs check install derive check-derive test lint bench clean notebooks
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -38,7 +38,10 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 lint: $(STAMP)
-	$(PY) -m ruff check src derivation tests bench
+	$(PY) -m ruff check src derivation tests bench tools
+
+notebooks: $(STAMP)    ## execute every notebooks/*.ipynb top to bottom (exit 1 on a failure)
+	$(PY) tools/run_notebooks.py
 
 clean:
 	rm -rf build dist *.egg-info .pytest_cache .ruff_cache

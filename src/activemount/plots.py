@@ -160,3 +160,755 @@ def _quadratic(result):
     from .model import Model
 
     return Model(result.topology).kernels.OUTPUT_IS_QUADRATIC
+
+
+# --- notebooks: topology sketch, frequency responses, secondary-path cases ----------------------
+
+_SKETCH_OPS = {"Add": lambda a, b: a + b, "Sub": lambda a, b: a - b, "Mult": lambda a, b: a * b,
+               "Div": lambda a, b: a / b, "Pow": lambda a, b: a ** b}
+
+
+def _eval_expr(text, values: dict) -> float:
+    """Value [SI] of a topology expression such as ``-l_s2`` or ``l_r4/2`` (numbers, parameter
+    names, + - * / **; no sympy needed)."""
+    import ast
+
+    def ev(node):
+        if isinstance(node, ast.Expression):
+            return ev(node.body)
+        if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
+            return float(node.value)
+        if isinstance(node, ast.Name):
+            if node.id not in values:
+                raise ValueError(f"topology expression {text!r}: unknown parameter {node.id!r}")
+            return float(values[node.id])
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub | ast.UAdd):
+            v = ev(node.operand)
+            return -v if isinstance(node.op, ast.USub) else v
+        if isinstance(node, ast.BinOp) and type(node.op).__name__ in _SKETCH_OPS:
+            return _SKETCH_OPS[type(node.op).__name__](ev(node.left), ev(node.right))
+        raise ValueError(f"topology expression {text!r}: only numbers, parameters and "
+                         f"+ - * / ** can be drawn")
+
+    return ev(ast.parse(str(text).replace("^", "**"), mode="eval"))
+
+
+def _read_topology(topology) -> dict:
+    import tomllib
+    from collections.abc import Mapping
+
+    if isinstance(topology, Mapping):
+        return dict(topology)
+    if hasattr(topology, "source_text"):  # derivation.Topology (duck-typed: no import)
+        return tomllib.loads(topology.source_text)
+    path = Path(topology)
+    if not path.is_file():
+        raise ValueError(f"topology {str(topology)!r}: give a topology file "
+                         f"(e.g. derivation/topologies/paper-5dof.toml), its parsed TOML "
+                         f"or a derivation Topology")
+    return tomllib.loads(path.read_text(encoding="utf-8"))
+
+
+def _spring_xy(a, b, coils=5, width=0.006):
+    """Polyline of a zigzag spring-damper symbol from a to b (coordinates [m])."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    d = b - a
+    length = float(np.hypot(*d)) or 1.0
+    t = d / length
+    n = np.array([-t[1], t[0]])
+    s = np.concatenate([[0.0, 0.3], np.linspace(0.3, 0.7, 2 * coils + 1)[1:-1], [0.7, 1.0]])
+    off = np.zeros_like(s)
+    off[2:-2] = width * np.where(np.arange(s.size - 4) % 2 == 0, 1.0, -1.0)
+    pts = a[None, :] + s[:, None] * d[None, :] + off[:, None] * n[None, :]
+    return pts[:, 0], pts[:, 1]
+
+
+def topology_sketch(topology, params=None, title="", path=None):
+    """Sketch of a topology file: bodies, attachment points, elements, loads and positions.
+
+    Rigid bodies (with a pitch DOF) are rectangles around their points with the centre of
+    gravity marked; point masses are squares at their CG.  Attachment points sit at their
+    offsets from the CG evaluated at ``params`` (to scale).  The file gives no offsets between
+    bodies, so bodies are stacked by their distance from ground (point masses between the
+    bodies they connect) and shifted sideways so that the elements are as vertical as
+    possible (least squares).  Elements are spring-damper symbols labelled with the
+    directions in which they have stiffness or damping; excitations (red) and actuators
+    (green) are arrows in their positive direction with the tail at the point of application
+    (an actuator across two points: +f on ``a``, -f on ``b``); named positions are red
+    diamonds at the point whose displacement they measure.
+
+    Parameters
+    ----------
+    topology : str, Path, mapping or derivation.Topology
+        A topology TOML file, its parsed contents, or an object with ``source_text``.
+    params : mapping, optional
+        Parameter name -> SI value [kg, kg m^2, N/m, N s/m, m]; default Table 1.
+    title : str, optional
+    path : str or Path, optional
+        Write the figure there (PNG) and close it.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Axes in mm: x to the right, z up.
+    """
+    import textwrap
+
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import FancyArrowPatch, Patch, Rectangle
+
+    plt = _plt()
+    raw = _read_topology(topology)
+    kinds = dict(raw.get("parameters", {}))
+    if params is None:
+        from .params import default_parameters
+
+        params = default_parameters(list(kinds), list(kinds.values()))
+    values = {k: float(v) for k, v in dict(params).items()}
+    bodies = {b["name"]: b for b in raw["bodies"]}
+    rigid = {n: "pitch" in b.get("dofs", {}) for n, b in bodies.items()}
+    dof_owner = {sym: (n, axis) for n, b in bodies.items() for axis, sym in b["dofs"].items()}
+    pts = {n: (p["body"], _eval_expr(p.get("x", "0"), values), _eval_expr(p.get("z", "0"), values))
+           for n, p in raw["points"].items()}
+    elements = raw.get("elements", [])
+
+    def owner(point):
+        return "ground" if point == "ground" else pts[point][0]
+
+    # vertical order: graph distance from ground; point masses between their neighbours
+    adj = {n: set() for n in [*bodies, "ground"]}
+    for e in elements:
+        a, b = owner(e["a"]), owner(e["b"])
+        if a != b:
+            adj[a].add(b)
+            adj[b].add(a)
+    dist, todo = {"ground": 0}, ["ground"]
+    while todo:
+        cur = todo.pop(0)
+        for nxt in sorted(adj[cur]):
+            if nxt not in dist:
+                dist[nxt] = dist[cur] + 1
+                todo.append(nxt)
+    level = {n: float(dist.get(n, max(dist.values()) + 1)) for n in bodies}
+    level["ground"] = 0.0
+    for _ in range(50):
+        for n in bodies:
+            if not rigid[n] and adj[n]:
+                level[n] = float(np.mean([level[m] for m in adj[n]]))
+    rows = sorted({round(v, 6) for v in level.values()})
+    half = {n: (max([abs(z) for b, _, z in pts.values() if b == n] + [0.0]) + 0.016
+                if rigid[n] else 0.008) for n in bodies}
+    row_half = {r: max([half[n] for n in bodies if round(level[n], 6) == r] + [0.0]) for r in rows}
+    row_z, z = {}, 0.0
+    for i, r in enumerate(rows):
+        z = 0.0 if i == 0 else z + row_half[rows[i - 1]] + 0.07 + row_half[r]
+        row_z[r] = z
+    body_z = {n: row_z[round(level[n], 6)] for n in bodies}
+    # sideways: elements between bodies as vertical as possible (the first body pinned)
+    names = list(bodies)
+    eqs, rhs = [], []
+    for e in elements:
+        if "ground" in (e["a"], e["b"]) or owner(e["a"]) == owner(e["b"]):
+            continue
+        row = np.zeros(len(names))
+        row[names.index(owner(e["a"]))] += 1.0
+        row[names.index(owner(e["b"]))] -= 1.0
+        eqs.append(row)
+        rhs.append(pts[e["b"]][1] - pts[e["a"]][1])
+    for i in range(len(names)):
+        row = np.zeros(len(names))
+        row[i] = 1.0 if i == 0 else 1e-3
+        eqs.append(row)
+        rhs.append(0.0)
+    body_x = dict(zip(names, np.linalg.lstsq(np.array(eqs), np.array(rhs), rcond=None)[0],
+                      strict=True))
+
+    def xy(point):
+        b, ox, oz = pts[point]
+        return np.array([body_x[b] + ox, body_z[b] + oz])
+
+    mm = 1e3
+    fig, ax = plt.subplots(figsize=(10, 6.5))
+    all_x = [xy(p)[0] for p in pts] + list(body_x.values())
+    x0, x1 = min(all_x) - 0.04, max(all_x) + 0.04
+    # ground
+    ax.fill_between([x0 * mm, x1 * mm], -12, 0, facecolor="none", hatch="////", edgecolor="0.5",
+                    lw=0)
+    ax.plot([x0 * mm, x1 * mm], [0, 0], color="0.3", lw=1.2)
+    # bodies
+    for n, b in bodies.items():
+        X, Z = body_x[n], body_z[n]
+        if rigid[n]:
+            xs = [X] + [xy(p)[0] for p, v in pts.items() if v[0] == n]
+            left, right = min(xs) - 0.02, max(xs) + 0.02
+            ax.add_patch(Rectangle((left * mm, (Z - half[n]) * mm), (right - left) * mm,
+                                   2 * half[n] * mm, facecolor="0.92", edgecolor="0.2", lw=1.0,
+                                   zorder=1))
+            ax.plot(X * mm, Z * mm, marker="o", ms=9, mfc="white", mec="k", zorder=4)
+            ax.plot(X * mm, Z * mm, marker="+", ms=9, color="k", zorder=5)
+            ax.text((left + 0.04) * mm, (Z + half[n] - 0.002) * mm,
+                    f"{n} ({b['mass']}, {b.get('inertia', '')})", fontsize=7, ha="left",
+                    va="top", zorder=6)
+        else:
+            ax.plot(X * mm, Z * mm, marker="s", ms=11, color="0.35", zorder=4)
+            ax.text((X - 0.012) * mm, Z * mm, f"{n}\n{b['mass']}", fontsize=7, ha="right",
+                    va="center", zorder=6)
+    # elements
+    for e in elements:
+        a = xy(e["a"])
+        b = np.array([a[0], 0.0]) if e["b"] == "ground" else xy(e["b"])
+        ax.plot(*(c * mm for c in _spring_xy(a, b)), color="C0", lw=1.3, zorder=2)
+        dirs = [lab for lab, keys in (("z", ("kz", "cz")), ("x", ("kx", "cx")),
+                                      ("zx", ("kzx", "czx")))
+                if any(_eval_expr(e.get(k, "0"), values) != 0 for k in keys)]
+        mid = (a + b) / 2
+        ax.text((mid[0] + 0.012) * mm, mid[1] * mm, f"{e['name']} ({', '.join(dirs) or '-'})",
+                fontsize=7, color="C0", va="center", zorder=6)
+    # attachment points
+    for p in pts:
+        ax.plot(*(xy(p) * mm), marker="o", ms=3.5, color="k", zorder=5)
+    # loads: arrows in the positive direction, tail at the point of application
+    arrow_len = 0.045
+    unit = {"z": np.array([0.0, 1.0]), "x": np.array([1.0, 0.0])}
+
+    def arrow(p, d, color, label):
+        q = p + arrow_len * d
+        ax.annotate("", xy=q * mm, xytext=p * mm, zorder=7,
+                    arrowprops={"arrowstyle": "-|>", "color": color, "lw": 1.8})
+        ax.text(*((q + 0.006 * d + np.array([0.004, 0.0])) * mm), label, color=color,
+                fontsize=8, fontweight="bold", zorder=7)
+
+    for kind, color in (("excitations", "C3"), ("actuators", "C2")):
+        for load in raw.get(kind, []):
+            d = unit[load.get("direction", "z")]
+            if "dof" in load:
+                bname, axis = dof_owner[load["dof"]]
+                p = np.array([body_x[bname], body_z[bname]])
+                if axis == "pitch":
+                    ax.add_patch(FancyArrowPatch(((p[0] + 0.02) * mm, p[1] * mm),
+                                                 (p[0] * mm, (p[1] + 0.02) * mm),
+                                                 connectionstyle="arc3,rad=0.5",
+                                                 arrowstyle="-|>", color=color, lw=1.8,
+                                                 mutation_scale=10, zorder=7))
+                    ax.text((p[0] + 0.02) * mm, (p[1] + 0.02) * mm, load["name"], color=color,
+                            fontsize=8, fontweight="bold")
+                else:
+                    arrow(p, unit[axis], color, load["name"])
+            elif "point" in load:
+                arrow(xy(load["point"]), d, color, load["name"])
+            else:
+                arrow(xy(load["a"]), d, color, f"+{load['name']}")
+                arrow(xy(load["b"]), -d, color, f"-{load['name']}")
+    # named positions
+    import re
+
+    at: dict = {}
+    for name, expr in raw.get("outputs", {}).items():
+        found = re.findall(r"u[zx]\(\s*([A-Za-z_]\w*)\s*\)", str(expr))
+        if found:
+            key = ("point", found[0])
+        else:
+            dofs = [d for d in dof_owner if re.search(rf"\b{re.escape(d)}\b", str(expr))]
+            key = ("body", dof_owner[dofs[0]][0]) if dofs else None
+        if key is not None:
+            at.setdefault(key, []).append(name)
+    for (kind, ref), labels in at.items():
+        p = xy(ref) if kind == "point" else np.array([body_x[ref], body_z[ref]])
+        ax.plot(*(p * mm), marker="D", ms=6, mfc="none", mec="C3", mew=1.5, zorder=6)
+        ax.text((p[0] - 0.006) * mm, (p[1] - 0.006) * mm, ", ".join(labels), color="C3",
+                fontsize=8, ha="right", va="top", zorder=7)
+    handles = [
+        Patch(facecolor="0.92", edgecolor="0.2", label="rigid body (mass, inertia)"),
+        Line2D([], [], marker="o", mfc="white", mec="k", ls="none", ms=8,
+               label="centre of gravity"),
+        Line2D([], [], marker="s", color="0.35", ls="none", ms=8, label="point mass"),
+        Line2D([], [], marker="o", color="k", ls="none", ms=4, label="attachment point"),
+        Line2D([], [], color="C0", lw=1.3, label="element (spring-damper)"),
+        Line2D([], [], color="C3", lw=1.8, marker=">", label="excitation (+ direction)"),
+        Line2D([], [], color="C2", lw=1.8, marker=">", label="actuator (+ direction)"),
+        Line2D([], [], marker="D", mfc="none", mec="C3", ls="none", ms=6,
+               label="named position"),
+        Patch(facecolor="none", edgecolor="0.5", hatch="////", label="ground"),
+    ]
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    ax.set_aspect("equal")
+    ax.set_xlim(x0 * mm, x1 * mm)
+    ax.set_xlabel("x [mm] (offsets from the centres of gravity, to scale)")
+    ax.set_ylabel("z [mm] (bodies stacked, gaps not to scale)")
+    ax.set_title(title or "\n".join(textwrap.wrap(
+        f"Topology {raw.get('name', '')}: {raw.get('description', '')}", 90)), fontsize=10)
+    ax.grid(alpha=0.2)
+    fig.tight_layout()
+    if path is not None:
+        save_atomic(fig, path)
+        plt.close(fig)
+    return fig
+
+
+#: line styles of successive series (curves that coincide stay visible)
+_LINESTYLES = ("-", "--", "-.", ":")
+
+
+def _as_series(responses) -> dict:
+    from collections.abc import Mapping
+
+    if isinstance(responses, Mapping):
+        return dict(responses)
+    return {getattr(responses, "topology", ""): responses}
+
+
+def _drive(fr) -> complex:
+    """Amplitude [N] of the single non-zero input of a frequency response."""
+    live = [(n, a) for n, a in fr.inputs.items() if a != 0]
+    if len(live) != 1:
+        raise ValueError(f"an FRF needs exactly one non-zero input, got "
+                         f"{', '.join(n for n, _ in live) or 'none'}")
+    return complex(live[0][1])
+
+
+def _mark(ax, modes=None, mark_hz=None, color="0.5", label="natural frequencies",
+          xlim=None):
+    """Dotted lines at natural frequencies [Hz] (> 0, inside xlim), dashed at mark_hz."""
+    done = False
+    for f in np.atleast_1d(modes if modes is not None else []):
+        if f > 0 and (xlim is None or xlim[0] <= f <= xlim[1]):
+            ax.axvline(f, color=color, ls=":", lw=1.0, label=None if done else label)
+            done = True
+    if mark_hz is not None:
+        ax.axvline(mark_hz, color="k", ls="--", lw=0.9, label=f"{mark_hz:g} Hz")
+
+
+def _phase_deg(z):
+    """Phase [deg] in (-180, 180] with NaN at the wraps (no vertical lines when plotted)."""
+    ph = np.degrees(np.angle(z))
+    jump = np.abs(np.diff(ph)) > 180
+    ph = ph.astype(float).copy()
+    ph[1:][jump] = np.nan
+    return ph
+
+
+def _grid(ax, xlim=None):
+    """Frequency axis limits [Hz], major and faint minor grid, plain frequency labels
+    (1, 10, 100 or 20, 50, 200, ...)."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
+
+    if xlim is not None:
+        ax.set_xlim(*xlim)
+    ax.grid(alpha=0.3, which="major")
+    ax.grid(alpha=0.08, which="minor")
+    if ax.get_xscale() == "log":
+        lo, hi = ax.get_xlim()
+        if hi / lo <= 300:
+            ticks = [m * 10.0**e for e in range(-2, 7) for m in (1, 2, 5) if lo <= m * 10.0**e <= hi]
+            ax.xaxis.set_major_locator(FixedLocator(ticks))
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+
+
+def frf(responses, positions=None, modes=None, mark_hz=400.0, title="", path=None):
+    """Magnitude [µm/N] and phase [deg] of the fundamental of named positions over frequency.
+
+    Each response is divided by its single non-zero input (the excitation W, or one actuator
+    with ``force=0``), so the curves are receptances y/F on log-log (magnitude) and log-linear
+    (phase) axes.
+
+    Parameters
+    ----------
+    responses : FrequencyResponse or mapping of str to FrequencyResponse
+        One response: all positions on one magnitude and one phase axis.  Several (label ->
+        response, e.g. one per topology): one row per position, one curve per response.
+    positions : sequence of str, optional
+        Default: every position with a non-zero fundamental (P5_horiz, a pure product of
+        displacements, has none).
+    modes : sequence of float or mapping of str to sequence of float, optional
+        Undamped natural frequencies [Hz] to mark with dotted lines (per response label when
+        a mapping; zero-stiffness modes at 0 Hz are left out of the log axis).
+    mark_hz : float or None
+        A frequency [Hz] to mark with a dashed line (default the paper's 400 Hz).
+    title : str, optional
+    path : str or Path, optional
+        Write the figure there (PNG) and close it.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    plt = _plt()
+    series = _as_series(responses)
+    first = next(iter(series.values()))
+    if positions is None:
+        positions = [p for p in first.outputs if np.any(np.abs(first[p]) > 0)]
+    positions = list(positions)
+    multi = len(series) > 1
+    mode_map = modes if isinstance(modes, dict) else {lab: modes for lab in series}
+    colors = {lab: f"C{i}" for i, lab in enumerate(series)}
+    styles = {lab: _LINESTYLES[i % len(_LINESTYLES)] for i, lab in enumerate(series)}
+    if multi:
+        fig, axes = plt.subplots(len(positions), 2, figsize=(11, 2.3 * len(positions) + 0.6),
+                                 sharex=True, squeeze=False)
+        pairs = [(axes[i, 0], axes[i, 1], [p]) for i, p in enumerate(positions)]
+    else:
+        fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True, squeeze=False)
+        pairs = [(axes[0, 0], axes[1, 0], positions)]
+    for ax_m, ax_p, names in pairs:
+        for lab, fr in series.items():
+            f = fr.freq
+            drive = _drive(fr)
+            for k, name in enumerate(names):
+                h = fr[name] / drive
+                color = colors[lab] if multi else f"C{k}"
+                label = lab if multi else POSITION_LABELS.get(name, name)
+                ls = styles[lab] if multi else "-"
+                ax_m.loglog(f, np.abs(h) * 1e6, color=color, ls=ls, lw=1.2, label=label)
+                ax_p.semilogx(f, _phase_deg(h), color=color, ls=ls, lw=1.0, label=label)
+        xlim = (first.freq.min(), first.freq.max())
+        for ax in (ax_m, ax_p):
+            for i, lab in enumerate(series):
+                _mark(ax, mode_map.get(lab), mark_hz if i == 0 else None,
+                      color=colors[lab] if multi else "0.5",
+                      label=f"natural frequencies ({lab})" if multi else "natural frequencies",
+                      xlim=xlim)
+            _grid(ax, xlim)
+        ax_m.set_ylabel("|y / F| [µm/N]")
+        ax_p.set_ylabel("phase [deg]")
+        ax_p.set_yticks([-180, -90, 0, 90, 180])
+        if multi:
+            ax_m.set_title(f"{POSITION_LABELS.get(names[0], names[0])}: magnitude", fontsize=9,
+                           loc="left")
+            ax_p.set_title("phase", fontsize=9, loc="left")
+        else:
+            ax_m.set_title("magnitude", fontsize=9, loc="left")
+            ax_p.set_title("phase (relative to the input force)", fontsize=9, loc="left")
+    for ax in axes[-1]:
+        ax.set_xlabel("frequency [Hz]")
+    axes[0, 0].legend(fontsize=7, loc="lower left")
+    fig.suptitle(title or "frequency response", fontsize=11)
+    fig.tight_layout()
+    if path is not None:
+        save_atomic(fig, path)
+        plt.close(fig)
+    return fig
+
+
+def transmissibility(responses, pairs=(("P1", "P4"), ("P2", "P5_vert")), modes=None,
+                     mark_hz=400.0, title="", path=None):
+    """Source -> receiver transmissibility |y_receiver / y_source| [m/m] over frequency.
+
+    Parameters
+    ----------
+    responses : FrequencyResponse or mapping of str to FrequencyResponse
+        One curve per response (e.g. per topology), all driven by the same single input.
+    pairs : sequence of (str, str)
+        (source position, receiver position); one panel each.  Default the vertical path
+        P1 -> P4 and the horizontal path P2 -> P5_vert.
+    modes : sequence of float or mapping of str to sequence of float, optional
+        Natural frequencies [Hz] to mark (as in :func:`frf`).
+    mark_hz : float or None
+        Frequency [Hz] marked with a dashed line.
+    title : str, optional
+    path : str or Path, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    plt = _plt()
+    series = _as_series(responses)
+    mode_map = modes if isinstance(modes, dict) else {lab: modes for lab in series}
+    fig, axes = plt.subplots(1, len(pairs), figsize=(5.5 * len(pairs), 4.2), squeeze=False)
+    for ax, (src, rcv) in zip(axes[0], pairs, strict=True):
+        for i, (lab, fr) in enumerate(series.items()):
+            ratio = np.abs(fr[rcv]) / np.abs(fr[src])
+            ax.loglog(fr.freq, ratio, color=f"C{i}", ls=_LINESTYLES[i % len(_LINESTYLES)], lw=1.3,
+                      label=lab)
+            xlim = (fr.freq.min(), fr.freq.max())
+            _mark(ax, mode_map.get(lab), mark_hz if i == 0 else None, color=f"C{i}",
+                  label=f"natural frequencies ({lab})", xlim=xlim)
+        ax.axhline(1.0, color="0.3", lw=0.8, label="receiver = source")
+        ax.set_xlabel("frequency [Hz]")
+        ax.set_ylabel(f"|{rcv} / {src}| [m/m]")
+        ax.set_title(f"{rcv} / {src}", fontsize=10)
+        _grid(ax, xlim)
+        ax.legend(fontsize=7, loc="lower left")
+    fig.suptitle(title or "transmissibility, source -> receiver", fontsize=11)
+    fig.tight_layout()
+    if path is not None:
+        save_atomic(fig, path)
+        plt.close(fig)
+    return fig
+
+
+def control_force_sweep(freq_hz, forces, excitation_n=10.0, mark_hz=400.0, title="",
+                        path=None):
+    """Amplitude [N] and phase [deg] of the zeroing control force of each case vs frequency.
+
+    Parameters
+    ----------
+    freq_hz : array_like (NF,)
+        Frequencies [Hz].
+    forces : mapping of str to array_like (NF,) complex
+        Label (e.g. ``"Case 1: zero P1"``) -> complex force amplitude [N]; NaN where the
+        target is not controllable.
+    excitation_n : float or None
+        Excitation amplitude [N], drawn as a reference line on the amplitude axis.
+    mark_hz : float or None
+        Frequency [Hz] marked with a dashed line.
+    title : str, optional
+    path : str or Path, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    plt = _plt()
+    f = np.asarray(freq_hz, float)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    for i, (lab, F) in enumerate(forces.items()):
+        F = np.asarray(F, complex)
+        ax1.loglog(f, np.abs(F), color=f"C{i}", lw=1.3, label=lab)
+        ax2.semilogx(f, _phase_deg(F), color=f"C{i}", lw=1.0, label=lab)
+    if excitation_n is not None:
+        ax1.axhline(excitation_n, color="0.3", lw=0.9, ls="-.",
+                    label=f"excitation amplitude {excitation_n:g} N")
+    for ax in (ax1, ax2):
+        _mark(ax, None, mark_hz)
+        _grid(ax, (f.min(), f.max()))
+    ax1.set_ylabel("|f_ac| [N]")
+    ax2.set_ylabel("phase of f_ac [deg]")
+    ax2.set_yticks([-180, -90, 0, 90, 180])
+    ax2.set_xlabel("frequency [Hz]")
+    ax1.legend(fontsize=7, loc="best")
+    ax1.set_title("amplitude", fontsize=9, loc="left")
+    ax2.set_title("phase (relative to the excitation W cos ωt)", fontsize=9, loc="left")
+    fig.suptitle(title or "control force that zeroes each target", fontsize=11)
+    fig.tight_layout()
+    if path is not None:
+        save_atomic(fig, path)
+        plt.close(fig)
+    return fig
+
+
+def controlled_response_sweep(freq_hz, outputs, before, after, positions=None, mark_hz=400.0,
+                              floor=1e-9, title="", path=None):
+    """Steady-state RMS [µm] of every position before and after control, vs frequency.
+
+    Parameters
+    ----------
+    freq_hz : array_like (NF,)
+        Frequencies [Hz].
+    outputs : sequence of str
+        Position names, the columns of ``before`` and ``after``.
+    before : array_like (NF, NOUT)
+        RMS without control [m].
+    after : mapping of str to array_like (NF, NOUT)
+        Label (e.g. a case) -> RMS with that control [m].
+    positions : sequence of str, optional
+        Panels to draw (default every output).
+    mark_hz : float or None
+        Frequency [Hz] marked with a dashed line.
+    floor : float
+        Values below ``floor`` times the uncontrolled RMS (a zeroed target: round-off) are
+        left out of the log axis.
+    title : str, optional
+    path : str or Path, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    plt = _plt()
+    f = np.asarray(freq_hz, float)
+    outputs = list(outputs)
+    positions = list(positions or outputs)
+    before = np.asarray(before, float)
+    ncol = 2
+    nrow = -(-len(positions) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(11, 2.6 * nrow + 0.8), sharex=True,
+                             squeeze=False)
+    for ax, name in zip(axes.flat, positions, strict=False):
+        j = outputs.index(name)
+        ax.loglog(f, before[:, j] * 1e6, color="k", lw=1.6, label="before control")
+        for i, (lab, a) in enumerate(after.items()):
+            y = np.asarray(a, float)[:, j].copy()
+            y[y < floor * before[:, j]] = np.nan
+            ax.loglog(f, y * 1e6, color=f"C{i}", lw=1.0, label=lab)
+        _mark(ax, None, mark_hz)
+        ax.set_title(POSITION_LABELS.get(name, name), fontsize=9, loc="left")
+        ax.set_ylabel("RMS [µm]")
+        _grid(ax, (f.min(), f.max()))
+    for ax in axes.flat[len(positions):]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("frequency [Hz]")
+    axes[0, 0].legend(fontsize=7, loc="lower left")
+    fig.suptitle(title or "steady-state RMS before and after control", fontsize=11)
+    fig.tight_layout()
+    if path is not None:
+        save_atomic(fig, path)
+        plt.close(fig)
+    return fig
+
+
+def change_bars(names, panels, title="", path=None):
+    """Grouped bars of the RMS change after control [%] per position, one panel per group.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Positions (bar groups).
+    panels : mapping of str to mapping of str to array_like
+        Panel title (e.g. ``"Case 1"``) -> series label (e.g. ``"ours"``, ``"paper"``) ->
+        change [%] per position, (after - before) / before x 100; NaN for no value.
+    title : str, optional
+    path : str or Path, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Symmetric-log y axis: -100 % is a perfect reduction, increases can be large.
+    """
+    plt = _plt()
+    names = list(names)
+    x = np.arange(len(names))
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.4 * len(panels) + 0.6),
+                             sharex=True, squeeze=False)
+    for ax, (ptitle, series) in zip(axes[:, 0], panels.items(), strict=True):
+        width = 0.8 / max(len(series), 1)
+        for i, (lab, vals) in enumerate(series.items()):
+            v = np.asarray(vals, float)
+            ax.bar(x - 0.4 + (i + 0.5) * width, np.nan_to_num(v, nan=0.0), width,
+                   color=f"C{i}" if i else "C3", label=lab)
+        ax.axhline(0, color="k", lw=0.8)
+        ax.axhline(-100, color="0.4", lw=0.8, ls=":", label="-100 % (zeroed)")
+        ax.set_yscale("symlog", linthresh=10)
+        ax.set_ylabel("RMS change [%]")
+        ax.set_title(ptitle, fontsize=9, loc="left")
+        ax.grid(alpha=0.3, axis="y")
+        ax.legend(fontsize=7, loc="upper left", ncol=len(series) + 1)
+    axes[-1, 0].set_xticks(x, names)
+    axes[-1, 0].set_xlabel("position")
+    fig.suptitle(title or "RMS change after control", fontsize=11)
+    fig.tight_layout()
+    if path is not None:
+        save_atomic(fig, path)
+        plt.close(fig)
+    return fig
+
+
+def failure_bars(report, title="", path=None):
+    """RMS per position [µm]: uncontrolled, healthy control and damaged control (log scale).
+
+    Parameters
+    ----------
+    report : FailureReport
+        From :func:`activemount.optimize.failure_analysis`.
+    """
+    plt = _plt()
+    rows = report.to_table()
+    names = [r["position"] for r in rows]
+    x = np.arange(len(names))
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    for off, key, label, color in ((-0.27, "rms_uncontrolled_um", "uncontrolled", "0.6"),
+                                   (0.0, "rms_healthy_um", "healthy (both actuators)", "C2"),
+                                   (0.27, "rms_damaged_um", "damaged (vertical off)", "C3")):
+        ax.bar(x + off, [max(r[key], 1e-12) for r in rows], 0.27, label=label, color=color)
+    ax.set_xticks(x, names)
+    ax.set_yscale("log")
+    ax.set_xlabel("position")
+    ax.set_ylabel("steady-state RMS [µm]")
+    ax.set_title(title or f"least-squares control at {report.freq_hz:g} Hz", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    if path is not None:
+        save_atomic(fig, path)
+        plt.close(fig)
+    return fig
+
+
+def authority_curve(sweep_result, title="", path=None):
+    """Objective of the damaged model relative to the healthy one vs vertical authority."""
+    plt = _plt()
+    rows = sweep_result.to_table()
+    a = [r["authority"] for r in rows]
+    ratio = [r["objective_over_healthy"] for r in rows]
+    fig, ax = plt.subplots(figsize=(7, 3.4))
+    ax.semilogy(a, ratio, "o-", color="C3", label="J(damaged) / J(healthy)")
+    ax.axhline(1.0, color="k", lw=0.8, ls="--", label="healthy")
+    ax.set_xlabel("vertical actuator authority [-] (0 = failed, 1 = healthy)")
+    ax.set_ylabel("objective ratio [-]")
+    ax.set_title(title or f"force-limited control at {sweep_result.freq_hz:g} Hz", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    if path is not None:
+        save_atomic(fig, path)
+        plt.close(fig)
+    return fig
+
+
+def sweep_map(da, x, y, title="", cbar_label="", log_color=True, contour=None, path=None):
+    """2-D colour map of a swept quantity (an xarray DataArray with dims ``x`` and ``y``).
+
+    Parameters
+    ----------
+    da : xarray.DataArray
+    x, y : str
+        Dimension names for the horizontal and vertical axes (e.g. "freq", "k_m2z").
+    contour : float, optional
+        Draw the iso-line of this value (e.g. the feasibility limit).
+    """
+    plt = _plt()
+    from matplotlib.colors import LogNorm
+
+    d = da.transpose(y, x)
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    vals = np.asarray(d.values, dtype=float)
+    norm = LogNorm(vmin=np.nanmin(vals[vals > 0]), vmax=np.nanmax(vals)) if log_color else None
+    mesh = ax.pcolormesh(d[x].values, d[y].values, vals, shading="auto", norm=norm,
+                         cmap="viridis")
+    if contour is not None:
+        cs = ax.contour(d[x].values, d[y].values, vals, levels=[contour], colors="w",
+                        linewidths=1.5)
+        ax.clabel(cs, fmt=lambda v: f"{v:g}", fontsize=8)
+    cb = fig.colorbar(mesh, ax=ax)
+    cb.set_label(cbar_label or da.name or "")
+    units = {"freq": "Hz"}
+    ax.set_xlabel(f"{x} [{units.get(x, d[x].attrs.get('units', 'SI'))}]")
+    ax.set_ylabel(f"{y} [{d[y].attrs.get('units', 'SI')}]")
+    for name in (x, y):
+        vals_ax = d[name].values
+        if vals_ax.min() > 0 and vals_ax.max() / vals_ax.min() > 20:
+            (ax.set_xscale if name == x else ax.set_yscale)("log")
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    if path is not None:
+        save_atomic(fig, path)
+        plt.close(fig)
+    return fig
+
+
+def failure_frequency(freqs, healthy_forces, damaged_force, ratio_healthy, ratio_damaged,
+                      path=None):
+    """Forces [N] and objective ratio [-] of healthy vs damaged control over frequency [Hz]."""
+    plt = _plt()
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    ax1.loglog(freqs, healthy_forces[:, 0], color="C2", label="healthy: f_ac1 (horizontal)")
+    ax1.loglog(freqs, healthy_forces[:, 1], color="C2", ls="--",
+               label="healthy: f_ac2 (vertical)")
+    ax1.loglog(freqs, damaged_force, color="C3", label="damaged: f_ac1 alone")
+    ax1.set_ylabel("force amplitude [N]")
+    ax1.legend(fontsize=8)
+    ax2.loglog(freqs, ratio_healthy, color="C2", label="healthy")
+    ax2.loglog(freqs, ratio_damaged, color="C3", label="damaged")
+    ax2.set_ylabel("J(controlled) / J(uncontrolled) [-]")
+    ax2.set_xlabel("frequency [Hz]")
+    ax2.legend(fontsize=8)
+    for ax in (ax1, ax2):
+        ax.grid(alpha=0.3, which="both")
+    fig.suptitle("least-squares control over P1, P4, P2, P5_vert, W = 10 N", fontsize=11)
+    fig.tight_layout()
+    if path is not None:
+        save_atomic(fig, path)
+        plt.close(fig)
+    return fig
