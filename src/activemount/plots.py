@@ -37,6 +37,16 @@ def save_atomic(fig, path) -> Path:
     return path
 
 
+def _finish(fig, path, layout: bool = True):
+    """Lay out, save atomically when ``path`` is given (then close), return the figure."""
+    if layout:
+        fig.tight_layout()
+    if path is not None:
+        save_atomic(fig, path)
+        _plt().close(fig)
+    return fig
+
+
 def time_traces(before, after=None, window=(4.0, 4.05), positions=None, title="", path=None):
     """Steady-state time traces per position, before (and after) control (Figures 8, 10-13).
 
@@ -66,11 +76,7 @@ def time_traces(before, after=None, window=(4.0, 4.05), positions=None, title=""
     axes[-1, 0].set_xlabel("time [s]")
     if title:
         fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
-    if path is not None:
-        save_atomic(fig, path)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path)
 
 
 def rms_bars(names, before_um, after_um, title="", path=None):
@@ -87,11 +93,7 @@ def rms_bars(names, before_um, after_um, title="", path=None):
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    if path is not None:
-        save_atomic(fig, path)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path)
 
 
 def error_convergence(result, title="", path=None):
@@ -115,11 +117,7 @@ def error_convergence(result, title="", path=None):
         ax.grid(alpha=0.3)
     ax2.legend(loc="lower left", fontsize=8)
     fig.suptitle(title or f"{result.settings.algorithm}: error convergence", fontsize=11)
-    fig.tight_layout()
-    if path is not None:
-        save_atomic(fig, path)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path)
 
 
 def spectra(result, positions=None, band=(300.0, 500.0), seconds=1.0, title="", path=None):
@@ -149,11 +147,7 @@ def spectra(result, positions=None, band=(300.0, 500.0), seconds=1.0, title="", 
     axes[-1, 0].set_xlabel("frequency [Hz]")
     fig.suptitle(title or "amplitude spectra (Hann window, last "
                  f"{seconds:g} s)", fontsize=11)
-    fig.tight_layout()
-    if path is not None:
-        save_atomic(fig, path)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path)
 
 
 def _quadratic(result):
@@ -438,11 +432,7 @@ def topology_sketch(topology, params=None, title="", path=None):
     ax.set_title(title or "\n".join(textwrap.wrap(
         f"Topology {raw.get('name', '')}: {raw.get('description', '')}", 90)), fontsize=10)
     ax.grid(alpha=0.2)
-    fig.tight_layout()
-    if path is not None:
-        save_atomic(fig, path)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path)
 
 
 #: line styles of successive series (curves that coincide stay visible)
@@ -583,11 +573,7 @@ def frf(responses, positions=None, modes=None, mark_hz=400.0, title="", path=Non
         ax.set_xlabel("frequency [Hz]")
     axes[0, 0].legend(fontsize=7, loc="lower left")
     fig.suptitle(title or "frequency response", fontsize=11)
-    fig.tight_layout()
-    if path is not None:
-        save_atomic(fig, path)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path)
 
 
 def transmissibility(responses, pairs=(("P1", "P4"), ("P2", "P5_vert")), modes=None,
@@ -631,11 +617,7 @@ def transmissibility(responses, pairs=(("P1", "P4"), ("P2", "P5_vert")), modes=N
         _grid(ax, xlim)
         ax.legend(fontsize=7, loc="lower left")
     fig.suptitle(title or "transmissibility, source -> receiver", fontsize=11)
-    fig.tight_layout()
-    if path is not None:
-        save_atomic(fig, path)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path)
 
 
 def control_force_sweep(freq_hz, forces, excitation_n=10.0, mark_hz=400.0, title="",
@@ -681,11 +663,7 @@ def control_force_sweep(freq_hz, forces, excitation_n=10.0, mark_hz=400.0, title
     ax1.set_title("amplitude", fontsize=9, loc="left")
     ax2.set_title("phase (relative to the excitation W cos ωt)", fontsize=9, loc="left")
     fig.suptitle(title or "control force that zeroes each target", fontsize=11)
-    fig.tight_layout()
-    if path is not None:
-        save_atomic(fig, path)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path)
 
 
 def controlled_response_sweep(freq_hz, outputs, before, after, positions=None, mark_hz=400.0,
@@ -742,11 +720,7 @@ def controlled_response_sweep(freq_hz, outputs, before, after, positions=None, m
         ax.set_xlabel("frequency [Hz]")
     axes[0, 0].legend(fontsize=7, loc="lower left")
     fig.suptitle(title or "steady-state RMS before and after control", fontsize=11)
-    fig.tight_layout()
-    if path is not None:
-        save_atomic(fig, path)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path)
 
 
 def change_bars(names, panels, title="", path=None):
@@ -788,11 +762,7 @@ def change_bars(names, panels, title="", path=None):
     axes[-1, 0].set_xticks(x, names)
     axes[-1, 0].set_xlabel("position")
     fig.suptitle(title or "RMS change after control", fontsize=11)
-    fig.tight_layout()
-    if path is not None:
-        save_atomic(fig, path)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path)
 
 
 def failure_bars(report, title="", path=None):
@@ -819,11 +789,7 @@ def failure_bars(report, title="", path=None):
     ax.set_title(title or f"least-squares control at {report.freq_hz:g} Hz", fontsize=10)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    if path is not None:
-        save_atomic(fig, path)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path)
 
 
 def authority_curve(sweep_result, title="", path=None):
@@ -840,11 +806,7 @@ def authority_curve(sweep_result, title="", path=None):
     ax.set_title(title or f"force-limited control at {sweep_result.freq_hz:g} Hz", fontsize=10)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    if path is not None:
-        save_atomic(fig, path)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path)
 
 
 def sweep_map(da, x, y, title="", cbar_label="", log_color=True, contour=None, path=None):
@@ -881,11 +843,7 @@ def sweep_map(da, x, y, title="", cbar_label="", log_color=True, contour=None, p
         if vals_ax.min() > 0 and vals_ax.max() / vals_ax.min() > 20:
             (ax.set_xscale if name == x else ax.set_yscale)("log")
     ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    if path is not None:
-        save_atomic(fig, path)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path)
 
 
 def failure_frequency(freqs, healthy_forces, damaged_force, ratio_healthy, ratio_damaged,
@@ -907,8 +865,4 @@ def failure_frequency(freqs, healthy_forces, damaged_force, ratio_healthy, ratio
     for ax in (ax1, ax2):
         ax.grid(alpha=0.3, which="both")
     fig.suptitle("least-squares control over P1, P4, P2, P5_vert, W = 10 N", fontsize=11)
-    fig.tight_layout()
-    if path is not None:
-        save_atomic(fig, path)
-        plt.close(fig)
-    return fig
+    return _finish(fig, path)
