@@ -107,3 +107,10 @@ def test_simulate_user_signal_file(capsys, tmp_path):
     a, b = json.loads(out)["rms_before_um"], json.loads(ref_out)["rms_before_um"]
     # linear interpolation of 15 kHz samples of a 400 Hz sine: error ~ (pi f/fs)^2/3 ~ 2e-3
     assert a["P1"] == pytest.approx(b["P1"], rel=5e-3)
+
+
+def test_hold_error_warning(capsys):
+    code, out, err = run(capsys, "simulate", "-t", "paper-5dof", "--fs", "1000", "--json")
+    assert code == 0 and "warning: --fs: at 1000 Hz the input hold changes" in err
+    code, out, err = run(capsys, "simulate", "-t", "paper-5dof", "--json")
+    assert code == 0 and "warning" not in err  # quadratic hold at 15 kHz: ~1e-6

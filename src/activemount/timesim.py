@@ -249,14 +249,16 @@ def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: st
             raise ActivemountError(
                 f"--fs: {fs:g} Hz is below twice the highest excitation frequency "
                 f"({top:g} Hz); use --fs {math.ceil(2.5 * top):d} or more")
-        if top is not None and fs < 20 * top and not _is_sampled(sig):
-            # the discretisation is exact for the held input; the hold itself deviates from a
-            # smooth input by ~ sinc(f/fs) - 1 (ZOH) or (pi f/fs)^3-order (quadratic)
-            err = 1 - np.sinc(top / fs) if hold == "zoh" else (np.pi * top / fs) ** 3 / 12
-            warnings.warn(f"--fs: {fs:g} Hz is under 20x the highest excitation frequency "
-                          f"({top:g} Hz): the input hold deviates from the continuous input by "
-                          f"about {err:.1e} (relative); raise --fs for continuous-time accuracy",
-                          RuntimeWarning, stacklevel=2)
+        if top is not None and not _is_sampled(sig):
+            # the discretisation is exact for the held input; the hold itself changes a tone's
+            # amplitude by 1 - sinc(f/fs) (ZOH) or about (omega dt)^4 / 1000 (quadratic hold,
+            # measured: 8e-7 at 400 Hz and 15 kHz)
+            wdt = 2 * np.pi * top / fs
+            err = 1 - np.sinc(top / fs) if hold == "zoh" else wdt**4 / 1000
+            if err > 1e-4:
+                warnings.warn(f"--fs: at {fs:g} Hz the input hold changes the {top:g} Hz "
+                              f"excitation by about {err:.1e} (relative); raise --fs for "
+                              f"continuous-time accuracy", RuntimeWarning, stacklevel=2)
     modal_result = model.modal
     if modal_result.zero_stiffness:
         fix = modal_result.remedies
