@@ -130,12 +130,14 @@ def main(argv=None):
     except ImportError:
         pass
 
-    # arithmetic of one point (kernel's own loops, counted analytically; real flops):
-    # build kappa 3 n^2; LU: per pivot k, (n-k-1) multipliers (6) + (n-k-1)(n-k) MACs (8),
-    # one reciprocal (~7); back substitution n(n-1)/2 MACs (8) + n products (6);
-    # outputs ~8 per linear-output term.
-    flops = 3 * n * n + sum(6 * (n - kk - 1) + 8 * (n - kk - 1) * (n - kk) + 7
-                            for kk in range(n)) + 4 * n * (n - 1) + 6 * n
+    # arithmetic of one point (the kernel's own loops, counted analytically; real flops):
+    # build the upper triangle of kappa 3 n(n+1)/2; symmetric elimination: per pivot k one
+    # reciprocal (~7), (n-k-1) multipliers (6 + 3 for the growth check), their updates of
+    # the remaining upper triangle and of b, sum over i>k of (n-i+1) complex MACs (8);
+    # back substitution n(n-1)/2 MACs (8) + n products (6); outputs ~8 per term.
+    flops = 3 * n * (n + 1) // 2 + sum(7 + 9 * (n - kk - 1)
+                                      + 8 * sum(n - i + 1 for i in range(kk + 1, n))
+                                      for kk in range(n)) + 4 * n * (n - 1) + 6 * n
     flops += 8 * int(np.count_nonzero(Ls[0])) + 16
     ghz = _cpu_ghz()
     peak_scalar = 2 * ghz * 1e9 * 2 * (os.cpu_count() or 1)  # 2 FMA ports, no SIMD

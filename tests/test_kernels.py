@@ -283,3 +283,23 @@ def test_superposition(top):
         parts = sum(m.frequency_response(freq=freq, force=0.0, controls={a: v}).y1
                     for a, v in controls.items())
         assert np.abs(ctl.y1 - parts).max() < 1e-12 * scale
+
+
+def test_symmetric_solver_falls_back_to_pivoting_at_a_zero_pivot():
+    """kappa_00 = K_00 - w^2 M_00 + i w C_00 vanishes when C_00 = 0 and w^2 = K_00 / M_00:
+    elimination without pivoting would divide by round-off; the kernel must notice (huge
+    multipliers) and re-solve that frequency with partial pivoting."""
+    model = Model("paper-5dof").with_params(c_m1z=0.0, c_m2z=0.0)
+    k = model.kernels
+    w0 = float(np.sqrt(model.K[0, 0] / model.M[0, 0]))
+    omega = np.array([0.5 * w0, w0, 1.5 * w0])
+    u = model.input_vector(10.0)
+    y1 = np.empty((3, k.NOUTPUT), np.complex128)
+    y0 = np.empty((3, k.NOUTPUT))
+    y2 = np.empty_like(y1)
+    n_pivoted = k.frequency_response(omega, model.params.array(), u, y1, y0, y2)
+    assert n_pivoted >= 1
+    for i, w in enumerate(omega):
+        kap = model.K - w**2 * model.M + 1j * w * model.C
+        x = np.linalg.solve(kap, model.B @ u)
+        assert rel_err(y1[i], model.L @ x) < 1e-9
