@@ -101,3 +101,14 @@ def test_failure_cli(capsys):
     assert {r["position"] for r in doc["table"]} >= {"P1", "P2", "P4", "P5_vert"}
     assert main(["failure", "--topology", "paper"]) == 2
     assert "both-active" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv,flag", [
+    (["--authority", "2"], "--authority:"),
+    (["--weights=-1,1,1,1"], "--weights:"),
+    (["--positions", "P1,P9"], "--positions:"),
+])
+def test_failure_cli_errors_name_the_flag(capsys, argv, flag):
+    assert main(["failure", *argv]) == 2
+    err = capsys.readouterr().err
+    assert flag in err and err.count("\n") == 1

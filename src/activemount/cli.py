@@ -397,7 +397,9 @@ def cases_payload(model, freq_hz: float, force_n: float, actuator=None) -> dict:
             "actuator": c.actuator,
             "control_force": {"amplitude_n": c.amplitude_n, "phase_deg": c.phase_deg,
                               "signed_amplitude_n": c.signed_amplitude_n,
-                              "paper_phase_deg": c.paper_phase_deg},
+                              "paper_phase_deg": c.paper_phase_deg,
+                              "over_excitation": (c.amplitude_n / abs(force_n)
+                                                  if force_n else None)},
             "rms_before_um": {n: float(v) * 1e6 for n, v in zip(names, r.rms_before, strict=True)},
             "rms_after_um": {n: float(v) * 1e6 for n, v in zip(names, r.rms_after, strict=True)},
             "change_pct": {n: _json_float(float(v)) for n, v in zip(names, r.change_pct,
@@ -417,8 +419,9 @@ def cmd_cases(args) -> int:
           f"RMS [um], frequency domain")
     for c in out["cases"]:
         f = c["control_force"]
+        ratio = f["amplitude_n"] / abs(args.force) if args.force else float("inf")
         print(f"\nCase {c['case']}: zero {c['target']} ({c['label']}) with {c['actuator']}: "
-              f"{f['amplitude_n']:.4f} N at {f['phase_deg']:.2f} deg "
+              f"{f['amplitude_n']:.4f} N ({ratio:.2f} x W) at {f['phase_deg']:.2f} deg "
               f"(paper convention {f['signed_amplitude_n']:.4f} N, phase "
               f"{f['paper_phase_deg']:.2f} deg)")
         names = list(c["rms_before_um"])
@@ -686,8 +689,18 @@ def cmd_failure(args) -> int:
         except ValueError:
             raise ActivemountError(f"--weights: expected comma-separated numbers, got "
                                    f"{args.weights!r}") from None
-    rep = failure_analysis(args.freq, args.force, tuple(positions), weights, args.authority,
-                           args.force_limit, model=model)
+    try:
+        rep = failure_analysis(args.freq, args.force, tuple(positions), weights,
+                               args.authority, args.force_limit, model=model)
+    except ActivemountError as exc:  # name the CLI flags, not the API fields
+        msg = str(exc)
+        for field, flag in (("authority_vertical", "--authority"), ("positions", "--positions"),
+                            ("weights", "--weights"), ("force_limit", "--force-limit"),
+                            ("freq_hz", "--freq"), ("force", "--force")):
+            if msg.startswith(field + ":") or msg.startswith(field + " "):
+                msg = flag + msg[len(field):]
+                break
+        raise ActivemountError(msg) from None
     if args.json:
         h, d = rep.healthy, rep.damaged
         doc = {"topology": model.topology, "freq_hz": args.freq, "force_n": args.force,
