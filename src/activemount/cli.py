@@ -254,11 +254,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force-limit", type=_finite_float("--force-limit", positive=True),
                    default=None, metavar="N", help="maximum |force| of each actuator [N]")
 
-    p = sub.add_parser("reproduce", help="the paper's Section 3.1 on Table 1: tables, figures",
-                       description="Run the paper's Section 3.1 analysis (Cases 1-4, Tables "
-                                   "2-5, Figures 8 and 10-13) on Table 1, print the tables, "
-                                   "and write CSV/JSON/Markdown tables, PNG figures and "
-                                   "reproduction.md (ours beside the paper's) into --out.")
+    p = sub.add_parser("reproduce", help="the paper's Sections 3.1-3.2 on Table 1: tables, figures",
+                       description="Run the paper's analysis on Table 1 -- Section 3.1 (Cases "
+                                   "1-4, Tables 2-5, Figures 8 and 10-13), Section 3.2 (NLMS, "
+                                   "Tables 6-9, Figures 15-21) and the healthy-vs-damaged "
+                                   "comparison -- print the tables, and write CSV/JSON/"
+                                   "Markdown tables, PNG figures and reproduction.md (ours "
+                                   "beside the paper's) into --out.")
     p.add_argument("--out", default="reproduction", metavar="DIR",
                    help="output folder (default ./reproduction)")
     p.add_argument("--topology", "-t", default="paper-5dof",
