@@ -107,7 +107,7 @@ def closed_form(model: SymbolicModel) -> ClosedForm:
     return cf
 
 
-def compliance_entry(model: SymbolicModel, cf: ClosedForm, j: int, k: int, omega=None):
+def compliance_entry(model: SymbolicModel, cf: ClosedForm, j: int, k: int):
     """Closed-form H'_jk (mount coordinate j, CG equation k) as numerator / denominator.
 
     Returns

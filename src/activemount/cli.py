@@ -526,12 +526,12 @@ def cmd_simulate(args) -> int:
     return 0
 
 
-def nlms_payload(r) -> dict:
-    b, a = r.rms()
-    bb, ba = r.band_rms(r.band) if hasattr(r, "band") else r.band_rms()
-    pos = {}
-    quad = None
+def nlms_payload(r, band=(350.0, 450.0)) -> dict:
     from .model import Model
+
+    b, a = r.rms()
+    bb, ba = r.band_rms(band)
+    pos = {}
 
     quad = Model(r.topology).kernels.OUTPUT_IS_QUADRATIC
     for j, n in enumerate(r.outputs):
@@ -551,7 +551,7 @@ def nlms_payload(r) -> dict:
                          "secondary_path_gain": s.secondary_path_gain,
                          "secondary_path_phase_deg": s.secondary_path_phase_deg,
                          "snr_db": r.snr_db, "fs_hz": r.fs, "switch_on_s": r.switch_on,
-                         "window_s": list(r.window), "band_hz": list(getattr(r, "band", ()))},
+                         "window_s": list(r.window), "band_hz": list(band)},
             "positions": pos, "convergence": r.convergence()}
 
 
@@ -594,7 +594,6 @@ def cmd_nlms(args) -> int:
             f"--mu: the {r.settings.algorithm} controller diverged at {r.diverged_at:.4g} s "
             f"(|force| > {r.settings.max_force:g} N) with step size {r.settings.step_size:g}; "
             f"lower --mu")
-    r.band = band
     if args.plot:
         from .plots import error_convergence
 
@@ -605,7 +604,7 @@ def cmd_nlms(args) -> int:
 
         spectra(r, band=(max(band[0] - 50, 0), band[1] + 50), path=args.spectra,
                 title=f"{model.topology}: {algorithm}, {args.signal} excitation")
-    doc = nlms_payload(r)
+    doc = nlms_payload(r, band)
     if args.json:
         print(json.dumps(doc, indent=2))
         return 0

@@ -86,15 +86,20 @@ def position_gains(model, freq_hz: float, actuator: str) -> tuple[np.ndarray, np
     g_exc, g_act : ndarray (NOUT,) complex
         [m/N]: the paper's H'_j1 + H'_j4 d and H'_j3 for every named position j.
     """
+    x_exc, x_act = _dof_gains(model, freq_hz, actuator)
+    L = model.L
+    return L @ x_exc, L @ x_act
+
+
+def _dof_gains(model, freq_hz: float, actuator: str) -> tuple[np.ndarray, np.ndarray]:
+    """DOF phasors per unit excitation and per unit force of ``actuator`` [m/N]."""
     if actuator not in model.actuators:
         raise ActivemountError(f"--actuator: {actuator!r} is not an actuator of "
                                f"{model.topology}{suggest(actuator, model.actuators)}; "
                                f"actuators: {', '.join(model.actuators)}")
     omega = 2 * math.pi * _check_freq(freq_hz)
-    L = model.L
-    x_exc = model.dof_response(omega, force=1.0)
-    x_act = model.dof_response(omega, force=0.0, controls={actuator: 1.0})
-    return L @ x_exc, L @ x_act
+    return (model.dof_response(omega, force=1.0),
+            model.dof_response(omega, force=0.0, controls={actuator: 1.0}))
 
 
 def zeroing_force(model, target: str, freq_hz: float, force: float = 10.0,
@@ -114,10 +119,10 @@ def zeroing_force(model, target: str, freq_hz: float, force: float = 10.0,
         if not model.actuators:
             raise ActivemountError(f"--topology: {model.topology} has no actuator")
         actuator = model.actuators[0]
-    g_exc, g_act = position_gains(model, freq_hz, actuator)
+    x_exc, x_act = _dof_gains(model, freq_hz, actuator)
+    g_exc, g_act = model.L @ x_exc, model.L @ x_act
     lin = [i for i, q in enumerate(model.kernels.OUTPUT_IS_QUADRATIC) if not q]
     # what the actuator moves anywhere: named positions and mount coordinates (q' = T q)
-    x_act = model.dof_response(2 * math.pi * freq_hz, force=0.0, controls={actuator: 1.0})
     scale = max(np.abs(g_act[lin]).max(), np.abs(model.T @ x_act).max())
     if not (scale > 0 and abs(g_act[j]) >= CONTROLLABILITY_RTOL * scale):
         raise ActivemountError(

@@ -321,9 +321,10 @@ class Model:
         """
         w = _omega_grid(freq, omega)
         k = self.kernels
-        u = self.input_vector(force, controls)
         if not np.isfinite(force):
-            raise ActivemountError("--force: must be finite")
+            raise ActivemountError(f"--force: must be finite, got {force!r}; give the "
+                                   f"excitation amplitude in N")
+        u = self.input_vector(force, controls)
         y1 = np.empty((w.size, k.NOUTPUT), dtype=np.complex128)
         y0 = np.empty((w.size, k.NOUTPUT))
         y2 = np.empty((w.size, k.NOUTPUT), dtype=np.complex128)

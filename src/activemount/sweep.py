@@ -148,7 +148,7 @@ def _samples(spec: SweepSpec) -> tuple[dict, tuple, tuple]:
     return vals, ("sample",), (spec.count,)
 
 
-def _output_layout(model, spec: SweepSpec):
+def _output_layout(spec: SweepSpec):
     """(variable name -> trailing dims) for the chosen quantity."""
     if spec.quantity == "modes":
         return {"natural_frequency_hz": ("mode",)}
@@ -357,7 +357,7 @@ def sweep(model, vary: dict | list, freq="400", quantity: str = "response", posi
     ns = int(np.prod(set_shape)) if set_shape else 1
     freq_hz = fr.values()
     nw = 1 if quantity == "modes" else freq_hz.size
-    layout = _output_layout(model, spec)
+    layout = _output_layout(spec)
     trail = {"position": len(positions), "case": len(CASES), "mode": k.NDOF}
     per_point = sum(8 * int(np.prod([trail[d] for d in dims])) for dims in layout.values())
     total_bytes = ns * nw * per_point
