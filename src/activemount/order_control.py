@@ -239,17 +239,34 @@ def order_optimum(model, excitation, sensors, actuators, rpm) -> OrderOptimum:
     (minimum-norm when the optimum is not unique).  One actuator and one sensor: Eq. 32.
     """
     rpm = np.atleast_1d(np.asarray(rpm, dtype=float))
-    fo = excitation.order_frequencies(rpm)  # (NR, NO)
-    amp = excitation.order_amplitudes(rpm)  # (NR, NO)
+    fo, load = order_loads(excitation, rpm)  # (NR, NO)
     uniq, inv = np.unique(fo.ravel(), return_inverse=True)
     g_exc, g_act = path_gains(model, uniq, sensors, actuators)
     shape = fo.shape
     G = g_act[inv].reshape(shape + g_act.shape[1:])  # (NR, NO, NE, NA)
-    d = (amp * np.exp(1j * excitation.phase_rad))[..., None] * g_exc[inv].reshape(
-        shape + g_exc.shape[1:])  # (NR, NO, NE)
-    F = -np.einsum("...ae,...e->...a", np.linalg.pinv(G), d)
-    res = d + np.einsum("...ea,...a->...e", G, F)
+    d = load[..., None] * g_exc[inv].reshape(shape + g_exc.shape[1:])  # (NR, NO, NE)
+    F, res = least_squares_forces(d, G)
     return OrderOptimum(rpm, fo, F, d, res)
+
+
+def order_loads(excitation, rpm) -> tuple[np.ndarray, np.ndarray]:
+    """Frequency ``o rpm / 60`` [Hz] and force phasor ``A_o(rpm) e^{i phase}`` [N] of every
+    order at every rpm, both (..., NO): the excitation of order ``o`` is
+    ``Re(phasor e^{i o theta})``."""
+    rpm = np.asarray(rpm, dtype=float)
+    return (excitation.order_frequencies(rpm),
+            excitation.order_amplitudes(rpm) * np.exp(1j * excitation.phase_rad))
+
+
+def least_squares_forces(d, G) -> tuple[np.ndarray, np.ndarray]:
+    """The complex least-squares forces ``F = -G^+ d`` and the residual ``d + G F``.
+
+    Batched over the leading axes: ``d`` (..., NE) uncontrolled sensor phasors, ``G``
+    (..., NE, NA) actuator -> sensor gains; returns F (..., NA) and the residual (..., NE).
+    The pseudo-inverse gives the minimum-norm optimum when it is not unique.
+    """
+    F = -np.einsum("...ae,...e->...a", np.linalg.pinv(G), d)
+    return F, d + np.einsum("...ea,...a->...e", G, F)
 
 
 # --- the fused kernel -----------------------------------------------------------------------

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import order_sweep
 from .errors import ActivemountError
 from .params import suggest, to_si
 from .studies.hong2024.cases import CASE_LABELS, CASES
@@ -129,6 +130,7 @@ class SweepSpec:
     derivation_hash: str = ""
     dtype: str = "float64"
     complex_as: str = "reim"
+    orders: dict | None = None  # engine orders (activemount.order_sweep): freq is the rpm axis
 
     def key(self) -> str:
         doc = {"topology": self.topology, "quantity": self.quantity,
@@ -138,6 +140,8 @@ class SweepSpec:
                "freq": [self.freq.start, self.freq.stop, self.freq.n, self.freq.log],
                "fixed": self.fixed, "derivation_hash": self.derivation_hash,
                "dtype": self.dtype, "complex": self.complex_as, "store": "zarr-v2/1"}
+        if self.orders is not None:
+            doc["orders"] = self.orders
         return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
@@ -172,6 +176,8 @@ def _cf_units(u: str) -> str:
 
 def _variables(quantity: str, complex_as: str) -> dict:
     """(variable name -> trailing dims) of what is stored for the quantity."""
+    if quantity.startswith("order-"):
+        return order_sweep.variables(quantity, complex_as)
     if quantity == "modes":
         return {"natural_frequency_hz": ("mode",), "damping_ratio": ("mode",)}
     if quantity == "response":
@@ -263,7 +269,8 @@ class _Plan:
             parts.append(f"sample {idx[0]} (" + ", ".join(f"{n}={v[0]:.6g}"
                                                           for n, v in vals.items()) + ")")
         if self.freq_hz is not None:
-            parts.append(f"freq={self.freq_hz[idx[-1]]:.6g} Hz")
+            parts.append(f"rpm={self.freq_hz[idx[-1]]:.6g}" if spec.orders is not None else
+                         f"freq={self.freq_hz[idx[-1]]:.6g} Hz")
         return ", ".join(parts)
 
 
@@ -296,11 +303,14 @@ def _plan(model, spec: SweepSpec, chunk_points: int, out_path: Path | None):
         set_dims, set_shape = tuple(names), tuple(int(r.n) for r in spec.vary)
     else:
         set_dims, set_shape = ("sample",), (int(spec.count),)
+    axis = "freq" if spec.orders is None else "rpm"  # engine orders: rpm in place of freq
     nw = 1 if quantity == "modes" else int(spec.freq.n)
-    lead_dims = set_dims + (() if quantity == "modes" else ("freq",))
+    lead_dims = set_dims + (() if quantity == "modes" else (axis,))
     lead_shape = set_shape + (() if quantity == "modes" else (nw,))
     points = math.prod(lead_shape)
     trail = {"position": len(spec.positions), "case": len(CASES), "mode": k.NDOF}
+    if spec.orders is not None:
+        trail.update(order_sweep.trail_sizes(spec.orders))
     variables = _variables(quantity, spec.complex_as)
     dsize = np.dtype(spec.dtype).itemsize
     trail_items = sum(math.prod(trail[d] for d in dims) for dims in variables.values())
@@ -308,14 +318,16 @@ def _plan(model, spec: SweepSpec, chunk_points: int, out_path: Path | None):
     axis_bytes = 8 * (sum(set_shape) if spec.sample == "grid" else 0) + 8 * nw
     sample_bytes = 8 * set_shape[0] * (1 + len(names)) if spec.sample != "grid" else 0
     lhs_bytes = 8 * 4 * set_shape[0] * max(1, len(names)) if spec.sample == "lhs" else 0
-    per_point = _per_point_bytes(quantity, len(spec.positions), k, dsize, trail_items)
+    per_point = (_per_point_bytes(quantity, len(spec.positions), k, dsize, trail_items)
+                 if spec.orders is None else order_sweep.point_bytes(
+                     quantity, spec.orders, len(spec.positions), dsize, trail_items))
     chunk_points = max(1, min(int(chunk_points), CHUNK_BYTES // per_point))
     chunk_lead = Layout.chunk_shape(lead_shape, chunk_points)
     chunk_pts = math.prod(chunk_lead)
     chunk_bytes = chunk_pts * per_point + 8 * k.NPARAM * chunk_pts
     avail = _available_memory()
-    for name, n in list(zip(set_dims, set_shape, strict=True)) + [("freq", nw)]:
-        if (spec.sample == "grid" or name == "freq") and 8 * n > MEMORY_FRACTION * avail / 4:
+    for name, n in list(zip(set_dims, set_shape, strict=True)) + [(axis, nw)]:
+        if (spec.sample == "grid" or name == axis) and 8 * n > MEMORY_FRACTION * avail / 4:
             raise ActivemountError(
                 f"{'freq' if name == 'freq' else f'vary[{name!r}]'}: {n:,} values need "
                 f"{_gib(8 * n)} for the axis alone ({avail / 2**30:.1f} GiB of memory are "
@@ -373,7 +385,9 @@ def _plan(model, spec: SweepSpec, chunk_points: int, out_path: Path | None):
                                 {"units": _cf_units(KIND_UNITS[model.params.kinds[r.name]]),
                                  "long_name": f"parameter {r.name} of the sample"},
                                 lambda a, b, n=r.name: plan.sample_values(a, b)[n]))
-    if freq_hz is not None:
+    if spec.orders is not None:
+        coords += order_sweep.coords(spec.orders, Coord, freq_hz)
+    elif freq_hz is not None:
         coords.append(Coord("freq", "freq", nw, "<f8",
                             {"units": "Hz", "long_name": "excitation frequency"},
                             lambda a, b: freq_hz[a:b]))
@@ -394,15 +408,16 @@ def _plan(model, spec: SweepSpec, chunk_points: int, out_path: Path | None):
     if quantity == "modes":
         coords.append(Coord("mode", "mode", k.NDOF, "<i8", {"long_name": "mode number"},
                             lambda a, b: np.arange(a + 1, b + 1, dtype=np.int64)))
-    aux = " ".join(c.name for c in coords if c.name != c.dim)
+    aux = [c.name for c in coords if c.name != c.dim]
+    aux += [order_sweep.FREQ_VAR] if spec.orders is not None else []  # read as a coordinate
     vars_ = []
     for name, dims in variables.items():
-        units, long_name = VAR_INFO[name]
+        units, long_name = (VAR_INFO if spec.orders is None else order_sweep.VAR_INFO)[name]
         attrs = {"units": units, "long_name": long_name}
         if name in VAR_COMMENTS:
             attrs["comment"] = VAR_COMMENTS[name]
-        if aux:
-            attrs["coordinates"] = aux
+        if any(n != name for n in aux):
+            attrs["coordinates"] = " ".join(n for n in aux if n != name)
         vars_.append(Var(name, dims, tuple(trail[d] for d in dims), attrs))
     plan.layout = Layout(lead_dims, lead_shape, chunk_lead, vars_, coords,
                          np.dtype(spec.dtype).str)
@@ -414,15 +429,20 @@ def _plan(model, spec: SweepSpec, chunk_points: int, out_path: Path | None):
 # --- evaluation of one chunk (what a Dask worker runs) ---------------------------------------
 def evaluate_chunk(topology: str, params: np.ndarray, freq_hz: np.ndarray, quantity: str,
                    positions: tuple, force: float, actuator: str | None,
-                   complex_as: str | None = None) -> dict:
+                   complex_as: str | None = None, orders: dict | None = None) -> dict:
     """Evaluate one chunk of parameter sets (rows of ``params``, SI) over ``freq_hz``.
 
     Runs entirely in the generated batched kernels (parallel over sets) and returns plain
     ``(sets, frequencies, ...)`` float64 arrays.  ``complex_as`` picks re/im or amplitude/
     phase for the complex outputs (default: re/im for the response, amplitude/phase for
-    the control forces).
+    the control forces).  ``orders`` (:mod:`activemount.order_sweep`): ``freq_hz`` is the
+    engine speed [rpm] and the quantity an order quantity.
     """
     from .model import Model
+
+    if orders is not None:
+        return order_sweep.evaluate_chunk(topology, params, freq_hz, quantity, positions,
+                                          complex_as, orders)
 
     model = Model(topology)
     k = model.kernels
@@ -491,11 +511,11 @@ def modal_damping_ratios(k, params: np.ndarray, zero_tol: float = 1e-9) -> np.nd
 
 def compute_chunk(topology: str, params: np.ndarray, freq_hz: np.ndarray, quantity: str,
                   positions: tuple, force: float, actuator: str | None, complex_as: str,
-                  dtype: str, lead: tuple) -> dict:
+                  dtype: str, lead: tuple, orders: dict | None = None) -> dict:
     """:func:`evaluate_chunk` shaped to the chunk's block ``lead`` and cast to ``dtype``."""
     with np.errstate(over="ignore", invalid="ignore"):  # non-finite values are refused after
         raw = evaluate_chunk(topology, params, freq_hz, quantity, positions, force, actuator,
-                             complex_as)
+                             complex_as, orders)
         out = {}
         for name, a in raw.items():
             trail = a.shape[1:] if quantity == "modes" else a.shape[2:]
@@ -571,7 +591,8 @@ def sweep(model, vary: dict | list, freq="400", quantity: str = "response", posi
           actuator: str | None = None, out=None, overwrite: bool = False,
           scheduler: str | None = None, workers: int | None = None, progress: bool = True,
           chunk_points: int = CHUNK_POINTS, command: str | None = None, table: str = "auto",
-          dtype: str = "float64", complex_as: str | None = None, force_workers: bool = False):
+          dtype: str = "float64", complex_as: str | None = None, force_workers: bool = False,
+          orders=None):
     """Evaluate a quantity over a parameter grid or sample and return an xarray Dataset.
 
     Parameters
@@ -608,6 +629,11 @@ def sweep(model, vary: dict | list, freq="400", quantity: str = "response", posi
     complex_as : {"reim", "magphase"}, optional
         Complex outputs as real/imaginary parts or amplitude/phase [deg] (default: re/im for
         the response, amplitude/phase for the forces).
+    orders : activemount.order_sweep.OrderSweep, optional
+        Engine orders, with ``vary`` ``rpm=START:STOP:N[:log]`` as the last axis in place of
+        ``freq``: each order's response (``quantity="response"``) or least-squares force and
+        residual (``"control-force"``) at ``o rpm / 60`` Hz; see
+        :mod:`activemount.order_sweep`.
 
     Returns
     -------
@@ -615,7 +641,7 @@ def sweep(model, vary: dict | list, freq="400", quantity: str = "response", posi
     """
     return run_sweep(model, vary, freq, quantity, positions, sample, count, seed, force,
                      actuator, out, overwrite, scheduler, workers, progress, chunk_points,
-                     command, table, dtype, complex_as, force_workers).dataset
+                     command, table, dtype, complex_as, force_workers, orders).dataset
 
 
 def _parse_vary(vary) -> dict:
@@ -682,7 +708,7 @@ def run_sweep(model, vary, freq="400", quantity="response", positions=None, samp
               count=None, seed=0, force=10.0, actuator=None, out=None, overwrite=False,
               scheduler=None, workers=None, progress=True, chunk_points=CHUNK_POINTS,
               command=None, table="auto", dtype="float64", complex_as=None,
-              force_workers=False) -> SweepRun:
+              force_workers=False, orders=None) -> SweepRun:
     """:func:`sweep`, returning a :class:`SweepRun` (counts, times, files) with the dataset."""
     t_start = time.perf_counter()
     k = model.kernels
@@ -690,6 +716,9 @@ def run_sweep(model, vary, freq="400", quantity="response", positions=None, samp
     if quantity not in QUANTITIES:
         raise ActivemountError(f"quantity: {quantity!r} is not one of {', '.join(QUANTITIES)}"
                                f"{suggest(quantity, QUANTITIES)}")
+    prep = None  # engine orders: vary's rpm becomes the last axis in place of freq
+    if orders is not None or order_sweep.AXIS in vary:
+        prep = order_sweep.prepare(model, vary, quantity, orders, actuator)
     if sample not in SAMPLES:
         raise ActivemountError(f"sample: {sample!r} is not one of {', '.join(SAMPLES)}")
     if dtype not in DTYPES:
@@ -719,7 +748,7 @@ def run_sweep(model, vary, freq="400", quantity="response", positions=None, samp
                         need_n=(sample == "grid"))
         r.name = name
         ranges.append(r)
-    fr = parse_range(freq, "freq")
+    fr = parse_range(freq, "freq") if prep is None else prep.rpm
     if quantity != "modes" and fr.start <= 0:
         raise ActivemountError(f"freq: frequencies must be > 0 Hz, got {fr.start:g}")
     if quantity != "modes" and fr.n is None:
@@ -727,15 +756,15 @@ def run_sweep(model, vary, freq="400", quantity="response", positions=None, samp
     if quantity == "modes":
         fr = Range("freq", 0.0, 0.0, 1, False)
     positions = tuple(positions) if positions else tuple(k.OUTPUT_NAMES)
-    if quantity == "modes":
-        positions = ()  # modes have no position dimension
+    if quantity == "modes" or prep is not None and prep.quantity == "order-control":
+        positions = ()  # modes (and the order forces) have no position dimension
     for p in positions:
         if p not in k.OUTPUT_NAMES:
             raise ActivemountError(f"positions: unknown position {p!r}"
                                    f"{suggest(p, k.OUTPUT_NAMES)}")
     if len(set(positions)) != len(positions):
         raise ActivemountError("positions: a position is given twice; give distinct positions")
-    if quantity in ("control-force", "cases"):
+    if quantity in ("control-force", "cases") and prep is None:
         if not model.actuators:
             raise ActivemountError(f"quantity: {model.topology} has no actuator")
         if actuator is not None and actuator not in model.actuators:
@@ -749,6 +778,8 @@ def run_sweep(model, vary, freq="400", quantity="response", positions=None, samp
     spec = SweepSpec(model.topology, ranges, fr, quantity, positions, sample,
                      None if sample == "grid" else int(count), seed, float(force), actuator,
                      fixed, k.DERIVATION_HASH, dtype, complex_as)
+    if prep is not None:
+        spec.quantity, spec.actuator, spec.orders = prep.quantity, None, prep.doc
     for r in ranges:  # validates the range ends with the parameter's own rules
         for end in (r.start, r.stop):
             parameter_value(r.name, model.params.kinds[r.name], float(end), f"vary[{r.name!r}]")
@@ -764,6 +795,8 @@ def run_sweep(model, vary, freq="400", quantity="response", positions=None, samp
         for r in ranges:
             _validate_axis(model, r.name, plan.axes[r.name])
     attrs = _dataset_attrs(model, spec, ranges, command)
+    if prep is not None:
+        attrs = order_sweep.dataset_attrs(attrs, spec)
     key = spec.key()
     run = SweepRun(None, math.prod(lay.lead_shape), chunks=lay.n_chunks,
                    data_bytes=plan.data_bytes, out=out_path)
@@ -951,7 +984,7 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
                 _validate_sets(model, P)
                 lead = tuple(s.stop - s.start for s in region)
                 accept(i, compute_chunk(model.source, P, plan.freqs(region), spec.quantity,
-                                        *args, lead))
+                                        *args, lead, spec.orders))
     except KeyboardInterrupt:
         bar.close()
         where = ""
@@ -986,11 +1019,11 @@ def _check_chunk(plan, i: int, arrays) -> None:
             flat = int(np.flatnonzero(~np.isfinite(a))[0])
             local = np.unravel_index(flat, a.shape)[:len(lead)]
             overflow = " in float32" if np.dtype(lay.dtype).itemsize == 4 else ""
+            what = "`force` or `freq`" if plan.spec.orders is None else "`amplitudes`"
             raise ActivemountError(
                 f"sweep: {v.name} is not finite{overflow} at {plan.where(region, local)} — the "
-                f"model is singular or overflows there (a zero length, a huge `force` or "
-                f"`freq`); change the `vary` range, `force` or `freq`. Nothing was written "
-                f"for it")
+                f"model is singular or overflows there (a zero length, a huge {what}); change "
+                f"the `vary` range, {what}. Nothing was written for it")
 
 
 def _assemble(plan, data: dict, attrs: dict):
@@ -1005,7 +1038,7 @@ def _assemble(plan, data: dict, attrs: dict):
         a = {n: x for n, x in v.attrs.items() if n != "coordinates"}
         dvars[v.name] = (dims, arr, a)
     coords = {c.name: ((c.dim,), c.values(), c.attrs) for c in lay.coords}
-    return xr.Dataset(dvars, coords=coords, attrs=attrs)
+    return order_sweep.as_coordinate(xr.Dataset(dvars, coords=coords, attrs=attrs))
 
 
 def _validate_axis(model, name, values):
@@ -1170,7 +1203,7 @@ def _run_dask(scheduler, workers, plan, model, args, todo, accept):
             _validate_sets(model, P)
             lead = tuple(s.stop - s.start for s in region)
             fut = client.submit(_worker_chunk, threads, model.source, P, plan.freqs(region),
-                                spec.quantity, *args, lead, pure=False)
+                                spec.quantity, *args, lead, spec.orders, pure=False)
             futures[fut] = i
             return fut
 

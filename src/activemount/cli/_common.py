@@ -226,6 +226,28 @@ def phase_args(p: argparse.ArgumentParser) -> None:
                         "transient, not the steady state")
 
 
+def order_args(p: argparse.ArgumentParser, orders_default: str | None = "2",
+               orders_help: str = "engine orders (default 2: the inline four's second order)",
+               phase_help: str = "another start-up, the same order levels",
+               defaults: bool = True) -> None:
+    """The engine orders of an excitation (``runup``; ``sweep --vary rpm=...``): --orders,
+    --order-amplitudes, --force-law, --ref-rpm, --phase.  ``defaults=False``: every flag but
+    --orders defaults to None (not given), its documented default applied by the caller."""
+    def default(value):
+        return value if defaults else None
+
+    p.add_argument("--orders", default=orders_default, metavar="O1,O2,...", help=orders_help)
+    p.add_argument("--order-amplitudes", default=default("10"), metavar="A1,A2,...",
+                   help="amplitude of each order [N] (one value: every order; default 10)")
+    p.add_argument("--force-law", default=default("constant"), choices=("constant", "rpm2"),
+                   help="order amplitude constant or growing with rpm^2 from --ref-rpm")
+    p.add_argument("--ref-rpm", type=finite_float("--ref-rpm", positive=True), default=None,
+                   metavar="R", help="speed at which --order-amplitudes apply (rpm2 law)")
+    p.add_argument("--phase", default=default("cosine"), choices=("cosine", "sine"),
+                   help=f"each order as A cos(o theta) (default) or A sin(o theta) from crank "
+                        f"angle 0: {phase_help}")
+
+
 def secondary_path_args(p: argparse.ArgumentParser, prefix: str = "FxLMS: ") -> None:
     """Mistuning of the secondary-path estimate: --sp-gain, --sp-phase-deg."""
     p.add_argument("--sp-gain", type=finite_float("--sp-gain", positive=True), default=1.0,

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import ActivemountError
 from ..validation import first_line
-from ._common import check_output, finite_float, load_model, model_args, seed_int
+from ._common import check_output, finite_float, load_model, model_args, order_args, seed_int
 from .flags import to_flags
 
 
@@ -29,11 +29,20 @@ def add_parsers(sub) -> None:
     model_args(p)
     p.add_argument("--vary", action="append", default=[], metavar="NAME=START:STOP:N[:log]",
                    help="a parameter to vary (repeatable, each parameter once); values in SI "
-                        "or with units, e.g. --vary k_m2z='0.1 kN/mm:2 kN/mm:50:log'")
-    p.add_argument("--freq", default="400", metavar="START:STOP:N[:log]",
-                   help="frequencies [Hz] (default 400)")
-    p.add_argument("--force", type=finite_float("--force"), default=10.0, metavar="N",
-                   help="excitation amplitude W [N] (default 10)")
+                        "or with units, e.g. --vary k_m2z='0.1 kN/mm:2 kN/mm:50:log'; "
+                        "rpm=START:STOP:N (rev/min) with --orders: the engine speed, in "
+                        "place of --freq")
+    p.add_argument("--freq", default=None, metavar="START:STOP:N[:log]",
+                   help="frequencies [Hz] (default 400; not with --orders)")
+    p.add_argument("--force", type=finite_float("--force"), default=None, metavar="N",
+                   help="excitation amplitude W [N] (default 10; not with --orders)")
+    order_args(p, None, "engine orders, with --vary rpm=...: each order's response at o rpm/60 "
+                        "Hz, or with --quantity control-force its least-squares force and "
+                        "residual (the optimum of runup --algorithm optimal)",
+               "the reference of the phasors", defaults=False)
+    p.add_argument("--error-sensor", default=None, metavar="P1[,P4,...]",
+                   help="with --orders and --quantity control-force: the position(s) "
+                        "minimised (default P1)")
     p.add_argument("--sample", default="grid", choices=("grid", "random", "lhs"),
                    help="grid (default), seeded random or Latin-hypercube sampling")
     p.add_argument("--count", type=_count, default=None,
@@ -43,7 +52,9 @@ def add_parsers(sub) -> None:
                    help="response | control-force | cases | modes (default response)")
     p.add_argument("--positions", default=None, metavar="P1,P4,...",
                    help="positions to report (default all)")
-    p.add_argument("--actuator", default=None, help="actuator of the cases (default f_ac1)")
+    p.add_argument("--actuator", default=None,
+                   help="actuator of the cases (default f_ac1); with --orders the actuator(s) "
+                        "A[,B] driven (default the topology's first)")
     p.add_argument("--complex", dest="complex_as", default=None, choices=("reim", "magphase"),
                    help="complex outputs as re/im or amplitude/phase [deg] (default: re/im "
                         "for the response, amplitude/phase for the forces)")
@@ -110,21 +121,23 @@ def cmd_sweep(args) -> int:
         raise ActivemountError(f"--workers: must be >= 1, got {args.workers}")
     model = load_model(args)
     positions = [p.strip() for p in args.positions.split(",")] if args.positions else None
+    orders = _orders(args)
     try:
-        run = run_sweep(model, args.vary, args.freq, args.quantity, positions, args.sample,
-                        args.count, args.seed, args.force, args.actuator, args.out,
+        run = run_sweep(model, args.vary, args.freq or "400", args.quantity, positions,
+                        args.sample, args.count, args.seed,
+                        10.0 if args.force is None else args.force, args.actuator, args.out,
                         args.overwrite, args.scheduler, args.workers,
                         progress=not args.no_progress,
                         command=" ".join(["activemount"] + sys.argv[1:]), table=args.table,
                         dtype=args.dtype, complex_as=args.complex_as,
-                        force_workers=args.force_workers,
+                        force_workers=args.force_workers, orders=orders,
                         **({"chunk_points": args.chunk_points} if args.chunk_points else {}))
     except KeyboardInterrupt as exc:
         print(f"activemount: {exc}", file=sys.stderr)
         return 130
     sec = run.seconds
-    points = int(np.prod([n for d, n in run.dims.items() if d not in ("position", "case",
-                                                                         "mode")]))
+    points = int(np.prod([n for d, n in run.dims.items() if d not in (
+        "position", "case", "mode", "order", "actuator", "error_sensor")]))
     if args.json:
         doc = {"topology": model.topology, "quantity": args.quantity, "points": points,
                "points_computed": run.points_computed, "chunks": run.chunks,
@@ -162,6 +175,29 @@ def cmd_sweep(args) -> int:
     else:
         print(run.dataset)
     return 0
+
+
+def _orders(args):
+    """The engine orders of ``--orders`` (None without), or a one-line error for an order
+    flag without --orders / --freq or --force with it."""
+    from ..order_sweep import OrderSweep
+
+    given = {k: v for k, v in (("amplitudes", args.order_amplitudes),
+                               ("force_law", args.force_law), ("ref_rpm", args.ref_rpm),
+                               ("phase", args.phase), ("error_sensor", args.error_sensor))
+             if v is not None}
+    if args.orders is None:
+        if given:
+            name = next(iter(given))
+            raise ActivemountError(f"{to_flags(name + ':', 'sweep')} only with --orders (and "
+                                   f"--vary rpm=START:STOP:N); add --orders or drop it")
+        return None
+    for flag, value in (("--freq", args.freq), ("--force", args.force)):
+        if value is not None:
+            raise ActivemountError(f"{flag}: not used with --orders (the order frequencies "
+                                   f"are o rpm/60 of --vary rpm=..., the amplitudes "
+                                   f"--order-amplitudes); drop {flag}")
+    return OrderSweep(args.orders, actuator=args.actuator, **given)
 
 
 def cmd_plot(args) -> int:

@@ -15,6 +15,7 @@ from ._common import (
     load_model,
     model_args,
     num_cell,
+    order_args,
     parse_window,
     phase_args,
     run_args,
@@ -137,17 +138,7 @@ def add_parsers(sub) -> None:
                    help="engine speed from a CSV of time [s] (from 0), rpm (optional header)")
     p.add_argument("--duration", type=finite_float("--duration", positive=True), default=None,
                    metavar="S", help="run length [s] (needed with --rpm; default the file's)")
-    p.add_argument("--orders", default="2", metavar="O1,O2,...",
-                   help="engine orders (default 2: the inline four's second order)")
-    p.add_argument("--order-amplitudes", default="10", metavar="A1,A2,...",
-                   help="amplitude of each order [N] (one value: every order; default 10)")
-    p.add_argument("--force-law", default="constant", choices=("constant", "rpm2"),
-                   help="order amplitude constant or growing with rpm^2 from --ref-rpm")
-    p.add_argument("--ref-rpm", type=finite_float("--ref-rpm", positive=True), default=None,
-                   metavar="R", help="speed at which --order-amplitudes apply (rpm2 law)")
-    p.add_argument("--phase", default="cosine", choices=("cosine", "sine"),
-                   help="each order as A cos(o theta) (default) or A sin(o theta) from crank "
-                        "angle 0: another start-up, the same order levels")
+    order_args(p)
     p.add_argument("--algorithm", default="fxlms", metavar="fxlms|broadband|none|optimal",
                    help="controller (default fxlms, narrowband per order)")
     p.add_argument("--error-sensor", default="P1", metavar="P1[,P4,...]",

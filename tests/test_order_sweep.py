@@ -1,0 +1,224 @@
+"""Engine speed as a sweep axis (issue 14): each order's steady-state response and
+least-squares force against direct evaluations; the store, resume and bad input."""
+
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import activemount as am
+from activemount import sweep as sw
+from activemount.cli import main
+from activemount.errors import ActivemountError
+from activemount.order_control import order_optimum
+from activemount.order_sweep import OrderSweep
+from activemount.orders import OrderExcitation, RpmProfile
+
+RPM = "1200:6000:13"
+
+
+@pytest.fixture(scope="module")
+def m5():
+    return am.Model("paper-5dof")
+
+
+@pytest.fixture(scope="module")
+def mb():
+    return am.Model("both-active")
+
+
+def _sample_values(ds, i, names):
+    return {n: float(ds[n].values[i]) for n in names}
+
+
+def test_order_response_equals_frequency_response_times_amplitude(m5):
+    """Seeded random parameter sets x the rpm axis, two orders on the rpm^2 law, sine phase:
+    every phasor equals the direct frequency response at o rpm / 60 Hz per newton times
+    A_o (rpm / ref)^2 e^{-i pi/2}.  1e-9 relative: both sides solve the same linear system
+    at the same frequency in double precision (measured differences ~1e-15)."""
+    names = ("k_m2z", "c_m1z", "m_1")
+    orders = (2.0, 4.5)
+    ds = sw.sweep(m5, {"rpm": RPM, "k_m2z": "1e5:2e6", "c_m1z": "10:60", "m_1": "1.2:2.5"},
+                  sample="random", count=5, seed=11, positions=["P1", "P4", "P2"],
+                  orders=OrderSweep(orders, (8.0, 1.5), "rpm2", 2500.0, "sine"),
+                  progress=False)
+    assert ds["response_re_m"].dims == ("sample", "rpm", "order", "position")
+    assert "order_freq_hz" in ds.coords
+    rpm = ds.rpm.values
+    assert np.allclose(rpm, np.linspace(1200, 6000, 13), rtol=0, atol=0)
+    fo = rpm[:, None] * np.array(orders) / 60.0
+    amp = np.array([8.0, 1.5]) * (rpm[:, None] / 2500.0) ** 2
+    rows = [m5.outputs.index(p) for p in ("P1", "P4", "P2")]
+    checked = 0
+    for i in range(5):
+        model = m5.with_params(**_sample_values(ds, i, names))
+        z = (ds["response_re_m"].values[i] + 1j * ds["response_im_m"].values[i])
+        assert np.array_equal(ds["order_freq_hz"].values[i], fo)
+        for k in range(len(orders)):
+            y1 = model.frequency_response(freq=fo[:, k], force=1.0).y1[:, rows]
+            want = amp[:, k, None] * np.exp(-0.5j * np.pi) * y1
+            err = np.abs(z[:, k] - want) / np.abs(want).max(axis=1, keepdims=True)
+            assert err.max() <= 1e-9
+            checked += want.size
+    assert checked == 5 * 13 * 2 * 3
+
+
+def test_order_response_grid_with_parameters_and_magphase(m5):
+    """rpm combined with parameter axes is a grid (rpm last); amplitude/phase as the sweep's
+    --complex magphase."""
+    ds = sw.sweep(m5, {"k_m2z": "1e5:2e6:3", "rpm": "1500:4500:4", "m_1": "1.5:2:2"},
+                  positions=["P1"], orders=OrderSweep((2,), 10.0), complex_as="magphase",
+                  progress=False)
+    assert ds["response_amp_m"].dims == ("k_m2z", "m_1", "rpm", "order", "position")
+    kv, mv, r = 1.05e6, 2.0, 3500.0
+    sel = ds.sel(k_m2z=kv, m_1=mv, rpm=r, order=2.0, position="P1")
+    y1 = m5.with_params(k_m2z=kv, m_1=mv).frequency_response(freq=[2 * r / 60], force=10.0)
+    z = complex(y1.y1[0, m5.outputs.index("P1")])
+    assert sel["response_amp_m"].item() == pytest.approx(abs(z), rel=1e-9)
+    assert sel["response_phase_deg"].item() == pytest.approx(np.degrees(np.angle(z)),
+                                                             abs=1e-7)
+    assert sel["order_freq_hz"].item() == pytest.approx(2 * r / 60, rel=1e-15)
+
+
+def test_order_control_force_equals_order_optimum(mb):
+    """The least-squares force and residual per order (2 actuators, 3 error sensors: a
+    non-zero residual) equal order_control.order_optimum on seeded random parameters;
+    1e-9 relative to the largest force / residual of each (rpm, order): the same solve
+    (least_squares_forces) on gains from two kernels."""
+    sensors, acts = ("P1", "P4", "P2"), ("f_ac1", "f_ac2")
+    orders, amps = (2.0, 3.5), (8.0, 2.0)
+    ds = sw.sweep(mb, {"rpm": RPM, "k_m2z": "2e5:2e6", "c_m2z": "20:80"}, sample="random",
+                  count=3, seed=4, quantity="control-force", complex_as="reim",
+                  orders=OrderSweep(orders, amps, "rpm2", 3000.0, error_sensor=sensors,
+                                    actuator=acts), progress=False)
+    assert ds["force_re_n"].dims == ("sample", "rpm", "order", "actuator")
+    assert ds["residual_re_m"].dims == ("sample", "rpm", "order", "error_sensor")
+    assert list(ds.actuator.values) == list(acts)
+    assert list(ds.error_sensor.values) == list(sensors)
+    rpm = ds.rpm.values
+    exc = OrderExcitation(RpmProfile.linear(1200, 6000, 1.0), orders, amps, "rpm2", 3000.0)
+    for i in range(3):
+        opt = order_optimum(mb.with_params(**_sample_values(ds, i, ("k_m2z", "c_m2z"))),
+                            exc, sensors, acts, rpm)
+        F = ds["force_re_n"].values[i] + 1j * ds["force_im_n"].values[i]
+        res = ds["residual_re_m"].values[i] + 1j * ds["residual_im_m"].values[i]
+        scale_f = np.abs(opt.forces).max(axis=-1, keepdims=True)
+        scale_r = np.abs(opt.residual).max(axis=-1, keepdims=True)
+        assert (np.abs(F - opt.forces) / scale_f).max() <= 1e-9
+        assert (np.abs(res - opt.residual) / scale_r).max() <= 1e-9
+        # three sensors, two actuators: the optimum leaves a residual, below the
+        # uncontrolled level
+        assert np.all(np.sum(np.abs(res) ** 2, -1) < np.sum(np.abs(opt.uncontrolled) ** 2, -1))
+        assert np.all(np.sum(np.abs(res) ** 2, -1) > 1e-12 * np.sum(
+            np.abs(opt.uncontrolled) ** 2, -1))
+
+
+def test_order_control_one_actuator_one_sensor_cancels(m5):
+    """One actuator, one sensor: the optimum zeroes the order (Eq. 32); magphase default."""
+    ds = sw.sweep(m5, {"rpm": "1200:6000:5"}, quantity="control-force",
+                  orders=OrderSweep((2, 4)), progress=False)
+    assert set(ds.data_vars) == {"force_amplitude_n", "force_phase_deg", "residual_amp_m",
+                                 "residual_phase_deg"}
+    exc = OrderExcitation(RpmProfile.constant(3000, 1.0), (2.0, 4.0), (10.0,))
+    opt = order_optimum(m5, exc, ("P1",), ("f_ac1",), ds.rpm.values)
+    assert np.allclose(ds["force_amplitude_n"].values, np.abs(opt.forces), rtol=1e-9, atol=0)
+    und = np.abs(opt.uncontrolled).max()
+    assert ds["residual_amp_m"].values.max() <= 1e-9 * und
+
+
+def test_store_resume_and_attributes(m5, tmp_path, monkeypatch):
+    """The sweep's verified store: .nc equals the in-memory result, an interrupted run
+    resumes from its verified chunks, the orders are in the attributes and the key."""
+    args = dict(vary={"rpm": "1200:6000:25", "k_m2z": "1e5:2e6:4"}, positions=["P1", "P4"],
+                orders=OrderSweep((2, 4), (10.0, 3.0)), progress=False, chunk_points=20,
+                command="test")
+    ref = sw.sweep(m5, **args)
+    calls = {"n": 0}
+    real = sw.evaluate_chunk
+
+    def flaky(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(sw, "evaluate_chunk", flaky)
+    out = tmp_path / "o.nc"
+    with pytest.raises(KeyboardInterrupt, match="resume"):
+        sw.sweep(m5, out=out, **args)
+    assert not out.exists()
+    monkeypatch.setattr(sw, "evaluate_chunk", real)
+    run = sw.run_sweep(m5, out=out, **args)
+    assert (run.chunks, run.chunks_verified) == (8, 2)
+    ds = run.dataset
+    assert "order_freq_hz" in ds.coords
+    for name in ("response_re_m", "response_im_m", "order_freq_hz"):
+        assert np.array_equal(ds[name].values, ref[name].values), name
+    doc = json.loads(ds.attrs["orders"])
+    assert doc["orders"] == [2.0, 4.0] and doc["amplitudes_n"] == [10.0, 3.0]
+    assert json.loads(ds.attrs["rpm_axis"]) == [1200.0, 6000.0, 25, False]
+    assert "force_n" not in ds.attrs
+    ds.close()
+    # another set of orders is another sweep: refused, not mixed
+    other = dict(args, orders=OrderSweep((2,), 10.0))
+    with pytest.raises(ActivemountError, match="different command"):
+        sw.run_sweep(m5, out=out, **other)
+    table = (tmp_path / "o.csv").read_text().splitlines()
+    assert table[0].split(",")[:4] == ["k_m2z", "rpm", "order", "position"]
+    assert "order_freq_hz" in table[0] and len(table) == 1 + 4 * 25 * 2 * 2
+
+
+def test_cli_zarr_and_controls(tmp_path, capsys):
+    out = tmp_path / "c.zarr"
+    argv = ["sweep", "--topology", "both-active", "--vary", "rpm=1200:6000:7", "--vary",
+            "k_m2z=1e5:2e6:2", "--orders", "2,4", "--quantity", "control-force",
+            "--actuator", "f_ac1,f_ac2", "--error-sensor", "P1,P4", "--force-law", "rpm2",
+            "--ref-rpm", "3000", "--out", str(out), "--no-progress", "--json"]
+    assert main(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["points"] == 14
+    assert doc["dims"] == {"k_m2z": 2, "rpm": 7, "order": 2, "actuator": 2, "error_sensor": 2}
+    ds = xr.open_zarr(out)
+    assert "order_freq_hz" in ds.coords and ds["force_amplitude_n"].shape == (2, 7, 2, 2)
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["points_computed"] == 0  # already done
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--orders", "2"], "--orders: need an engine-speed axis; add --vary rpm=START:STOP:N"),
+    (["--vary", "rpm=1200:6000:9"], "--vary: 'rpm' is the engine speed and needs --orders"),
+    (["--vary", "rpm=1200:6000:9", "--orders", "2", "--freq", "100"],
+     "--freq: not used with --orders"),
+    (["--vary", "rpm=1200:6000:9", "--orders", "2", "--force", "3"],
+     "--force: not used with --orders"),
+    (["--vary", "rpm=1200:6000:9", "--orders", "2", "--quantity", "cases"],
+     "--quantity: with --orders give response"),
+    (["--vary", "rpm=0:6000:9", "--orders", "2"], "--vary: 'rpm' must be in (0, 100000]"),
+    (["--vary", "rpm=1200:6000", "--orders", "2"], "--vary: 'rpm' expected START:STOP:N"),
+    (["--vary", "rpm=1200:6000:9", "--orders", "2,2"], "--orders: orders must be distinct"),
+    (["--vary", "rpm=1200:6000:9", "--orders", "2", "--order-amplitudes", "1,2"],
+     "--order-amplitudes: give one amplitude per order"),
+    (["--vary", "rpm=1200:6000:9", "--orders", "2", "--force-law", "rpm2"],
+     "--ref-rpm: needed with --force-law rpm2"),
+    (["--vary", "k_m2z=1:2:3", "--order-amplitudes", "3"], "--order-amplitudes: only with "
+                                                             "--orders"),
+    (["--vary", "rpm=1200:6000:9", "--orders", "2", "--error-sensor", "P1"],
+     "--error-sensor: only with --quantity control-force"),
+    (["--vary", "rpm=1200:6000:9", "--orders", "2", "--quantity", "control-force",
+      "--error-sensor", "P3"], "--error-sensor:"),
+    (["--vary", "rpm=1200:6000:9", "--orders", "2", "--quantity", "control-force",
+      "--actuator", "f_ac1,f_ac2"], "--actuator: 'f_ac2' is not an actuator of paper-5dof"),
+    (["--vary", "rpm=1200:6000:9", "--orders", "2", "--order-amplitudes", "1e300",
+      "--dtype", "float32"], "not finite in float32 at rpm=1200"),
+    (["--vary", "rpm=1:2:1000000000000", "--orders", "2"], "--vary: 'rpm' 1,000,000,000,000 "
+                                                             "values need"),
+])
+def test_cli_bad_input_is_one_line(tmp_path, capsys, extra, message):
+    out = tmp_path / "bad.zarr"
+    code = main(["sweep", "--topology", "paper-5dof", *extra, "--no-progress", "--out",
+                 str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "\n" not in err and message in err, err
+    assert "Traceback" not in err
+    assert not out.exists() and not (tmp_path / "bad.csv").exists()
