@@ -23,11 +23,6 @@ def m5():
     return am.Model("paper-5dof")
 
 
-@pytest.fixture(scope="module")
-def mb():
-    return am.Model("both-active")
-
-
 def _sample_values(ds, i, names):
     return {n: float(ds[n].values[i]) for n in names}
 
@@ -81,11 +76,12 @@ def test_order_response_grid_with_parameters_and_magphase(m5):
     assert sel["order_freq_hz"].item() == pytest.approx(2 * r / 60, rel=1e-15)
 
 
-def test_order_control_force_equals_order_optimum(mb):
+def test_order_control_force_equals_order_optimum():
     """The least-squares force and residual per order (2 actuators, 3 error sensors: a
     non-zero residual) equal order_control.order_optimum on seeded random parameters;
     1e-9 relative to the largest force / residual of each (rpm, order): the same solve
     (least_squares_forces) on gains from two kernels."""
+    mb = am.Model("both-active")
     sensors, acts = ("P1", "P4", "P2"), ("f_ac1", "f_ac2")
     orders, amps = (2.0, 3.5), (8.0, 2.0)
     ds = sw.sweep(mb, {"rpm": RPM, "k_m2z": "2e5:2e6", "c_m2z": "20:80"}, sample="random",
@@ -127,43 +123,37 @@ def test_order_control_one_actuator_one_sensor_cancels(m5):
     assert ds["residual_amp_m"].values.max() <= 1e-9 * und
 
 
-def test_store_resume_and_attributes(m5, tmp_path, monkeypatch):
-    """The sweep's verified store: .nc equals the in-memory result, an interrupted run
-    resumes from its verified chunks, the orders are in the attributes and the key."""
+def test_store_resume_and_attributes(m5, tmp_path):
+    """The sweep's verified store: .zarr and .nc equal the in-memory result, a damaged chunk
+    is recomputed (the others verified and kept), the orders are in the attributes and the
+    key."""
     args = dict(vary={"rpm": "1200:6000:25", "k_m2z": "1e5:2e6:4"}, positions=["P1", "P4"],
                 orders=OrderSweep((2, 4), (10.0, 3.0)), progress=False, chunk_points=20,
                 command="test")
     ref = sw.sweep(m5, **args)
-    calls = {"n": 0}
-    real = sw.evaluate_chunk
-
-    def flaky(*a, **k):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise KeyboardInterrupt
-        return real(*a, **k)
-
-    monkeypatch.setattr(sw, "evaluate_chunk", flaky)
-    out = tmp_path / "o.nc"
-    with pytest.raises(KeyboardInterrupt, match="resume"):
-        sw.sweep(m5, out=out, **args)
-    assert not out.exists()
-    monkeypatch.setattr(sw, "evaluate_chunk", real)
-    run = sw.run_sweep(m5, out=out, **args)
-    assert (run.chunks, run.chunks_verified) == (8, 2)
-    ds = run.dataset
-    assert "order_freq_hz" in ds.coords
-    for name in ("response_re_m", "response_im_m", "order_freq_hz"):
-        assert np.array_equal(ds[name].values, ref[name].values), name
-    doc = json.loads(ds.attrs["orders"])
-    assert doc["orders"] == [2.0, 4.0] and doc["amplitudes_n"] == [10.0, 3.0]
-    assert json.loads(ds.attrs["rpm_axis"]) == [1200.0, 6000.0, 25, False]
-    assert "force_n" not in ds.attrs
-    ds.close()
+    out = tmp_path / "o.zarr"
+    first = sw.run_sweep(m5, out=out, **args)
+    assert first.chunks == 8 and first.points_computed == 100
+    (out / "response_re_m" / "1.1.0.0").write_bytes(b"")  # one chunk damaged
+    with pytest.warns(RuntimeWarning, match="failed verification"):
+        run = sw.run_sweep(m5, out=out, **args)
+    assert (run.chunks_verified, run.points_computed) == (7, 5)
+    assert run.content_sha256 == first.content_sha256
+    nc = sw.run_sweep(m5, out=tmp_path / "o.nc", table="none", **args)
+    assert nc.content_sha256 == first.content_sha256
+    for ds in (run.dataset, nc.dataset):
+        assert "order_freq_hz" in ds.coords
+        for name in ("response_re_m", "response_im_m", "order_freq_hz"):
+            assert np.array_equal(ds[name].values, ref[name].values), name
+        doc = json.loads(ds.attrs["orders"])
+        assert doc["orders"] == [2.0, 4.0] and doc["amplitudes_n"] == [10.0, 3.0]
+        assert json.loads(ds.attrs["rpm_axis"]) == [1200.0, 6000.0, 25, False]
+        assert "force_n" not in ds.attrs
+        ds.close()
     # another set of orders is another sweep: refused, not mixed
     other = dict(args, orders=OrderSweep((2,), 10.0))
     with pytest.raises(ActivemountError, match="different command"):
-        sw.run_sweep(m5, out=out, **other)
+        sw.run_sweep(m5, out=tmp_path / "o.nc", **other)
     table = (tmp_path / "o.csv").read_text().splitlines()
     assert table[0].split(",")[:4] == ["k_m2z", "rpm", "order", "position"]
     assert "order_freq_hz" in table[0] and len(table) == 1 + 4 * 25 * 2 * 2
