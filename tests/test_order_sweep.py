@@ -212,3 +212,12 @@ def test_cli_bad_input_is_one_line(tmp_path, capsys, extra, message):
     assert code == 2 and "\n" not in err and message in err, err
     assert "Traceback" not in err
     assert not out.exists() and not (tmp_path / "bad.csv").exists()
+
+
+def test_api_orders_alone_and_bad_orders(m5):
+    ds = sw.sweep(m5, {"rpm": "1200:6000:3"}, orders="2,4", positions=["P1"], progress=False)
+    assert dict(ds.sizes) == {"rpm": 3, "order": 2, "position": 1}
+    with pytest.raises(ActivemountError, match="^orders: expected numbers"):
+        sw.sweep(m5, {"rpm": "1200:6000:3"}, orders=object(), progress=False)
+    with pytest.raises(ActivemountError, match="^orders: need an engine-speed axis"):
+        sw.sweep(m5, {"k_m2z": "1e5:2e6:3"}, orders=(2,), progress=False)

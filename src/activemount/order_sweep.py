@@ -101,7 +101,8 @@ class Prepared:
 def prepare(model, vary: dict, quantity: str, orders, actuator=None) -> Prepared:
     """Validate an rpm sweep and take its axis out of ``vary`` (modified in place).
 
-    ``orders`` is an :class:`OrderSweep` (or None); ``vary["rpm"]`` the engine-speed axis
+    ``orders`` is an :class:`OrderSweep`, the orders alone (``(2, 4)``, ``"2,4"``) or None;
+    ``vary["rpm"]`` the engine-speed axis
     ``START:STOP:N[:log]`` [rev/min].  ``actuator`` (the sweep's own argument) is used when
     ``orders.actuator`` is not set.  Every problem is a one-line error naming the argument.
     """
@@ -119,8 +120,8 @@ def prepare(model, vary: dict, quantity: str, orders, actuator=None) -> Prepared
     if AXIS in model.kernels.PARAM_NAMES:  # pragma: no cover - no shipped topology has one
         raise ActivemountError(f"vary['rpm']: {model.topology} has a parameter named rpm; "
                                f"it cannot also be the engine speed")
-    if not isinstance(orders, OrderSweep):
-        raise ActivemountError(f"orders: expected an OrderSweep, got {type(orders).__name__}")
+    if not isinstance(orders, OrderSweep):  # the orders alone, e.g. (2, 4) or "2,4"
+        orders = OrderSweep(orders)
     if quantity not in QUANTITIES:
         raise ActivemountError(f"quantity: with `orders` give response (each order's "
                                f"response) or control-force (each order's least-squares "
@@ -135,8 +136,14 @@ def prepare(model, vary: dict, quantity: str, orders, actuator=None) -> Prepared
                                    f"{end:g}")
     nums = {}
     for name, value in (("orders", orders.orders), ("amplitudes", orders.amplitudes)):
-        nums[name] = (validation.number_list(value, name) if isinstance(value, str)
-                      else tuple(np.atleast_1d(np.asarray(value, dtype=float)).tolist()))
+        if isinstance(value, str):
+            nums[name] = validation.number_list(value, name)
+            continue
+        try:
+            nums[name] = tuple(np.atleast_1d(np.asarray(value, dtype=float)).ravel().tolist())
+        except (TypeError, ValueError):
+            raise ActivemountError(f"{name}: expected numbers, e.g. 2,4, got "
+                                   f"{type(value).__name__}") from None
     profile = (RpmProfile.constant(rng.start, 1.0) if rng.n == 1
                else RpmProfile.linear(rng.start, rng.stop, 1.0))
     exc = OrderExcitation(profile, nums["orders"], nums["amplitudes"], orders.force_law,

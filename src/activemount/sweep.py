@@ -632,8 +632,8 @@ def sweep(model, vary: dict | list, freq="400", quantity: str = "response", posi
     orders : activemount.order_sweep.OrderSweep, optional
         Engine orders, with ``vary`` ``rpm=START:STOP:N[:log]`` as the last axis in place of
         ``freq``: each order's response (``quantity="response"``) or least-squares force and
-        residual (``"control-force"``) at ``o rpm / 60`` Hz; see
-        :mod:`activemount.order_sweep`.
+        residual (``"control-force"``) at ``o rpm / 60`` Hz (``freq`` and ``force`` are not
+        used); see :mod:`activemount.order_sweep`.
 
     Returns
     -------
