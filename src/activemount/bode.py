@@ -178,15 +178,20 @@ SWEEP_LONG_NAMES = {
     "rms_m": "steady-state RMS", "response_re_m": "fundamental, real part",
     "response_im_m": "fundamental, imaginary part", "rms_before_m": "RMS before control",
     "rms_after_m": "RMS after control", "force_amplitude_n": "control force amplitude",
-    "force_phase_deg": "control force phase", "natural_frequency_hz": "natural frequency",
+    "force_phase_deg": "control force phase", "response_amp_m": "fundamental, amplitude",
+    "residual_amp_m": "residual amplitude", "natural_frequency_hz": "natural frequency",
     "phase_deg": "phase", "freq": "frequency", "position": "position", "case": "case",
     "mode": "mode", "sample": "sample",
 }
 #: default variable of a sweep dataset, first present wins
 DEFAULT_VARIABLES = ("rms_m", "rms_after_m", "force_amplitude_n", "natural_frequency_hz",
-                     "magnitude")
+                     "magnitude", "response_amp_m", "residual_amp_m")
+#: a stored phasor pair and the amplitude it gives when no default variable is stored
+PHASOR_PAIRS = (("response_re_m", "response_im_m", "response_amp_m"),
+                ("residual_re_m", "residual_im_m", "residual_amp_m"),
+                ("force_re_n", "force_im_n", "force_amplitude_n"))
 #: dimensions that label categories (one line or panel each), never an axis
-CATEGORY_DIMS = ("position", "case", "mode", "output")
+CATEGORY_DIMS = ("position", "case", "mode", "output", "order", "actuator", "error_sensor")
 MAX_PANELS = 12
 
 
@@ -305,7 +310,7 @@ def sweep_plot(dataset, var: str | None = None, x: str | None = None, select: di
     from .plots import _plt, save_atomic
     from .units import db20
 
-    ds = dataset
+    ds = _with_amplitudes(dataset)
     names = list(ds.data_vars)
     if var is None:
         var = next((v for v in DEFAULT_VARIABLES if v in ds.data_vars), names[0] if names else None)
@@ -383,6 +388,19 @@ def sweep_plot(dataset, var: str | None = None, x: str | None = None, select: di
         save_atomic(fig, path)
         plt.close(fig)
     return result
+
+
+def _with_amplitudes(ds):
+    """The dataset with the amplitude of each stored re/im pair whose amplitude is absent
+    (``response_amp_m`` from ``response_re_m``/``response_im_m``), units and name kept."""
+    extra = {}
+    for re_name, im_name, amp_name in PHASOR_PAIRS:
+        if re_name in ds.data_vars and im_name in ds.data_vars and amp_name not in ds.data_vars:
+            amp = np.hypot(ds[re_name], ds[im_name])
+            amp.attrs = {"units": ds[re_name].attrs.get("units", ""),
+                         "long_name": SWEEP_LONG_NAMES.get(amp_name, amp_name)}
+            extra[amp_name] = amp
+    return ds.assign(extra) if extra else ds
 
 
 def _fmt(v):
