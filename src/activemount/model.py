@@ -614,9 +614,8 @@ class Model:
 
     def dof_response(self, omega: float, force: float = 10.0, controls=None) -> np.ndarray:
         """DOF phasors (CG coordinates) at one frequency [rad/s]."""
-        out = np.empty(self.kernels.NDOF, dtype=np.complex128)
-        self.kernels.dof_response(_check_omega(omega), self.params.array(),
-                                  self.input_vector(force, controls), out)
+        out = self.kernels.dof_phasors(_check_omega(omega), self.params.array(), self._coef,
+                                       self.input_vector(force, controls))
         _check_finite(out)
         return out
 

@@ -13,9 +13,11 @@ import functools
 import importlib
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import ActivemountError
 from . import frequency, interface, timestep
-from .binding import bind, kernels_of, source_token
+from .binding import bind, interpreted, kernels_of, source_token
 
 #: exported name -> (general kernel, {slot: generated function}) bound more than once
 VARIANTS = {
@@ -31,6 +33,10 @@ _VARIANT_ONLY = ("simulate_blocks", "adaptive_blocks")
 #: kernels bound in a closed-form and a numeric variant, exported under the plain name
 _SOLVES = ("compliance", "dof_response")
 _CLOSED = "_closed_form"
+#: calls of :meth:`KernelSet.dof_phasors` per process answered by the closed form run as plain
+#: Python (about 50 us each for 5 DOFs) before the compiled kernel takes over (compiling it
+#: costs seconds, loading it from the cache milliseconds)
+INTERPRETED_CALLS = 1000
 _SOURCES = tuple(sorted(Path(__file__).parent.glob("*.py")))
 
 
@@ -91,6 +97,34 @@ class KernelSet:
         # the closed form where the topology has one, else numeric elimination
         for n in _SOLVES:
             setattr(self, n, bound[n + (_CLOSED if closed else "_numeric")])
+        self._solve_py = interpreted(module.closed_form_solve) if closed else None
+        self._py_calls = 0
+
+    def dof_phasors(self, omega: float, p, c, u) -> np.ndarray:
+        """``dof_response``'s DOF phasors x = kappa(omega)^-1 B u (NDOF,) complex for the
+        parameter vector p, its coefficients c (``coefficients(p)``) and inputs u.
+
+        The first :data:`INTERPRETED_CALLS` calls of a process, unless the kernel is compiled
+        already, run the generated closed form as plain Python (:func:`.binding.interpreted`:
+        the same bits, no compilation, so a one-frequency command such as ``cases`` never
+        compiles it); the rest, and whatever CPython refuses (a division by zero, an
+        overflow), the compiled ``dof_response``.
+        """
+        out = np.empty(self.NDOF, dtype=np.complex128)
+        if (self._solve_py is not None and self._py_calls < INTERPRETED_CALLS
+                and not self.dof_response.signatures):
+            self._py_calls += 1
+            x = [0j] * self.NDOF
+            try:
+                self._solve_py(float(omega), np.asarray(c, float).tolist(),
+                               np.asarray(u, complex).tolist(), {}, x)
+            except ArithmeticError:
+                pass
+            else:
+                out[:] = x
+                return out
+        self.dof_response(omega, p, u, out)
+        return out
 
     def __repr__(self) -> str:
         return f"<KernelSet {self.TOPOLOGY!r} ({self.tag})>"

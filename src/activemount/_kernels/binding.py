@@ -60,6 +60,24 @@ def source_token(*paths) -> str:
     return h.hexdigest()
 
 
+def interpreted(fn):
+    """``fn`` as plain Python, compiling nothing: an njit dispatcher's ``py_func`` whose global
+    njit callees are replaced by their plain Python too (recursively).
+
+    For the generated straight-line closed forms this is the same arithmetic as the compiled
+    kernel when it is given Python floats, complexes, lists and dicts (CPython's complex
+    product, quotient and ``z**2`` are the ones Numba lowers, no fastmath): bit-identical
+    results, checked in tests/test_startup.py.  CPython raises ``ArithmeticError`` (division
+    by zero, overflow in ``**``) where the kernel returns inf or nan.
+    """
+    py = getattr(fn, "py_func", fn)
+    glob = dict(py.__globals__)
+    for name in py.__code__.co_names:
+        if hasattr(glob.get(name), "py_func"):
+            glob[name] = interpreted(glob[name])
+    return types.FunctionType(py.__code__, glob, py.__name__, py.__defaults__, py.__closure__)
+
+
 def bind(functions: dict, namespace: dict, tag: str, *, variants: dict | None = None,
          cache: bool = True) -> dict:
     """Compile general kernels against one topology.
