@@ -19,6 +19,15 @@ import activemount as am
 from activemount import signals, timesim
 from activemount.control import zeroing_force
 
+#: the target of issue 12: the whole simulate() within this factor of its bare stepping kernel
+OVERHEAD_TARGET = 3.0
+
+
+def _timed(fn, repeat: int = 3):
+    """(best wall time [s] of ``repeat`` calls, the last call's result)."""
+    out = []
+    return best(lambda: out.append(fn()), repeat), out[-1]
+
 
 def main(argv=None):
     # ZOH is timed on purpose; its hold-error warning is not news here
@@ -47,7 +56,7 @@ def main(argv=None):
     s_end = np.empty(2 * k.NDOF)
     Uc = np.ascontiguousarray(U)
     k.simulate_blocks_zoh(Ab, Gb, Vb, c, Uc, np.zeros(2 * k.NDOF), y_ours, s_end)
-    res["ours_kernel_blocks_zoh"], _ = best(
+    res["ours_kernel_blocks_zoh"], _ = _timed(
         lambda: k.simulate_blocks_zoh(Ab, Gb, Vb, c, Uc, np.zeros(2 * k.NDOF), y_ours, s_end),
         repeat=10)
     # the quadratic-hold kernel alone on its own input samples: what simulate() adds to it
@@ -60,7 +69,7 @@ def main(argv=None):
     Abq, Gbq, Vbq, _ = dq.blocks
     y_q = np.empty_like(y_ours)  # y_ours stays the ZOH run compared with lsim below
     k.simulate_blocks_quadratic(Abq, Gbq, Vbq, c, Uq, np.zeros(2 * k.NDOF), y_q, s_end)
-    res["ours_kernel_blocks_quadratic"], _ = best(
+    res["ours_kernel_blocks_quadratic"], _ = _timed(
         lambda: k.simulate_blocks_quadratic(Abq, Gbq, Vbq, c, Uq, np.zeros(2 * k.NDOF), y_q,
                                             s_end), repeat=10)
     for hold in ("zoh", "quadratic"):
@@ -68,7 +77,7 @@ def main(argv=None):
             def run(hold=hold, method=method):
                 return timesim.simulate(model, inputs, T, fs, hold, method, disc=discs[hold])
             run()  # compile / load cache
-            res[f"ours_{method}_{hold}"], out = best(run)
+            res[f"ours_{method}_{hold}"], out = _timed(run)
 
     def whole(hold):
         t0 = time.perf_counter()
@@ -80,7 +89,7 @@ def main(argv=None):
 
     lin = [i for i, q in enumerate(model.kernels.OUTPUT_IS_QUADRATIC) if not q]
     sys_c = sig.StateSpace(ss.A, ss.B, ss.C[lin], ss.D[lin])
-    res["scipy_lsim"], (_, y_lsim, _) = best(lambda: sig.lsim(sys_c, U, t, interp=False),
+    res["scipy_lsim"], (_, y_lsim, _) = _timed(lambda: sig.lsim(sys_c, U, t, interp=False),
                                               repeat=1)
     err_lsim = float(np.abs(y_lsim - y_ours[:, lin]).max() / np.abs(y_ours[:, lin]).max())
 
@@ -90,7 +99,7 @@ def main(argv=None):
         sys_ct = control.ss(ss.A, ss.B, ss.C[lin], ss.D[lin])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            res["python_control_forced_response"], r = best(
+            res["python_control_forced_response"], r = _timed(
                 lambda: control.forced_response(sys_ct, t, U.T), repeat=1)
         err_ctrl = float(np.abs(r.outputs.T - y_ours[:, lin]).max()
                          / np.abs(y_ours[:, lin]).max())
@@ -108,6 +117,7 @@ def main(argv=None):
            "times_s": res, "speedup_vs_lsim": res["scipy_lsim"] / base,
            "simulate_overhead_ratio": (res["ours_quadratic_incl_discretize"]
                                        / res["ours_kernel_blocks_quadratic"]),
+           "simulate_overhead_target": OVERHEAD_TARGET,
            "speedup_vs_python_control": (res["python_control_forced_response"] / base
                                          if res["python_control_forced_response"] else None),
            "max_rel_diff_vs_lsim": err_lsim, "max_rel_diff_vs_python_control": err_ctrl}
@@ -134,8 +144,10 @@ def main(argv=None):
     print(f"  max rel. diff vs lsim {err_lsim:.1e}, vs python-control "
           f"{err_ctrl if err_ctrl is None else f'{err_ctrl:.1e}'} (python-control holds the "
           f"input first-order, ours and lsim's zero-order: a half-sample shift)")
+    ratio = doc["simulate_overhead_ratio"]
     print(f"  whole simulate() (default, incl. discretisation) / its bare quadratic kernel: "
-          f"{doc['simulate_overhead_ratio']:.2f}x")
+          f"{ratio:.2f}x (target <= {OVERHEAD_TARGET:g}x: "
+          f"{'met' if ratio <= OVERHEAD_TARGET else 'NOT met'})")
     print(f"  `activemount cases --json` whole command: {res['cli_cases_whole_command_s']:.2f} s")
 
 

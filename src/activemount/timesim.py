@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -143,24 +145,32 @@ def discretize(ss: StateSpace, fs: float, hold: str = "quadratic") -> Discretiza
     matches the continuous-time steady state (a ZOH staircase attenuates a sine by
     sinc(f/fs), about 1.2e-3 at 400 Hz and 15 kHz).
     """
-    from scipy.linalg import expm
+    from scipy.linalg import expm  # first: one_blas_thread also sets SciPy's OpenBLAS
 
     validation.choice(hold, "hold", HOLDS)
-    dt = 1.0 / validation.positive(fs, "fs", "Hz")
+    fs = validation.positive(fs, "fs", "Hz")
+    with one_blas_thread():
+        return _discretize(ss, fs, hold, expm)
+
+
+def _discretize(ss: StateSpace, fs: float, hold: str, expm) -> Discretization:
+    dt = 1.0 / fs
     ns, ni = ss.B.shape
     if hold == "zoh":
-        E = expm(np.block([[ss.A, ss.B], [np.zeros((ni, ns + ni))]]) * dt)
+        big = np.zeros((ns + ni, ns + ni))  # [[A, B], [0, 0]] dt
+        big[:ns, :ns] = ss.A
+        big[:ns, ns:] = ss.B
+        big *= dt
+        E = expm(big)
         Phi, G, stride = E[:ns, :ns], E[:ns, ns:][None], 1
     else:
         # [[A h, B h, 0, 0], [0, 0, I, 0], [0, 0, 0, I], [0, 0, 0, 0]]: blocks give
         # M_m = int_0^1 e^{A h (1 - s)} B h s^m / m! ds, m = 0, 1, 2.
-        z = np.zeros
-        big = np.block([
-            [ss.A * dt, ss.B * dt, z((ns, ni)), z((ns, ni))],
-            [z((ni, ns)), z((ni, ni)), np.eye(ni), z((ni, ni))],
-            [z((ni, ns)), z((ni, ni)), z((ni, ni)), np.eye(ni)],
-            [z((ni, ns)), z((ni, ni)), z((ni, ni)), z((ni, ni))],
-        ])
+        big = np.zeros((ns + 3 * ni, ns + 3 * ni))
+        big[:ns, :ns] = ss.A * dt
+        big[:ns, ns:ns + ni] = ss.B * dt
+        for m in (1, 2):
+            big[ns + (m - 1) * ni: ns + m * ni, ns + m * ni: ns + (m + 1) * ni] = np.eye(ni)
         E = expm(big)
         Phi = E[:ns, :ns]
         M0, M1, M2 = (E[:ns, ns + m * ni: ns + (m + 1) * ni] for m in range(3))
@@ -175,6 +185,47 @@ def discretize(ss: StateSpace, fs: float, hold: str = "quadratic") -> Discretiza
     disc.modal = _modal(Phi, G, ss.A.shape[0] // 2, eig)
     disc.blocks = _real_blocks(Phi, G, ss.A.shape[0] // 2, eig)
     return disc
+
+
+@contextlib.contextmanager
+def one_blas_thread():
+    """OpenBLAS on one thread in this thread for the block (``openblas_set_num_threads_local``,
+    OpenBLAS >= 0.3.27, in every OpenBLAS this process has loaded: NumPy's and SciPy's).
+
+    The discretisation's matrices are 16 x 16: OpenBLAS's worker threads only wake, spin and
+    compete with the stepping kernel for the cores (measured on 2 shared cores: expm and eig
+    11 ms instead of 0.6 ms, and the kernel after them 13 ms instead of 1.2 ms).  Elsewhere
+    (no OpenBLAS, an older one, not Linux) a no-op.  The results do not depend on the thread
+    count (these sizes never split).
+    """
+    libs = _openblas_local_setters()
+    old = [f(1) for f in libs]
+    try:
+        yield
+    finally:
+        for f, n in zip(libs, old, strict=True):
+            f(n)
+
+
+@functools.cache
+def _openblas_local_setters() -> tuple:
+    import ctypes
+
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = sorted({line.split(maxsplit=5)[5].strip() for line in fh
+                            if "openblas" in line.lower() and line.count(" ") >= 5})
+    except OSError:
+        return ()
+    out = []
+    for path in paths:
+        try:
+            f = ctypes.CDLL(path).openblas_set_num_threads_local
+        except (OSError, AttributeError):
+            continue
+        f.argtypes, f.restype = [ctypes.c_int], ctypes.c_int
+        out.append(f)
+    return tuple(out)
 
 
 def _real_blocks(Phi, G, ndof, eig=None):
@@ -365,24 +416,12 @@ def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: st
             + (f" (a non-zero {' or '.join(fix)} removes the mode)" if fix else ""),
             RuntimeWarning, stacklevel=2)
     nt = check_steps(duration, fs)
-    timepts = np.arange(nt) / fs
     disc = disc or discretize(state_space(model, "linear"), fs, hold)
     if abs(disc.fs - fs) > 1e-9 * fs or disc.hold != hold:
         raise ActivemountError("disc: the discretisation does not match `fs` and `hold`; "
                                "discretize at the same ones")
     rows = disc.stride * (nt - 1) + disc.G.shape[0]
-    t_rows = np.arange(rows) / (fs * disc.stride)
-    u = np.zeros((rows, k.NINPUT))
-    for name, sig in inputs.items():
-        col = k.INPUT_NAMES.index(name)
-        if callable(sig):
-            u[:, col] = sig(t_rows)
-        else:
-            arr = np.asarray(sig, dtype=float)
-            if disc.stride != 1 or arr.shape != (nt,):
-                raise ActivemountError(f"inputs: the sampled array of {name} needs `hold` "
-                                       f"'zoh' and {nt} samples")
-            u[:, col] = arr
+    timepts, u = _sample_inputs(k.INPUT_NAMES, inputs, fs, disc.stride, nt, rows)
     y = np.empty((nt, k.NOUTPUT))
     c = model.coefficients
     validation.choice(method, "method", ("auto", "blocks", "modal", "dense"))
@@ -406,11 +445,47 @@ def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: st
         x_end = np.empty(2 * k.NDOF)
         k.simulate_dense(disc.Phi, disc.G, disc.stride, c, u, np.zeros(2 * k.NDOF), y, x_end)
         state = x_end
-    if not np.all(np.isfinite(y)):
+    if not (np.isfinite(y.sum()) or np.all(np.isfinite(y))):  # the sum: one cheap pass
         raise ActivemountError("simulation diverged (non-finite response); check the model's "
                                "modes with `activemount info`")
     return SimulationResult(model.topology, timepts, k.OUTPUT_NAMES, k.INPUT_NAMES, y,
                             u[::disc.stride][:nt], fs, hold, method, state)
+
+
+def _sample_inputs(names, inputs: dict, fs: float, stride: int, nt: int, rows: int):
+    """The sample times (nt,) [s] and the input rows u (rows, NINPUT) [N] at ``stride fs``.
+
+    Sines are sampled with the sample times in one compiled pass
+    (:func:`._kernels.sampling.sample_sines`, the same operations as
+    :class:`~activemount.signals.Sine`); any other callable on the row times, arrays as given
+    (zero-order hold only).
+    """
+    from ._kernels.sampling import sample_sines
+    from .signals import Sine
+
+    u = np.zeros((rows, len(names)))
+    sines = [(names.index(n), s) for n, s in inputs.items() if type(s) is Sine]
+    timepts = np.empty(nt)
+    sample_sines(float(fs * stride), np.array([s.amplitude for _, s in sines], float),
+                 np.array([2 * np.pi * s.freq_hz for _, s in sines], float),
+                 np.array([s.phase for _, s in sines], float),
+                 np.array([c for c, _ in sines], np.int64), u, float(fs), timepts)
+    t_rows = None
+    for name, sig in inputs.items():
+        col = names.index(name)
+        if type(sig) is Sine:
+            continue
+        if callable(sig):
+            if t_rows is None:
+                t_rows = np.arange(rows) / (fs * stride)
+            u[:, col] = sig(t_rows)
+        else:
+            arr = np.asarray(sig, dtype=float)
+            if stride != 1 or arr.shape != (nt,):
+                raise ActivemountError(f"inputs: the sampled array of {name} needs `hold` "
+                                       f"'zoh' and {nt} samples")
+            u[:, col] = arr
+    return timepts, u
 
 
 #: the largest simulation held in memory at once (samples); about 5 GB of outputs
