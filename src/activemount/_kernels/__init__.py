@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import importlib
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +39,51 @@ _CLOSED = "_closed_form"
 #: costs seconds, loading it from the cache milliseconds)
 INTERPRETED_CALLS = 1000
 _SOURCES = tuple(sorted(Path(__file__).parent.glob("*.py")))
+
+
+def _cython_blas_present() -> bool:
+    """Whether SciPy's ``linalg/cython_blas`` extension is installed (without importing it)."""
+    from importlib.machinery import EXTENSION_SUFFIXES
+    from importlib.util import find_spec
+
+    spec = find_spec("scipy")
+    if spec is None or not spec.submodule_search_locations:
+        return False
+    return any((Path(d) / "linalg" / f"cython_blas{suffix}").is_file()
+               for d in spec.submodule_search_locations for suffix in EXTENSION_SUFFIXES)
+
+
+def _import_arraymath_lightly() -> None:
+    """Import ``numba.np.arraymath`` with its BLAS check answered from the file system.
+
+    Numba's first compile or cache load imports ``numba.np.arraymath``, whose import-time
+    check that a BLAS exists imports ``scipy.linalg.cython_blas``, so all of
+    ``scipy.linalg`` (0.2-0.4 s of a 0.8 s warm ``activemount response``: its array-API layer
+    imports ``numpy.f2py``, ``numpy.testing``, ``numpy.fft``, ...).  The check only answers
+    "is it installed"; here that is the extension file's presence plus Numba's own LP64 /
+    ILP64 check.  The BLAS and LAPACK functions themselves are still imported by Numba,
+    through ``scipy.linalg``, when a kernel that calls one is compiled or loaded (the modal
+    and state-space kernels).  Any surprise in Numba's internals: the plain import.
+    """
+    if "numba.np.arraymath" in sys.modules:
+        return
+    try:
+        import numba.np.linalg as nl
+
+        heavy, width = nl.ensure_blas, nl._check_lapack_int_width
+    except (ImportError, AttributeError):
+        return
+
+    def light():
+        if not _cython_blas_present():
+            return heavy()
+        return width()
+
+    nl.ensure_blas = light
+    try:
+        import numba.np.arraymath  # noqa: F401  (binds and calls the light check)
+    finally:
+        nl.ensure_blas = heavy
 
 
 class KernelSet:
@@ -74,6 +120,7 @@ class KernelSet:
         if missing:
             raise RuntimeError(f"{name}: generated kernels lack {', '.join(missing)}; "
                                f"regenerate them with `make derive`")
+        _import_arraymath_lightly()
         if tag is None:
             token = source_token(module.__file__, *_SOURCES)[:16]
             tag = f"{name.rpartition('.')[2]}_{token}"
