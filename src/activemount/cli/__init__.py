@@ -16,7 +16,11 @@ FAMILIES = (model, study, time, sweep, measured)
 COMMANDS = {name: fn for fam in FAMILIES for name, fn in fam.COMMANDS.items()}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The whole parser, or with ``command`` (a command name) only its family's subcommands:
+    their options need the constants of heavier modules (the adaptive algorithms, the
+    study's cases and positions), which a run of another family does not import."""
+    families = [f for f in FAMILIES if command in f.COMMANDS] or FAMILIES
     ap = Parser(prog="activemount",
                  description="Active engine-mount models (Hong, Moon & Kim 2024) with "
                              "generated Numba kernels.")
@@ -25,9 +29,15 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--version", action="version", version=f"activemount {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=Parser,
                             metavar="COMMAND")
-    for fam in FAMILIES:
+    for fam in families:
         fam.add_parsers(sub)
     return ap
+
+
+def _command_of(argv) -> str | None:
+    """The command name of a command line (its first word, when it is one), else None."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    return argv[0] if argv and argv[0] in COMMANDS else None
 
 
 def main(argv=None) -> int:
@@ -35,7 +45,7 @@ def main(argv=None) -> int:
 
     import numpy as np
 
-    args = build_parser().parse_args(argv)
+    args = build_parser(_command_of(argv)).parse_args(argv)
     failed = False
     # floating-point over/underflow inside the numerics is not a message: every result is
     # checked for finite values before it is printed or written (an error names the input)
