@@ -37,7 +37,8 @@ after = sorted(n for n, v in vars(k).items() if getattr(v, "signatures", None))
 after_gen = sorted(n for n, v in vars(k.module).items() if getattr(v, "signatures", None))
 print(json.dumps({"imported_at_import": imported, "compiled": compiled, "generated": gen,
                   "rms": float(fr.rms[0, 0]), "compiled_after_cases": after,
-                  "generated_after_cases": after_gen, "cases": len(cases)}))
+                  "generated_after_cases": after_gen, "cases": len(cases),
+                  "scipy_linalg": "scipy.linalg" in sys.modules}))
 """
 
 
@@ -47,7 +48,8 @@ def test_model_and_response_compile_only_what_they_use(tmp_path, topology):
     creation plus one response compile the response kernel and the generated pieces it
     calls (coefficients for Model's geometry check, output maps) and nothing else: no batch,
     cases, modal, time-stepping or closed-form kernel.  The paper's Cases 1-4 after it
-    compile nothing more (their DOF gains come from the interpreted closed form)."""
+    compile nothing more (their DOF gains come from the interpreted closed form), and none
+    of it imports scipy.linalg (Numba's BLAS check is answered without it)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
     proc = subprocess.run([sys.executable, "-c", PROBE, json.dumps(HEAVY), topology],
                           env=env, cwd=tmp_path, capture_output=True, text=True, timeout=600)
@@ -63,6 +65,26 @@ def test_model_and_response_compile_only_what_they_use(tmp_path, topology):
     assert got["cases"] == 4
     assert got["compiled_after_cases"] == got["compiled"]
     assert got["generated_after_cases"] == got["generated"]
+    assert got["scipy_linalg"] is False
+
+
+def test_family_parser_is_the_whole_parsers_subcommand():
+    """``activemount CMD`` builds only CMD's family of subcommands: each has the same options,
+    defaults and help as in the whole parser."""
+    from activemount.cli import COMMANDS, FAMILIES, build_parser
+
+    def sub(ap, name):
+        action = next(a for a in ap._actions if getattr(a, "choices", None)
+                      and name in a.choices)
+        return action.choices[name]
+
+    whole = build_parser()
+    assert set(COMMANDS) == {n for f in FAMILIES for n in f.COMMANDS}
+    for name in COMMANDS:
+        own = build_parser(name)
+        assert sub(own, name).format_help() == sub(whole, name).format_help(), name
+        assert ([(a.dest, a.default, a.choices) for a in sub(own, name)._actions]
+                == [(a.dest, a.default, a.choices) for a in sub(whole, name)._actions]), name
 
 
 CLOSED_FORM_TOPOLOGIES = [t for t in activemount.available_topologies()
