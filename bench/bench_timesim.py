@@ -29,6 +29,13 @@ def _timed(fn, repeat: int = 3):
     return best(lambda: out.append(fn()), repeat), out[-1]
 
 
+def _cpu(fn) -> float:
+    """This thread's CPU time [s] of one call of ``fn``."""
+    t0 = time.thread_time()
+    fn()
+    return time.thread_time() - t0
+
+
 def main(argv=None):
     # ZOH is timed on purpose; its hold-error warning is not news here
     warnings.filterwarnings("ignore", message="fs: at", category=RuntimeWarning)
@@ -79,11 +86,16 @@ def main(argv=None):
             run()  # compile / load cache
             res[f"ours_{method}_{hold}"], out = _timed(run)
 
-    def whole(hold):
-        t0 = time.perf_counter()
+    def whole(hold, clock=time.perf_counter):
+        t0 = clock()
         timesim.simulate(model, inputs, T, fs, hold)
-        return time.perf_counter() - t0
+        return clock() - t0
     res["ours_quadratic_incl_discretize"] = min(whole("quadratic") for _ in range(10))
+    # the same ratio in this thread's CPU time: not inflated by other processes preempting
+    # the longer of the two calls on a shared machine
+    cpu = {"kernel": min(_cpu(lambda: k.simulate_blocks_quadratic(
+        Abq, Gbq, Vbq, c, Uq, np.zeros(2 * k.NDOF), y_q, s_end)) for _ in range(10)),
+        "whole": min(whole("quadratic", time.thread_time) for _ in range(10))}
 
     import scipy.signal as sig
 
@@ -118,6 +130,7 @@ def main(argv=None):
            "simulate_overhead_ratio": (res["ours_quadratic_incl_discretize"]
                                        / res["ours_kernel_blocks_quadratic"]),
            "simulate_overhead_target": OVERHEAD_TARGET,
+           "thread_cpu_s": cpu, "simulate_overhead_ratio_cpu": cpu["whole"] / cpu["kernel"],
            "speedup_vs_python_control": (res["python_control_forced_response"] / base
                                          if res["python_control_forced_response"] else None),
            "max_rel_diff_vs_lsim": err_lsim, "max_rel_diff_vs_python_control": err_ctrl}
@@ -147,7 +160,10 @@ def main(argv=None):
     ratio = doc["simulate_overhead_ratio"]
     print(f"  whole simulate() (default, incl. discretisation) / its bare quadratic kernel: "
           f"{ratio:.2f}x (target <= {OVERHEAD_TARGET:g}x: "
-          f"{'met' if ratio <= OVERHEAD_TARGET else 'NOT met'})")
+          f"{'met' if ratio <= OVERHEAD_TARGET else 'NOT met'}); in thread CPU time "
+          f"{cpu['whole'] * 1e3:.2f} ms / {cpu['kernel'] * 1e3:.2f} ms = "
+          f"{doc['simulate_overhead_ratio_cpu']:.2f}x "
+          f"({'met' if doc['simulate_overhead_ratio_cpu'] <= OVERHEAD_TARGET else 'NOT met'})")
     print(f"  `activemount cases --json` whole command: {res['cli_cases_whole_command_s']:.2f} s")
 
 
