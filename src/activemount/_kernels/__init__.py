@@ -35,7 +35,7 @@ _VARIANT_ONLY = ("simulate_blocks", "adaptive_blocks")
 _SOLVES = ("compliance", "dof_response")
 _CLOSED = "_closed_form"
 #: calls of :meth:`KernelSet.dof_phasors` per process answered by the closed form run as plain
-#: Python (about 50 us each for 5 DOFs) before the compiled kernel takes over (compiling it
+#: Python (15-30 us each for 5-6 DOFs, measured) before the compiled kernel takes over (compiling it
 #: costs seconds, loading it from the cache milliseconds)
 INTERPRETED_CALLS = 1000
 _SOURCES = tuple(sorted(Path(__file__).parent.glob("*.py")))
