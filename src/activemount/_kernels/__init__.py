@@ -11,11 +11,14 @@ from __future__ import annotations
 
 import functools
 import importlib
+import sys
 from pathlib import Path
+
+import numpy as np
 
 from ..errors import ActivemountError
 from . import frequency, interface, timestep
-from .binding import bind, kernels_of, source_token
+from .binding import bind, interpreted, kernels_of, source_token
 
 #: exported name -> (general kernel, {slot: generated function}) bound more than once
 VARIANTS = {
@@ -31,7 +34,56 @@ _VARIANT_ONLY = ("simulate_blocks", "adaptive_blocks")
 #: kernels bound in a closed-form and a numeric variant, exported under the plain name
 _SOLVES = ("compliance", "dof_response")
 _CLOSED = "_closed_form"
+#: calls of :meth:`KernelSet.dof_phasors` per process answered by the closed form run as plain
+#: Python (15-30 us each for 5-6 DOFs, measured) before the compiled kernel takes over (compiling it
+#: costs seconds, loading it from the cache milliseconds)
+INTERPRETED_CALLS = 1000
 _SOURCES = tuple(sorted(Path(__file__).parent.glob("*.py")))
+
+
+def _cython_blas_present() -> bool:
+    """Whether SciPy's ``linalg/cython_blas`` extension is installed (without importing it)."""
+    from importlib.machinery import EXTENSION_SUFFIXES
+    from importlib.util import find_spec
+
+    spec = find_spec("scipy")
+    if spec is None or not spec.submodule_search_locations:
+        return False
+    return any((Path(d) / "linalg" / f"cython_blas{suffix}").is_file()
+               for d in spec.submodule_search_locations for suffix in EXTENSION_SUFFIXES)
+
+
+def _import_arraymath_lightly() -> None:
+    """Import ``numba.np.arraymath`` with its BLAS check answered from the file system.
+
+    Numba's first compile or cache load imports ``numba.np.arraymath``, whose import-time
+    check that a BLAS exists imports ``scipy.linalg.cython_blas``, so all of
+    ``scipy.linalg`` (0.2-0.4 s of a 0.8 s warm ``activemount response``: its array-API layer
+    imports ``numpy.f2py``, ``numpy.testing``, ``numpy.fft``, ...).  The check only answers
+    "is it installed"; here that is the extension file's presence plus Numba's own LP64 /
+    ILP64 check.  The BLAS and LAPACK functions themselves are still imported by Numba,
+    through ``scipy.linalg``, when a kernel that calls one is compiled or loaded (the modal
+    and state-space kernels).  Any surprise in Numba's internals: the plain import.
+    """
+    if "numba.np.arraymath" in sys.modules:
+        return
+    try:
+        import numba.np.linalg as nl
+
+        heavy, width = nl.ensure_blas, nl._check_lapack_int_width
+    except (ImportError, AttributeError):
+        return
+
+    def light():
+        if not _cython_blas_present():
+            return heavy()
+        return width()
+
+    nl.ensure_blas = light
+    try:
+        import numba.np.arraymath  # noqa: F401  (binds and calls the light check)
+    finally:
+        nl.ensure_blas = heavy
 
 
 class KernelSet:
@@ -68,6 +120,7 @@ class KernelSet:
         if missing:
             raise RuntimeError(f"{name}: generated kernels lack {', '.join(missing)}; "
                                f"regenerate them with `make derive`")
+        _import_arraymath_lightly()
         if tag is None:
             token = source_token(module.__file__, *_SOURCES)[:16]
             tag = f"{name.rpartition('.')[2]}_{token}"
@@ -91,6 +144,34 @@ class KernelSet:
         # the closed form where the topology has one, else numeric elimination
         for n in _SOLVES:
             setattr(self, n, bound[n + (_CLOSED if closed else "_numeric")])
+        self._solve_py = interpreted(module.closed_form_solve) if closed else None
+        self._py_calls = 0
+
+    def dof_phasors(self, omega: float, p, c, u) -> np.ndarray:
+        """``dof_response``'s DOF phasors x = kappa(omega)^-1 B u (NDOF,) complex for the
+        parameter vector p, its coefficients c (``coefficients(p)``) and inputs u.
+
+        The first :data:`INTERPRETED_CALLS` calls of a process, unless the kernel is compiled
+        already, run the generated closed form as plain Python (:func:`.binding.interpreted`:
+        the same bits, no compilation, so a one-frequency command such as ``cases`` never
+        compiles it); the rest, and whatever CPython refuses (a division by zero, an
+        overflow), the compiled ``dof_response``.
+        """
+        out = np.empty(self.NDOF, dtype=np.complex128)
+        if (self._solve_py is not None and self._py_calls < INTERPRETED_CALLS
+                and not self.dof_response.signatures):
+            self._py_calls += 1
+            x = [0j] * self.NDOF
+            try:
+                self._solve_py(float(omega), np.asarray(c, float).tolist(),
+                               np.asarray(u, complex).tolist(), {}, x)
+            except ArithmeticError:
+                pass
+            else:
+                out[:] = x
+                return out
+        self.dof_response(omega, p, u, out)
+        return out
 
     def __repr__(self) -> str:
         return f"<KernelSet {self.TOPOLOGY!r} ({self.tag})>"
