@@ -237,7 +237,8 @@ def test_registry():
     assert [c.filtered_x for c in ALGORITHMS.values()] == [False, False, False, True, True]
     assert [c.normalized for c in ALGORITHMS.values()] == [False, True, True, True, True]
     assert FxLMS.parameter_names() == NLMS.parameter_names() + (
-        "secondary_path_gain", "secondary_path_phase_deg", "measured_path")
+        "secondary_path_gain", "secondary_path_phase_deg", "measured_path", "update",
+        "regularization")
     # parameters are normalised on construction and the instances are immutable
     alg = NLMS(step_size=3, length=np.int64(4), frequencies_hz=400)
     assert alg.parameters() == {"step_size": 3.0, "length": 4, "leakage": 1.0, "offset": 0.0,

@@ -268,6 +268,16 @@ class FxLMS(AdaptiveAlgorithm):
         ``f(sensors, actuators, freq_hz, fs) -> (NE, NA, NC)`` complex S^ [m/N] replacing
         the model's (still times the mistuning), e.g. a
         :class:`activemount.measured.MeasuredSecondaryPath` read from FRF or FIR files.
+    update : {"normalized", "preconditioned"}
+        ``normalized`` (default): ``length`` taps per component on sin(w t), the step divided
+        by the filtered-reference power of each actuator (Eq. 39).  ``preconditioned``: the
+        multi-channel remedy (as :mod:`activemount.order_control`): one weight on cos(w t)
+        and one on sin(w t) per component (``length`` is not used), the references filtered
+        by ``Q = S^ (S^^H S^ + beta I)^-1`` instead of S^ and the step ``mu`` as is, so that
+        every mode of the weights converges with the time constant 2 / mu samples however
+        the paths of the channels differ in size and direction.
+    regularization : float
+        beta of ``preconditioned`` relative to the mean eigenvalue of S^^H S^ (>= 0).
     """
 
     name: ClassVar[str] = "fxlms"
@@ -277,9 +287,14 @@ class FxLMS(AdaptiveAlgorithm):
     secondary_path_gain: float = 1.0
     secondary_path_phase_deg: float = 0.0
     measured_path: object = None
+    update: str = "normalized"
+    regularization: float = 1e-2
 
     def __post_init__(self):
         super().__post_init__()
+        validation.choice(self.update, "update", ("normalized", "preconditioned"))
+        object.__setattr__(self, "regularization", validation.interval(
+            self.regularization, "regularization", 0.0, 1e6, "[]"))
         object.__setattr__(self, "secondary_path_gain",
                            validation.positive(self.secondary_path_gain, "secondary_path_gain"))
         object.__setattr__(self, "secondary_path_phase_deg",
@@ -313,6 +328,26 @@ class FxLMS(AdaptiveAlgorithm):
         """Each tone sin(w t) through S^: Im(S^ e^{i w t}), (NT, NE, NA, NC)."""
         phasor = np.exp(2j * np.pi * np.outer(t, freqs))  # (NT, NC)
         return np.imag(S_hat[None, :, :, :] * phasor[:, None, None, :])
+
+    def kernel_arguments(self, model, sensors, actuators, freqs, t, fs) -> KernelArguments:
+        """As :meth:`AdaptiveAlgorithm.kernel_arguments`; ``preconditioned``: components
+        (cos, sin) per tone, one tap each, filtered by Q, the step not normalised."""
+        if self.update == "normalized":
+            return super().kernel_arguments(model, sensors, actuators, freqs, t, fs)
+        from .order_control import preconditioner
+
+        S_hat = self.secondary_path_estimate(model, sensors, actuators, freqs, fs)
+        Q = preconditioner(np.moveaxis(S_hat, -1, 0), self.regularization)  # (NC, NE, NA)
+        phasor = np.exp(2j * np.pi * np.outer(t, freqs))  # (NT, NC)
+        xq = Q[None] * phasor[:, :, None, None]  # (NT, NC, NE, NA)
+        nt, nc = phasor.shape
+        refs = np.empty((nt, 2 * nc))
+        refs[:, 0::2], refs[:, 1::2] = phasor.real, phasor.imag
+        xf = np.empty((nt, len(sensors), len(actuators), 2 * nc))
+        xf[..., 0::2] = np.moveaxis(xq.real, 1, -1)
+        xf[..., 1::2] = np.moveaxis(xq.imag, 1, -1)
+        return KernelArguments(refs, xf, 1, self.step_size, self.offset, self.leakage, False,
+                               self.max_force, S_hat)
 
 
 @dataclass(frozen=True)
@@ -876,7 +911,7 @@ def run_adaptive(model, signal, algorithm: AdaptiveAlgorithm, *, error_sensor=No
     u0 = np.zeros((nt, k.NINPUT))
     u0[:, k.INPUT_NAMES.index(exc)] = signal(t)
     ka = algorithm.kernel_arguments(model, sensors, acts, freqs, t, fs)
-    ne, na, nc = len(sensors), len(acts), len(freqs)
+    ne, na = len(sensors), len(acts)
     errs = np.array([k.OUTPUT_NAMES.index(x) for x in sensors], dtype=np.int64)
     act_idx = np.array([k.INPUT_NAMES.index(x) for x in acts], dtype=np.int64)
     c = model.coefficients
@@ -885,7 +920,7 @@ def run_adaptive(model, signal, algorithm: AdaptiveAlgorithm, *, error_sensor=No
         y = np.empty((nt, k.NOUTPUT))
         f = np.zeros((nt, na))
         e = np.zeros((nt, ne))
-        w = np.zeros((na, nc, ka.length))
+        w = np.zeros((na, ka.refs.shape[1], ka.length))
         st = np.empty(2 * k.NDOF)
         done = k.adaptive_blocks_zoh(Ab, Gb, Vb, c, u0.copy(), act_idx, errs, ka.refs, ka.xf,
                                      ka.length, ka.step_size, ka.offset, ka.leakage,

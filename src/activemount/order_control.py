@@ -20,6 +20,22 @@ Algorithms (``OrderControlSettings.algorithm``):
   time constant ``2 / mu`` samples for one channel, independent of units.  It converges
   while every eigenvalue of ``S^^H S`` has a positive real part (one channel: the estimate's
   phase error within +-90 deg) and ``mu`` is small against the plant's dynamics.
+  Several channels (``update="normalized"``): the modes of the weights are the eigenvectors
+  of ``D S^^H S`` (D the per-actuator normalisation); their rates ``(mu/2) lambda`` sum to
+  ``mu NA / 2``, so a poorly conditioned S spreads them apart (powertrain-3d's two active
+  mounts, 70..200 Hz: lambda = 1.90 / 0.10 .. 1.78 / 0.22 with the subframe-side sensors,
+  1.95 / 0.05 with the engine-side ones: one mode 8..40x slower than the other).  The fast
+  mode sets the stable step, the slow one the convergence time.
+- ``update="preconditioned"`` (the multi-channel remedy, a Newton-like step): the filtered
+  references use ``Q = S^ (S^^H S^ + beta I)^-1`` (NE, NA) instead of ``S^ / sum_s |S^|^2``,
+  ``beta = regularization x trace(S^^H S^) / NA`` (scale-free), tabulated on the same grid::
+
+      (wc, ws)_ao <- leak (wc, ws)_ao - mu sum_s e_s (Re, Im)(Q_sao e^{i o theta})
+
+  so ``dz = -(mu/2) (S^^H S^ + beta I)^-1 S^^H (d + S z)``: with S^ = S every mode of every
+  channel has the time constant ``2 / mu`` samples (beta << the smallest eigenvalue of
+  S^^H S), decoupled.  A scalar mistuning S^ = g e^{i phi} S gives the eigenvalues
+  ``e^{-i phi} lambda / (g lambda + beta / g)``: converges within +-90 deg as above.
 - ``broadband`` — classic FxLMS with a tapped-delay-line reference (``taps`` taps on the
   measured engine force W(t), the signal a force/acceleration sensor on the engine gives),
   filtered through the exact discretised secondary paths; stepped by the topology's
@@ -50,6 +66,14 @@ from .errors import ActivemountError
 from .timesim import check_steps, discretize, state_space
 
 ALGORITHMS = ("fxlms", "broadband", "none", "optimal")
+#: Narrowband weight updates: per-actuator normalised FxLMS, or preconditioned (Newton-like).
+UPDATES = ("normalized", "preconditioned")
+#: Default ``regularization`` of the preconditioned update: beta / (mean eigenvalue of
+#: S^^H S^).  Small against the weakest direction of the paths it is meant for (powertrain-3d:
+#: lambda_min / lambda_mean = 0.03..0.05 from 40 to 200 Hz, so the weak mode runs at >= 75 %
+#: of the strong one's rate), large enough to bound the force where two paths become
+#: collinear (|Q| <= 1 / (2 sqrt(beta)) x |S|^-1).
+DEFAULT_REGULARIZATION = 1e-2
 #: Default step sizes: narrowband (dimensionless, time constant 2/mu samples: 0.13 s at
 #: 15 kHz) and broadband (dimensionless, normalised by the tapped-delay-line energy of the
 #: filtered reference).  The narrowband limit is set by the plant, not by 2/mu: the loop must
@@ -93,6 +117,11 @@ class OrderControlSettings:
         the phase through its Hilbert transform).
     force_limit : float
         |force| of any actuator above which the run stops [N].
+    update : {"normalized", "preconditioned"}
+        Narrowband (``fxlms``) weight update: per-actuator normalised by the filtered-
+        reference power, or preconditioned by ``(S^^H S^ + beta I)^-1`` (module docstring).
+    regularization : float
+        beta of the preconditioned update relative to the mean eigenvalue of S^^H S^, >= 0.
     """
 
     algorithm: str = "fxlms"
@@ -105,6 +134,8 @@ class OrderControlSettings:
     secondary_path_gain: float = 1.0
     secondary_path_phase_deg: float = 0.0
     force_limit: float = DEFAULT_FORCE_LIMIT
+    update: str = "normalized"
+    regularization: float = DEFAULT_REGULARIZATION
 
     @property
     def sensors(self) -> tuple:
@@ -127,10 +158,22 @@ class OrderControlSettings:
         gain = v.positive(self.secondary_path_gain, "secondary_path_gain")
         phase = v.finite(self.secondary_path_phase_deg, "secondary_path_phase_deg", "deg")
         limit = v.positive(self.force_limit, "force_limit", "N")
+        v.choice(self.update, "update", UPDATES)
+        reg = v.interval(self.regularization, "regularization", 0.0, 1e6, "[]")
         sensors = v.positions(model, self.error_sensor, "error_sensor", linear=True)
         acts = v.actuators(model, self.actuator, "actuator")
         return OrderControlSettings(self.algorithm, sensors, acts, float(mu), leakage, offset,
-                                    taps, gain, phase, limit)
+                                    taps, gain, phase, limit, self.update, reg)
+
+    def estimate(self, S: np.ndarray) -> np.ndarray:
+        """The filter matrix of the narrowband update from model paths ``S`` (..., NE, NA):
+        the mistuned estimate S^ (``normalized``; the kernel divides by its power) or
+        ``Q = S^ (S^^H S^ + beta I)^-1`` (``preconditioned``, used as is)."""
+        rot = self.secondary_path_gain * np.exp(1j * math.radians(self.secondary_path_phase_deg))
+        S_hat = S * rot
+        if self.update == "normalized":
+            return S_hat
+        return preconditioner(S_hat, self.regularization)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -195,17 +238,46 @@ def path_table(model, f_lo: float, f_hi: float, sensors, actuators, fs: float,
                rtol: float = SP_TABLE_RTOL) -> PathTable:
     """Tabulate :func:`secondary_paths` over [f_lo, f_hi], refining the uniform grid until the
     linear interpolation error at every midpoint is below ``rtol`` x max |S|."""
+    return path_tables(model, f_lo, f_hi, sensors, actuators, fs, rtol)[0]
+
+
+def path_tables(model, f_lo: float, f_hi: float, sensors, actuators, fs: float,
+                rtol: float = SP_TABLE_RTOL, transform=None) -> tuple:
+    """:func:`path_table` and, on the same grid, ``transform(S)`` (the update's filter
+    matrix, e.g. :meth:`OrderControlSettings.estimate`), the grid refined until both
+    interpolate within ``rtol`` of their largest magnitude.  Returns (S table, transformed
+    table or None)."""
     lo, hi = 0.995 * f_lo, 1.005 * f_hi
     n = 257
     while True:
         f = np.linspace(lo, hi, n)
         mid = 0.5 * (f[1:] + f[:-1])
         both = secondary_paths(model, np.concatenate([f, mid]), sensors, actuators, fs)
-        S, S_mid = both[:n], both[n:]
-        err = np.abs(0.5 * (S[1:] + S[:-1]) - S_mid).max() / np.abs(S).max()
-        if err <= rtol or 2 * n - 1 > SP_TABLE_MAX_POINTS:
-            return PathTable(float(lo), float(f[1] - f[0]), np.ascontiguousarray(S), float(err))
+        pairs = [(both[:n], both[n:])]
+        if transform is not None:
+            pairs.append((transform(both[:n]), transform(both[n:])))
+        errs = [float(np.abs(0.5 * (T[1:] + T[:-1]) - T_mid).max() / np.abs(T).max())
+                for T, T_mid in pairs]
+        if max(errs) <= rtol or 2 * n - 1 > SP_TABLE_MAX_POINTS:
+            tabs = [PathTable(float(lo), float(f[1] - f[0]), np.ascontiguousarray(T), e)
+                    for (T, _), e in zip(pairs, errs, strict=True)]
+            return tabs[0], (tabs[1] if transform is not None else None)
         n = 2 * n - 1
+
+
+def preconditioner(S_hat: np.ndarray, regularization: float) -> np.ndarray:
+    """``Q = S^ (S^^H S^ + beta I)^-1`` over the last two axes (NE, NA), ``beta`` =
+    ``regularization`` x trace(S^^H S^) / NA; ``regularization = 0``: the pseudo-inverse
+    ``(S^^+)^H`` (minimum norm where S^ is rank deficient)."""
+    S_hat = np.asarray(S_hat, complex)
+    SH = np.conj(np.swapaxes(S_hat, -1, -2))  # (..., NA, NE)
+    if regularization == 0.0:
+        return np.conj(np.swapaxes(np.linalg.pinv(S_hat), -1, -2))
+    H = SH @ S_hat
+    na = H.shape[-1]
+    beta = regularization * np.real(np.trace(H, axis1=-2, axis2=-1)) / na
+    P = np.linalg.solve(H + beta[..., None, None] * np.eye(na), SH)  # (..., NA, NE)
+    return np.conj(np.swapaxes(P, -1, -2))
 
 
 # --- the steady-state optimum per rpm -------------------------------------------------------
@@ -255,8 +327,8 @@ def order_optimum(model, excitation, sensors, actuators, rpm) -> OrderOptimum:
 # --- the fused kernel -----------------------------------------------------------------------
 @njit(cache=True, error_model="numpy")  # no fastmath: it would fold the divergence guard
 def order_fxlms_zoh(Ab, g_exc, G_act, Ce, w_exc, theta, rps, orders, S_re, S_im, f0, inv_df,
-                    mu, delta, leak, k_on, f_ff, f_max, s, s_out, e_out, f_out, w, w_hist,
-                    hist_stride):
+                    mu, delta, leak, normalized, k_on, f_ff, f_max, s, s_out, e_out, f_out, w,
+                    w_hist, hist_stride):
     """Narrowband FxLMS per engine order stepped with the plant in real modal block form.
 
     Plant (ZOH, s = W^-1 x): ``s_{k+1} = blockdiag(Ab) s_k + g_exc w_exc[k] + G_act f_k``;
@@ -264,8 +336,10 @@ def order_fxlms_zoh(Ab, g_exc, G_act, Ce, w_exc, theta, rps, orders, S_re, S_im,
     ``theta`` (NT,) [rad], speed ``rps`` (NT,) [rev/s]; the secondary-path table
     ``S_re + i S_im`` (NF, NE, NA) on f0 + j / inv_df [Hz], interpolated linearly at
     ``orders[o] rps[k]``.  From k >= k_on the weights ``w`` (NA, NO, 2) = (wc, ws) adapt
-    (see the module docstring); the force ``f_a = sum_o wc cos + ws sin + f_ff[k, a]`` is held
-    over [t_k, t_k+1).  ``s`` (NS,) is the initial state, left at the final one;
+    (see the module docstring), the step ``mu / (delta + sum_s |S_sa|^2)`` (``normalized``) or
+    ``mu`` (the table holds the preconditioned filter matrix Q); the force
+    ``f_a = sum_o wc cos + ws sin + f_ff[k, a]`` is held over [t_k, t_k+1).  ``s`` (NS,) is
+    the initial state, left at the final one;
     ``s_out`` (NT, NS), ``e_out`` (NT, NE), ``f_out`` (NT, NA) are filled and
     ``w_hist[k // hist_stride]`` (NH, NA, NO, 2) keeps the weights every ``hist_stride`` steps.
 
@@ -314,7 +388,9 @@ def order_fxlms_zoh(Ab, g_exc, G_act, Ce, w_exc, theta, rps, orders, S_re, S_im,
                         pw += sr * sr + si * si
                         gc += e[q] * (sr * c - si * sn)
                         gs += e[q] * (sr * sn + si * c)
-                    g = mu / pw if pw > 0.0 else 0.0
+                    g = mu
+                    if normalized:
+                        g = mu / pw if pw > 0.0 else 0.0
                     w[a, o, 0] = leak * w[a, o, 0] - g * gc
                     w[a, o, 1] = leak * w[a, o, 1] - g * gs
             for a in range(na):
@@ -350,12 +426,13 @@ def order_fxlms_zoh(Ab, g_exc, G_act, Ce, w_exc, theta, rps, orders, S_re, S_im,
 
 
 def order_fxlms_reference(Phi, G, C_err, exc_col, act_cols, w_exc, theta, rps, orders, table,
-                          mu, delta=0.0, leak=1.0, f_ff=None):
+                          mu, delta=0.0, leak=1.0, f_ff=None, normalized=True):
     """The same narrowband FxLMS as :func:`order_fxlms_zoh` as a numpy per-sample loop.
 
     An independent path for tests and the benchmark: dense state x = [q, q_dot] stepped by
     ``x <- Phi x + G u`` (not the modal blocks), errors ``C_err x``, complex arithmetic for the
     filtered references, the table bracketed by ``numpy.searchsorted`` on its frequency grid.
+    ``normalized=False``: the step is ``mu`` (``table`` holds the preconditioned Q).
     No divergence guard.  Returns (e (NT, NE), f (NT, NA), w (NA, NO, 2)).
     """
     nt = w_exc.shape[0]
@@ -378,7 +455,8 @@ def order_fxlms_reference(Phi, G, C_err, exc_col, act_cols, w_exc, theta, rps, o
             a = (fo - grid[i]) / (grid[i + 1] - grid[i])
             S = table.S[i] + a * (table.S[i + 1] - table.S[i])  # (NE, NA)
             xf = S * ref  # xc + i xs
-            g = mu / (delta + np.sum(np.abs(S) ** 2, axis=0))  # (NA,)
+            g = (mu / (delta + np.sum(np.abs(S) ** 2, axis=0)) if normalized
+                 else np.full(na, mu))  # (NA,)
             w[:, o, 0] = leak * w[:, o, 0] - g * (e @ xf.real)
             w[:, o, 1] = leak * w[:, o, 1] - g * (e @ xf.imag)
             f += w[:, o, 0] * ref.real + w[:, o, 1] * ref.imag
@@ -446,9 +524,8 @@ def run_runup(model, excitation, settings: OrderControlSettings | None = None,
         after, done, cause = before, nt, CAUSE_NONE
         forces = np.zeros((nt, na))
     elif s.algorithm == "fxlms":
-        table = path_table(model, excitation.min_freq_hz, excitation.max_freq_hz, s.sensors,
-                           s.actuators, fs)
-        est = _mistuned(table, s)
+        table, est = path_tables(model, excitation.min_freq_hz, excitation.max_freq_hz,
+                                 s.sensors, s.actuators, fs, transform=s.estimate)
         after, done, cause, forces, w, hist = plant.run(w_exc, theta, rpm, orders, est,
                                                         s.step_size, s, k_on, full=True)
         weights = w[..., 0] - 1j * w[..., 1]
@@ -525,8 +602,9 @@ class _Plant:
         done, cause = order_fxlms_zoh(self.Ab, self.g_exc, self.G_act, self.Ce, w_exc, theta,
                                       rpm / 60.0, orders, np.ascontiguousarray(S.real),
                                       np.ascontiguousarray(S.imag), f0, inv_df, mu, s.offset,
-                                      s.leakage, k_on, f_ff, s.force_limit, st, s_out, e_out,
-                                      f_out, w, w_hist, self.hist_stride)
+                                      s.leakage, s.update == "normalized", k_on, f_ff,
+                                      s.force_limit, st, s_out, e_out, f_out, w, w_hist,
+                                      self.hist_stride)
         y = self.outputs(s_out[:max(done, 1)])
         if done < nt:
             y = np.concatenate([y, np.full((nt - y.shape[0], y.shape[1]), np.nan)])
@@ -537,11 +615,6 @@ class _Plant:
                                        "`activemount info`")
             return y
         return y, done, cause, f_out, w, w_hist
-
-
-def _mistuned(table: PathTable, s: OrderControlSettings) -> PathTable:
-    rot = s.secondary_path_gain * np.exp(1j * math.radians(s.secondary_path_phase_deg))
-    return PathTable(table.f0, table.df, table.S * rot, table.max_interp_error)
 
 
 def _run_broadband(model, disc, plant, w_exc, s, k_on, nt):
@@ -597,7 +670,8 @@ def _diagnose(model, excitation, s, fs, rpm, t, force, cause) -> str:
     if s.algorithm in ("fxlms", "broadband"):
         worst, at = 0.0, 0
         for o in range(fo.size):
-            M = (S[o] * rot).conj().T @ S[o]  # S^^H S: converges iff Re(eig) > 0
+            # S^^H S (Q^H S preconditioned): converges iff Re(eig) > 0
+            M = ((S[o] * rot) if s.update == "normalized" else s.estimate(S[o])).conj().T @ S[o]
             lam = np.linalg.eigvals(M)
             lam = lam[np.abs(lam) > 1e-9 * np.abs(lam).max()]
             ang = np.degrees(np.abs(np.angle(lam))).max() if lam.size else 0.0

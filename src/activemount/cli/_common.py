@@ -235,6 +235,17 @@ def secondary_path_args(p: argparse.ArgumentParser, prefix: str = "FxLMS: ") -> 
                    help=f"{prefix}secondary-path estimate phase error [deg] (default 0)")
 
 
+def update_args(p: argparse.ArgumentParser) -> None:
+    """The narrowband FxLMS weight update: --update, --regularization."""
+    p.add_argument("--update", default="normalized", choices=("normalized", "preconditioned"),
+                   help="FxLMS weight update: normalised by each actuator's filtered-reference "
+                        "power (default), or preconditioned by (S^H S + beta I)^-1 so that "
+                        "every mode of several channels converges in 2/mu samples")
+    p.add_argument("--regularization", type=finite_float("--regularization"), default=1e-2,
+                   metavar="BETA", help="preconditioned: beta relative to the mean eigenvalue "
+                                        "of S^H S (default 0.01)")
+
+
 def write_outputs(*outputs) -> list:
     """Write every ``(path, writer)`` whose path is set, all or none: when one writer fails,
     the files already written are removed and the error propagates.  Returns the paths."""

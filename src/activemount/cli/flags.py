@@ -55,6 +55,8 @@ FLAGS = {
     "error_sensor": "--error-sensor",
     "snr_db": "--snr-db",
     "taps": "--taps",
+    "update": "--update",
+    "regularization": "--regularization",
     # frequency-response functions and export
     "input": "--input",
     "outputs": "--outputs",

@@ -20,6 +20,7 @@ from ._common import (
     run_args,
     secondary_path_args,
     text_table,
+    update_args,
     write_outputs,
 )
 
@@ -94,6 +95,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--snr-db", type=finite_float("--snr-db"), default=None,
                    help="measurement noise on the error sensor at this SNR [dB] (default none)")
     secondary_path_args(p)
+    update_args(p)
     p.add_argument("--secondary-path", default=None, metavar="FILE|A=FILE,...|online",
                    help="FxLMS: a measured S^ (FRF file, interpolated; or FIR taps *.fir.csv/"
                         ".npy at --fs) instead of the model's, or 'online': identified with "
@@ -158,6 +160,7 @@ def add_parsers(sub) -> None:
                    help="step size (default 0.001 fxlms, 0.002 broadband; normalised)")
     p.add_argument("--taps", type=int, default=32, help="broadband FIR taps (default 32)")
     secondary_path_args(p, "")
+    update_args(p)
     p.add_argument("--force-limit", type=finite_float("--force-limit", positive=True),
                    default=200.0, metavar="N",
                    help="actuator |force| at which the run stops [N] (default 200)")
@@ -259,13 +262,18 @@ def cmd_nlms(args) -> int:
     options = {"step_size": args.mu, "length": args.length, "leakage": args.leakage,
                "offset": args.offset, "frequencies_hz": freqs,
                "secondary_path_gain": args.sp_gain,
-               "secondary_path_phase_deg": args.sp_phase_deg}
+               "secondary_path_phase_deg": args.sp_phase_deg, "update": args.update,
+               "regularization": args.regularization}
     sensors, acts = args.error_sensor, args.actuator or None
     run = {"error_sensor": sensors, "actuator": acts, "duration": args.duration, "fs": args.fs,
            "window": window, "switch_on": args.switch_on, "snr_db": args.snr_db,
            "seed": args.seed, "carrier_hz": None if from_file else args.freq,
            "signal_name": args.signal}
     cls = algorithm_class(algorithm)
+    if args.update != "normalized" and (not cls.filtered_x or args.secondary_path == "online"):
+        raise ActivemountError(f"--update: {args.update} needs --algorithm fxlms or multi-fxlms "
+                               f"with a model or measured --secondary-path, not "
+                               f"{args.secondary_path or algorithm}")
     if args.secondary_path and not cls.filtered_x:
         raise ActivemountError(f"--secondary-path: needs --algorithm fxlms or multi-fxlms, "
                                f"not {algorithm}")
@@ -380,7 +388,8 @@ def cmd_runup(args) -> int:
                                     args.mu, taps=args.taps,
                                     secondary_path_gain=args.sp_gain,
                                     secondary_path_phase_deg=args.sp_phase_deg,
-                                    force_limit=args.force_limit)
+                                    force_limit=args.force_limit, update=args.update,
+                                    regularization=args.regularization)
     r = run_runup(model, exc, settings, args.fs)
     if r.divergence_cause is not None:
         raise ActivemountError(r.divergence_cause)
@@ -411,7 +420,8 @@ def cmd_runup(args) -> int:
           f"({exc.force_law}, A {'sin' if exc.phase == 'sine' else 'cos'}(o theta)); "
           f"{s.algorithm}, error sensor {','.join(s.sensors)}, actuator "
           f"{','.join(s.actuators)}"
-          + (f", mu {s.step_size:g}" if s.algorithm in ("fxlms", "broadband") else ""))
+          + (f", mu {s.step_size:g}" if s.algorithm in ("fxlms", "broadband") else "")
+          + (f", {s.update} update" if s.algorithm == "fxlms" else ""))
     print(f"  order attenuation at the error sensor(s) after the first {r.skip_s:g} s "
           f"(tracked DFT, {r.window_revs:g} rev)")
     for o, e in doc["orders"].items():
