@@ -318,6 +318,64 @@ def _coefficient_jacobian(model: SymbolicModel, layout: _Layout) -> Function:
             for (pi, ci, _), e in zip(entries, reduced, strict=True)))
 
 
+def _geometry(model: SymbolicModel) -> tuple[Section, Function]:
+    """Points, elements and loads for drawing (plots.topology_sketch): names as constants,
+    the numbers (point offsets, element axes, load directions) as a function of p."""
+    topo = model.topology
+    points = list(topo.points.values())
+    inputs = topo.inputs
+
+    def axes(e):
+        return "".join(a for i, a in enumerate("xyz") if e.k[i, i] != 0 or e.c[i, i] != 0)
+
+    def at(load, key):
+        return getattr(load, key) or ""
+
+    used = [sorted({pt for sym, (_, pt) in topo.output_points.items()
+                    if sym in topo.outputs[name].free_symbols}) for name in model.output_names]
+    consts = (
+        Constant("BODY_NAMES", _tuple([repr(b.name) for b in topo.bodies], 4)),
+        Constant("POINT_NAMES", _tuple([repr(pt.name) for pt in points], 4)),
+        Constant("POINT_BODY", _tuple([repr(pt.body) for pt in points], 4)),
+        Constant("ELEMENT_NAMES", _tuple([repr(e.name) for e in topo.elements], 4)),
+        Constant("ELEMENT_POINTS", _tuple([repr((e.a, e.b)) for e in topo.elements], 4),
+                 "(a, b) of every element, 'ground' for the ground"),
+        Constant("ELEMENT_AXES", _tuple([repr(axes(e)) for e in topo.elements], 4),
+                 "own axes with stiffness or damping"),
+        Constant("INPUT_AT", _tuple([repr((ld.kind, at(ld, "a"), at(ld, "b"), at(ld, "dof"),
+                                           at(ld, "body"))) for ld in inputs], 4),
+                 "(kind, point a, point b, dof, body) of every input"),
+        Constant("OUTPUT_POINTS", _tuple([repr(tuple(u)) for u in used], 4),
+                 "points every output reads"),
+        Constant("NGEOMETRY", repr(3 * len(points) + 9 * len(topo.elements) + 3 * len(inputs)),
+                 "geometry(p, g): offsets (NPOINT, 3), axes (NELEMENT, 3, 3), loads (NINPUT, 3)"),
+    )
+    outs = []
+    for i, pt in enumerate(points):
+        outs += [Line(f"g[{3 * i + j}]", code(x), f"{pt.name}.{'xyz'[j]}")
+                 for j, x in enumerate(pt.r)]
+    base = 3 * len(points)
+    for i, e in enumerate(topo.elements):
+        R = e.R if e.R is not None else sp.eye(3)
+        outs += [Line(f"g[{base + 9 * i + 3 * r + j}]", code(R[r, j]), f"{e.name} axes[{r}, {j}]")
+                 for r in range(3) for j in range(3)]
+    base += 9 * len(topo.elements)
+    for i, ld in enumerate(inputs):
+        outs += [Line(f"g[{base + 3 * i + j}]", code(x), f"{ld.name} direction[{j}]")
+                 for j, x in enumerate(ld.vector or (0, 0, 0))]
+    fn = Function(
+        "geometry", ("p", "g"),
+        "Fill g with the point offsets from their bodies' centres of gravity, the element "
+        "axes and the load directions (for sketches).",
+        (("p", "(NPARAM,) float64, SI: the parameters in PARAM_NAMES order"),
+         ("g", "(NGEOMETRY,) float64, filled: POINT_NAMES offsets [m], ELEMENT_NAMES axes "
+               "(rows x, y, z), INPUT_NAMES directions (0 for a generalised force)")),
+        inputs=tuple(Line(name, f"p[{i}]", _comment(kind))
+                     for i, (name, kind) in enumerate(topo.parameters.items())),
+        outputs=(Line("g[:]", "0.0"), *outs))
+    return Section("geometry for sketches (plots.topology_sketch)", consts), fn
+
+
 def _closed_forms(model: SymbolicModel, layout: _Layout, cf) -> tuple[Function, Function]:
     n, off = model.n, layout.off
     n_in = model.B.shape[1]
@@ -473,8 +531,9 @@ def kernel_spec(model: SymbolicModel) -> KernelSpec:
         assert cf.columns == columns
         closed = _closed_forms(model, layout, cf)
     phasors, values = _output_maps(model, layout)
+    geo_section, geo_fn = _geometry(model)
     functions = (_coefficients(model, layout), _coefficient_jacobian(model, layout), *closed,
-                 phasors, values, *_blocks(model))
+                 phasors, values, *_blocks(model), geo_fn)
     spec = KernelSpec(
         topology=topo.name,
         topology_file=(str(topo.path.relative_to(ROOT)) if topo.path.is_relative_to(ROOT)
@@ -483,7 +542,7 @@ def kernel_spec(model: SymbolicModel) -> KernelSpec:
         docstring=_docstring(f"Topology-dependent Numba kernels of `{topo.name}`: "
                              f"{topo.description}."),
         sympy_version=sp.__version__, derivation_hash="",
-        sections=_sections(model, layout, columns), functions=functions)
+        sections=(*_sections(model, layout, columns), geo_section), functions=functions)
     h = derivation_hash(spec)
     ident = spec.sections[0]
     sections = (Section(ident.title, ident.constants[:2] + (Constant("DERIVATION_HASH",

@@ -404,6 +404,204 @@ def _read_topology(topology) -> dict:
     return tomllib.loads(path.read_text(encoding="utf-8"))
 
 
+def _runtime_sketch(topology) -> bool:
+    """Whether :func:`topology_sketch` draws ``topology`` from the runtime (three views): a
+    Model, a name that is not a file, or a file with a body moving out of the x-z plane."""
+    from collections.abc import Mapping
+
+    if hasattr(topology, "kernels"):
+        return True
+    if isinstance(topology, Mapping) or hasattr(topology, "source_text"):
+        raw = _read_topology(topology)
+    elif isinstance(topology, str) and not Path(topology).is_file():
+        return True
+    else:
+        raw = _read_topology(topology)
+    planar = {"x", "z", "pitch"}
+    return any(not set(b.get("dofs", {})) <= planar for b in raw.get("bodies", []))
+
+
+@dataclass
+class SketchGeometry:
+    """Where everything of a topology is, in topology axes [m], from its generated module.
+
+    Bodies are placed so that the elements between them are as short as possible (least
+    squares; the first body's centre of gravity at the origin): the file gives offsets from
+    each body's centre of gravity only, and a mount joins coincident points.
+    """
+
+    origin: dict  # body -> (3,) centre of gravity
+    points: dict  # point -> (3,) position
+    point_body: dict
+    elements: list  # (name, a, b, axes (3, 3), active)
+    loads: list  # (name, kind "excitation"/"actuator", point or None, direction (3,), dof)
+    outputs: dict  # point -> [output names]
+
+
+def sketch_geometry(model) -> SketchGeometry:
+    """The :class:`SketchGeometry` of ``model`` (its ``geometry`` kernel at its parameters)."""
+    k = model.kernels
+    if not hasattr(k, "geometry"):
+        raise ActivemountError(f"topology {model.topology}: its generated module has no "
+                               f"geometry; regenerate it (`make derive`, or delete the cached "
+                               f"module of a topology file)")
+    g = np.zeros(k.NGEOMETRY)
+    k.geometry(model.params.array(), g)
+    npt, nel = len(k.POINT_NAMES), len(k.ELEMENT_NAMES)
+    offs = g[:3 * npt].reshape(npt, 3)
+    axes = g[3 * npt:3 * npt + 9 * nel].reshape(nel, 3, 3)
+    dirs = g[3 * npt + 9 * nel:].reshape(-1, 3)
+    body = dict(zip(k.POINT_NAMES, k.POINT_BODY, strict=True))
+    off = dict(zip(k.POINT_NAMES, offs, strict=True))
+    names = list(k.BODY_NAMES)
+    rows, rhs = [], []
+    for a, b in k.ELEMENT_POINTS:
+        if "ground" in (a, b) or body[a] == body[b]:
+            continue
+        for j in range(3):
+            row = np.zeros(3 * len(names))
+            row[3 * names.index(body[a]) + j] += 1.0
+            row[3 * names.index(body[b]) + j] -= 1.0
+            rows.append(row)
+            rhs.append(off[b][j] - off[a][j])
+    for i in range(3 * len(names)):
+        row = np.zeros(3 * len(names))
+        row[i] = 1.0 if i < 3 else 1e-6
+        rows.append(row)
+        rhs.append(0.0)
+    sol = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)[0].reshape(-1, 3)
+    origin = {n: sol[i] for i, n in enumerate(names)}
+    points = {p: origin[body[p]] + off[p] for p in k.POINT_NAMES}
+    active = {(a, b) for kind, a, b, _, _ in k.INPUT_AT if kind == "pair"}
+    elements = [(n, a, b, axes[i], (a, b) in active)
+                for i, (n, (a, b)) in enumerate(zip(k.ELEMENT_NAMES, k.ELEMENT_POINTS,
+                                                    strict=True))]
+    loads = [(n, kind, at[1] or None, dirs[i], at[3] or None)
+             for i, (n, kind, at) in enumerate(zip(k.INPUT_NAMES, k.INPUT_KINDS, k.INPUT_AT,
+                                                   strict=True))]
+    outputs: dict = {}
+    for name, used in zip(k.OUTPUT_NAMES, k.OUTPUT_POINTS, strict=True):
+        for p in used:
+            outputs.setdefault(p, []).append(name)
+    return SketchGeometry(origin, points, body, elements, loads, outputs)
+
+
+_VIEW_AXES = {"xz": (0, 2), "yz": (1, 2), "xy": (0, 1), "zx": (2, 0), "zy": (2, 1),
+              "yx": (1, 0)}
+_VIEW_NAMES = {"xz": "side (x-z)", "yz": "front (y-z)", "xy": "top (x-y)"}
+
+
+def topology_views(topology, params=None, title="", ax=None, save=None,
+                   views=("xz", "yz", "xy")):
+    """Three orthographic views (side x-z, front y-z, top x-y) of any topology, to scale.
+
+    Three views rather than a 3-D Axes: each is to scale with equal aspect, nothing hides
+    behind a perspective, and coordinates read off as on a drawing.  Geometry from the
+    generated module (:func:`sketch_geometry`; no TOML expression is evaluated here, no SymPy).
+    Drawn per view: each body's centre of gravity (circle) joined to its points (dots, one
+    colour per body), every element's own z axis through its point (4 cm; green where an
+    actuator acts along the element, blue otherwise) and elements to ground as grey stubs,
+    loads as arrows along their direction (excitations red, actuators green; a generalised
+    force is labelled at its body's centre), and the points read by named positions as
+    diamonds.
+
+    Parameters
+    ----------
+    topology : Model, str or Path
+        A Model, a shipped name or a topology file (derived on first use).
+    params : mapping, optional
+        Parameter overrides (SI) on the model's.
+    ax : matplotlib Axes or sequence of them, optional
+        One Axes per view.
+    views : sequence of {"xz", "yz", "xy", ...}
+        Horizontal then vertical axis of each view.
+
+    Returns
+    -------
+    PlotResult
+        One row of Axes in mm; each point Line2D has gid ``points:<body>``.
+    """
+    model = topology if hasattr(topology, "kernels") else _model(topology)
+    if params:
+        model = model.with_params(**dict(params))
+    views = tuple(views)
+    bad = [v for v in views if v not in _VIEW_AXES]
+    if bad or not views:
+        raise ActivemountError(f"views: each view is two of x, y, z such as xz, yz, xy; got "
+                               f"{', '.join(map(str, bad)) or 'none'}")
+    geo = sketch_geometry(model)
+    mm = 1e3
+    lay = _Layout(ax, (1, len(views)), (4.6 * len(views), 4.6), f"{len(views)} views")
+    span = np.ptp(np.array(list(geo.points.values()) + list(geo.origin.values())), axis=0)
+    stub = 0.1 * max(float(span.max()), 0.1)
+    colors = {b: f"C{i + 1}" for i, b in enumerate(geo.origin)}
+    for v, axv in zip(views, lay.axes.flat, strict=True):
+        h, w = _VIEW_AXES[v]
+        for b, o in geo.origin.items():
+            own = [p for p, pb in geo.point_body.items() if pb == b]
+            for p in own:
+                axv.plot([o[h] * mm, geo.points[p][h] * mm], [o[w] * mm, geo.points[p][w] * mm],
+                         color=colors[b], lw=0.6, alpha=0.5, zorder=1)
+            xy = np.array([geo.points[p] for p in own]).reshape(-1, 3)
+            line, = axv.plot(xy[:, h] * mm, xy[:, w] * mm, "o", ms=4, color=colors[b],
+                             zorder=4, label=f"{b} points")
+            line.set_gid(f"points:{b}")
+            cg, = axv.plot(o[h] * mm, o[w] * mm, "o", ms=10, mfc="white", mec=colors[b],
+                           mew=1.5, zorder=5, label=f"{b} centre of gravity")
+            cg.set_gid(f"cg:{b}")
+            axv.text(o[h] * mm, o[w] * mm, f" {b}", fontsize=7, color=colors[b], va="bottom")
+        for name, a, b, R, active in geo.elements:
+            pa = geo.points[a] if a != "ground" else geo.points[b]
+            if "ground" in (a, b):
+                end = pa - np.array([0.0, 0.0, stub]) if w == 2 or h == 2 else pa
+                axv.plot([pa[h] * mm, end[h] * mm], [pa[w] * mm, end[w] * mm], color="0.45",
+                         lw=2.0, zorder=2)
+                axv.plot(end[h] * mm, end[w] * mm, marker="_" if w == 2 else "x", ms=10,
+                         color="0.45", zorder=2)
+                continue
+            zax = R[2] * 0.5 * stub
+            axv.plot([(pa[h] - zax[h]) * mm, (pa[h] + zax[h]) * mm],
+                     [(pa[w] - zax[w]) * mm, (pa[w] + zax[w]) * mm],
+                     color="C2" if active else "C0", lw=3.0, alpha=0.8, zorder=3)
+            pb = geo.points[b]
+            axv.plot([pa[h] * mm, pb[h] * mm], [pa[w] * mm, pb[w] * mm], color="C0", lw=1.0,
+                     zorder=3)
+            axv.text(pa[h] * mm, pa[w] * mm, f"  {name}", fontsize=7, color="C0", va="top")
+        for name, kind, at, d, dof in geo.loads:
+            color = "C3" if kind == "excitation" else "C2"
+            if at is None:
+                o = geo.origin[model.kernels.DOF_BODY[model.dofs.index(dof)]] if dof else None
+                if o is not None:
+                    axv.text(o[h] * mm, o[w] * mm, f"\n{name} ({dof})", fontsize=7,
+                             color=color, va="top", ha="center")
+                continue
+            p, q = geo.points[at], geo.points[at] + d * stub
+            if np.hypot(d[h], d[w]) > 1e-6:
+                axv.annotate("", xy=(q[h] * mm, q[w] * mm), xytext=(p[h] * mm, p[w] * mm),
+                             arrowprops={"arrowstyle": "-|>", "color": color, "lw": 1.6},
+                             zorder=6)
+            axv.text(q[h] * mm, q[w] * mm, name, fontsize=7, color=color, fontweight="bold")
+        out = np.array([geo.points[p] for p in geo.outputs]).reshape(-1, 3)
+        axv.plot(out[:, h] * mm, out[:, w] * mm, "D", ms=7, mfc="none", mec="C3", mew=1.0,
+                 zorder=6, label="point of a named position")
+        axv.set_aspect("equal", adjustable="datalim")
+        axv.set_xlabel(f"{'xyz'[h]} [mm]")
+        axv.set_ylabel(f"{'xyz'[w]} [mm]")
+        axv.set_title(_VIEW_NAMES.get(v, v), fontsize=9)
+        axv.grid(alpha=0.2)
+    lay.legend(lay.axes.flat[0], fontsize=7, loc="best")
+    lay.suptitle(title, f"Topology {model.topology}: offsets from the centres of gravity "
+                        f"to scale; element z axes and ground stubs {stub * mm:.0f} mm",
+                 fontsize=10)
+    return lay.finish(save)
+
+
+def _model(topology):
+    from .model import Model
+
+    return Model(str(topology))
+
+
 def _spring_xy(a, b, coils=5, width=0.006):
     """Polyline of a zigzag spring-damper symbol from a to b (coordinates [m])."""
     a, b = np.asarray(a, float), np.asarray(b, float)
@@ -419,8 +617,15 @@ def _spring_xy(a, b, coils=5, width=0.006):
 
 
 
-def topology_sketch(topology, params=None, title="", ax=None, save=None):
-    """Sketch of a topology file: bodies, attachment points, elements, loads and positions.
+def topology_sketch(topology, params=None, title="", ax=None, save=None,
+                    views=("xz", "yz", "xy")):
+    """Sketch of a topology: bodies, attachment points, elements, loads and positions.
+
+    A :class:`activemount.Model`, a shipped topology's name, or a file whose bodies move out
+    of the x-z plane (y, roll or yaw DOFs, e.g. ``powertrain-3d``) is drawn in three
+    orthographic views (:func:`topology_views`) from the generated module's geometry.  A
+    planar topology given as a file, its parsed TOML or a derivation Topology keeps the
+    planar sketch below.
 
     Rigid bodies (with a pitch DOF) are rectangles around their points with the centre of
     gravity marked; point masses are squares at their CG.  Attachment points sit at their
@@ -456,6 +661,8 @@ def topology_sketch(topology, params=None, title="", ax=None, save=None):
     from matplotlib.lines import Line2D
     from matplotlib.patches import FancyArrowPatch, Patch, Rectangle
 
+    if _runtime_sketch(topology):
+        return topology_views(topology, params, title, ax, save, views)
     raw = _read_topology(topology)
     kinds = {k: v["kind"] if isinstance(v, dict) else v  # "kind" or { kind, default }
              for k, v in raw.get("parameters", {}).items()}

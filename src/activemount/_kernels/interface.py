@@ -45,7 +45,7 @@ FUNCTIONS = ("coefficients", "closed_form_det_adj", "closed_form_solve", "output
              "blocks_taps_zoh", "blocks_step_zoh", "blocks_taps_quadratic",
              "blocks_step_quadratic")
 #: generated functions a module may define (the KernelSet exposes them when present)
-OPTIONAL_FUNCTIONS = ("coefficient_jacobian",)
+OPTIONAL_FUNCTIONS = ("coefficient_jacobian", "geometry")
 
 
 class UnboundKernelError(RuntimeError):
@@ -59,6 +59,11 @@ def _unbound(*_args):
 
 def coefficients(p, c):
     """Fill c (NCOEF,) with M, C, K, B, L, Q, T, Pi for the parameter vector p (NPARAM,), SI."""
+    _unbound()
+
+
+def geometry(p, g):
+    """Fill g (NGEOMETRY,) with point offsets, element axes and load directions (sketches)."""
     _unbound()
 
 
