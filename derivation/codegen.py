@@ -31,7 +31,7 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from .closed_form import closed_form
 from .model import CLOSED_FORM_MAX_DOF, SymbolicModel, derive
-from .sensitivity import coefficient_sensitivities
+from .sensitivity import coefficient_sensitivities, split_repeated_segments
 from .topology import TopologyError, load_topology
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -74,7 +74,8 @@ def module_name(topology: str) -> str:
 
 @dataclass(frozen=True)
 class Line:
-    """``target = expr  # comment``: one assignment of a generated function."""
+    """``target = expr  # comment``: one assignment of a generated function (a call when
+    ``target`` is empty)."""
 
     target: str
     expr: str
@@ -134,6 +135,18 @@ class KernelSpec:
     derivation_hash: str
     sections: tuple[Section, ...]
     functions: tuple[Function, ...]
+    #: ``base`` topology and the functions imported from its module (derived code identical)
+    base: str = ""
+    shared: tuple[Function, ...] = ()
+
+    @property
+    def base_module(self) -> str:
+        return module_name(self.base)
+
+    @property
+    def shared_names(self) -> str:
+        """The names imported from the base module, as a (wrapped) parenthesised list."""
+        return _tuple([f.name for f in self.shared], indent=4)
 
 
 def _comment(text: str) -> str:
@@ -187,6 +200,44 @@ class _Layout:
 
     off: dict
     entries: list  # (index in c, sympy expression, label like "K[1, 2]")
+    #: (start, name, matrix) of the (NDOF, NDOF) blocks that are symmetric: M, C, K, Q[o]
+    symmetric: tuple = ()
+    n: int = 0
+
+    def mirrored(self, idx: int) -> bool:
+        """Whether c[idx] lies below the diagonal of a symmetric block (it equals its mirror)."""
+        n = self.n
+        return any(0 <= idx - start < n * n and (idx - start) // n > (idx - start) % n
+                   for start, _, _ in self.symmetric)
+
+    def mirror_lines(self, target: str, dynamics: bool) -> tuple[Line, ...]:
+        """``target[..., lower column i] = target[..., upper row i]`` for every symmetric block
+        of M, C, K (``dynamics``) or of Q: the entries below the diagonal filled from those
+        above it (``target`` is ``c[`` or ``dc[:, ``)."""
+        n, out = self.n, []
+        for start, name, mat in self.symmetric:
+            if (start < self.off["B"]) != dynamics:
+                continue
+            for i in range(n - 1):
+                rows = [r for r in range(i + 1, n) if mat[r, i] != 0]  # dc/dp: a subset
+                if not rows:
+                    continue
+                a, b = rows[0], rows[-1] + 1
+                if b == a + 1:  # one entry: the mirror of K[i, a]
+                    out.append(Line(f"{target}{start + a * n + i}]",
+                                    f"{target}{start + i * n + a}]", f"{name}[{a}, {i}]"))
+                    continue
+                out.append(Line(f"{target}{start + a * n + i}:{start + (b - 1) * n + i + 1}:{n}]",
+                                f"{target}{start + i * n + a}:{start + i * n + b}]",
+                                f"{name}[{a}:{b}, {i}] = {name}[{i}, {a}:{b}] (symmetric)"))
+        return tuple(out)
+
+    @property
+    def blocks(self) -> list[tuple[int, int]]:
+        """(start, size) of the blocks M, C, K, B, L, Q (all outputs), T and Pi."""
+        keys = ("M", "C", "K", "B", "L", "Q", "T", "Pi", "end")
+        return [(self.off[a], self.off[b] - self.off[a]) for a, b in zip(keys, keys[1:],
+                                                                          strict=False)]
 
 
 def _layout(model: SymbolicModel) -> _Layout:
@@ -212,7 +263,11 @@ def _layout(model: SymbolicModel) -> _Layout:
                     for i in range(n) for j in range(n) if mat[i, j] != 0]
         pos += n * n
     off["end"] = pos
-    return _Layout(off, entries)
+    symmetric = [(off[key], key, mat) for key, mat in (("M", model.M), ("C", model.C),
+                                                       ("K", model.K)) if mat == mat.T]
+    symmetric += [(off["Q"] + o * n * n, f"Q[{o}]", Q) for o, Q in enumerate(model.Q)
+                  if Q == Q.T]
+    return _Layout(off, entries, tuple(symmetric), n)
 
 
 def force_columns(model: SymbolicModel) -> list[int]:
@@ -221,7 +276,7 @@ def force_columns(model: SymbolicModel) -> list[int]:
                    if model.B[i, k] != 0})
 
 
-def _sections(model: SymbolicModel, layout: _Layout, columns) -> tuple[Section, ...]:
+def _sections(model: SymbolicModel, layout: _Layout, columns, nnz: int) -> tuple[Section, ...]:
     topo = model.topology
     names = list(topo.parameters)
     defaults = getattr(topo, "defaults", {}) or {}
@@ -266,9 +321,7 @@ def _sections(model: SymbolicModel, layout: _Layout, columns) -> tuple[Section, 
             const("NPARAM", len(names)), const("NDOF", model.n), const("NINPUT", n_in),
             const("NOUTPUT", len(model.output_names)), const("NCOLUMN", len(columns)),
             const("NSTATE", 2 * model.n, "x = [q, q_dot]"),
-            const("SENSITIVITY_NNZ", len(coefficient_sensitivities(
-                model, [(idx, e) for idx, e, _ in layout.entries])),
-                "non-zero entries of dc/dp (coefficient_jacobian)"))),
+            const("SENSITIVITY_NNZ", nnz, "non-zero entries of dc/dp (coefficient_jacobian)"))),
         Section("layout of the coefficient vector c (dense row-major blocks)", (
             const("OFF_M", off["M"]), const("OFF_C", off["C"]), const("OFF_K", off["K"]),
             const("OFF_B", off["B"]), const("OFF_L", off["L"]), const("OFF_Q", off["Q"],
@@ -277,45 +330,124 @@ def _sections(model: SymbolicModel, layout: _Layout, columns) -> tuple[Section, 
     )
 
 
-def _coefficients(model: SymbolicModel, layout: _Layout) -> Function:
-    topo = model.topology
-    exprs = [e for _, e, _ in layout.entries]
-    repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("cse_"), optimizations="basic")
-    return Function(
-        "coefficients", ("p", "c"),
-        "Fill c with M, C, K, B, L, Q, T and Pi for the parameter vector p.",
-        (("p", "(NPARAM,) float64, SI: the parameters in PARAM_NAMES order (p[i] is read "
-               "under its name below)"),
-         ("c", "(NCOEF,) float64, filled: blocks at OFF_M, ..., OFF_PI; each output line "
-               "names the matrix entry it fills")),
-        inputs=tuple(Line(name, f"p[{i}]", _comment(kind))
-                     for i, (name, kind) in enumerate(topo.parameters.items())),
-        intermediates=tuple(Line(str(s), code(v)) for s, v in repl),
-        outputs=(Line("c[:]", "0.0", "structural zeros"),) + tuple(
-            Line(f"c[{idx}]", code(e), label)
-            for (idx, _, label), e in zip(layout.entries, reduced, strict=True)))
+def _parameter_inputs(model: SymbolicModel, exprs) -> tuple[Line, ...]:
+    """The parameters a kernel reads, unpacked from p under their names: one line for every
+    run of consecutive parameters (PARAM_NAMES order) that ``exprs`` use."""
+    used = set().union(*(sp.sympify(e).free_symbols for e in exprs))
+    names = list(model.topology.parameters)
+    idx = [i for i, sym in enumerate(model.params) if sym in used]
+    runs: list[list[int]] = []
+    for i in idx:
+        if runs and runs[-1][-1] == i - 1:
+            runs[-1].append(i)
+        else:
+            runs.append([i])
+    return tuple(Line(names[r[0]], f"p[{r[0]}]") if len(r) == 1 else
+                 Line(_tuple(names[r[0]:r[-1] + 1]), f"p[{r[0]}:{r[-1] + 1}]") for r in runs)
 
 
-def _coefficient_jacobian(model: SymbolicModel, layout: _Layout) -> Function:
-    """dc/dp of :func:`_coefficients`, differentiated symbolically (derivation/sensitivity.py)."""
-    topo = model.topology
-    entries = coefficient_sensitivities(model, [(idx, e) for idx, e, _ in layout.entries])
+_P_DOC = ("p", "(NPARAM,) float64, SI: the parameters in PARAM_NAMES order (PARAM_KINDS gives "
+               "their kinds); those this kernel uses are read under their names below")
+
+
+def _needed(repl, exprs) -> list:
+    """The CSE terms ``repl`` (in order) that ``exprs`` depend on, directly or through others."""
+    need = set().union(*(e.free_symbols for e in exprs))
+    out = []
+    for sym, val in reversed(repl):
+        if sym in need:
+            need |= val.free_symbols
+            out.append((sym, val))
+    return out[::-1]
+
+
+def _straight_line(model, cse, keep) -> tuple[tuple[Line, ...], tuple[Line, ...], list]:
+    """Inputs, CSE terms and reduced expressions of the entries where ``keep``.
+
+    ``cse`` is ``sympy.cse`` over all entries of c (or dc/dp), so every kernel evaluates an
+    entry with the same floating-point operations; each emits only the terms its kept
+    entries need.
+    """
+    repl, reduced = cse
+    kept = [e for e, k in zip(reduced, keep, strict=True) if k]
+    repl = _needed(repl, kept)
+    return (_parameter_inputs(model, [v for _, v in repl] + kept),
+            tuple(Line(str(s), code(v)) for s, v in repl), kept)
+
+
+def _cse(exprs):
+    return sp.cse(exprs, symbols=sp.numbered_symbols("cse_"), optimizations="basic")
+
+
+#: generated helpers filling the M, C and K blocks (the dynamics): a topology with a ``base``
+#: imports them from the base's module when their derived code is identical
+DYNAMICS_FUNCTIONS = ("coefficients_mck", "coefficient_jacobian_mck")
+
+
+def _coefficients(model: SymbolicModel, layout: _Layout) -> tuple[Function, Function]:
+    """``coefficients_mck`` (the M, C and K blocks) and ``coefficients`` (all of c)."""
+    out = []
+    cse = _cse([e for _, e, _ in layout.entries])
+    for name, dyn in (("coefficients_mck", True), ("coefficients", False)):
+        keep = [(idx < layout.off["B"]) == dyn and not layout.mirrored(idx)
+                for idx, _, _ in layout.entries]
+        inputs, terms, kept = _straight_line(model, cse, keep)
+        lines = tuple(Line(f"c[{idx}]", code(e), label) for (idx, _, label), e in zip(
+            [en for en, k in zip(layout.entries, keep, strict=True) if k], kept, strict=True))
+        lines += layout.mirror_lines("c[", dyn)
+        if not dyn:
+            lines = (Line("c[:]", "0.0", "structural zeros"),
+                     Line("", "coefficients_mck(p, c)", "M, C, K")) + lines
+        out.append(Function(
+            name, ("p", "c"),
+            "Fill the M, C and K blocks of c for the parameter vector p." if dyn else
+            "Fill c with M, C, K, B, L, Q, T and Pi for the parameter vector p.",
+            (_P_DOC,
+             ("c", "(NCOEF,) float64, filled: blocks at OFF_M, ..., OFF_PI; each output line "
+                   "names the matrix entry it fills, a slice the entries it mirrors")),
+            inputs=inputs, intermediates=terms, outputs=lines))
+    return tuple(out)
+
+
+def _coefficient_jacobian(model: SymbolicModel, layout: _Layout, entries
+                          ) -> tuple[Function, Function]:
+    """dc/dp of :func:`_coefficients`, differentiated symbolically (derivation/sensitivity.py):
+    the distinct segments computed, the repeated ones copied by slices, the entries below
+    the diagonals of symmetric blocks mirrored.  ``coefficient_jacobian_mck`` fills the
+    columns of M, C and K, ``coefficient_jacobian`` all of dc."""
     labels = {idx: label for idx, _, label in layout.entries}
-    names = list(topo.parameters)
-    repl, reduced = sp.cse([e for _, _, e in entries], symbols=sp.numbered_symbols("cse_"),
-                           optimizations="basic")
-    return Function(
-        "coefficient_jacobian", ("p", "dc"),
-        "Fill dc with dc/dp, the derivative of the coefficient vector of `coefficients`.",
-        (("p", "(NPARAM,) float64, SI: the parameters in PARAM_NAMES order"),
-         ("dc", "(NPARAM, NCOEF) float64, filled: row i is dc/dp[i] (dM/dp_i, dC/dp_i, "
-                "dK/dp_i, dB/dp_i, ...); each output line names the entry it fills")),
-        inputs=tuple(Line(name, f"p[{i}]", _comment(kind))
-                     for i, (name, kind) in enumerate(topo.parameters.items())),
-        intermediates=tuple(Line(str(s), code(v)) for s, v in repl),
-        outputs=(Line("dc[:, :]", "0.0", "structural zeros"),) + tuple(
-            Line(f"dc[{pi}, {ci}]", code(e), f"d {labels[ci]} / d {names[pi]}")
-            for (pi, ci, _), e in zip(entries, reduced, strict=True)))
+    names = list(model.topology.parameters)
+    out = []
+    cse = _cse([e for _, _, e in entries])
+    for name, dyn in (("coefficient_jacobian_mck", True), ("coefficient_jacobian", False)):
+        explicit, copies = split_repeated_segments(
+            [en for en in entries if (en[1] < layout.off["B"]) == dyn], layout.blocks)
+        keep = {(pi, ci) for pi, ci, _ in explicit if not layout.mirrored(ci)}
+        inputs, terms, kept = _straight_line(model, cse, [en[:2] in keep for en in entries])
+        lines = tuple(Line(f"dc[{pi}, {ci}]", code(e), f"d {labels[ci]} / d {names[pi]}")
+                      for (pi, ci, _), e in zip([en for en in entries if en[:2] in keep], kept,
+                                                strict=True))
+        lines += layout.mirror_lines("dc[:, ", dyn) + tuple(
+            Line(f"dc[{cp.row}, {cp.start}:{cp.stop}]",
+                 f"dc[{cp.src_row}, {cp.src_start}:{cp.src_start + cp.stop - cp.start}]",
+                 f"d {labels[cp.start]}..{labels[cp.stop - 1]} / d {names[cp.row]} = "
+                 f"d {labels[cp.src_start]}..{labels[cp.src_start + cp.stop - cp.start - 1]}"
+                 f" / d {names[cp.src_row]}")
+            for cp in copies)
+        if not dyn:
+            lines = (Line("dc[:, :]", "0.0", "structural zeros"),
+                     Line("", "coefficient_jacobian_mck(p, dc)", "columns of M, C, K")) + lines
+        out.append(Function(
+            name, ("p", "dc"),
+            "Fill the M, C and K columns of dc = dc/dp (see `coefficient_jacobian`)." if dyn
+            else "Fill dc with dc/dp, the derivative of the coefficient vector of "
+                 "`coefficients`.",
+            (_P_DOC,
+             ("dc", "(NPARAM, NCOEF) float64, filled: row i is dc/dp[i] (dM/dp_i, dC/dp_i, "
+                    "dK/dp_i, dB/dp_i, ...); each output line names the entry it fills, a "
+                    "slice the entries it mirrors or repeats (derivation/sensitivity.py)")),
+            inputs=inputs, intermediates=terms, outputs=lines))
+    return tuple(out)
 
 
 def _closed_forms(model: SymbolicModel, layout: _Layout, cf) -> tuple[Function, Function]:
@@ -461,8 +593,12 @@ def _blocks(model: SymbolicModel) -> list[Function]:
     return out
 
 
-def kernel_spec(model: SymbolicModel) -> KernelSpec:
-    """The typed template input for one topology (derivation hash filled in)."""
+def kernel_spec(model: SymbolicModel, base: KernelSpec | None = None) -> KernelSpec:
+    """The typed template input for one topology (derivation hash filled in).
+
+    With the spec of the topology's ``base``, every function whose derived code equals the
+    base's goes to ``shared`` (imported from the base module) instead of ``functions``.
+    """
     topo = model.topology
     _check_names(model)
     layout = _layout(model)
@@ -473,7 +609,8 @@ def kernel_spec(model: SymbolicModel) -> KernelSpec:
         assert cf.columns == columns
         closed = _closed_forms(model, layout, cf)
     phasors, values = _output_maps(model, layout)
-    functions = (_coefficients(model, layout), _coefficient_jacobian(model, layout), *closed,
+    sens = coefficient_sensitivities(model, [(idx, e) for idx, e, _ in layout.entries])
+    functions = (*_coefficients(model, layout), *_coefficient_jacobian(model, layout, sens), *closed,
                  phasors, values, *_blocks(model))
     spec = KernelSpec(
         topology=topo.name,
@@ -483,7 +620,12 @@ def kernel_spec(model: SymbolicModel) -> KernelSpec:
         docstring=_docstring(f"Topology-dependent Numba kernels of `{topo.name}`: "
                              f"{topo.description}."),
         sympy_version=sp.__version__, derivation_hash="",
-        sections=_sections(model, layout, columns), functions=functions)
+        sections=_sections(model, layout, columns, len(sens)), functions=functions)
+    if base is not None:
+        theirs = set(base.functions)
+        spec = dataclasses.replace(
+            spec, base=base.topology, functions=tuple(f for f in functions if f not in theirs),
+            shared=tuple(f for f in functions if f in theirs))
     h = derivation_hash(spec)
     ident = spec.sections[0]
     sections = (Section(ident.title, ident.constants[:2] + (Constant("DERIVATION_HASH",
@@ -520,9 +662,24 @@ def render_all() -> dict[str, str]:
     env = _env()
     files: dict[str, str] = {}
     entries = []
+    topologies = {}
     for path in sorted(TOPOLOGY_DIR.glob("*.toml")):
         topo = load_topology(path)
-        spec = kernel_spec(derive(topo))
+        topologies[topo.name] = topo
+    specs: dict[str, KernelSpec] = {}
+
+    def spec_of(name, chain=()):
+        if name not in specs:
+            topo = topologies[name]
+            if topo.base and (topo.base not in topologies or topo.base in chain):
+                raise TopologyError(f"{topo.path.name}: base {topo.base!r} names no other "
+                                    f"topology of {TOPOLOGY_DIR.name}/ (or a cycle); fix base")
+            base = spec_of(topo.base, (*chain, name)) if topo.base else None
+            specs[name] = kernel_spec(derive(topo), base)
+        return specs[name]
+
+    for name, topo in topologies.items():
+        spec = spec_of(name)
         mod = module_name(topo.name)
         files[f"generated/{mod}.py"] = env.get_template(KERNEL_TEMPLATE).render(spec=spec)
         entries.append((topo.name, mod, spec.derivation_hash, spec.topology_file))

@@ -152,6 +152,9 @@ class Topology:
     #: Placeholder symbol in ``outputs`` -> (axis 0/1/2, point name).
     output_points: dict = field(default_factory=dict)
     output_text: dict[str, str] = field(default_factory=dict)
+    #: ``base = "..."``: a shipped topology this one extends (e.g. by an actuator); its
+    #: generated module imports the base module's kernels whose derived code is identical.
+    base: str = ""
 
     @property
     def inputs(self) -> list[Load]:
@@ -264,12 +267,17 @@ def load_topology(path: str | Path) -> Topology:
         ld.fail(f"not valid TOML ({str(exc).splitlines()[0][:120]})")
     ld.check_keys(raw, {"name", "description", "dof_order", "parameters", "bodies", "points",
                         "elements", "excitations", "actuators", "outputs", "labels",
-                        "mount_coordinates", "free"}, "<top>")
+                        "mount_coordinates", "free", "base"}, "<top>")
     name = ld.require(raw, "name", "<top>")
     if not _TOPOLOGY_NAME_RE.match(name) or name == GROUND:
         ld.fail(f"name {snippet(name)} must be letters, digits, '-' and '_' (starting with a "
                 f"letter, at most 64 characters)")
     description = ld.text(raw.get("description", ""), "description")
+    base = raw.get("base", "")
+    if base != "" and (not isinstance(base, str) or not _TOPOLOGY_NAME_RE.match(base)
+                       or base == name):
+        ld.fail(f"base {snippet(base)} must name another topology (letters, digits, '-' and "
+                f"'_')")
     free = raw.get("free", False)
     if not isinstance(free, bool):
         ld.fail(f"free must be true or false, got {snippet(free)}")
@@ -338,7 +346,7 @@ def load_topology(path: str | Path) -> Topology:
 
     topo = Topology(name, description, path, text, params, bodies, points, elements,
                     excitations, actuators, outputs, list(mount), dof_names, defaults, labels,
-                    free, symbols, dof_symbols, output_points, output_text)
+                    free, symbols, dof_symbols, output_points, output_text, base)
     if not free:
         _check_connected(topo)
     return topo

@@ -22,7 +22,15 @@ from derivation import (
     kappa_values,
     load_topology,
 )
-from derivation.codegen import GENERATED_DIR, ROOT, TOPOLOGY_DIR, module_name, render_all, stale_files
+from derivation.codegen import (
+    DYNAMICS_FUNCTIONS,
+    GENERATED_DIR,
+    ROOT,
+    TOPOLOGY_DIR,
+    module_name,
+    render_all,
+    stale_files,
+)
 
 TOPOLOGY_FILES = {"paper": "paper.toml", "paper-5dof": "paper-5dof.toml",
                   "both-active": "both-active.toml"}
@@ -402,10 +410,17 @@ def test_generated_code_is_straight_line():
         closed = f.name != "powertrain_3d.py"  # 12 DOF: above CLOSED_FORM_MAX_DOF
         functions = set(interface.FUNCTIONS) - (set() if closed else
                                                 set(interface.CLOSED_FORM_FUNCTIONS))
-        assert set(interface.CONSTANTS) | functions <= defined, f.name
-        # the required ones, and nothing but the interface's optional ones besides
-        found = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
-        assert functions <= found <= functions | set(interface.OPTIONAL_FUNCTIONS), f.name
+        assert set(interface.CONSTANTS) <= defined, f.name
+        # functions defined here or imported from the base topology's generated module
+        # (identical derived code): the required ones, the interface's optional ones and
+        # the dynamics helpers, nothing else; only generated modules are imported from
+        imported = {a.asname or a.name for n in tree.body if isinstance(n, ast.ImportFrom)
+                    and n.level == 1 for a in n.names}
+        assert all(n.module in {m.stem for m in files} for n in tree.body
+                   if isinstance(n, ast.ImportFrom) and n.level == 1), f.name
+        found = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)} | imported
+        allowed = functions | set(interface.OPTIONAL_FUNCTIONS) | set(DYNAMICS_FUNCTIONS)
+        assert functions <= found <= allowed, f.name
         assert f"HAS_CLOSED_FORM = {closed}" in f.read_text(encoding="utf-8"), f.name
 
 
@@ -457,9 +472,12 @@ def test_kernel_spec_is_typed_and_hashes_what_it_renders(models, tmp_path, monke
     spec = codegen.kernel_spec(models["paper-5dof"])
     assert isinstance(spec, codegen.KernelSpec)
     assert all(isinstance(f, codegen.Function) for f in spec.functions)
-    coef = next(f for f in spec.functions if f.name == "coefficients")
-    assert [ln.target for ln in coef.inputs][:2] == ["m_1", "m_2"]
-    assert coef.inputs[0].expr == "p[0]" and all(ln.comment for ln in coef.outputs)
+    coef = next(f for f in spec.functions if f.name == "coefficients_mck")
+    # the parameters it reads, unpacked in PARAM_NAMES order from one slice of p
+    assert len(coef.inputs) == 1 and coef.inputs[0].expr == "p[0:31]"
+    assert re.findall(r"\w+", coef.inputs[0].target) == list(models["paper-5dof"].topology
+                                                           .parameters)[:31]
+    assert all(ln.comment for ln in coef.outputs)
     kern = importlib.import_module("activemount.generated.paper_5dof")
     assert spec.derivation_hash == kern.DERIVATION_HASH
     assert codegen.derivation_hash(spec) == spec.derivation_hash  # the hash field is excluded
