@@ -95,18 +95,29 @@ class Sine(Signal):
 
 
 @dataclass(frozen=True)
-class AM(Signal):
+class _Modulated(Signal):
+    """A carrier at ``carrier_hz`` modulated at ``mod_hz`` (AM and FM)."""
+
+    amplitude: float = 1.0
+    carrier_hz: float = 400.0
+    mod_hz: float = 20.0
+
+    def _angles(self, t):
+        """``2 pi fc t`` and ``2 pi fm t`` at the times ``t``."""
+        t = np.asarray(t)
+        return 2 * np.pi * self.carrier_hz * t, 2 * np.pi * self.mod_hz * t
+
+
+@dataclass(frozen=True)
+class AM(_Modulated):
     """Eq. 41: ``a sin(2 pi fc t + phase) (1 + cos(2 pi fm t))``, components fc and fc +- fm."""
 
     amplitude: float = 5.0
-    carrier_hz: float = 400.0
-    mod_hz: float = 20.0
     phase: float = 0.0  # rad
 
     def __call__(self, t):
-        t = np.asarray(t)
-        return (self.amplitude * np.sin(2 * np.pi * self.carrier_hz * t + self.phase)
-                * (1 + np.cos(2 * np.pi * self.mod_hz * t)))
+        carrier, mod = self._angles(t)
+        return self.amplitude * np.sin(carrier + self.phase) * (1 + np.cos(mod))
 
     @property
     def formula(self) -> str:
@@ -115,19 +126,16 @@ class AM(Signal):
 
 
 @dataclass(frozen=True)
-class FM(Signal):
+class FM(_Modulated):
     """Eq. 45: ``a cos(2 pi fc t + beta sin(2 pi fm t) + phase)``."""
 
     amplitude: float = 10.0
-    carrier_hz: float = 400.0
-    mod_hz: float = 20.0
     index: float = 1.0
     phase: float = 0.0  # rad
 
     def __call__(self, t):
-        t = np.asarray(t)
-        return self.amplitude * np.cos(2 * np.pi * self.carrier_hz * t + self.phase
-                                       + self.index * np.sin(2 * np.pi * self.mod_hz * t))
+        carrier, mod = self._angles(t)
+        return self.amplitude * np.cos(carrier + self.phase + self.index * np.sin(mod))
 
     @property
     def formula(self) -> str:
