@@ -376,7 +376,29 @@ def _straight_line(model, cse, keep) -> tuple[tuple[Line, ...], tuple[Line, ...]
 
 
 def _cse(exprs):
-    return sp.cse(exprs, symbols=sp.numbered_symbols("cse_"), optimizations="basic")
+    """``sympy.cse(exprs, optimizations="basic")`` with the per-expression pre- and
+    post-processing done once per distinct expression (c and dc/dp repeat many: mirrored and
+    copied entries); the same steps in the same order, hence the same result."""
+    try:
+        from sympy.simplify.cse_main import (
+            basic_optimizations,
+            opt_cse,
+            postprocess_for_cse,
+            preprocess_for_cse,
+            tree_cse,
+        )
+    except ImportError:  # another SymPy layout: the plain call
+        return sp.cse(exprs, symbols=sp.numbered_symbols("cse_"), optimizations="basic")
+
+    def memo(fn):
+        done: dict = {}
+        return lambda e: done[e] if e in done else done.setdefault(e, fn(e, basic_optimizations))
+
+    pre, post = memo(preprocess_for_cse), memo(postprocess_for_cse)
+    reduced = [pre(e) for e in exprs]
+    repl, reduced = tree_cse(reduced, sp.numbered_symbols("cse_"), opt_cse(reduced, "canonical"),
+                             "canonical", ())
+    return [(sym, post(sub)) for sym, sub in repl], [post(e) for e in reduced]
 
 
 #: generated helpers filling the M, C and K blocks (the dynamics): a topology with a ``base``

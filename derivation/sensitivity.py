@@ -41,12 +41,14 @@ def coefficient_sensitivities(model: SymbolicModel,
     list of (param index, coefficient index, Expr)
         Every non-zero derivative, ordered by parameter then coefficient.
     """
-    out = []
+    out, done = [], {}
     for pi, sym in enumerate(model.params):
         for ci, expr in layout:
             if sym not in expr.free_symbols:
                 continue
-            d = sp.diff(expr, sym)
+            if (expr, sym) not in done:  # mirrored entries of symmetric blocks: once
+                done[expr, sym] = sp.diff(expr, sym)
+            d = done[expr, sym]
             if d != 0:
                 out.append((pi, ci, d))
     return out
