@@ -324,6 +324,10 @@ MALFORMED = {
                                ["foo", "P1"]),
     "cubic_output": (_edit('P1 = "uz(src_m1)"', 'P1 = "uz(src_m1) * theta_1y**2"'),
                      ["P1", "3"]),
+    "base_not_a_name": (_edit('name = "paper-5dof"', 'name = "paper-5dof"\nbase = "a b"'),
+                        ["base", "a b"]),
+    "base_is_itself": (_edit('name = "paper-5dof"', 'name = "paper-5dof"\nbase = "paper-5dof"'),
+                       ["base", "paper-5dof"]),
 }
 
 
@@ -347,6 +351,58 @@ def test_malformed_topology(tmp_path, case):
     assert path.name in msg, msg
     for n in names:
         assert n in msg, f"{n!r} not in {msg!r}"
+
+
+def test_base_topology_shares_identical_kernels(models):
+    """both-active (base = paper-5dof) imports exactly the kernels whose derived code equals
+    paper-5dof's, and renders the others; on its own (a topology file) it renders all."""
+    from derivation import codegen
+
+    own = codegen.kernel_spec(models["both-active"])
+    base = codegen.kernel_spec(models["paper-5dof"])
+    shared = codegen.kernel_spec(models["both-active"], base)
+    assert {f.name for f in shared.shared} == {f.name for f in own.functions
+                                               if f in set(base.functions)}
+    assert {"coefficients_mck", "coefficient_jacobian_mck"} <= {f.name for f in shared.shared}
+    assert shared.functions + shared.shared != own.functions  # split, not dropped
+    assert sorted(f.name for f in shared.functions + shared.shared) == \
+        sorted(f.name for f in own.functions)
+    ba = importlib.import_module("activemount.generated.both_active")
+    p5 = importlib.import_module("activemount.generated.paper_5dof")
+    for f in shared.shared:
+        assert getattr(ba, f.name) is getattr(p5, f.name), f.name
+
+
+def test_jacobian_segments_and_mirrors_are_exact(models, monkeypatch):
+    """The generated dc/dp (distinct segments computed, repeats copied by slices, entries
+    below the diagonals mirrored) equals every symbolic derivative, lambdified, at seeded
+    random parameters: the copies and mirrors put each value where the derivation says.
+    Run as plain Python (``py_func``: the 12-DOF Jacobian takes minutes to compile).
+    Tolerance 1e-12 relative to the row's scale: the same expressions, evaluated in another
+    order by lambdify."""
+    from derivation.codegen import _layout
+    from derivation.sensitivity import coefficient_sensitivities, split_repeated_segments
+
+    rng = np.random.default_rng(11)
+    for name in ("paper", "both-active", "powertrain-3d"):
+        m = models.get(name) or derive(load_topology(TOPOLOGY_DIR / f"{name}.toml"))
+        kern = importlib.import_module(f"activemount.generated.{module_name(name)}")
+        monkeypatch.setattr(kern, "coefficient_jacobian_mck",
+                            kern.coefficient_jacobian_mck.py_func)
+        layout = _layout(m)
+        entries = coefficient_sensitivities(m, [(i, e) for i, e, _ in layout.entries])
+        explicit, copies = split_repeated_segments(entries, layout.blocks)
+        assert copies and len(explicit) < len(entries)
+        p = np.array([v if v == v and v != 0 else 0.05 for v in kern.PARAM_DEFAULTS])
+        p *= rng.uniform(0.5, 1.5, p.size)
+        dc = np.full((kern.NPARAM, kern.NCOEF), np.nan)
+        kern.coefficient_jacobian.py_func(p, dc)
+        ref = np.zeros_like(dc)
+        f = sp.lambdify(m.params, [e for _, _, e in entries], "math")
+        for (pi, ci, _), v in zip(entries, f(*p), strict=True):
+            ref[pi, ci] = v
+        scale = np.abs(ref).max(axis=1, keepdims=True) + 1e-300
+        assert np.all(np.abs(dc - ref) <= 1e-12 * scale), name
 
 
 def test_unmodified_copy_loads(tmp_path):

@@ -46,5 +46,5 @@ def test_model_and_response_compile_only_what_they_use(tmp_path, topology):
     # flags) and the generated coefficient and output maps
     assert got["compiled"] == ["coefficients", "frequency_response", "output_phasors",
                                "solve_sym_block"]
-    assert got["generated"] == ["coefficients", "output_phasors"]
+    assert got["generated"] == ["coefficients", "coefficients_mck", "output_phasors"]
     assert got["rms"] > 0
