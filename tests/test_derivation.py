@@ -22,7 +22,15 @@ from derivation import (
     kappa_values,
     load_topology,
 )
-from derivation.codegen import GENERATED_DIR, ROOT, TOPOLOGY_DIR, module_name, render_all, stale_files
+from derivation.codegen import (
+    DYNAMICS_FUNCTIONS,
+    GENERATED_DIR,
+    ROOT,
+    TOPOLOGY_DIR,
+    module_name,
+    render_all,
+    stale_files,
+)
 
 TOPOLOGY_FILES = {"paper": "paper.toml", "paper-5dof": "paper-5dof.toml",
                   "both-active": "both-active.toml"}
@@ -316,6 +324,10 @@ MALFORMED = {
                                ["foo", "P1"]),
     "cubic_output": (_edit('P1 = "uz(src_m1)"', 'P1 = "uz(src_m1) * theta_1y**2"'),
                      ["P1", "3"]),
+    "base_not_a_name": (_edit('name = "paper-5dof"', 'name = "paper-5dof"\nbase = "a b"'),
+                        ["base", "a b"]),
+    "base_is_itself": (_edit('name = "paper-5dof"', 'name = "paper-5dof"\nbase = "paper-5dof"'),
+                       ["base", "paper-5dof"]),
 }
 
 
@@ -339,6 +351,58 @@ def test_malformed_topology(tmp_path, case):
     assert path.name in msg, msg
     for n in names:
         assert n in msg, f"{n!r} not in {msg!r}"
+
+
+def test_base_topology_shares_identical_kernels(models):
+    """both-active (base = paper-5dof) imports exactly the kernels whose derived code equals
+    paper-5dof's, and renders the others; on its own (a topology file) it renders all."""
+    from derivation import codegen
+
+    own = codegen.kernel_spec(models["both-active"])
+    base = codegen.kernel_spec(models["paper-5dof"])
+    shared = codegen.kernel_spec(models["both-active"], base)
+    assert {f.name for f in shared.shared} == {f.name for f in own.functions
+                                               if f in set(base.functions)}
+    assert {"coefficients_mck", "coefficient_jacobian_mck"} <= {f.name for f in shared.shared}
+    assert shared.functions + shared.shared != own.functions  # split, not dropped
+    assert sorted(f.name for f in shared.functions + shared.shared) == \
+        sorted(f.name for f in own.functions)
+    ba = importlib.import_module("activemount.generated.both_active")
+    p5 = importlib.import_module("activemount.generated.paper_5dof")
+    for f in shared.shared:
+        assert getattr(ba, f.name) is getattr(p5, f.name), f.name
+
+
+def test_jacobian_segments_and_mirrors_are_exact(models, monkeypatch):
+    """The generated dc/dp (distinct segments computed, repeats copied by slices, entries
+    below the diagonals mirrored) equals every symbolic derivative, lambdified, at seeded
+    random parameters: the copies and mirrors put each value where the derivation says.
+    Run as plain Python (``py_func``: the 12-DOF Jacobian takes minutes to compile).
+    Tolerance 1e-12 relative to the row's scale: the same expressions, evaluated in another
+    order by lambdify."""
+    from derivation.codegen import _layout
+    from derivation.sensitivity import coefficient_sensitivities, split_repeated_segments
+
+    rng = np.random.default_rng(11)
+    for name in ("paper", "both-active", "powertrain-3d"):
+        m = models.get(name) or derive(load_topology(TOPOLOGY_DIR / f"{name}.toml"))
+        kern = importlib.import_module(f"activemount.generated.{module_name(name)}")
+        monkeypatch.setattr(kern, "coefficient_jacobian_mck",
+                            kern.coefficient_jacobian_mck.py_func)
+        layout = _layout(m)
+        entries = coefficient_sensitivities(m, [(i, e) for i, e, _ in layout.entries])
+        explicit, copies = split_repeated_segments(entries, layout.blocks)
+        assert copies and len(explicit) < len(entries)
+        p = np.array([v if v == v and v != 0 else 0.05 for v in kern.PARAM_DEFAULTS])
+        p *= rng.uniform(0.5, 1.5, p.size)
+        dc = np.full((kern.NPARAM, kern.NCOEF), np.nan)
+        kern.coefficient_jacobian.py_func(p, dc)
+        ref = np.zeros_like(dc)
+        f = sp.lambdify(m.params, [e for _, _, e in entries], "math")
+        for (pi, ci, _), v in zip(entries, f(*p), strict=True):
+            ref[pi, ci] = v
+        scale = np.abs(ref).max(axis=1, keepdims=True) + 1e-300
+        assert np.all(np.abs(dc - ref) <= 1e-12 * scale), name
 
 
 def test_unmodified_copy_loads(tmp_path):
@@ -402,10 +466,17 @@ def test_generated_code_is_straight_line():
         closed = f.name != "powertrain_3d.py"  # 12 DOF: above CLOSED_FORM_MAX_DOF
         functions = set(interface.FUNCTIONS) - (set() if closed else
                                                 set(interface.CLOSED_FORM_FUNCTIONS))
-        assert set(interface.CONSTANTS) | functions <= defined, f.name
-        # the required ones, and nothing but the interface's optional ones besides
-        found = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
-        assert functions <= found <= functions | set(interface.OPTIONAL_FUNCTIONS), f.name
+        assert set(interface.CONSTANTS) <= defined, f.name
+        # functions defined here or imported from the base topology's generated module
+        # (identical derived code): the required ones, the interface's optional ones and
+        # the dynamics helpers, nothing else; only generated modules are imported from
+        imported = {a.asname or a.name for n in tree.body if isinstance(n, ast.ImportFrom)
+                    and n.level == 1 for a in n.names}
+        assert all(n.module in {m.stem for m in files} for n in tree.body
+                   if isinstance(n, ast.ImportFrom) and n.level == 1), f.name
+        found = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)} | imported
+        allowed = functions | set(interface.OPTIONAL_FUNCTIONS) | set(DYNAMICS_FUNCTIONS)
+        assert functions <= found <= allowed, f.name
         assert f"HAS_CLOSED_FORM = {closed}" in f.read_text(encoding="utf-8"), f.name
 
 
@@ -457,9 +528,12 @@ def test_kernel_spec_is_typed_and_hashes_what_it_renders(models, tmp_path, monke
     spec = codegen.kernel_spec(models["paper-5dof"])
     assert isinstance(spec, codegen.KernelSpec)
     assert all(isinstance(f, codegen.Function) for f in spec.functions)
-    coef = next(f for f in spec.functions if f.name == "coefficients")
-    assert [ln.target for ln in coef.inputs][:2] == ["m_1", "m_2"]
-    assert coef.inputs[0].expr == "p[0]" and all(ln.comment for ln in coef.outputs)
+    coef = next(f for f in spec.functions if f.name == "coefficients_mck")
+    # the parameters it reads, unpacked in PARAM_NAMES order from one slice of p
+    assert len(coef.inputs) == 1 and coef.inputs[0].expr == "p[0:31]"
+    assert re.findall(r"\w+", coef.inputs[0].target) == list(models["paper-5dof"].topology
+                                                           .parameters)[:31]
+    assert all(ln.comment for ln in coef.outputs)
     kern = importlib.import_module("activemount.generated.paper_5dof")
     assert spec.derivation_hash == kern.DERIVATION_HASH
     assert codegen.derivation_hash(spec) == spec.derivation_hash  # the hash field is excluded
