@@ -368,3 +368,33 @@ def test_edge_and_split_chunks_round_trip(m5, tmp_path, vary, freq, chunk_points
     _same(run.dataset, mem)
     again = sw.run_sweep(m5, out=tmp_path / "e.zarr", table="none", **args)
     assert again.finished_before and again.chunks_verified == chunks
+
+
+def test_store_written_without_zarr_is_what_zarr_writes(m5, ref, tmp_path):
+    """A new store's JSON metadata and consolidated .zmetadata are zarr's own, byte for value."""
+    out = _fresh(m5, tmp_path, table="none")
+    root = zarr.open_group(str(out), mode="r", zarr_format=2)
+    scratch = zarr.open_group(str(tmp_path / "z.zarr"), mode="w", zarr_format=2)
+    names = sorted(root.array_keys())
+    assert names == sorted(list(ref.data_vars) + list(ref.coords))
+    for name in names:
+        arr = root[name]
+        twin = scratch.create_array(name, shape=arr.shape, chunks=arr.chunks, dtype=arr.dtype,
+                                    fill_value=arr.fill_value, compressors=arr.compressors,
+                                    attributes=arr.attrs.asdict())
+        assert twin is not None
+        for f in (".zarray", ".zattrs"):
+            assert json.loads((out / name / f).read_text()) == \
+                json.loads((tmp_path / "z.zarr" / name / f).read_text()), (name, f)
+    meta = json.loads((out / "rms_m" / ".zarray").read_text())
+    assert meta["fill_value"] == "NaN" and meta["compressor"]["cname"] == "lz4"
+    copy = tmp_path / "copy.zarr"
+    shutil.copytree(out, copy)
+    zarr.consolidate_metadata(str(copy), zarr_format=2)
+    theirs = json.loads((copy / ".zmetadata").read_text())
+    for doc in theirs["metadata"].values():  # zarr-python 3 adds its own (empty) record of
+        doc.pop("consolidated_metadata", None)  # a nested group's consolidation
+    assert theirs == json.loads((out / ".zmetadata").read_text())
+    _same(xr.open_zarr(out, consolidated=True).load(), ref)
+    rec = json.loads((out / "activemount" / "manifest.jsonl").read_text().splitlines()[1])
+    assert set(rec["record"]["rms_m"]) == {st.DIGEST, "dtype", "shape"}

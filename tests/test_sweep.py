@@ -114,8 +114,10 @@ def test_metadata_round_trips(m5, tmp_path):
     assert (tmp_path / "s.csv").read_text().splitlines()[0].startswith("k_m2z,freq,position")
 
 
-def test_dask_local_cluster_equals_in_process(m5, tmp_path):
+@pytest.mark.parametrize("processes", [False, True])  # in-process workers (the default) and
+def test_dask_local_cluster_equals_in_process(m5, tmp_path, monkeypatch, processes):  # spawned
     pytest.importorskip("distributed")
+    monkeypatch.setattr(sw, "LOCAL_PROCESSES", processes)
     args = dict(vary={"k_m2z": "1e5:2e6:6"}, freq="100:900:4", quantity="cases",
                 progress=False, chunk_points=8, command="test")
     a = sw.sweep(m5, **args)

@@ -3,20 +3,27 @@
 A store is a zarr (format 2) directory that ``xarray.open_zarr`` reads as the sweep's labelled
 dataset.  Beside the data variables and coordinates it holds a small zarr group ``activemount/``
 whose ``manifest.jsonl`` names the sweep (its key), the layout (dimensions, shapes, dtypes, the
-chunk grid) and, for every finished chunk, the sha256, shape and dtype of each variable's bytes
-as they were written.  That manifest is the whole resume mechanism: the chunks in the store are
-the chunks it records, and each one is read back and checked against its record before it is
-used, so a chunk that was damaged, swapped, truncated, emptied, down-cast, bit-flipped or
-copied from another sweep is recomputed (and reported), never kept.
+chunk grid) and, for every finished chunk, the checksum (xxh3-128), shape and dtype of each
+variable's bytes as they were written.  That manifest is the whole resume mechanism: the chunks
+in the store are the chunks it records, and each one is read back and checked against its
+record before it is used, so a chunk that was damaged, swapped, truncated, emptied, down-cast,
+bit-flipped or copied from another sweep is recomputed (and reported), never kept.
 
 A finished dataset carries ``content_sha256``: the sha256 of its key, its coordinate digests
 and every chunk digest in order.  It does not depend on how a file stores its bytes, so the
 same hash verifies the zarr store and a netCDF4 file exported from it (read slab by slab).
+The chunk checksum is the 128-bit xxh3 (~20 GB/s): sha256 (~1 GB/s) was a third of a stored
+sweep's CPU time beside the kernels, and a chunk checksum guards against damage, not forgery
+(whoever can rewrite a chunk can rewrite the manifest).
 
 One writer per output: ``<out>.lock`` is held with ``fcntl.flock`` for the whole run (the
 kernel drops it when the holder dies, so a stale lock is simply taken over).  Every file this
 module replaces is written to a per-process temporary name, fsynced, renamed and its folder
-fsynced; the zarr chunk files are fsynced when the store is finished.
+fsynced; so is every chunk file, as it is written (its folder when the store is finished).
+
+A new store is written without the ``zarr`` library (its format-2 metadata are a few JSON
+files, its chunks blosc-compressed C-ordered bytes, as ``zarr`` writes them); ``zarr`` reads
+every chunk that is verified or exported, and opens a store that is resumed.
 """
 
 from __future__ import annotations
@@ -48,7 +55,9 @@ from .atomic import (
 )
 from .errors import ActivemountError
 
-FORMAT = "activemount-sweep-store/1"
+FORMAT = "activemount-sweep-store/2"  # /1 recorded sha256 per chunk: recomputed on resume
+#: the per-chunk checksum recorded in the manifest
+DIGEST = "xxh3_128"
 MANIFEST_GROUP = "activemount"
 MANIFEST = "manifest.jsonl"
 CONVENTIONS = "CF-1.10"
@@ -260,18 +269,13 @@ class Layout:
 
 
 def array_digest(a: np.ndarray) -> str:
-    """sha256 of an array's C-ordered little-endian bytes."""
+    """xxh3-128 (hex) of an array's C-ordered little-endian bytes."""
+    import xxhash
+
     a = np.ascontiguousarray(a)
     if a.dtype.byteorder == ">":
         a = a.astype(a.dtype.newbyteorder("<"))
-    return hashlib.sha256(memoryview(a).cast("B")).hexdigest()
-
-
-def coord_digest(values) -> str:
-    a = np.asarray(values)
-    if a.dtype.kind in "OUS":
-        return hashlib.sha256(json.dumps([str(x) for x in a.tolist()]).encode()).hexdigest()
-    return array_digest(a)
+    return xxhash.xxh3_128_hexdigest(memoryview(a).cast("B"))
 
 
 _POOL: ThreadPoolExecutor | None = None
@@ -285,17 +289,17 @@ def _pool() -> ThreadPoolExecutor:
 
 
 def chunk_record(arrays: dict) -> dict:
-    """``{variable: {"sha256", "dtype", "shape"}}`` of one chunk (hashed in parallel threads)."""
+    """``{variable: {DIGEST, "dtype", "shape"}}`` of one chunk."""
     names = sorted(arrays)
-    digests = list(_pool().map(lambda n: array_digest(arrays[n]), names))
-    return {n: {"sha256": d, "dtype": np.asarray(arrays[n]).dtype.str,
+    digests = [array_digest(arrays[n]) for n in names]
+    return {n: {DIGEST: d, "dtype": np.asarray(arrays[n]).dtype.str,
                 "shape": list(np.shape(arrays[n]))} for n, d in zip(names, digests, strict=True)}
 
 
 def content_hash(key: str, coord_digests: dict, records: list) -> str:
     """sha256 of the key, coordinate digests and every chunk's digests, in chunk order."""
     doc = {"key": key, "coords": coord_digests,
-           "chunks": [{n: r[n]["sha256"] for n in sorted(r)} for r in records]}
+           "chunks": [{n: r[n][DIGEST] for n in sorted(r)} for r in records]}
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
@@ -314,11 +318,9 @@ def check_record(arrays: dict, record: dict, layout: Layout, i: int) -> str | No
                 if isinstance(rec, dict) else "garbled record"
         if list(a.shape) != want or a.dtype.str != layout.dtype:
             return f"{v.name}: read {a.dtype.str} {list(a.shape)}, written {layout.dtype} {want}"
-    names = [v.name for v in layout.variables]
-    for name, digest in zip(names, _pool().map(lambda n: array_digest(arrays[n]), names),
-                            strict=True):
-        if digest != record[name].get("sha256"):
-            return f"{name}: checksum mismatch"
+    for v in layout.variables:
+        if array_digest(arrays[v.name]) != record[v.name].get(DIGEST):
+            return f"{v.name}: checksum mismatch"
     return None
 
 
@@ -330,6 +332,13 @@ def _quiet():
         warnings.filterwarnings("ignore", message=".*not recognized as a component")
         warnings.filterwarnings("ignore", message=".*[Cc]onsolidated metadata")
         yield
+
+
+def _zjson(path: Path, doc: dict) -> None:
+    """One zarr metadata file of a store being written (a plain write: nothing trusts a store
+    before :meth:`ChunkStore.finish` fsyncs it and writes its content hash)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=2))
 
 
 def _compressor():
@@ -357,7 +366,8 @@ class ChunkStore:
         self.coord_digests: dict[str, str] = {}
         self.notes: list[str] = []
         self.complete = False
-        self._group = None
+        self._zgroup = None
+        self._codecs: dict = {}  # array name -> (compressor, dimension separator)
         self._recreated: set[str] = set()
 
     # ... opening ...
@@ -412,7 +422,7 @@ class ChunkStore:
                          and self._root_attr("content_sha256") == self.content_sha256()
                          and (self.path / ".zmetadata").is_file())
         if not self.complete:  # not a finished dataset until finish() runs again
-            self._group.attrs.put(self._root_attrs(complete=False))
+            self._write_root_attrs(complete=False)
             (self.path / ".zmetadata").unlink(missing_ok=True)
             self._write_manifest()
 
@@ -462,22 +472,38 @@ class ChunkStore:
             return zarr.open_group(str(self.path), mode=mode, zarr_format=2,
                                    use_consolidated=False)
 
-    def _create(self) -> None:
-        import zarr
+    @property
+    def _group(self):
+        """The store as a ``zarr`` group (opened on first use: reading, verifying, export)."""
+        if self._zgroup is None:
+            self._zgroup = self._zarr_root("r+")
+        return self._zgroup
 
+    def _create(self) -> None:
+        """A new, empty store: zarr format-2 metadata written as JSON, coordinates, manifest."""
         lay = self.layout
         self.path.mkdir(parents=True, exist_ok=True)
-        root = zarr.open_group(str(self.path), mode="w", zarr_format=2,
-                               attributes=self._root_attrs(complete=False))
-        meta = root.create_group(MANIFEST_GROUP)
-        meta.attrs["description"] = ("activemount sweep manifest: key, layout and the sha256 / "
-                                     "shape / dtype of every finished chunk")
+        _zjson(self.path / ".zgroup", {"zarr_format": 2})
+        self._write_root_attrs(complete=False)
+        self._create_manifest_group()
         for v in lay.variables:
-            self._create_var(root, v)
+            self._create_var(v)
         for c in lay.coords:
-            self._write_coord(root, c, create=True)
-        self._group = root
+            self._write_coord(c)
+        self._zgroup = None
         self._write_manifest()
+
+    def _create_manifest_group(self) -> None:
+        folder = self.path / MANIFEST_GROUP
+        _zjson(folder / ".zgroup", {"zarr_format": 2})
+        _zjson(folder / ".zattrs", {"description": "activemount sweep manifest: key, layout and "
+                                                   "the checksum / shape / dtype of every "
+                                                   "finished chunk"})
+
+    def _write_root_attrs(self, complete: bool, content: str | None = None) -> None:
+        """The root's attributes (atomically: a finished store's are what readers trust)."""
+        write_bytes(self.path / ".zattrs", json.dumps(self._root_attrs(complete, content),
+                                                      indent=2).encode())
 
     def _root_attrs(self, complete: bool, content: str | None = None) -> dict:
         a = dict(self.attrs)
@@ -488,31 +514,54 @@ class ChunkStore:
             a["content_sha256"] = content
         return a
 
-    def _create_var(self, root, v: Var):
-        lay = self.layout
-        arr = root.create_array(
-            v.name, shape=lay.full_shape(v), chunks=tuple(lay.chunk_lead) + tuple(v.trail_shape),
-            dtype=lay.dtype, fill_value=np.nan, compressors=_compressor(), overwrite=True,
-            attributes={"_ARRAY_DIMENSIONS": list(lay.lead_dims) + list(v.trail_dims),
-                        **v.attrs})
-        return arr
+    def _create_array(self, name: str, shape: tuple, chunks: tuple, dtype: str, fill_value,
+                      attrs: dict) -> Path:
+        """An empty zarr (format 2) array ``name`` (any old one and its chunks removed)."""
+        folder = self.path / name
+        if folder.exists():
+            shutil.rmtree(folder)
+        _zjson(folder / ".zarray", {
+            "shape": list(shape), "chunks": list(chunks), "dtype": np.dtype(dtype).str,
+            "fill_value": fill_value, "order": "C", "filters": None,
+            "dimension_separator": ".", "compressor": _compressor().get_config(),
+            "zarr_format": 2})
+        _zjson(folder / ".zattrs", attrs)
+        self._codecs[name] = (_compressor(), ".")
+        return folder
 
-    def _write_coord(self, root, c: Coord, create: bool) -> str:
-        if create or c.name not in root:
-            arr = root.create_array(
-                c.name, shape=(c.size,), chunks=(min(c.size, COORD_BLOCK) or 1,), dtype=c.dtype,
-                fill_value=None, compressors=_compressor(), overwrite=True,
-                attributes={"_ARRAY_DIMENSIONS": [c.dim], **c.attrs})
-        else:
-            arr = root[c.name]
+    def _create_var(self, v: Var) -> None:
+        lay = self.layout
+        self._create_array(v.name, lay.full_shape(v), tuple(lay.chunk_lead) + tuple(v.trail_shape),
+                           lay.dtype, "NaN", {"_ARRAY_DIMENSIONS": list(lay.lead_dims)
+                                              + list(v.trail_dims), **v.attrs})
+
+    def _write_coord(self, c: Coord) -> str:
+        """Create coordinate ``c`` and write its values block by block; returns its digest."""
+        block = min(c.size, COORD_BLOCK) or 1
+        folder = self._create_array(c.name, (c.size,), (block,), c.dtype, None,
+                                    {"_ARRAY_DIMENSIONS": [c.dim], **c.attrs})
+        codec = self._codecs[c.name][0]
         h = _CoordHasher(c.dtype)
-        for a in range(0, c.size, COORD_BLOCK):
-            b = min(c.size, a + COORD_BLOCK)
-            vals = np.asarray(c.block(a, b)).astype(c.dtype)
-            arr[a:b] = vals
+        for j, a in enumerate(range(0, c.size, block)):
+            b = min(c.size, a + block)
+            vals = np.ascontiguousarray(np.asarray(c.block(a, b)).astype(c.dtype))
             h.update(vals)
+            if vals.size < block:  # an edge chunk: zarr stores the full chunk shape
+                vals = np.concatenate([vals, np.zeros(block - vals.size, vals.dtype)])
+            (folder / str(j)).write_bytes(memoryview(codec.encode(vals)))
         self.coord_digests[c.name] = h.hexdigest()
         return self.coord_digests[c.name]
+
+    def _codec(self, name: str):
+        """(compressor, dimension separator) of array ``name``, from its ``.zarray``."""
+        if name not in self._codecs:
+            import numcodecs
+
+            meta = json.loads((self.path / name / ".zarray").read_text())
+            comp = meta.get("compressor")
+            self._codecs[name] = (numcodecs.get_codec(comp) if comp else None,
+                                  meta.get("dimension_separator") or ".")
+        return self._codecs[name]
 
     def _reopen_arrays(self) -> None:
         root = self._zarr_root("r+")
@@ -523,7 +572,7 @@ class ChunkStore:
             if why:
                 self.notes.append(f"{self.path.name}/{v.name}: {why}; recreated, its chunks "
                                   f"are recomputed")
-                self._create_var(root, v)
+                self._create_var(v)
                 self._recreated.add(v.name)
         for c in lay.coords:
             want = self._expected_coord(c)
@@ -535,10 +584,10 @@ class ChunkStore:
                 self.coord_digests[c.name] = want
             else:
                 self.notes.append(f"{self.path.name}/{c.name}: coordinate damaged; rewritten")
-                self._write_coord(root, c, create=True)
-        if MANIFEST_GROUP not in root:
-            root.create_group(MANIFEST_GROUP)
-        self._group = root
+                self._write_coord(c)
+        if not (self.path / MANIFEST_GROUP / ".zgroup").is_file():
+            self._create_manifest_group()
+        self._zgroup = root
 
     def _expected_coord(self, c: Coord) -> str:
         h = _CoordHasher(c.dtype)
@@ -582,16 +631,13 @@ class ChunkStore:
     def write(self, i: int, arrays: dict, record: dict | None = None) -> None:
         """Write chunk ``i`` (arrays in the store's dtype, already checked finite)."""
         try:
-            # hash and compress/write every variable at once: hashlib and blosc release the GIL
-            pool = _pool()
-            hashes = {n: pool.submit(array_digest, a) for n, a in arrays.items()}
-            writes = [pool.submit(self._put_chunk, v, i, arrays[v.name])
+            # compress, write and fsync every variable at once (blosc and the file calls
+            # release the GIL) while this thread takes the checksums
+            writes = [_pool().submit(self._put_chunk, v, i, arrays[v.name])
                       for v in self.layout.variables]
+            record = record or chunk_record(arrays)
             for w in writes:
                 w.result()
-            record = record or {n: {"sha256": h.result(), "dtype": arrays[n].dtype.str,
-                                    "shape": list(arrays[n].shape)}
-                                for n, h in sorted(hashes.items())}
             _checkpoint("chunk-written")
             self.records[i] = record
             self._append_record(i)
@@ -600,29 +646,31 @@ class ChunkStore:
             raise write_error(exc, self.path) from None
 
     def _put_chunk(self, v: Var, i: int, a: np.ndarray) -> None:
-        """Write one zarr (format 2) chunk file of ``v`` directly: encode, temp name, rename.
+        """Write one zarr (format 2) chunk file of ``v`` directly: encode, temp, fsync, rename.
 
         The same bytes ``zarr`` would write (the array's own compressor, its chunk key, edge
         chunks padded with the fill value), without its per-call machinery; every chunk is
         read back through ``zarr`` itself when it is verified.
         """
-        arr = self._group[v.name]
-        meta = arr.metadata
+        codec, sep = self._codec(v.name)
         lay = self.layout
         idx = tuple(int(k) for k in np.unravel_index(i, lay.grid)) if lay.grid else ()
-        key = meta.encode_chunk_key(idx + (0,) * len(v.trail_shape))
-        chunk = tuple(meta.chunks)
+        key = sep.join(str(k) for k in idx + (0,) * len(v.trail_shape)) or "0"
+        chunk = tuple(lay.chunk_lead) + tuple(v.trail_shape)
         if a.shape != chunk:  # an edge chunk: zarr stores the full chunk shape
             full = np.full(chunk, np.nan, dtype=a.dtype)
             full[tuple(slice(0, n) for n in a.shape)] = a
             a = full
-        data = meta.compressor.encode(np.ascontiguousarray(a)) if meta.compressor else \
+        data = codec.encode(np.ascontiguousarray(a)) if codec else \
             np.ascontiguousarray(a).tobytes()
         path = self.path / v.name / key
+        path.parent.mkdir(exist_ok=True)  # a "/" separator nests the keys
         tmp = temp_path(path)
         try:
             with open(tmp, "wb") as fh:
                 fh.write(memoryview(data))
+                fh.flush()
+                os.fsync(fh.fileno())
             os.replace(tmp, path)
         except BaseException:
             tmp.unlink(missing_ok=True)
@@ -643,14 +691,11 @@ class ChunkStore:
 
     def finish(self) -> str:
         """Mark a store whose every chunk is written as complete; returns its content hash."""
-        import zarr
-
         assert len(self.records) == self.layout.n_chunks
         content = self.content_sha256()
         try:
-            self._group.attrs.put(self._root_attrs(complete=True, content=content))
-            with _quiet():
-                zarr.consolidate_metadata(str(self.path), zarr_format=2)
+            self._write_root_attrs(complete=True, content=content)
+            self._consolidate()
             _checkpoint("store-consolidated")
             self._fsync_tree()
             self.complete = True
@@ -659,10 +704,27 @@ class ChunkStore:
             raise write_error(exc, self.path) from None
         return content
 
-    def _fsync_tree(self) -> None:
+    def _consolidate(self) -> None:
+        """``.zmetadata``: every ``.zgroup/.zarray/.zattrs`` in one document, as
+        ``zarr.consolidate_metadata`` writes it (what ``xarray.open_zarr`` reads first)."""
+        meta = {}
         for folder, _dirs, files in os.walk(self.path):
             for f in files:
-                fsync_file(Path(folder) / f)
+                if f in (".zgroup", ".zarray", ".zattrs"):
+                    p = Path(folder) / f
+                    meta[p.relative_to(self.path).as_posix()] = json.loads(p.read_bytes())
+        doc = {"metadata": dict(sorted(meta.items())), "zarr_consolidated_format": 1}
+        write_bytes(self.path / ".zmetadata", json.dumps(doc).encode())
+
+    def _fsync_tree(self) -> None:
+        """fsync what is not yet: metadata and coordinates (chunks are fsynced as written),
+        and every folder."""
+        chunked = {v.name for v in self.layout.variables}
+        for folder, _dirs, files in os.walk(self.path):
+            top = Path(folder).relative_to(self.path).parts[:1]
+            for f in files:
+                if not (top and top[0] in chunked and not f.startswith(".z")):
+                    fsync_file(Path(folder) / f)
             fsync_dir(Path(folder))
 
     def _write_manifest(self, content: str | None = None) -> None:
@@ -711,12 +773,15 @@ def _record_line(i: int, record: dict) -> str:
 
 
 class _CoordHasher:
-    """Streaming :func:`coord_digest` over blocks."""
+    """A coordinate's digest, streamed over blocks: xxh3-128 of its bytes, or sha256 of the
+    JSON list of its strings."""
 
     def __init__(self, dtype: str):
+        import xxhash
+
         self.strings = np.dtype(dtype).kind in "OUS"
         self.items: list = []
-        self.h = hashlib.sha256()
+        self.h = xxhash.xxh3_128()
 
     def update(self, vals) -> None:
         if self.strings:

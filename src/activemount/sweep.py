@@ -926,7 +926,10 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
     if store is None:  # the result itself, filled chunk by chunk (size guarded by the plan)
         kept = {v.name: np.empty(lay.full_shape(v), dtype=lay.dtype) for v in lay.variables}
 
+    split = {"kernel": 0.0, "check_write": 0.0}  # of "compute": in the kernels, after them
+
     def accept(i, arrays):
+        t = time.perf_counter()
         _check_chunk(plan, i, arrays)
         if store is None:
             region = lay.region(i)
@@ -936,10 +939,11 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
             store.write(i, arrays)
         run.points_computed += lay.region_points(i)
         bar.update(lay.region_points(i))
+        split["check_write"] += time.perf_counter() - t
 
     try:
         if scheduler:
-            _run_dask(scheduler, nworkers, plan, model, args, todo, accept)
+            _run_dask(scheduler, nworkers, plan, model, args, todo, accept, run.seconds)
         else:
             if nworkers:
                 import numba
@@ -950,8 +954,11 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
                 P = plan.params(region)
                 _validate_sets(model, P)
                 lead = tuple(s.stop - s.start for s in region)
-                accept(i, compute_chunk(model.source, P, plan.freqs(region), spec.quantity,
-                                        *args, lead))
+                t = time.perf_counter()
+                arrays = compute_chunk(model.source, P, plan.freqs(region), spec.quantity,
+                                       *args, lead)
+                split["kernel"] += time.perf_counter() - t
+                accept(i, arrays)
     except KeyboardInterrupt:
         bar.close()
         where = ""
@@ -962,6 +969,9 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
     finally:
         bar.close()
     run.seconds["compute"] = time.perf_counter() - t0
+    if not scheduler:
+        run.seconds["kernel"] = split["kernel"]
+    run.seconds["check_write"] = split["check_write"]
     return kept
 
 
@@ -1131,21 +1141,34 @@ def _worker_chunk(threads, *args):
     return compute_chunk(*args)
 
 
-def _run_dask(scheduler, workers, plan, model, args, todo, accept):
+#: ``scheduler="local"``: a LocalCluster of worker processes (True) or of workers in this
+#: process (False, the default: no interpreter, import or JIT-cache load per worker and no
+#: pickling of the chunks; the kernels hold the GIL, so they take turns on all the cores
+#: while the other workers' chunks are checked and written)
+LOCAL_PROCESSES = False
+
+
+def _run_dask(scheduler, workers, plan, model, args, todo, accept, seconds=None):
     """Chunks on a Dask cluster, a bounded number in flight, each accepted as it finishes.
 
     Only a trusted scheduler may be named: Dask unpickles what the workers send back.  The
     results are still checked like local ones (variables, shapes, dtype, finite) before use.
+    ``seconds`` gets the time to import dask.distributed and to start (or reach) the cluster.
     """
+    seconds = {} if seconds is None else seconds
+    t0 = time.perf_counter()
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
         raise ActivemountError("scheduler: needs dask.distributed (pip install "
                                "'activemount[dask]')") from None
+    seconds["dask_import"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
     cluster = None
     if scheduler == "local":
         cluster = LocalCluster(n_workers=int(workers or os.cpu_count() or 1),
-                               threads_per_worker=1, processes=True, dashboard_address=None)
+                               threads_per_worker=1, processes=LOCAL_PROCESSES,
+                               dashboard_address=None)
         client = Client(cluster)
     else:
         try:
@@ -1153,11 +1176,13 @@ def _run_dask(scheduler, workers, plan, model, args, todo, accept):
         except (OSError, ValueError, TypeError) as exc:
             msg = " ".join(str(exc).split())[:200]
             raise ActivemountError(f"scheduler: cannot reach {scheduler!r} ({msg})") from None
+    seconds["cluster_start"] = time.perf_counter() - t0
     lay = plan.layout
     spec = plan.spec
-    # a LocalCluster's workers share this machine's cores: one kernel thread each, not all
+    # a LocalCluster's worker processes share this machine's cores: one kernel thread each;
+    # workers in this process take turns (the GIL) with all of them; a remote one's are its own
     threads = max(1, (os.cpu_count() or 1) // int(workers or os.cpu_count() or 1)) \
-        if cluster is not None else None
+        if cluster is not None and LOCAL_PROCESSES else None
     try:
         nw = max(1, len(client.scheduler_info().get("workers", {})) or int(workers or 1))
         pending = list(todo)
