@@ -9,7 +9,13 @@ Run with ``make bench``.  `activemount sweep` over 1000 values of k_m2z x 10000 
   written (the issue's baseline);
 - the command writing its zarr store (``--out big.zarr``), its netCDF4 file (``--out big.nc``),
   nothing (in memory), and the finished store again (verification only);
-- the command on a Dask LocalCluster of 2 workers, writing the same store.
+- the command on a Dask LocalCluster of 2 workers, writing the same store (workers in the
+  process, the default; and worker processes, for what spawning them costs);
+- a 2-point sweep into a store: the fixed cost of a command (interpreter, imports, JIT cache).
+
+Where the stored run spends its time comes from its own ``timing_s``: ``kernel`` (the batched
+kernels), ``check_write`` (non-finite check, checksums, compression, chunk files fsynced),
+``open``/``finish`` (store metadata, consolidation), the rest is start-up.
 
 Warm JIT cache (a tiny sweep runs first).  One run, ratios from the same run; JSON in
 bench/results/sweep.json.  ``--huge`` adds a 10^9-point sweep (float32, P1) to show that
@@ -67,6 +73,28 @@ def sweep_cmd(topology, args, out=None):
     return cmd
 
 
+def _dask(topology, out, reference, processes: bool) -> dict:
+    """The stored sweep on a LocalCluster of 2 workers, compared bit for bit with ``reference``."""
+    args = BIG + ["--scheduler", "local", "--workers", "2"]
+    cmd = sweep_cmd(topology, args, out)
+    if processes:  # the library's switch; the command has no flag for it
+        cmd = [sys.executable, "-c", "import sys; import activemount.sweep as sw; "
+               "sw.LOCAL_PROCESSES = True; from activemount.cli import main; "
+               "sys.exit(main(sys.argv[1:]))", *cmd[3:]]
+    dt, rss, text = measure(cmd)
+    doc = json.loads(text)
+    same = subprocess.run([sys.executable, "-c", (
+        "import sys, xarray as xr; a = xr.open_zarr(sys.argv[1]); "
+        "b = xr.open_zarr(sys.argv[2]); "
+        "print(all(a[v].values.tobytes() == b[v].values.tobytes() "
+        "for v in a.data_vars))"), str(reference), str(out)],
+        capture_output=True, text=True).stdout.strip()
+    shutil.rmtree(out, ignore_errors=True)
+    return {"wall_s": dt, "rss_mb_client": rss, "cpu_s": CPU[-1], "load_avg": _load(),
+            "timing_s": doc["timing_s"], "content_sha256": doc["content_sha256"],
+            "bit_identical_to_in_process": same == "True"}
+
+
 def numpy_loop(topology: str) -> None:
     """The baseline: same 10^7 points, plain numpy, nothing written (run as a child)."""
     import numpy as np
@@ -118,11 +146,15 @@ def main(argv=None):
     measure(sweep_cmd(t, TINY))  # warm the JIT cache
     with tempfile.TemporaryDirectory(dir=os.environ.get("BENCH_TMP")) as tmp:
         tmp = Path(tmp)
+        dt, rss, out = measure(sweep_cmd(t, TINY, tmp / "tiny.zarr"))
+        res["fixed_cost"] = {"wall_s": dt, "rss_mb": rss, "cpu_s": CPU[-1]}
         dt, rss, out = measure([sys.executable, __file__, "--child-numpy", "--topology", t])
         res["numpy_loop"] = {"wall_s": dt, "loop_s": json.loads(out)["seconds"], "rss_mb": rss,
                              "cpu_s": CPU[-1], "load_avg": _load()}
         for name, target in (("zarr", tmp / "big.zarr"), ("netcdf", tmp / "big.nc"),
                              ("in_memory", None)):
+            if name == "netcdf" and not args.no_dask:  # right after the in-process run
+                res["dask_local_2"] = _dask(t, tmp / "dask.zarr", tmp / "big.zarr", False)
             dt, rss, out = measure(sweep_cmd(t, BIG, target))
             doc = json.loads(out)
             res[name] = {"wall_s": dt, "rss_mb": rss, "timing_s": doc["timing_s"],
@@ -132,19 +164,7 @@ def main(argv=None):
         res["zarr_again_verified"] = {"wall_s": dt, "rss_mb": rss,
                                       "points_computed": json.loads(out)["points_computed"]}
         if not args.no_dask:
-            dt, rss, out = measure(sweep_cmd(t, BIG + ["--scheduler", "local", "--workers", "2"],
-                                             tmp / "dask.zarr"))
-            doc = json.loads(out)
-            res["dask_local_2"] = {"wall_s": dt, "rss_mb_client": rss, "load_avg": _load(),
-                                   "timing_s": doc["timing_s"],
-                                   "content_sha256": doc["content_sha256"]}
-            same = subprocess.run([sys.executable, "-c", (
-                "import sys, xarray as xr; a = xr.open_zarr(sys.argv[1]); "
-                "b = xr.open_zarr(sys.argv[2]); "
-                "print(all(a[v].values.tobytes() == b[v].values.tobytes() "
-                "for v in a.data_vars))"), str(tmp / "big.zarr"), str(tmp / "dask.zarr")],
-                capture_output=True, text=True).stdout.strip()
-            res["dask_local_2"]["bit_identical_to_in_process"] = same == "True"
+            res["dask_local_2_processes"] = _dask(t, tmp / "daskp.zarr", tmp / "big.zarr", True)
         if args.huge:
             dt, rss, out = measure(sweep_cmd(t, HUGE, tmp / "huge.zarr"))
             doc = json.loads(out)
@@ -155,9 +175,9 @@ def main(argv=None):
     base = res["numpy_loop"]["wall_s"]
     for name in ("zarr", "netcdf", "in_memory"):
         res[name]["speedup_vs_numpy_loop"] = base / res[name]["wall_s"]
-    if "dask_local_2" in res:
-        res["dask_local_2"]["ratio_to_in_process"] = (res["dask_local_2"]["wall_s"]
-                                                      / res["zarr"]["wall_s"])
+    for name in ("dask_local_2", "dask_local_2_processes"):
+        if name in res:
+            res[name]["ratio_to_in_process"] = res[name]["wall_s"] / res["zarr"]["wall_s"]
     write_results(args.out, res)
     print(f"sweep of {t}: 1000 k_m2z x 10000 frequencies = 10^7 points, P1 and P4, "
           f"whole command (fresh process, warm JIT cache), {os.cpu_count()} cores")
@@ -165,22 +185,35 @@ def main(argv=None):
     nl = res["numpy_loop"]
     print(f"  {'numpy loop, compute only (nothing written)':<44}{nl['wall_s']:>9.2f}"
           f"{nl['rss_mb']:>7.0f} MB{1.0:>9.1f}x{nl['cpu_s']:>9.2f}   (loop {nl['loop_s']:.2f} s)")
+    fc = res["fixed_cost"]
+    print(f"  {'2-point sweep --out (fixed cost of a command)':<44}{fc['wall_s']:>9.2f}"
+          f"{fc['rss_mb']:>7.0f} MB{'':>10}{fc['cpu_s']:>9.2f}")
     for name, label in (("zarr", "activemount sweep --out big.zarr"),
                         ("netcdf", "activemount sweep --out big.nc"),
                         ("in_memory", "activemount sweep (no --out, in memory)")):
         r = res[name]
-        steps = ", ".join(f"{k} {v:.2f}" for k, v in r["timing_s"].items() if k != "total")
+        ts = r["timing_s"]
+        steps = ", ".join(f"{k} {v:.2f}" + (f" [kernel {ts['kernel']:.2f}, check+write "
+                                             f"{ts['check_write']:.2f}]"
+                                             if k == "compute" and "kernel" in ts else "")
+                          for k, v in ts.items()
+                          if k not in ("total", "kernel", "check_write"))
         size = f"; {r['stored_mb']:.0f} MB" if r["stored_mb"] else ""
         print(f"  {label:<44}{r['wall_s']:>9.2f}{r['rss_mb']:>7.0f} MB"
               f"{r['speedup_vs_numpy_loop']:>9.1f}x{r['cpu_s']:>9.2f}   ({steps}{size})")
     r = res["zarr_again_verified"]
     print(f"  {'same again (finished store verified)':<44}{r['wall_s']:>9.2f}"
           f"{r['rss_mb']:>7.0f} MB  {r['points_computed']} points computed")
-    if "dask_local_2" in res:
-        r = res["dask_local_2"]
-        print(f"  {'--scheduler local --workers 2 --out':<44}{r['wall_s']:>9.2f}"
-              f"{r['rss_mb_client']:>7.0f} MB  {r['ratio_to_in_process']:.2f}x the in-process "
-              f"time; bit-identical: {r['bit_identical_to_in_process']}")
+    for name, label in (("dask_local_2", "--scheduler local --workers 2 --out"),
+                        ("dask_local_2_processes", "  same, worker processes")):
+        if name in res:
+            r = res[name]
+            ts = r["timing_s"]
+            print(f"  {label:<44}{r['wall_s']:>9.2f}{r['rss_mb_client']:>7.0f} MB"
+                  f"{'':>10}{r['cpu_s']:>9.2f}   {r['ratio_to_in_process']:.2f}x the "
+                  f"in-process time (import dask {ts.get('dask_import', 0):.2f}, cluster "
+                  f"start {ts.get('cluster_start', 0):.2f}, compute {ts.get('compute', 0):.2f}); "
+                  f"bit-identical: {r['bit_identical_to_in_process']}")
     if "huge_1e9" in res:
         r = res["huge_1e9"]
         print(f"  {'10^9 points (float32, P1) --out huge.zarr':<44}{r['wall_s']:>9.2f}"

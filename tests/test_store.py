@@ -375,7 +375,8 @@ def test_store_written_without_zarr_is_what_zarr_writes(m5, ref, tmp_path):
     out = _fresh(m5, tmp_path, table="none")
     root = zarr.open_group(str(out), mode="r", zarr_format=2)
     scratch = zarr.open_group(str(tmp_path / "z.zarr"), mode="w", zarr_format=2)
-    names = sorted(root.array_keys())
+    with st._quiet():  # zarr's note about the manifest file
+        names = sorted(root.array_keys())
     assert names == sorted(list(ref.data_vars) + list(ref.coords))
     for name in names:
         arr = root[name]
@@ -390,7 +391,8 @@ def test_store_written_without_zarr_is_what_zarr_writes(m5, ref, tmp_path):
     assert meta["fill_value"] == "NaN" and meta["compressor"]["cname"] == "lz4"
     copy = tmp_path / "copy.zarr"
     shutil.copytree(out, copy)
-    zarr.consolidate_metadata(str(copy), zarr_format=2)
+    with st._quiet():
+        zarr.consolidate_metadata(str(copy), zarr_format=2)
     theirs = json.loads((copy / ".zmetadata").read_text())
     for doc in theirs["metadata"].values():  # zarr-python 3 adds its own (empty) record of
         doc.pop("consolidated_metadata", None)  # a nested group's consolidation
@@ -398,3 +400,26 @@ def test_store_written_without_zarr_is_what_zarr_writes(m5, ref, tmp_path):
     _same(xr.open_zarr(out, consolidated=True).load(), ref)
     rec = json.loads((out / "activemount" / "manifest.jsonl").read_text().splitlines()[1])
     assert set(rec["record"]["rms_m"]) == {st.DIGEST, "dtype", "shape"}
+
+
+def test_write_error_in_flight_keeps_the_chunks_before_it(m5, ref, tmp_path, monkeypatch):
+    """Chunks are written while the next ones compute; a failed write (disk full) is a one-line
+    error, the chunks before it stay recorded, the ones after it are not, no temporary stays."""
+    import errno
+
+    out = tmp_path / "s.zarr"
+    real = st.ChunkStore._put_chunk
+
+    def put(self, v, i, a):
+        if i == 3:
+            raise OSError(errno.ENOSPC, "No space left on device", str(self.path / v.name))
+        return real(self, v, i, a)
+
+    monkeypatch.setattr(st.ChunkStore, "_put_chunk", put)
+    with pytest.raises(ActivemountError, match="No space left on device; free some space"):
+        sw.run_sweep(m5, out=out, table="none", **ARGS)
+    assert [p for p in out.rglob(f"{st.TEMP_PREFIX}*")] == []
+    monkeypatch.setattr(st.ChunkStore, "_put_chunk", real)
+    run = sw.run_sweep(m5, out=out, table="none", **ARGS)
+    assert run.chunks_verified == 3 and run.points_computed == 30
+    _same(run.dataset, ref)

@@ -63,6 +63,10 @@ MANIFEST = "manifest.jsonl"
 CONVENTIONS = "CF-1.10"
 #: coordinate values written per block (bounded memory for a sample axis of 10^9 sets)
 COORD_BLOCK = 1 << 20
+#: chunks being written while the next ones compute (:meth:`ChunkStore.submit`)
+WRITE_DEPTH = 4
+#: ... and at most this many bytes of chunk data (fewer chunks in flight if they are large)
+WRITE_BYTES = 128 * 2**20
 
 
 # --- files: per-process temporaries (activemount.atomic), one writer ---------------------------
@@ -368,6 +372,7 @@ class ChunkStore:
         self.complete = False
         self._zgroup = None
         self._codecs: dict = {}  # array name -> (compressor, dimension separator)
+        self._pending: list = []  # chunks in flight: (i, record, write futures)
         self._recreated: set[str] = set()
 
     # ... opening ...
@@ -629,21 +634,56 @@ class ChunkStore:
         return sum(self.layout.region_points(i) for i in self.records)
 
     def write(self, i: int, arrays: dict, record: dict | None = None) -> None:
-        """Write chunk ``i`` (arrays in the store's dtype, already checked finite)."""
+        """Write chunk ``i`` (arrays in the store's dtype, already checked finite) and record
+        it in the manifest before returning."""
+        self.submit(i, arrays, record, depth=0)
+
+    def submit(self, i: int, arrays: dict, record: dict | None = None,
+               depth: int | None = None) -> None:
+        """Start writing chunk ``i``; at most ``depth`` (:data:`WRITE_DEPTH`) chunks stay in
+        flight (then wait).
+
+        The variables are compressed, written and fsynced in threads (blosc and the file
+        calls release the GIL) while the caller computes the next chunk; a chunk enters the
+        manifest, in submission order, only once all its files are renamed into place
+        (:meth:`drain` waits for the rest).  The caller must not modify ``arrays``.
+        """
+        # memory in flight stays bounded
+        nbytes = sum(a.nbytes for a in arrays.values())
+        depth = min(WRITE_DEPTH if depth is None else depth, WRITE_BYTES // max(1, nbytes))
+        writes = [_pool().submit(self._put_chunk, v, i, arrays[v.name])
+                  for v in self.layout.variables]
+        self._pending.append((i, record or chunk_record(arrays), writes))
+        self._commit(depth)
+
+    def drain(self) -> None:
+        """Wait for every chunk in flight and record it (see :meth:`submit`)."""
+        self._commit(0)
+
+    def _commit(self, depth: int) -> None:
         try:
-            # compress, write and fsync every variable at once (blosc and the file calls
-            # release the GIL) while this thread takes the checksums
-            writes = [_pool().submit(self._put_chunk, v, i, arrays[v.name])
-                      for v in self.layout.variables]
-            record = record or chunk_record(arrays)
-            for w in writes:
-                w.result()
-            _checkpoint("chunk-written")
-            self.records[i] = record
-            self._append_record(i)
+            while self._pending:
+                i, record, writes = self._pending[0]
+                if len(self._pending) <= depth and not all(w.done() for w in writes):
+                    break
+                for w in writes:
+                    w.result()
+                self._pending.pop(0)
+                _checkpoint("chunk-written")
+                self.records[i] = record
+                self._append_record(i)
         except OSError as exc:
-            self._drop_partials()
+            self.abandon()
             raise write_error(exc, self.path) from None
+
+    def abandon(self) -> None:
+        """Let the chunks in flight finish, record none of them, remove their temporaries."""
+        for _i, _record, writes in self._pending:
+            for w in writes:
+                with contextlib.suppress(Exception):
+                    w.result()
+        self._pending.clear()
+        self._drop_partials()
 
     def _put_chunk(self, v: Var, i: int, a: np.ndarray) -> None:
         """Write one zarr (format 2) chunk file of ``v`` directly: encode, temp, fsync, rename.

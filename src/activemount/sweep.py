@@ -935,8 +935,8 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
             region = lay.region(i)
             for name, a in arrays.items():
                 kept[name][region] = a
-        else:
-            store.write(i, arrays)
+        else:  # written while the next chunks compute; recorded once its files are in place
+            store.submit(i, arrays)
         run.points_computed += lay.region_points(i)
         bar.update(lay.region_points(i))
         split["check_write"] += time.perf_counter() - t
@@ -959,13 +959,21 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
                                        *args, lead)
                 split["kernel"] += time.perf_counter() - t
                 accept(i, arrays)
+        if store is not None:
+            t = time.perf_counter()
+            store.drain()
+            split["check_write"] += time.perf_counter() - t
     except KeyboardInterrupt:
+        _settle(store)
         bar.close()
         where = ""
         if store is not None:
             where = (f"; {len(store.records)}/{lay.n_chunks} chunks are saved in {store.path} "
                      f"— run the same command again to resume")
         raise KeyboardInterrupt(f"sweep interrupted{where}") from None
+    except BaseException:
+        _settle(store)
+        raise
     finally:
         bar.close()
     run.seconds["compute"] = time.perf_counter() - t0
@@ -973,6 +981,16 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
         run.seconds["kernel"] = split["kernel"]
     run.seconds["check_write"] = split["check_write"]
     return kept
+
+
+def _settle(store) -> None:
+    """After an error or interrupt: record the chunks whose writes finish, drop the rest."""
+    if store is None:
+        return
+    try:
+        store.drain()
+    except Exception:
+        store.abandon()
 
 
 def _check_chunk(plan, i: int, arrays) -> None:
