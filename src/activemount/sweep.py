@@ -3,7 +3,7 @@
 A sweep is cut into chunks (blocks of the parameter x frequency grid); each chunk runs in the
 batched generated kernels (parallel over parameter sets), in process or on a Dask cluster, is
 checked (shape, dtype, every value finite) and, with ``out``, written at once to a chunked,
-compressed zarr store with its sha256 (see :mod:`activemount.store`).  Memory stays bounded by
+compressed zarr store with its checksum (see :mod:`activemount.store`).  Memory stays bounded by
 a chunk, an interrupted sweep resumes from the chunks the store can vouch for, and a ``.nc``
 output is exported from the verified store at the end.
 """
@@ -599,7 +599,7 @@ def sweep(model, vary: dict | list, freq="400", quantity: str = "response", posi
         returned dataset is then read lazily from ``out``.
     scheduler : str, optional
         Dask scheduler address (trusted only: Dask unpickles what comes back), or ``"local"``
-        for a LocalCluster of ``workers`` processes (capped to the cores unless
+        for a LocalCluster of ``workers`` workers in this process (capped to the cores unless
         ``force_workers``).
     table : {"auto", "csv", "parquet", "none"}
         Also write a flat table next to ``out`` (auto: CSV up to 10^6 rows).

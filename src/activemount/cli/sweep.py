@@ -22,7 +22,7 @@ def add_parsers(sub) -> None:
                                    "batched generated kernels (parallel over parameter sets). "
                                    "With --out, every chunk is checked (finite, shape, dtype) "
                                    "and written at once to a chunked, compressed zarr store "
-                                   "with its sha256, so memory stays bounded and re-running "
+                                   "with its checksum, so memory stays bounded and re-running "
                                    "the same command resumes from the chunks that verify; "
                                    "FILE.nc (netCDF4) is exported from the verified store at "
                                    "the end. Also writes a flat CSV/Parquet table.")
@@ -58,7 +58,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="replace an existing --out (and its table)")
     p.add_argument("--workers", type=int, default=None,
-                   help="threads in-process, or Dask worker processes with --scheduler local "
+                   help="threads in-process, or the LocalCluster's Dask workers with --scheduler local "
                         "(capped to the cores)")
     p.add_argument("--force-workers", action="store_true",
                    help="allow --workers above the number of cores")
