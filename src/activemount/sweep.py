@@ -945,11 +945,14 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
         if scheduler:
             _run_dask(scheduler, nworkers, plan, model, args, todo, accept, run.seconds)
         else:
-            if nworkers:
-                import numba
+            from concurrent.futures import ThreadPoolExecutor
 
-                numba.set_num_threads(max(1, min(int(nworkers), numba.config.NUMBA_NUM_THREADS)))
-            for i in todo:
+            def job(i):
+                if nworkers:  # Numba's thread count is per calling thread
+                    import numba
+
+                    numba.set_num_threads(max(1, min(int(nworkers),
+                                                     numba.config.NUMBA_NUM_THREADS)))
                 region = lay.region(i)
                 P = plan.params(region)
                 _validate_sets(model, P)
@@ -957,8 +960,22 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
                 t = time.perf_counter()
                 arrays = compute_chunk(model.source, P, plan.freqs(region), spec.quantity,
                                        *args, lead)
-                split["kernel"] += time.perf_counter() - t
-                accept(i, arrays)
+                return arrays, time.perf_counter() - t
+
+            # the next chunk computes in a thread while this one is checked and handed to
+            # the store (what the GIL-free parts of checking and writing overlap with)
+            with ThreadPoolExecutor(1, thread_name_prefix="activemount-kernel") as ex:
+                nxt = ex.submit(job, todo[0]) if todo else None
+                for n, i in enumerate(todo):
+                    arrays, dt = nxt.result()
+                    split["kernel"] += dt
+                    nxt = ex.submit(job, todo[n + 1]) if n + 1 < len(todo) else None
+                    try:
+                        accept(i, arrays)
+                    except BaseException:
+                        if nxt is not None:
+                            nxt.cancel()
+                        raise
         if store is not None:
             t = time.perf_counter()
             store.drain()
@@ -1181,6 +1198,26 @@ def _run_dask(scheduler, workers, plan, model, args, todo, accept, seconds=None)
         raise ActivemountError("scheduler: needs dask.distributed (pip install "
                                "'activemount[dask]')") from None
     seconds["dask_import"] = time.perf_counter() - t0
+    import dask
+
+    with dask.config.set(IN_PROCESS_DASK if scheduler == "local" and not LOCAL_PROCESSES
+                         else {}):
+        _dask_session(Client, LocalCluster, as_completed, scheduler, workers, plan, model, args,
+                      todo, accept, seconds)
+
+
+#: Dask settings for workers in this process: no statistical profiler sampling every thread
+#: (and taking the GIL) every 10 ms, slower event-loop and memory watchdogs (a kernel holds the
+#: GIL for a whole chunk; the result is the same)
+IN_PROCESS_DASK = {"distributed.worker.profile.enabled": False,
+                   "distributed.admin.tick.interval": "1s",
+                   "distributed.admin.tick.limit": "30s",
+                   "distributed.admin.system-monitor.interval": "5s",
+                   "distributed.worker.memory.monitor-interval": "1s"}
+
+
+def _dask_session(Client, LocalCluster, as_completed, scheduler, workers, plan, model, args,
+                  todo, accept, seconds):
     t0 = time.perf_counter()
     cluster = None
     if scheduler == "local":
