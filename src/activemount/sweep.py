@@ -3,7 +3,7 @@
 A sweep is cut into chunks (blocks of the parameter x frequency grid); each chunk runs in the
 batched generated kernels (parallel over parameter sets), in process or on a Dask cluster, is
 checked (shape, dtype, every value finite) and, with ``out``, written at once to a chunked,
-compressed zarr store with its sha256 (see :mod:`activemount.store`).  Memory stays bounded by
+compressed zarr store with its checksum (see :mod:`activemount.store`).  Memory stays bounded by
 a chunk, an interrupted sweep resumes from the chunks the store can vouch for, and a ``.nc``
 output is exported from the verified store at the end.
 """
@@ -620,7 +620,7 @@ def sweep(model, vary: dict | list, freq="400", quantity: str = "response", posi
         returned dataset is then read lazily from ``out``.
     scheduler : str, optional
         Dask scheduler address (trusted only: Dask unpickles what comes back), or ``"local"``
-        for a LocalCluster of ``workers`` processes (capped to the cores unless
+        for a LocalCluster of ``workers`` workers in this process (capped to the cores unless
         ``force_workers``).
     table : {"auto", "csv", "parquet", "none"}
         Also write a flat table next to ``out`` (auto: CSV up to 10^6 rows).
@@ -959,43 +959,88 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
     if store is None:  # the result itself, filled chunk by chunk (size guarded by the plan)
         kept = {v.name: np.empty(lay.full_shape(v), dtype=lay.dtype) for v in lay.variables}
 
+    split = {"kernel": 0.0, "check_write": 0.0}  # of "compute": in the kernels, after them
+
     def accept(i, arrays):
+        t = time.perf_counter()
         _check_chunk(plan, i, arrays)
         if store is None:
             region = lay.region(i)
             for name, a in arrays.items():
                 kept[name][region] = a
-        else:
-            store.write(i, arrays)
+        else:  # written while the next chunks compute; recorded once its files are in place
+            store.submit(i, arrays)
         run.points_computed += lay.region_points(i)
         bar.update(lay.region_points(i))
+        split["check_write"] += time.perf_counter() - t
 
     try:
         if scheduler:
-            _run_dask(scheduler, nworkers, plan, model, args, todo, accept)
+            _run_dask(scheduler, nworkers, plan, model, args, todo, accept, run.seconds)
         else:
-            if nworkers:
-                import numba
+            from concurrent.futures import ThreadPoolExecutor
 
-                numba.set_num_threads(max(1, min(int(nworkers), numba.config.NUMBA_NUM_THREADS)))
-            for i in todo:
+            def job(i):
+                if nworkers:  # Numba's thread count is per calling thread
+                    import numba
+
+                    numba.set_num_threads(max(1, min(int(nworkers),
+                                                     numba.config.NUMBA_NUM_THREADS)))
                 region = lay.region(i)
                 P = plan.params(region)
                 _validate_sets(model, P)
                 lead = tuple(s.stop - s.start for s in region)
-                accept(i, compute_chunk(model.source, P, plan.freqs(region), spec.quantity,
-                                        *args, lead, spec.orders))
+                t = time.perf_counter()
+                arrays = compute_chunk(model.source, P, plan.freqs(region), spec.quantity,
+                                       *args, lead, spec.orders)
+                return arrays, time.perf_counter() - t
+
+            # the next chunk computes in a thread while this one is checked and handed to
+            # the store (what the GIL-free parts of checking and writing overlap with)
+            with ThreadPoolExecutor(1, thread_name_prefix="activemount-kernel") as ex:
+                nxt = ex.submit(job, todo[0]) if todo else None
+                for n, i in enumerate(todo):
+                    arrays, dt = nxt.result()
+                    split["kernel"] += dt
+                    nxt = ex.submit(job, todo[n + 1]) if n + 1 < len(todo) else None
+                    try:
+                        accept(i, arrays)
+                    except BaseException:
+                        if nxt is not None:
+                            nxt.cancel()
+                        raise
+        if store is not None:
+            t = time.perf_counter()
+            store.drain()
+            split["check_write"] += time.perf_counter() - t
     except KeyboardInterrupt:
+        _settle(store)
         bar.close()
         where = ""
         if store is not None:
             where = (f"; {len(store.records)}/{lay.n_chunks} chunks are saved in {store.path} "
                      f"— run the same command again to resume")
         raise KeyboardInterrupt(f"sweep interrupted{where}") from None
+    except BaseException:
+        _settle(store)
+        raise
     finally:
         bar.close()
     run.seconds["compute"] = time.perf_counter() - t0
+    if not scheduler:
+        run.seconds["kernel"] = split["kernel"]
+    run.seconds["check_write"] = split["check_write"]
     return kept
+
+
+def _settle(store) -> None:
+    """After an error or interrupt: record the chunks whose writes finish, drop the rest."""
+    if store is None:
+        return
+    try:
+        store.drain()
+    except Exception:
+        store.abandon()
 
 
 def _check_chunk(plan, i: int, arrays) -> None:
@@ -1164,21 +1209,54 @@ def _worker_chunk(threads, *args):
     return compute_chunk(*args)
 
 
-def _run_dask(scheduler, workers, plan, model, args, todo, accept):
+#: ``scheduler="local"``: a LocalCluster of worker processes (True) or of workers in this
+#: process (False, the default: no interpreter, import or JIT-cache load per worker and no
+#: pickling of the chunks; the kernels hold the GIL, so they take turns on all the cores
+#: while the other workers' chunks are checked and written)
+LOCAL_PROCESSES = False
+
+
+def _run_dask(scheduler, workers, plan, model, args, todo, accept, seconds=None):
     """Chunks on a Dask cluster, a bounded number in flight, each accepted as it finishes.
 
     Only a trusted scheduler may be named: Dask unpickles what the workers send back.  The
     results are still checked like local ones (variables, shapes, dtype, finite) before use.
+    ``seconds`` gets the time to import dask.distributed and to start (or reach) the cluster.
     """
+    seconds = {} if seconds is None else seconds
+    t0 = time.perf_counter()
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
         raise ActivemountError("scheduler: needs dask.distributed (pip install "
                                "'activemount[dask]')") from None
+    seconds["dask_import"] = time.perf_counter() - t0
+    import dask
+
+    with dask.config.set(IN_PROCESS_DASK if scheduler == "local" and not LOCAL_PROCESSES
+                         else {}):
+        _dask_session(Client, LocalCluster, as_completed, scheduler, workers, plan, model, args,
+                      todo, accept, seconds)
+
+
+#: Dask settings for workers in this process: no statistical profiler sampling every thread
+#: (and taking the GIL) every 10 ms, slower event-loop and memory watchdogs (a kernel holds the
+#: GIL for a whole chunk; the result is the same)
+IN_PROCESS_DASK = {"distributed.worker.profile.enabled": False,
+                   "distributed.admin.tick.interval": "1s",
+                   "distributed.admin.tick.limit": "30s",
+                   "distributed.admin.system-monitor.interval": "5s",
+                   "distributed.worker.memory.monitor-interval": "1s"}
+
+
+def _dask_session(Client, LocalCluster, as_completed, scheduler, workers, plan, model, args,
+                  todo, accept, seconds):
+    t0 = time.perf_counter()
     cluster = None
     if scheduler == "local":
         cluster = LocalCluster(n_workers=int(workers or os.cpu_count() or 1),
-                               threads_per_worker=1, processes=True, dashboard_address=None)
+                               threads_per_worker=1, processes=LOCAL_PROCESSES,
+                               dashboard_address=None)
         client = Client(cluster)
     else:
         try:
@@ -1186,11 +1264,13 @@ def _run_dask(scheduler, workers, plan, model, args, todo, accept):
         except (OSError, ValueError, TypeError) as exc:
             msg = " ".join(str(exc).split())[:200]
             raise ActivemountError(f"scheduler: cannot reach {scheduler!r} ({msg})") from None
+    seconds["cluster_start"] = time.perf_counter() - t0
     lay = plan.layout
     spec = plan.spec
-    # a LocalCluster's workers share this machine's cores: one kernel thread each, not all
+    # a LocalCluster's worker processes share this machine's cores: one kernel thread each;
+    # workers in this process take turns (the GIL) with all of them; a remote one's are its own
     threads = max(1, (os.cpu_count() or 1) // int(workers or os.cpu_count() or 1)) \
-        if cluster is not None else None
+        if cluster is not None and LOCAL_PROCESSES else None
     try:
         nw = max(1, len(client.scheduler_info().get("workers", {})) or int(workers or 1))
         pending = list(todo)
