@@ -2,6 +2,12 @@
 
 Run with ``make bench``.  One run, ratios from the same run; JSON written to
 bench/results/frequency.json.  Not a test: nothing here asserts a time.
+
+A point is one (parameter set, frequency) complex response at the requested positions
+(``--positions``, default the outputs 0 and 3: P1 and P4 of the planar models): the sweep
+kernel ``response_batch`` (Re, Im and RMS there), against numpy's batched solve of the same
+points.  The full-output kernel ``frequency_response_batch`` (y1, y0, y2 of every output) is
+timed too, with the time of merely writing its output arrays (a memory-bandwidth bound).
 """
 
 from __future__ import annotations
@@ -28,7 +34,8 @@ def _cpu_ghz() -> float:
 
 
 def main(argv=None):
-    args = parser(__doc__, "frequency", topology="paper", sets=2000, freqs=200).parse_args(argv)
+    args = parser(__doc__, "frequency", topology="paper", sets=2000, freqs=200,
+                  positions="", repeat=5).parse_args(argv)
 
     model = am.Model(args.topology)
     k = model.kernels
@@ -38,19 +45,40 @@ def main(argv=None):
     omega = 2 * np.pi * np.linspace(10.0, 2000.0, args.freqs)
     u = model.input_vector(force=10.0)
     n_pts = args.sets * args.freqs
+    names = (args.positions.split(",") if args.positions
+             else [k.OUTPUT_NAMES[0], k.OUTPUT_NAMES[min(3, k.NOUTPUT - 1)]])
+    pos = np.array([k.OUTPUT_NAMES.index(p) for p in names], np.int64)
+    rep = args.repeat
 
     y1 = np.empty((args.sets, args.freqs, k.NOUTPUT), np.complex128)
     y0 = np.empty((args.sets, args.freqs, k.NOUTPUT))
     y2 = np.empty_like(y1)
+    re, im, rms = (np.empty((args.sets, args.freqs, pos.size)) for _ in range(3))
+    t0 = time.perf_counter()
+    k.response_batch(omega, P[:2], u, pos, re[:2], im[:2], rms[:2])
+    first_call = time.perf_counter() - t0  # compile or cache load
     t0 = time.perf_counter()
     k.frequency_response_batch(omega, P[:2], u, y1[:2], y0[:2], y2[:2])
-    first_call = time.perf_counter() - t0  # compile or cache load
-    t_kernel = best(lambda: k.frequency_response_batch(omega, P, u, y1, y0, y2))
+    first_call_full = time.perf_counter() - t0
+    t_kernel = best(lambda: k.response_batch(omega, P, u, pos, re, im, rms), rep)
+    t_full = best(lambda: k.frequency_response_batch(omega, P, u, y1, y0, y2), rep)
     import numba
 
+    @numba.njit(parallel=True, cache=False)
+    def write_only(y1, y0, y2):
+        for s in numba.prange(y1.shape[0]):
+            for w in range(y1.shape[1]):
+                for o in range(y1.shape[2]):
+                    y1[s, w, o] = complex(w, o)
+                    y0[s, w, o] = 1.0
+                    y2[s, w, o] = complex(o, w)
+
+    write_only(y1[:1], y0[:1], y2[:1])
+    t_write = best(lambda: write_only(y1, y0, y2), rep)
+    k.frequency_response_batch(omega, P, u, y1, y0, y2)
     threads = numba.get_num_threads()
     numba.set_num_threads(1)
-    t_kernel_1 = best(lambda: k.frequency_response_batch(omega, P, u, y1, y0, y2))
+    t_kernel_1 = best(lambda: k.response_batch(omega, P, u, pos, re, im, rms), rep)
     numba.set_num_threads(threads)
 
     # numpy baseline: matrices per set (from the same generated coefficients, so only the
@@ -67,16 +95,18 @@ def main(argv=None):
         Ls.append(c[k.OFF_L:k.OFF_L + k.NOUTPUT * n].reshape(k.NOUTPUT, n).copy())
     Ms, Cs, Ks, Bs, Ls = map(np.array, (Ms, Cs, Ks, Bs, Ls))
 
-    def numpy_solve():
+    def numpy_solve(rows=slice(None)):
         w = omega[None, :, None, None]
         kap = Ks[:, None] - w**2 * Ms[:, None] + 1j * w * Cs[:, None]
         rhs = np.broadcast_to(Bs[:, None, :, None], kap.shape[:-1] + (1,))
         x = np.linalg.solve(kap, rhs)[..., 0]
-        return np.einsum("soi,swi->swo", Ls, x)
+        return np.einsum("soi,swi->swo", Ls[:, rows], x)
 
     y_np = numpy_solve()
     err = float(np.max(np.abs(y_np - y1)) / np.max(np.abs(y1)))
-    t_numpy = best(numpy_solve)
+    y_pos = re + 1j * im
+    err_pos = float(np.max(np.abs(y_np[..., pos] - y_pos)) / np.max(np.abs(y_pos)))
+    t_numpy = best(lambda: numpy_solve(pos), rep)
 
     # scipy.signal.freqresp per system (state space), on a subset: it is slow.
     import warnings
@@ -130,9 +160,13 @@ def main(argv=None):
 
     res = {
         "topology": args.topology, "parameter_sets": args.sets, "frequencies": args.freqs,
-        "points": n_pts, "numba_threads": numba.get_num_threads(), "cpu_count": os.cpu_count(),
+        "points": n_pts, "positions": names, "numba_threads": numba.get_num_threads(),
+        "cpu_count": os.cpu_count(), "load_average": os.getloadavg(),
         "machine": platform.machine(), "first_call_s": first_call,
+        "first_call_full_s": first_call_full, "kernel": "response_batch",
         "kernel_s": t_kernel, "numpy_batched_solve_s": t_numpy,
+        "full_output_kernel_s": t_full, "full_output_points_per_s": n_pts / t_full,
+        "write_only_s": t_write, "write_only_points_per_s": n_pts / t_write,
         "scipy_freqresp_s_extrapolated": t_scipy,
         "kernel_points_per_s": n_pts / t_kernel, "numpy_points_per_s": n_pts / t_numpy,
         "speedup_vs_numpy": t_numpy / t_kernel, "speedup_vs_scipy_freqresp": t_scipy / t_kernel,
@@ -142,14 +176,17 @@ def main(argv=None):
         "flops_per_point": flops, "achieved_gflops": gflops / 1e9,
         "fraction_of_scalar_peak": gflops / peak_scalar,
         "fraction_of_simd_peak": gflops / peak_simd, "cpu_ghz": ghz,
-        "max_rel_diff_vs_numpy": err,
+        "max_rel_diff_vs_numpy": err, "max_rel_diff_vs_numpy_positions": err_pos,
     }
     write_results(args.out, res)
     print(f"frequency response, topology {args.topology}: {args.sets} parameter sets x "
-          f"{args.freqs} frequencies = {n_pts:,} points, {res['numba_threads']} threads")
+          f"{args.freqs} frequencies = {n_pts:,} points at {', '.join(names)}, "
+          f"{res['numba_threads']} threads, load average {os.getloadavg()[0]:.1f}")
     print(f"  {'method':<36}{'time [s]':>10}{'points/s':>14}{'ratio':>9}")
-    rows = [("generated kernel (batch, prange)", t_kernel),
+    rows = [("sweep kernel (response_batch)", t_kernel),
             ("  same, 1 thread", t_kernel_1),
+            ("all outputs (frequency_response_b.)", t_full),
+            ("  writing its outputs only", t_write),
             ("numpy batched np.linalg.solve", t_numpy),
             (f"scipy freqresp, P1 only (x{args.sets // n_sub})", t_scipy)]
     if t_ctrl is not None:
@@ -160,8 +197,9 @@ def main(argv=None):
           f"{gflops / 1e9:.2f} GFLOP/s = {100 * gflops / peak_scalar:.0f} % of the scalar "
           f"FMA peak, {100 * gflops / peak_simd:.1f} % of the AVX-512 peak "
           f"({ghz:.2f} GHz x {os.cpu_count()} cores)")
-    print(f"  first call (compile/cache load): {first_call:.2f} s; max rel. diff vs numpy "
-          f"{err:.1e}; results in {args.out}")
+    print(f"  first call (compile/cache load): {first_call:.2f} s, all outputs "
+          f"{first_call_full:.2f} s; max rel. diff vs numpy {err:.1e} (positions "
+          f"{err_pos:.1e}); results in {args.out}")
 
 
 if __name__ == "__main__":

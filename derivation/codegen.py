@@ -29,6 +29,7 @@ import jinja2
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
+from . import lanes
 from .closed_form import closed_form
 from .model import CLOSED_FORM_MAX_DOF, SymbolicModel, derive
 from .sensitivity import coefficient_sensitivities
@@ -402,6 +403,61 @@ def _output_maps(model: SymbolicModel, layout: _Layout) -> tuple[Function, Funct
     return phasors, values
 
 
+def _sweep_lanes(model: SymbolicModel, layout: _Layout, columns) -> tuple[Function, ...]:
+    """One frequency (lane t of a block) of the frequency sweep in real arithmetic: the
+    symmetric elimination of kappa and the output map (see derivation/lanes.py)."""
+    n, off = model.n, layout.off
+
+    def nz(mat):
+        def test(i, j):
+            if (mat[i, j] != 0) != (mat[j, i] != 0):
+                raise TopologyError(f"{model.topology.path.name}: M, C and K must be "
+                                    f"symmetric (entry [{i}, {j}])")
+            return mat[i, j] != 0
+        return test
+
+    consts = lanes.Constants()
+    inputs, steps, result, x = lanes.solve_lines(n, nz(model.K), nz(model.M), nz(model.C),
+                                                 columns, off["K"], off["M"], off["C"], consts)
+    linear = [[(off["L"] + o * n + i, i) for i in range(n) if model.L[o, i] != 0]
+              for o in range(len(model.Q))]
+    quadratic = [[(off["Q"] + o * n * n + i * n + j, i, j) for i in range(n) for j in range(n)
+                  if Q[i, j] != 0] for o, Q in enumerate(model.Q)]
+    outs = lanes.output_lines(x, linear, quadratic, [_comment(o) for o in model.output_names],
+                              consts)
+    names = [name for name, _, _ in consts.lines]
+    constants = Function(
+        "sweep_constants", ("c", "b0"),
+        "The coefficients sweep_solve_lane and output_phasors_lane read, as one tuple.",
+        (("c", "(NCOEF,) float64 from coefficients"),
+         ("b0", "(NDOF,) complex128 generalised force B u")),
+        inputs=tuple(Line(tg, e, _comment(cm)) for tg, e, cm in consts.lines),
+        result=_tuple(names), options=INLINE)
+    unpack = Line(_tuple(names), "k")
+    k_doc = ("k", "tuple from sweep_constants")
+    solve = Function(
+        "sweep_solve_lane", ("k", "w"),
+        "x = kappa(w)^-1 b0 by symmetric elimination without pivoting, real arithmetic.",
+        (k_doc, ("w", "float, rad/s")),
+        inputs=(unpack,) + tuple(Line(tg, e, _comment(cm)) for tg, e, cm in inputs),
+        intermediates=tuple(Line(tg, e, _comment(cm)) for tg, e, cm in steps),
+        result=result, options=INLINE)
+    xnames = ["g"] + [f"x{p}_{i}" for i in range(n) for p in "ri"]
+    lane_outputs = Function(
+        "output_phasors_lane", ("k", "x", "blk", "t"),
+        "Named outputs from sweep_solve_lane's solution into lane t of the block, real "
+        "arithmetic.",
+        (k_doc,
+         ("x", "tuple from sweep_solve_lane: growth, then Re and Im of every DOF phasor"),
+         ("blk", "((2 + 5 NOUTPUT) WBLOCK,) float64 block: blk[r WBLOCK + t] is row r of lane "
+                 "t; rows 2 + 5 o ... 6 + 5 o filled with Re y1, Im y1, y0, Re y2, Im y2 of "
+                 "output o (rows that are structurally zero are left alone)"),
+         ("t", "int, the lane")),
+        inputs=(unpack, Line(_tuple(xnames), "x")),
+        outputs=tuple(Line(tg, e, _comment(cm)) for tg, e, cm in outs), options=INLINE)
+    return constants, solve, lane_outputs
+
+
 def _blocks(model: SymbolicModel) -> list[Function]:
     """Register-resident stepping in real modal block form: the unrolled, topology-dependent
     pieces (state and coefficients as tuples of scalars)."""
@@ -474,7 +530,7 @@ def kernel_spec(model: SymbolicModel) -> KernelSpec:
         closed = _closed_forms(model, layout, cf)
     phasors, values = _output_maps(model, layout)
     functions = (_coefficients(model, layout), _coefficient_jacobian(model, layout), *closed,
-                 phasors, values, *_blocks(model))
+                 phasors, values, *_sweep_lanes(model, layout, columns), *_blocks(model))
     spec = KernelSpec(
         topology=topo.name,
         topology_file=(str(topo.path.relative_to(ROOT)) if topo.path.is_relative_to(ROOT)
@@ -483,7 +539,9 @@ def kernel_spec(model: SymbolicModel) -> KernelSpec:
         docstring=_docstring(f"Topology-dependent Numba kernels of `{topo.name}`: "
                              f"{topo.description}."),
         sympy_version=sp.__version__, derivation_hash="",
-        sections=_sections(model, layout, columns), functions=functions)
+        sections=_sections(model, layout, columns) + (Section(
+            "frequency sweep: lanes per block of sweep_solve_lane / output_phasors_lane",
+            (Constant("WBLOCK", repr(lanes.WBLOCK)),)),), functions=functions)
     h = derivation_hash(spec)
     ident = spec.sections[0]
     sections = (Section(ident.title, ident.constants[:2] + (Constant("DERIVATION_HASH",

@@ -363,6 +363,72 @@ def test_symmetric_solver_falls_back_to_pivoting_at_a_zero_pivot():
         assert rel_err(y1[i], model.L @ x) < 1e-9
 
 
+def test_sweep_lanes_vs_numpy_solve(top):
+    """The vectorised sweep (generated straight-line elimination in real arithmetic, WBLOCK
+    frequencies per vector block; 2 full blocks and a partial one here, resonances included)
+    against numpy.linalg.solve of the assembled K - w^2 M + i w C, on seeded random parameter
+    sets, through both batch kernels.  Tolerance 1e-9 of the largest phasor: both solvers are
+    backward stable (about 1e-16 relative backward error), kappa's condition number on this
+    grid stays below ~1e6, so forward errors are below ~1e-10; 1e-9 leaves a margin without
+    hiding a wrong entry (which would be off by O(1))."""
+    rng = np.random.default_rng(606)
+    models = random_models(top, seed=6, n=6)
+    k = models[0].kernels
+    nw = 2 * k.WBLOCK + 5
+    lam = np.concatenate([np.sqrt(np.abs(sla.eigh(m.K, m.M, eigvals_only=True)))
+                          for m in models[:1]])
+    omega = np.sort(np.concatenate([2 * np.pi * rng.uniform(1.0, 3000.0, nw - 3),
+                                    lam[lam > 1.0][:3]]))[:nw]
+    _, _, u = random_input(models[0], rng)
+    params = np.ascontiguousarray(np.stack([m.params.array() for m in models]))
+    shape = (len(models), omega.size, k.NOUTPUT)
+    y1, y0, y2 = np.empty(shape, complex), np.empty(shape), np.empty(shape, complex)
+    k.frequency_response_batch(omega, params, u, y1, y0, y2)
+    pos = np.array([k.NOUTPUT - 1, 0], np.int64)
+    re, im, rms = (np.empty((len(models), omega.size, 2)) for _ in range(3))
+    k.response_batch(omega, params, u, pos, re, im, rms)
+    for s, m in enumerate(models):
+        X = np.linalg.solve(m.K[None] - omega[:, None, None] ** 2 * m.M[None]
+                            + 1j * omega[:, None, None] * m.C[None],
+                            np.broadcast_to(m.B @ u, (omega.size, k.NDOF))[..., None])[..., 0]
+        ref1 = X @ m.L.T
+        assert rel_err(y1[s], ref1) < 1e-9, (top, s)
+        for o in range(k.NOUTPUT):
+            if m.Q[o].any():
+                ref0 = 0.5 * np.real(np.einsum("wi,ij,wj->w", X.conj(), m.Q[o], X))
+                ref2 = 0.5 * np.einsum("wi,ij,wj->w", X, m.Q[o], X)
+                scale = 0.5 * np.abs(X).max() ** 2 * np.abs(m.Q[o]).sum()
+                assert np.abs(y0[s, :, o] - ref0).max() < 1e-9 * scale, (top, s, o)
+                assert np.abs(y2[s, :, o] - ref2).max() < 1e-9 * scale, (top, s, o)
+            else:
+                assert not y0[s, :, o].any() and not y2[s, :, o].any()
+        np.testing.assert_array_equal(re[s] + 1j * im[s], y1[s][:, pos])
+        ref_rms = np.sqrt(y0[s] ** 2 + 0.5 * np.abs(y1[s]) ** 2 + 0.5 * np.abs(y2[s]) ** 2)
+        np.testing.assert_allclose(rms[s], ref_rms[:, pos], rtol=1e-14)
+
+
+def test_sweep_flags_an_exact_zero_pivot():
+    """kappa_00 = K_00 - w^2 M_00 + i w C_00 exactly 0.0 (C_00 = 0, w^2 M_00 = K_00 in floating
+    point): the lane's reciprocal pivot is inf and its solution nan, which must be flagged
+    (growth nan) and re-solved with partial pivoting, not returned as nan."""
+    model = Model("paper-5dof").with_params(c_m1z=0.0, c_m2z=0.0, m_1=1.0, k_m1z=3.0e6,
+                                            k_m2z=1.0e6)
+    k = model.kernels
+    w0 = 2000.0
+    assert model.M[0, 0] == 1.0 and model.K[0, 0] == w0 * w0 and model.C[0, 0] == 0.0
+    assert model.K[0, 0] - w0**2 * model.M[0, 0] == 0.0
+    omega = np.array([0.5 * w0, w0, 1.5 * w0])
+    u = model.input_vector(10.0)
+    y1 = np.empty((3, k.NOUTPUT), np.complex128)
+    y0 = np.empty((3, k.NOUTPUT))
+    y2 = np.empty_like(y1)
+    assert k.frequency_response(omega, model.params.array(), u, y1, y0, y2) == 1
+    assert np.isfinite(y1).all()
+    for i, w in enumerate(omega):
+        x = np.linalg.solve(model.K - w**2 * model.M + 1j * w * model.C, model.B @ u)
+        assert rel_err(y1[i], model.L @ x) < 1e-9
+
+
 # --- 7. the general runtime numerics, bound to a dense test topology -----------------------------
 # activemount._kernels is written once and compiled per topology.  Here it is bound to a
 # synthetic n-DOF topology whose "generated" pieces are plain dense loops (c is the parameter
@@ -397,6 +463,7 @@ INPUT_NAMES = tuple(f"u{{i}}" for i in range(NI))
 INPUT_KINDS = ("excitation",) + ("actuator",) * (NI - 1)
 OUTPUT_NAMES = tuple(f"y{{i}}" for i in range(NO))
 OUTPUT_IS_QUADRATIC = (True,) * NO
+WBLOCK = 16
 
 
 @njit(cache=True)
@@ -448,6 +515,63 @@ def output_phasors(c, x, y1, y0, y2):
         y1[o] = a1
         y0[o] = 0.5 * a0
         y2[o] = 0.5 * a2
+
+
+@njit(cache=True)
+def sweep_constants(c, b0):
+    return (c, b0)
+
+
+@njit(cache=True)
+def sweep_solve_lane(k, w):
+    """Symmetric elimination without pivoting (upper triangle), as the generated lanes."""
+    c, b0 = k
+    A = np.empty((N, N), dtype=np.complex128)
+    b = b0.copy()
+    for i in range(N):
+        for j in range(N):
+            A[i, j] = complex(c[OFF_K + i * N + j] - w * w * c[OFF_M + i * N + j],
+                              w * c[OFF_C + i * N + j])
+    g = 0.0
+    for kk in range(N):
+        d = 1.0 / A[kk, kk]
+        A[kk, kk] = d
+        for i in range(kk + 1, N):
+            lm = A[kk, i] * d
+            g = max(g, lm.real * lm.real + lm.imag * lm.imag)
+            for j in range(i, N):
+                A[i, j] -= lm * A[kk, j]
+            b[i] -= lm * b[kk]
+    out = np.empty(2 * N + 1)
+    for i in range(N - 1, -1, -1):
+        acc = b[i]
+        for j in range(i + 1, N):
+            acc -= A[i, j] * complex(out[1 + 2 * j], out[2 + 2 * j])
+        x = acc * A[i, i]
+        out[1 + 2 * i] = x.real
+        out[2 + 2 * i] = x.imag
+    fin = out[1:].sum()
+    out[0] = g + (fin - fin)
+    return to_fixed_tuple(out, {nx})
+
+
+@njit(cache=True)
+def output_phasors_lane(k, x, blk, t):
+    c = k[0]
+    z = np.empty(N, dtype=np.complex128)
+    for i in range(N):
+        z[i] = complex(x[1 + 2 * i], x[2 + 2 * i])
+    y1 = np.empty(NO, dtype=np.complex128)
+    y0 = np.empty(NO)
+    y2 = np.empty(NO, dtype=np.complex128)
+    output_phasors(c, z, y1, y0, y2)
+    for o in range(NO):
+        r = (2 + 5 * o) * WBLOCK + t
+        blk[r] = y1[o].real
+        blk[r + WBLOCK] = y1[o].imag
+        blk[r + 2 * WBLOCK] = y0[o]
+        blk[r + 3 * WBLOCK] = y2[o].real
+        blk[r + 4 * WBLOCK] = y2[o].imag
 
 
 @njit(cache=True)
@@ -525,7 +649,7 @@ def load_dense(directory, n=DENSE_N, ni=DENSE_NI, no=DENSE_NO):
 
     path = Path(directory) / f"dense{n}.py"
     path.write_text(DENSE.format(n=n, ni=ni, no=no, na=4 * n, nv=2 * n * n, ng1=2 * n * ni,
-                                 ng3=6 * n * ni), encoding="utf-8")
+                                 ng3=6 * n * ni, nx=2 * n + 1), encoding="utf-8")
     spec = importlib.util.spec_from_file_location(f"dense{n}", path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod  # as an import would: Numba's cache names the module

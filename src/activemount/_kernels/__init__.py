@@ -81,8 +81,7 @@ class KernelSet:
                 namespace.setdefault(n, v)
         for n, v in namespace.items():
             setattr(self, n, v)
-        for n in ("WBLOCK", "PIVOT_GROWTH2"):
-            setattr(self, n, getattr(frequency, n))
+        self.PIVOT_GROWTH2 = frequency.PIVOT_GROWTH2
         general = kernels_of(frequency, timestep)
         bound = bind(general, namespace, tag, variants=VARIANTS, cache=cache)
         for n, fn in bound.items():

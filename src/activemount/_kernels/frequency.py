@@ -24,13 +24,16 @@ from .interface import (
     OFF_K,
     OFF_M,
     OFF_T,
+    WBLOCK,
     closed_form_det_adj,
     closed_form_solve,
     coefficients,
     output_phasors,
+    output_phasors_lane,
+    sweep_constants,
+    sweep_solve_lane,
 )
 
-WBLOCK = 64  # frequencies per vector block of the symmetric solver (fits in L1/L2)
 PIVOT_GROWTH2 = 1e6  # |multiplier|^2 above which a frequency is re-solved with pivoting
 
 
@@ -161,82 +164,40 @@ def solve_lu(omega, c, b0, A, b, x):
 
 
 @kernel(fastmath={"contract"})
-def solve_sym_block(c, b0, omega, w0, m, ar, ai, br, bi, xr, xi, lr, li, bad, om):
-    """x = kappa^-1 b0 for the m frequencies omega[w0:w0+m] at once (struct-of-arrays).
+def solve_sym_block(c, b0, blk):
+    """Outputs of WBLOCK frequencies at once, struct of arrays in the flat work array blk
+    ((2 + 5 NOUTPUT) WBLOCK,): row r (blk[r WBLOCK + t], lane t) holds
 
-    kappa is complex symmetric: Gaussian elimination of its upper triangle without pivoting,
-    the innermost loops over frequency (they vectorise).  bad[t] holds the largest
-    |multiplier|^2 met for frequency t: above PIVOT_GROWTH2 the caller re-solves that
-    frequency with partial pivoting (:func:`solve_lu`).
+    - row 0: the frequencies omega [rad/s] (input), row 1: the growth (output, see below),
+    - rows 2 + 5 o ... 6 + 5 o: Re y1, Im y1, y0, Re y2, Im y2 of output o (rows that are
+      structurally zero are not written: the caller zeroes blk once).
+
+    The loop over the lanes runs the generated straight-line symmetric elimination of kappa
+    (``sweep_solve_lane``: upper triangle, no pivoting, real and imaginary parts apart) and
+    output map (``output_phasors_lane``), both inlined: no branch, no call, the coefficients
+    in registers (``sweep_constants``) and one array accessed at constant offsets (WBLOCK is
+    a generated constant), so LLVM vectorises it with no runtime alias check, the lanes
+    being the frequencies.  The growth
+    is the largest |multiplier|^2 met in lane t, nan if its solution is not finite: above
+    PIVOT_GROWTH2 (or nan) the caller re-solves that frequency with partial pivoting
+    (:func:`solve_lu`).
     """
-    for t in range(m):
-        om[t] = omega[w0 + t]
-        bad[t] = 0.0
-    for i in range(NDOF):
-        for j in range(i, NDOF):
-            kk = c[OFF_K + i * NDOF + j]
-            ms = c[OFF_M + i * NDOF + j]
-            cc = c[OFF_C + i * NDOF + j]
-            for t in range(m):
-                ar[i, j, t] = kk - om[t] * om[t] * ms
-                ai[i, j, t] = om[t] * cc
-        for t in range(m):
-            br[i, t] = b0[i].real
-            bi[i, t] = b0[i].imag
-    for k in range(NDOF):
-        for t in range(m):  # the pivot's reciprocal, kept in place
-            dr = ar[k, k, t]
-            di = ai[k, k, t]
-            q = 1.0 / (dr * dr + di * di)
-            ar[k, k, t] = dr * q
-            ai[k, k, t] = -di * q
-        for i in range(k + 1, NDOF):
-            for t in range(m):
-                pr = ar[k, i, t] * ar[k, k, t] - ai[k, i, t] * ai[k, k, t]
-                pi = ar[k, i, t] * ai[k, k, t] + ai[k, i, t] * ar[k, k, t]
-                lr[t] = pr
-                li[t] = pi
-                v = pr * pr + pi * pi
-                bad[t] = v if v > bad[t] else bad[t]
-            for j in range(i, NDOF):
-                for t in range(m):
-                    ar[i, j, t] -= lr[t] * ar[k, j, t] - li[t] * ai[k, j, t]
-                    ai[i, j, t] -= lr[t] * ai[k, j, t] + li[t] * ar[k, j, t]
-            for t in range(m):
-                br[i, t] -= lr[t] * br[k, t] - li[t] * bi[k, t]
-                bi[i, t] -= lr[t] * bi[k, t] + li[t] * br[k, t]
-    for i in range(NDOF - 1, -1, -1):
-        for t in range(m):
-            xr[i, t] = br[i, t]
-            xi[i, t] = bi[i, t]
-        for j in range(i + 1, NDOF):
-            for t in range(m):
-                xr[i, t] -= ar[i, j, t] * xr[j, t] - ai[i, j, t] * xi[j, t]
-                xi[i, t] -= ar[i, j, t] * xi[j, t] + ai[i, j, t] * xr[j, t]
-        for t in range(m):
-            sr = xr[i, t]
-            si = xi[i, t]
-            xr[i, t] = sr * ar[i, i, t] - si * ai[i, i, t]
-            xi[i, t] = sr * ai[i, i, t] + si * ar[i, i, t]
+    k = sweep_constants(c, b0)  # loop-invariant: registers, no loads in the loop
+    for t in range(WBLOCK):
+        x = sweep_solve_lane(k, blk[t])
+        blk[WBLOCK + t] = x[0]
+        output_phasors_lane(k, x, blk, t)
 
 
 @kernel(inline="always")
 def frequency_sweep_set(omega, c, b0, y1, y0, y2, positions, re, im, rms, mode):
-    """All frequencies of one parameter set: the symmetric block solver, partial pivoting
-    where it flags a frequency, then the outputs.  mode 0: full y1/y0/y2 rows; mode 1:
-    re/im/RMS of ``positions``.  Returns the number of frequencies re-solved by pivoting.
+    """All frequencies of one parameter set: the vectorised symmetric block solver, partial
+    pivoting where it flags a frequency, then the outputs.  mode 0: full y1/y0/y2 rows;
+    mode 1: re/im/RMS of ``positions``.  Returns the number of frequencies re-solved by
+    pivoting.
     """
     nw = omega.shape[0]
-    ar = np.empty((NDOF, NDOF, WBLOCK))
-    ai = np.empty((NDOF, NDOF, WBLOCK))
-    br = np.empty((NDOF, WBLOCK))
-    bi = np.empty((NDOF, WBLOCK))
-    xr = np.empty((NDOF, WBLOCK))
-    xi = np.empty((NDOF, WBLOCK))
-    lr = np.empty(WBLOCK)
-    li = np.empty(WBLOCK)
-    bad = np.empty(WBLOCK)
-    om = np.empty(WBLOCK)
+    blk = np.zeros((2 + 5 * NOUTPUT) * WBLOCK)  # rows output_phasors_lane skips stay 0
     A = np.empty((NDOF, NDOF), dtype=np.complex128)
     b = np.empty(NDOF, dtype=np.complex128)
     x = np.empty(NDOF, dtype=np.complex128)
@@ -246,27 +207,39 @@ def frequency_sweep_set(omega, c, b0, y1, y0, y2, positions, re, im, rms, mode):
     nfb = 0
     for w0 in range(0, nw, WBLOCK):
         m = min(WBLOCK, nw - w0)
-        solve_sym_block(c, b0, omega, w0, m, ar, ai, br, bi, xr, xi, lr, li, bad, om)
+        for t in range(WBLOCK):  # a partial last block repeats its last frequency
+            blk[t] = omega[w0 + min(t, m - 1)]
+        solve_sym_block(c, b0, blk)
         for t in range(m):
             w = w0 + t
-            if not (bad[t] <= PIVOT_GROWTH2):
+            if not (blk[WBLOCK + t] <= PIVOT_GROWTH2):
                 nfb += 1
                 solve_lu(omega[w], c, b0, A, b, x)
-            else:
-                for d in range(NDOF):
-                    x[d] = complex(xr[d, t], xi[d, t])
-            if mode == 0:
-                output_phasors(c, x, y1[w], y0[w], y2[w])
-            else:
                 output_phasors(c, x, z1, z0, z2)
+                for o in range(NOUTPUT):
+                    r = (2 + 5 * o) * WBLOCK + t
+                    blk[r] = z1[o].real
+                    blk[r + WBLOCK] = z1[o].imag
+                    blk[r + 2 * WBLOCK] = z0[o]
+                    blk[r + 3 * WBLOCK] = z2[o].real
+                    blk[r + 4 * WBLOCK] = z2[o].imag
+            if mode == 0:
+                for o in range(NOUTPUT):
+                    r = (2 + 5 * o) * WBLOCK + t
+                    y1[w, o] = complex(blk[r], blk[r + WBLOCK])
+                    y0[w, o] = blk[r + 2 * WBLOCK]
+                    y2[w, o] = complex(blk[r + 3 * WBLOCK], blk[r + 4 * WBLOCK])
+            else:
                 for i in range(positions.shape[0]):
-                    j = positions[i]
-                    zr = z1[j].real
-                    zi = z1[j].imag
+                    r = (2 + 5 * positions[i]) * WBLOCK + t
+                    zr = blk[r]
+                    zi = blk[r + WBLOCK]
+                    z0r = blk[r + 2 * WBLOCK]
                     re[w, i] = zr
                     im[w, i] = zi
-                    rms[w, i] = np.sqrt(z0[j] * z0[j] + 0.5 * (zr * zr + zi * zi)
-                                        + 0.5 * (z2[j].real ** 2 + z2[j].imag ** 2))
+                    rms[w, i] = np.sqrt(z0r * z0r + 0.5 * (zr * zr + zi * zi)
+                                        + 0.5 * (blk[r + 3 * WBLOCK] ** 2
+                                                 + blk[r + 4 * WBLOCK] ** 2))
     return nfb
 
 

@@ -18,7 +18,7 @@ CONSTANTS = ("TOPOLOGY", "DESCRIPTION", "DERIVATION_HASH", "PARAM_NAMES",
              "OUTPUT_NAMES", "OUTPUT_IS_QUADRATIC", "MOUNT_NAMES", "FORCE_COLUMNS", "NPARAM",
              "NDOF", "NINPUT", "NOUTPUT", "NCOLUMN", "NSTATE", "OFF_M", "OFF_C", "OFF_K",
              "OFF_B", "OFF_L", "OFF_Q", "OFF_T", "OFF_PI", "NCOEF", "HAS_CLOSED_FORM",
-             "DOF_BODY", "DOF_AXIS")
+             "DOF_BODY", "DOF_AXIS", "WBLOCK")
 
 NDOF = 0  # degrees of freedom q (CG coordinates)
 NINPUT = 0  # inputs u: excitations, then actuators
@@ -26,6 +26,7 @@ NOUTPUT = 0  # named outputs y (positions)
 NCOLUMN = 0  # CG equations some input loads (FORCE_COLUMNS)
 NSTATE = 0  # 2 NDOF: x = [q, q_dot]
 NCOEF = 0  # length of c
+WBLOCK = 0  # frequencies per block of the sweep (lanes of sweep_solve_lane, output_phasors_lane)
 SENSITIVITY_NNZ = 0  # non-zero entries of dc/dp
 FORCE_COLUMNS = ()  # CG equations some input loads (columns of the compliance matrix)
 #: whether the module has the closed forms (Laplace expansion, small topologies only); without
@@ -41,7 +42,8 @@ OFF_M = OFF_C = OFF_K = OFF_B = OFF_L = OFF_Q = OFF_T = OFF_PI = 0
 #: names a generated module must define (the closed forms only when HAS_CLOSED_FORM)
 CLOSED_FORM_FUNCTIONS = ("closed_form_det_adj", "closed_form_solve")
 FUNCTIONS = ("coefficients", "closed_form_det_adj", "closed_form_solve", "output_phasors",
-             "output_values", "blocks_modes", "blocks_shapes", "blocks_positions",
+             "sweep_constants", "sweep_solve_lane", "output_phasors_lane", "output_values",
+             "blocks_modes", "blocks_shapes", "blocks_positions",
              "blocks_taps_zoh", "blocks_step_zoh", "blocks_taps_quadratic",
              "blocks_step_quadratic")
 #: generated functions a module may define (the KernelSet exposes them when present)
@@ -79,6 +81,26 @@ def closed_form_solve(omega, c, u, adj, x):
 
 def output_phasors(c, x, y1, y0, y2):
     """Fundamental y1, mean y0 and 2nd harmonic y2 (NOUTPUT,) of the outputs for phasors x."""
+    _unbound()
+
+
+def sweep_constants(c, b0):
+    """The coefficients of c (and parts of b0 = B u) the two lane functions read, one tuple."""
+    _unbound()
+
+
+def sweep_solve_lane(k, w):
+    """(g, Re x_0, Im x_0, ..., Re x_n-1, Im x_n-1): kappa(w) x = b0 solved by symmetric
+    elimination without pivoting in real arithmetic (k from sweep_constants), straight-line
+    code inlined into the loop over a block's frequencies (g: largest |multiplier|^2, nan for
+    a non-finite solution)."""
+    _unbound()
+
+
+def output_phasors_lane(k, x, blk, t):
+    """Re y1, Im y1, y0, Re y2, Im y2 of output o into blk[(2 + 5 o + r) WBLOCK + t], r = 0..4,
+    for the tuple x of sweep_solve_lane (:func:`output_phasors` in real arithmetic, inlined
+    likewise; structurally zero rows are not written)."""
     _unbound()
 
 

@@ -1,0 +1,264 @@
+"""Straight-line symmetric elimination of kappa(omega) for one frequency, in real arithmetic.
+
+The frequency sweep (``solve_sym_block`` in ``src/activemount/_kernels/frequency.py``) runs
+the generated body for a block of frequencies in one loop over the lane t; every value of it
+is a real scalar (real and imaginary parts apart), the body has no branch and no call, so
+LLVM vectorises the loop over t (the lanes are the frequencies) with the whole elimination in
+vector registers.
+
+This module works on the structural non-zero pattern only (which entries of K, M, C, B are
+symbolically zero, with the fill-in of the elimination), and returns the lines as
+``(target, expression, comment)`` triples; :mod:`.codegen` wraps them into functions.
+
+Algorithm (the same as the runtime's former loop version): kappa = K - w^2 M + i w C is
+complex symmetric, so Gaussian elimination without pivoting works on its upper triangle only.
+For pivot k, d_k = 1 / a_kk; for every row i > k with a_ki != 0 the multiplier
+l = a_ki d_k updates a_ij -= l a_kj (j >= i) and b_i -= l b_k.  Back substitution gives
+x_i = (b_i - sum_j>i a_ij x_j) d_i.  The growth g = max |l|^2 tells the caller when to re-solve
+with partial pivoting; g is made nan when the solution is not finite (an exact zero pivot).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: frequencies per block of the sweep (its vector lanes): a constant trip count of at least 16
+#: (LLVM does not vectorise loops of fewer known iterations that need runtime alias checks),
+#: 2 AVX-512 or 4 AVX2 vectors of float64
+WBLOCK = 16
+#: rows of the block array before the outputs' rows: the frequencies, the growth
+BLOCK_HEAD = 2
+
+
+@dataclass
+class _C:
+    """A complex value as the names of its real and imaginary parts (None: structural 0)."""
+
+    re: str | None
+    im: str | None
+
+    @property
+    def zero(self) -> bool:
+        return self.re is None and self.im is None
+
+
+def _sum(terms) -> str | None:
+    """``a * b - c * d`` from [(sign, a, b), ...]; None for no terms."""
+    out = ""
+    for sign, a, b in terms:
+        prod = f"{a} * {b}"
+        if not out:
+            out = prod if sign > 0 else f"-{prod}"
+        else:
+            out += f" + {prod}" if sign > 0 else f" - {prod}"
+    return out or None
+
+
+def _product(a: _C, b: _C) -> tuple[str | None, str | None]:
+    """Real and imaginary part of a b (expressions, None when structurally zero)."""
+    re = [(s, x, y) for s, x, y in ((1, a.re, b.re), (-1, a.im, b.im)) if x and y]
+    im = [(1, x, y) for x, y in ((a.re, b.im), (a.im, b.re)) if x and y]
+    return _sum(re), _sum(im)
+
+
+def _minus(acc: str | None, expr: str | None) -> str | None:
+    """``acc - (expr)``."""
+    if expr is None:
+        return acc
+    if acc is None:
+        return f"-({expr})"
+    return f"{acc} - ({expr})"
+
+
+class Constants:
+    """The coefficients the lanes read, named (``K_0_1 = c[73]``): gathered into one tuple by
+    ``sweep_constants`` before the loop over the lanes, so the loop body reads no memory but
+    the block array (no runtime alias checks for LLVM, the values stay in registers)."""
+
+    def __init__(self):
+        self.lines = []  # (name, expr, comment)
+        self.names = {}
+
+    def get(self, name: str, expr: str, comment: str = "") -> str:
+        if name not in self.names:
+            self.names[name] = expr
+            self.lines.append((name, expr, comment))
+        return name
+
+
+def solve_lines(n, k_nz, m_nz, c_nz, force_rows, off_k, off_m, off_c, consts):
+    """Lines of the per-lane solve: inputs, intermediates and the returned tuple.
+
+    Parameters
+    ----------
+    n : int
+        Degrees of freedom.
+    k_nz, m_nz, c_nz : callable (i, j) -> bool
+        Whether K, M, C [i, j] (i <= j) is structurally non-zero.
+    force_rows : sequence of int
+        Rows of b0 = B u that some input loads (FORCE_COLUMNS).
+    off_k, off_m, off_c : int
+        Offsets of the dense row-major K, M, C blocks in the coefficient vector c.
+    consts : Constants
+        Collects the coefficients read (K_i_j, M_i_j, C_i_j, br_i, bi_i).
+
+    Returns
+    -------
+    inputs, intermediates : list of (target, expr, comment)
+    result : str
+        ``(g, xr_0, xi_0, ..., xr_{n-1}, xi_{n-1})``: the growth and the solution.
+    x : list of _C
+        The solution's pattern (structurally zero DOFs have None parts).
+    """
+    inputs = [("w2", "w * w", "")]
+    a = {}
+    for i in range(n):
+        for j in range(i, n):
+            re = None
+            kk = k_nz(i, j) and consts.get(f"K_{i}_{j}", f"c[{off_k + i * n + j}]")
+            mm = m_nz(i, j) and consts.get(f"M_{i}_{j}", f"c[{off_m + i * n + j}]")
+            if kk and mm:
+                re = f"{kk} - w2 * {mm}"
+            elif kk:
+                re = kk
+            elif mm:
+                re = f"-w2 * {mm}"
+            im = c_nz(i, j) and f"w * {consts.get(f'C_{i}_{j}', f'c[{off_c + i * n + j}]')}"
+            a[i, j] = _C(f"ar_{i}_{j}" if re else None, f"ai_{i}_{j}" if im else None)
+            if re:
+                inputs.append((f"ar_{i}_{j}", re, f"Re kappa[{i}, {j}]"))
+            if im:
+                inputs.append((f"ai_{i}_{j}", im, f"Im kappa[{i}, {j}]"))
+    b = {}
+    for i in range(n):
+        if i in force_rows:
+            b[i] = _C(consts.get(f"br_{i}", f"b0[{i}].real", f"Re (B u)[{i}]"),
+                      consts.get(f"bi_{i}", f"b0[{i}].imag", f"Im (B u)[{i}]"))
+        else:
+            b[i] = _C(None, None)
+    lines = []
+    growth = None
+
+    def update(target: _C, name: str, f: _C, v: _C, comment: str) -> _C:
+        """target -= f v, into the variables ``{name}`` (re) and the imaginary twin."""
+        pr, pi = _product(f, v)
+        re, im = _minus(target.re, pr), _minus(target.im, pi)
+        new = _C(name.replace("#", "r") if re else None, name.replace("#", "i") if im else None)
+        if re and re != new.re:
+            lines.append((new.re, re, comment))
+        if im and im != new.im:
+            lines.append((new.im, im, ""))
+        return new
+
+    d = {}
+    for k in range(n):
+        p = a[k, k]
+        if p.re is None:
+            raise ValueError(f"kappa[{k}, {k}] has no real part: M[{k}, {k}] is zero")
+        if p.im is None:
+            lines.append((f"dr_{k}", f"1.0 / {p.re}", f"1 / pivot {k} (real)"))
+            d[k] = _C(f"dr_{k}", None)
+        else:
+            lines.append((f"q_{k}", f"1.0 / ({p.re} * {p.re} + {p.im} * {p.im})",
+                          f"1 / |pivot {k}|^2"))
+            lines.append((f"dr_{k}", f"{p.re} * q_{k}", f"1 / pivot {k}"))
+            lines.append((f"di_{k}", f"-{p.im} * q_{k}", ""))
+            d[k] = _C(f"dr_{k}", f"di_{k}")
+        for i in range(k + 1, n):
+            if a[k, i].zero:
+                continue
+            lr, li = _product(a[k, i], d[k])
+            f = _C(f"lr_{k}_{i}" if lr else None, f"li_{k}_{i}" if li else None)
+            lines.append((f.re, lr, f"multiplier of row {i} by row {k}"))
+            if li:
+                lines.append((f.im, li, ""))
+            mag = _sum([(1, x, x) for x in (f.re, f.im) if x])
+            growth = mag if growth is None else f"max(g, {mag})"
+            lines.append(("g", growth, ""))
+            for j in range(i, n):
+                if not a[k, j].zero:
+                    a[i, j] = update(a[i, j], f"a#_{i}_{j}", f, a[k, j], f"kappa[{i}, {j}]")
+            if not b[k].zero:
+                b[i] = update(b[i], f"b#_{i}", f, b[k], f"b[{i}]")
+    x = [None] * n
+    for i in range(n - 1, -1, -1):
+        s = _C(b[i].re, b[i].im)
+        for j in range(i + 1, n):
+            if not a[i, j].zero and not x[j].zero:
+                s = update(s, f"s#_{i}", a[i, j], x[j], f"row {i} minus kappa[{i}, {j}] x[{j}]")
+        if s.zero:
+            x[i] = _C(None, None)
+            continue
+        xr, xi = _product(s, d[i])
+        x[i] = _C(f"xr_{i}" if xr else None, f"xi_{i}" if xi else None)
+        if xr:
+            lines.append((x[i].re, xr, f"x[{i}]"))
+        if xi:
+            lines.append((x[i].im, xi, ""))
+    if growth is None:
+        lines.append(("g", "0.0", "no multipliers"))
+    parts = [v for xi in x for v in (xi.re, xi.im) if v]
+    if parts:
+        # fin - fin is 0 for a finite solution and nan otherwise: a non-finite solution (an
+        # exact zero pivot) is flagged like a large multiplier
+        lines.append(("fin", " + ".join(parts), "finite unless the elimination broke down"))
+        lines.append(("g", "g + (fin - fin)", ""))
+    result = ", ".join(["g"] + [v or "0.0" for xi in x for v in (xi.re, xi.im)])
+    return inputs, lines, f"({result})", x
+
+
+def output_lines(x, linear, quadratic, names, consts):
+    """Lines of the per-lane output map, the same formulas as ``output_phasors`` in real
+    arithmetic: y1 = L x, y0 = 1/2 Re(x^H Q x), y2 = 1/2 x^T Q x for every output.
+
+    Parameters
+    ----------
+    x : list of _C
+        The solution's pattern from :func:`solve_lines`.
+    linear : list (one per output) of [(c index, DOF i), ...]
+        The non-zero entries of the output's row of L.
+    quadratic : list (one per output) of [(c index, DOF i, DOF j), ...]
+        The non-zero entries of the output's Q.
+    names : list of str
+        The outputs' names (comments).
+    consts : Constants
+        Collects the coefficients read (L_o_i, Q_o_i_j).
+
+    Returns
+    -------
+    list of (target, expr, comment)
+        Writing lane t of the flat block array blk (rows of WBLOCK lanes, at constant
+        offsets, so that LLVM sees the rows apart): rows BLOCK_HEAD + 5 o ... + 4 are
+        Re y1, Im y1, y0, Re y2, Im y2 of output o.  Rows that are structurally zero
+        (y0 and y2 of a linear output) are not written: fewer stores, and LLVM's loop
+        vectoriser gives up on loops with very many of them.
+    """
+    out = []
+    row = BLOCK_HEAD
+    for o, (lin, quad) in enumerate(zip(linear, quadratic, strict=True)):
+        exprs = []
+        lin = [(consts.get(f"L_{o}_{i}", f"c[{ci}]"), i) for ci, i in lin]
+        quad = [(consts.get(f"Q_{o}_{i}_{j}", f"c[{ci}]"), i, j) for ci, i, j in quad]
+        for part in ("re", "im"):
+            terms = [f"{ci} * {getattr(x[i], part)}" for ci, i in lin
+                     if getattr(x[i], part)]
+            exprs.append((" + ".join(terms) or "0.0", f"{part} of the fundamental"))
+        r0, r2, i2 = [], [], []
+        for ci, i, j in quad:
+            a, b = x[i], x[j]
+            r0.append(_sum([(1, p, q) for p, q in ((a.re, b.re), (a.im, b.im)) if p and q]))
+            r2.append(_sum([(s, f"{ci} * {p}", q)
+                            for s, p, q in ((1, a.re, b.re), (-1, a.im, b.im)) if p and q]))
+            i2.append(_sum([(1, f"{ci} * {p}", q)
+                            for p, q in ((a.re, b.im), (a.im, b.re)) if p and q]))
+            r0[-1] = r0[-1] and f"{ci} * ({r0[-1]})"
+        for terms, what in ((r0, "mean"), (r2, "re of the 2nd harmonic"),
+                            (i2, "im of the 2nd harmonic")):
+            terms = [f"({e})" if " + " in e or " - " in e else e for e in terms if e]
+            exprs.append((f"0.5 * ({' + '.join(terms)})" if terms else "0.0", what))
+        for expr, what in exprs:
+            if expr != "0.0":  # structural zeros: the caller zeroes these rows once
+                out.append((f"blk[{row * WBLOCK} + t]", expr,
+                            f"{names[o]}: {what} (row {row})"))
+            row += 1
+    return out
