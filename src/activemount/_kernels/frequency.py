@@ -177,10 +177,9 @@ def solve_sym_block(c, b0, blk):
     output map (``output_phasors_lane``), both inlined: no branch, no call, the coefficients
     in registers (``sweep_constants``) and one array accessed at constant offsets (WBLOCK is
     a generated constant), so LLVM vectorises it with no runtime alias check, the lanes
-    being the frequencies.  The growth
-    is the largest |multiplier|^2 met in lane t, nan if its solution is not finite: above
-    PIVOT_GROWTH2 (or nan) the caller re-solves that frequency with partial pivoting
-    (:func:`solve_lu`).
+    being the frequencies.  The growth is the largest |multiplier|^2 met in lane t, nan if
+    its solution is not finite: above PIVOT_GROWTH2 (or nan) the caller re-solves that
+    frequency with partial pivoting (:func:`solve_lu`).
     """
     k = sweep_constants(c, b0)  # loop-invariant: registers, no loads in the loop
     for t in range(WBLOCK):
