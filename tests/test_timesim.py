@@ -133,3 +133,79 @@ def test_signals_match_paper_equations():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert signals.sine().max_freq_hz == 400.0
+
+
+def test_sampled_sines_within_roundoff_of_exact():
+    """The block-anchored rotation of ``sample_sines`` against 30-digit mpmath cosines.
+
+    4 s at 15 kHz with the quadratic hold's rows (30 kHz, 120 003 rows), frequencies up to the
+    15 kHz Nyquist limit, seeded random amplitudes and phases: every row of the first and last
+    blocks and 1500 random rows.  Tolerance 4e-15 of the amplitude: each sample is a product
+    of an anchor and a table entry, each cos/sin of an angle reduced to [-pi, pi] in
+    double-double (<= ~4e-16 rad), plus 3 roundings (measured: <= 1e-15).  ``np.cos(omega t
+    + phase)`` misses it by up to ~3e-11 at 7 kHz late in the run (its argument's rounding).
+    """
+    import mpmath
+
+    from activemount._kernels.sampling import BLOCK, sample_sines
+
+    rng = np.random.default_rng(12)
+    freqs = np.array([0.37, 120.0, 400.0, 1234.5, 7321.0, 7499.9, 7500.0])
+    amp = rng.uniform(0.1, 20.0, freqs.size)
+    phase = rng.uniform(-np.pi, np.pi, freqs.size)
+    omega = 2 * np.pi * freqs
+    for rate, rows in ((2 * FS, 2 * 60000 + 3), (FS, 7), (FS, BLOCK + 1)):
+        u = np.full((rows, freqs.size + 1), np.nan)
+        nt = (rows + 1) // 2
+        timepts = np.empty(nt)
+        cols = np.arange(freqs.size)[::-1] + 1  # not the identity: the columns are honoured
+        sample_sines(rate, amp, omega, phase, cols, u, FS, timepts)
+        assert np.array_equal(timepts, np.arange(nt) / FS)
+        assert np.all(np.isnan(u[:, 0]))  # other columns untouched
+        idx = np.unique(np.concatenate([np.arange(min(rows, 2 * BLOCK)),
+                                        np.arange(max(rows - 2 * BLOCK, 0), rows),
+                                        rng.integers(0, rows, 1500)]))
+        with mpmath.workdps(30):
+            for j in range(freqs.size):
+                w, r, ph = mpmath.mpf(omega[j]), mpmath.mpf(rate), mpmath.mpf(phase[j])
+                ref = np.array([float(amp[j] * mpmath.cos(w * int(i) / r + ph)) for i in idx])
+                err = np.abs(u[idx, cols[j]] - ref).max()
+                assert err <= 4e-15 * amp[j], (rate, rows, freqs[j], err / amp[j])
+
+
+@pytest.mark.skipif(np.finfo(np.longdouble).eps > 1e-18, reason="needs 80-bit long double")
+@pytest.mark.parametrize("hold", ["zoh", "quadratic"])
+def test_simulate_sine_inputs_and_response_match_long_double_inputs(m5, hold):
+    """simulate() end to end: its sine inputs against cosines evaluated in long double over
+    4 s, and its response against the dense kernel fed those inputs.  Inputs to 5e-15 of the
+    amplitude (the long-double argument, <= 1e4 rad, is good to ~2e-15; measured 1.5e-15),
+    response and end state to 1e-12 of their maximum (measured 1.7e-14; the former np.cos
+    inputs, off by 1.4e-12, gave 3-4e-12 here, and 2.7e-9 on ``paper``, whose drifting
+    zero-stiffness mode amplifies input round-off)."""
+    a, f, ph = 10.0, 400.0, 0.3
+    res = timesim.simulate(m5, {"W": signals.sine(a, f, ph)}, duration=4.0, hold=hold,
+                           method="dense")
+    disc = timesim.discretize(timesim.state_space(m5, "linear"), FS, hold)
+    k = m5.kernels
+    rows = disc.stride * (res.y.shape[0] - 1) + disc.G.shape[0]
+    i = np.arange(rows, dtype=np.longdouble)
+    ld = np.longdouble
+    u = np.zeros((rows, k.NINPUT))
+    u[:, k.INPUT_NAMES.index("W")] = (ld(a) * np.cos(ld(2 * np.pi * f) * i / ld(FS * disc.stride)
+                                                     + ld(ph))).astype(float)
+    assert np.abs(res.u - u[::disc.stride][:res.y.shape[0]]).max() <= 5e-15 * a
+    y, x_end = np.empty_like(res.y), np.empty(2 * k.NDOF)
+    k.simulate_dense(disc.Phi, disc.G, disc.stride, m5.coefficients, u, np.zeros(2 * k.NDOF),
+                     y, x_end)
+    assert np.abs(res.y - y).max() <= 1e-12 * np.abs(y).max()
+    assert np.abs(res.state_end - x_end).max() <= 1e-12 * np.abs(x_end).max()
+
+
+def test_modal_form_built_on_first_use(m5):
+    disc = timesim.discretize(timesim.state_space(m5, "linear"), FS)
+    assert disc._modal == []  # blocks stepping does not pay for it
+    lam, Gm, Vq, _ = disc.modal
+    assert disc._modal and disc.modal[0] is lam  # once
+    # one eigenvalue of each conjugate pair of Phi's, all of them real or upper half-plane
+    assert lam.size == disc.Phi.shape[0] // 2 and np.all(lam.imag >= 0)
+    assert all(np.abs(disc.eig[0] - x).min() == 0 for x in lam)

@@ -127,12 +127,24 @@ class Discretization:
     Phi: np.ndarray
     G: np.ndarray
     stride: int
-    modal: tuple | None = field(default=None, repr=False)  # (lam, Gm, Vq, Vinv_rows)
     blocks: tuple | None = field(default=None, repr=False)  # (Ab, Gb, Vb, Winv)
+    #: ``np.linalg.eig(Phi)``, for the complex modal form (built on first use)
+    eig: tuple | None = field(default=None, repr=False, compare=False)
+    _modal: list = field(default_factory=list, init=False, repr=False, compare=False)
 
     @property
     def dt(self) -> float:
         return 1.0 / self.fs
+
+    @property
+    def modal(self) -> tuple | None:
+        """(lam, Gm, Vq, Vinv_rows) of complex modal stepping, None when ill-conditioned;
+        computed on first use (only ``method="modal"`` steps with it)."""
+        if not self._modal:
+            with one_blas_thread():
+                eig = self.eig if self.eig is not None else np.linalg.eig(self.Phi)
+                self._modal.append(_modal(self.Phi, self.G, self.Phi.shape[0] // 2, eig))
+        return self._modal[0]
 
 
 def discretize(ss: StateSpace, fs: float, hold: str = "quadratic") -> Discretization:
@@ -180,11 +192,10 @@ def _discretize(ss: StateSpace, fs: float, hold: str, expm) -> Discretization:
     if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(G))):
         raise validation.fail("fs", f"{fs:g} Hz is too low to discretise this model (steps of "
                                     f"{dt:g} s, far beyond its slowest mode); raise `fs`")
-    disc = Discretization(float(fs), hold, Phi, np.ascontiguousarray(G), stride)
     eig = np.linalg.eig(Phi)  # one eigen-decomposition for both modal forms
-    disc.modal = _modal(Phi, G, ss.A.shape[0] // 2, eig)
-    disc.blocks = _real_blocks(Phi, G, ss.A.shape[0] // 2, eig)
-    return disc
+    G = np.ascontiguousarray(G)
+    return Discretization(float(fs), hold, Phi, G, stride,
+                          _real_blocks(Phi, G, ss.A.shape[0] // 2, eig), eig)
 
 
 @contextlib.contextmanager
