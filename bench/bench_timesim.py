@@ -67,7 +67,8 @@ def main(argv=None):
         lambda: k.simulate_blocks_zoh(Ab, Gb, Vb, c, Uc, np.zeros(2 * k.NDOF), y_ours, s_end),
         repeat=10)
     # the quadratic-hold kernel alone on its own input samples: what simulate() adds to it
-    # (discretisation, eigen-decomposition, sampling the inputs, allocating the outputs)
+    # (discretisation, eigen-decomposition, sampling the inputs, allocating the outputs,
+    # the finite check)
     dq = discs["quadratic"]
     rows = dq.stride * (nt - 1) + dq.G.shape[0]
     t_rows = np.arange(rows) / (fs * dq.stride)
