@@ -147,9 +147,10 @@ def test_dof_phasors_interpreted_then_compiled():
 
 def test_sampled_sines_are_the_signal_values():
     """simulate() samples sines in one compiled pass: the values of
-    :class:`activemount.signals.Sine` on the row times (bit for bit where NumPy's cos is the
-    C library's, as here; 1 ulp allowed elsewhere) and the sample times k / fs exactly; other
-    signals as they evaluate themselves."""
+    :class:`activemount.signals.Sine` on the row times to the rounding of Sine's own argument
+    (<= 2 eps |omega t + phase|, plus 4e-15 for the pass's own error, bounded against mpmath in
+    test_timesim) and the sample times k / fs exactly; other signals as they evaluate
+    themselves."""
     names = ("W", "f_ac1", "f_x")
     inputs = {"W": signals.sine(10.0, 400.0), "f_ac1": signals.sine(2.5, 1234.5, 0.7),
               "f_x": signals.am(5.0, 400.0, 20.0)}
@@ -159,5 +160,9 @@ def test_sampled_sines_are_the_signal_values():
         assert np.array_equal(timepts, np.arange(nt) / fs)
         t_rows = np.arange(rows) / (fs * stride)
         for j, n in enumerate(names):
-            np.testing.assert_array_max_ulp(u[:, j], inputs[n](t_rows), maxulp=1)
+            sig = inputs[n]
+            if isinstance(sig, signals.Sine):
+                arg = np.abs(2 * np.pi * sig.freq_hz * t_rows + sig.phase)
+                bound = sig.amplitude * (2 * np.finfo(float).eps * arg + 4e-15)
+                assert np.all(np.abs(u[:, j] - sig(t_rows)) <= bound), n
         assert np.array_equal(u[:, 2], inputs["f_x"](t_rows))
