@@ -228,6 +228,12 @@ class _Layout:
                     out.append(Line(f"{target}{start + a * n + i}]",
                                     f"{target}{start + i * n + a}]", f"{name}[{a}, {i}]"))
                     continue
+                if target == "c[":  # scalar copies: a slice copy compiles Numba's shape
+                    # check and its message formatting (about 1.4 s of a cold first answer)
+                    out.append(Line(", ".join(f"c[{start + r * n + i}]" for r in rows),
+                                    ", ".join(f"c[{start + i * n + r}]" for r in rows),
+                                    f"{name}[{a}:{b}, {i}] = {name}[{i}, {a}:{b}] (symmetric)"))
+                    continue
                 out.append(Line(f"{target}{start + a * n + i}:{start + (b - 1) * n + i + 1}:{n}]",
                                 f"{target}{start + i * n + a}:{start + i * n + b}]",
                                 f"{name}[{a}:{b}, {i}] = {name}[{i}, {a}:{b}] (symmetric)"))
