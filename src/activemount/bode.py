@@ -310,12 +310,17 @@ def sweep_plot(dataset, var: str | None = None, x: str | None = None, select: di
     from .plots import _plt, save_atomic
     from .units import db20
 
-    ds = _with_amplitudes(dataset)
+    ds = dataset
+    derivable = _derivable_amplitudes(ds)
     names = list(ds.data_vars)
     if var is None:
-        var = next((v for v in DEFAULT_VARIABLES if v in ds.data_vars), names[0] if names else None)
+        var = next((v for v in DEFAULT_VARIABLES if v in ds.data_vars or v in derivable),
+                   names[0] if names else None)
         if var is None:
             raise ActivemountError("the dataset has no data variables to plot")
+    if var in derivable:
+        ds = ds.assign({var: _amplitude(ds, var, *derivable[var])})
+        names.append(var)
     if var not in ds.data_vars:
         raise ActivemountError(f"var: {var!r} is not a variable of the dataset"
                                f"{suggest(var, names)}; variables: {', '.join(names)}")
@@ -390,17 +395,19 @@ def sweep_plot(dataset, var: str | None = None, x: str | None = None, select: di
     return result
 
 
-def _with_amplitudes(ds):
-    """The dataset with the amplitude of each stored re/im pair whose amplitude is absent
-    (``response_amp_m`` from ``response_re_m``/``response_im_m``), units and name kept."""
-    extra = {}
-    for re_name, im_name, amp_name in PHASOR_PAIRS:
-        if re_name in ds.data_vars and im_name in ds.data_vars and amp_name not in ds.data_vars:
-            amp = np.hypot(ds[re_name], ds[im_name])
-            amp.attrs = {"units": ds[re_name].attrs.get("units", ""),
-                         "long_name": SWEEP_LONG_NAMES.get(amp_name, amp_name)}
-            extra[amp_name] = amp
-    return ds.assign(extra) if extra else ds
+def _derivable_amplitudes(ds) -> dict:
+    """{amplitude name: (re name, im name)} of the stored re/im pairs whose amplitude is not
+    stored (``response_amp_m`` from ``response_re_m``/``response_im_m``)."""
+    return {amp: (re_name, im_name) for re_name, im_name, amp in PHASOR_PAIRS
+            if re_name in ds.data_vars and im_name in ds.data_vars and amp not in ds.data_vars}
+
+
+def _amplitude(ds, amp_name: str, re_name: str, im_name: str):
+    """|re + i im| of a stored pair, with the pair's units and a readable name."""
+    amp = np.hypot(ds[re_name], ds[im_name])
+    amp.attrs = {"units": ds[re_name].attrs.get("units", ""),
+                 "long_name": SWEEP_LONG_NAMES.get(amp_name, amp_name)}
+    return amp
 
 
 def _fmt(v):
