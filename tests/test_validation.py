@@ -109,3 +109,12 @@ def test_error_snippets_are_bounded_and_printable():
         v.number("x" * 1000 + "\x1b[2J", "force_n")
     assert len(str(exc.value)) < 120
     assert "\x1b" not in str(exc.value)
+
+
+def test_snippet_is_the_one_bounded_printable_quotation():
+    assert v.snippet("P9") == "'P9'" and v.snippet(1.5) == "1.5"
+    assert v.snippet("a\x1b[2Jb") == r"'a\x1b[2Jb'"  # escaped: nothing reaches the terminal
+    s = v.snippet("x" * 1000, 24)
+    assert len(s) == 24 and s.endswith("...") and s.startswith("'xxx")
+    bad = type("Bad", (), {"__repr__": lambda self: "a\u2028b"})()  # a repr that does not print
+    assert v.snippet(bad) == "a?b"

@@ -33,9 +33,9 @@ from numba import njit
 from . import validation as vd
 from .atomic import write_text
 from .errors import ActivemountError
-from .measured import Measurement, snippet
+from .measured import Measurement
 from .params import KIND_UNITS, to_si
-from .validation import suggest
+from .validation import snippet, suggest
 
 POSITIVE_KINDS = ("mass", "inertia", "stiffness", "damping")
 LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")

@@ -27,7 +27,8 @@ import numpy as np
 
 from . import validation as vd
 from .errors import ActivemountError
-from .measured import FORCE_COLUMN, h1_estimate, read_time_record, snippet
+from .measured import FORCE_COLUMN, h1_estimate, read_time_record
+from .validation import snippet
 
 RESPONSE_COLUMNS = {"displacement": 0, "velocity": 1, "acceleration": 2}
 

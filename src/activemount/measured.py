@@ -38,7 +38,7 @@ import numpy as np
 from . import validation as vd
 from .atomic import write_text
 from .errors import ActivemountError
-from .validation import suggest
+from .validation import snippet, suggest
 
 QUANTITIES = ("receptance", "mobility", "accelerance")
 #: Largest file read [bytes] and the largest grids accepted.
@@ -49,13 +49,8 @@ MAX_CHANNELS = 256
 FRF_SUFFIXES = {"_re": "re", "_im": "im", "_mag": "mag", "_phase_deg": "phase", "_coh": "coh"}
 TIME_COLUMN = "time_s"
 FORCE_COLUMN = "force"
-
-
-def snippet(text, limit: int = 24) -> str:
-    """A short, printable quotation of untrusted text (control characters replaced)."""
-    s = str(text)
-    s = "".join(ch if ch.isprintable() else "?" for ch in s[:limit])
-    return repr(s + ("..." if len(str(text)) > limit else ""))
+#: characters of a file's cell, column or name quoted in an error (validation.snippet)
+CELL = 24
 
 
 def _fail(path, msg: str):
@@ -113,12 +108,12 @@ class Measurement:
         inputs = tuple(exc[0] if i is None else i for i in self.inputs)
         for o in self.outputs:
             if o not in model.outputs:
-                _fail(self.source, f"output {snippet(o)} is not a position of {model.topology}"
+                _fail(self.source, f"output {snippet(o, CELL)} is not a position of {model.topology}"
                                    f"{suggest(o, model.outputs)}; positions: "
                                    f"{', '.join(model.outputs)}")
         for i in inputs:
             if i not in model.inputs:
-                _fail(self.source, f"input {snippet(i)} is not an input of {model.topology}"
+                _fail(self.source, f"input {snippet(i, CELL)} is not an input of {model.topology}"
                                    f"{suggest(i, model.inputs)}; inputs: "
                                    f"{', '.join(model.inputs)}")
         if len(set(zip(self.outputs, inputs, strict=True))) != len(inputs):
@@ -238,7 +233,7 @@ def _read_csv_columns(path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
                 if not h:
                     _fail(path, "the header has an empty column name; name every column")
                 if h in seen:
-                    _fail(path, f"column {snippet(h)} appears twice in the header; rename one")
+                    _fail(path, f"column {snippet(h, CELL)} appears twice in the header; rename one")
                 seen.add(h)
             cols: list[list[str]] = [[] for _ in header]
             for r, row in enumerate(rows, start=2):
@@ -252,7 +247,7 @@ def _read_csv_columns(path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
     except UnicodeDecodeError:
         _fail(path, "not a UTF-8 text file; give a CSV file")
     except csv.Error as exc:
-        _fail(path, f"not a valid CSV file ({snippet(exc, 60)})")
+        _fail(path, f"not a valid CSV file ({snippet(str(exc), 60)})")
     out = {}
     for name, values in zip(header, cols, strict=True):
         try:
@@ -262,7 +257,7 @@ def _read_csv_columns(path: Path) -> tuple[list[str], dict[str, np.ndarray]]:
                 try:
                     float(v)
                 except ValueError:
-                    _fail(path, f"{snippet(name)}: row {r} is {snippet(v)}, not a number")
+                    _fail(path, f"{snippet(name, CELL)}: row {r} is {snippet(v, CELL)}, not a number")
     return header, out
 
 
@@ -285,7 +280,7 @@ def read_frf_csv(path, input: str | None = None, quantity: str = "receptance") -
                 _check_finite(path, name, cols[name])
                 break
         else:
-            _fail(path, f"column {snippet(name)} is not <output>_re, _im, _mag, _phase_deg or "
+            _fail(path, f"column {snippet(name, CELL)} is not <output>_re, _im, _mag, _phase_deg or "
                         f"_coh; rename or remove it")
     if not parts:
         _fail(path, "no FRF columns; add <output>_re,<output>_im (or _mag,_phase_deg)")
@@ -295,23 +290,23 @@ def read_frf_csv(path, input: str | None = None, quantity: str = "receptance") -
     for out, p in parts.items():
         if "re" in p or "im" in p:
             if "mag" in p or "phase" in p:
-                _fail(path, f"{snippet(out)}: give either _re/_im or _mag/_phase_deg, not both")
+                _fail(path, f"{snippet(out, CELL)}: give either _re/_im or _mag/_phase_deg, not both")
             for k in ("re", "im"):
                 if k not in p:
-                    _fail(path, f"{snippet(out)}: missing column {snippet(out + '_' + k)}")
+                    _fail(path, f"{snippet(out, CELL)}: missing column {snippet(out + '_' + k, CELL)}")
             h = p["re"] + 1j * p["im"]
         elif "mag" in p or "phase" in p:
             for k, suf in (("mag", "_mag"), ("phase", "_phase_deg")):
                 if k not in p:
-                    _fail(path, f"{snippet(out)}: missing column {snippet(out + suf)}")
+                    _fail(path, f"{snippet(out, CELL)}: missing column {snippet(out + suf, CELL)}")
             if np.any(p["mag"] < 0):
                 r = int(np.nonzero(p["mag"] < 0)[0][0]) + 1
-                _fail(path, f"{snippet(out + '_mag')}: row {r} is negative; magnitudes are >= 0")
+                _fail(path, f"{snippet(out + '_mag', CELL)}: row {r} is negative; magnitudes are >= 0")
             h = p["mag"] * np.exp(1j * np.radians(p["phase"]))
         else:
-            _fail(path, f"{snippet(out)}: only a coherence column; add {out}_re,{out}_im")
+            _fail(path, f"{snippet(out, CELL)}: only a coherence column; add {out}_re,{out}_im")
         if "coh" in p and np.any((p["coh"] < 0) | (p["coh"] > 1)):
-            _fail(path, f"{snippet(out + '_coh')}: coherence must lie in [0, 1]")
+            _fail(path, f"{snippet(out + '_coh', CELL)}: coherence must lie in [0, 1]")
         outs.append(out)
         frf.append(h)
         coh.append(p.get("coh"))
@@ -387,7 +382,7 @@ def read_time_record(path, fs: float | None = None, channels: str | None = None)
         try:
             arr = np.load(path, allow_pickle=False, mmap_mode="r")
         except ValueError as exc:
-            _fail(path, f"not a numeric .npy array ({snippet(exc, 60)}); save a 2-D float array")
+            _fail(path, f"not a numeric .npy array ({snippet(str(exc), 60)}); save a 2-D float array")
         except OSError:
             _fail(path, "not a .npy file; save it with numpy.save")
         if arr.ndim != 2 or arr.dtype.kind not in "fiu":
@@ -411,7 +406,7 @@ def read_time_record(path, fs: float | None = None, channels: str | None = None)
             want = [c.strip() for c in channels.split(",")]
             for c in want:
                 if c not in cols:
-                    _fail(path, f"`channels`: no column {snippet(c)}")
+                    _fail(path, f"`channels`: no column {snippet(c, CELL)}")
             names = [n for n in names if n in want or n == TIME_COLUMN]
             cols = {n: cols[n] for n in names}
     for n in names:
@@ -501,14 +496,14 @@ def parse_mapping(spec) -> dict:
             item = item.strip()
             m = _MAP_ITEM.match(item)
             if not m:
-                raise ActivemountError(f"mapping: {snippet(item)} is not NODE:DIR=NAME (or "
+                raise ActivemountError(f"mapping: {snippet(item, CELL)} is not NODE:DIR=NAME (or "
                                        f"@NODE:DIR=INPUT), e.g. 101:3=P1,@1:3=W")
             table = "inputs" if m.group(1) else "outputs"
             raw[table][f"{m.group(2)}:{m.group(3)}"] = m.group(4)
         where = "mapping"
     for key in raw:
         if key not in ("outputs", "inputs"):
-            raise ActivemountError(f"{where}: unknown table {snippet(key)}; use [outputs] and "
+            raise ActivemountError(f"{where}: unknown table {snippet(key, CELL)}; use [outputs] and "
                                    f"[inputs]")
     for table in ("outputs", "inputs"):
         entries = raw.get(table, {})
@@ -517,7 +512,7 @@ def parse_mapping(spec) -> dict:
         for k, v in entries.items():
             m = re.match(r"^\s*(-?\d+)\s*:\s*([+-]?\d+)\s*$", str(k))
             if not m or not isinstance(v, str):
-                raise ActivemountError(f"{where}: [{table}] {snippet(k)} = {snippet(v)}: write "
+                raise ActivemountError(f"{where}: [{table}] {snippet(k, CELL)} = {snippet(v, CELL)}: write "
                                        f"\"NODE:DIR\" = \"NAME\"")
             out[table][(int(m.group(1)), abs(int(m.group(2))))] = v
     if not out["outputs"]:
@@ -558,7 +553,7 @@ def read_uff(path, mapping, quantity: str | None = None) -> Measurement:
     except ActivemountError:
         raise
     except Exception as exc:  # pyuff raises many types on a malformed file
-        _fail(path, f"not a readable UFF file ({type(exc).__name__}: {snippet(exc, 40)})")
+        _fail(path, f"not a readable UFF file ({type(exc).__name__}: {snippet(str(exc), 40)})")
     if isinstance(sets, dict):
         sets = [sets]
     outs, ins, cols, grid = [], [], [], None
@@ -629,7 +624,7 @@ def read_sweep(path, isel: dict | None = None) -> Measurement:
     try:
         ds = open_dataset(path)
     except Exception as exc:  # untrusted file: one line, never a traceback
-        _fail(path, f"not a readable sweep dataset ({type(exc).__name__}: {snippet(exc, 40)})")
+        _fail(path, f"not a readable sweep dataset ({type(exc).__name__}: {snippet(str(exc), 40)})")
     with ds:
         if ds.attrs.get("complete", 1) != 1:
             _fail(path, unfinished)
@@ -694,7 +689,7 @@ def load_measurement(path, model=None, *, input: str | None = None,
     path = _check_file(path)
     suf = path.suffix.lower()
     if input is not None and model is not None and input not in model.inputs:
-        raise ActivemountError(f"input: {snippet(input)} is not an input of {model.topology}"
+        raise ActivemountError(f"input: {snippet(input, CELL)} is not an input of {model.topology}"
                                f"{suggest(input, model.inputs)}; inputs: "
                                f"{', '.join(model.inputs)}")
     if suf in (".uff", ".unv"):
@@ -718,7 +713,7 @@ def load_measurement(path, model=None, *, input: str | None = None,
         else:
             return time_record_frf(path, model, fs, channels, input, quantity, nperseg)
     else:
-        raise ActivemountError(f"path: {path.name}: unknown format {snippet(suf)}; give "
+        raise ActivemountError(f"path: {path.name}: unknown format {snippet(suf, CELL)}; give "
                                f".csv (FRF or time record), .npy, .uff/.unv, .nc or .zarr")
     return m.validate(model) if model is not None else m
 
@@ -752,7 +747,7 @@ def read_fir(path, sensors: tuple = ()) -> FIR:
         try:
             arr = np.load(path, allow_pickle=False)
         except (ValueError, OSError) as exc:
-            _fail(path, f"not a numeric .npy array ({snippet(exc, 60)})")
+            _fail(path, f"not a numeric .npy array ({snippet(str(exc), 60)})")
         if arr.ndim == 1:
             arr = arr[:, None]
         if arr.ndim != 2 or arr.dtype.kind not in "fiu" or arr.shape[0] > 1_000_000:
@@ -843,7 +838,7 @@ def load_secondary_paths(secondary_path: str, model, actuators, sensors, **read_
         elif len(items) == 1 and len(actuators) == 1:
             pairs[actuators[0]] = it
         else:
-            raise ActivemountError(f"secondary_path: {snippet(it)}: with several actuators "
+            raise ActivemountError(f"secondary_path: {snippet(it, CELL)}: with several actuators "
                                    f"write ACTUATOR=FILE for each, e.g. f_ac1=s1.csv")
     out = {}
     for act, file in pairs.items():

@@ -12,9 +12,9 @@ import numpy as np
 
 from .errors import ActivemountError
 from .validation import (  # noqa: F401  (suggest: re-exported)
-    _short,
     first_line,
     parameter_value,
+    snippet,
     suggest,
 )
 
@@ -69,7 +69,7 @@ def to_si(value, kind: str, field: str) -> float:
     unit = KIND_UNITS[kind]
     if isinstance(value, bool):
         raise ActivemountError(f"{field}: expected a number or a value with units, got "
-                               f"{_short(value)}")
+                               f"{snippet(value)}")
     if isinstance(value, int | float):
         out = float(value)
     elif isinstance(value, str):
@@ -80,9 +80,9 @@ def to_si(value, kind: str, field: str) -> float:
             out = _parse_quantity(text, unit, kind, field)
     else:
         raise ActivemountError(f"{field}: expected a number or a string such as '1.5 {unit}', "
-                               f"got {_short(value)}")
+                               f"got {snippet(value)}")
     if not math.isfinite(out):
-        raise ActivemountError(f"{field}: value {_short(value)} is not finite; give a finite "
+        raise ActivemountError(f"{field}: value {snippet(value)} is not finite; give a finite "
                                f"number")
     return out
 
@@ -99,11 +99,11 @@ def _parse_quantity(text: str, unit: str, kind: str, field: str) -> float:
         # would run for hours; in floats it overflows at once (and is refused below)
         q = ureg.Quantity(_INTEGER.sub(r"\1.0", text))
     except OverflowError:
-        raise ActivemountError(f"{field}: {_short(text)} is out of range; give a finite value") \
+        raise ActivemountError(f"{field}: {snippet(text)} is out of range; give a finite value") \
             from None
     except Exception:  # pint's parser raises many types (TokenError, AssertionError, ...)
         raise ActivemountError(
-            f"{field}: cannot read {_short(text)}; give a number in {unit} or a value with units, "
+            f"{field}: cannot read {snippet(text)}; give a number in {unit} or a value with units, "
             f"e.g. '1.5 {unit}'"
         ) from None
     try:
@@ -112,10 +112,10 @@ def _parse_quantity(text: str, unit: str, kind: str, field: str) -> float:
         return float(q.to(unit).magnitude)
     except pint.errors.DimensionalityError:
         raise ActivemountError(
-            f"{field}: {_short(text)} is not a {kind}; give it in {unit} or a compatible unit"
+            f"{field}: {snippet(text)} is not a {kind}; give it in {unit} or a compatible unit"
         ) from None
     except (OverflowError, TypeError, ValueError):
-        raise ActivemountError(f"{field}: {_short(text)} is out of range; give a finite value") \
+        raise ActivemountError(f"{field}: {snippet(text)} is out of range; give a finite value") \
             from None
 
 
@@ -183,7 +183,7 @@ class Parameters(Mapping):
             field = f"{source} {name}" if source else name
             if name not in self.kinds:
                 raise ActivemountError(
-                    f"{source or 'overrides'}: unknown parameter {_short(name)}"
+                    f"{source or 'overrides'}: unknown parameter {snippet(name)}"
                     f"{suggest(name, self.names)}; `activemount info` lists them"
                 )
             new[name] = to_si(value, self.kinds[name], field)
@@ -215,7 +215,7 @@ def read_parameter_file(parameter_file: str | Path) -> dict:
         raw = raw["parameters"]
     for key, value in raw.items():
         if isinstance(value, dict | list):
-            raise ActivemountError(f"{path}: {_short(key)} must be a number or a string with "
+            raise ActivemountError(f"{path}: {snippet(key)} must be a number or a string with "
                                    f"units")
     return raw
 

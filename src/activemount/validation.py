@@ -59,11 +59,11 @@ def fail(arg: str, message: str) -> ActivemountError:
 def number(value, arg: str) -> float:
     """``float(value)`` or an error naming ``arg`` (strings, None, arrays are refused)."""
     if isinstance(value, bool) or isinstance(value, str):
-        raise fail(arg, f"must be a number, got {_short(value)}")
+        raise fail(arg, f"must be a number, got {snippet(value)}")
     try:
         v = float(value)
     except (TypeError, ValueError, OverflowError):
-        raise fail(arg, f"must be a number, got {_short(value)}") from None
+        raise fail(arg, f"must be a number, got {snippet(value)}") from None
     return v
 
 
@@ -71,13 +71,13 @@ def number_list(text, arg: str) -> tuple:
     """``"2,4"`` -> ``(2.0, 4.0)``: comma-separated finite numbers."""
     items = [x.strip() for x in str(text).split(",")]
     if not all(items):
-        raise fail(arg, f"expected comma-separated numbers, got {_short(text)}")
+        raise fail(arg, f"expected comma-separated numbers, got {snippet(text)}")
     try:
         vals = tuple(float(x) for x in items)
     except ValueError:
-        raise fail(arg, f"expected comma-separated numbers, got {_short(text)}") from None
+        raise fail(arg, f"expected comma-separated numbers, got {snippet(text)}") from None
     if not all(math.isfinite(v) for v in vals):
-        raise fail(arg, f"numbers must be finite, got {_short(text)}")
+        raise fail(arg, f"numbers must be finite, got {snippet(text)}")
     return vals
 
 
@@ -85,7 +85,7 @@ def finite(value, arg: str, unit: str = "") -> float:
     """A finite float."""
     v = number(value, arg)
     if not math.isfinite(v):
-        raise fail(arg, f"must be finite{_unit(unit)}, got {_short(value)}")
+        raise fail(arg, f"must be finite{_unit(unit)}, got {snippet(value)}")
     return v
 
 
@@ -93,7 +93,7 @@ def positive(value, arg: str, unit: str = "") -> float:
     """A finite float > 0."""
     v = number(value, arg)
     if not (math.isfinite(v) and v > 0):
-        raise fail(arg, f"must be finite and > 0{_unit(unit)}, got {_short(value)}")
+        raise fail(arg, f"must be finite and > 0{_unit(unit)}, got {snippet(value)}")
     return v
 
 
@@ -101,7 +101,7 @@ def nonnegative(value, arg: str, unit: str = "") -> float:
     """A finite float >= 0."""
     v = number(value, arg)
     if not (math.isfinite(v) and v >= 0):
-        raise fail(arg, f"must be finite and >= 0{_unit(unit)}, got {_short(value)}")
+        raise fail(arg, f"must be finite and >= 0{_unit(unit)}, got {snippet(value)}")
     return v
 
 
@@ -110,7 +110,7 @@ def fraction(value, arg: str, note: str = "") -> float:
     v = number(value, arg)
     if not (0.0 <= v <= 1.0):
         why = f" ({note})" if note else ""
-        raise fail(arg, f"must be in [0, 1]{why}, got {_short(value)}")
+        raise fail(arg, f"must be in [0, 1]{why}, got {snippet(value)}")
     return v
 
 
@@ -122,7 +122,7 @@ def interval(value, arg: str, lo: float, hi: float, closed: str = "(]", unit: st
     ok_hi = v <= hi if closed[1] == "]" else v < hi
     if not (ok_lo and ok_hi):
         raise fail(arg, f"must be in {closed[0]}{lo:g}, {hi:g}{closed[1]}{_unit(unit)}, got "
-                        f"{_short(value)}")
+                        f"{snippet(value)}")
     return v
 
 
@@ -138,11 +138,11 @@ def integer(value, arg: str, minimum: int | None = None, maximum: int | None = N
             strict: bool = False) -> int:
     """An int within optional bounds (integral floats accepted unless ``strict``)."""
     if isinstance(value, bool) or (strict and not isinstance(value, numbers.Integral)):
-        raise fail(arg, f"must be an integer, got {_short(value)}")
+        raise fail(arg, f"must be an integer, got {snippet(value)}")
     try:
         v = int(value)
     except (TypeError, ValueError, OverflowError):
-        raise fail(arg, f"must be an integer, got {_short(value)}") from None
+        raise fail(arg, f"must be an integer, got {snippet(value)}") from None
     if isinstance(value, float) and v != value:
         raise fail(arg, f"must be an integer, got {value!r}")
     low = minimum is not None and v < minimum
@@ -159,7 +159,7 @@ def integer(value, arg: str, minimum: int | None = None, maximum: int | None = N
 def choice(value, arg: str, choices: Sequence[str]) -> str:
     """One of ``choices`` (with a suggestion when it is not)."""
     if value not in choices:
-        raise fail(arg, f"{_short(value)} is not one of {', '.join(map(str, choices))}"
+        raise fail(arg, f"{snippet(value)} is not one of {', '.join(map(str, choices))}"
                         f"{suggest(str(value), choices)}")
     return value
 
@@ -169,7 +169,7 @@ def frequency_grid(freq_hz, arg: str = "freq_hz", unit: str = "Hz") -> np.ndarra
     try:
         f = np.atleast_1d(np.asarray(freq_hz, dtype=float))
     except (TypeError, ValueError):
-        raise fail(arg, f"must be numbers, got {_short(freq_hz)}") from None
+        raise fail(arg, f"must be numbers, got {snippet(freq_hz)}") from None
     if f.ndim != 1 or f.size == 0:
         raise fail(arg, "must be a non-empty 1-D sequence of frequencies")
     if not np.all(np.isfinite(f)) or np.any(f <= 0):
@@ -215,7 +215,7 @@ def _index(model, name, arg: str, noun: str, linear: bool) -> int:
     if name not in outs:
         listed = f"linear {noun}s: {', '.join(_linear(model))}" if linear else \
             f"{noun}s: {', '.join(outs)}"
-        raise fail(arg, f"unknown {noun} {_short(name)}{suggest(str(name), outs)}; {listed}")
+        raise fail(arg, f"unknown {noun} {snippet(name)}{suggest(str(name), outs)}; {listed}")
     return outs.index(name)
 
 
@@ -239,7 +239,7 @@ def actuator(model, name, arg: str = "actuator", default_first: bool = False) ->
     if name is None and default_first:
         return acts[0]
     if name not in acts:
-        raise fail(arg, f"{_short(name)} is not an actuator of {model.topology}"
+        raise fail(arg, f"{snippet(name)} is not an actuator of {model.topology}"
                         f"{suggest(str(name), acts)}; actuators: {', '.join(acts)}")
     return name
 
@@ -286,7 +286,7 @@ def start_time(value, duration: float, arg: str = "switch_on") -> float:
     """A time in [0, duration) [s], e.g. when a controller switches on."""
     v = finite(value, arg, "s")
     if not 0 <= v < duration:
-        raise fail(arg, f"must be in [0, duration), got {_short(value)}")
+        raise fail(arg, f"must be in [0, duration), got {snippet(value)}")
     return v
 
 
@@ -402,8 +402,10 @@ def first_line(text, limit: int = 120) -> str:
     return line if len(line) <= limit else line[: limit - 3] + "..."
 
 
-def _short(value, limit: int = 60) -> str:
-    """A bounded, printable repr of untrusted input for error messages."""
+def snippet(value, limit: int = 60) -> str:
+    """A bounded, printable quotation of untrusted input for an error message: its ``repr``
+    (a string quoted, its control characters escaped), any character that still does not
+    print as ``?``, cut to ``limit`` characters (ending ``...``) when longer."""
     text = repr(value)
     text = "".join(ch if ch.isprintable() else "?" for ch in text)
     return text if len(text) <= limit else text[: limit - 3] + "..."
