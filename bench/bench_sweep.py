@@ -130,6 +130,15 @@ def numpy_loop(topology: str) -> None:
     print(json.dumps({"seconds": time.perf_counter() - t0, "check": acc}))
 
 
+def _row(label: str, r: dict, ratio: float | None = None, note: str = "") -> None:
+    """One line of the table: wall time, peak RSS (the client's for Dask), the ratio to the
+    numpy loop and the CPU time where known, then ``note``."""
+    rss = r.get("rss_mb_client", r.get("rss_mb"))
+    cells = f"{'':>10}" if ratio is None else f"{ratio:>9.1f}x"
+    cpu = f"{r['cpu_s']:>9.2f}" if "cpu_s" in r else ""
+    print(f"  {label:<44}{r['wall_s']:>9.2f}{rss:>7.0f} MB{cells}{cpu}   {note}".rstrip())
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--topology", default="paper-5dof",
@@ -183,11 +192,8 @@ def main(argv=None):
           f"whole command (fresh process, warm JIT cache), {os.cpu_count()} cores")
     print(f"  {'job':<44}{'wall [s]':>9}{'peak RSS':>10}{'vs numpy':>10}{'CPU [s]':>9}")
     nl = res["numpy_loop"]
-    print(f"  {'numpy loop, compute only (nothing written)':<44}{nl['wall_s']:>9.2f}"
-          f"{nl['rss_mb']:>7.0f} MB{1.0:>9.1f}x{nl['cpu_s']:>9.2f}   (loop {nl['loop_s']:.2f} s)")
-    fc = res["fixed_cost"]
-    print(f"  {'2-point sweep --out (fixed cost of a command)':<44}{fc['wall_s']:>9.2f}"
-          f"{fc['rss_mb']:>7.0f} MB{'':>10}{fc['cpu_s']:>9.2f}")
+    _row("numpy loop, compute only (nothing written)", nl, 1.0, f"(loop {nl['loop_s']:.2f} s)")
+    _row("2-point sweep --out (fixed cost of a command)", res["fixed_cost"])
     for name, label in (("zarr", "activemount sweep --out big.zarr"),
                         ("netcdf", "activemount sweep --out big.nc"),
                         ("in_memory", "activemount sweep (no --out, in memory)")):
@@ -199,25 +205,22 @@ def main(argv=None):
                           for k, v in ts.items()
                           if k not in ("total", "kernel", "check_write"))
         size = f"; {r['stored_mb']:.0f} MB" if r["stored_mb"] else ""
-        print(f"  {label:<44}{r['wall_s']:>9.2f}{r['rss_mb']:>7.0f} MB"
-              f"{r['speedup_vs_numpy_loop']:>9.1f}x{r['cpu_s']:>9.2f}   ({steps}{size})")
+        _row(label, r, r["speedup_vs_numpy_loop"], f"({steps}{size})")
     r = res["zarr_again_verified"]
-    print(f"  {'same again (finished store verified)':<44}{r['wall_s']:>9.2f}"
-          f"{r['rss_mb']:>7.0f} MB  {r['points_computed']} points computed")
+    _row("same again (finished store verified)", r, note=f"{r['points_computed']} points computed")
     for name, label in (("dask_local_2", "--scheduler local --workers 2 --out"),
                         ("dask_local_2_processes", "  same, worker processes")):
         if name in res:
             r = res[name]
             ts = r["timing_s"]
-            print(f"  {label:<44}{r['wall_s']:>9.2f}{r['rss_mb_client']:>7.0f} MB"
-                  f"{'':>10}{r['cpu_s']:>9.2f}   {r['ratio_to_in_process']:.2f}x the "
-                  f"in-process time (import dask {ts.get('dask_import', 0):.2f}, cluster "
-                  f"start {ts.get('cluster_start', 0):.2f}, compute {ts.get('compute', 0):.2f}); "
-                  f"bit-identical: {r['bit_identical_to_in_process']}")
+            _row(label, r, note=f"{r['ratio_to_in_process']:.2f}x the "
+                 f"in-process time (import dask {ts.get('dask_import', 0):.2f}, cluster "
+                 f"start {ts.get('cluster_start', 0):.2f}, compute {ts.get('compute', 0):.2f}); "
+                 f"bit-identical: {r['bit_identical_to_in_process']}")
     if "huge_1e9" in res:
         r = res["huge_1e9"]
-        print(f"  {'10^9 points (float32, P1) --out huge.zarr':<44}{r['wall_s']:>9.2f}"
-              f"{r['rss_mb']:>7.0f} MB  ({r['stored_gb']:.1f} GB store)")
+        _row("10^9 points (float32, P1) --out huge.zarr", r,
+             note=f"({r['stored_gb']:.1f} GB store)")
     print(f"  load average during the runs: {nl['load_avg']:.1f} .. {res['zarr']['load_avg']:.1f} "
           f"on {os.cpu_count()} cores (other jobs slow every number); results in {args.out}")
 

@@ -441,6 +441,8 @@ import numpy as np
 from numba import njit
 from numba.np.unsafe.ndarray import to_fixed_tuple
 
+from activemount._kernels.frequency import store_phasors_lane
+
 N, NI, NO = {n}, {ni}, {no}
 TOPOLOGY = DESCRIPTION = "dense{n}"
 DERIVATION_HASH = "0" * 64
@@ -565,13 +567,7 @@ def output_phasors_lane(k, x, blk, t):
     y0 = np.empty(NO)
     y2 = np.empty(NO, dtype=np.complex128)
     output_phasors(c, z, y1, y0, y2)
-    for o in range(NO):
-        r = (2 + 5 * o) * WBLOCK + t
-        blk[r] = y1[o].real
-        blk[r + WBLOCK] = y1[o].imag
-        blk[r + 2 * WBLOCK] = y0[o]
-        blk[r + 3 * WBLOCK] = y2[o].real
-        blk[r + 4 * WBLOCK] = y2[o].imag
+    store_phasors_lane(y1, y0, y2, blk, t, WBLOCK)
 
 
 @njit(cache=True)
@@ -618,26 +614,19 @@ def _step(a, g, s, u, k, ntap, stride):
                     acc += g[(t * NSTATE + r) * NI + m] * u[stride * k + t, m]
             n[r] = acc
     return to_fixed_tuple(n, NSTATE)
+{holds}'''
+
+#: the taps and step of one input hold in DENSE: (name, taps, rows of u a step)
+DENSE_HOLD = '''
+
+@njit(cache=True)
+def blocks_taps_{name}(Gb):
+    return to_fixed_tuple(Gb.ravel(), {ng})
 
 
 @njit(cache=True)
-def blocks_taps_zoh(Gb):
-    return to_fixed_tuple(Gb.ravel(), {ng1})
-
-
-@njit(cache=True)
-def blocks_step_zoh(a, g, s, u, k):
-    return _step(a, g, s, u, k, 1, 1)
-
-
-@njit(cache=True)
-def blocks_taps_quadratic(Gb):
-    return to_fixed_tuple(Gb.ravel(), {ng3})
-
-
-@njit(cache=True)
-def blocks_step_quadratic(a, g, s, u, k):
-    return _step(a, g, s, u, k, 3, 2)
+def blocks_step_{name}(a, g, s, u, k):
+    return _step(a, g, s, u, k, {ntap}, {stride})
 '''
 
 DENSE_N, DENSE_NI, DENSE_NO = 7, 3, 4
@@ -648,8 +637,10 @@ def load_dense(directory, n=DENSE_N, ni=DENSE_NI, no=DENSE_NO):
     import importlib.util
 
     path = Path(directory) / f"dense{n}.py"
-    path.write_text(DENSE.format(n=n, ni=ni, no=no, na=4 * n, nv=2 * n * n, ng1=2 * n * ni,
-                                 ng3=6 * n * ni, nx=2 * n + 1), encoding="utf-8")
+    holds = "".join(DENSE_HOLD.format(name=name, ng=2 * n * ni * ntap, ntap=ntap, stride=stride)
+                    for name, ntap, stride in (("zoh", 1, 1), ("quadratic", 3, 2)))
+    path.write_text(DENSE.format(n=n, ni=ni, no=no, na=4 * n, nv=2 * n * n, nx=2 * n + 1,
+                                 holds=holds), encoding="utf-8")
     spec = importlib.util.spec_from_file_location(f"dense{n}", path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod  # as an import would: Numba's cache names the module

@@ -9,7 +9,7 @@ kernel takes the flat parameter vector p (or a batch of them, one per row) in
 from __future__ import annotations
 
 import numpy as np
-from numba import prange
+from numba import njit, prange
 
 from .binding import kernel
 from .interface import (
@@ -35,6 +35,23 @@ from .interface import (
 )
 
 PIVOT_GROWTH2 = 1e6  # |multiplier|^2 above which a frequency is re-solved with pivoting
+
+
+@njit(inline="always")
+def store_phasors_lane(y1, y0, y2, blk, t, wblock):
+    """Re y1, Im y1, y0, Re y2, Im y2 of every output o (y1, y0, y2: (NOUTPUT,)) into lane t of
+    the work array of :func:`solve_sym_block`, rows 2 + 5 o ... 6 + 5 o (``wblock`` lanes a
+    row): the layout ``output_phasors_lane`` fills, for a frequency solved another way.
+
+    Plain njit, not a per-topology kernel: the sizes come from the arrays.
+    """
+    for o in range(y1.shape[0]):
+        r = (2 + 5 * o) * wblock + t
+        blk[r] = y1[o].real
+        blk[r + wblock] = y1[o].imag
+        blk[r + 2 * wblock] = y0[o]
+        blk[r + 3 * wblock] = y2[o].real
+        blk[r + 4 * wblock] = y2[o].imag
 
 
 @kernel()
@@ -215,13 +232,7 @@ def frequency_sweep_set(omega, c, b0, y1, y0, y2, positions, re, im, rms, mode):
                 nfb += 1
                 solve_lu(omega[w], c, b0, A, b, x)
                 output_phasors(c, x, z1, z0, z2)
-                for o in range(NOUTPUT):
-                    r = (2 + 5 * o) * WBLOCK + t
-                    blk[r] = z1[o].real
-                    blk[r + WBLOCK] = z1[o].imag
-                    blk[r + 2 * WBLOCK] = z0[o]
-                    blk[r + 3 * WBLOCK] = z2[o].real
-                    blk[r + 4 * WBLOCK] = z2[o].imag
+                store_phasors_lane(z1, z0, z2, blk, t, WBLOCK)
             if mode == 0:
                 for o in range(NOUTPUT):
                     r = (2 + 5 * o) * WBLOCK + t
