@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 
@@ -158,6 +159,15 @@ def finite_doc(doc, where: str = "result") -> dict:
                                    f"outside the range this model can compute; give realistic "
                                    f"values (excitation, frequency, parameters)")
     return doc
+
+
+def printed_json(args, doc) -> bool:
+    """With ``--json``: print ``doc``, the command's JSON document, indented as every command
+    prints it, and return True (the command prints nothing else); else False."""
+    if not args.json:
+        return False
+    print(json.dumps(doc, indent=2))
+    return True
 
 
 def remove_files(paths) -> None:

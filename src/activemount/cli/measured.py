@@ -11,6 +11,7 @@ from ._common import (
     finite_float,
     load_model,
     model_args,
+    printed_json,
     seed_int,
     write_outputs,
 )
@@ -115,7 +116,7 @@ def cmd_fit(args) -> int:
     r = fit(model, meas, vary, parse_bounds(args.bounds, model.params), args.weights,
             args.loss, args.loss_scale, args.starts, args.seed)
     write_outputs((args.plot, lambda p: r.plot(save=p)), (args.out, r.write_params))
-    if args.json:
+    if args.json:  # the document only when asked for
         print(json.dumps(r.to_dict(), indent=2))
         return 0
     npts = sum(m.frf.size for m in meas)
@@ -148,8 +149,7 @@ def cmd_identify_mount(args) -> int:
     if args.plot:
         r.plot(save=args.plot)
     doc = r.to_dict()
-    if args.json:
-        print(json.dumps(doc, indent=2))
+    if printed_json(args, doc):
         return 0
     print(f"{doc['file']}: {doc['frequencies']} frequencies in {r.band_hz[0]:g}-"
           f"{r.band_hz[1]:g} Hz at {r.fs:g} Hz sampling, moving mass {r.mass:g} kg; "

@@ -6,7 +6,7 @@ import json
 import math
 
 from ..errors import ActivemountError
-from ._common import check_output, excitation_args, load_model, model_args, write_outputs
+from ._common import check_output, excitation_args, load_model, model_args, printed_json, write_outputs
 
 
 def add_parsers(sub) -> None:
@@ -85,7 +85,7 @@ def cmd_info(args) -> int:
     k = model.kernels
     modal = model.modal
     params = model.params
-    if args.json:
+    if args.json:  # the document only when asked for
         print(json.dumps(model.to_dict(), indent=2))
         return 0
     ureg = _ureg()
@@ -125,8 +125,7 @@ def cmd_info(args) -> int:
 def cmd_response(args) -> int:
     model = load_model(args)
     out = model.frequency_response(freq=[args.freq], force=args.force).to_dict()
-    if args.json:
-        print(json.dumps(out, indent=2))
+    if printed_json(args, out):
         return 0
     print(f"topology {model.topology}: steady-state response to W = {args.force:g} N "
           f"at {args.freq:g} Hz (phase relative to W)")
@@ -185,8 +184,7 @@ def cmd_export(args) -> int:
            "quadratic_outputs": quad,
            "shapes": {"A": [ns, ns], "B": [ns, k.NINPUT], "C": [k.NOUTPUT, ns],
                       "D": [k.NOUTPUT, k.NINPUT], "Q": [k.NOUTPUT, k.NDOF, k.NDOF]}}
-    if args.json:
-        print(json.dumps(doc, indent=2))
+    if printed_json(args, doc):
         return 0
     print(f"topology {model.topology}: state space x' = A x + B u, y = C x + D u with x = "
           f"[q, q_dot], {ns} states, inputs {', '.join(model.inputs)}, outputs "
@@ -224,9 +222,7 @@ def cmd_derive(args) -> int:
     elapsed = time.perf_counter() - t0
     doc = {"file": args.file, "module": module_name(args.file), "path": str(target),
            "seconds": elapsed}
-    if args.json:
-        print(json.dumps(doc, indent=2))
-    else:
+    if not printed_json(args, doc):
         print(f"derived {args.file} -> {target} ({elapsed:.1f} s)")
     return 0
 

@@ -13,6 +13,7 @@ from ._common import (
     finite_float,
     load_model,
     model_args,
+    printed_json,
     text_table,
 )
 
@@ -73,8 +74,7 @@ def cmd_cases(args) -> int:
 
     model = load_model(args)
     out = run_cases(model, args.freq, args.force, args.actuator).to_dict()
-    if args.json:
-        print(json.dumps(out, indent=2))
+    if printed_json(args, out):
         return 0
     print(f"topology {model.topology}: W = {args.force:g} N at {args.freq:g} Hz; steady-state "
           f"RMS [um], frequency domain")

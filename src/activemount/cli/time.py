@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-
 from ..errors import ActivemountError
 from ..studies import hong2024 as study
 from ._common import (
@@ -18,6 +16,7 @@ from ._common import (
     order_args,
     parse_window,
     phase_args,
+    printed_json,
     run_args,
     secondary_path_args,
     text_table,
@@ -182,8 +181,7 @@ def cmd_simulate(args) -> int:
              + (f", {sc.control_name} control" if sc.control else ""))
     write_outputs((args.plot, lambda p: sc.plot(title=title, save=p)),
                   (args.out, lambda p: write_timeseries(sc, p)))
-    if args.json:
-        print(json.dumps(doc, indent=2))
+    if printed_json(args, doc):
         return 0
     print(f"topology {sc.topology}: {sc.signal} excitation {sc.excitation}"
           + (f" (--phase {sc.phase})" if sc.phase else "")
@@ -309,8 +307,7 @@ def cmd_nlms(args) -> int:
     if r.worse:  # exit 3: the controller made the error sensor worse
         warnings.warn(r.worse_message(), RuntimeWarning, stacklevel=1)
         code = 3
-    if args.json:
-        print(json.dumps(doc, indent=2))
+    if printed_json(args, doc):
         return code
     cv = doc["convergence"]
     st = doc["settings"]
@@ -402,8 +399,7 @@ def cmd_runup(args) -> int:
         save_atomic(fig, path)
 
     write_outputs((args.plot, plot), (args.out, lambda p: write_netcdf(r, p)))
-    if args.json:
-        print(json.dumps(doc, indent=2))
+    if printed_json(args, doc):
         return 0
     s = r.settings
     print(f"topology {model.topology}: {profile.source}, {profile.duration:g} s at {args.fs:g} "
