@@ -42,16 +42,16 @@ def _is_warn(node) -> bool:
         (isinstance(f, ast.Name) and f.id == "warn")
 
 
-def _flag_literals(tree):
+def _flag_literals(tree, any_string: bool = True):
     """(line, text) of every string that names a flag: inside a raise or a warnings.warn call,
-    and any other string literal but a docstring (messages built and returned, e.g. the cause
-    of a stopped run, count too)."""
+    and (``any_string``) any other string literal but a docstring (messages built and
+    returned, e.g. the cause of a stopped run, count too)."""
     docs = _docstrings(tree)
     seen = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Raise) or (isinstance(node, ast.Call) and _is_warn(node)):
             scope = ast.walk(node)
-        elif isinstance(node, ast.Constant) and id(node) not in docs:
+        elif any_string and isinstance(node, ast.Constant) and id(node) not in docs:
             scope = (node,)
         else:
             continue
@@ -74,6 +74,25 @@ def test_no_library_message_names_a_cli_flag():
              for line, text in _flag_literals(ast.parse(p.read_text(encoding="utf-8")))]
     assert not found, "library messages must use API names (the CLI maps them):\n" + \
         "\n".join(found)
+
+
+def test_no_topology_file_error_names_a_cli_flag():
+    """derivation/ raises the errors of a topology file, which reach users through the library
+    (``Model("file.toml")``): API terms too.  Only raised and warned messages count here:
+    ``python -m derivation`` has its own command line (``--check``)."""
+    import derivation
+
+    files = sorted(Path(derivation.__file__).parent.glob("*.py"))
+    assert {"topology.py", "expr.py", "codegen.py"} <= {p.name for p in files}
+    found = [f"{p.name}:{line}: {text!r}" for p in files
+             for line, text in _flag_literals(ast.parse(p.read_text(encoding="utf-8")),
+                                              any_string=False)]
+    assert not found, "topology-file errors must not name a flag:\n" + "\n".join(found)
+
+
+def test_the_scan_of_raised_messages_alone_skips_other_strings():
+    tree = ast.parse('ap.add_argument("--check")\nraise ValueError("give --fs")\n')
+    assert [line for line, _ in _flag_literals(tree, any_string=False)] == [2]
 
 
 def test_the_scan_covers_the_sweep_and_its_store():
