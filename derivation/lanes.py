@@ -151,7 +151,8 @@ def solve_lines(n, k_nz, m_nz, c_nz, force_rows, off_k, off_m, off_c, consts):
         return new
 
     d = {}
-    for k in range(n):
+
+    def pivot(k):
         p = a[k, k]
         if p.re is None:
             raise ValueError(f"kappa[{k}, {k}] has no real part: M[{k}, {k}] is zero")
@@ -164,7 +165,14 @@ def solve_lines(n, k_nz, m_nz, c_nz, force_rows, off_k, off_m, off_c, consts):
             lines.append((f"dr_{k}", f"{p.re} * q_{k}", f"1 / pivot {k}"))
             lines.append((f"di_{k}", f"-{p.im} * q_{k}", ""))
             d[k] = _C(f"dr_{k}", f"di_{k}")
-        for i in range(k + 1, n):
+
+    # row by row ("left-looking"): row i takes the updates of every earlier pivot k in turn
+    # when it is reached, the same operations in the same order per entry as eliminating
+    # column by column, but each intermediate entry and multiplier is live only while its
+    # row is formed (fewer values held across the body: fewer register spills)
+    for i in range(n):
+        muls = []
+        for k in range(i):
             if a[k, i].zero:
                 continue
             lr, li = _product(a[k, i], d[k])
@@ -175,9 +183,14 @@ def solve_lines(n, k_nz, m_nz, c_nz, force_rows, off_k, off_m, off_c, consts):
             mag = _sum([(1, x, x) for x in (f.re, f.im) if x])
             growth = mag if growth is None else f"max(g, {mag})"
             lines.append(("g", growth, ""))
-            for j in range(i, n):
+            muls.append((k, f))
+        for j in range(i, n):
+            for k, f in muls:
                 if not a[k, j].zero:
                     a[i, j] = update(a[i, j], f"a#_{i}_{j}", f, a[k, j], f"kappa[{i}, {j}]")
+            if j == i:
+                pivot(i)  # the reciprocal's latency overlaps the rest of the row
+        for k, f in muls:
             if not b[k].zero:
                 b[i] = update(b[i], f"b#_{i}", f, b[k], f"b[{i}]")
     x = [None] * n
