@@ -11,7 +11,11 @@ under another name (12 DOF, no closed form).  Each run is a fresh process timed 
 - the frequency kernel (``frequency_response_batch``, symmetric block solver, parallel over
   parameter sets) on 64 parameter sets x 2000 frequencies, points (set x frequency) per
   second (best of three calls), against a batched ``numpy.linalg.solve`` of the same systems
-  (threads not pinned: both use the machine as they find it).
+  (threads not pinned: both use the machine as they find it);
+- the sweep kernel (``response_batch`` at outputs 0 and 3, what ``sweep`` runs and what
+  bench_frequency.py times for the 6-DOF figure) on the same grid: the all-outputs kernel
+  writes 1.2 kB per point (y1, y0, y2 of 30 outputs), so its figure is mostly the machine's
+  memory bandwidth.
 
 One run; JSON in bench/results/topology_file.json.  Not a test.
 """
@@ -69,6 +73,19 @@ def kernel_rate() -> dict:
         t0 = time.perf_counter()
         k.frequency_response_batch(omega, params, u, y1, y0, y2)
         t_kernel = min(t_kernel, time.perf_counter() - t0)
+    # the sweep kernel as bench_frequency.py times it for the 6-DOF figure: response_batch at
+    # two positions (outputs 0 and 3); the all-outputs kernel above writes 40 bytes per output
+    # and point (y1, y0, y2), 1.2 kB per point here: that is memory bandwidth on this machine
+    pos = np.array([0, 3], np.int64)
+    re, im, rms = (np.empty((ns, nw, pos.size)) for _ in range(3))
+    k.response_batch(omega[:8].copy(), params[:2].copy(), u, pos, re[:2, :8].copy(),
+                     im[:2, :8].copy(), rms[:2, :8].copy())
+    t_sweep = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        k.response_batch(omega, params, u, pos, re, im, rms)
+        t_sweep = min(t_sweep, time.perf_counter() - t0)
+    assert np.array_equal(re + 1j * im, y1[..., pos])
     t0 = time.perf_counter()
     ref = np.empty((ns, nw, k.NOUTPUT), complex)
     for s in range(ns):
@@ -81,7 +98,8 @@ def kernel_rate() -> dict:
     pts = ns * nw
     return {"points": pts, "kernel_s": t_kernel, "kernel_points_per_s": pts / t_kernel,
             "numpy_s": t_numpy, "numpy_points_per_s": pts / t_numpy,
-            "speedup": t_numpy / t_kernel, "max_rel_diff": err}
+            "speedup": t_numpy / t_kernel, "max_rel_diff": err,
+            "sweep_kernel_s": t_sweep, "sweep_kernel_points_per_s": pts / t_sweep}
 
 
 def main() -> int:
@@ -105,6 +123,8 @@ def main() -> int:
           f"({rate['points']} points in {rate['kernel_s']:.3f} s); numpy batched solve "
           f"{rate['numpy_points_per_s']:.3g} points/s: x{rate['speedup']:.1f}, max rel. "
           f"difference {rate['max_rel_diff']:.1e}")
+    print(f"sweep kernel, 12 DOF (response_batch at 2 positions, as the 6-DOF figure): "
+          f"{rate['sweep_kernel_points_per_s']:.3g} points/s")
     out = ROOT / "bench" / "results"
     out.mkdir(parents=True, exist_ok=True)
     (out / "topology_file.json").write_text(json.dumps(doc, indent=2) + "\n")
