@@ -18,6 +18,9 @@ each other's cached machine code.
 from __future__ import annotations
 
 import hashlib
+import linecache
+import re
+import textwrap
 import types
 from pathlib import Path
 
@@ -64,18 +67,93 @@ def interpreted(fn):
     """``fn`` as plain Python, compiling nothing: an njit dispatcher's ``py_func`` whose global
     njit callees are replaced by their plain Python too (recursively).
 
-    For the generated straight-line closed forms this is the same arithmetic as the compiled
-    kernel when it is given Python floats, complexes, lists and dicts (CPython's complex
-    product, quotient and ``z**2`` are the ones Numba lowers, no fastmath): bit-identical
-    results, checked in tests/test_startup.py.  CPython raises ``ArithmeticError`` (division
-    by zero, overflow in ``**``) where the kernel returns inf or nan.
+    For the generated straight-line code this is the same arithmetic as the compiled kernel
+    when it is given Python floats, complexes, lists and dicts, or float64 arrays (CPython's
+    complex product, quotient and ``z**2`` are the ones Numba lowers, no fastmath): bit-identical
+    results, checked in tests/test_startup.py.  A real base to a literal integer power
+    (``x**2``, ``x**(-2)``) is rewritten to Numba's unrolled product (:func:`numba_power`):
+    CPython's ``pow(x, 2.0)`` differs from ``x*x`` in the last bit for about 1 in 1200 x.
+    CPython raises ``ArithmeticError`` (division by zero, overflow in ``**``) where the kernel
+    returns inf or nan, and ``ValueError`` for a negative base to a fractional power.
     """
     py = getattr(fn, "py_func", fn)
     glob = dict(py.__globals__)
     for name in py.__code__.co_names:
         if hasattr(glob.get(name), "py_func"):
             glob[name] = interpreted(glob[name])
-    return types.FunctionType(py.__code__, glob, py.__name__, py.__defaults__, py.__closure__)
+    code = _literal_powers_as_products(py)
+    for name in code.co_names:
+        if name.startswith("_power_") and name not in glob:
+            n = name[7:-1]
+            glob[name] = _Power(-int(n[1:]) if n[0] == "m" else int(n))
+    return types.FunctionType(code, glob, py.__name__, py.__defaults__, py.__closure__)
+
+
+class _Power:
+    """A literal integer exponent that a real base defers to: ``x ** _Power(2)`` is
+    :func:`numba_power` ``(x, 2)`` (``float.__pow__`` refuses the object, so Python calls
+    ``__rpow__``; numpy scalars defer through ``__array_ufunc__ = None``)."""
+
+    __array_ufunc__ = None
+
+    def __init__(self, n: int):
+        self.n = n
+
+    def __rpow__(self, x):
+        return numba_power(x, self.n)
+
+
+def numba_power(x, n: int):
+    """``x ** n`` for a literal integer n as Numba compiles it for a real x: the product of
+    repeated squares, lowest bit first (``numba.cpython.numbers.static_power_impl``), inverted
+    for n < 0; any other x (complex, integer) by CPython's ``**``."""
+    if not isinstance(x, float):  # numpy.float64 is a float
+        return x ** n
+    r, e = 1.0, abs(n)
+    while e:
+        if e & 1:
+            r = r * x
+        e >>= 1
+        x = x * x
+    return 1.0 / r if n < 0 else r
+
+
+#: ``** 2``, ``**(-2)``, ``** -2``: a literal integer exponent (not ``**2.5``, ``**2j``, ``**(-2 + a)``)
+_LITERAL_POWER = re.compile(r"\*\*\s*(?:(-\s*)?(\d+)(?![\w.])|\(\s*(-)\s*(\d+)\s*\))")
+
+
+def _literal_powers_as_products(py) -> types.CodeType:
+    """``py``'s code with every ``a ** <literal int>`` computed by :func:`numba_power`: its
+    source with the exponent made a :class:`_Power` constant (``a ** _power_2_``: same parse,
+    the base is untouched), recompiled, or its own code where it has no such power (or no
+    source lines, or a closure).  Globals ``_power_<n>_`` hold the exponents."""
+    code = py.__code__
+    lines = linecache.getlines(code.co_filename)
+    last = max((p[1] for p in code.co_positions() if p[1] is not None), default=0)
+    if py.__closure__ or not lines or last > len(lines):
+        return code
+    first = code.co_firstlineno
+    src = "".join(lines[first - 1:last])
+    exponents = set()
+
+    def name(m):
+        n = -int(m[4]) if m[4] else -int(m[2]) if m[1] else int(m[2])
+        exponents.add(n)
+        return f"**{_power_name(n)}"
+
+    new = _LITERAL_POWER.sub(name, src)
+    if not exponents:
+        return code
+    try:
+        module = compile("\n" * (first - 1) + textwrap.dedent(new), code.co_filename, "exec")
+    except SyntaxError:
+        return code
+    return next(c for c in module.co_consts
+                if isinstance(c, types.CodeType) and c.co_name == code.co_name)
+
+
+def _power_name(n: int) -> str:
+    return f"_power_{'m' if n < 0 else ''}{abs(n)}_"
 
 
 def bind(functions: dict, namespace: dict, tag: str, *, variants: dict | None = None,
