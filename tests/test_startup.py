@@ -45,22 +45,22 @@ print(json.dumps({"imported_at_import": imported, "compiled": compiled, "generat
 @pytest.mark.parametrize("topology", ["paper"])
 def test_model_and_response_compile_only_what_they_use(tmp_path, topology):
     """``import activemount`` pulls in none of the heavy optional libraries, and Model
-    creation plus one response compile the response kernel and the generated pieces it
-    calls (coefficients for Model's geometry check, output maps) and nothing else: no batch,
-    cases, modal, time-stepping or closed-form kernel.  The paper's Cases 1-4 after it
-    compile nothing more (their DOF gains come from the interpreted closed form), and none
-    of it imports scipy.linalg (Numba's BLAS check is answered without it)."""
+    creation plus one response compile only the block solver of the response kernel (the
+    coefficients, the force vector and the loop around the solver run as plain Python,
+    :meth:`KernelSet.response_grid`) and nothing else: no batch, cases, modal,
+    time-stepping or closed-form kernel, no generated function on its own.  The paper's
+    Cases 1-4 after it compile nothing more (their DOF gains come from the interpreted
+    closed form), and none of it imports scipy.linalg (Numba's BLAS check is answered
+    without it)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
     proc = subprocess.run([sys.executable, "-c", PROBE, json.dumps(HEAVY), topology],
                           env=env, cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     got = json.loads(proc.stdout.splitlines()[-1])
     assert got["imported_at_import"] == []
-    # the response kernel, the block solver it calls (a separate kernel: its own fastmath
-    # flags) and the generated coefficient and output maps
-    assert got["compiled"] == ["coefficients", "frequency_response", "output_phasors",
-                               "solve_sym_block"]
-    assert got["generated"] == ["coefficients", "coefficients_mck", "output_phasors"]
+    # the block solver (a separate kernel: its own fastmath flags, so compiled to keep its bits)
+    assert got["compiled"] == ["solve_sym_block"]
+    assert got["generated"] == []
     assert got["rms"] > 0
     assert got["cases"] == 4
     assert got["compiled_after_cases"] == got["compiled"]
@@ -166,3 +166,175 @@ def test_sampled_sines_are_the_signal_values():
                 bound = sig.amplitude * (2 * np.finfo(float).eps * arg + 4e-15)
                 assert np.all(np.abs(u[:, j] - sig(t_rows)) <= bound), n
         assert np.array_equal(u[:, 2], inputs["f_x"](t_rows))
+
+
+def test_numba_power_is_numbas_literal_power():
+    """A real base to a literal integer power run as plain Python (:func:`interpreted`
+    rewrites ``x**n`` to :func:`numba_power`) gives Numba's compiled bits: the unrolled
+    product of squares, inverted for n < 0; CPython's own ``x**2`` (C ``pow``) differs from
+    it in the last bit for some of these x, so the rewrite is what makes them equal."""
+    from numba import njit
+
+    def powers(x, out):
+        out[0] = x**2
+        out[1] = x**(-2)
+        out[2] = x**3
+        out[3] = x ** -1
+        out[4] = x**5
+        out[5] = -x**4 + (x + 1.0)**2
+        out[6] = x**0
+        out[7] = x**7
+
+    compiled = njit(error_model="numpy")(powers)
+    plain = interpreted(compiled)
+    assert plain.__code__ is not powers.__code__
+    rng = np.random.default_rng(5)
+    xs = np.concatenate([rng.uniform(-3.0, 3.0, 4000),
+                         np.exp(rng.uniform(-700.0, 700.0, 2000)) * rng.choice([-1, 1], 2000),
+                         [5e-324, -2.5e-310, 1e155, 1e-155, 1.0, -1.0, 0.5, np.inf, -np.inf,
+                          np.nan]])
+    want, got = np.empty(8), np.empty(8)
+    cpython_differs = 0
+    with np.errstate(all="ignore"):
+        for x in xs.tolist():
+            try:
+                compiled(x, want)
+            except ZeroDivisionError:  # 0**(-n): Numba's inversion raises too
+                with pytest.raises(ZeroDivisionError):
+                    plain(x, got)
+                continue
+            plain(x, got)
+            assert np.array_equal(got, want, equal_nan=True), x
+            cpython_differs += abs(x) < 3.0 and x**2 != want[0]
+    assert cpython_differs > 0
+
+
+@pytest.mark.parametrize("topology", activemount.available_topologies())
+def test_interpreted_coefficients_are_bit_identical(topology):
+    """The generated coefficients as plain Python (what Model builds its geometry from,
+    :meth:`KernelSet.coefficient_vector`) are the compiled ``coefficients`` bit for bit, on the
+    defaults and seeded random physical parameters."""
+    from test_kernels import random_models
+
+    k = activemount.kernels(topology)
+    plain = interpreted(k.module.coefficients)
+    for m in [activemount.Model(topology), *random_models(topology, seed=21, n=8)]:
+        p = m.params.array()
+        want, got = np.empty(k.NCOEF), np.empty(k.NCOEF)
+        k.coefficients(p, want)
+        plain(p.tolist(), got)
+        assert np.array_equal(got, want)
+        assert np.array_equal(m.coefficients, want)
+
+
+COEFFICIENTS_PROBE = r"""
+import sys
+import numpy as np
+import activemount
+from activemount._kernels import INTERPRETED_CALLS
+k = activemount.kernels("paper-5dof")
+p = activemount.Model("paper-5dof").params.array()
+assert k._py_coefficients == 1 and not k.coefficients.signatures
+if sys.argv[1] == "degenerate":
+    p[k.PARAM_NAMES.index("l_s2")] = -p[k.PARAM_NAMES.index("l_s1")]
+else:
+    k._py_coefficients = INTERPRETED_CALLS
+got = k.coefficient_vector(p)
+assert k.coefficients.signatures
+want = np.empty(k.NCOEF)
+k.coefficients(p, want)
+assert np.array_equal(got, want, equal_nan=True)
+print(int(np.all(np.isfinite(got))), k._py_coefficients)
+"""
+
+
+@pytest.mark.parametrize("case", ["degenerate", "budget"])
+def test_coefficient_vector_interpreted_then_compiled(case):
+    """:meth:`KernelSet.coefficient_vector` in a fresh process: plain Python for Model's call
+    (nothing compiled), then the compiled kernel where CPython divides by zero (l_s1 + l_s2 =
+    0: the kernel's inf/nan, which Model refuses with its degenerate-geometry error) or
+    after :data:`INTERPRETED_CALLS` calls; the kernel's bits either way."""
+    proc = subprocess.run([sys.executable, "-c", COEFFICIENTS_PROBE, case], capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    finite, calls = map(int, proc.stdout.split())
+    assert (finite, calls) == ((0, 2) if case == "degenerate" else (1, INTERPRETED_CALLS))
+
+
+def test_interpreted_coefficient_jacobian_is_bit_identical():
+    """The generated dc/dp (with its ``x**(-2)`` terms) as plain Python is the compiled
+    kernel bit for bit on seeded random parameters."""
+    from test_kernels import random_models
+
+    k = activemount.kernels("paper-5dof")
+    plain = interpreted(k.module.coefficient_jacobian)
+    for m in random_models("paper-5dof", seed=22, n=8):
+        p = m.params.array()
+        want, got = np.empty((k.NPARAM, k.NCOEF)), np.empty((k.NPARAM, k.NCOEF))
+        k.coefficient_jacobian(p, want)
+        plain(p.tolist(), got)
+        assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("topology", activemount.available_topologies())
+def test_response_grid_blocks_are_the_kernel_bit_for_bit(topology):
+    """:meth:`KernelSet.response_grid`'s small-grid path (the compiled block solver in a
+    Python loop, the force vector and the pivoting re-solves as plain Python) gives
+    ``frequency_response``'s bits exactly, on seeded random parameters and inputs, grids of
+    1 to 3 blocks and partial blocks, from 0.1 Hz to 100 kHz."""
+    from test_kernels import random_input, random_models
+
+    k = activemount.kernels(topology)
+    rng = np.random.default_rng(1213)
+    for i, m in enumerate(random_models(topology, seed=13, n=6)):
+        _, _, u = random_input(m, rng)
+        nw = (1, 5, k.WBLOCK, k.WBLOCK + 1, 2 * k.WBLOCK + 7, 3 * k.WBLOCK)[i]
+        omega = 2 * np.pi * np.exp(rng.uniform(np.log(0.1), np.log(1e5), nw))
+        _assert_blocks_equal_kernel(k, omega, m.params.array(), m.coefficients, u)
+
+
+def test_response_grid_blocks_re_solve_a_zero_pivot_as_the_kernel():
+    """At an exactly zero pivot of the symmetric elimination (test_kernels'
+    test_sweep_flags_an_exact_zero_pivot) the small-grid path re-solves that frequency with
+    partial pivoting as plain Python: the kernel's bits and count of re-solves."""
+    m = activemount.Model("paper-5dof").with_params(c_m1z=0.0, c_m2z=0.0, m_1=1.0,
+                                                    k_m1z=3.0e6, k_m2z=1.0e6)
+    w0 = 2000.0
+    omega = np.array([0.5 * w0, w0, 1.5 * w0, w0])
+    nfb = _assert_blocks_equal_kernel(m.kernels, omega, m.params.array(), m.coefficients,
+                                      m.input_vector(10.0, {"f_ac1": 1.5 - 0.5j}))
+    assert nfb == 2
+
+
+def test_response_grid_python_blocks_then_compiled():
+    """:meth:`KernelSet.response_grid` of a fresh kernel set runs its first
+    :data:`PY_BLOCKS` blocks through the Python loop (only the block solver compiled), then
+    ``frequency_response``: the same bits both ways."""
+    from activemount._kernels import PY_BLOCKS, KernelSet
+
+    m = activemount.Model("paper")
+    k = KernelSet(m.kernels.module)  # its own, uncompiled dispatchers
+    omega = 2 * np.pi * np.linspace(10.0, 2000.0, 3 * k.WBLOCK + 2)
+    p, c, u = m.params.array(), m.coefficients, m.input_vector(10.0, {"f_ac1": 1j})
+    shape = (omega.size, k.NOUTPUT)
+    first = np.empty(shape, complex), np.empty(shape), np.empty(shape, complex)
+    k.response_grid(omega, p, c, u, *first)
+    assert k._py_blocks == 4 and not k.frequency_response.signatures
+    assert k.solve_sym_block.signatures
+    k._py_blocks = PY_BLOCKS - 3
+    then = np.empty(shape, complex), np.empty(shape), np.empty(shape, complex)
+    k.response_grid(omega, p, c, u, *then)
+    assert k.frequency_response.signatures and k._py_blocks == PY_BLOCKS - 3
+    for a, b in zip(first, then, strict=True):
+        assert np.array_equal(a, b)
+
+
+def _assert_blocks_equal_kernel(k, omega, p, c, u) -> int:
+    shape = (omega.size, k.NOUTPUT)
+    want = np.empty(shape, complex), np.empty(shape), np.empty(shape, complex)
+    got = np.empty(shape, complex), np.empty(shape), np.empty(shape, complex)
+    nfb = k.frequency_response(omega, p, u, *want)
+    assert k._response_blocks(omega, c, u, *got) == nfb
+    for g, w in zip(got, want, strict=True):
+        assert np.array_equal(g, w)
+    return nfb

@@ -433,8 +433,7 @@ class Model:
     # --- matrices -------------------------------------------------------------------------
     @cached_property
     def _coef(self) -> np.ndarray:
-        c = np.empty(self.kernels.NCOEF)
-        self.kernels.coefficients(self.params.array(), c)
+        c = self.kernels.coefficient_vector(self.params.array())
         if not np.all(np.isfinite(c)):
             k = self.kernels
             lengths = [n for n, kind in zip(k.PARAM_NAMES, k.PARAM_KINDS, strict=True)
@@ -559,7 +558,7 @@ class Model:
         y1 = np.empty((w.size, k.NOUTPUT), dtype=np.complex128)
         y0 = np.empty((w.size, k.NOUTPUT))
         y2 = np.empty((w.size, k.NOUTPUT), dtype=np.complex128)
-        k.frequency_response(w, self.params.array(), u, y1, y0, y2)
+        k.response_grid(w, self.params.array(), self._coef, u, y1, y0, y2)
         _check_finite(y1, y0, y2)
         self._warn_near_singular(w)
         return FrequencyResponse(self.topology, w, k.OUTPUT_NAMES, y1, y0, y2,

@@ -38,6 +38,10 @@ _CLOSED = "_closed_form"
 #: Python (15-30 us each for 5-6 DOFs, measured) before the compiled kernel takes over (compiling it
 #: costs seconds, loading it from the cache milliseconds)
 INTERPRETED_CALLS = 1000
+#: blocks of WBLOCK frequencies per process that :meth:`KernelSet.response_grid` runs through its
+#: Python loop around the compiled block solver (10-30 us a block, measured) before it compiles
+#: ``frequency_response`` (1.5-2 s; loading it from the cache takes 25 ms): 16384 frequencies
+PY_BLOCKS = 1024
 _SOURCES = tuple(sorted(Path(__file__).parent.glob("*.py")))
 
 
@@ -145,6 +149,92 @@ class KernelSet:
             setattr(self, n, bound[n + (_CLOSED if closed else "_numeric")])
         self._solve_py = interpreted(module.closed_form_solve) if closed else None
         self._py_calls = 0
+        self._py = {}
+        self._py_coefficients = 0
+        self._py_blocks = 0
+
+    def _plain(self, name: str):
+        """Kernel or generated function ``name`` as plain Python (:func:`.binding.interpreted`),
+        built once."""
+        if name not in self._py:
+            self._py[name] = interpreted(getattr(self, name))
+        return self._py[name]
+
+    def coefficient_vector(self, p) -> np.ndarray:
+        """``coefficients(p, c)``'s c (NCOEF,) for one parameter vector p.  The first
+        :data:`INTERPRETED_CALLS` calls of a process, unless the kernel is compiled already,
+        run the generated code as plain Python (the same bits, tests/test_startup.py; 10-150 us
+        a call); the rest, and whatever CPython refuses (a division by zero), the compiled
+        kernel."""
+        c = np.empty(self.NCOEF)
+        p = np.asarray(p, dtype=float)
+        if self._py_coefficients < INTERPRETED_CALLS and not self.coefficients.signatures:
+            self._py_coefficients += 1
+            try:
+                self._plain("coefficients")(p.tolist(), c)
+            except (ArithmeticError, ValueError):
+                pass
+            else:
+                return c
+        self.coefficients(p, c)
+        return c
+
+    def response_grid(self, omega, p, c, u, y1, y0, y2) -> int:
+        """``frequency_response(omega, p, u, y1, y0, y2)`` given also c = ``coefficients(p)``:
+        the same bits.  For the first :data:`PY_BLOCKS` blocks of frequencies of a process
+        (unless ``frequency_response`` is compiled already) only its block solver
+        ``solve_sym_block`` is compiled: the loop over blocks, the force vector and the
+        partial-pivoting re-solves run as plain Python (:func:`.binding.interpreted` of
+        ``force_vector``, ``solve_lu``, ``output_phasors``; CPython's complex arithmetic is
+        Numba's), so a first answer does not wait for ``frequency_response`` to compile.
+        Returns the number of frequencies re-solved with pivoting."""
+        blocks = -(-omega.shape[0] // self.WBLOCK)
+        if (self._py_blocks + blocks <= PY_BLOCKS
+                and not self.frequency_response.signatures):
+            self._py_blocks += blocks
+            try:
+                return self._response_blocks(omega, c, u, y1, y0, y2)
+            except (ArithmeticError, ValueError):
+                pass
+        return self.frequency_response(omega, p, u, y1, y0, y2)
+
+    def _response_blocks(self, omega, c, u, y1, y0, y2) -> int:
+        """:func:`.frequency.frequency_sweep_set` (mode 0) with solve_sym_block compiled and
+        the rest as Python (:meth:`response_grid`)."""
+        nd, no, nl = self.NDOF, self.NOUTPUT, self.WBLOCK
+        c = np.ascontiguousarray(c, dtype=float)  # the kernel's own signature
+        cl = c.tolist()
+        b0 = [0j] * nd
+        self._plain("force_vector")(cl, np.asarray(u, complex).tolist(), b0)
+        b0a = np.array(b0, dtype=np.complex128)
+        nw = omega.shape[0]
+        nb = -(-nw // nl)
+        blk = np.zeros((2 + 5 * no) * nl)  # rows the lanes skip stay 0, as in the kernel
+        rows = blk.reshape(2 + 5 * no, nl)
+        out = np.empty((nb, 5 * no, nl))
+        lanes = np.arange(nl)
+        nfb = 0
+        for j in range(nb):
+            w0 = j * nl
+            m = min(nl, nw - w0)
+            rows[0] = omega[w0 + np.minimum(lanes, m - 1)]
+            self.solve_sym_block(c, b0a, blk)
+            for t in np.flatnonzero(~(rows[1, :m] <= self.PIVOT_GROWTH2)):
+                nfb += 1
+                x = [0j] * nd
+                self._plain("solve_lu")(float(omega[w0 + t]), cl, b0, {}, [0j] * nd, x)
+                z1, z0, z2 = [0j] * no, [0.0] * no, [0j] * no
+                self._plain("output_phasors")(cl, x, z1, z0, z2)
+                rows[2::5, t] = [z.real for z in z1]
+                rows[3::5, t] = [z.imag for z in z1]
+                rows[4::5, t] = z0
+                rows[5::5, t] = [z.real for z in z2]
+                rows[6::5, t] = [z.imag for z in z2]
+            out[j] = rows[2:]
+        flat = out.transpose(0, 2, 1).reshape(nb * nl, 5 * no)[:nw]  # column 5 o + r
+        y1.real[:], y1.imag[:], y0[:] = flat[:, 0::5], flat[:, 1::5], flat[:, 2::5]
+        y2.real[:], y2.imag[:] = flat[:, 3::5], flat[:, 4::5]
+        return nfb
 
     def dof_phasors(self, omega: float, p, c, u) -> np.ndarray:
         """``dof_response``'s DOF phasors x = kappa(omega)^-1 B u (NDOF,) complex for the
