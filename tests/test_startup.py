@@ -87,6 +87,18 @@ def test_family_parser_is_the_whole_parsers_subcommand():
                 == [(a.dest, a.default, a.choices) for a in sub(whole, name)._actions]), name
 
 
+def same_bits(a, b) -> bool:
+    """Equal to the bit, the sign of a zero included (it flips a phase of 180 deg to -180
+    deg): same dtype, shape, nan positions and bytes elsewhere (a nan's sign and payload,
+    which no output shows, may differ)."""
+    a, b = np.asarray(a), np.asarray(b)
+    if a.dtype != b.dtype or a.shape != b.shape:
+        return False
+    fa, fb = a.view(float) if a.dtype == complex else a, b.view(float) if b.dtype == complex else b
+    nan = np.isnan(fa)
+    return np.array_equal(nan, np.isnan(fb)) and fa[~nan].tobytes() == fb[~nan].tobytes()
+
+
 CLOSED_FORM_TOPOLOGIES = [t for t in activemount.available_topologies()
                           if activemount.kernels(t).HAS_CLOSED_FORM]
 
@@ -112,7 +124,7 @@ def test_interpreted_closed_form_is_bit_identical(topology):
             k.dof_response_closed_form(w, p, u, want)
             got = [0j] * k.NDOF
             solve(float(w), c.tolist(), u.tolist(), {}, got)
-            assert np.array_equal(np.array(got), want), (topology, f)
+            assert same_bits(np.array(got), want), (topology, f)
             n += 1
     assert n == 8 * freqs.size
 
@@ -204,7 +216,7 @@ def test_numba_power_is_numbas_literal_power():
                     plain(x, got)
                 continue
             plain(x, got)
-            assert np.array_equal(got, want, equal_nan=True), x
+            assert same_bits(got, want), x
             cpython_differs += abs(x) < 3.0 and x**2 != want[0]
     assert cpython_differs > 0
 
@@ -223,8 +235,8 @@ def test_interpreted_coefficients_are_bit_identical(topology):
         want, got = np.empty(k.NCOEF), np.empty(k.NCOEF)
         k.coefficients(p, want)
         plain(p.tolist(), got)
-        assert np.array_equal(got, want)
-        assert np.array_equal(m.coefficients, want)
+        assert same_bits(got, want)
+        assert same_bits(m.coefficients, want)
 
 
 COEFFICIENTS_PROBE = r"""
@@ -243,7 +255,8 @@ got = k.coefficient_vector(p)
 assert k.coefficients.signatures
 want = np.empty(k.NCOEF)
 k.coefficients(p, want)
-assert np.array_equal(got, want, equal_nan=True)
+assert np.array_equal(np.isnan(got), np.isnan(want))
+assert got[~np.isnan(got)].tobytes() == want[~np.isnan(want)].tobytes()
 print(int(np.all(np.isfinite(got))), k._py_coefficients)
 """
 
@@ -273,7 +286,7 @@ def test_interpreted_coefficient_jacobian_is_bit_identical():
         want, got = np.empty((k.NPARAM, k.NCOEF)), np.empty((k.NPARAM, k.NCOEF))
         k.coefficient_jacobian(p, want)
         plain(p.tolist(), got)
-        assert np.array_equal(got, want)
+        assert same_bits(got, want)
 
 
 @pytest.mark.parametrize("topology", activemount.available_topologies())
@@ -326,7 +339,7 @@ def test_response_grid_python_blocks_then_compiled():
     k.response_grid(omega, p, c, u, *then)
     assert k.frequency_response.signatures and k._py_blocks == PY_BLOCKS - 3
     for a, b in zip(first, then, strict=True):
-        assert np.array_equal(a, b)
+        assert same_bits(a, b)
 
 
 def _assert_blocks_equal_kernel(k, omega, p, c, u) -> int:
@@ -336,5 +349,5 @@ def _assert_blocks_equal_kernel(k, omega, p, c, u) -> int:
     nfb = k.frequency_response(omega, p, u, *want)
     assert k._response_blocks(omega, c, u, *got) == nfb
     for g, w in zip(got, want, strict=True):
-        assert np.array_equal(g, w)
+        assert same_bits(g, w)
     return nfb

@@ -42,6 +42,10 @@ INTERPRETED_CALLS = 1000
 #: Python loop around the compiled block solver (10-30 us a block, measured) before it compiles
 #: ``frequency_response`` (1.5-2 s; loading it from the cache takes 25 ms): 16384 frequencies
 PY_BLOCKS = 1024
+#: CPython's float-complex arithmetic is Numba's (the real operand made complex: x (a + bi) =
+#: (x a - 0 b) + (x b + 0 a) i, as tests/test_startup.py checks bit for bit); from 3.14 CPython
+#: computes x a + x b i, so kernels are not run as Python there
+PLAIN_IS_NUMBA = sys.version_info < (3, 14)
 _SOURCES = tuple(sorted(Path(__file__).parent.glob("*.py")))
 
 
@@ -147,7 +151,7 @@ class KernelSet:
         # the closed form where the topology has one, else numeric elimination
         for n in _SOLVES:
             setattr(self, n, bound[n + (_CLOSED if closed else "_numeric")])
-        self._solve_py = interpreted(module.closed_form_solve) if closed else None
+        self._closed = closed
         self._py_calls = 0
         self._py = {}
         self._py_coefficients = 0
@@ -189,7 +193,7 @@ class KernelSet:
         Numba's), so a first answer does not wait for ``frequency_response`` to compile.
         Returns the number of frequencies re-solved with pivoting."""
         blocks = -(-omega.shape[0] // self.WBLOCK)
-        if (self._py_blocks + blocks <= PY_BLOCKS
+        if (PLAIN_IS_NUMBA and self._py_blocks + blocks <= PY_BLOCKS
                 and not self.frequency_response.signatures):
             self._py_blocks += blocks
             try:
@@ -247,14 +251,14 @@ class KernelSet:
         overflow), the compiled ``dof_response``.
         """
         out = np.empty(self.NDOF, dtype=np.complex128)
-        if (self._solve_py is not None and self._py_calls < INTERPRETED_CALLS
+        if (self._closed and PLAIN_IS_NUMBA and self._py_calls < INTERPRETED_CALLS
                 and not self.dof_response.signatures):
             self._py_calls += 1
             x = [0j] * self.NDOF
             try:
-                self._solve_py(float(omega), np.asarray(c, float).tolist(),
-                               np.asarray(u, complex).tolist(), {}, x)
-            except ArithmeticError:
+                self._plain("closed_form_solve")(float(omega), np.asarray(c, float).tolist(),
+                                                 np.asarray(u, complex).tolist(), {}, x)
+            except (ArithmeticError, ValueError):
                 pass
             else:
                 out[:] = x

@@ -17,6 +17,7 @@ each other's cached machine code.
 
 from __future__ import annotations
 
+import dis
 import hashlib
 import linecache
 import re
@@ -24,6 +25,7 @@ import textwrap
 import types
 from pathlib import Path
 
+import numpy as np
 from numba import njit
 
 FAST = {"reassoc", "contract", "nsz", "arcp"}  # time stepping: reassociation is harmless
@@ -125,13 +127,16 @@ _LITERAL_POWER = re.compile(r"\*\*\s*(?:(-\s*)?(\d+)(?![\w.])|\(\s*(-)\s*(\d+)\s
 def _literal_powers_as_products(py) -> types.CodeType:
     """``py``'s code with every ``a ** <literal int>`` computed by :func:`numba_power`: its
     source with the exponent made a :class:`_Power` constant (``a ** _power_2_``: same parse,
-    the base is untouched), recompiled, or its own code where it has no such power (or no
-    source lines, or a closure).  Globals ``_power_<n>_`` hold the exponents."""
+    the base is untouched), recompiled, or its own code where it has no such power.
+    ``ValueError`` where it has a power but no source lines (or a closure).  Globals
+    ``_power_<n>_`` hold the exponents."""
     code = py.__code__
+    if not _has_power(code):
+        return code
     lines = linecache.getlines(code.co_filename)
     last = max((p[1] for p in code.co_positions() if p[1] is not None), default=0)
     if py.__closure__ or not lines or last > len(lines):
-        return code
+        raise ValueError(f"{py.__qualname__}: no source to run its powers as Numba does")
     first = code.co_firstlineno
     src = "".join(lines[first - 1:last])
     exponents = set()
@@ -150,6 +155,12 @@ def _literal_powers_as_products(py) -> types.CodeType:
         return code
     return next(c for c in module.co_consts
                 if isinstance(c, types.CodeType) and c.co_name == code.co_name)
+
+
+def _has_power(code) -> bool:
+    """Whether ``code`` computes a ``**`` (CPython 3.11+ ``BINARY_OP`` 8 or its in-place 21)."""
+    ops = np.frombuffer(code.co_code, dtype=np.uint8).reshape(-1, 2)  # (opcode, arg) units
+    return bool(np.any((ops[:, 0] == dis.opmap["BINARY_OP"]) & np.isin(ops[:, 1], (8, 21))))
 
 
 def _power_name(n: int) -> str:
