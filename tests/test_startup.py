@@ -181,10 +181,12 @@ def test_sampled_sines_are_the_signal_values():
 
 
 def test_numba_power_is_numbas_literal_power():
-    """A real base to a literal integer power run as plain Python (:func:`interpreted`
-    rewrites ``x**n`` to :func:`numba_power`) gives Numba's compiled bits: the unrolled
-    product of squares, inverted for n < 0; CPython's own ``x**2`` (C ``pow``) differs from
-    it in the last bit for some of these x, so the rewrite is what makes them equal."""
+    """A real base to a literal power run as plain Python (:func:`interpreted` rewrites
+    ``x**n`` to :func:`numba_power`) gives Numba's compiled bits: integer n the unrolled
+    product of squares, inverted for n < 0, and the float exponents LLVM simplifies (2.0,
+    -1.0, 0.5) as it does, any other float exponent as C pow; CPython's own ``x**2`` (C
+    ``pow``) differs from it in the last bit for some of these x, so the rewrite is what
+    makes them equal."""
     from numba import njit
 
     def powers(x, out):
@@ -196,6 +198,8 @@ def test_numba_power_is_numbas_literal_power():
         out[5] = -x**4 + (x + 1.0)**2
         out[6] = x**0
         out[7] = x**7
+        out[8] = x**(2) * x ** (-3) - x**2.0
+        out[9] = x**-1.0 + x**0.5 - abs(x)**(-0.5) + x**3.0 + abs(x)**1.5
 
     compiled = njit(error_model="numpy")(powers)
     plain = interpreted(compiled)
@@ -205,19 +209,25 @@ def test_numba_power_is_numbas_literal_power():
                          np.exp(rng.uniform(-700.0, 700.0, 2000)) * rng.choice([-1, 1], 2000),
                          [5e-324, -2.5e-310, 1e155, 1e-155, 1.0, -1.0, 0.5, np.inf, -np.inf,
                           np.nan]])
-    want, got = np.empty(8), np.empty(8)
-    cpython_differs = 0
+    want, got = np.empty(10), np.empty(10)
+    cpython_differs = compared = 0
     with np.errstate(all="ignore"):
         for x in xs.tolist():
             try:
                 compiled(x, want)
+                raised = False
             except ZeroDivisionError:  # 0**(-n): Numba's inversion raises too
-                with pytest.raises(ZeroDivisionError):
-                    plain(x, got)
+                raised = True
+            try:
+                plain(x, got)
+            except ArithmeticError:  # where the kernel raised or returned inf/nan
+                assert raised or not np.all(np.isfinite(want)), x
                 continue
-            plain(x, got)
+            assert not raised, x
             assert same_bits(got, want), x
+            compared += 1
             cpython_differs += abs(x) < 3.0 and x**2 != want[0]
+    assert compared > 4500  # the 4000 in (-3, 3) and most of the rest
     assert cpython_differs > 0
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import dis
 import hashlib
 import linecache
+import math
 import re
 import textwrap
 import types
@@ -72,45 +73,58 @@ def interpreted(fn):
     For the generated straight-line code this is the same arithmetic as the compiled kernel
     when it is given Python floats, complexes, lists and dicts, or float64 arrays (CPython's
     complex product, quotient and ``z**2`` are the ones Numba lowers, no fastmath): bit-identical
-    results, checked in tests/test_startup.py.  A real base to a literal integer power
-    (``x**2``, ``x**(-2)``) is rewritten to Numba's unrolled product (:func:`numba_power`):
-    CPython's ``pow(x, 2.0)`` differs from ``x*x`` in the last bit for about 1 in 1200 x.
-    CPython raises ``ArithmeticError`` (division by zero, overflow in ``**``) where the kernel
-    returns inf or nan, and ``ValueError`` for a negative base to a fractional power.
+    results, checked in tests/test_startup.py.  A real base to a literal power (``x**2``,
+    ``x**(-2)``, ``x**2.0``, ``x**0.5``) is rewritten to what the kernel computes
+    (:func:`numba_power`): CPython's ``pow(x, 2.0)`` differs from Numba's ``x*x`` in the last
+    bit for about 1 in 1200 x.  CPython raises ``ArithmeticError`` (division by zero,
+    overflow) where the kernel returns inf or nan, and ``ValueError`` for a negative base to
+    a fractional literal power; ``ValueError`` too for a function with a literal power but no
+    source to rewrite.
     """
     py = getattr(fn, "py_func", fn)
     glob = dict(py.__globals__)
     for name in py.__code__.co_names:
         if hasattr(glob.get(name), "py_func"):
             glob[name] = interpreted(glob[name])
-    code = _literal_powers_as_products(py)
-    for name in code.co_names:
-        if name.startswith("_power_") and name not in glob:
-            n = name[7:-1]
-            glob[name] = _Power(-int(n[1:]) if n[0] == "m" else int(n))
+    code, powers = _literal_powers_rewritten(py)
+    glob.update(powers)
     return types.FunctionType(code, glob, py.__name__, py.__defaults__, py.__closure__)
 
 
 class _Power:
-    """A literal integer exponent that a real base defers to: ``x ** _Power(2)`` is
+    """A literal exponent that a real base defers to: ``x ** _Power(2)`` is
     :func:`numba_power` ``(x, 2)`` (``float.__pow__`` refuses the object, so Python calls
     ``__rpow__``; numpy scalars defer through ``__array_ufunc__ = None``)."""
 
     __array_ufunc__ = None
 
-    def __init__(self, n: int):
+    def __init__(self, n):
         self.n = n
 
     def __rpow__(self, x):
         return numba_power(x, self.n)
 
 
-def numba_power(x, n: int):
-    """``x ** n`` for a literal integer n as Numba compiles it for a real x: the product of
-    repeated squares, lowest bit first (``numba.cpython.numbers.static_power_impl``), inverted
-    for n < 0; any other x (complex, integer) by CPython's ``**``."""
+def numba_power(x, n):
+    """``x ** n`` for a literal exponent n as the compiled kernel computes it for a real x.
+
+    An integer n: the product of repeated squares, lowest bit first, inverted for n < 0
+    (``numba.cpython.numbers.static_power_impl``).  A float n calls ``llvm.pow``, which LLVM
+    simplifies exactly for 2.0 (x*x), -1.0 (1/x) and 0.5 (|sqrt(x)|, inf at -inf); any other
+    float n is C ``pow`` (``math.pow``: ``ValueError`` for a negative x and a fractional n,
+    where ``**`` would give a complex and the kernel nan; ``OverflowError`` where the kernel
+    gives inf).  Any other x (complex, integer): CPython's ``**``.
+    """
     if not isinstance(x, float):  # numpy.float64 is a float
         return x ** n
+    if isinstance(n, float):
+        if n == 2.0:
+            return x * x
+        if n == -1.0:
+            return 1.0 / x
+        if n == 0.5:
+            return math.inf if x == -math.inf else abs(math.sqrt(x)) if x >= 0 else math.nan
+        return math.pow(x, n)  # a ValueError, not CPython's complex, for a negative x
     r, e = 1.0, abs(n)
     while e:
         if e & 1:
@@ -120,51 +134,50 @@ def numba_power(x, n: int):
     return 1.0 / r if n < 0 else r
 
 
-#: ``** 2``, ``**(-2)``, ``** -2``: a literal integer exponent (not ``**2.5``, ``**2j``, ``**(-2 + a)``)
-_LITERAL_POWER = re.compile(r"\*\*\s*(?:(-\s*)?(\d+)(?![\w.])|\(\s*(-)\s*(\d+)\s*\))")
+#: a literal exponent: ``** 2``, ``**(-2)``, ``** -2``, ``**(2)``, ``**2.0``, ``**(-1.0)``
+#: (not ``**2j``, ``**2e3``, ``**(-2 + a)``)
+_LITERAL_POWER = re.compile(r"\*\*\s*(?:(-\s*)?(\d+(?:\.\d*)?)(?![\w.])"
+                            r"|\(\s*(-?)\s*(\d+(?:\.\d*)?)\s*\))")
 
 
-def _literal_powers_as_products(py) -> types.CodeType:
-    """``py``'s code with every ``a ** <literal int>`` computed by :func:`numba_power`: its
-    source with the exponent made a :class:`_Power` constant (``a ** _power_2_``: same parse,
-    the base is untouched), recompiled, or its own code where it has no such power.
-    ``ValueError`` where it has a power but no source lines (or a closure).  Globals
-    ``_power_<n>_`` hold the exponents."""
+def _literal_powers_rewritten(py) -> tuple:
+    """(code, {global name: :class:`_Power`}): ``py``'s code with every literal power of
+    :func:`numba_power` computed by it (its source with the exponent made a ``_Power``
+    global, ``a ** _power_2_``: the same parse, the base untouched, recompiled), or its own
+    code where it has none.  ``ValueError`` where it has a power but no source lines (or a
+    closure)."""
     code = py.__code__
     if not _has_power(code):
-        return code
+        return code, {}
     lines = linecache.getlines(code.co_filename)
     last = max((p[1] for p in code.co_positions() if p[1] is not None), default=0)
     if py.__closure__ or not lines or last > len(lines):
         raise ValueError(f"{py.__qualname__}: no source to run its powers as Numba does")
     first = code.co_firstlineno
-    src = "".join(lines[first - 1:last])
-    exponents = set()
+    powers = {}
 
     def name(m):
-        n = -int(m[4]) if m[4] else -int(m[2]) if m[1] else int(m[2])
-        exponents.add(n)
-        return f"**{_power_name(n)}"
+        sign, digits = (m[3], m[4]) if m[4] else (m[1], m[2])
+        n = (float if "." in digits else int)(digits) * (-1 if sign else 1)
+        key = f"_power_{'f' if isinstance(n, float) else ''}{repr(n).replace('-', 'm')}_"
+        powers[key.replace(".", "p")] = _Power(n)
+        return f"**{key.replace('.', 'p')}"
 
-    new = _LITERAL_POWER.sub(name, src)
-    if not exponents:
-        return code
+    src = _LITERAL_POWER.sub(name, "".join(lines[first - 1:last]))
+    if not powers:
+        return code, {}
     try:
-        module = compile("\n" * (first - 1) + textwrap.dedent(new), code.co_filename, "exec")
-    except SyntaxError:
-        return code
+        module = compile("\n" * (first - 1) + textwrap.dedent(src), code.co_filename, "exec")
+    except SyntaxError as err:
+        raise ValueError(f"{py.__qualname__}: its powers cannot be rewritten ({err})") from err
     return next(c for c in module.co_consts
-                if isinstance(c, types.CodeType) and c.co_name == code.co_name)
+                if isinstance(c, types.CodeType) and c.co_name == code.co_name), powers
 
 
 def _has_power(code) -> bool:
     """Whether ``code`` computes a ``**`` (CPython 3.11+ ``BINARY_OP`` 8 or its in-place 21)."""
     ops = np.frombuffer(code.co_code, dtype=np.uint8).reshape(-1, 2)  # (opcode, arg) units
     return bool(np.any((ops[:, 0] == dis.opmap["BINARY_OP"]) & np.isin(ops[:, 1], (8, 21))))
-
-
-def _power_name(n: int) -> str:
-    return f"_power_{'m' if n < 0 else ''}{abs(n)}_"
 
 
 def bind(functions: dict, namespace: dict, tag: str, *, variants: dict | None = None,
