@@ -17,6 +17,7 @@ import argparse
 import dataclasses
 import difflib
 import hashlib
+import importlib.util
 import json
 import keyword
 import math
@@ -42,8 +43,13 @@ GENERATED_DIR = ROOT / "generated"
 KERNEL_TEMPLATE = "kernels.py.j2"
 MACRO_TEMPLATE = "macros.j2"
 INDEX_TEMPLATE = "index.py.j2"
+#: runtime module of the small helpers generated code calls (imported by name, and part of
+#: the derivation hash: a changed helper rewrites the modules that inline it)
+RUNTIME_HELPERS = "activemount._kernels.helpers"
+HELPER_NAMES = (*lanes.PAIR_HELPERS, "add_square_upper", "add_sym_outer_upper")
 RESERVED = {"p", "c", "u", "x", "adj", "omega", "w2", "det", "inv_det", "out", "np", "njit",
-            "prange", "complex", "acc", "y0", "y1", "y2", "params", "s", "w", "i", "j", "k"}
+            "prange", "complex", "acc", "y0", "y1", "y2", "params", "s", "w", "i", "j", "k",
+            *lanes.PAIR_HELPERS, "add_square_upper", "add_sym_outer_upper"}
 RESERVED_PATTERN = re.compile(r"^((kap|mnr|cse)_\d.*|b\d+|OFF_.*|N[A-Z]+)$")
 #: the header line naming the SymPy version; ignored by the staleness check (see stale_files)
 SYMPY_LINE = re.compile(r"^(# Derived with SymPy ).*$", re.MULTILINE)
@@ -139,10 +145,16 @@ class KernelSpec:
     #: ``base`` topology and the functions imported from its module (derived code identical)
     base: str = ""
     shared: tuple[Function, ...] = ()
+    #: names imported from RUNTIME_HELPERS (those ``functions`` call)
+    helpers: tuple[str, ...] = ()
 
     @property
     def base_module(self) -> str:
         return module_name(self.base)
+
+    @property
+    def helper_module(self) -> str:
+        return RUNTIME_HELPERS
 
     @property
     def shared_names(self) -> str:
@@ -368,17 +380,17 @@ def _needed(repl, exprs) -> list:
     return out[::-1]
 
 
-def _straight_line(model, cse, keep) -> tuple[tuple[Line, ...], tuple[Line, ...], list]:
+def _straight_line(model, cse, keep, extra=()) -> tuple[tuple[Line, ...], tuple[Line, ...], list]:
     """Inputs, CSE terms and reduced expressions of the entries where ``keep``.
 
     ``cse`` is ``sympy.cse`` over all entries of c (or dc/dp), so every kernel evaluates an
     entry with the same floating-point operations; each emits only the terms its kept
-    entries need.
+    entries need.  The inputs cover ``extra`` expressions too (printed by the caller).
     """
     repl, reduced = cse
     kept = [e for e, k in zip(reduced, keep, strict=True) if k]
     repl = _needed(repl, kept)
-    return (_parameter_inputs(model, [v for _, v in repl] + kept),
+    return (_parameter_inputs(model, [v for _, v in repl] + kept + list(extra)),
             tuple(Line(str(s), code(v)) for s, v in repl), kept)
 
 
@@ -438,6 +450,114 @@ def _coefficients(model: SymbolicModel, layout: _Layout) -> tuple[Function, Func
     return tuple(out)
 
 
+@dataclass(frozen=True)
+class _Outer:
+    """``dc[row, block] +=`` the upper triangle of u u^T (``u == v``) or of u v^T + v u^T, on
+    the DOFs ``cols``: one helper call."""
+
+    row: int
+    start: int  # OFF_C or OFF_K
+    cols: tuple  # ascending
+    u: tuple  # SymPy expressions, one per column
+    v: tuple
+    comment: str
+
+    def line(self, n: int) -> Line:
+        def literal(items):  # one line; floats throughout (a homogeneous tuple)
+            items = [repr(float(x)) if x.is_Rational else code(x) for x in items]
+            return "(" + ", ".join(items) + ("," if len(items) == 1 else "") + ")"
+
+        cols = "(" + ", ".join(map(str, self.cols)) + ("," if len(self.cols) == 1 else "") + ")"
+        args = literal(self.u) if self.u == self.v else f"{literal(self.u)}, {literal(self.v)}"
+        name = "add_square_upper" if self.u == self.v else "add_sym_outer_upper"
+        return Line("", f"{name}(dc, {self.row}, {self.start}, {n}, {cols}, {args})",
+                    self.comment)
+
+
+def _outer_segments(model: SymbolicModel, layout: _Layout, explicit) -> dict:
+    """{(param index, block start): [_Outer, ...]} for the explicit C and K segments of dc/dp
+    written as sums of outer products of the elements' deflection maps, checked against the
+    derived entries.
+
+    K = sum D^T R^T k R D over the elements (derivation/model.py); with k diagonal and
+    w_x = (R D)[x, :] the deflection along the element's axis x per unit DOF,
+    K = sum k_x w_x w_x^T.  So dK/dp is sum w_x w_x^T over the (element, axis) pairs whose
+    stiffness is p (p entering no geometry), and sum k_x (w_x' w_x^T + w_x w_x'^T), with
+    w_x' = dw_x/dp, for a position p (entering no k); the same for C with the dampings.
+    The segment is taken when those products fill exactly its non-zero upper-triangle
+    entries and agree with them at a seeded random point (relative 1e-12 of the segment's
+    scale: the same polynomials expanded, summed in another order); otherwise its entries
+    stay explicit.
+    """
+    n, off, terms = model.n, layout.off, model.element_terms
+    segments: dict = {}
+    for pi, ci, e in explicit:
+        for key in ("C", "K"):
+            if off[key] <= ci < off[key] + n * n and not layout.mirrored(ci):
+                segments.setdefault((pi, key), []).append((ci, e))
+    rng = __import__("random").Random(0)
+    point = {s: sp.Float(rng.uniform(0.5, 1.5)) for s in model.params}
+    names = list(model.topology.parameters)
+    out = {}
+    for (pi, key), seg in segments.items():
+        sym, outers = model.params[pi], []
+        for t in terms:
+            local = t.k if key == "K" else t.c
+            R = t.R if t.R is not None else sp.eye(3)
+            in_local = sym in local.free_symbols
+            in_geometry = sym in t.D.free_symbols | R.free_symbols
+            if not (in_local or in_geometry):
+                continue
+            if (in_local and in_geometry) or any(local[i, j] != 0 for i in range(3)
+                                                 for j in range(3) if i != j):
+                outers = None
+                break
+            for x in range(3):
+                w = [sp.expand(sum((R[x, m] * t.D[m, c] for m in range(3)), sp.S.Zero))
+                     for c in range(len(t.cols))]
+                if in_local:
+                    if local[x, x].diff(sym) == 0:
+                        continue
+                    if local[x, x].diff(sym) != 1:
+                        outers = None
+                        break
+                    keep = [c for c, v in enumerate(w) if v != 0]
+                    u = v = tuple(w[c] for c in keep)
+                    what = (f"d {key} / d {names[pi]} += w w^T, w the deflection of {t.name} "
+                            f"along its {'xyz'[x]} axis per unit DOF")
+                else:
+                    dw = [sp.expand(v.diff(sym)) for v in w]
+                    if local[x, x] == 0 or all(v == 0 for v in dw):
+                        continue
+                    keep = [c for c in range(len(w)) if w[c] != 0 or dw[c] != 0]
+                    u = tuple(sp.expand(local[x, x] * dw[c]) for c in keep)
+                    v = tuple(w[c] for c in keep)
+                    what = (f"d {key} / d {names[pi]} += k (w' w^T + w w'^T), w the deflection "
+                            f"of {t.name} along its {'xyz'[x]} axis per unit DOF, w' = d w / "
+                            f"d {names[pi]}, k its {'stiffness' if key == 'K' else 'damping'}")
+                outers.append(_Outer(pi, off[key], tuple(t.cols[c] for c in keep), u, v, what))
+            if outers is None:
+                break
+        if not outers:
+            continue
+        expected: dict = {}
+        for o in outers:
+            for a, ca in enumerate(o.cols):
+                for b in range(a, len(o.cols)):
+                    ci = off[key] + ca * n + o.cols[b]
+                    term = o.u[a] * o.v[b] if o.u == o.v else o.u[a] * o.v[b] + o.v[a] * o.u[b]
+                    expected[ci] = expected.get(ci, sp.S.Zero) + term
+        expected = {ci: e for ci, e in expected.items() if sp.expand(e) != 0}
+        if set(expected) != {ci for ci, _ in seg}:
+            continue
+        values = [(complex(sp.N(e.xreplace(point))), complex(sp.N(expected[ci].xreplace(point))))
+                  for ci, e in seg]
+        scale = max(abs(b) for _, b in values) + 1e-300
+        if all(abs(a - b) <= 1e-12 * scale for a, b in values):
+            out[pi, off[key]] = outers
+    return out
+
+
 def _coefficient_jacobian(model: SymbolicModel, layout: _Layout, entries
                           ) -> tuple[Function, Function]:
     """dc/dp of :func:`_coefficients`, differentiated symbolically (derivation/sensitivity.py):
@@ -451,11 +571,23 @@ def _coefficient_jacobian(model: SymbolicModel, layout: _Layout, entries
     for name, dyn in (("coefficient_jacobian_mck", True), ("coefficient_jacobian", False)):
         explicit, copies = split_repeated_segments(
             [en for en in entries if (en[1] < layout.off["B"]) == dyn], layout.blocks)
-        keep = {(pi, ci) for pi, ci, _ in explicit if not layout.mirrored(ci)}
-        inputs, terms, kept = _straight_line(model, cse, [en[:2] in keep for en in entries])
-        lines = tuple(Line(f"dc[{pi}, {ci}]", code(e), f"d {labels[ci]} / d {names[pi]}")
-                      for (pi, ci, _), e in zip([en for en in entries if en[:2] in keep], kept,
-                                                strict=True))
+        outer = _outer_segments(model, layout, explicit) if dyn else {}
+        n, starts = model.n, sorted({start for _, start in outer})
+
+        def segment(ci, n=n, starts=starts):
+            return next((s for s in starts if s <= ci < s + n * n), None)
+
+        keep = {(pi, ci) for pi, ci, _ in explicit if not layout.mirrored(ci)
+                and (pi, segment(ci)) not in outer}
+        inputs, terms, kept = _straight_line(model, cse, [en[:2] in keep for en in entries],
+                                             [v for os in outer.values() for o in os
+                                              for v in o.u + o.v])
+        placed = [((pi, ci), Line(f"dc[{pi}, {ci}]", code(e), f"d {labels[ci]} / d {names[pi]}"))
+                  for (pi, ci, _), e in zip([en for en in entries if en[:2] in keep], kept,
+                                            strict=True)]
+        placed += [((o.row, o.start, i), o.line(n)) for os in outer.values()
+                   for i, o in enumerate(os)]  # a segment's calls where its entries stood
+        lines = tuple(line for _, line in sorted(placed, key=lambda item: item[0]))
         lines += layout.mirror_lines("dc[:, ", dyn) + tuple(
             Line(f"dc[{cp.row}, {cp.start}:{cp.stop}]",
                  f"dc[{cp.src_row}, {cp.src_start}:{cp.src_start + cp.stop - cp.start}]",
@@ -468,7 +600,8 @@ def _coefficient_jacobian(model: SymbolicModel, layout: _Layout, entries
                      Line("", "coefficient_jacobian_mck(p, dc)", "columns of M, C, K")) + lines
         out.append(Function(
             name, ("p", "dc"),
-            "Fill the M, C and K columns of dc = dc/dp (see `coefficient_jacobian`)." if dyn
+            "Fill the M, C and K columns of dc = dc/dp, dc zeroed by the caller (see "
+            "`coefficient_jacobian`)." if dyn
             else "Fill dc with dc/dp, the derivative of the coefficient vector of "
                  "`coefficients`.",
             (_P_DOC,
@@ -511,29 +644,30 @@ def _geometry(model: SymbolicModel) -> tuple[Section, Function]:
         Constant("NGEOMETRY", repr(3 * len(points) + 9 * len(topo.elements) + 3 * len(inputs)),
                  "geometry(p, g): offsets (NPOINT, 3), axes (NELEMENT, 3, 3), loads (NINPUT, 3)"),
     )
-    outs = []
+    values = []  # (index in g, expression, label)
     for i, pt in enumerate(points):
-        outs += [Line(f"g[{3 * i + j}]", code(x), f"{pt.name}.{'xyz'[j]}")
-                 for j, x in enumerate(pt.r)]
+        values += [(3 * i + j, x, f"{pt.name}.{'xyz'[j]}") for j, x in enumerate(pt.r)]
     base = 3 * len(points)
     for i, e in enumerate(topo.elements):
         R = e.R if e.R is not None else sp.eye(3)
-        outs += [Line(f"g[{base + 9 * i + 3 * r + j}]", code(R[r, j]), f"{e.name} axes[{r}, {j}]")
-                 for r in range(3) for j in range(3)]
+        values += [(base + 9 * i + 3 * r + j, R[r, j], f"{e.name} axes[{r}, {j}]")
+                   for r in range(3) for j in range(3)]
     base += 9 * len(topo.elements)
     for i, ld in enumerate(inputs):
-        outs += [Line(f"g[{base + 3 * i + j}]", code(x), f"{ld.name} direction[{j}]")
-                 for j, x in enumerate(ld.vector or (0, 0, 0))]
+        values += [(base + 3 * i + j, x, f"{ld.name} direction[{j}]")
+                   for j, x in enumerate(ld.vector or (0, 0, 0))]
+    values = [(idx, sp.sympify(x), label) for idx, x, label in values]
+    values = [v for v in values if v[1] != 0]  # g[:] = 0.0 has written the zeros
+    outs = [Line(f"g[{idx}]", code(x), label) for idx, x, label in values]
     fn = Function(
         "geometry", ("p", "g"),
         "Fill g with the point offsets from their bodies' centres of gravity, the element "
         "axes and the load directions (for sketches).",
-        (("p", "(NPARAM,) float64, SI: the parameters in PARAM_NAMES order"),
+        (_P_DOC,
          ("g", "(NGEOMETRY,) float64, filled: POINT_NAMES offsets [m], ELEMENT_NAMES axes "
                "(rows x, y, z), INPUT_NAMES directions (0 for a generalised force)")),
-        inputs=tuple(Line(name, f"p[{i}]", _comment(kind))
-                     for i, (name, kind) in enumerate(topo.parameters.items())),
-        outputs=(Line("g[:]", "0.0"), *outs))
+        inputs=_parameter_inputs(model, [x for _, x, _ in values]),
+        outputs=(Line("g[:]", "0.0", "structural zeros"), *outs))
     return Section("geometry for sketches (plots.topology_sketch)", consts), fn
 
 
@@ -667,8 +801,8 @@ def _sweep_lanes(model: SymbolicModel, layout: _Layout, columns) -> tuple[Functi
         "arithmetic.",
         (k_doc,
          ("x", "tuple from sweep_solve_lane: growth, then Re and Im of every DOF phasor"),
-         ("blk", "((2 + 5 NOUTPUT) WBLOCK,) float64 block: blk[r WBLOCK + t] is row r of lane "
-                 "t; rows 2 + 5 o ... 6 + 5 o filled with Re y1, Im y1, y0, Re y2, Im y2 of "
+         ("blk", "(NBLOCK,) float64 block: blk[r WBLOCK + t] is row r of lane t; rows "
+                 "BLOCK_HEAD + BLOCK_STRIDE o ... + 4 filled with Re y1, Im y1, y0, Re y2, Im y2 of "
                  "output o (rows that are structurally zero are left alone)"),
          ("t", "int, the lane")),
         inputs=(unpack, Line(_tuple(xnames), "x")),
@@ -765,20 +899,37 @@ def kernel_spec(model: SymbolicModel, base: KernelSpec | None = None) -> KernelS
                              f"{topo.description}."),
         sympy_version=sp.__version__, derivation_hash="",
         sections=(*_sections(model, layout, columns, len(sens)), Section(
-            "frequency sweep: lanes per block of sweep_solve_lane / output_phasors_lane",
-            (Constant("WBLOCK", repr(lanes.WBLOCK)),)), geo_section),
+            "frequency sweep: the block array of sweep_solve_lane / output_phasors_lane, "
+            "blk[r WBLOCK + t] is row r of lane t", (
+                Constant("WBLOCK", repr(lanes.WBLOCK), "lanes (frequencies) per block"),
+                Constant("BLOCK_HEAD", repr(lanes.BLOCK_HEAD),
+                         "rows before the outputs': 0 the frequencies, 1 the growth"),
+                Constant("BLOCK_STRIDE", repr(lanes.BLOCK_STRIDE),
+                         "rows per output o from row BLOCK_HEAD + BLOCK_STRIDE o: Re y1, "
+                         "Im y1, y0, Re y2, Im y2"),
+                Constant("NBLOCK", repr((lanes.BLOCK_HEAD + lanes.BLOCK_STRIDE
+                                         * len(model.output_names)) * lanes.WBLOCK),
+                         "length of the block array"))), geo_section),
         functions=functions)
     if base is not None:
         theirs = set(base.functions)
         spec = dataclasses.replace(
             spec, base=base.topology, functions=tuple(f for f in functions if f not in theirs),
             shared=tuple(f for f in functions if f in theirs))
+    spec = dataclasses.replace(spec, helpers=_helpers_called(spec.functions))
     h = derivation_hash(spec)
     ident = spec.sections[0]
     sections = (Section(ident.title, ident.constants[:2] + (Constant("DERIVATION_HASH",
                                                                      repr(h)),)),
                 *spec.sections[1:])
     return dataclasses.replace(spec, derivation_hash=h, sections=sections)
+
+
+def _helpers_called(functions) -> tuple[str, ...]:
+    """The RUNTIME_HELPERS names that the lines of ``functions`` call, sorted."""
+    text = "\n".join(ln.expr for fn in functions
+                     for ln in fn.inputs + fn.intermediates + fn.outputs)
+    return tuple(sorted(h for h in HELPER_NAMES if re.search(rf"\b{h}\(", text)))
 
 
 def derivation_hash(spec: KernelSpec) -> str:
@@ -793,6 +944,8 @@ def derivation_hash(spec: KernelSpec) -> str:
     h = hashlib.sha256(json.dumps(content, sort_keys=True).encode())
     for name in (KERNEL_TEMPLATE, MACRO_TEMPLATE):
         h.update((TEMPLATE_DIR / name).read_bytes())
+    if spec.helpers:
+        h.update(Path(importlib.util.find_spec(RUNTIME_HELPERS).origin).read_bytes())
     return h.hexdigest()
 
 

@@ -8,7 +8,13 @@ vector registers.
 
 This module works on the structural non-zero pattern only (which entries of K, M, C, B are
 symbolically zero, with the fill-in of the elimination), and returns the lines as
-``(target, expression, comment)`` triples; :mod:`.codegen` wraps them into functions.
+``(target, expression, comment)`` triples; :mod:`.codegen` wraps them into functions.  Every
+value is assigned once: an entry of kappa (or of b) is written when its row becomes the
+pivot row, as one expression holding all its updates, so an entry costs one line for its
+real and one for its imaginary part, however many pivots update it.  A reciprocal or product
+whose operands have both parts is one line, a call of a helper of
+``activemount._kernels.helpers`` (``cinv``, ``cmul``: inlined, the same real operations); with
+a structurally zero part it is written out in real arithmetic, its zero terms dropped.
 
 Algorithm (the same as the runtime's former loop version): kappa = K - w^2 M + i w C is
 complex symmetric, so Gaussian elimination without pivoting works on its upper triangle only.
@@ -28,18 +34,38 @@ from dataclasses import dataclass
 WBLOCK = 16
 #: rows of the block array before the outputs' rows: the frequencies, the growth
 BLOCK_HEAD = 2
+#: rows of the block array per output: Re y1, Im y1, y0, Re y2, Im y2 (rows BLOCK_HEAD +
+#: BLOCK_STRIDE o ... + 4 of output o); a generated module exports both, with WBLOCK
+BLOCK_STRIDE = 5
+#: the helpers of ``activemount._kernels.helpers`` the emitted lines may call
+PAIR_HELPERS = ("cinv", "cmul")
 
 
 @dataclass
 class _C:
-    """A complex value as the names of its real and imaginary parts (None: structural 0)."""
+    """A complex value as the names of its real and imaginary parts (None: structural 0).
+
+    ``pending`` holds the (re, im) expressions of a value updated but not yet written: the
+    updates of an entry accumulate into one expression, written once, when a later step
+    first reads the entry (see :func:`solve_lines`).
+    """
 
     re: str | None
     im: str | None
+    pending: tuple | None = None
 
     @property
     def zero(self) -> bool:
         return self.re is None and self.im is None
+
+    @property
+    def full(self) -> bool:
+        """Both parts structurally non-zero."""
+        return self.re is not None and self.im is not None
+
+    @property
+    def parts(self) -> str:
+        return f"{self.re}, {self.im}"
 
 
 def _sum(terms) -> str | None:
@@ -124,8 +150,11 @@ def solve_lines(n, k_nz, m_nz, c_nz, force_rows, off_k, off_m, off_c, consts):
             elif mm:
                 re = f"-w2 * {mm}"
             im = c_nz(i, j) and f"w * {consts.get(f'C_{i}_{j}', f'c[{off_c + i * n + j}]')}"
-            a[i, j] = _C(f"ar_{i}_{j}" if re else None, f"ai_{i}_{j}" if im else None)
-            if re:
+            if re == kk:  # Re kappa[i, j] is K[i, j] itself
+                a[i, j] = _C(kk, f"ai_{i}_{j}" if im else None)
+            else:
+                a[i, j] = _C(f"ar_{i}_{j}" if re else None, f"ai_{i}_{j}" if im else None)
+            if re and re != kk:
                 inputs.append((f"ar_{i}_{j}", re, f"Re kappa[{i}, {j}]"))
             if im:
                 inputs.append((f"ai_{i}_{j}", im, f"Im kappa[{i}, {j}]"))
@@ -140,18 +169,46 @@ def solve_lines(n, k_nz, m_nz, c_nz, force_rows, off_k, off_m, off_c, consts):
     growth = None
 
     def update(target: _C, name: str, f: _C, v: _C, comment: str) -> _C:
-        """target -= f v, into the variables ``{name}`` (re) and the imaginary twin."""
+        """target - f v, pending (written by :func:`ready`) into the variables ``{name}``
+        (re) and the imaginary twin; f and v must be ready."""
         pr, pi = _product(f, v)
-        re, im = _minus(target.re, pr), _minus(target.im, pi)
-        new = _C(name.replace("#", "r") if re else None, name.replace("#", "i") if im else None)
-        if re and re != new.re:
-            lines.append((new.re, re, comment))
-        if im and im != new.im:
-            lines.append((new.im, im, ""))
+        re, im = target.pending[:2] if target.pending else (target.re, target.im)
+        re, im = _minus(re, pr), _minus(im, pi)
+        return _C(name.replace("#", "r") if re else None, name.replace("#", "i") if im else None,
+                  (re, im, comment))
+
+    def ready(v: _C) -> _C:
+        """``v`` with its pending expressions written: one line for each part."""
+        if v.pending is None:
+            return v
+        re, im, comment = v.pending
+        if re:
+            lines.append((v.re, re, comment))
+        if im:
+            lines.append((v.im, im, "" if re else comment))
+        return _C(v.re, v.im)
+
+    def product(u: _C, v: _C, name: str, comment: str) -> _C:
+        """u v into the variables ``{name}`` (re) and the imaginary twin."""
+        if u.full and v.full:
+            new = _C(name.replace("#", "r"), name.replace("#", "i"))
+            lines.append((new.parts, f"cmul({u.parts}, {v.parts})", comment))
+            return new
+        pr, pi = _product(u, v)
+        new = _C(name.replace("#", "r") if pr else None, name.replace("#", "i") if pi else None)
+        if pr:
+            lines.append((new.re, pr, comment))
+        if pi:
+            lines.append((new.im, pi, "" if pr else comment))
         return new
 
     d = {}
     for k in range(n):
+        # row k is final: its entries (and b[k]) are written now, each once, with every
+        # update of the earlier pivots in one expression (the same operations in the same
+        # order as updating in place after each pivot)
+        for j in range(k, n):
+            a[k, j] = ready(a[k, j])
         p = a[k, k]
         if p.re is None:
             raise ValueError(f"kappa[{k}, {k}] has no real part: M[{k}, {k}] is zero")
@@ -159,19 +216,14 @@ def solve_lines(n, k_nz, m_nz, c_nz, force_rows, off_k, off_m, off_c, consts):
             lines.append((f"dr_{k}", f"1.0 / {p.re}", f"1 / pivot {k} (real)"))
             d[k] = _C(f"dr_{k}", None)
         else:
-            lines.append((f"q_{k}", f"1.0 / ({p.re} * {p.re} + {p.im} * {p.im})",
-                          f"1 / |pivot {k}|^2"))
-            lines.append((f"dr_{k}", f"{p.re} * q_{k}", f"1 / pivot {k}"))
-            lines.append((f"di_{k}", f"-{p.im} * q_{k}", ""))
             d[k] = _C(f"dr_{k}", f"di_{k}")
+            lines.append((d[k].parts, f"cinv({p.parts})", f"1 / pivot {k}"))
+        if not b[k].zero and any(not a[k, i].zero for i in range(k + 1, n)):
+            b[k] = ready(b[k])  # read by the rows below
         for i in range(k + 1, n):
             if a[k, i].zero:
                 continue
-            lr, li = _product(a[k, i], d[k])
-            f = _C(f"lr_{k}_{i}" if lr else None, f"li_{k}_{i}" if li else None)
-            lines.append((f.re, lr, f"multiplier of row {i} by row {k}"))
-            if li:
-                lines.append((f.im, li, ""))
+            f = product(a[k, i], d[k], f"l#_{k}_{i}", f"multiplier of row {i} by row {k}")
             mag = _sum([(1, x, x) for x in (f.re, f.im) if x])
             growth = mag if growth is None else f"max(g, {mag})"
             lines.append(("g", growth, ""))
@@ -182,19 +234,15 @@ def solve_lines(n, k_nz, m_nz, c_nz, force_rows, off_k, off_m, off_c, consts):
                 b[i] = update(b[i], f"b#_{i}", f, b[k], f"b[{i}]")
     x = [None] * n
     for i in range(n - 1, -1, -1):
-        s = _C(b[i].re, b[i].im)
+        s = b[i]
         for j in range(i + 1, n):
             if not a[i, j].zero and not x[j].zero:
-                s = update(s, f"s#_{i}", a[i, j], x[j], f"row {i} minus kappa[{i}, {j}] x[{j}]")
+                s = update(s, f"s#_{i}", a[i, j], x[j], f"b[{i}] - kappa[{i}, {i + 1}:] x[{i + 1}:]")
+        s = ready(s)
         if s.zero:
             x[i] = _C(None, None)
             continue
-        xr, xi = _product(s, d[i])
-        x[i] = _C(f"xr_{i}" if xr else None, f"xi_{i}" if xi else None)
-        if xr:
-            lines.append((x[i].re, xr, f"x[{i}]"))
-        if xi:
-            lines.append((x[i].im, xi, ""))
+        x[i] = product(s, d[i], f"x#_{i}", f"x[{i}]")
     if growth is None:
         lines.append(("g", "0.0", "no multipliers"))
     parts = [v for xi in x for v in (xi.re, xi.im) if v]
@@ -234,8 +282,8 @@ def output_lines(x, linear, quadratic, names, consts):
         vectoriser gives up on loops with very many of them.
     """
     out = []
-    row = BLOCK_HEAD
     for o, (lin, quad) in enumerate(zip(linear, quadratic, strict=True)):
+        row = BLOCK_HEAD + BLOCK_STRIDE * o
         exprs = []
         lin = [(consts.get(f"L_{o}_{i}", f"c[{ci}]"), i) for ci, i in lin]
         quad = [(consts.get(f"Q_{o}_{i}_{j}", f"c[{ci}]"), i, j) for ci, i, j in quad]
@@ -256,6 +304,7 @@ def output_lines(x, linear, quadratic, names, consts):
                             (i2, "im of the 2nd harmonic")):
             terms = [f"({e})" if " + " in e or " - " in e else e for e in terms if e]
             exprs.append((f"0.5 * ({' + '.join(terms)})" if terms else "0.0", what))
+        assert len(exprs) == BLOCK_STRIDE
         for expr, what in exprs:
             if expr != "0.0":  # structural zeros: the caller zeroes these rows once
                 out.append((f"blk[{row * WBLOCK} + t]", expr,

@@ -13,7 +13,10 @@ from numba import prange
 
 from .binding import kernel
 from .interface import (
+    BLOCK_HEAD,
+    BLOCK_STRIDE,
     FORCE_COLUMNS,
+    NBLOCK,
     NCOEF,
     NCOLUMN,
     NDOF,
@@ -166,11 +169,12 @@ def solve_lu(omega, c, b0, A, b, x):
 @kernel(fastmath={"contract"})
 def solve_sym_block(c, b0, blk):
     """Outputs of WBLOCK frequencies at once, struct of arrays in the flat work array blk
-    ((2 + 5 NOUTPUT) WBLOCK,): row r (blk[r WBLOCK + t], lane t) holds
+    (NBLOCK,) = ((BLOCK_HEAD + BLOCK_STRIDE NOUTPUT) WBLOCK,): row r (blk[r WBLOCK + t],
+    lane t) holds
 
     - row 0: the frequencies omega [rad/s] (input), row 1: the growth (output, see below),
-    - rows 2 + 5 o ... 6 + 5 o: Re y1, Im y1, y0, Re y2, Im y2 of output o (rows that are
-      structurally zero are not written: the caller zeroes blk once).
+    - rows BLOCK_HEAD + BLOCK_STRIDE o ... + 4: Re y1, Im y1, y0, Re y2, Im y2 of output o
+      (rows that are structurally zero are not written: the caller zeroes blk once).
 
     The loop over the lanes runs the generated straight-line symmetric elimination of kappa
     (``sweep_solve_lane``: upper triangle, no pivoting, real and imaginary parts apart) and
@@ -196,7 +200,7 @@ def frequency_sweep_set(omega, c, b0, y1, y0, y2, positions, re, im, rms, mode):
     pivoting.
     """
     nw = omega.shape[0]
-    blk = np.zeros((2 + 5 * NOUTPUT) * WBLOCK)  # rows output_phasors_lane skips stay 0
+    blk = np.zeros(NBLOCK)  # rows output_phasors_lane skips stay 0
     A = np.empty((NDOF, NDOF), dtype=np.complex128)
     b = np.empty(NDOF, dtype=np.complex128)
     x = np.empty(NDOF, dtype=np.complex128)
@@ -216,7 +220,7 @@ def frequency_sweep_set(omega, c, b0, y1, y0, y2, positions, re, im, rms, mode):
                 solve_lu(omega[w], c, b0, A, b, x)
                 output_phasors(c, x, z1, z0, z2)
                 for o in range(NOUTPUT):
-                    r = (2 + 5 * o) * WBLOCK + t
+                    r = (BLOCK_HEAD + BLOCK_STRIDE * o) * WBLOCK + t
                     blk[r] = z1[o].real
                     blk[r + WBLOCK] = z1[o].imag
                     blk[r + 2 * WBLOCK] = z0[o]
@@ -224,13 +228,13 @@ def frequency_sweep_set(omega, c, b0, y1, y0, y2, positions, re, im, rms, mode):
                     blk[r + 4 * WBLOCK] = z2[o].imag
             if mode == 0:
                 for o in range(NOUTPUT):
-                    r = (2 + 5 * o) * WBLOCK + t
+                    r = (BLOCK_HEAD + BLOCK_STRIDE * o) * WBLOCK + t
                     y1[w, o] = complex(blk[r], blk[r + WBLOCK])
                     y0[w, o] = blk[r + 2 * WBLOCK]
                     y2[w, o] = complex(blk[r + 3 * WBLOCK], blk[r + 4 * WBLOCK])
             else:
                 for i in range(positions.shape[0]):
-                    r = (2 + 5 * positions[i]) * WBLOCK + t
+                    r = (BLOCK_HEAD + BLOCK_STRIDE * positions[i]) * WBLOCK + t
                     zr = blk[r]
                     zi = blk[r + WBLOCK]
                     z0r = blk[r + 2 * WBLOCK]

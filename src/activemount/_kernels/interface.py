@@ -18,7 +18,7 @@ CONSTANTS = ("TOPOLOGY", "DESCRIPTION", "DERIVATION_HASH", "PARAM_NAMES",
              "OUTPUT_NAMES", "OUTPUT_IS_QUADRATIC", "MOUNT_NAMES", "FORCE_COLUMNS", "NPARAM",
              "NDOF", "NINPUT", "NOUTPUT", "NCOLUMN", "NSTATE", "OFF_M", "OFF_C", "OFF_K",
              "OFF_B", "OFF_L", "OFF_Q", "OFF_T", "OFF_PI", "NCOEF", "HAS_CLOSED_FORM",
-             "DOF_BODY", "DOF_AXIS", "WBLOCK")
+             "DOF_BODY", "DOF_AXIS", "WBLOCK", "BLOCK_HEAD", "BLOCK_STRIDE", "NBLOCK")
 
 NDOF = 0  # degrees of freedom q (CG coordinates)
 NINPUT = 0  # inputs u: excitations, then actuators
@@ -27,6 +27,10 @@ NCOLUMN = 0  # CG equations some input loads (FORCE_COLUMNS)
 NSTATE = 0  # 2 NDOF: x = [q, q_dot]
 NCOEF = 0  # length of c
 WBLOCK = 0  # frequencies per block of the sweep (lanes of sweep_solve_lane, output_phasors_lane)
+#: the sweep's block array blk (NBLOCK,): blk[r WBLOCK + t] is row r of lane t; rows 0 and 1
+#: the frequencies and the growth, then BLOCK_STRIDE rows for every output o from row
+#: BLOCK_HEAD + BLOCK_STRIDE o (Re y1, Im y1, y0, Re y2, Im y2)
+BLOCK_HEAD = BLOCK_STRIDE = NBLOCK = 0
 SENSITIVITY_NNZ = 0  # non-zero entries of dc/dp
 FORCE_COLUMNS = ()  # CG equations some input loads (columns of the compliance matrix)
 #: whether the module has the closed forms (Laplace expansion, small topologies only); without
@@ -103,7 +107,8 @@ def sweep_solve_lane(k, w):
 
 
 def output_phasors_lane(k, x, blk, t):
-    """Re y1, Im y1, y0, Re y2, Im y2 of output o into blk[(2 + 5 o + r) WBLOCK + t], r = 0..4,
+    """Re y1, Im y1, y0, Re y2, Im y2 of output o into blk[(BLOCK_HEAD + BLOCK_STRIDE o + r)
+    WBLOCK + t], r = 0..4,
     for the tuple x of sweep_solve_lane (:func:`output_phasors` in real arithmetic, inlined
     likewise; structurally zero rows are not written)."""
     _unbound()
