@@ -484,9 +484,10 @@ def _outer_segments(model: SymbolicModel, layout: _Layout, explicit) -> dict:
     K = sum k_x w_x w_x^T.  So dK/dp is sum w_x w_x^T over the (element, axis) pairs whose
     stiffness is p (p entering no geometry), and sum k_x (w_x' w_x^T + w_x w_x'^T), with
     w_x' = dw_x/dp, for a position p (entering no k); the same for C with the dampings.
-    The segment is taken when those products fill exactly its non-zero upper-triangle
-    entries and agree with them at a seeded random point (relative 1e-12 of the segment's
-    scale: the same polynomials expanded, summed in another order); otherwise its entries
+    That is the assembly itself, so the values are the derived ones (the same polynomials,
+    factored, summed in another order: tests/test_derivation.py compares them with the
+    lambdified derivatives); a segment is taken when the products fill exactly its non-zero
+    upper-triangle entries (those not zero at a seeded random point), otherwise its entries
     stay explicit.
     """
     n, off, terms = model.n, layout.off, model.element_terms
@@ -540,20 +541,19 @@ def _outer_segments(model: SymbolicModel, layout: _Layout, explicit) -> dict:
                 break
         if not outers:
             continue
-        expected: dict = {}
+        # the entries the products fill, at the random point: those not zero there must be
+        # exactly the derived segment's (a product that vanishes identically adds exact zeros)
+        filled: dict = {}
         for o in outers:
+            u = [float(x.xreplace(point)) for x in o.u]
+            v = u if o.u == o.v else [float(x.xreplace(point)) for x in o.v]
             for a, ca in enumerate(o.cols):
                 for b in range(a, len(o.cols)):
                     ci = off[key] + ca * n + o.cols[b]
-                    term = o.u[a] * o.v[b] if o.u == o.v else o.u[a] * o.v[b] + o.v[a] * o.u[b]
-                    expected[ci] = expected.get(ci, sp.S.Zero) + term
-        expected = {ci: e for ci, e in expected.items() if sp.expand(e) != 0}
-        if set(expected) != {ci for ci, _ in seg}:
-            continue
-        values = [(complex(sp.N(e.xreplace(point))), complex(sp.N(expected[ci].xreplace(point))))
-                  for ci, e in seg]
-        scale = max(abs(b) for _, b in values) + 1e-300
-        if all(abs(a - b) <= 1e-12 * scale for a, b in values):
+                    val = u[a] * v[b] if o.u == o.v else u[a] * v[b] + v[a] * u[b]
+                    filled[ci] = filled.get(ci, 0.0) + val
+        scale = max(map(abs, filled.values()), default=0.0)
+        if {ci for ci, val in filled.items() if abs(val) > 1e-12 * scale} == {ci for ci, _ in seg}:
             out[pi, off[key]] = outers
     return out
 
