@@ -61,7 +61,8 @@ def cache_dir() -> Path:
 
 
 def _generator_token() -> str:
-    """sha256 over the code generator's sources and templates ('' if it is not installed)."""
+    """sha256 over the code generator's sources and templates and the runtime helpers its
+    code calls ('' if the generator is not installed)."""
     # ask the finders directly: locates the package without importing it, and whether or not
     # sys.modules holds (or blocks) it
     spec = None
@@ -74,7 +75,9 @@ def _generator_token() -> str:
         return ""
     root = Path(next(iter(spec.submodule_search_locations)))
     h = hashlib.sha256()
-    for f in sorted(root.glob("*.py")) + sorted((root / "templates").glob("*.j2")):
+    # with the runtime helpers the generated code calls (derivation.codegen.RUNTIME_HELPERS)
+    helpers = Path(__file__).parent / "_kernels" / "helpers.py"
+    for f in sorted(root.glob("*.py")) + sorted((root / "templates").glob("*.j2")) + [helpers]:
         h.update(f.name.encode() + b"\0" + f.read_bytes())
     return h.hexdigest()
 
