@@ -206,6 +206,7 @@ class KernelSet:
         """:func:`.frequency.frequency_sweep_set` (mode 0) with solve_sym_block compiled and
         the rest as Python (:meth:`response_grid`)."""
         nd, no, nl = self.NDOF, self.NOUTPUT, self.WBLOCK
+        h, st = self.BLOCK_HEAD, self.BLOCK_STRIDE
         c = np.ascontiguousarray(c, dtype=float)  # the kernel's own signature
         cl = c.tolist()
         b0 = [0j] * nd
@@ -213,9 +214,9 @@ class KernelSet:
         b0a = np.array(b0, dtype=np.complex128)
         nw = omega.shape[0]
         nb = -(-nw // nl)
-        blk = np.zeros((2 + 5 * no) * nl)  # rows the lanes skip stay 0, as in the kernel
-        rows = blk.reshape(2 + 5 * no, nl)
-        out = np.empty((nb, 5 * no, nl))
+        blk = np.zeros(self.NBLOCK)  # rows the lanes skip stay 0, as in the kernel
+        rows = blk.reshape(h + st * no, nl)
+        out = np.empty((nb, st * no, nl))
         lanes = np.arange(nl)
         nfb = 0
         for j in range(nb):
@@ -229,15 +230,15 @@ class KernelSet:
                 self._plain("solve_lu")(float(omega[w0 + t]), cl, b0, {}, [0j] * nd, x)
                 z1, z0, z2 = [0j] * no, [0.0] * no, [0j] * no
                 self._plain("output_phasors")(cl, x, z1, z0, z2)
-                rows[2::5, t] = [z.real for z in z1]
-                rows[3::5, t] = [z.imag for z in z1]
-                rows[4::5, t] = z0
-                rows[5::5, t] = [z.real for z in z2]
-                rows[6::5, t] = [z.imag for z in z2]
-            out[j] = rows[2:]
-        flat = out.transpose(0, 2, 1).reshape(nb * nl, 5 * no)[:nw]  # column 5 o + r
-        y1.real[:], y1.imag[:], y0[:] = flat[:, 0::5], flat[:, 1::5], flat[:, 2::5]
-        y2.real[:], y2.imag[:] = flat[:, 3::5], flat[:, 4::5]
+                rows[h::st, t] = [z.real for z in z1]
+                rows[h + 1::st, t] = [z.imag for z in z1]
+                rows[h + 2::st, t] = z0
+                rows[h + 3::st, t] = [z.real for z in z2]
+                rows[h + 4::st, t] = [z.imag for z in z2]
+            out[j] = rows[h:]
+        flat = out.transpose(0, 2, 1).reshape(nb * nl, st * no)[:nw]  # column st o + r
+        y1.real[:], y1.imag[:], y0[:] = flat[:, 0::st], flat[:, 1::st], flat[:, 2::st]
+        y2.real[:], y2.imag[:] = flat[:, 3::st], flat[:, 4::st]
         return nfb
 
     def dof_phasors(self, omega: float, p, c, u) -> np.ndarray:

@@ -13,7 +13,10 @@ from numba import njit, prange
 
 from .binding import kernel
 from .interface import (
+    BLOCK_HEAD,
+    BLOCK_STRIDE,
     FORCE_COLUMNS,
+    NBLOCK,
     NCOEF,
     NCOLUMN,
     NDOF,
@@ -38,15 +41,16 @@ PIVOT_GROWTH2 = 1e6  # |multiplier|^2 above which a frequency is re-solved with 
 
 
 @njit(inline="always")
-def store_phasors_lane(y1, y0, y2, blk, t, wblock):
+def store_phasors_lane(y1, y0, y2, blk, t, wblock, head, stride):
     """Re y1, Im y1, y0, Re y2, Im y2 of every output o (y1, y0, y2: (NOUTPUT,)) into lane t of
-    the work array of :func:`solve_sym_block`, rows 2 + 5 o ... 6 + 5 o (``wblock`` lanes a
-    row): the layout ``output_phasors_lane`` fills, for a frequency solved another way.
+    the work array of :func:`solve_sym_block`, rows head + stride o ... + 4 (``wblock`` lanes
+    a row; the generated WBLOCK, BLOCK_HEAD, BLOCK_STRIDE): the layout
+    ``output_phasors_lane`` fills, for a frequency solved another way.
 
-    Plain njit, not a per-topology kernel: the sizes come from the arrays.
+    Plain njit, not a per-topology kernel: the sizes come from the arguments.
     """
     for o in range(y1.shape[0]):
-        r = (2 + 5 * o) * wblock + t
+        r = (head + stride * o) * wblock + t
         blk[r] = y1[o].real
         blk[r + wblock] = y1[o].imag
         blk[r + 2 * wblock] = y0[o]
@@ -183,11 +187,12 @@ def solve_lu(omega, c, b0, A, b, x):
 @kernel(fastmath={"contract"})
 def solve_sym_block(c, b0, blk):
     """Outputs of WBLOCK frequencies at once, struct of arrays in the flat work array blk
-    ((2 + 5 NOUTPUT) WBLOCK,): row r (blk[r WBLOCK + t], lane t) holds
+    (NBLOCK,) = ((BLOCK_HEAD + BLOCK_STRIDE NOUTPUT) WBLOCK,): row r (blk[r WBLOCK + t],
+    lane t) holds
 
     - row 0: the frequencies omega [rad/s] (input), row 1: the growth (output, see below),
-    - rows 2 + 5 o ... 6 + 5 o: Re y1, Im y1, y0, Re y2, Im y2 of output o (rows that are
-      structurally zero are not written: the caller zeroes blk once).
+    - rows BLOCK_HEAD + BLOCK_STRIDE o ... + 4: Re y1, Im y1, y0, Re y2, Im y2 of output o
+      (rows that are structurally zero are not written: the caller zeroes blk once).
 
     The loop over the lanes runs the generated straight-line symmetric elimination of kappa
     (``sweep_solve_lane``: upper triangle, no pivoting, real and imaginary parts apart) and
@@ -213,7 +218,7 @@ def frequency_sweep_set(omega, c, b0, y1, y0, y2, positions, re, im, rms, mode):
     pivoting.
     """
     nw = omega.shape[0]
-    blk = np.zeros((2 + 5 * NOUTPUT) * WBLOCK)  # rows output_phasors_lane skips stay 0
+    blk = np.zeros(NBLOCK)  # rows output_phasors_lane skips stay 0
     A = np.empty((NDOF, NDOF), dtype=np.complex128)
     b = np.empty(NDOF, dtype=np.complex128)
     x = np.empty(NDOF, dtype=np.complex128)
@@ -232,16 +237,16 @@ def frequency_sweep_set(omega, c, b0, y1, y0, y2, positions, re, im, rms, mode):
                 nfb += 1
                 solve_lu(omega[w], c, b0, A, b, x)
                 output_phasors(c, x, z1, z0, z2)
-                store_phasors_lane(z1, z0, z2, blk, t, WBLOCK)
+                store_phasors_lane(z1, z0, z2, blk, t, WBLOCK, BLOCK_HEAD, BLOCK_STRIDE)
             if mode == 0:
                 for o in range(NOUTPUT):
-                    r = (2 + 5 * o) * WBLOCK + t
+                    r = (BLOCK_HEAD + BLOCK_STRIDE * o) * WBLOCK + t
                     y1[w, o] = complex(blk[r], blk[r + WBLOCK])
                     y0[w, o] = blk[r + 2 * WBLOCK]
                     y2[w, o] = complex(blk[r + 3 * WBLOCK], blk[r + 4 * WBLOCK])
             else:
                 for i in range(positions.shape[0]):
-                    r = (2 + 5 * positions[i]) * WBLOCK + t
+                    r = (BLOCK_HEAD + BLOCK_STRIDE * positions[i]) * WBLOCK + t
                     zr = blk[r]
                     zi = blk[r + WBLOCK]
                     z0r = blk[r + 2 * WBLOCK]
