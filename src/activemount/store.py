@@ -34,8 +34,10 @@ import fcntl
 import hashlib
 import json
 import math
+import mmap
 import os
 import shutil
+import threading
 import warnings
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -280,6 +282,68 @@ def array_digest(a: np.ndarray) -> str:
     if a.dtype.byteorder == ">":
         a = a.astype(a.dtype.newbyteorder("<"))
     return xxhash.xxh3_128_hexdigest(memoryview(a).cast("B"))
+
+
+#: chunk files at least this large are written with ``O_DIRECT`` (see :func:`write_durable`)
+DIRECT_MIN = 1 << 20
+#: ``O_DIRECT``'s alignment of buffer, offset and length (the largest logical block in use)
+DIRECT_ALIGN = 4096
+_O_DIRECT = getattr(os, "O_DIRECT", 0)
+_LOCAL = threading.local()
+
+
+def _aligned_buffer(n: int) -> memoryview:
+    """A page-aligned buffer of at least ``n`` bytes, one per thread, reused."""
+    buf = getattr(_LOCAL, "buf", None)
+    if buf is None or len(buf) < n:
+        buf = _LOCAL.buf = mmap.mmap(-1, max(n, 8 << 20))
+    return memoryview(buf)
+
+
+def write_durable(path: Path, data: memoryview) -> None:
+    """Write a new file ``path`` with ``data`` and fsync it before returning.
+
+    A large file goes through ``O_DIRECT``: the bytes are copied into an aligned buffer and
+    sent to the disk from there, not into the page cache first (on a VM whose free pages the
+    host reclaims, filling fresh page-cache pages cost more CPU than compressing the chunk);
+    the zero padding to the block size is truncated away and the file fsynced (its size and
+    the device cache).  A file system without ``O_DIRECT`` (tmpfs, ...) gets a plain write.
+    """
+    n = len(data)
+    if _O_DIRECT and n >= DIRECT_MIN and _write_direct(path, data, n):
+        return
+    with open(path, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _write_direct(path: Path, data: memoryview, n: int) -> bool:
+    """``O_DIRECT`` write of a new file; False (nothing left at ``path``) if refused."""
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | _O_DIRECT, 0o644)
+    except OSError as exc:
+        if exc.errno == errno.EINVAL:
+            return False
+        raise
+    padded = -(-n // DIRECT_ALIGN) * DIRECT_ALIGN
+    try:
+        buf = _aligned_buffer(padded)
+        buf[:n] = data
+        buf[n:padded] = bytes(padded - n)
+        off = 0
+        while off < padded:
+            off += os.write(fd, buf[off:padded])
+        os.ftruncate(fd, n)
+        os.fsync(fd)
+    except OSError as exc:
+        os.close(fd)
+        if exc.errno != errno.EINVAL:
+            raise
+        os.unlink(path)  # an alignment the device refuses: the plain write
+        return False
+    os.close(fd)
+    return True
 
 
 _POOL: ThreadPoolExecutor | None = None
@@ -707,10 +771,7 @@ class ChunkStore:
         path.parent.mkdir(exist_ok=True)  # a "/" separator nests the keys
         tmp = temp_path(path)
         try:
-            with open(tmp, "wb") as fh:
-                fh.write(memoryview(data))
-                fh.flush()
-                os.fsync(fh.fileno())
+            write_durable(tmp, memoryview(data))
             os.replace(tmp, path)
         except BaseException:
             tmp.unlink(missing_ok=True)

@@ -10,6 +10,7 @@ output is exported from the verified store at the end.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -955,6 +956,7 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
     bar = _progress(progress, run.points, done_pts, "sweep")
     args = (spec.positions, spec.force, spec.actuator, spec.complex_as, spec.dtype)
     t0 = time.perf_counter()
+    _sleeping_kernel_threads()
 
     if store is None:  # the result itself, filled chunk by chunk (size guarded by the plan)
         kept = {v.name: np.empty(lay.full_shape(v), dtype=lay.dtype) for v in lay.variables}
@@ -1031,6 +1033,30 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
         run.seconds["kernel"] = split["kernel"]
     run.seconds["check_write"] = split["check_write"]
     return kept
+
+
+def _sleeping_kernel_threads() -> None:
+    """Start Numba's kernel threads with OpenMP's passive wait policy, unless they run already
+    or ``OMP_WAIT_POLICY`` is set.
+
+    A sweep's parallel regions are long (a chunk, ~10 ms), so waking sleeping threads costs
+    nothing, while threads spinning after a region (OpenMP's default) take the cores the
+    checksum, compression and write threads of the previous chunks need (0.1 s of CPU of a
+    10^7-point sweep).  OpenMP reads the policy once, when Numba loads it: set for that moment.
+    """
+    try:
+        from numba.np.ufunc import parallel
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return
+    if getattr(parallel, "_is_initialized", True) or "OMP_WAIT_POLICY" in os.environ:
+        return
+    os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+    try:
+        import numba
+
+        numba.get_num_threads()  # loads the threading layer
+    finally:
+        os.environ.pop("OMP_WAIT_POLICY", None)
 
 
 def _settle(store) -> None:
@@ -1216,6 +1242,26 @@ def _worker_chunk(threads, *args):
 LOCAL_PROCESSES = False
 
 
+_PREFETCH: list = []
+
+
+def prefetch_dask() -> None:
+    """Start importing dask.distributed (0.25 s of CPU) in a thread while the model loads;
+    :func:`_run_dask` waits for it.  A failed import is reported there, not here."""
+    import threading
+
+    if "distributed" in sys.modules or _PREFETCH:
+        return
+
+    def load():
+        with contextlib.suppress(Exception):
+            import distributed  # noqa: F401
+
+    t = threading.Thread(target=load, name="activemount-dask-import", daemon=True)
+    t.start()
+    _PREFETCH.append(t)
+
+
 def _run_dask(scheduler, workers, plan, model, args, todo, accept, seconds=None):
     """Chunks on a Dask cluster, a bounded number in flight, each accepted as it finishes.
 
@@ -1225,6 +1271,8 @@ def _run_dask(scheduler, workers, plan, model, args, todo, accept, seconds=None)
     """
     seconds = {} if seconds is None else seconds
     t0 = time.perf_counter()
+    if _PREFETCH:
+        _PREFETCH.pop().join()
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError:

@@ -113,10 +113,12 @@ def _count(text: str) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from ..sweep import check_out, check_scheduler, run_sweep
+    from ..sweep import check_out, check_scheduler, prefetch_dask, run_sweep
 
     check_out(args.out)
     check_scheduler(args.scheduler)
+    if args.scheduler:
+        prefetch_dask()  # while the model loads
     if args.workers is not None and args.workers < 1:
         raise ActivemountError(f"--workers: must be >= 1, got {args.workers}")
     model = load_model(args)

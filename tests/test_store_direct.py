@@ -1,0 +1,134 @@
+"""Chunk files written with O_DIRECT (activemount.store.write_durable): same bytes, same store.
+
+Chunks of a real sweep are at least ``DIRECT_MIN`` (1 MiB) large; the suite's sweeps are tiny,
+so these tests lower the threshold to send every chunk file through the O_DIRECT path, and
+force its fall-backs (a file system or device refusing O_DIRECT with EINVAL) and its errors.
+"""
+
+import errno
+import os
+
+import numpy as np
+import pytest
+
+import activemount as am
+from activemount import store as st
+from activemount import sweep as sw
+
+# 12 sets x 5 frequencies, chunks of 2 sets: 6 chunks of 10 points (as test_store.py)
+ARGS = dict(vary={"k_m2z": "1e5:2e6:12"}, freq="100:900:5", progress=False, chunk_points=10,
+            command="test")
+
+
+def _needs_direct(folder):
+    """Skip unless ``folder``'s file system takes O_DIRECT (tmpfs does not)."""
+    flag = getattr(os, "O_DIRECT", 0)
+    if not flag:
+        pytest.skip("no O_DIRECT on this platform")
+    try:
+        os.close(os.open(folder / ".probe", os.O_WRONLY | os.O_CREAT | flag, 0o644))
+    except OSError:
+        pytest.skip("this file system refuses O_DIRECT")
+    finally:
+        (folder / ".probe").unlink(missing_ok=True)
+
+
+@pytest.fixture(scope="module")
+def m5():
+    return am.Model("paper-5dof")
+
+
+@pytest.fixture(scope="module")
+def ref(m5):
+    return sw.sweep(m5, **ARGS)
+
+
+def _same(ds, ref):
+    assert ds.identical(ref.assign_attrs(ds.attrs))
+    for name in ref.data_vars:
+        assert ds[name].values.tobytes() == ref[name].values.tobytes()
+
+
+@pytest.mark.parametrize("n", [1, 4095, 4096, 4097, 3 * 4096 + 17, (1 << 20) + 5])
+def test_write_durable_writes_exactly_the_bytes(tmp_path, monkeypatch, n):
+    monkeypatch.setattr(st, "DIRECT_MIN", 0)
+    data = np.random.default_rng(n).integers(0, 256, n, dtype=np.uint8).tobytes()
+    p = tmp_path / "f"
+    st.write_durable(p, memoryview(data))
+    assert p.read_bytes() == data  # the block padding is truncated away
+
+
+def test_write_durable_uses_o_direct_above_the_threshold(tmp_path, monkeypatch):
+    _needs_direct(tmp_path)
+    flags = []
+    real_open = os.open
+
+    def spy(path, fl, *a, **kw):
+        flags.append(fl)
+        return real_open(path, fl, *a, **kw)
+
+    monkeypatch.setattr(st.os, "open", spy)
+    big = bytes(range(256)) * (st.DIRECT_MIN // 256 + 3)
+    st.write_durable(tmp_path / "big", memoryview(big))
+    st.write_durable(tmp_path / "small", memoryview(big[:1000]))
+    assert [bool(f & os.O_DIRECT) for f in flags] == [True]  # small: a plain open()
+    assert (tmp_path / "big").read_bytes() == big
+    assert (tmp_path / "small").read_bytes() == big[:1000]
+
+
+@pytest.mark.parametrize("where", ["open", "write"])
+def test_write_durable_falls_back_when_o_direct_is_refused(tmp_path, monkeypatch, where):
+    """tmpfs refuses O_DIRECT at open, some devices a buffer alignment at write: EINVAL."""
+    _needs_direct(tmp_path)
+    monkeypatch.setattr(st, "DIRECT_MIN", 0)
+    real_open, real_write = os.open, os.write
+
+    def open_(path, fl, *a, **kw):
+        if where == "open" and fl & os.O_DIRECT:
+            raise OSError(errno.EINVAL, "Invalid argument")
+        return real_open(path, fl, *a, **kw)
+
+    def write(fd, b):
+        if where == "write":
+            raise OSError(errno.EINVAL, "Invalid argument")
+        return real_write(fd, b)
+
+    monkeypatch.setattr(st.os, "open", open_)
+    monkeypatch.setattr(st.os, "write", write)
+    data = b"x" * 10_000
+    p = tmp_path / "f"
+    st.write_durable(p, memoryview(data))
+    assert p.read_bytes() == data
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["f"]
+
+
+def test_write_durable_reports_a_full_disk(tmp_path, monkeypatch):
+    _needs_direct(tmp_path)
+    monkeypatch.setattr(st, "DIRECT_MIN", 0)
+
+    def full(fd, b):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(st.os, "write", full)
+    with pytest.raises(OSError) as exc:
+        st.write_durable(tmp_path / "f", memoryview(b"x" * 10_000))
+    assert exc.value.errno == errno.ENOSPC
+
+
+def test_sweep_through_o_direct_round_trips_and_resumes(m5, ref, tmp_path, monkeypatch):
+    """Every chunk file through the O_DIRECT path: the store is the in-memory result bit for
+    bit, each file decodes to exactly its chunk, and the finished store verifies on re-run."""
+    monkeypatch.setattr(st, "DIRECT_MIN", 0)
+    out = tmp_path / "d.zarr"
+    run = sw.run_sweep(m5, out=out, table="none", **ARGS)
+    assert run.points_computed == 60 and run.chunks == 6
+    _same(run.dataset, ref)
+    again = sw.run_sweep(m5, out=out, table="none", **ARGS)
+    assert again.finished_before and again.points_computed == 0 and again.chunks_verified == 6
+    # a chunk damaged after an O_DIRECT write is caught like any other
+    p = out / "rms_m" / "1.0.0"
+    p.write_bytes(p.read_bytes()[:-3])
+    with pytest.warns(RuntimeWarning, match="failed verification"):
+        fixed = sw.run_sweep(m5, out=out, table="none", **ARGS)
+    assert fixed.points_computed == 10
+    _same(fixed.dataset, ref)
