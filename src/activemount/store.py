@@ -38,6 +38,7 @@ import mmap
 import os
 import shutil
 import threading
+import time
 import warnings
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -65,6 +66,8 @@ MANIFEST = "manifest.jsonl"
 CONVENTIONS = "CF-1.10"
 #: coordinate values written per block (bounded memory for a sample axis of 10^9 sets)
 COORD_BLOCK = 1 << 20
+#: the manifest's appended chunk records are fsynced at most this often [s] (and at the end)
+MANIFEST_SYNC_S = 1.0
 #: chunks being written while the next ones compute (:meth:`ChunkStore.submit`)
 WRITE_DEPTH = 4
 #: ... and at most this many bytes of chunk data (fewer chunks in flight if they are large)
@@ -437,6 +440,8 @@ class ChunkStore:
         self._zgroup = None
         self._codecs: dict = {}  # array name -> (compressor, dimension separator)
         self._pending: list = []  # chunks in flight: (i, record, write futures)
+        self._unsynced = False  # manifest records appended since its last fsync
+        self._synced_at = time.monotonic()
         self._recreated: set[str] = set()
 
     # ... opening ...
@@ -701,6 +706,7 @@ class ChunkStore:
         """Write chunk ``i`` (arrays in the store's dtype, already checked finite) and record
         it in the manifest before returning."""
         self.submit(i, arrays, record, depth=0)
+        self._sync_manifest()
 
     def submit(self, i: int, arrays: dict, record: dict | None = None,
                depth: int | None = None) -> None:
@@ -721,8 +727,13 @@ class ChunkStore:
         self._commit(depth)
 
     def drain(self) -> None:
-        """Wait for every chunk in flight and record it (see :meth:`submit`)."""
+        """Wait for every chunk in flight and record it (see :meth:`submit`), the manifest
+        fsynced."""
         self._commit(0)
+        try:
+            self._sync_manifest()
+        except OSError as exc:
+            raise write_error(exc, self.path) from None
 
     def _commit(self, depth: int) -> None:
         try:
@@ -841,12 +852,25 @@ class ChunkStore:
         _checkpoint("manifest-written")
 
     def _append_record(self, i: int) -> None:
-        """Append chunk ``i``'s record (one line, fsynced): O(1) per chunk at any size."""
+        """Append chunk ``i``'s record (one line): O(1) per chunk at any size.
+
+        In the file at once (a killed process loses none), fsynced at most every
+        :data:`MANIFEST_SYNC_S` and when the writes drain: a journal commit per chunk held up
+        the next one, and a record a power cut loses only recomputes its chunk (whose files
+        were fsynced before the record was written)."""
         with open(self.path / MANIFEST_GROUP / MANIFEST, "ab") as fh:
             fh.write((_record_line(i, self.records[i]) + "\n").encode())
             fh.flush()
-            os.fsync(fh.fileno())
+            self._unsynced = True
+            if time.monotonic() - self._synced_at >= MANIFEST_SYNC_S:
+                os.fsync(fh.fileno())
+                self._unsynced, self._synced_at = False, time.monotonic()
         _checkpoint("manifest-written")
+
+    def _sync_manifest(self) -> None:
+        if self._unsynced:
+            fsync_file(self.path / MANIFEST_GROUP / MANIFEST)
+            self._unsynced, self._synced_at = False, time.monotonic()
 
     def _drop_partials(self) -> None:
         self.clean_partials()

@@ -28,7 +28,6 @@ import numpy as np
 from . import order_sweep
 from .errors import ActivemountError
 from .params import suggest, to_si
-from .studies.hong2024.cases import CASE_LABELS, CASES
 from .validation import parameter_value
 
 QUANTITIES = ("response", "control-force", "cases", "modes")
@@ -275,9 +274,18 @@ class _Plan:
         return ", ".join(parts)
 
 
-def _per_point_bytes(quantity: str, npos: int, k, dtype_size: int, nvars_trail: int) -> int:
-    """Working memory of one (set, frequency) point in a chunk: kernel outputs + stored copies."""
-    nt = len(CASES)
+def _case_table(topology: str) -> tuple[dict, dict]:
+    """(case number -> target position, case number -> description) of the zeroing cases the
+    topology's study defines (:func:`activemount.studies.zeroing_cases`); empty without."""
+    from .studies import zeroing_cases
+
+    return zeroing_cases(topology) or ({}, {})
+
+
+def _per_point_bytes(quantity: str, npos: int, k, dtype_size: int, nvars_trail: int,
+                     nt: int) -> int:
+    """Working memory of one (set, frequency) point in a chunk: kernel outputs + stored copies
+    (``nt`` zeroing cases)."""
     if quantity == "modes":  # coefficients, M, C, K, transforms, eigenvectors
         raw = 8 * (k.NCOEF + 6 * k.NDOF**2 + 3 * k.NDOF)
     elif quantity == "response":
@@ -309,7 +317,8 @@ def _plan(model, spec: SweepSpec, chunk_points: int, out_path: Path | None):
     lead_dims = set_dims + (() if quantity == "modes" else (axis,))
     lead_shape = set_shape + (() if quantity == "modes" else (nw,))
     points = math.prod(lead_shape)
-    trail = {"position": len(spec.positions), "case": len(CASES), "mode": k.NDOF}
+    cases = _case_table(model.topology)[0] if quantity in ("control-force", "cases") else {}
+    trail = {"position": len(spec.positions), "case": len(cases), "mode": k.NDOF}
     if spec.orders is not None:
         trail.update(order_sweep.trail_sizes(spec.orders))
     variables = _variables(quantity, spec.complex_as)
@@ -319,7 +328,8 @@ def _plan(model, spec: SweepSpec, chunk_points: int, out_path: Path | None):
     axis_bytes = 8 * (sum(set_shape) if spec.sample == "grid" else 0) + 8 * nw
     sample_bytes = 8 * set_shape[0] * (1 + len(names)) if spec.sample != "grid" else 0
     lhs_bytes = 8 * 4 * set_shape[0] * max(1, len(names)) if spec.sample == "lhs" else 0
-    per_point = (_per_point_bytes(quantity, len(spec.positions), k, dsize, trail_items)
+    per_point = (_per_point_bytes(quantity, len(spec.positions), k, dsize, trail_items,
+                                  len(cases))
                  if spec.orders is None else order_sweep.point_bytes(
                      quantity, spec.orders, len(spec.positions), dsize, trail_items))
     chunk_points = max(1, min(int(chunk_points), CHUNK_BYTES // per_point))
@@ -397,11 +407,11 @@ def _plan(model, spec: SweepSpec, chunk_points: int, out_path: Path | None):
         coords.append(Coord("position", "position", len(pos), f"<U{max(map(len, pos))}",
                             {"long_name": "output position"}, lambda a, b: np.array(pos[a:b])))
     if quantity in ("control-force", "cases"):
-        cases = sorted(CASES)
-        targets = [CASES[c] for c in cases]
-        coords.append(Coord("case", "case", len(cases), "<i8",
+        numbers = sorted(cases)
+        targets = [cases[c] for c in numbers]
+        coords.append(Coord("case", "case", len(numbers), "<i8",
                             {"long_name": "the paper's Case (1-4): the position zeroed"},
-                            lambda a, b: np.array(cases[a:b], dtype=np.int64)))
+                            lambda a, b: np.array(numbers[a:b], dtype=np.int64)))
         coords.append(Coord("case_target", "case", len(cases),
                             f"<U{max(map(len, targets))}",
                             {"long_name": "position the Case's control force zeroes"},
@@ -467,7 +477,8 @@ def evaluate_chunk(topology: str, params: np.ndarray, freq_hz: np.ndarray, quant
     act = actuator or model.actuators[0]
     ua = np.zeros(k.NINPUT, np.complex128)
     ua[k.INPUT_NAMES.index(act)] = 1.0
-    targets = np.array([k.OUTPUT_NAMES.index(CASES[c]) for c in sorted(CASES)], dtype=np.int64)
+    cases = _case_table(model.topology)[0]
+    targets = np.array([k.OUTPUT_NAMES.index(cases[c]) for c in sorted(cases)], dtype=np.int64)
     nt = targets.size
     f = np.empty((ns, omega.size, nt), np.complex128)
     rb = np.empty((ns, omega.size, k.NOUTPUT))
@@ -771,6 +782,10 @@ def run_sweep(model, vary, freq="400", quantity="response", positions=None, samp
         if actuator is not None and actuator not in model.actuators:
             raise ActivemountError(f"actuator: {actuator!r} is not an actuator of "
                                    f"{model.topology}{suggest(actuator, model.actuators)}")
+        if not _case_table(model.topology)[0]:
+            raise ActivemountError(f"quantity: {quantity} needs the zeroing cases of a study "
+                                   f"and {model.topology} has none; use response (or "
+                                   f"`orders` with control-force)")
     if not math.isfinite(float(force)):
         raise ActivemountError(f"force: must be finite, got {force!r}")
     if complex_as is None:
@@ -866,7 +881,7 @@ def _dataset_attrs(model, spec: SweepSpec, ranges, command) -> dict:
         "dtype": spec.dtype, "complex": spec.complex_as,
         "fixed_parameters_si": json.dumps(spec.fixed, sort_keys=True),
         "varied": json.dumps({r.name: [r.start, r.stop, r.n, r.log] for r in ranges}),
-        "case_labels": json.dumps(CASE_LABELS),
+        "case_labels": json.dumps(_case_table(model.topology)[1]),
         "command": command if command is not None else " ".join(sys.argv),
         "sweep_key": spec.key(),
     }
