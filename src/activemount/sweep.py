@@ -1252,8 +1252,8 @@ def _worker_chunk(threads, *args):
 
 #: ``scheduler="local"``: a LocalCluster of worker processes (True) or of workers in this
 #: process (False, the default: no interpreter, import or JIT-cache load per worker and no
-#: pickling of the chunks; the kernels hold the GIL, so they take turns on all the cores
-#: while the other workers' chunks are checked and written)
+#: pickling of the chunks; the kernels release the GIL, so the workers compute side by side
+#: while this thread checks and writes the finished chunks)
 LOCAL_PROCESSES = False
 
 
@@ -1330,10 +1330,11 @@ def _dask_session(Client, LocalCluster, as_completed, scheduler, workers, plan, 
     seconds["cluster_start"] = time.perf_counter() - t0
     lay = plan.layout
     spec = plan.spec
-    # a LocalCluster's worker processes share this machine's cores: one kernel thread each;
-    # workers in this process take turns (the GIL) with all of them; a remote one's are its own
+    # a LocalCluster's workers share this machine's cores: cores / workers kernel threads
+    # each (a parallel kernel releases the GIL, so workers in this process run side by side
+    # too, without a thread team's barriers per chunk); a remote worker's cores are its own
     threads = max(1, (os.cpu_count() or 1) // int(workers or os.cpu_count() or 1)) \
-        if cluster is not None and LOCAL_PROCESSES else None
+        if cluster is not None else None
     try:
         nw = max(1, len(client.scheduler_info().get("workers", {})) or int(workers or 1))
         pending = list(todo)
