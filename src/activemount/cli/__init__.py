@@ -41,10 +41,13 @@ def _command_of(argv) -> str | None:
 
 
 def main(argv=None) -> int:
+    import gc
     import warnings
 
     import numpy as np
 
+    if argv is None:  # the process's command: what exists now (the imports) lives to the end,
+        gc.freeze()   # the collector need not walk it again (nor at exit, once more below)
     args = build_parser(_command_of(argv)).parse_args(argv)
     failed = False
     # floating-point over/underflow inside the numerics is not a message: every result is
@@ -75,6 +78,8 @@ def main(argv=None) -> int:
                 if issubclass(w.category, (RuntimeWarning, UserWarning)) and msg not in seen:
                     seen.add(msg)
                     print(f"activemount: warning: {msg}", file=sys.stderr)
+    if argv is None:
+        gc.freeze()  # exiting: the final collection has nothing to find (0.1-0.2 s)
     return code
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import gc
 import json
 import re
 import sys
@@ -120,7 +119,6 @@ def cmd_sweep(args) -> int:
     check_scheduler(args.scheduler)
     if args.scheduler:
         prefetch_dask()  # while the model loads
-    gc.freeze()  # the ~10^5 objects of the imports: never garbage, never traversed again
     if args.workers is not None and args.workers < 1:
         raise ActivemountError(f"--workers: must be >= 1, got {args.workers}")
     model = load_model(args)
