@@ -830,14 +830,17 @@ class ChunkStore:
 
     def _fsync_tree(self) -> None:
         """fsync what is not yet: metadata and coordinates (chunks are fsynced as written),
-        and every folder."""
+        then every folder; each group at once from the pool's threads, so the file system
+        commits its journal for many files together rather than once per file."""
         chunked = {v.name for v in self.layout.variables}
-        for folder, _dirs, files in os.walk(self.path):
+        files, folders = [], []
+        for folder, _dirs, names in os.walk(self.path):
             top = Path(folder).relative_to(self.path).parts[:1]
-            for f in files:
-                if not (top and top[0] in chunked and not f.startswith(".z")):
-                    fsync_file(Path(folder) / f)
-            fsync_dir(Path(folder))
+            files += [Path(folder) / f for f in names
+                      if not (top and top[0] in chunked and not f.startswith(".z"))]
+            folders.append(Path(folder))
+        list(_pool().map(fsync_file, files))
+        list(_pool().map(fsync_dir, folders))
 
     def _write_manifest(self, content: str | None = None) -> None:
         """Rewrite the manifest (header line, then one line per chunk) all or nothing."""
