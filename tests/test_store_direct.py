@@ -10,14 +10,10 @@ import os
 
 import numpy as np
 import pytest
+from test_store import ARGS, _same, m5, ref  # noqa: F401, F811 (fixtures of test_store.py)
 
-import activemount as am
 from activemount import store as st
 from activemount import sweep as sw
-
-# 12 sets x 5 frequencies, chunks of 2 sets: 6 chunks of 10 points (as test_store.py)
-ARGS = dict(vary={"k_m2z": "1e5:2e6:12"}, freq="100:900:5", progress=False, chunk_points=10,
-            command="test")
 
 
 def _needs_direct(folder):
@@ -31,22 +27,6 @@ def _needs_direct(folder):
         pytest.skip("this file system refuses O_DIRECT")
     finally:
         (folder / ".probe").unlink(missing_ok=True)
-
-
-@pytest.fixture(scope="module")
-def m5():
-    return am.Model("paper-5dof")
-
-
-@pytest.fixture(scope="module")
-def ref(m5):
-    return sw.sweep(m5, **ARGS)
-
-
-def _same(ds, ref):
-    assert ds.identical(ref.assign_attrs(ds.attrs))
-    for name in ref.data_vars:
-        assert ds[name].values.tobytes() == ref[name].values.tobytes()
 
 
 @pytest.mark.parametrize("n", [1, 4095, 4096, 4097, 3 * 4096 + 17, (1 << 20) + 5])
@@ -115,7 +95,7 @@ def test_write_durable_reports_a_full_disk(tmp_path, monkeypatch):
     assert exc.value.errno == errno.ENOSPC
 
 
-def test_sweep_through_o_direct_round_trips_and_resumes(m5, ref, tmp_path, monkeypatch):
+def test_sweep_through_o_direct_round_trips_and_resumes(m5, ref, tmp_path, monkeypatch):  # noqa: F811
     """Every chunk file through the O_DIRECT path: the store is the in-memory result bit for
     bit, each file decodes to exactly its chunk, and the finished store verifies on re-run."""
     monkeypatch.setattr(st, "DIRECT_MIN", 0)
