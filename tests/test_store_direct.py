@@ -29,9 +29,12 @@ def _needs_direct(folder):
         (folder / ".probe").unlink(missing_ok=True)
 
 
-@pytest.mark.parametrize("n", [1, 4095, 4096, 4097, 3 * 4096 + 17, (1 << 20) + 5])
+@pytest.mark.parametrize("n", [1, 4095, 4096, 4097, 3 * 4096 + 17, (1 << 20) + 5,
+                               3 * (1 << 16), 3 * (1 << 16) + 1])
 def test_write_durable_writes_exactly_the_bytes(tmp_path, monkeypatch, n):
+    """Any length, in one piece or several (a 64 KiB buffer here: pieces end on blocks)."""
     monkeypatch.setattr(st, "DIRECT_MIN", 0)
+    monkeypatch.setattr(st, "DIRECT_PIECE", 1 << 16)
     data = np.random.default_rng(n).integers(0, 256, n, dtype=np.uint8).tobytes()
     p = tmp_path / "f"
     st.write_durable(p, memoryview(data))

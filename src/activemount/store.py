@@ -291,27 +291,31 @@ def array_digest(a: np.ndarray) -> str:
 DIRECT_MIN = 1 << 20
 #: ``O_DIRECT``'s alignment of buffer, offset and length (the largest logical block in use)
 DIRECT_ALIGN = 4096
+#: ... and the aligned buffer per writer thread the bytes pass through, piece by piece
+DIRECT_PIECE = 8 << 20
 _O_DIRECT = getattr(os, "O_DIRECT", 0)
 _LOCAL = threading.local()
 
 
-def _aligned_buffer(n: int) -> memoryview:
-    """A page-aligned buffer of at least ``n`` bytes, one per thread, reused."""
+def _aligned_buffer() -> memoryview:
+    """This thread's page-aligned buffer of :data:`DIRECT_PIECE` bytes (reused)."""
     buf = getattr(_LOCAL, "buf", None)
-    if buf is None or len(buf) < n:
-        buf = _LOCAL.buf = mmap.mmap(-1, max(n, 8 << 20))
+    if buf is None or len(buf) != DIRECT_PIECE:
+        buf = _LOCAL.buf = mmap.mmap(-1, DIRECT_PIECE)
     return memoryview(buf)
 
 
-def write_durable(path: Path, data: memoryview) -> None:
-    """Write a new file ``path`` with ``data`` and fsync it before returning.
+def write_durable(path: Path, data) -> None:
+    """Write a new file ``path`` with the bytes ``data`` and fsync it before returning.
 
-    A large file goes through ``O_DIRECT``: the bytes are copied into an aligned buffer and
-    sent to the disk from there, not into the page cache first (on a VM whose free pages the
-    host reclaims, filling fresh page-cache pages cost more CPU than compressing the chunk);
-    the zero padding to the block size is truncated away and the file fsynced (its size and
-    the device cache).  A file system without ``O_DIRECT`` (tmpfs, ...) gets a plain write.
+    A large file goes through ``O_DIRECT``: the bytes are copied, a piece at a time, into an
+    aligned buffer and sent to the disk from there, not into the page cache first (on a VM
+    whose free pages the host reclaims, filling fresh page-cache pages cost more CPU than
+    compressing the chunk); the zero padding of the last block is truncated away and the file
+    fsynced (its size, the device cache).  A file system without ``O_DIRECT`` (tmpfs, ...)
+    gets a plain write.
     """
+    data = memoryview(data).cast("B")
     n = len(data)
     if _O_DIRECT and n >= DIRECT_MIN and _write_direct(path, data, n):
         return
@@ -329,14 +333,16 @@ def _write_direct(path: Path, data: memoryview, n: int) -> bool:
         if exc.errno == errno.EINVAL:
             return False
         raise
-    padded = -(-n // DIRECT_ALIGN) * DIRECT_ALIGN
     try:
-        buf = _aligned_buffer(padded)
-        buf[:n] = data
-        buf[n:padded] = bytes(padded - n)
-        off = 0
-        while off < padded:
-            off += os.write(fd, buf[off:padded])
+        buf = _aligned_buffer()
+        for off in range(0, n, DIRECT_PIECE):  # every piece but the last fills the buffer
+            m = min(DIRECT_PIECE, n - off)
+            padded = -(-m // DIRECT_ALIGN) * DIRECT_ALIGN
+            buf[:m] = data[off:off + m]
+            buf[m:padded] = bytes(padded - m)
+            done = 0
+            while done < padded:
+                done += os.write(fd, buf[done:padded])
         os.ftruncate(fd, n)
         os.fsync(fd)
     except OSError as exc:

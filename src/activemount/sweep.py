@@ -782,10 +782,16 @@ def run_sweep(model, vary, freq="400", quantity="response", positions=None, samp
         if actuator is not None and actuator not in model.actuators:
             raise ActivemountError(f"actuator: {actuator!r} is not an actuator of "
                                    f"{model.topology}{suggest(actuator, model.actuators)}")
-        if not _case_table(model.topology)[0]:
+        cases = _case_table(model.topology)[0]
+        if not cases:
             raise ActivemountError(f"quantity: {quantity} needs the zeroing cases of a study "
                                    f"and {model.topology} has none; use response (or "
                                    f"`orders` with control-force)")
+        missing = [t for t in cases.values() if t not in k.OUTPUT_NAMES]
+        if missing:
+            raise ActivemountError(f"quantity: the zeroing cases of {model.topology}'s study "
+                                   f"target {', '.join(missing)}, not positions of this "
+                                   f"model; use response")
     if not math.isfinite(float(force)):
         raise ActivemountError(f"force: must be finite, got {force!r}")
     if complex_as is None:
