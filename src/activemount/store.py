@@ -34,8 +34,11 @@ import fcntl
 import hashlib
 import json
 import math
+import mmap
 import os
 import shutil
+import threading
+import time
 import warnings
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -63,6 +66,8 @@ MANIFEST = "manifest.jsonl"
 CONVENTIONS = "CF-1.10"
 #: coordinate values written per block (bounded memory for a sample axis of 10^9 sets)
 COORD_BLOCK = 1 << 20
+#: the manifest's appended chunk records are fsynced at most this often [s] (and at the end)
+MANIFEST_SYNC_S = 1.0
 #: chunks being written while the next ones compute (:meth:`ChunkStore.submit`)
 WRITE_DEPTH = 4
 #: ... and at most this many bytes of chunk data (fewer chunks in flight if they are large)
@@ -282,6 +287,74 @@ def array_digest(a: np.ndarray) -> str:
     return xxhash.xxh3_128_hexdigest(memoryview(a).cast("B"))
 
 
+#: chunk files at least this large are written with ``O_DIRECT`` (see :func:`write_durable`)
+DIRECT_MIN = 1 << 20
+#: ``O_DIRECT``'s alignment of buffer, offset and length (the largest logical block in use)
+DIRECT_ALIGN = 4096
+#: ... and the aligned buffer per writer thread the bytes pass through, piece by piece
+DIRECT_PIECE = 8 << 20
+_O_DIRECT = getattr(os, "O_DIRECT", 0)
+_LOCAL = threading.local()
+
+
+def _aligned_buffer() -> memoryview:
+    """This thread's page-aligned buffer of :data:`DIRECT_PIECE` bytes (reused)."""
+    buf = getattr(_LOCAL, "buf", None)
+    if buf is None or len(buf) != DIRECT_PIECE:
+        buf = _LOCAL.buf = mmap.mmap(-1, DIRECT_PIECE)
+    return memoryview(buf)
+
+
+def write_durable(path: Path, data) -> None:
+    """Write a new file ``path`` with the bytes ``data`` and fsync it before returning.
+
+    A large file goes through ``O_DIRECT``: the bytes are copied, a piece at a time, into an
+    aligned buffer and sent to the disk from there, not into the page cache first (on a VM
+    whose free pages the host reclaims, filling fresh page-cache pages cost more CPU than
+    compressing the chunk); the zero padding of the last block is truncated away and the file
+    fsynced (its size, the device cache).  A file system without ``O_DIRECT`` (tmpfs, ...)
+    gets a plain write.
+    """
+    data = memoryview(data).cast("B")
+    n = len(data)
+    if _O_DIRECT and n >= DIRECT_MIN and _write_direct(path, data, n):
+        return
+    with open(path, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _write_direct(path: Path, data: memoryview, n: int) -> bool:
+    """``O_DIRECT`` write of a new file; False (nothing left at ``path``) if refused."""
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | _O_DIRECT, 0o644)
+    except OSError as exc:
+        if exc.errno == errno.EINVAL:
+            return False
+        raise
+    try:
+        buf = _aligned_buffer()
+        for off in range(0, n, DIRECT_PIECE):  # every piece but the last fills the buffer
+            m = min(DIRECT_PIECE, n - off)
+            padded = -(-m // DIRECT_ALIGN) * DIRECT_ALIGN
+            buf[:m] = data[off:off + m]
+            buf[m:padded] = bytes(padded - m)
+            done = 0
+            while done < padded:
+                done += os.write(fd, buf[done:padded])
+        os.ftruncate(fd, n)
+        os.fsync(fd)
+    except OSError as exc:
+        os.close(fd)
+        if exc.errno != errno.EINVAL:
+            raise
+        os.unlink(path)  # an alignment the device refuses: the plain write
+        return False
+    os.close(fd)
+    return True
+
+
 _POOL: ThreadPoolExecutor | None = None
 
 
@@ -373,6 +446,8 @@ class ChunkStore:
         self._zgroup = None
         self._codecs: dict = {}  # array name -> (compressor, dimension separator)
         self._pending: list = []  # chunks in flight: (i, record, write futures)
+        self._unsynced = False  # manifest records appended since its last fsync
+        self._synced_at = time.monotonic()
         self._recreated: set[str] = set()
 
     # ... opening ...
@@ -637,6 +712,7 @@ class ChunkStore:
         """Write chunk ``i`` (arrays in the store's dtype, already checked finite) and record
         it in the manifest before returning."""
         self.submit(i, arrays, record, depth=0)
+        self._sync_manifest()
 
     def submit(self, i: int, arrays: dict, record: dict | None = None,
                depth: int | None = None) -> None:
@@ -657,8 +733,13 @@ class ChunkStore:
         self._commit(depth)
 
     def drain(self) -> None:
-        """Wait for every chunk in flight and record it (see :meth:`submit`)."""
+        """Wait for every chunk in flight and record it (see :meth:`submit`), the manifest
+        fsynced."""
         self._commit(0)
+        try:
+            self._sync_manifest()
+        except OSError as exc:
+            raise write_error(exc, self.path) from None
 
     def _commit(self, depth: int) -> None:
         try:
@@ -707,10 +788,7 @@ class ChunkStore:
         path.parent.mkdir(exist_ok=True)  # a "/" separator nests the keys
         tmp = temp_path(path)
         try:
-            with open(tmp, "wb") as fh:
-                fh.write(memoryview(data))
-                fh.flush()
-                os.fsync(fh.fileno())
+            write_durable(tmp, memoryview(data))
             os.replace(tmp, path)
         except BaseException:
             tmp.unlink(missing_ok=True)
@@ -758,14 +836,17 @@ class ChunkStore:
 
     def _fsync_tree(self) -> None:
         """fsync what is not yet: metadata and coordinates (chunks are fsynced as written),
-        and every folder."""
+        then every folder; each group at once from the pool's threads, so the file system
+        commits its journal for many files together rather than once per file."""
         chunked = {v.name for v in self.layout.variables}
-        for folder, _dirs, files in os.walk(self.path):
+        files, folders = [], []
+        for folder, _dirs, names in os.walk(self.path):
             top = Path(folder).relative_to(self.path).parts[:1]
-            for f in files:
-                if not (top and top[0] in chunked and not f.startswith(".z")):
-                    fsync_file(Path(folder) / f)
-            fsync_dir(Path(folder))
+            files += [Path(folder) / f for f in names
+                      if not (top and top[0] in chunked and not f.startswith(".z"))]
+            folders.append(Path(folder))
+        list(_pool().map(fsync_file, files))
+        list(_pool().map(fsync_dir, folders))
 
     def _write_manifest(self, content: str | None = None) -> None:
         """Rewrite the manifest (header line, then one line per chunk) all or nothing."""
@@ -780,12 +861,25 @@ class ChunkStore:
         _checkpoint("manifest-written")
 
     def _append_record(self, i: int) -> None:
-        """Append chunk ``i``'s record (one line, fsynced): O(1) per chunk at any size."""
+        """Append chunk ``i``'s record (one line): O(1) per chunk at any size.
+
+        In the file at once (a killed process loses none), fsynced at most every
+        :data:`MANIFEST_SYNC_S` and when the writes drain: a journal commit per chunk held up
+        the next one, and a record a power cut loses only recomputes its chunk (whose files
+        were fsynced before the record was written)."""
         with open(self.path / MANIFEST_GROUP / MANIFEST, "ab") as fh:
             fh.write((_record_line(i, self.records[i]) + "\n").encode())
             fh.flush()
-            os.fsync(fh.fileno())
+            self._unsynced = True
+            if time.monotonic() - self._synced_at >= MANIFEST_SYNC_S:
+                os.fsync(fh.fileno())
+                self._unsynced, self._synced_at = False, time.monotonic()
         _checkpoint("manifest-written")
+
+    def _sync_manifest(self) -> None:
+        if self._unsynced:
+            fsync_file(self.path / MANIFEST_GROUP / MANIFEST)
+            self._unsynced, self._synced_at = False, time.monotonic()
 
     def _drop_partials(self) -> None:
         self.clean_partials()

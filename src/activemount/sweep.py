@@ -10,6 +10,7 @@ output is exported from the verified store at the end.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -27,7 +28,6 @@ import numpy as np
 from . import order_sweep
 from .errors import ActivemountError
 from .params import suggest, to_si
-from .studies.hong2024.cases import CASE_LABELS, CASES
 from .validation import parameter_value
 
 QUANTITIES = ("response", "control-force", "cases", "modes")
@@ -274,9 +274,18 @@ class _Plan:
         return ", ".join(parts)
 
 
-def _per_point_bytes(quantity: str, npos: int, k, dtype_size: int, nvars_trail: int) -> int:
-    """Working memory of one (set, frequency) point in a chunk: kernel outputs + stored copies."""
-    nt = len(CASES)
+def _case_table(topology: str) -> tuple[dict, dict]:
+    """(case number -> target position, case number -> description) of the zeroing cases the
+    topology's study defines (:func:`activemount.studies.zeroing_cases`); empty without."""
+    from .studies import zeroing_cases
+
+    return zeroing_cases(topology) or ({}, {})
+
+
+def _per_point_bytes(quantity: str, npos: int, k, dtype_size: int, nvars_trail: int,
+                     nt: int) -> int:
+    """Working memory of one (set, frequency) point in a chunk: kernel outputs + stored copies
+    (``nt`` zeroing cases)."""
     if quantity == "modes":  # coefficients, M, C, K, transforms, eigenvectors
         raw = 8 * (k.NCOEF + 6 * k.NDOF**2 + 3 * k.NDOF)
     elif quantity == "response":
@@ -308,7 +317,8 @@ def _plan(model, spec: SweepSpec, chunk_points: int, out_path: Path | None):
     lead_dims = set_dims + (() if quantity == "modes" else (axis,))
     lead_shape = set_shape + (() if quantity == "modes" else (nw,))
     points = math.prod(lead_shape)
-    trail = {"position": len(spec.positions), "case": len(CASES), "mode": k.NDOF}
+    cases = _case_table(model.topology)[0] if quantity in ("control-force", "cases") else {}
+    trail = {"position": len(spec.positions), "case": len(cases), "mode": k.NDOF}
     if spec.orders is not None:
         trail.update(order_sweep.trail_sizes(spec.orders))
     variables = _variables(quantity, spec.complex_as)
@@ -318,7 +328,8 @@ def _plan(model, spec: SweepSpec, chunk_points: int, out_path: Path | None):
     axis_bytes = 8 * (sum(set_shape) if spec.sample == "grid" else 0) + 8 * nw
     sample_bytes = 8 * set_shape[0] * (1 + len(names)) if spec.sample != "grid" else 0
     lhs_bytes = 8 * 4 * set_shape[0] * max(1, len(names)) if spec.sample == "lhs" else 0
-    per_point = (_per_point_bytes(quantity, len(spec.positions), k, dsize, trail_items)
+    per_point = (_per_point_bytes(quantity, len(spec.positions), k, dsize, trail_items,
+                                  len(cases))
                  if spec.orders is None else order_sweep.point_bytes(
                      quantity, spec.orders, len(spec.positions), dsize, trail_items))
     chunk_points = max(1, min(int(chunk_points), CHUNK_BYTES // per_point))
@@ -396,11 +407,11 @@ def _plan(model, spec: SweepSpec, chunk_points: int, out_path: Path | None):
         coords.append(Coord("position", "position", len(pos), f"<U{max(map(len, pos))}",
                             {"long_name": "output position"}, lambda a, b: np.array(pos[a:b])))
     if quantity in ("control-force", "cases"):
-        cases = sorted(CASES)
-        targets = [CASES[c] for c in cases]
-        coords.append(Coord("case", "case", len(cases), "<i8",
+        numbers = sorted(cases)
+        targets = [cases[c] for c in numbers]
+        coords.append(Coord("case", "case", len(numbers), "<i8",
                             {"long_name": "the paper's Case (1-4): the position zeroed"},
-                            lambda a, b: np.array(cases[a:b], dtype=np.int64)))
+                            lambda a, b: np.array(numbers[a:b], dtype=np.int64)))
         coords.append(Coord("case_target", "case", len(cases),
                             f"<U{max(map(len, targets))}",
                             {"long_name": "position the Case's control force zeroes"},
@@ -466,7 +477,8 @@ def evaluate_chunk(topology: str, params: np.ndarray, freq_hz: np.ndarray, quant
     act = actuator or model.actuators[0]
     ua = np.zeros(k.NINPUT, np.complex128)
     ua[k.INPUT_NAMES.index(act)] = 1.0
-    targets = np.array([k.OUTPUT_NAMES.index(CASES[c]) for c in sorted(CASES)], dtype=np.int64)
+    cases = _case_table(model.topology)[0]
+    targets = np.array([k.OUTPUT_NAMES.index(cases[c]) for c in sorted(cases)], dtype=np.int64)
     nt = targets.size
     f = np.empty((ns, omega.size, nt), np.complex128)
     rb = np.empty((ns, omega.size, k.NOUTPUT))
@@ -770,6 +782,16 @@ def run_sweep(model, vary, freq="400", quantity="response", positions=None, samp
         if actuator is not None and actuator not in model.actuators:
             raise ActivemountError(f"actuator: {actuator!r} is not an actuator of "
                                    f"{model.topology}{suggest(actuator, model.actuators)}")
+        cases = _case_table(model.topology)[0]
+        if not cases:
+            raise ActivemountError(f"quantity: {quantity} needs the zeroing cases of a study "
+                                   f"and {model.topology} has none; use response (or "
+                                   f"`orders` with control-force)")
+        missing = [t for t in cases.values() if t not in k.OUTPUT_NAMES]
+        if missing:
+            raise ActivemountError(f"quantity: the zeroing cases of {model.topology}'s study "
+                                   f"target {', '.join(missing)}, not positions of this "
+                                   f"model; use response")
     if not math.isfinite(float(force)):
         raise ActivemountError(f"force: must be finite, got {force!r}")
     if complex_as is None:
@@ -865,7 +887,7 @@ def _dataset_attrs(model, spec: SweepSpec, ranges, command) -> dict:
         "dtype": spec.dtype, "complex": spec.complex_as,
         "fixed_parameters_si": json.dumps(spec.fixed, sort_keys=True),
         "varied": json.dumps({r.name: [r.start, r.stop, r.n, r.log] for r in ranges}),
-        "case_labels": json.dumps(CASE_LABELS),
+        "case_labels": json.dumps(_case_table(model.topology)[1]),
         "command": command if command is not None else " ".join(sys.argv),
         "sweep_key": spec.key(),
     }
@@ -955,6 +977,7 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
     bar = _progress(progress, run.points, done_pts, "sweep")
     args = (spec.positions, spec.force, spec.actuator, spec.complex_as, spec.dtype)
     t0 = time.perf_counter()
+    _sleeping_kernel_threads()
 
     if store is None:  # the result itself, filled chunk by chunk (size guarded by the plan)
         kept = {v.name: np.empty(lay.full_shape(v), dtype=lay.dtype) for v in lay.variables}
@@ -1031,6 +1054,30 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
         run.seconds["kernel"] = split["kernel"]
     run.seconds["check_write"] = split["check_write"]
     return kept
+
+
+def _sleeping_kernel_threads() -> None:
+    """Start Numba's kernel threads with OpenMP's passive wait policy, unless they run already
+    or ``OMP_WAIT_POLICY`` is set.
+
+    A sweep's parallel regions are long (a chunk, ~10 ms), so waking sleeping threads costs
+    nothing, while threads spinning after a region (OpenMP's default) take the cores the
+    checksum, compression and write threads of the previous chunks need (0.1 s of CPU of a
+    10^7-point sweep).  OpenMP reads the policy once, when Numba loads it: set for that moment.
+    """
+    try:
+        from numba.np.ufunc import parallel
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return
+    if getattr(parallel, "_is_initialized", True) or "OMP_WAIT_POLICY" in os.environ:
+        return
+    os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+    try:
+        import numba
+
+        numba.get_num_threads()  # loads the threading layer
+    finally:
+        os.environ.pop("OMP_WAIT_POLICY", None)
 
 
 def _settle(store) -> None:
@@ -1211,9 +1258,29 @@ def _worker_chunk(threads, *args):
 
 #: ``scheduler="local"``: a LocalCluster of worker processes (True) or of workers in this
 #: process (False, the default: no interpreter, import or JIT-cache load per worker and no
-#: pickling of the chunks; the kernels hold the GIL, so they take turns on all the cores
-#: while the other workers' chunks are checked and written)
+#: pickling of the chunks; the kernels release the GIL, so the workers compute side by side
+#: while this thread checks and writes the finished chunks)
 LOCAL_PROCESSES = False
+
+
+_PREFETCH: list = []
+
+
+def prefetch_dask() -> None:
+    """Start importing dask.distributed (0.25 s of CPU) in a thread while the model loads;
+    :func:`_run_dask` waits for it.  A failed import is reported there, not here."""
+    import threading
+
+    if "distributed" in sys.modules or _PREFETCH:
+        return
+
+    def load():
+        with contextlib.suppress(Exception):
+            import distributed  # noqa: F401
+
+    t = threading.Thread(target=load, name="activemount-dask-import", daemon=True)
+    t.start()
+    _PREFETCH.append(t)
 
 
 def _run_dask(scheduler, workers, plan, model, args, todo, accept, seconds=None):
@@ -1225,6 +1292,8 @@ def _run_dask(scheduler, workers, plan, model, args, todo, accept, seconds=None)
     """
     seconds = {} if seconds is None else seconds
     t0 = time.perf_counter()
+    if _PREFETCH:
+        _PREFETCH.pop().join()
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
@@ -1267,10 +1336,11 @@ def _dask_session(Client, LocalCluster, as_completed, scheduler, workers, plan, 
     seconds["cluster_start"] = time.perf_counter() - t0
     lay = plan.layout
     spec = plan.spec
-    # a LocalCluster's worker processes share this machine's cores: one kernel thread each;
-    # workers in this process take turns (the GIL) with all of them; a remote one's are its own
+    # a LocalCluster's workers share this machine's cores: cores / workers kernel threads
+    # each (a parallel kernel releases the GIL, so workers in this process run side by side
+    # too, without a thread team's barriers per chunk); a remote worker's cores are its own
     threads = max(1, (os.cpu_count() or 1) // int(workers or os.cpu_count() or 1)) \
-        if cluster is not None and LOCAL_PROCESSES else None
+        if cluster is not None else None
     try:
         nw = max(1, len(client.scheduler_info().get("workers", {})) or int(workers or 1))
         pending = list(todo)
