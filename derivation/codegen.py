@@ -229,7 +229,7 @@ class _Layout:
         above it (``target`` is ``c[`` or ``dc[:, ``)."""
         n, out = self.n, []
         for start, name, mat in self.symmetric:
-            if (start < self.off["B"]) != dynamics:
+            if self.dynamic(start) != dynamics:
                 continue
             for i in range(n - 1):
                 rows = [r for r in range(i + 1, n) if mat[r, i] != 0]  # dc/dp: a subset
@@ -251,41 +251,47 @@ class _Layout:
                                 f"{name}[{a}:{b}, {i}] = {name}[{i}, {a}:{b}] (symmetric)"))
         return tuple(out)
 
+    def dynamic(self, idx: int) -> bool:
+        """Whether c[idx] lies in M, C or K (the dynamics, ``coefficients_mck``)."""
+        return any(0 <= idx - self.off[key] < self.n * self.n for key in ("M", "C", "K"))
+
     @property
     def blocks(self) -> list[tuple[int, int]]:
-        """(start, size) of the blocks M, C, K, B, L, Q (all outputs), T and Pi."""
-        keys = ("M", "C", "K", "B", "L", "Q", "T", "Pi", "end")
+        """(start, size) of the blocks in BLOCK_ORDER (Q: all outputs)."""
+        keys = (*BLOCK_ORDER, "end")
         return [(self.off[a], self.off[b] - self.off[a]) for a, b in zip(keys, keys[1:],
                                                                           strict=False)]
+
+
+#: the blocks of c in the order they are laid out: those sized by the DOFs and outputs
+#: first, B (NDOF, NINPUT) last, so the offsets every kernel but ``coefficients`` and the
+#: force vector reads do not depend on the number of inputs (a topology that adds an input
+#: to its ``base`` keeps the base's output maps and sweep kernels, imported)
+BLOCK_ORDER = ("M", "C", "K", "L", "Q", "T", "Pi", "B")
 
 
 def _layout(model: SymbolicModel) -> _Layout:
     n = model.n
     T = model.T if model.T is not None else sp.eye(n)
     Pi = model.Pi if model.Pi is not None else sp.eye(n)
-    off, entries, pos = {}, [], 0
-    for key, mat in (("M", model.M), ("C", model.C), ("K", model.K), ("B", model.B),
-                     ("L", model.L)):
+    Q = sp.Matrix.vstack(*model.Q) if model.Q else sp.zeros(0, n)  # Q[o] rows o n ... o n + n
+    mats = {"M": model.M, "C": model.C, "K": model.K, "B": model.B, "L": model.L, "Q": Q,
+            "T": T, "Pi": Pi}
+    off, pos = {}, 0
+    for key in BLOCK_ORDER:
         off[key] = pos
-        rows, cols = mat.shape
-        entries += [(pos + i * cols + j, mat[i, j], f"{key}[{i}, {j}]")
-                    for i in range(rows) for j in range(cols) if mat[i, j] != 0]
-        pos += rows * cols
-    off["Q"] = pos
-    for o, Q in enumerate(model.Q):
-        entries += [(pos + o * n * n + i * n + j, Q[i, j], f"Q[{o}][{i}, {j}]")
-                    for i in range(n) for j in range(n) if Q[i, j] != 0]
-    pos += len(model.Q) * n * n
-    for key, mat in (("T", T), ("Pi", Pi)):
-        off[key] = pos
-        entries += [(pos + i * n + j, mat[i, j], f"{key}[{i}, {j}]")
-                    for i in range(n) for j in range(n) if mat[i, j] != 0]
-        pos += n * n
+        pos += mats[key].shape[0] * mats[key].shape[1]
     off["end"] = pos
+    entries = []  # in derivation order M, C, K, B, L, Q, T, Pi (that of the CSE over c)
+    for key in ("M", "C", "K", "B", "L", "Q", "T", "Pi"):
+        mat, cols = mats[key], mats[key].shape[1]
+        entries += [(off[key] + i * cols + j, mat[i, j],
+                     f"Q[{i // n}][{i % n}, {j}]" if key == "Q" else f"{key}[{i}, {j}]")
+                    for i in range(mat.shape[0]) for j in range(cols) if mat[i, j] != 0]
     symmetric = [(off[key], key, mat) for key, mat in (("M", model.M), ("C", model.C),
                                                        ("K", model.K)) if mat == mat.T]
-    symmetric += [(off["Q"] + o * n * n, f"Q[{o}]", Q) for o, Q in enumerate(model.Q)
-                  if Q == Q.T]
+    symmetric += [(off["Q"] + o * n * n, f"Q[{o}]", Qo) for o, Qo in enumerate(model.Q)
+                  if Qo == Qo.T]
     return _Layout(off, entries, tuple(symmetric), n)
 
 
@@ -342,10 +348,9 @@ def _sections(model: SymbolicModel, layout: _Layout, columns, nnz: int) -> tuple
             const("NSTATE", 2 * model.n, "x = [q, q_dot]"),
             const("SENSITIVITY_NNZ", nnz, "non-zero entries of dc/dp (coefficient_jacobian)"))),
         Section("layout of the coefficient vector c (dense row-major blocks)", (
-            const("OFF_M", off["M"]), const("OFF_C", off["C"]), const("OFF_K", off["K"]),
-            const("OFF_B", off["B"]), const("OFF_L", off["L"]), const("OFF_Q", off["Q"],
-                                                                       "Q[o] is (NDOF, NDOF)"),
-            const("OFF_T", off["T"]), const("OFF_PI", off["Pi"]), const("NCOEF", off["end"]))),
+            *(const(f"OFF_{key.upper()}", off[key], "Q[o] is (NDOF, NDOF)" if key == "Q" else
+                    "last: no other offset depends on NINPUT" if key == "B" else "")
+              for key in BLOCK_ORDER), const("NCOEF", off["end"]))),
     )
 
 
@@ -430,7 +435,7 @@ def _coefficients(model: SymbolicModel, layout: _Layout) -> tuple[Function, Func
     out = []
     cse = _cse([e for _, e, _ in layout.entries])
     for name, dyn in (("coefficients_mck", True), ("coefficients", False)):
-        keep = [(idx < layout.off["B"]) == dyn and not layout.mirrored(idx)
+        keep = [layout.dynamic(idx) == dyn and not layout.mirrored(idx)
                 for idx, _, _ in layout.entries]
         inputs, terms, kept = _straight_line(model, cse, keep)
         lines = tuple(Line(f"c[{idx}]", code(e), label) for (idx, _, label), e in zip(
@@ -444,7 +449,7 @@ def _coefficients(model: SymbolicModel, layout: _Layout) -> tuple[Function, Func
             "Fill the M, C and K blocks of c for the parameter vector p." if dyn else
             "Fill c with M, C, K, B, L, Q, T and Pi for the parameter vector p.",
             (_P_DOC,
-             ("c", "(NCOEF,) float64, filled: blocks at OFF_M, ..., OFF_PI; each output line "
+             ("c", "(NCOEF,) float64, filled: blocks at OFF_M, ..., OFF_B; each output line "
                    "names the matrix entry it fills, a slice the entries it mirrors")),
             inputs=inputs, intermediates=terms, outputs=lines))
     return tuple(out)
@@ -570,7 +575,7 @@ def _coefficient_jacobian(model: SymbolicModel, layout: _Layout, entries
     cse = _cse([e for _, _, e in entries])
     for name, dyn in (("coefficient_jacobian_mck", True), ("coefficient_jacobian", False)):
         explicit, copies = split_repeated_segments(
-            [en for en in entries if (en[1] < layout.off["B"]) == dyn], layout.blocks)
+            [en for en in entries if layout.dynamic(en[1]) == dyn], layout.blocks)
         outer = _outer_segments(model, layout, explicit) if dyn else {}
         n, starts = model.n, sorted({start for _, start in outer})
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import inspect
 import re
 import subprocess
 import sys
@@ -491,7 +492,11 @@ def test_output_comments_name_the_entries_they_fill(name):
     n, ni = kern.NDOF, kern.NINPUT
     cols = {"M": n, "C": n, "K": n, "B": ni, "L": n, "T": n, "Pi": n}
     seen = {"c": 0, "adj": 0, "y1": 0, "x": 0}
-    for line in (GENERATED_DIR / f"{module_name(name)}.py").read_text().splitlines():
+    lines = (GENERATED_DIR / f"{module_name(name)}.py").read_text().splitlines()
+    phasors = kern.output_phasors.py_func
+    if phasors.__module__ != kern.__name__:  # imported from the base topology's module
+        lines += inspect.getsource(phasors).splitlines()
+    for line in lines:
         m = LABEL.match(line)
         if not m:
             continue

@@ -39,7 +39,8 @@ HAS_CLOSED_FORM = True
 DOF_BODY = ()  # body of every DOF
 DOF_AXIS = ()  # axis (x, y, z, roll, pitch, yaw) of every DOF
 # c holds dense row-major blocks: M, C, K (NDOF, NDOF), B (NDOF, NINPUT), L (NOUTPUT, NDOF),
-# Q (NOUTPUT, NDOF, NDOF), T and Pi (NDOF, NDOF), starting at these offsets
+# Q (NOUTPUT, NDOF, NDOF), T and Pi (NDOF, NDOF), starting at these offsets (laid out M, C, K,
+# L, Q, T, Pi, B: only OFF_B and NCOEF depend on NINPUT)
 OFF_M = OFF_C = OFF_K = OFF_B = OFF_L = OFF_Q = OFF_T = OFF_PI = 0
 
 # --- generated functions -----------------------------------------------------------------------
