@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import math
 import sys
@@ -25,6 +26,16 @@ class Parser(argparse.ArgumentParser):
         if "expected one argument" in message:
             message += "; for a value starting with '-', write it as --option=VALUE"
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def add_command(sub, name: str, handler, **fields) -> argparse.ArgumentParser:
+    """The parser of command ``name`` from the docstring of ``handler``, the function that
+    runs it: its first line is the command's line in ``activemount --help``, the paragraphs
+    after it the description of ``activemount NAME --help`` (argparse reflows them), with
+    ``{field}`` placeholders filled from ``fields`` (constants of other modules, named once)."""
+    doc = inspect.cleandoc(handler.__doc__ or "").format(**fields)  # no docstring: python -OO
+    summary, _, description = doc.partition("\n\n")
+    return sub.add_parser(name, help=summary or None, description=description or None)
 
 
 #: What every --help says about the default topology (one default for every command).
@@ -276,6 +287,13 @@ def update_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--regularization", type=finite_float("--regularization"), default=1e-2,
                    metavar="BETA", help="preconditioned: beta relative to the mean eigenvalue "
                                         "of S^H S (default 0.01)")
+
+
+def print_written(*outputs) -> None:
+    """``wrote LABEL to PATH`` for every ``(label, path)`` whose path is set."""
+    for label, path in outputs:
+        if path:
+            print(f"wrote {label} to {path}")
 
 
 def write_outputs(*outputs) -> list:

@@ -7,10 +7,12 @@ import math
 
 from ..errors import ActivemountError
 from ._common import (
+    add_command,
     check_output,
     finite_float,
     load_model,
     model_args,
+    print_written,
     printed_json,
     seed_int,
     write_outputs,
@@ -20,13 +22,26 @@ PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 def add_parsers(sub) -> None:
-    p = sub.add_parser("fit", help="identify parameters from measured FRFs (least squares)",
-                       description="Weighted nonlinear least squares of chosen parameters on "
-                                   "measured complex FRFs (CSV, UFF 58, sweep netCDF/zarr, or "
-                                   "time records -> H1), with the Jacobian from the derived "
-                                   "sensitivities; prints values, standard errors, "
-                                   "correlations and the residual; --out writes a --params "
-                                   "file of the fitted model.")
+    for add in (_add_fit, _add_identify_mount):
+        add(sub)
+
+
+def parse_band(text: str | None) -> tuple[float, float] | None:
+    """``--band LO:HI`` [Hz] (None: no band)."""
+    if text is None:
+        return None
+    a, sep, b = text.partition(":")
+    try:
+        lo, hi = float(a), float(b)
+    except ValueError:
+        lo = hi = math.nan
+    if not sep or not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
+        raise ActivemountError(f"--band: expected LO:HI [Hz] with 0 <= LO < HI, got {text!r}")
+    return lo, hi
+
+
+def _add_fit(sub) -> None:
+    p = add_command(sub, "fit", cmd_fit)
     model_args(p)
     p.add_argument("--measured", action="append", required=True, metavar="FILE",
                    help="measurement file (repeatable): .csv (freq_hz + <out>_re/_im or "
@@ -63,42 +78,14 @@ def add_parsers(sub) -> None:
     p.add_argument("--plot", default=None, metavar="FILE.png",
                    help="measured and fitted Bode curves")
 
-    p = sub.add_parser("identify-mount", help="one mount's k*, loss factor, half-power k, c",
-                       description="Single-mount identification from a chirp test record "
-                                   "(force and displacement/velocity/acceleration of the "
-                                   "mass on the mount, as the paper's rig): dynamic "
-                                   "stiffness k* = k' + i k'', loss factor, and k, c by "
-                                   "least squares and by the half-power method.")
-    p.add_argument("file", help="record: .csv (time_s, force, displacement|velocity|"
-                                "acceleration) or .npy (force, displacement columns)")
-    p.add_argument("--mass", type=finite_float("--mass"), default=0.0, metavar="KG",
-                   help="moving mass on the mount [kg] (needed for the half-power method)")
-    p.add_argument("--fs", type=finite_float("--fs", positive=True), default=None,
-                   metavar="HZ", help="sampling frequency when there is no time_s column")
-    p.add_argument("--nperseg", type=int, default=None, help="Welch segment length")
-    p.add_argument("--band", default=None, metavar="LO:HI",
-                   help="identification band [Hz] (default: where coherence is high)")
-    p.add_argument("--coherence-min", type=finite_float("--coherence-min"), default=0.9,
-                   help="coherence threshold (default 0.9)")
-    p.add_argument("--json", action="store_true", help="print JSON")
-    p.add_argument("--plot", default=None, metavar="FILE.png", help="k', k'', loss factor")
-
-
-def parse_band(text: str | None) -> tuple[float, float] | None:
-    """``--band LO:HI`` [Hz] (None: no band)."""
-    if text is None:
-        return None
-    a, sep, b = text.partition(":")
-    try:
-        lo, hi = float(a), float(b)
-    except ValueError:
-        lo = hi = math.nan
-    if not sep or not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
-        raise ActivemountError(f"--band: expected LO:HI [Hz] with 0 <= LO < HI, got {text!r}")
-    return lo, hi
-
 
 def cmd_fit(args) -> int:
+    """identify parameters from measured FRFs (least squares)
+
+    Weighted nonlinear least squares of chosen parameters on measured complex FRFs (CSV,
+    UFF 58, sweep netCDF/zarr, or time records -> H1), with the Jacobian from the derived
+    sensitivities; prints values, standard errors, correlations and the residual; --out
+    writes a --params file of the fitted model."""
     from ..fit import fit, parse_bounds
     from ..measured import load_measurement
 
@@ -134,13 +121,34 @@ def cmd_fit(args) -> int:
         for a, row in zip(r.names, r.correlation, strict=True):
             print(f"  {a:<10}" + "".join(f"{x:>9.3f}" if math.isfinite(x) else f"{'—':>9}"
                                          for x in row))  # undeterminable (rank-deficient)
-    for label, path in (("parameters", args.out), ("plot", args.plot)):
-        if path:
-            print(f"wrote {label} to {path}")
+    print_written(("parameters", args.out), ("plot", args.plot))
     return 0
 
 
+def _add_identify_mount(sub) -> None:
+    p = add_command(sub, "identify-mount", cmd_identify_mount)
+    p.add_argument("file", help="record: .csv (time_s, force, displacement|velocity|"
+                                "acceleration) or .npy (force, displacement columns)")
+    p.add_argument("--mass", type=finite_float("--mass"), default=0.0, metavar="KG",
+                   help="moving mass on the mount [kg] (needed for the half-power method)")
+    p.add_argument("--fs", type=finite_float("--fs", positive=True), default=None,
+                   metavar="HZ", help="sampling frequency when there is no time_s column")
+    p.add_argument("--nperseg", type=int, default=None, help="Welch segment length")
+    p.add_argument("--band", default=None, metavar="LO:HI",
+                   help="identification band [Hz] (default: where coherence is high)")
+    p.add_argument("--coherence-min", type=finite_float("--coherence-min"), default=0.9,
+                   help="coherence threshold (default 0.9)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--plot", default=None, metavar="FILE.png", help="k', k'', loss factor")
+
+
 def cmd_identify_mount(args) -> int:
+    """one mount's k*, loss factor, half-power k, c
+
+    Single-mount identification from a chirp test record (force and
+    displacement/velocity/acceleration of the mass on the mount, as the paper's rig):
+    dynamic stiffness k* = k' + i k'', loss factor, and k, c by least squares and by the
+    half-power method."""
     from ..identify import identify_mount
 
     check_output(args.plot, PLOT_SUFFIXES, "--plot")

@@ -1,4 +1,4 @@
-"""``activemount info | response | frf | export``."""
+"""``activemount info | response | frf | export | derive``."""
 
 from __future__ import annotations
 
@@ -6,79 +6,32 @@ import json
 import math
 
 from ..errors import ActivemountError
-from ._common import check_output, excitation_args, load_model, model_args, printed_json, write_outputs
+from ._common import (
+    add_command,
+    check_output,
+    excitation_args,
+    load_model,
+    model_args,
+    print_written,
+    printed_json,
+    write_outputs,
+)
 
 
 def add_parsers(sub) -> None:
-    p = sub.add_parser("info", help="DOFs, inputs, positions, parameters with units, modes",
-                       description="Show a topology: DOFs, inputs, named positions, "
-                                   "parameters (SI and paper units) and its modes, with "
-                                   "zero-stiffness modes flagged.")
-    model_args(p)
+    for add in (_add_info, _add_response, _add_frf, _add_export, _add_derive):
+        add(sub)
 
-    p = sub.add_parser("response", help="steady-state response of every position to a harmonic "
-                                        "force",
-                       description="Steady-state response of every named position to the "
-                                   "harmonic excitation W cos(omega t) (no control).")
-    model_args(p)
-    excitation_args(p)
 
-    p = sub.add_parser("frf", help="frequency-response function of one input: table, Bode, "
-                                   "dB, CSV/netCDF",
-                       description="Frequency-response function of one input (the excitation "
-                                   "W or an actuator, 1 N cos(omega t), every other input "
-                                   "zero) to linear output positions: magnitude and phase "
-                                   "(unwrapped, relative to the input's cos(omega t)) over a "
-                                   "frequency grid. Quadratic positions (P3, P5_horiz) have no "
-                                   "FRF and are refused. --plot draws a Bode plot with the "
-                                   "modes marked and, for an actuator, the phase band where "
-                                   "plain NLMS converges.")
-    model_args(p)
-    p.add_argument("--input", default="W", metavar="W|f_ac1|...",
-                   help="the driven input (default W, the excitation)")
-    p.add_argument("--outputs", default=None, metavar="P1,P4,...",
-                   help="linear output positions (default all of them; for a "
-                        "transmissibility all but the reference)")
-    p.add_argument("--freq", default="1:2000:500:log", metavar="START:STOP:N[:log]",
-                   help="frequencies [Hz] (default 1:2000:500:log)")
-    p.add_argument("--quantity", default="receptance",
-                   metavar="QUANTITY",
-                   help="receptance [m/N] (default), mobility [m/s/N], accelerance [m/s^2/N], "
-                        "dynamic-stiffness [N/m] = 1/receptance, transmissibility [m/m] = "
-                        "output / --reference")
-    p.add_argument("--reference", default=None, metavar="P1",
-                   help="reference output of a transmissibility (required for it)")
-    p.add_argument("--db", action="store_true",
-                   help="table and plot magnitudes in dB re 1 unit (JSON/CSV/netCDF stay linear)")
-    p.add_argument("--plot", metavar="FILE.png", help="write a Bode plot")
-    p.add_argument("--out", metavar="FILE.csv|.nc", help="write magnitude and phase per output")
-
-    p = sub.add_parser("export", help="the state space (A, B, C, D, Q, names) as .mat or .json",
-                       description="Write the continuous state space x' = A x + B u, y = C x + "
-                                   "D u of a topology (x = [q, q_dot]) with its state, input "
-                                   "and output names, the quadratic parts Q and the parameters "
-                                   "to a MATLAB .mat file (scipy.io.savemat) or JSON. The "
-                                   "quadratic positions (P3, P5_horiz) are not linear: their C "
-                                   "row is the linear part only (a warning says so).")
-    model_args(p)
-    p.add_argument("--format", default=None, metavar="mat|json",
-                   help="file format (default: from the --out suffix)")
-    p.add_argument("--out", required=True, metavar="FILE.mat|.json", help="the file to write")
-
-    p = sub.add_parser("derive", help="derive a topology .toml into a generated kernel module",
-                       description="Derive the equations of motion of a topology file and "
-                                   "render its generated kernel module (needs the derive "
-                                   "extra: pip install activemount[derive]). Without --out "
-                                   "the module goes to the user cache, where --topology "
-                                   "FILE.toml finds it; an up-to-date module is kept.")
-    p.add_argument("file", metavar="FILE.toml", help="the topology file")
-    p.add_argument("--out", metavar="DIR", default=None,
-                   help="folder to write the module to (default: the user cache, "
-                        "$ACTIVEMOUNT_CACHE overrides it)")
-    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+def _add_info(sub) -> None:
+    model_args(add_command(sub, "info", cmd_info))
 
 
 def cmd_info(args) -> int:
+    """DOFs, inputs, positions, parameters with units, modes
+
+    Show a topology: DOFs, inputs, named positions, parameters (SI and paper units) and
+    its modes, with zero-stiffness modes flagged."""
     from ..params import DISPLAY_UNITS, KIND_UNITS, _ureg
 
     model = load_model(args)
@@ -122,7 +75,17 @@ def cmd_info(args) -> int:
     return 0
 
 
+def _add_response(sub) -> None:
+    p = add_command(sub, "response", cmd_response)
+    model_args(p)
+    excitation_args(p)
+
+
 def cmd_response(args) -> int:
+    """steady-state response of every position to a harmonic force
+
+    Steady-state response of every named position to the harmonic excitation
+    W cos(omega t) (no control)."""
     model = load_model(args)
     out = model.frequency_response(freq=[args.freq], force=args.force).to_dict()
     if printed_json(args, out):
@@ -140,7 +103,38 @@ def cmd_response(args) -> int:
     return 0
 
 
+def _add_frf(sub) -> None:
+    p = add_command(sub, "frf", cmd_frf)
+    model_args(p)
+    p.add_argument("--input", default="W", metavar="W|f_ac1|...",
+                   help="the driven input (default W, the excitation)")
+    p.add_argument("--outputs", default=None, metavar="P1,P4,...",
+                   help="linear output positions (default all of them; for a "
+                        "transmissibility all but the reference)")
+    p.add_argument("--freq", default="1:2000:500:log", metavar="START:STOP:N[:log]",
+                   help="frequencies [Hz] (default 1:2000:500:log)")
+    p.add_argument("--quantity", default="receptance",
+                   metavar="QUANTITY",
+                   help="receptance [m/N] (default), mobility [m/s/N], accelerance [m/s^2/N], "
+                        "dynamic-stiffness [N/m] = 1/receptance, transmissibility [m/m] = "
+                        "output / --reference")
+    p.add_argument("--reference", default=None, metavar="P1",
+                   help="reference output of a transmissibility (required for it)")
+    p.add_argument("--db", action="store_true",
+                   help="table and plot magnitudes in dB re 1 unit (JSON/CSV/netCDF stay linear)")
+    p.add_argument("--plot", metavar="FILE.png", help="write a Bode plot")
+    p.add_argument("--out", metavar="FILE.csv|.nc", help="write magnitude and phase per output")
+
+
 def cmd_frf(args) -> int:
+    """frequency-response function of one input: table, Bode, dB, CSV/netCDF
+
+    Frequency-response function of one input (the excitation W or an actuator,
+    1 N cos(omega t), every other input zero) to linear output positions: magnitude and
+    phase (unwrapped, relative to the input's cos(omega t)) over a frequency grid.
+    Quadratic positions (P3, P5_horiz) have no FRF and are refused. --plot draws a Bode
+    plot with the modes marked and, for an actuator, the phase band where plain NLMS
+    converges."""
     from ..frf import format_table, frequency_response_function
 
     check_output(args.out, (".csv", ".nc"), "--out")
@@ -156,13 +150,26 @@ def cmd_frf(args) -> int:
     print(f"topology {r.topology}: {r.quantity}{ref} [{r.unit}] of {r.input} ({r.input_kind}, "
           f"1 N cos(wt)); phase [deg] unwrapped, relative to the input's cos(wt)")
     print(format_table(r, db=args.db))
-    for label, path in (("plot", args.plot), ("FRF", args.out)):
-        if path:
-            print(f"wrote {label} to {path}")
+    print_written(("plot", args.plot), ("FRF", args.out))
     return 0
 
 
+def _add_export(sub) -> None:
+    p = add_command(sub, "export", cmd_export)
+    model_args(p)
+    p.add_argument("--format", default=None, metavar="mat|json",
+                   help="file format (default: from the --out suffix)")
+    p.add_argument("--out", required=True, metavar="FILE.mat|.json", help="the file to write")
+
+
 def cmd_export(args) -> int:
+    """the state space (A, B, C, D, Q, names) as .mat or .json
+
+    Write the continuous state space x' = A x + B u, y = C x + D u of a topology
+    (x = [q, q_dot]) with its state, input and output names, the quadratic parts Q and the
+    parameters to a MATLAB .mat file (scipy.io.savemat) or JSON. The quadratic positions
+    (P3, P5_horiz) are not linear: their C row is the linear part only (a warning says
+    so)."""
     from pathlib import Path
 
     from ..export import FORMATS, export_model
@@ -212,7 +219,22 @@ def _print_rigid_bodies(model) -> None:
                   + f"{e.sum():10.1f}")
 
 
+def _add_derive(sub) -> None:
+    p = add_command(sub, "derive", cmd_derive)
+    p.add_argument("file", metavar="FILE.toml", help="the topology file")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="folder to write the module to (default: the user cache, "
+                        "$ACTIVEMOUNT_CACHE overrides it)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+
+
 def cmd_derive(args) -> int:
+    """derive a topology .toml into a generated kernel module
+
+    Derive the equations of motion of a topology file and render its generated kernel
+    module (needs the derive extra: pip install activemount[derive]). Without --out the
+    module goes to the user cache, where --topology FILE.toml finds it; an up-to-date
+    module is kept."""
     import time
 
     from ..topology_files import derive_file, module_name

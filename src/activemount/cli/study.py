@@ -7,6 +7,7 @@ import json
 from ..errors import ActivemountError
 from ..studies import hong2024 as study
 from ._common import (
+    add_command,
     change_cell,
     check_output,
     excitation_args,
@@ -19,57 +20,27 @@ from ._common import (
 
 
 def add_parsers(sub) -> None:
+    for add in (_add_cases, _add_failure, _add_reproduce):
+        add(sub)
+
+
+def _add_cases(sub) -> None:
     from ..studies.hong2024.cases import CASES
-    from ..studies.hong2024.failure import DEFAULT_POSITIONS
 
     targets = [f"{t} (Case {c})" for c, t in CASES.items()]
-
-    failure_positions = ",".join(DEFAULT_POSITIONS)
-    p = sub.add_parser("cases", help="the paper's Cases 1-4: control force zeroing one position",
-                       description=f"Secondary-path input (Eq. 24-32) that zeroes "
-                                   f"{', '.join(targets[:-1])} or {targets[-1]} at one "
-                                   "frequency, and the steady-state RMS of every position "
-                                   "before and after control (frequency domain).")
+    p = add_command(sub, "cases", cmd_cases,
+                    targets=f"{', '.join(targets[:-1])} or {targets[-1]}")
     model_args(p)
     excitation_args(p)
     p.add_argument("--actuator", default=None,
                    help="actuator that acts (default: the topology's first)")
 
-    p = sub.add_parser("failure", help="healthy vs damaged vertical actuator (least squares)",
-                       description=f"Least-squares control of the {study.HEALTHY_TOPOLOGY} "
-                                   f"model with both actuators (healthy) and with the vertical "
-                                   f"actuator {study.VERTICAL_ACTUATOR} at --authority "
-                                   "(damaged; 0 = off, the paper's case): RMS per position and "
-                                   "the force each actuator needs.")
-    model_args(p, f"the analysis needs actuators on both mounts, e.g. --topology "
-                  f"{study.HEALTHY_TOPOLOGY}")
-    excitation_args(p)
-    p.add_argument("--positions", default=failure_positions, metavar="POS,POS,...",
-                   help=f"positions in the objective sum w |y|^2 (default {failure_positions})")
-    p.add_argument("--weights", default=None, metavar="W1,W2,...",
-                   help="weights of the positions (default all 1)")
-    p.add_argument("--authority", type=finite_float("--authority"), default=0.0,
-                   metavar="A", help="damaged vertical actuator authority in [0, 1] (default 0)")
-    p.add_argument("--force-limit", type=finite_float("--force-limit", positive=True),
-                   default=None, metavar="N", help="maximum |force| of each actuator [N]")
-
-    p = sub.add_parser("reproduce", help="the paper's Sections 3.1-3.2 on Table 1: tables, figures",
-                       description="Run the paper's analysis on Table 1 -- Section 3.1 (Cases "
-                                   "1-4, Tables 2-5, Figures 8 and 10-13), Section 3.2 (NLMS, "
-                                   "Tables 6-9, Figures 15-21) and the healthy-vs-damaged "
-                                   "comparison -- print the tables, and write CSV/JSON/"
-                                   "Markdown tables, PNG figures and reproduction.md (ours "
-                                   "beside the paper's) into --out.")
-    p.add_argument("--out", default="reproduction", metavar="DIR",
-                   help="output folder (default ./reproduction)")
-    p.add_argument("--topology", "-t", default=study.TIME_DOMAIN_TOPOLOGY,
-                   help=f"topology for the time-domain runs (default: "
-                        f"{study.TIME_DOMAIN_TOPOLOGY}, the default of every command; the "
-                        f"report pins its other topologies itself)")
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-
 
 def cmd_cases(args) -> int:
+    """the paper's Cases 1-4: control force zeroing one position
+
+    Secondary-path input (Eq. 24-32) that zeroes {targets} at one frequency, and the
+    steady-state RMS of every position before and after control (frequency domain)."""
     from ..studies.hong2024.cases import run_cases
 
     model = load_model(args)
@@ -92,7 +63,31 @@ def cmd_cases(args) -> int:
     return 0
 
 
+def _add_failure(sub) -> None:
+    from ..studies.hong2024.failure import DEFAULT_POSITIONS
+
+    failure_positions = ",".join(DEFAULT_POSITIONS)
+    p = add_command(sub, "failure", cmd_failure, healthy=study.HEALTHY_TOPOLOGY,
+                    vertical=study.VERTICAL_ACTUATOR)
+    model_args(p, f"the analysis needs actuators on both mounts, e.g. --topology "
+                  f"{study.HEALTHY_TOPOLOGY}")
+    excitation_args(p)
+    p.add_argument("--positions", default=failure_positions, metavar="POS,POS,...",
+                   help=f"positions in the objective sum w |y|^2 (default {failure_positions})")
+    p.add_argument("--weights", default=None, metavar="W1,W2,...",
+                   help="weights of the positions (default all 1)")
+    p.add_argument("--authority", type=finite_float("--authority"), default=0.0,
+                   metavar="A", help="damaged vertical actuator authority in [0, 1] (default 0)")
+    p.add_argument("--force-limit", type=finite_float("--force-limit", positive=True),
+                   default=None, metavar="N", help="maximum |force| of each actuator [N]")
+
+
 def cmd_failure(args) -> int:
+    """healthy vs damaged vertical actuator (least squares)
+
+    Least-squares control of the {healthy} model with both actuators (healthy) and with
+    the vertical actuator {vertical} at --authority (damaged; 0 = off, the paper's case):
+    RMS per position and the force each actuator needs."""
     from ..studies.hong2024.failure import failure_analysis
     from ..validation import number_list
 
@@ -123,7 +118,24 @@ def _json_default(x):
     raise TypeError(type(x).__name__)
 
 
+def _add_reproduce(sub) -> None:
+    p = add_command(sub, "reproduce", cmd_reproduce)
+    p.add_argument("--out", default="reproduction", metavar="DIR",
+                   help="output folder (default ./reproduction)")
+    p.add_argument("--topology", "-t", default=study.TIME_DOMAIN_TOPOLOGY,
+                   help=f"topology for the time-domain runs (default: "
+                        f"{study.TIME_DOMAIN_TOPOLOGY}, the default of every command; the "
+                        f"report pins its other topologies itself)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+
+
 def cmd_reproduce(args) -> int:
+    """the paper's Sections 3.1-3.2 on Table 1: tables, figures
+
+    Run the paper's analysis on Table 1 -- Section 3.1 (Cases 1-4, Tables 2-5, Figures 8
+    and 10-13), Section 3.2 (NLMS, Tables 6-9, Figures 15-21) and the healthy-vs-damaged
+    comparison -- print the tables, and write CSV/JSON/Markdown tables, PNG figures and
+    reproduction.md (ours beside the paper's) into --out."""
     from pathlib import Path
 
     from ..model import Model

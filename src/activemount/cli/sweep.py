@@ -11,21 +11,33 @@ import numpy as np
 
 from ..errors import ActivemountError
 from ..validation import first_line
-from ._common import check_output, finite_float, load_model, model_args, order_args, seed_int
+from ._common import (
+    add_command,
+    check_output,
+    finite_float,
+    load_model,
+    model_args,
+    order_args,
+    seed_int,
+)
 from .flags import to_flags
 
 
 def add_parsers(sub) -> None:
-    p = sub.add_parser("sweep", help="parameter sweeps: grid/random/LHS, streamed to a store, "
-                                     "resumable, Dask",
-                       description="Evaluate a quantity over a parameter grid or sample in the "
-                                   "batched generated kernels (parallel over parameter sets). "
-                                   "With --out, every chunk is checked (finite, shape, dtype) "
-                                   "and written at once to a chunked, compressed zarr store "
-                                   "with its checksum, so memory stays bounded and re-running "
-                                   "the same command resumes from the chunks that verify; "
-                                   "FILE.nc (netCDF4) is exported from the verified store at "
-                                   "the end. Also writes a flat CSV/Parquet table.")
+    for add in (_add_sweep, _add_plot):
+        add(sub)
+
+
+def _count(text: str) -> int:
+    """An integer >= 1 (``--count``, ``--chunk-points``)."""
+    v = int(text) if re.fullmatch(r"\s*\+?\d+\s*", text) else 0
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return v
+
+
+def _add_sweep(sub) -> None:
+    p = add_command(sub, "sweep", cmd_sweep)
     model_args(p)
     p.add_argument("--vary", action="append", default=[], metavar="NAME=START:STOP:N[:log]",
                    help="a parameter to vary (repeatable, each parameter once); values in SI "
@@ -82,37 +94,16 @@ def add_parsers(sub) -> None:
                         "would need more than 256 MiB)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    p = sub.add_parser("plot", help="plot a sweep dataset (.nc/.zarr): lines or maps",
-                       description="Plot one variable of a sweep dataset written by `activemount "
-                                   "sweep --out`: lines over one swept dimension, colour maps "
-                                   "over two (one panel per position/case), a scatter for "
-                                   "random/LHS samples; log axes on logarithmic grids; labels "
-                                   "from the long_name/units attributes.")
-    p.add_argument("file", metavar="FILE.nc|.zarr", help="the dataset")
-    p.add_argument("--var", default=None,
-                   help="variable to plot (default rms_m, rms_after_m, force_amplitude_n or "
-                        "natural_frequency_hz, the first present)")
-    p.add_argument("--x", default=None, metavar="DIM",
-                   help="dimension on the horizontal axis of a map, or the sampled parameter "
-                        "of a scatter (default freq, or the first)")
-    p.add_argument("--select", action="append", default=[], metavar="DIM=VALUE",
-                   help="fix a dimension (nearest value for numbers), repeatable, e.g. "
-                        "--select position=P1 --select freq=400")
-    p.add_argument("--db", action="store_true", help="values in dB re 1 unit")
-    p.add_argument("--out", default=None, metavar="FILE.png",
-                   help="figure (default FILE.png beside the dataset)")
-    p.add_argument("--json", action="store_true", help="print what was drawn as JSON")
-
-
-def _count(text: str) -> int:
-    """An integer >= 1 (``--count``, ``--chunk-points``)."""
-    v = int(text) if re.fullmatch(r"\s*\+?\d+\s*", text) else 0
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
-    return v
-
 
 def cmd_sweep(args) -> int:
+    """parameter sweeps: grid/random/LHS, streamed to a store, resumable, Dask
+
+    Evaluate a quantity over a parameter grid or sample in the batched generated kernels
+    (parallel over parameter sets). With --out, every chunk is checked (finite, shape, dtype)
+    and written at once to a chunked, compressed zarr store with its checksum, so memory
+    stays bounded and re-running the same command resumes from the chunks that verify;
+    FILE.nc (netCDF4) is exported from the verified store at the end. Also writes a flat
+    CSV/Parquet table."""
     from ..sweep import check_out, check_scheduler, prefetch_dask, run_sweep
 
     check_out(args.out)
@@ -202,7 +193,31 @@ def _orders(args):
     return OrderSweep(args.orders, actuator=args.actuator, **given)
 
 
+def _add_plot(sub) -> None:
+    p = add_command(sub, "plot", cmd_plot)
+    p.add_argument("file", metavar="FILE.nc|.zarr", help="the dataset")
+    p.add_argument("--var", default=None,
+                   help="variable to plot (default rms_m, rms_after_m, force_amplitude_n or "
+                        "natural_frequency_hz, the first present)")
+    p.add_argument("--x", default=None, metavar="DIM",
+                   help="dimension on the horizontal axis of a map, or the sampled parameter "
+                        "of a scatter (default freq, or the first)")
+    p.add_argument("--select", action="append", default=[], metavar="DIM=VALUE",
+                   help="fix a dimension (nearest value for numbers), repeatable, e.g. "
+                        "--select position=P1 --select freq=400")
+    p.add_argument("--db", action="store_true", help="values in dB re 1 unit")
+    p.add_argument("--out", default=None, metavar="FILE.png",
+                   help="figure (default FILE.png beside the dataset)")
+    p.add_argument("--json", action="store_true", help="print what was drawn as JSON")
+
+
 def cmd_plot(args) -> int:
+    """plot a sweep dataset (.nc/.zarr): lines or maps
+
+    Plot one variable of a sweep dataset written by `activemount sweep --out`: lines over
+    one swept dimension, colour maps over two (one panel per position/case), a scatter for
+    random/LHS samples; log axes on logarithmic grids; labels from the long_name/units
+    attributes."""
     from pathlib import Path
 
     from ..bode import sweep_plot

@@ -5,6 +5,7 @@ from __future__ import annotations
 from ..errors import ActivemountError
 from ..studies import hong2024 as study
 from ._common import (
+    add_command,
     change_cell,
     check_output,
     excitation_args,
@@ -16,6 +17,7 @@ from ._common import (
     order_args,
     parse_window,
     phase_args,
+    print_written,
     printed_json,
     run_args,
     secondary_path_args,
@@ -26,12 +28,12 @@ from ._common import (
 
 
 def add_parsers(sub) -> None:
-    p = sub.add_parser("simulate", help="state-space time simulation, optionally with a Case",
-                       description="Time simulation from rest of the excitation alone and, "
-                                   "with --control caseN, with the Case N control force; "
-                                   "prints the steady-state RMS per position over --window "
-                                   f"(the 6-DOF {study.SIX_DOF_TOPOLOGY} model has a "
-                                   "zero-stiffness mode and drifts in time).")
+    for add in (_add_simulate, _add_nlms, _add_runup):
+        add(sub)
+
+
+def _add_simulate(sub) -> None:
+    p = add_command(sub, "simulate", cmd_simulate, six_dof=study.SIX_DOF_TOPOLOGY)
     model_args(p)
     excitation_args(p)
     p.add_argument("--signal", default="sine", metavar="sine|am|fm|noise|FILE",
@@ -50,11 +52,64 @@ def add_parsers(sub) -> None:
                    help="plot the traces: the steady state over --window, or with "
                         "--switch-on the transient around the (marked) switch-on time")
 
-    p = sub.add_parser("nlms", help="adaptive control: LMS, NLMS, multi-NLMS, FxLMS",
-                       description="Closed-loop adaptive control (Section 3.2) of sine (Eq. "
-                                   "40), AM (Eq. 41) or FM (Eq. 45) excitation, against the "
-                                   "same run without control: steady-state and band RMS per "
-                                   "position, and the convergence of the error sensor.")
+
+def cmd_simulate(args) -> int:
+    """state-space time simulation, optionally with a Case
+
+    Time simulation from rest of the excitation alone and, with --control caseN, with the
+    Case N control force; prints the steady-state RMS per position over --window (the 6-DOF
+    {six_dof} model has a zero-stiffness mode and drifts in time)."""
+
+    from ..scenarios import run_scenario, write_timeseries
+    from ..studies.hong2024.cases import case_target
+
+    check_output(args.out, (".csv", ".npz"), "--out")
+    check_output(args.plot, (".png", ".pdf", ".svg"), "--plot")
+    model = load_model(args)
+    window = parse_window(args.window)
+    target = case_target(args.control)
+    if args.switch_on > 0 and target is None:
+        raise ActivemountError("--switch-on: needs --control case1..case4")
+    sc = run_scenario(model, args.signal, target=target, control_name=args.control,
+                      force=args.force, freq_hz=args.freq, duration=args.duration, fs=args.fs,
+                      window=window, hold=args.hold, seed=args.seed, switch_on=args.switch_on,
+                      actuator=args.actuator, phase=args.phase)
+    doc = finite_doc(sc.to_dict())
+    title = (f"{sc.topology}: {sc.signal} excitation"
+             + (f", {sc.control_name} control" if sc.control else ""))
+    write_outputs((args.plot, lambda p: sc.plot(title=title, save=p)),
+                  (args.out, lambda p: write_timeseries(sc, p)))
+    if printed_json(args, doc):
+        return 0
+    print(f"topology {sc.topology}: {sc.signal} excitation {sc.excitation}"
+          + (f" (--phase {sc.phase})" if sc.phase else "")
+          + f", {sc.before.timepts[-1]:g} s at {sc.before.fs:g} Hz ({sc.before.hold} hold, "
+          f"{sc.before.method} stepping); RMS [um] over {window[0]:g}-{window[1]:g} s")
+    if sc.hold_note:
+        print(f"  {sc.hold_note}")
+    if sc.control is not None:
+        c = sc.control
+        print(f"control {sc.control_name}: zero {c.target} with {c.actuator}, "
+              f"{c.amplitude_n:.4f} N at {c.phase_deg:.2f} deg, {c.freq_hz:g} Hz"
+              + (f", on from {sc.switch_on:g} s" if sc.switch_on > 0 else ""))
+    header, rows = ["position", "before [um]"], []
+    if sc.control is not None:
+        header += ["after [um]", "change"] + (["settle [s]"] if sc.settling_time else [])
+    for n, b in doc["rms_before_um"].items():
+        row = [n, f"{b:.4g}"]
+        if sc.control is not None:
+            a = doc["rms_after_um"][n]
+            row += [f"{a:.4g}", change_cell(b, a)]
+            if sc.settling_time:
+                row.append(num_cell(sc.settling_time[n], ".4f"))
+        rows.append(row)
+    print(text_table(header, rows))
+    print_written(("time series", args.out), ("plot", args.plot))
+    return 0
+
+
+def _add_nlms(sub) -> None:
+    p = add_command(sub, "nlms", cmd_nlms)
     model_args(p)
     excitation_args(p)
     p.add_argument("--signal", default="sine", metavar="sine|am|fm|FILE",
@@ -123,96 +178,13 @@ def add_parsers(sub) -> None:
                    help="write the time series (excitation, error, forces, every position "
                         "before/after), atomically")
 
-    p = sub.add_parser("runup", help="engine orders: rpm run-up, order-tracking control",
-                       description="Engine-order excitation W = sum_o A_o cos(o theta) driven "
-                                   "by an rpm profile (linear run-up, constant, or a time,rpm "
-                                   "CSV file), simulated without and with control: "
-                                   "narrowband FxLMS per order (fxlms), broadband FxLMS with a "
-                                   "tapped-delay-line reference (broadband), the per-rpm "
-                                   "least-squares force as feedforward (optimal) or none; "
-                                   "order attenuation at the error sensors (tracked DFT, "
-                                   "after the first second) and RMS per position.")
-    model_args(p)
-    p.add_argument("--rpm", default=None, metavar="START:STOP|RPM",
-                   help="linear run-up from START to STOP rpm over --duration, or a constant rpm")
-    p.add_argument("--rpm-file", default=None, metavar="FILE.csv",
-                   help="engine speed from a CSV of time [s] (from 0), rpm (optional header)")
-    p.add_argument("--duration", type=finite_float("--duration", positive=True), default=None,
-                   metavar="S", help="run length [s] (needed with --rpm; default the file's)")
-    order_args(p)
-    p.add_argument("--algorithm", default="fxlms", metavar="fxlms|broadband|none|optimal",
-                   help="controller (default fxlms, narrowband per order)")
-    p.add_argument("--error-sensor", default="P1", metavar="P1[,P4,...]",
-                   help="position(s) used as error (default P1)")
-    p.add_argument("--actuator", default=None, metavar="A[,B]",
-                   help="actuator(s) driven (default the topology's first)")
-    p.add_argument("--mu", type=finite_float("--mu", positive=True), default=None,
-                   help="step size (default 0.001 fxlms, 0.002 broadband; normalised)")
-    p.add_argument("--taps", type=int, default=32, help="broadband FIR taps (default 32)")
-    secondary_path_args(p, "")
-    update_args(p)
-    p.add_argument("--force-limit", type=finite_float("--force-limit", positive=True),
-                   default=200.0, metavar="N",
-                   help="actuator |force| at which the run stops [N] (default 200)")
-    p.add_argument("--fs", type=finite_float("--fs", positive=True), default=15000.0,
-                   metavar="HZ", help="sampling and control rate [Hz] (default 15000)")
-    p.add_argument("--plot", metavar="FILE.png", help="order cuts, Campbell and force per order")
-    p.add_argument("--out", metavar="FILE.nc", help="time series and order cuts (netCDF)")
-
-
-def cmd_simulate(args) -> int:
-
-    from ..scenarios import run_scenario, write_timeseries
-    from ..studies.hong2024.cases import case_target
-
-    check_output(args.out, (".csv", ".npz"), "--out")
-    check_output(args.plot, (".png", ".pdf", ".svg"), "--plot")
-    model = load_model(args)
-    window = parse_window(args.window)
-    target = case_target(args.control)
-    if args.switch_on > 0 and target is None:
-        raise ActivemountError("--switch-on: needs --control case1..case4")
-    sc = run_scenario(model, args.signal, target=target, control_name=args.control,
-                      force=args.force, freq_hz=args.freq, duration=args.duration, fs=args.fs,
-                      window=window, hold=args.hold, seed=args.seed, switch_on=args.switch_on,
-                      actuator=args.actuator, phase=args.phase)
-    doc = finite_doc(sc.to_dict())
-    title = (f"{sc.topology}: {sc.signal} excitation"
-             + (f", {sc.control_name} control" if sc.control else ""))
-    write_outputs((args.plot, lambda p: sc.plot(title=title, save=p)),
-                  (args.out, lambda p: write_timeseries(sc, p)))
-    if printed_json(args, doc):
-        return 0
-    print(f"topology {sc.topology}: {sc.signal} excitation {sc.excitation}"
-          + (f" (--phase {sc.phase})" if sc.phase else "")
-          + f", {sc.before.timepts[-1]:g} s at {sc.before.fs:g} Hz ({sc.before.hold} hold, "
-          f"{sc.before.method} stepping); RMS [um] over {window[0]:g}-{window[1]:g} s")
-    if sc.hold_note:
-        print(f"  {sc.hold_note}")
-    if sc.control is not None:
-        c = sc.control
-        print(f"control {sc.control_name}: zero {c.target} with {c.actuator}, "
-              f"{c.amplitude_n:.4f} N at {c.phase_deg:.2f} deg, {c.freq_hz:g} Hz"
-              + (f", on from {sc.switch_on:g} s" if sc.switch_on > 0 else ""))
-    header, rows = ["position", "before [um]"], []
-    if sc.control is not None:
-        header += ["after [um]", "change"] + (["settle [s]"] if sc.settling_time else [])
-    for n, b in doc["rms_before_um"].items():
-        row = [n, f"{b:.4g}"]
-        if sc.control is not None:
-            a = doc["rms_after_um"][n]
-            row += [f"{a:.4g}", change_cell(b, a)]
-            if sc.settling_time:
-                row.append(num_cell(sc.settling_time[n], ".4f"))
-        rows.append(row)
-    print(text_table(header, rows))
-    for label, path in (("time series", args.out), ("plot", args.plot)):
-        if path:
-            print(f"wrote {label} to {path}")
-    return 0
-
 
 def cmd_nlms(args) -> int:
+    """adaptive control: LMS, NLMS, multi-NLMS, FxLMS
+
+    Closed-loop adaptive control (Section 3.2) of sine (Eq. 40), AM (Eq. 41) or FM
+    (Eq. 45) excitation, against the same run without control: steady-state and band RMS
+    per position, and the convergence of the error sensor."""
     import warnings
     from dataclasses import replace
 
@@ -347,15 +319,49 @@ def cmd_nlms(args) -> int:
     print(f"  convergence: final attenuation {'—' if att is None else f'{att:.1f} dB'} at "
           f"{where}; 90 % reached "
           + ("never" if t90 is None else f"{t90:.3f} s after switch-on"))
-    for label, path in (("plot", args.plot), ("spectra", args.spectra),
-                        ("time series", args.out)):
-        if path:
-            print(f"wrote {label} to {path}")
+    print_written(("plot", args.plot), ("spectra", args.spectra), ("time series", args.out))
     return code
 
 
+def _add_runup(sub) -> None:
+    p = add_command(sub, "runup", cmd_runup)
+    model_args(p)
+    p.add_argument("--rpm", default=None, metavar="START:STOP|RPM",
+                   help="linear run-up from START to STOP rpm over --duration, or a constant rpm")
+    p.add_argument("--rpm-file", default=None, metavar="FILE.csv",
+                   help="engine speed from a CSV of time [s] (from 0), rpm (optional header)")
+    p.add_argument("--duration", type=finite_float("--duration", positive=True), default=None,
+                   metavar="S", help="run length [s] (needed with --rpm; default the file's)")
+    order_args(p)
+    p.add_argument("--algorithm", default="fxlms", metavar="fxlms|broadband|none|optimal",
+                   help="controller (default fxlms, narrowband per order)")
+    p.add_argument("--error-sensor", default="P1", metavar="P1[,P4,...]",
+                   help="position(s) used as error (default P1)")
+    p.add_argument("--actuator", default=None, metavar="A[,B]",
+                   help="actuator(s) driven (default the topology's first)")
+    p.add_argument("--mu", type=finite_float("--mu", positive=True), default=None,
+                   help="step size (default 0.001 fxlms, 0.002 broadband; normalised)")
+    p.add_argument("--taps", type=int, default=32, help="broadband FIR taps (default 32)")
+    secondary_path_args(p, "")
+    update_args(p)
+    p.add_argument("--force-limit", type=finite_float("--force-limit", positive=True),
+                   default=200.0, metavar="N",
+                   help="actuator |force| at which the run stops [N] (default 200)")
+    p.add_argument("--fs", type=finite_float("--fs", positive=True), default=15000.0,
+                   metavar="HZ", help="sampling and control rate [Hz] (default 15000)")
+    p.add_argument("--plot", metavar="FILE.png", help="order cuts, Campbell and force per order")
+    p.add_argument("--out", metavar="FILE.nc", help="time series and order cuts (netCDF)")
+
+
 def cmd_runup(args) -> int:
-    """``activemount runup``: engine-order run-up without and with control."""
+    """engine orders: rpm run-up, order-tracking control
+
+    Engine-order excitation W = sum_o A_o cos(o theta) driven by an rpm profile (linear
+    run-up, constant, or a time,rpm CSV file), simulated without and with control:
+    narrowband FxLMS per order (fxlms), broadband FxLMS with a tapped-delay-line reference
+    (broadband), the per-rpm least-squares force as feedforward (optimal) or none; order
+    attenuation at the error sensors (tracked DFT, after the first second) and RMS per
+    position."""
     from ..order_analysis import write_netcdf
     from ..order_control import OrderControlSettings, run_runup
     from ..orders import OrderExcitation, RpmProfile, order_label
@@ -421,9 +427,7 @@ def cmd_runup(args) -> int:
                       for n, e in doc["positions"].items()]))
     print(f"  largest actuator force {doc['actuator_force_max_n']:.4g} N "
           f"(limit {s.force_limit:g} N)")
-    for label, path in (("plot", args.plot), ("time series", args.out)):
-        if path:
-            print(f"wrote {label} to {path}")
+    print_written(("plot", args.plot), ("time series", args.out))
     return 0
 
 
