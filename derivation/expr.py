@@ -15,8 +15,9 @@ node types; SymPy objects are built directly from the nodes, so no text is ever 
 Anything else -- attribute access, subscripts, strings, f-strings, lambdas, comprehensions,
 comparisons, boolean or bitwise operators, keyword or starred arguments, calls to any other
 name, names with a leading underscore, non-ASCII text -- is refused with a one-line
-:class:`ExpressionError`.  Size limits (text length, node count, exponent, polynomial degree)
-keep a hostile file from exhausting time or memory during the derivation.
+:class:`ExpressionError`.  Size limits (text length, node count, exponent, polynomial degree,
+magnitude: :mod:`derivation.limits`) keep a hostile file from exhausting time or memory during
+the derivation.
 
 Numeric sub-expressions that are not rational (``sqrt(2)``, ``cos(pi/6)``, ``pi``) are
 evaluated to double precision, so generated code needs no math functions unless a function
@@ -33,11 +34,8 @@ from collections.abc import Callable, Mapping
 
 import sympy as sp
 
-MAX_LENGTH = 2000
-MAX_NODES = 400
-MAX_EXPONENT = 16
-MAX_DEGREE = 32
-MAX_MAGNITUDE = 1e300
+from .limits import MAX_DEGREE, MAX_EXPONENT, MAX_LENGTH, MAX_MAGNITUDE, MAX_NODES
+
 NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}\Z")
 _PRINTABLE_ASCII = re.compile(r"[ -~]*\Z")
 

@@ -21,6 +21,7 @@ import numpy as np
 import sympy as sp
 
 from .expr import RESERVED_NAMES, ExpressionError, parse_expression, snippet, valid_name
+from .limits import MAX_DOFS, MAX_FILE_BYTES, MAX_ITEMS, MAX_TEXT
 
 KINDS = ("mass", "inertia", "inertia_product", "stiffness", "damping", "coupling_stiffness",
          "coupling_damping", "length", "angle")
@@ -37,10 +38,6 @@ TENSOR_KEYS = ("xx", "yy", "zz", "xy", "yz", "zx")
 STIFFNESS_KEYS = ("kx", "ky", "kz", "kxy", "kyz", "kzx")
 DAMPING_KEYS = ("cx", "cy", "cz", "cxy", "cyz", "czx")
 ORTHO_TOL = 1e-9
-MAX_FILE_BYTES = 1_000_000
-MAX_TEXT = 200
-MAX_DOFS = 60
-MAX_ITEMS = 1000
 _TOPOLOGY_NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}\Z")
 _DEFAULT_RE = re.compile(r"\s*[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d{1,3})?\s*([A-Za-z_][A-Za-z0-9_ */().^]*)?\Z")
 #: Seeded random angle sets at which symbolic axes are checked to be orthonormal.
