@@ -1061,6 +1061,28 @@ def test_cache_is_loaded_across_processes_and_never_crosses_topologies(tmp_path)
     assert fresh["b0"] == [1.0, 2.0, 3.0] and fresh["hits"] == 0
 
 
+def test_online_kernel_cache_is_keyed_on_the_dense_step_it_inlines(tmp_path):
+    """Numba's cache watches only a function's own file: the online FxLMS kernel (online.py)
+    inlines the dense step of _kernels/stepping.py, so its name carries that file's token,
+    and njit_keyed gives a new name, hence a new cache entry, when a keyed file changes."""
+    from activemount import online
+    from activemount._kernels import binding, stepping
+
+    token = binding.source_token(stepping.__file__)[:16]
+    assert online.online_fxlms_kernel.py_func.__qualname__ == f"_online_fxlms__{token}"
+    src = tmp_path / "helper.py"
+    src.write_text("x = 1\n")
+
+    def f(a):
+        return a + 1
+
+    first = binding.njit_keyed(f, src)
+    src.write_text("x = 2\n")
+    second = binding.njit_keyed(f, src)
+    assert first.py_func.__qualname__ != second.py_func.__qualname__
+    assert first.py_func(1) == second.py_func(1) == 2  # the same code (nothing compiled)
+
+
 def test_kernel_tag_follows_the_generated_source(tmp_path):
     """A re-derived topology (any change of its generated module's text) gets a new tag, so
     its kernels never load the machine code of the previous derivation."""

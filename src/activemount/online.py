@@ -36,9 +36,11 @@ import math
 from dataclasses import replace
 
 import numpy as np
-from numba import njit
 
 from . import validation as vd
+from ._kernels import stepping
+from ._kernels.binding import njit_keyed
+from ._kernels.stepping import dense_step
 from .adaptive import (
     AdaptiveAlgorithm,
     AdaptiveResult,
@@ -54,11 +56,11 @@ from .errors import ActivemountError
 from .timesim import check_steps, discretize, state_space
 
 
-@njit(cache=True, error_model="numpy")
-def online_fxlms_kernel(Phi, G, Cy, Q, u, act, err, refs, aux, length, mu, delta, leak,
-                        sp_len, sp_mu, sp_mu_ctrl, dist_mu, dist_fast, k_id, k_on, k_ctrl, noise, f_max, y,
-                        f_out, e_out, w, s_hat):
-    """Closed loop of FxLMS with online secondary-path modelling on x_{k+1} = Phi x_k + G u_k.
+def _online_fxlms(Phi, G, Cy, Q, u, act, err, refs, aux, length, mu, delta, leak,
+                  sp_len, sp_mu, sp_mu_ctrl, dist_mu, dist_fast, k_id, k_on, k_ctrl, noise, f_max, y,
+                  f_out, e_out, w, s_hat):
+    """Closed loop of FxLMS with online secondary-path modelling on x_{k+1} = Phi x_k + G u_k
+    (G (1, NSTATE, NINPUT): the zero-order hold's one tap).
 
     Cy (NOUT, NSTATE) and Q (NOUT, NDOF, NDOF): outputs y = Cy x + q^T Q q; u (NT, NINPUT)
     the excitation (the actuator column ``act`` receives the command); ``err`` the error
@@ -151,16 +153,12 @@ def online_fxlms_kernel(Phi, G, Cy, Q, u, act, err, refs, aux, length, mu, delta
         u[k, act] += f
         if k == nt - 1:
             break
-        for i in range(ns):
-            acc = 0.0
-            for j in range(ns):
-                acc += Phi[i, j] * x[j]
-            for m in range(u.shape[1]):
-                acc += G[i, m] * u[k, m]
-            xn[i] = acc
-        for i in range(ns):
-            x[i] = xn[i]
+        dense_step(Phi, G, u, k, x, xn, ns, u.shape[1])
     return done
+
+
+#: compiled keyed on the dense step it inlines (Numba's cache watches only this file)
+online_fxlms_kernel = njit_keyed(_online_fxlms, stepping.__file__, error_model="numpy")
 
 
 #: the disturbance canceller's step while it first locks on (before the noise starts) and
@@ -243,7 +241,7 @@ def run_online_fxlms(model, signal, algorithm: FxLMS, *, error_sensor=None, actu
     nt = check_steps(duration, fs)
     ss = state_space(model, "linear")  # Q is added by the kernel
     disc = discretize(ss, fs, "zoh")
-    Phi, G = np.ascontiguousarray(disc.Phi), np.ascontiguousarray(disc.G[0])
+    Phi, G = np.ascontiguousarray(disc.Phi), np.ascontiguousarray(disc.G)
     Q = np.ascontiguousarray(ss.Q)
     Cy = np.ascontiguousarray(ss.C)
     t = np.arange(nt) / fs

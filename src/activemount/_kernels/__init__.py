@@ -4,7 +4,8 @@
 topology: sizes and names, the coefficient kernel (M, C, K, B, outputs, T, Pi), the closed
 forms, the output maps and the unrolled stepping bodies.  The loops and solvers here are
 written once (:mod:`.frequency`, :mod:`.timestep`) and bound to a topology by
-:class:`KernelSet`; :mod:`.filters` needs no plant.
+:class:`KernelSet`; :mod:`.filters` needs no plant; :mod:`.stepping` holds the dense
+state step the time kernels and the online FxLMS loop inline.
 """
 
 from __future__ import annotations

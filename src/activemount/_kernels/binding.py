@@ -66,6 +66,19 @@ def source_token(*paths) -> str:
     return h.hexdigest()
 
 
+def njit_keyed(fn, *paths, **options):
+    """``numba.njit(cache=True, **options)`` of ``fn`` under a qualified name carrying a token
+    over ``paths``: Numba's on-disk cache is keyed on ``fn``'s own file, so a function that
+    inlines njit code of other files (``paths``) must name their sources, or an edit there
+    would leave its cached machine code stale."""
+    new = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__,
+                             fn.__closure__)
+    new.__qualname__ = f"{fn.__qualname__}__{source_token(*paths)[:16]}"
+    new.__module__ = fn.__module__
+    new.__doc__ = fn.__doc__
+    return njit(cache=True, **options)(new)
+
+
 def interpreted(fn):
     """``fn`` as plain Python, compiling nothing: an njit dispatcher's ``py_func`` whose global
     njit callees are replaced by their plain Python too (recursively).

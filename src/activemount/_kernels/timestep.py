@@ -35,6 +35,7 @@ from .interface import (
     coefficients,
     output_values,
 )
+from .stepping import dense_step
 
 
 @kernel()
@@ -84,7 +85,6 @@ def simulate_dense(Phi, G, stride, c, u, x0, y, x_end):
     c : (NCOEF,) from ``coefficients``; u : (stride * (NT - 1) + NTAP, NINPUT) [N];
     x0 : (NSTATE,); y : (NT, NOUTPUT) [m] filled; x_end : (NSTATE,) state at the last step.
     """
-    ntap = G.shape[0]
     x = x0.copy()
     xn = np.empty(NSTATE)
     nt = y.shape[0]
@@ -92,17 +92,7 @@ def simulate_dense(Phi, G, stride, c, u, x0, y, x_end):
         output_values(c, to_fixed_tuple(x, NDOF), y, k)
         if k == nt - 1:
             break
-        for i in range(NSTATE):
-            acc = 0.0
-            for j in range(NSTATE):
-                acc += Phi[i, j] * x[j]
-            for t in range(ntap):
-                row = stride * k + t
-                for m in range(NINPUT):
-                    acc += G[t, i, m] * u[row, m]
-            xn[i] = acc
-        for i in range(NSTATE):
-            x[i] = xn[i]
+        dense_step(Phi, G, u, stride * k, x, xn, NSTATE, NINPUT)
     x_end[:] = x
 
 

@@ -1,0 +1,33 @@
+"""The dense state step, written once for the kernels that step x = [q, q_dot] with dense
+matrices: :func:`.timestep.simulate_dense` and the online-identification FxLMS loop
+(:mod:`activemount.online`).
+
+A caller compiled with ``cache=True`` inlines it, and Numba's on-disk cache watches only the
+caller's own file: a caller outside this package must carry this file's source in its cache
+key (:func:`.binding.njit_keyed`); the kernels bound per topology do (their token covers
+every ``_kernels/*.py``).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+
+@njit(inline="always")
+def dense_step(Phi, G, u, row, x, xn, ns, nin):
+    """x <- Phi x + sum_t G[t] u[row + t], in place (``xn`` is scratch of x's size).
+
+    Phi : (ns, ns); G : (NTAP, ns, nin) the hold's input taps; u : (rows, nin) [N].  The
+    sizes are arguments so that a caller with compile-time sizes (a kernel bound to a
+    topology) gives the loops fixed trip counts.
+    """
+    for i in range(ns):
+        acc = 0.0
+        for j in range(ns):
+            acc += Phi[i, j] * x[j]
+        for t in range(G.shape[0]):
+            for m in range(nin):
+                acc += G[t, i, m] * u[row + t, m]
+        xn[i] = acc
+    for i in range(ns):
+        x[i] = xn[i]
