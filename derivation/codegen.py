@@ -21,6 +21,7 @@ import importlib.util
 import json
 import keyword
 import math
+import random
 import re
 import sys
 from dataclasses import dataclass
@@ -501,7 +502,7 @@ def _outer_segments(model: SymbolicModel, layout: _Layout, explicit) -> dict:
         for key in ("C", "K"):
             if off[key] <= ci < off[key] + n * n and not layout.mirrored(ci):
                 segments.setdefault((pi, key), []).append((ci, e))
-    rng = __import__("random").Random(0)
+    rng = random.Random(0)
     point = {s: sp.Float(rng.uniform(0.5, 1.5)) for s in model.params}
     names = list(model.topology.parameters)
     out = {}

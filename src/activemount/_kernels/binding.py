@@ -71,12 +71,18 @@ def njit_keyed(fn, *paths, **options):
     over ``paths``: Numba's on-disk cache is keyed on ``fn``'s own file, so a function that
     inlines njit code of other files (``paths``) must name their sources, or an edit there
     would leave its cached machine code stale."""
-    new = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__,
-                             fn.__closure__)
-    new.__qualname__ = f"{fn.__qualname__}__{source_token(*paths)[:16]}"
+    new = _renamed(fn, fn.__globals__, f"{fn.__qualname__}__{source_token(*paths)[:16]}")
+    return njit(cache=True, **options)(new)
+
+
+def _renamed(fn, glob: dict, qualname: str):
+    """A copy of the plain function ``fn`` reading its globals from ``glob``, under the
+    qualified name ``qualname`` (which names its Numba cache files)."""
+    new = types.FunctionType(fn.__code__, glob, fn.__name__, fn.__defaults__, fn.__closure__)
+    new.__qualname__ = qualname
     new.__module__ = fn.__module__
     new.__doc__ = fn.__doc__
-    return njit(cache=True, **options)(new)
+    return new
 
 
 def interpreted(fn):
@@ -229,12 +235,7 @@ def bind(functions: dict, namespace: dict, tag: str, *, variants: dict | None = 
 
     def compile_one(name, fn, glob):
         opts = dict(fn.njit_options, cache=cache and fn.njit_options.get("cache", True))
-        new = types.FunctionType(fn.__code__, glob, fn.__name__, fn.__defaults__,
-                                 fn.__closure__)
-        new.__qualname__ = f"{name}__{tag}"
-        new.__module__ = fn.__module__
-        new.__doc__ = fn.__doc__
-        return njit(**opts)(new)
+        return njit(**opts)(_renamed(fn, glob, f"{name}__{tag}"))
 
     for name, fn in functions.items():
         out[name] = shared[name] = compile_one(name, fn, shared)
