@@ -20,7 +20,7 @@ from activemount.timesim import discretize, state_space
 
 
 def plant_arrays(model, fs, nt):
-    ss = state_space(model)
+    ss = state_space(model, "linear")
     d = discretize(ss, fs, "zoh")
     t = np.arange(nt) / fs
     w_exc = signals.am()(t)

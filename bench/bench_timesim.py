@@ -47,7 +47,7 @@ def main(argv=None):
     ctl = zeroing_force(model, "P2", 400.0, 10.0)
     inputs = {"W": signals.sine(10.0, 400.0),
               ctl.actuator: signals.sine(abs(ctl.force), 400.0, float(np.angle(ctl.force)))}
-    ss = timesim.state_space(model)
+    ss = timesim.state_space(model, "linear")  # the simulation adds q^T Q q itself
     nt = int(round(T * fs)) + 1
     t = np.arange(nt) / fs
     U = np.column_stack([inputs.get(n, lambda t: 0 * t)(t) for n in model.inputs])

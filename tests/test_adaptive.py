@@ -331,3 +331,20 @@ def test_cli_runs_the_registered_class(capsys):
     assert doc["settings"]["secondary_path_phase_deg"] == 30.0
     for j, name in enumerate(r.outputs):
         assert doc["positions"][name]["rms_after_um"] == pytest.approx(a[j] * 1e6, rel=1e-12)
+
+
+def test_diagnostics_are_computed_when_first_asked_and_match_the_eager_formulas():
+    """run_adaptive does not pay for the diagnosis (secondary paths, tone fit) until it is
+    asked; what it then gives is the model's secondary path and the uncontrolled tones."""
+    from activemount.adaptive import _tones, secondary_path
+
+    model = am.Model("paper-5dof")
+    r = run_adaptive(model, signals.sine(10.0, 400.0), NLMS(), duration=1.05, fs=15000.0,
+                     window=(1.0, 1.05))
+    assert r.diagnostics._paths is None and r.diagnostics._tones is None
+    S = secondary_path(model, "f_ac1", "P1", [400.0], 15000.0)
+    np.testing.assert_array_equal(r.secondary_path, S[None, None, :])
+    np.testing.assert_array_equal(
+        r.sensor_components, _tones(r.y_before[:, [r.outputs.index("P1")]], r.timepts,
+                                    [400.0], 1.05))
+    assert r.diagnosis().secondary_path["P1"]["f_ac1"]["freq_hz"] == [400.0]

@@ -531,11 +531,10 @@ class AdaptiveResult:
     #: whether each output is quadratic in the DOFs (no band RMS: its power is at 0 and 2f);
     #: set by :func:`run_adaptive`
     quadratic: tuple | None = field(default=None, repr=False)
-    #: the model's secondary paths (NE, NA, NC) [m/N] at the reference components, with the
-    #: hold; the tonal components (NE, NC) of the uncontrolled sensor signals [m]; the
-    #: measurement noise RMS per sensor [m] (set by :func:`run_adaptive`)
-    secondary_path: np.ndarray | None = field(default=None, repr=False)
-    sensor_components: np.ndarray | None = field(default=None, repr=False)
+    #: what :meth:`diagnosis` measures with, computed on first use (:class:`Diagnostics`;
+    #: set by :func:`run_adaptive`): see :attr:`secondary_path`, :attr:`sensor_components`
+    diagnostics: Diagnostics | None = field(default=None, repr=False, compare=False)
+    #: the measurement noise RMS per sensor [m] (None without noise)
     noise_rms: np.ndarray | None = field(default=None, repr=False)
     #: the excitation W(t) [N], its formula and the carrier phase name
     excitation_force: np.ndarray | None = field(default=None, repr=False)
@@ -543,6 +542,18 @@ class AdaptiveResult:
     phase: str | None = None
     #: the input hold of the closed loop (a controller drives a DAC)
     hold: str = "zoh"
+
+    @property
+    def secondary_path(self) -> np.ndarray | None:
+        """The model's secondary paths (NE, NA, NC) [m/N] at the reference components, with
+        the hold (None when the run was not made by :func:`run_adaptive`)."""
+        return None if self.diagnostics is None else self.diagnostics.secondary_path
+
+    @property
+    def sensor_components(self) -> np.ndarray | None:
+        """The tonal components (NE, NC) [m] of the uncontrolled sensor signals at the
+        reference components, over the last second before the window's end."""
+        return None if self.diagnostics is None else self.diagnostics.sensor_components
 
     @property
     def diverged_at(self) -> float | None:
@@ -742,7 +753,7 @@ class AdaptiveResult:
         s = self.algorithm
         extra = s.parameters()  # the secondary-path estimate's mistuning, for FxLMS
         one = (lambda v: v[0] if len(v) == 1 else list(v))  # noqa: E731
-        diag = self.diagnosis() if self.secondary_path is not None else None
+        diag = self.diagnosis() if self.diagnostics is not None else None
         return {"topology": self.topology, "signal": self.signal, "algorithm": s.name,
                 "error_sensor": one(self.sensors), "actuator": one(self.actuators),
                 "settings": {"step_size": s.step_size, "length": s.length,
@@ -957,15 +968,43 @@ def run_adaptive(model, signal, algorithm: AdaptiveAlgorithm, *, error_sensor=No
                             noise_rms, u0[:, k.INPUT_NAMES.index(exc)]))
 
 
+class Diagnostics:
+    """What :meth:`AdaptiveResult.diagnosis` measures with, each computed on first use (a
+    run that is never diagnosed does not pay for them): the model's secondary paths
+    ``secondary_path`` (NE, NA, NC) [m/N] with the hold at ``fs``, and the tones
+    ``sensor_components`` (NE, NC) [m] of the uncontrolled sensor signals ``y_sensors``
+    (NT, NE) at the reference components ``freqs`` over the last second before ``t_end``."""
+
+    def __init__(self, model, sensors, acts, freqs, fs, y_sensors, t_end):
+        self._args = (model, tuple(sensors), tuple(acts), tuple(freqs), float(fs))
+        self._y, self._t_end = y_sensors, float(t_end)
+        self._paths = self._tones = None
+
+    @property
+    def secondary_path(self) -> np.ndarray:
+        if self._paths is None:
+            model, sensors, acts, freqs, fs = self._args
+            self._paths = np.array([[secondary_path(model, a, s, freqs, fs) for a in acts]
+                                    for s in sensors])
+        return self._paths
+
+    @property
+    def sensor_components(self) -> np.ndarray:
+        if self._tones is None:
+            fs, freqs = self._args[4], self._args[3]
+            t = np.arange(self._y.shape[0]) / fs
+            self._tones = _tones(self._y, t, freqs, self._t_end)
+        return self._tones
+
+
 def diagnostic_fields(model, signal, sensors, acts, freqs, fs, y_sensors, t_end, noise_rms,
                       excitation_force) -> dict:
     """What :meth:`AdaptiveResult.diagnosis` measures with, as keyword arguments of
-    :class:`AdaptiveResult`: the model's secondary paths (with the hold) and the tones of the
-    uncontrolled sensor signals ``y_sensors`` (NT, NE) at the reference components, the noise
-    RMS per sensor (None without noise), the excitation and its formula and phase."""
-    t = np.arange(y_sensors.shape[0]) / fs
-    S = np.array([[secondary_path(model, a, s, freqs, fs) for a in acts] for s in sensors])
-    return {"secondary_path": S, "sensor_components": _tones(y_sensors, t, freqs, t_end),
+    :class:`AdaptiveResult`: the secondary paths and the tones of the uncontrolled sensor
+    signals ``y_sensors`` (NT, NE), both computed when first asked (:class:`Diagnostics`),
+    the noise RMS per sensor (None without noise), the excitation and its formula and
+    phase."""
+    return {"diagnostics": Diagnostics(model, sensors, acts, freqs, fs, y_sensors, t_end),
             "noise_rms": None if noise_rms is None else np.atleast_1d(noise_rms),
             "excitation_force": np.array(excitation_force, dtype=float),
             "excitation": getattr(signal, "formula", ""), "phase": sg.phase_name(signal)}
