@@ -224,37 +224,47 @@ class _Layout:
         return any(0 <= idx - start < n * n and (idx - start) // n > (idx - start) % n
                    for start, _, _ in self.symmetric)
 
-    def mirror_lines(self, target: str, dynamics: bool) -> tuple[Line, ...]:
-        """``target[..., lower column i] = target[..., upper row i]`` for every symmetric block
-        of M, C, K (``dynamics``) or of Q: the entries below the diagonal filled from those
-        above it (``target`` is ``c[`` or ``dc[:, ``)."""
+    def mirror(self, idx: int) -> int | None:
+        """The index of c[idx]'s mirror below the diagonal when c[idx] lies above the diagonal
+        of a symmetric block, else None."""
+        n = self.n
+        for start, _, _ in self.symmetric:
+            k = idx - start
+            if 0 <= k < n * n and k // n < k % n:
+                return start + (k % n) * n + k // n
+        return None
+
+    def mirror_columns(self, dynamics: bool, columns) -> tuple[Line, ...]:
+        """``dc[:, lower column i] = dc[:, upper row i]`` for every symmetric block of M, C, K
+        (``dynamics``) or of Q: the columns of dc/dp below the diagonal filled from those
+        above it, for all parameters at once (the rows filled by the outer-product helpers
+        hold only the upper triangle); only the ``columns`` that some derivative fills."""
         n, out = self.n, []
         for start, name, mat in self.symmetric:
             if self.dynamic(start) != dynamics:
                 continue
             for i in range(n - 1):
-                rows = [r for r in range(i + 1, n) if mat[r, i] != 0]  # dc/dp: a subset
+                rows = [r for r in range(i + 1, n)
+                        if mat[r, i] != 0 and start + i * n + r in columns]
                 if not rows:
                     continue
                 a, b = rows[0], rows[-1] + 1
                 if b == a + 1:  # one entry: the mirror of K[i, a]
-                    out.append(Line(f"{target}{start + a * n + i}]",
-                                    f"{target}{start + i * n + a}]", f"{name}[{a}, {i}]"))
+                    out.append(Line(f"dc[:, {start + a * n + i}]", f"dc[:, {start + i * n + a}]",
+                                    f"{name}[{a}, {i}]"))
                     continue
-                if target == "c[":  # scalar copies: a slice copy compiles Numba's shape
-                    # check and its message formatting (about 1.4 s of a cold first answer)
-                    out.append(Line(", ".join(f"c[{start + r * n + i}]" for r in rows),
-                                    ", ".join(f"c[{start + i * n + r}]" for r in rows),
-                                    f"{name}[{a}:{b}, {i}] = {name}[{i}, {a}:{b}] (symmetric)"))
-                    continue
-                out.append(Line(f"{target}{start + a * n + i}:{start + (b - 1) * n + i + 1}:{n}]",
-                                f"{target}{start + i * n + a}:{start + i * n + b}]",
+                out.append(Line(f"dc[:, {start + a * n + i}:{start + (b - 1) * n + i + 1}:{n}]",
+                                f"dc[:, {start + i * n + a}:{start + i * n + b}]",
                                 f"{name}[{a}:{b}, {i}] = {name}[{i}, {a}:{b}] (symmetric)"))
         return tuple(out)
 
     def dynamic(self, idx: int) -> bool:
         """Whether c[idx] lies in M, C or K (the dynamics, ``coefficients_mck``)."""
         return any(0 <= idx - self.off[key] < self.n * self.n for key in ("M", "C", "K"))
+
+    def block(self, idx: int) -> int:
+        """The start of the block (BLOCK_ORDER) that c[idx] lies in."""
+        return max(start for start, _ in self.blocks if start <= idx)
 
     @property
     def blocks(self) -> list[tuple[int, int]]:
@@ -431,17 +441,43 @@ def _cse(exprs):
 DYNAMICS_FUNCTIONS = ("coefficients_mck", "coefficient_jacobian_mck")
 
 
+def _one_line_per_value(entries, block) -> list[tuple[int, Line]]:
+    """One chained assignment per distinct value of a block: ``c[152] = c[174] = cse_33  #
+    C[0, 8], C[2, 6]``.
+
+    ``entries`` are ``(index, targets, value, labels)`` in output order: ``index`` the
+    entry's place in c (``block(index)`` its block), ``targets`` its place and, in a
+    symmetric block, its mirror.  Entries of one block whose reduced expressions are equal
+    (after the CSE these are names and numbers) share the line of the first of them, which
+    evaluates the value once and states the equality; the comment names every target, in
+    order.  Returns ``(position of the first entry, line)`` in output order.
+    """
+    groups: dict = {}
+    for pos, (index, targets, value, labels) in enumerate(entries):
+        group = groups.setdefault((block(index), value), (pos, [], []))
+        group[1].extend(targets)
+        group[2].extend(labels)
+    return [(pos, Line(" = ".join(targets), code(value), ", ".join(labels)))
+            for (_, value), (pos, targets, labels) in groups.items()]
+
+
 def _coefficients(model: SymbolicModel, layout: _Layout) -> tuple[Function, Function]:
-    """``coefficients_mck`` (the M, C and K blocks) and ``coefficients`` (all of c)."""
+    """``coefficients_mck`` (the M, C and K blocks) and ``coefficients`` (all of c): one line
+    per distinct value, an entry above the diagonal of a symmetric block with its mirror."""
     out = []
     cse = _cse([e for _, e, _ in layout.entries])
+    labels = {idx: label for idx, _, label in layout.entries}
     for name, dyn in (("coefficients_mck", True), ("coefficients", False)):
         keep = [layout.dynamic(idx) == dyn and not layout.mirrored(idx)
                 for idx, _, _ in layout.entries]
         inputs, terms, kept = _straight_line(model, cse, keep)
-        lines = tuple(Line(f"c[{idx}]", code(e), label) for (idx, _, label), e in zip(
-            [en for en, k in zip(layout.entries, keep, strict=True) if k], kept, strict=True))
-        lines += layout.mirror_lines("c[", dyn)
+        entries = []
+        for (idx, _, label), e in zip([en for en, k in zip(layout.entries, keep, strict=True)
+                                       if k], kept, strict=True):
+            mirror = layout.mirror(idx)
+            entries.append((idx, [f"c[{idx}]"], e, [label]) if mirror is None else
+                           (idx, [f"c[{idx}]", f"c[{mirror}]"], e, [label, labels[mirror]]))
+        lines = tuple(line for _, line in _one_line_per_value(entries, layout.block))
         if not dyn:
             lines = (Line("c[:]", "0.0", "structural zeros"),
                      Line("", "coefficients_mck(p, c)", "M, C, K")) + lines
@@ -450,8 +486,9 @@ def _coefficients(model: SymbolicModel, layout: _Layout) -> tuple[Function, Func
             "Fill the M, C and K blocks of c for the parameter vector p." if dyn else
             "Fill c with M, C, K, B, L, Q, T and Pi for the parameter vector p.",
             (_P_DOC,
-             ("c", "(NCOEF,) float64, filled: blocks at OFF_M, ..., OFF_B; each output line "
-                   "names the matrix entry it fills, a slice the entries it mirrors")),
+             ("c", "(NCOEF,) float64, filled: blocks at OFF_M, ..., OFF_B; one output line per "
+                   "distinct value, naming the matrix entries it fills (an entry of a symmetric "
+                   "block with its mirror)")),
             inputs=inputs, intermediates=terms, outputs=lines))
     return tuple(out)
 
@@ -567,8 +604,9 @@ def _outer_segments(model: SymbolicModel, layout: _Layout, explicit) -> dict:
 def _coefficient_jacobian(model: SymbolicModel, layout: _Layout, entries
                           ) -> tuple[Function, Function]:
     """dc/dp of :func:`_coefficients`, differentiated symbolically (derivation/sensitivity.py):
-    the distinct segments computed, the repeated ones copied by slices, the entries below
-    the diagonals of symmetric blocks mirrored.  ``coefficient_jacobian_mck`` fills the
+    the distinct segments computed (one line per distinct value), the repeated ones copied
+    by slices, the columns below the diagonals of symmetric blocks mirrored (those some
+    derivative fills).  ``coefficient_jacobian_mck`` fills the
     columns of M, C and K, ``coefficient_jacobian`` all of dc."""
     labels = {idx: label for idx, _, label in layout.entries}
     names = list(model.topology.parameters)
@@ -588,13 +626,19 @@ def _coefficient_jacobian(model: SymbolicModel, layout: _Layout, entries
         inputs, terms, kept = _straight_line(model, cse, [en[:2] in keep for en in entries],
                                              [v for os in outer.values() for o in os
                                               for v in o.u + o.v])
-        placed = [((pi, ci), Line(f"dc[{pi}, {ci}]", code(e), f"d {labels[ci]} / d {names[pi]}"))
-                  for (pi, ci, _), e in zip([en for en in entries if en[:2] in keep], kept,
-                                            strict=True)]
+        # M, C, K row by row (a row's helper calls where its entries stood); the other
+        # blocks column by column of dc, in the layout of c (B, the inputs', last)
+        order = (lambda key: key) if dyn else (lambda key: key[1::-1])
+        computed = sorted(zip([en[:2] for en in entries if en[:2] in keep], kept, strict=True),
+                          key=lambda item: order(item[0]))
+        placed = [(order(computed[pos][0]), line) for pos, line in _one_line_per_value(
+            [(ci, [f"dc[{pi}, {ci}]"], e, [f"d {labels[ci]} / d {names[pi]}"])
+             for (pi, ci), e in computed], layout.block)]
         placed += [((o.row, o.start, i), o.line(n)) for os in outer.values()
                    for i, o in enumerate(os)]  # a segment's calls where its entries stood
         lines = tuple(line for _, line in sorted(placed, key=lambda item: item[0]))
-        lines += layout.mirror_lines("dc[:, ", dyn) + tuple(
+        filled = {ci for _, ci, _ in entries if layout.dynamic(ci) == dyn}
+        lines += layout.mirror_columns(dyn, filled) + tuple(
             Line(f"dc[{cp.row}, {cp.start}:{cp.stop}]",
                  f"dc[{cp.src_row}, {cp.src_start}:{cp.src_start + cp.stop - cp.start}]",
                  f"d {labels[cp.start]}..{labels[cp.stop - 1]} / d {names[cp.row]} = "
@@ -612,8 +656,9 @@ def _coefficient_jacobian(model: SymbolicModel, layout: _Layout, entries
                  "`coefficients`.",
             (_P_DOC,
              ("dc", "(NPARAM, NCOEF) float64, filled: row i is dc/dp[i] (dM/dp_i, dC/dp_i, "
-                    "dK/dp_i, dB/dp_i, ...); each output line names the entry it fills, a "
-                    "slice the entries it mirrors or repeats (derivation/sensitivity.py)")),
+                    "dK/dp_i, dB/dp_i, ...); one output line per distinct value, naming the "
+                    "entries it fills; a slice the entries it mirrors or repeats "
+                    "(derivation/sensitivity.py)")),
             inputs=inputs, intermediates=terms, outputs=lines))
     return tuple(out)
 

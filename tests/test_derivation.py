@@ -481,13 +481,16 @@ def test_generated_code_is_straight_line():
         assert f"HAS_CLOSED_FORM = {closed}" in f.read_text(encoding="utf-8"), f.name
 
 
-LABEL = re.compile(r"^    (c|adj|y1|y0|y2|x)\[(\d+)(?:, (\d+))?\] = .*  # (.+)$")
+LABEL = re.compile(r"^    ((?:(?:c|adj|y1|y0|y2|x)\[\d+(?:, \d+)?\] = )+).*  # (.+)$")
+TARGET = re.compile(r"(c|adj|y1|y0|y2|x)\[(\d+)(?:, (\d+))?\] = ")
 
 
 @pytest.mark.parametrize("name", list(TOPOLOGY_FILES))
 def test_output_comments_name_the_entries_they_fill(name):
     """Each generated output assignment says which entry it fills; the comment must agree
-    with the index (c[idx] = ...  # K[i, j] means idx = OFF_K + i NDOF + j)."""
+    with the index (c[idx] = ...  # K[i, j] means idx = OFF_K + i NDOF + j).  A chained
+    assignment of one value (c[a] = c[b] = ...  # K[i, j], K[j, i]) names every target, in
+    order."""
     kern = importlib.import_module(f"activemount.generated.{module_name(name)}")
     n, ni = kern.NDOF, kern.NINPUT
     cols = {"M": n, "C": n, "K": n, "B": ni, "L": n, "T": n, "Pi": n}
@@ -496,11 +499,17 @@ def test_output_comments_name_the_entries_they_fill(name):
     phasors = kern.output_phasors.py_func
     if phasors.__module__ != kern.__name__:  # imported from the base topology's module
         lines += inspect.getsource(phasors).splitlines()
+    filled = []  # (array, index, second index, label, line)
     for line in lines:
         m = LABEL.match(line)
         if not m:
             continue
-        arr, i, j, label = m.group(1), int(m.group(2)), m.group(3), m.group(4)
+        targets = TARGET.findall(m.group(1))
+        labels = re.split(r", (?=[A-Za-z])", m.group(2)) if len(targets) > 1 else [m.group(2)]
+        assert len(labels) == len(targets), line
+        filled += [(arr, int(i), j, label, line)
+                   for (arr, i, j), label in zip(targets, labels, strict=True)]
+    for arr, i, j, label, line in filled:
         seen[arr] = seen.get(arr, 0) + 1
         if arr == "c":
             q = re.fullmatch(r"Q\[(\d+)\]\[(\d+), (\d+)\]", label)
@@ -521,6 +530,8 @@ def test_output_comments_name_the_entries_they_fill(name):
             assert label.split(":")[0] == kern.OUTPUT_NAMES[i], line
     assert seen["c"] > 3 * n and seen["adj"] == n * kern.NCOLUMN and seen["x"] == n
     assert seen["y1"] == kern.NOUTPUT
+    written = [i for arr, i, *_ in filled if arr == "c"]
+    assert len(written) == len(set(written)), "an entry of c written twice"
 
 
 def test_kernel_spec_is_typed_and_hashes_what_it_renders(models, tmp_path, monkeypatch):
