@@ -806,6 +806,23 @@ def _output_maps(model: SymbolicModel, layout: _Layout) -> tuple[Function, Funct
     return phasors, values
 
 
+_SWEEP_NAME = re.compile(r"(?:([MCKL])_(\d+)_(\d+)|Q_(\d+)_(\d+)_(\d+)|b([ri])_(\d+))")
+
+
+def _sweep_read(name: str, layout: _Layout) -> str:
+    """What ``sweep_constants`` reads for the lane name ``name``, by the rule its docstring
+    states (K_i_j = K[i, j], ..., br_i = Re (B u)[i]); "" for a name outside the rule."""
+    m, n, off = _SWEEP_NAME.fullmatch(name), layout.n, layout.off
+    if m is None:
+        return ""
+    block, i, j, o, qi, qj, part, b = m.groups()
+    if block:
+        return f"c[{off[block] + int(i) * n + int(j)}]"
+    if o is not None:
+        return f"c[{off['Q'] + int(o) * n * n + int(qi) * n + int(qj)}]"
+    return f"b0[{b}].{'real' if part == 'r' else 'imag'}"
+
+
 def _sweep_lanes(model: SymbolicModel, layout: _Layout, columns) -> tuple[Function, ...]:
     """One frequency (lane t of a block) of the frequency sweep in real arithmetic: the
     symmetric elimination of kappa and the output map (see derivation/lanes.py)."""
@@ -829,13 +846,18 @@ def _sweep_lanes(model: SymbolicModel, layout: _Layout, columns) -> tuple[Functi
     outs = lanes.output_lines(x, linear, quadratic, [_comment(o) for o in model.output_names],
                               consts)
     names = [name for name, _, _ in consts.lines]
+    for name, expr, _ in consts.lines:
+        if expr != _sweep_read(name, layout):
+            raise AssertionError(f"lanes.Constants reads {name} = {expr}, not what "
+                                 f"sweep_constants documents ({_sweep_read(name, layout)})")
     constants = Function(
         "sweep_constants", ("c", "b0"),
-        "The coefficients sweep_solve_lane and output_phasors_lane read, as one tuple.",
+        "The coefficients sweep_solve_lane and output_phasors_lane read, as one tuple in the "
+        "order they unpack it under the names K_i_j = K[i, j] (likewise M_i_j, C_i_j), "
+        "L_o_i = L[o, i], Q_o_i_j = Q[o][i, j], br_i and bi_i = Re and Im (B u)[i].",
         (("c", "(NCOEF,) float64 from coefficients"),
          ("b0", "(NDOF,) complex128 generalised force B u")),
-        inputs=tuple(Line(tg, e, _comment(cm)) for tg, e, cm in consts.lines),
-        result=_tuple(names), options=INLINE)
+        result=_tuple([expr for _, expr, _ in consts.lines]), options=INLINE)
     unpack = Line(_tuple(names), "k")
     k_doc = ("k", "tuple from sweep_constants")
     solve = Function(
