@@ -100,7 +100,8 @@ class Function:
     summary : first docstring line.
     inputs : values read from the arguments (``m_1 = p[0]``).
     intermediates : derived terms (CSE temporaries, memoised minors, ...).
-    outputs : the values the function produces; ``comment`` names the entry each one fills.
+    outputs : the values the function produces; ``comment`` names the entry each one fills
+        (every entry, in order, of a chained assignment of one value).
     result : expression returned, if any.
     options : ``numba.njit`` options besides ``cache=True``.
     """
