@@ -358,3 +358,30 @@ def test_plot_zarr(cli, tmp_path, monkeypatch):
     code, out, err = cli("plot", str(path), "--select", "position=P4")
     assert code == 0, err
     assert mpimg.imread(tmp_path / "s.png").shape[1] > 400
+
+
+@pytest.mark.filterwarnings("ignore:freq_hz. the phase of")  # coarse on purpose
+def test_the_default_input_is_the_topologys_excitation(cli):
+    """No ``input``: the topology's first input (its excitation), whatever it is named, on
+    the command line too (``frf -t powertrain-3d`` used to fail: "unknown input 'W'")."""
+    p3d = am.Model("powertrain-3d")
+    assert p3d.inputs[0] == "F_unb" and p3d.kernels.INPUT_KINDS[0] == "excitation"
+    grid = np.geomspace(5.0, 200.0, 40)
+    out = ["em1_engine_z", "b1_subframe_z"]
+    r = frequency_response_function(p3d, outputs=out, freq_hz=grid)
+    assert r.input == "F_unb"
+    ref = frequency_response_function(p3d, "F_unb", out, grid)
+    assert np.array_equal(r.values, ref.values)
+    assert rel_err(r.values, numpy_receptance(p3d, "F_unb", out, grid)) < 1e-9
+    code, out_json, err = cli("frf", "-t", "powertrain-3d", "--outputs", ",".join(out),
+                              "--freq", "5:200:40:log", "--json")
+    assert code == 0, err
+    doc = json.loads(out_json)
+    assert doc["input"] == "F_unb"
+    assert rel_err(from_json(doc), r.values) < 1e-12
+    m5 = am.Model("paper-5dof")  # the shipped paper topology: unchanged (W)
+    assert frequency_response_function(m5, freq_hz=[400.0]).input == "W"
+    code, out_text, err = cli("response", "-t", "powertrain-3d", "--freq", "30")
+    assert code == 0 and out_text.startswith(
+        "topology powertrain-3d: steady-state response to F_unb, T_eng = 10 N each at 30 Hz "
+        "(phase relative to F_unb)"), out_text.splitlines()[0]

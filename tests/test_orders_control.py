@@ -253,3 +253,21 @@ def test_force_per_order_matches_the_weights(m5):
         i = np.nonzero(np.isfinite(A))[0][-1]
         assert A[i] == pytest.approx(complex(r.weights[0, k]), rel=1e-6)
         assert W[-1, 0, k] == pytest.approx(complex(r.weights[0, k]), rel=1e-6)
+
+
+def test_the_default_error_sensor_is_the_topologys_first_linear_output(m5, capsys):
+    """No ``error_sensor``: ``model.linear_outputs[0]`` (P1 on the paper's topologies, as
+    before; the first linear position of any other), in the library and for ``runup``."""
+    p3d = am.Model("powertrain-3d")
+    assert OrderControlSettings("fxlms").validated(m5).sensors == ("P1",)
+    first = p3d.linear_outputs[0]
+    assert OrderControlSettings("optimal").validated(p3d).sensors == (first,)
+    import json
+
+    docs = []
+    for extra in ([], ["--error-sensor", first]):
+        code = main(["runup", "-t", "powertrain-3d", "--rpm", "1500", "--duration", "1.2",
+                     "--fs", "2000", "--algorithm", "optimal", "--json", *extra])
+        assert code == 0
+        docs.append(json.loads(capsys.readouterr().out))
+    assert docs[0] == docs[1] and docs[0]["orders"]["2"]["attenuation_db"] < -20

@@ -195,7 +195,7 @@ class FRF:
                 np.savetxt(fh, table, delimiter=",", fmt="%.17g")
 
 
-def frequency_response_function(model, input: str = "W", outputs=None, freq_hz=None,
+def frequency_response_function(model, input: str | None = None, outputs=None, freq_hz=None,
                                 quantity: str = "receptance", reference: str | None = None
                                 ) -> FRF:
     """The FRF of one input of ``model`` to named outputs.
@@ -203,9 +203,10 @@ def frequency_response_function(model, input: str = "W", outputs=None, freq_hz=N
     Parameters
     ----------
     model : Model
-    input : str
-        An excitation (``W``) or an actuator (``f_ac1``, ...): driven with 1 N cos(omega t),
-        every other input zero.
+    input : str, optional
+        An input of ``model`` (``model.inputs``: an excitation or an actuator), driven with
+        1 N cos(omega t), every other input zero.  Default: the topology's first input
+        (``model.inputs[0]``, its excitation).
     outputs : sequence of str or str, optional
         Linear output positions (comma-separated string accepted).  Default: every linear
         output (for a transmissibility, every linear output but the reference).
@@ -225,6 +226,8 @@ def frequency_response_function(model, input: str = "W", outputs=None, freq_hz=N
     """
     k = model.kernels
     validation.choice(quantity, "quantity", QUANTITIES)
+    if input is None:
+        input = k.INPUT_NAMES[0]
     if input not in k.INPUT_NAMES:
         raise ActivemountError(f"input: unknown input {input!r}{suggest(input, k.INPUT_NAMES)};"
                                f" {model.topology} has {_kinds(k)}")
@@ -277,8 +280,8 @@ def _kinds(k) -> str:
 
 
 #: why a quadratic output has no FRF (in its error message)
-NO_FRF_NOTE = ("(Eq. 15, 17), so no FRF exists (the mean and 2f part grow with the square of "
-               "the force; `activemount response` gives them)")
+NO_FRF_NOTE = ("(the mean and 2f part grow with the square of the force), so no FRF exists "
+               "(`Model.frequency_response` gives them)")
 
 
 def _check_outputs(model, names, arg: str, allow_empty: bool = False) -> tuple:

@@ -100,8 +100,8 @@ class OrderControlSettings:
     ----------
     algorithm : {"fxlms", "broadband", "none", "optimal"}
     error_sensor : str or tuple of str
-        Linear position(s) measured as the error (default P1; a string may list several,
-        comma-separated).
+        Linear position(s) measured as the error (default the topology's first linear output,
+        ``model.linear_outputs[0]``; a string may list several, comma-separated).
     actuator : str, tuple of str or None
         Actuator(s) driven (default the topology's first; comma-separated as ``error_sensor``).
     step_size : float or None
@@ -125,7 +125,7 @@ class OrderControlSettings:
     """
 
     algorithm: str = "fxlms"
-    error_sensor: str | tuple = "P1"
+    error_sensor: str | tuple | None = None
     actuator: str | tuple | None = None
     step_size: float | None = None
     leakage: float = 1.0
@@ -160,7 +160,8 @@ class OrderControlSettings:
         limit = v.positive(self.force_limit, "force_limit", "N")
         v.choice(self.update, "update", UPDATES)
         reg = v.interval(self.regularization, "regularization", 0.0, 1e6, "[]")
-        sensors = v.positions(model, self.error_sensor, "error_sensor", linear=True)
+        sensors = v.positions(model, model.linear_outputs[:1] if self.error_sensor is None
+                              else self.error_sensor, "error_sensor", linear=True)
         acts = v.actuators(model, self.actuator, "actuator")
         return OrderControlSettings(self.algorithm, sensors, acts, float(mu), leakage, offset,
                                     taps, gain, phase, limit, self.update, reg)
@@ -520,8 +521,9 @@ def run_runup(model, excitation, settings: OrderControlSettings | None = None,
     validation.start_time(switch_on, duration)
     nt = check_steps(duration, fs)
     if model.modal.zero_stiffness:
-        warnings.warn(f"{model.topology}: zero-stiffness mode; the time response drifts (use "
-                      f"paper-5dof or both-active)", RuntimeWarning, stacklevel=2)
+        warnings.warn(f"{model.topology}: zero-stiffness mode; the time response drifts "
+                      f"(give every body a stiffness path, or choose a topology without one)",
+                      RuntimeWarning, stacklevel=2)
     disc = discretize(state_space(model, "linear"), fs, "zoh")
     if disc.blocks is None:
         raise ActivemountError(f"{model.topology}: the discretised plant is ill-conditioned "
@@ -629,7 +631,7 @@ class _Plant:
             if done < nt:
                 raise ActivemountError("the uncontrolled run did not finish (non-finite "
                                        "response); check the model's modes with "
-                                       "`activemount info`")
+                                       "`Model.modes()`")
             return y
         return y, done, cause, f_out, w, w_hist
 

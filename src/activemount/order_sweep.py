@@ -76,7 +76,7 @@ class OrderSweep:
     phase : {"cosine", "sine"}
         Each order as A cos(o theta) or A sin(o theta) (the phasors' reference).
     error_sensor, actuator : str, tuple or None
-        ``quantity="control-force"`` only: the sensors minimised (default P1) and the
+        ``quantity="control-force"`` only: the sensors minimised (default the first linear output) and the
         actuators driven (default the topology's first), as ``runup``.
     """
 
@@ -151,8 +151,7 @@ def prepare(model, vary: dict, quantity: str, orders, actuator=None) -> Prepared
     doc = {"orders": list(exc.orders), "amplitudes_n": list(exc.amplitudes),
            "force_law": exc.force_law, "ref_rpm": exc.ref_rpm, "phase": exc.phase}
     if quantity == "control-force":
-        s = OrderControlSettings("optimal", "P1" if orders.error_sensor is None
-                                 else orders.error_sensor,
+        s = OrderControlSettings("optimal", orders.error_sensor,
                                  orders.actuator if orders.actuator is not None else actuator
                                  ).validated(model)
         doc["error_sensor"], doc["actuator"] = list(s.sensors), list(s.actuators)

@@ -84,14 +84,17 @@ def _add_response(sub) -> None:
 def cmd_response(args) -> int:
     """steady-state response of every position to a harmonic force
 
-    Steady-state response of every named position to the harmonic excitation
-    W cos(omega t) (no control)."""
+    Steady-state response of every named position to the topology's harmonic
+    excitation F cos(omega t) (no control)."""
     model = load_model(args)
     out = model.frequency_response(freq=[args.freq], force=args.force).to_dict()
     if printed_json(args, out):
         return 0
-    print(f"topology {model.topology}: steady-state response to W = {args.force:g} N "
-          f"at {args.freq:g} Hz (phase relative to W)")
+    excitations = [n for n, kind in zip(model.inputs, model.kernels.INPUT_KINDS, strict=True)
+                   if kind == "excitation"]
+    each = " each" if len(excitations) > 1 else ""
+    print(f"topology {model.topology}: steady-state response to {', '.join(excitations)} = "
+          f"{args.force:g} N{each} at {args.freq:g} Hz (phase relative to {excitations[0]})")
     print(f"  {'position':<10}{'amplitude [m]':>15}{'phase [deg]':>13}{'RMS [um]':>13}")
     for name, e in out["positions"].items():
         note = ""
@@ -106,9 +109,10 @@ def cmd_response(args) -> int:
 def _add_frf(sub) -> None:
     p = add_command(sub, "frf", cmd_frf)
     model_args(p)
-    p.add_argument("--input", default="W", metavar="W|f_ac1|...",
-                   help="the driven input (default W, the excitation)")
-    p.add_argument("--outputs", default=None, metavar="P1,P4,...",
+    p.add_argument("--input", default=None, metavar="INPUT",
+                   help="the driven input (default the topology's first, its excitation; "
+                        "`activemount info` lists the inputs)")
+    p.add_argument("--outputs", default=None, metavar="POS,POS,...",
                    help="linear output positions (default all of them; for a "
                         "transmissibility all but the reference)")
     p.add_argument("--freq", default="1:2000:500:log", metavar="START:STOP:N[:log]",
@@ -118,7 +122,7 @@ def _add_frf(sub) -> None:
                    help="receptance [m/N] (default), mobility [m/s/N], accelerance [m/s^2/N], "
                         "dynamic-stiffness [N/m] = 1/receptance, transmissibility [m/m] = "
                         "output / --reference")
-    p.add_argument("--reference", default=None, metavar="P1",
+    p.add_argument("--reference", default=None, metavar="POS",
                    help="reference output of a transmissibility (required for it)")
     p.add_argument("--db", action="store_true",
                    help="table and plot magnitudes in dB re 1 unit (JSON/CSV/netCDF stay linear)")
