@@ -60,7 +60,7 @@ def _warn_quadratic(model) -> None:
     quad = _quadratic(model)
     if quad:
         warnings.warn(f"{', '.join(quad)} {'is' if len(quad) == 1 else 'are'} quadratic in the "
-                      f"motion (Eq. 15, 17), not linear: {'its' if len(quad) == 1 else 'their'} "
+                      f"motion, not linear: {'its' if len(quad) == 1 else 'their'} "
                       f"C row is the linear part only (the mean and 2f part are q^T Q q)",
                       UserWarning, stacklevel=3)
 

@@ -240,8 +240,9 @@ def parse_bounds(items, params) -> dict:
 def _setup_parameters(model, vary, bounds) -> list[_Par]:
     params = model.params
     if not vary:
-        raise ActivemountError("vary: give the parameters to identify, e.g. "
-                               "k_m1z,c_m1z")
+        raise ActivemountError(f"vary: give the parameters to identify, e.g. "
+                               f"{','.join(params.names[:2])} (`Model.params.names` lists "
+                               f"them)")
     if len(set(vary)) != len(vary):
         raise ActivemountError("vary: a parameter appears twice")
     for b in bounds:
@@ -251,8 +252,8 @@ def _setup_parameters(model, vary, bounds) -> list[_Par]:
     for name in vary:
         if name not in params.names:
             raise ActivemountError(f"vary: unknown parameter {snippet(name)}"
-                                   f"{suggest(name, params.names)}; `activemount info` lists "
-                                   f"them")
+                                   f"{suggest(name, params.names)}; `Model.params.names` "
+                                   f"lists them")
         kind = params.kinds[name]
         v0 = params[name]
         if name in bounds:

@@ -392,7 +392,7 @@ def read_time_record(path, fs: float | None = None, channels: str | None = None)
             _fail(path, f"shape {arr.shape} exceeds {MAX_SAMPLES:,} samples or "
                         f"{MAX_CHANNELS} channels")
         if not channels:
-            _fail(path, "a .npy record has no column names; give `channels` force,P1,... "
+            _fail(path, "a .npy record has no column names; give `channels` force,POSITION,... "
                         "(one name per column)")
         names = [c.strip() for c in channels.split(",")]
         if len(names) != arr.shape[1]:
@@ -449,7 +449,8 @@ def time_record_frf(path, model=None, fs: float | None = None, channels: str | N
     inp = input if fc == FORCE_COLUMN else fc
     outs = [n for n in names if n != fc]
     if not outs:
-        _fail(path, "no response column; add one named by a position (P1, P4, ...)")
+        _fail(path, "no response column; add one named by a position"
+                    + (f" ({', '.join(model.linear_outputs[:2])}, ...)" if model is not None else ""))
     f, H, coh = h1_estimate(cols[fc], np.column_stack([cols[o] for o in outs]), fs, nperseg)
     H = to_receptance(H, f, quantity)
     m = Measurement(f, H, tuple(outs), (inp,) * len(outs), path.name, coh)
@@ -488,7 +489,7 @@ def parse_mapping(spec) -> dict:
             raw = tomllib.loads(p.read_text(encoding="utf-8"))
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
             _fail(p, f"not valid TOML ({snippet(str(exc).splitlines()[0], 60)}); write "
-                     f"[outputs] \"NODE:DIR\" = \"P1\" lines")
+                     f"[outputs] \"NODE:DIR\" = \"POSITION\" lines")
         where = p.name
     else:
         raw = {"outputs": {}, "inputs": {}}
@@ -497,7 +498,7 @@ def parse_mapping(spec) -> dict:
             m = _MAP_ITEM.match(item)
             if not m:
                 raise ActivemountError(f"mapping: {snippet(item, CELL)} is not NODE:DIR=NAME (or "
-                                       f"@NODE:DIR=INPUT), e.g. 101:3=P1,@1:3=W")
+                                       f"@NODE:DIR=INPUT), e.g. 101:3=POSITION,@1:3=INPUT")
             table = "inputs" if m.group(1) else "outputs"
             raw[table][f"{m.group(2)}:{m.group(3)}"] = m.group(4)
         where = "mapping"
@@ -517,7 +518,7 @@ def parse_mapping(spec) -> dict:
             out[table][(int(m.group(1)), abs(int(m.group(2))))] = v
     if not out["outputs"]:
         raise ActivemountError(f"{where}: maps no response node to a position; add e.g. "
-                               f"101:3=P1")
+                               f"101:3=POSITION")
     return out
 
 
@@ -617,8 +618,8 @@ def read_sweep(path, isel: dict | None = None) -> Measurement:
         except ImportError:
             raise ActivemountError("path: reading .zarr sweeps needs zarr: pip install zarr") \
                 from None
-    unfinished = ("the sweep store is not finished (complete = 0); run the same "
-                  "`activemount sweep` command again to finish it")
+    unfinished = ("the sweep store is not finished (complete = 0); run the same sweep "
+                  "(`run_sweep`, same arguments) again to finish it")
     if path.is_dir() and _store_attrs(path).get("complete", 1) != 1:
         _fail(path, unfinished)  # (an unfinished store has no consolidated metadata)
     try:
@@ -761,7 +762,8 @@ def read_fir(path, sensors: tuple = ()) -> FIR:
         header, cols = _read_csv_columns(path)
         names = tuple(h for h in header if h != "tap")
         if not names:
-            _fail(path, "no FIR column; name one column per error sensor (P1, ...)")
+            _fail(path, f"no FIR column; name one column per error sensor"
+                        f"{' (' + ', '.join(sensors) + ')' if sensors else ''}")
         taps = np.column_stack([cols[n] for n in names])
     for j, n in enumerate(names):
         _check_finite(path, n, taps[:, j])
@@ -839,7 +841,7 @@ def load_secondary_paths(secondary_path: str, model, actuators, sensors, **read_
             pairs[actuators[0]] = it
         else:
             raise ActivemountError(f"secondary_path: {snippet(it, CELL)}: with several actuators "
-                                   f"write ACTUATOR=FILE for each, e.g. f_ac1=s1.csv")
+                                   f"write ACTUATOR=FILE for each, e.g. {actuators[0]}=s1.csv")
     out = {}
     for act, file in pairs.items():
         if act not in actuators:

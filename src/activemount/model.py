@@ -441,7 +441,8 @@ class Model:
             raise ActivemountError(
                 "parameters: the geometry is degenerate (a position formula or the mount-"
                 "coordinate transform Pi divides by zero); check the lengths "
-                f"{', '.join(lengths)} (e.g. l_s2 != 0, l_s1 + l_s2 != 0, l_r3 != l_r4)")
+                f"{', '.join(lengths)} (a divisor such as a distance between two points "
+                f"must not be 0)")
         return c
 
     @property
@@ -605,7 +606,7 @@ class Model:
                    f"{m.freq_hz:.6g} Hz" if undamped else f"move `freq` off {m.freq_hz:.6g} Hz")
         else:
             cause = "the parameters make the system nearly singular"
-            fix = "check them with `activemount info`"
+            fix = "check them and the modes (`Model.modes()`)"
         c = f"{cond[i]:.2g}" if np.isfinite(cond[i]) else "infinite"
         warnings.warn(f"freq: at {f:.6g} Hz the dynamic stiffness K - w^2 M + i w C is "
                       f"near-singular (condition number {c}): {cause}, so the response is "
@@ -710,8 +711,8 @@ def _zero_stiffness(K: np.ndarray, M: np.ndarray, zero_tol: float):
         lam, phi = sla.eigh(K, M)
     except (np.linalg.LinAlgError, ValueError):
         raise ActivemountError("parameters: the mass matrix is not positive definite (or the "
-                               "matrices are not finite); check the masses and inertias with "
-                               "`activemount info`") from None
+                               "matrices are not finite); check the masses and inertias in "
+                               "`Model.params`") from None
     scale = np.linalg.norm(K, 2) * np.einsum("ir,ir->r", phi, phi)
     return lam, phi, lam <= zero_tol * scale
 

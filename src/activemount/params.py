@@ -184,7 +184,7 @@ class Parameters(Mapping):
             if name not in self.kinds:
                 raise ActivemountError(
                     f"{source or 'overrides'}: unknown parameter {snippet(name)}"
-                    f"{suggest(name, self.names)}; `activemount info` lists them"
+                    f"{suggest(name, self.names)}; `Model.params.names` lists them"
                 )
             new[name] = to_si(value, self.kinds[name], field)
             validate(name, self.kinds[name], new[name], field)
@@ -243,12 +243,12 @@ def default_parameters(kernels) -> Parameters:
         where = f"topology {getattr(kernels, 'TOPOLOGY', '')}".rstrip()
         missing = "has no default for"
     else:
-        from .studies.hong2024 import table1
+        from .studies.hong2024 import TABLE1_FILE, table1
 
         raw = table1()
         for name, kind in zip(names, kinds, strict=True):
             if name in raw:
-                values[name] = to_si(raw[name], kind, f"table1.toml {name}")
+                values[name] = to_si(raw[name], kind, f"{TABLE1_FILE} {name}")
         where, missing = "Table 1", "has no value for"
     for name in names:
         if name not in values:

@@ -410,7 +410,7 @@ def _plan(model, spec: SweepSpec, chunk_points: int, out_path: Path | None):
         numbers = sorted(cases)
         targets = [cases[c] for c in numbers]
         coords.append(Coord("case", "case", len(numbers), "<i8",
-                            {"long_name": "the paper's Case (1-4): the position zeroed"},
+                            {"long_name": "zeroing case (the study's): the position zeroed"},
                             lambda a, b: np.array(numbers[a:b], dtype=np.int64)))
         coords.append(Coord("case_target", "case", len(cases),
                             f"<U{max(map(len, targets))}",
@@ -754,7 +754,7 @@ def run_sweep(model, vary, freq="400", quantity="response", positions=None, samp
     for name, text in vary.items():
         if name not in k.PARAM_NAMES:
             raise ActivemountError(f"vary: unknown parameter {name!r}"
-                                   f"{suggest(name, k.PARAM_NAMES)}; `activemount info` lists "
+                                   f"{suggest(name, k.PARAM_NAMES)}; `Model.params.names` lists "
                                    f"them")
         r = parse_range(text, f"vary[{name!r}]", model.params.kinds[name],
                         need_n=(sample == "grid"))

@@ -458,7 +458,7 @@ def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: st
         state = x_end
     if not (np.isfinite(y.sum()) or np.all(np.isfinite(y))):  # the sum: one cheap pass
         raise ActivemountError("simulation diverged (non-finite response); check the model's "
-                               "modes with `activemount info`")
+                               "modes with `Model.modes()`")
     return SimulationResult(model.topology, timepts, k.OUTPUT_NAMES, k.INPUT_NAMES, y,
                             u[::disc.stride][:nt], fs, hold, method, state)
 

@@ -40,9 +40,8 @@ def add_command(sub, name: str, handler, **fields) -> argparse.ArgumentParser:
 
 #: What every --help says about the default topology (one default for every command).
 TOPOLOGY_HELP = (f"shipped topology name (default: {DEFAULT_TOPOLOGY}, the default of every "
-                 f"command: the 5-coordinate model the paper computes with, no zero-stiffness "
-                 f"mode; see derivation/topologies/) or the path of a topology .toml file "
-                 f"(derived on first use, then cached)")
+                 f"command, no zero-stiffness mode; see derivation/topologies/) or the path "
+                 f"of a topology .toml file (derived on first use, then cached)")
 
 
 def model_args(p: argparse.ArgumentParser, note: str = "") -> None:
@@ -229,7 +228,7 @@ def run_args(p: argparse.ArgumentParser, switch_on_help: str, duration: float | 
                    metavar="HZ", help="sampling frequency [Hz] (default 15000)")
     if window:
         p.add_argument("--window", default="4.0:4.05", metavar="START:STOP",
-                       help="steady-state RMS window [s] (default 4.0:4.05, the paper's)")
+                       help="steady-state RMS window [s] (default 4.0:4.05)")
     p.add_argument("--switch-on", type=finite_float("--switch-on"), default=0.0, metavar="S",
                    help=switch_on_help)
     if seed:
@@ -241,10 +240,10 @@ def phase_args(p: argparse.ArgumentParser) -> None:
     """--phase sine|cosine: the carrier of a sine, am or fm excitation."""
     p.add_argument("--phase", default=None, choices=("sine", "cosine"),
                    help="carrier sin(wt) or cos(wt) (default: each signal's own: cosine for "
-                        "sine, the phasor convention W cos(wt) of response/cases/frf; Eq. "
-                        "41's sine for am; Eq. 45's cosine for fm); the report's Tables 6-9 "
-                        "use the paper's sine (Eq. 40), the phase changes the start-up "
-                        "transient, not the steady state")
+                        "sine, the phasor convention F cos(wt) of response/cases/frf; a sine "
+                        "carrier for am; a cosine for fm); the reproduction report's runs "
+                        "(`activemount reproduce`) use the sine; the phase changes the "
+                        "start-up transient, not the steady state")
 
 
 def order_args(p: argparse.ArgumentParser, orders_default: str | None = "2",

@@ -95,6 +95,16 @@ COMMAND_FLAGS = {
 }
 
 
+#: API call a library message points to -> the command that shows the same (``to_flags``).
+API_COMMANDS = {
+    "`Model.params.names`": "`activemount info`",
+    "`Model.params`": "`activemount info`",
+    "`Model.modes()`": "`activemount info`",
+    "`Model.frequency_response`": "`activemount response`",
+    "`run_sweep`, same arguments": "the same `activemount sweep` command",
+}
+
+
 def flag(name: str, command: str | None = None) -> str:
     """The flag of API argument ``name`` (in ``command``), or ``name`` itself."""
     return _table(command).get(name) or name
@@ -104,9 +114,12 @@ def to_flags(message: str, command: str | None = None) -> str:
     """``message`` with its leading argument name(s) and backticked names as flags.
 
     ``"weights['P1']: must be >= 0"`` (one entry of an argument) reads
-    ``"--weights: 'P1' must be >= 0"``.
+    ``"--weights: 'P1' must be >= 0"``.  API calls it points to read as the commands that
+    show the same (:data:`API_COMMANDS`).
     """
     table = _table(command)
+    for api, command_text in API_COMMANDS.items():
+        message = message.replace(api, command_text)
     m = LEADING_ARG.match(message)
     if m:
         names = m.group(1).split("/")

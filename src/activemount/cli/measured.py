@@ -69,7 +69,7 @@ def _add_fit(sub) -> None:
                    help="UFF: node:direction -> position (and @NODE:DIR=INPUT)")
     p.add_argument("--fs", type=finite_float("--fs", positive=True), default=None,
                    metavar="HZ", help="time records without time_s: sampling frequency")
-    p.add_argument("--channels", default=None, metavar="force,P1,...",
+    p.add_argument("--channels", default=None, metavar="force,POS,...",
                    help="time records: column names (.npy) or the columns to use")
     p.add_argument("--nperseg", type=int, default=None, help="Welch segment length")
     p.add_argument("--band", default=None, metavar="LO:HI", help="fit only LO..HI Hz")

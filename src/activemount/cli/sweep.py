@@ -52,9 +52,9 @@ def _add_sweep(sub) -> None:
                         "Hz, or with --quantity control-force its least-squares force and "
                         "residual (the optimum of runup --algorithm optimal)",
                "the reference of the phasors", defaults=False)
-    p.add_argument("--error-sensor", default=None, metavar="P1[,P4,...]",
+    p.add_argument("--error-sensor", default=None, metavar="POS[,POS,...]",
                    help="with --orders and --quantity control-force: the position(s) "
-                        "minimised (default P1)")
+                        "minimised (default the first linear position)")
     p.add_argument("--sample", default="grid", choices=("grid", "random", "lhs"),
                    help="grid (default), seeded random or Latin-hypercube sampling")
     p.add_argument("--count", type=_count, default=None,
@@ -62,10 +62,10 @@ def _add_sweep(sub) -> None:
     p.add_argument("--seed", type=seed_int, default=0, help="sampling seed (default 0)")
     p.add_argument("--quantity", default="response",
                    help="response | control-force | cases | modes (default response)")
-    p.add_argument("--positions", default=None, metavar="P1,P4,...",
+    p.add_argument("--positions", default=None, metavar="POS,POS,...",
                    help="positions to report (default all)")
     p.add_argument("--actuator", default=None,
-                   help="actuator of the cases (default f_ac1); with --orders the actuator(s) "
+                   help="actuator of the cases (default the first); with --orders the actuator(s) "
                         "A[,B] driven (default the topology's first)")
     p.add_argument("--complex", dest="complex_as", default=None, choices=("reim", "magphase"),
                    help="complex outputs as re/im or amplitude/phase [deg] (default: re/im "
@@ -204,7 +204,7 @@ def _add_plot(sub) -> None:
                         "of a scatter (default freq, or the first)")
     p.add_argument("--select", action="append", default=[], metavar="DIM=VALUE",
                    help="fix a dimension (nearest value for numbers), repeatable, e.g. "
-                        "--select position=P1 --select freq=400")
+                        "--select position=POS --select freq=400")
     p.add_argument("--db", action="store_true", help="values in dB re 1 unit")
     p.add_argument("--out", default=None, metavar="FILE.png",
                    help="figure (default FILE.png beside the dataset)")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from ..errors import ActivemountError
 from ..studies import hong2024 as study
+from ..studies import sine_phase_note
 from ._common import (
     add_command,
     change_cell,
@@ -25,6 +26,7 @@ from ._common import (
     update_args,
     write_outputs,
 )
+from .flags import to_flags
 
 
 def add_parsers(sub) -> None:
@@ -120,7 +122,7 @@ def _add_nlms(sub) -> None:
 
     p.add_argument("--algorithm", default="auto",
                    help=f"{' | '.join(ALGORITHMS)} (default: nlms for sine, multi-nlms for "
-                        "am/fm, as the paper)")
+                        "am/fm)")
     step = p.add_mutually_exclusive_group()
     step.add_argument("--mu", type=finite_float("--mu", positive=True), default=None,
                       help="step size (default: 2e4 N/m for (multi-)NLMS, 2e-3 for FxLMS, 1e4 "
@@ -130,8 +132,9 @@ def _add_nlms(sub) -> None:
                       help="normalised step in (0, 2) as MATLAB's dsp.LMSFilter: the loop gain "
                            "per sample; --mu = MU for FxLMS, MU / |S| for NLMS (|S| the "
                            "model's secondary path [m/N] at the reference), MU / (|S| length/2) "
-                           "for LMS. This plant's dynamics keep the loop stable only up to "
-                           "about 0.03 at P1 (0.008 at P4 with FxLMS): start near 0.003")
+                           "for LMS. The default topology keeps the loop stable only up to about "
+                           "0.03 at its first position (less elsewhere with FxLMS): start "
+                           "near 0.003")
     p.add_argument("--length", type=int, default=2, help="taps per reference component (2)")
     p.add_argument("--leakage", type=finite_float("--leakage"), default=1.0,
                    help="LeakageFactor in (0, 1], 1 = none (default)")
@@ -298,10 +301,9 @@ def cmd_nlms(args) -> int:
             f"identified online ({args.aux_noise:g} N auxiliary noise, {args.sp_length} taps, "
             f"{args.sp_warmup:g} s before the control)" if args.secondary_path == "online"
             else f"measured ({args.secondary_path})"))
-    if args.signal == "sine" and r.phase == "cosine":
-        print("  the report's Table 6 drives the paper's sine (Eq. 40, --phase sine): the same "
-              "steady state before control, another start-up transient, so another "
-              "convergence time and attenuation reached by the end of the run")
+    note = sine_phase_note(model.topology)
+    if args.signal == "sine" and r.phase == "cosine" and note:
+        print(f"  {to_flags(note, 'nlms')}")
     print(f"  {r.hold_note}")
     print(f"  RMS [um] over {window[0]:g}-{window[1]:g} s; band RMS {band[0]:g}-{band[1]:g} Hz "
           f"over the last 1 s")
@@ -335,8 +337,9 @@ def _add_runup(sub) -> None:
     order_args(p)
     p.add_argument("--algorithm", default="fxlms", metavar="fxlms|broadband|none|optimal",
                    help="controller (default fxlms, narrowband per order)")
-    p.add_argument("--error-sensor", default="P1", metavar="P1[,P4,...]",
-                   help="position(s) used as error (default P1)")
+    p.add_argument("--error-sensor", default=None, metavar="POS[,POS,...]",
+                   help="position(s) used as error (default the topology's first linear "
+                        "position)")
     p.add_argument("--actuator", default=None, metavar="A[,B]",
                    help="actuator(s) driven (default the topology's first)")
     p.add_argument("--mu", type=finite_float("--mu", positive=True), default=None,

@@ -46,6 +46,12 @@ VERTICAL_ACTUATOR = "f_ac2"
 TOPOLOGIES = (SIX_DOF_TOPOLOGY, TIME_DOMAIN_TOPOLOGY, HEALTHY_TOPOLOGY)
 #: Reference components of the multi-component controllers (Eq. 42-44) for AM and FM [Hz].
 REFERENCE_COMPONENTS_HZ = (380.0, 400.0, 420.0)
+#: Of a sine run in the cosine phase: the paper's runs (Eq. 40) use the sine.
+SINE_PHASE_NOTE = ("the report's Table 6 drives the paper's sine (Eq. 40, `phase` sine): the "
+                   "same steady state before control, another start-up transient, so another "
+                   "convergence time and attenuation reached by the end of the run")
+#: The parameter table (Table 1 with units) of the study's topologies.
+TABLE1_FILE = "table1.toml"
 #: Display labels of the positions (Figure 9).
 POSITION_LABELS = {
     "P1": "P1: source at vertical mount (z)",
@@ -63,7 +69,7 @@ def _read_toml(name: str) -> dict:
 
 def table1() -> dict:
     """Table 1 of the paper as raw values with units (``name -> str``)."""
-    return _read_toml("table1.toml")
+    return _read_toml(TABLE1_FILE)
 
 
 def paper_tables() -> dict:
