@@ -20,6 +20,7 @@ from activemount.model import DEFAULT_TOPOLOGY
 from activemount.optimize import least_squares_control
 from activemount.scenarios import build_signal, run_scenario
 from activemount.studies.hong2024 import adaptive_algorithm
+from activemount.studies.hong2024 import plots as study_plots
 from activemount.studies.hong2024.cases import case_target, run_cases
 from activemount.studies.hong2024.failure import authority_sweep, failure_analysis
 from activemount.timesim import simulate
@@ -280,9 +281,9 @@ PLOTS = {  # name -> (call(results, ax), number of Axes)
     "ZeroingSweep.plot response": (lambda r, ax: r["sweep"].plot(kind="response", ax=ax,
                                                                  positions=["P1", "P2", "P4"]),
                                    3),
-    "failure_bars": (lambda r, ax: plots.failure_bars(r["failure"], ax=ax), 1),
-    "failure_frequency": (lambda r, ax: plots.failure_frequency(r["failures"], ax=ax), 2),
-    "authority_curve": (lambda r, ax: plots.authority_curve(r["authority"], ax=ax), 1),
+    "failure_bars": (lambda r, ax: study_plots.failure_bars(r["failure"], ax=ax), 1),
+    "failure_frequency": (lambda r, ax: study_plots.failure_frequency(r["failures"], ax=ax), 2),
+    "authority_curve": (lambda r, ax: study_plots.authority_curve(r["authority"], ax=ax), 1),
     "sweep_map": (lambda r, ax: plots.sweep_map(r["map"], "freq", "k", contour=6.0, ax=ax), 1),
     "topology_sketch": (lambda r, ax: plots.topology_sketch(
         ROOT / "derivation" / "topologies" / "paper-5dof.toml", ax=ax), 1),

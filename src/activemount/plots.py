@@ -359,66 +359,137 @@ def mode_shapes(modal, title="", ax=None, save=None):
 
 # --- notebooks: topology sketch, frequency responses, secondary-path cases ----------------------
 
-_SKETCH_OPS = {"Add": lambda a, b: a + b, "Sub": lambda a, b: a - b, "Mult": lambda a, b: a * b,
-               "Div": lambda a, b: a / b, "Pow": lambda a, b: a ** b}
+_ROTATION_AXES = {"roll": 0, "pitch": 1, "yaw": 2}
 
 
-def _eval_expr(text, values: dict) -> float:
-    """Value [SI] of a topology expression such as ``-l_s2`` or ``l_r4/2`` (numbers, parameter
-    names, + - * / **; no sympy needed)."""
-    import ast
-
-    def ev(node):
-        if isinstance(node, ast.Expression):
-            return ev(node.body)
-        if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
-            return float(node.value)
-        if isinstance(node, ast.Name):
-            if node.id not in values:
-                raise ValueError(f"topology expression {text!r}: unknown parameter {node.id!r}")
-            return float(values[node.id])
-        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub | ast.UAdd):
-            v = ev(node.operand)
-            return -v if isinstance(node.op, ast.USub) else v
-        if isinstance(node, ast.BinOp) and type(node.op).__name__ in _SKETCH_OPS:
-            return _SKETCH_OPS[type(node.op).__name__](ev(node.left), ev(node.right))
-        raise ValueError(f"topology expression {text!r}: only numbers, parameters and "
-                         f"+ - * / ** can be drawn")
-
-    return ev(ast.parse(str(text).replace("^", "**"), mode="eval"))
-
-
-def _read_topology(topology) -> dict:
-    import tomllib
+def _sketch_model(topology):
+    """(Model, planar drawing?) of what :func:`topology_sketch` was given: a Model or a name
+    draws in three views; a topology file (or a derivation Topology) of a planar topology in
+    the planar sketch.  A shipped topology's own file is drawn from its generated module."""
     from collections.abc import Mapping
 
-    if isinstance(topology, Mapping):
-        return dict(topology)
-    if hasattr(topology, "source_text"):  # derivation.Topology (duck-typed: no import)
-        return tomllib.loads(topology.source_text)
-    path = Path(topology)
-    if not path.is_file():
-        raise ValueError(f"topology {str(topology)!r}: give a topology file "
-                         f"(e.g. derivation/topologies/paper-5dof.toml), its parsed TOML "
-                         f"or a derivation Topology")
-    return tomllib.loads(path.read_text(encoding="utf-8"))
-
-
-def _runtime_sketch(topology) -> bool:
-    """Whether :func:`topology_sketch` draws ``topology`` from the runtime (three views): a
-    Model, a name that is not a file, or a file with a body moving out of the x-z plane."""
-    from collections.abc import Mapping
+    from .model import Model, available_topologies
 
     if hasattr(topology, "kernels"):
-        return True
-    if isinstance(topology, Mapping) or hasattr(topology, "source_text"):
-        raw = _read_topology(topology)
-    elif isinstance(topology, str) and not Path(topology).is_file():
-        return True
+        return topology, False
+    if isinstance(topology, Mapping):
+        raise ActivemountError("topology: give a Model, a topology name or a topology file "
+                               "(a parsed TOML is not drawn: the sketch draws from the model)")
+    if hasattr(topology, "source_text"):  # derivation.Topology (duck-typed: no import)
+        path, data = Path(topology.path), topology.source_text.encode("utf-8")
+    elif isinstance(topology, str | os.PathLike) and Path(topology).is_file():
+        path = Path(topology)
+        data = path.read_bytes()
     else:
-        raw = _read_topology(topology)
+        return _model(topology), False
+    name = _shipped_name(path, data, available_topologies())
+    model = Model(name) if name else Model(str(path))
     planar = {"x", "z", "pitch"}
-    return any(not set(b.get("dofs", {})) <= planar for b in raw.get("bodies", []))
+    return model, set(model.kernels.DOF_AXIS) <= planar
+
+
+def _shipped_name(path: Path, data: bytes, names) -> str | None:
+    """The shipped topology whose file ``data`` is, byte for byte, else None."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("derivation")
+    if path.stem not in names or spec is None or not spec.submodule_search_locations:
+        return None
+    for folder in spec.submodule_search_locations:
+        shipped = Path(folder) / "topologies" / f"{path.stem}.toml"
+        if shipped.is_file() and shipped.read_bytes() == data:
+            return path.stem
+    return None
+
+
+def _dof_motion(model, geo_offsets) -> dict:
+    """Point -> (3, NDOF) displacement per unit DOF (rotations about the body's centre of
+    gravity: u = t + theta x r)."""
+    k = model.kernels
+    out = {}
+    for p, body in zip(k.POINT_NAMES, k.POINT_BODY, strict=True):
+        U = np.zeros((3, k.NDOF))
+        r = geo_offsets[p]
+        for i, (b, axis) in enumerate(zip(k.DOF_BODY, k.DOF_AXIS, strict=True)):
+            if b != body:
+                continue
+            if axis in _ROTATION_AXES:
+                e = np.zeros(3)
+                e[_ROTATION_AXES[axis]] = 1.0
+                U[:, i] = np.cross(e, r)
+            else:
+                U["xyz".index(axis), i] = 1.0
+        out[p] = U
+    return out
+
+
+def _element_matrices(model, offsets, axes) -> list:
+    """Per element, its local (3, 3) stiffness and damping at the model's parameters [N/m,
+    N s/m], from the generated sensitivities: each stiffness (damping) parameter is
+    attributed to the element whose deflection map reproduces its dK/dp (dC/dp) by least
+    squares (a parameter several elements share: to all of them, fitted together).  A
+    stiffness no DOF deflects leaves K unchanged and so reads as 0 here."""
+    k = model.kernels
+    n = k.NDOF
+    p = model.params.array()
+    dc = np.zeros((k.NPARAM, k.NCOEF))
+    k.coefficient_jacobian(p, dc)
+    motion = _dof_motion(model, offsets)
+    zero = np.zeros((3, n))
+    pairs = [(r, s) for r in range(3) for s in range(r, 3)]
+    bases = []
+    for i, (a, b) in enumerate(k.ELEMENT_POINTS):
+        G = axes[i] @ (motion.get(a, zero) - motion.get(b, zero))  # local deflection per DOF
+        bases.append(np.column_stack([(np.outer(G[r], G[s]) + np.outer(G[s], G[r])).ravel()
+                                      / (1.0 if r != s else 2.0) for r, s in pairs]))
+    out = [np.zeros((2, 3, 3)) for _ in k.ELEMENT_NAMES]
+    for which, off, kinds in ((0, k.OFF_K, ("stiffness", "coupling_stiffness")),
+                              (1, k.OFF_C, ("damping", "coupling_damping"))):
+        for j, kind in enumerate(k.PARAM_KINDS):
+            D = dc[j, off:off + n * n]
+            if kind not in kinds or not np.any(D):
+                continue
+            fits = [(e, _fit(B, D)) for e, B in enumerate(bases)]
+            fits = [(e, c) for e, c in fits if c is not None]
+            if len(fits) != 1:  # shared by several elements (or none alone): all together
+                coef = _fit(np.hstack(bases), D)
+                if coef is None:
+                    continue
+                fits = list(enumerate(coef.reshape(len(bases), len(pairs))))
+            for e, coef in fits:
+                for (r, s), c in zip(pairs, coef, strict=True):
+                    out[e][which, r, s] += p[j] * c
+                    if r != s:
+                        out[e][which, s, r] += p[j] * c
+    return out
+
+
+def _fit(B, D):
+    """Least-squares coefficients of D in the columns of B when they reproduce it (relative
+    residual <= 1e-9), else None."""
+    coef = np.linalg.lstsq(B, D, rcond=None)[0]
+    return coef if np.linalg.norm(B @ coef - D) <= 1e-9 * np.linalg.norm(D) else None
+
+
+def _body_parameters(model) -> dict:
+    """Body -> (mass parameter, inertia parameter or "") names: those of kind mass (inertia)
+    whose dM/dp has a diagonal entry at the body's translation (rotation) DOF."""
+    k = model.kernels
+    n = k.NDOF
+    dc = np.zeros((k.NPARAM, k.NCOEF))
+    k.coefficient_jacobian(model.params.array(), dc)
+    diag = dc[:, k.OFF_M:k.OFF_M + n * n][:, ::n + 1]  # (NPARAM, NDOF) of dM/dp
+    out = {}
+    for body in k.BODY_NAMES:
+        found = {}
+        for kind, rotation in (("mass", False), ("inertia", True)):
+            dofs = [i for i, (b, ax) in enumerate(zip(k.DOF_BODY, k.DOF_AXIS, strict=True))
+                    if b == body and (ax in _ROTATION_AXES) == rotation]
+            found[kind] = next((nm for j, (nm, kd) in enumerate(zip(k.PARAM_NAMES, k.PARAM_KINDS,
+                                                                   strict=True))
+                                if kd == kind and any(diag[j, i] != 0 for i in dofs)), "")
+        out[body] = (found["mass"], found["inertia"])
+    return out
 
 
 @dataclass
@@ -623,28 +694,32 @@ def topology_sketch(topology, params=None, title="", ax=None, save=None,
 
     A :class:`activemount.Model`, a shipped topology's name, or a file whose bodies move out
     of the x-z plane (y, roll or yaw DOFs, e.g. ``powertrain-3d``) is drawn in three
-    orthographic views (:func:`topology_views`) from the generated module's geometry.  A
-    planar topology given as a file, its parsed TOML or a derivation Topology keeps the
-    planar sketch below.
+    orthographic views (:func:`topology_views`).  A planar topology given as a file or a
+    derivation Topology is drawn in the planar sketch below.  Both draw from the model: the
+    generated module's ``geometry`` kernel and constants (a shipped topology's own file is
+    its shipped module; another file is derived on first use), no expression of the file is
+    evaluated here.
 
     Rigid bodies (with a pitch DOF) are rectangles around their points with the centre of
     gravity marked; point masses are squares at their CG.  Attachment points sit at their
     offsets from the CG evaluated at ``params`` (to scale).  The file gives no offsets between
     bodies, so bodies are stacked by their distance from ground (point masses between the
     bodies they connect) and shifted sideways so that the elements are as vertical as
-    possible (least squares).  Elements are spring-damper symbols labelled with the
-    directions in which they have stiffness or damping; excitations (red) and actuators
+    possible (least squares).  Bodies are labelled with their mass (and inertia) parameters,
+    elements with the directions in which their stiffness or damping acts on the model (both
+    read off the generated sensitivities dM/dp, dK/dp, dC/dp; a stiffness that no DOF
+    deflects is not shown); excitations (red) and actuators
     (green) are arrows in their positive direction with the tail at the point of application
     (an actuator across two points: +f on ``a``, -f on ``b``); named positions are red
     diamonds at the point whose displacement they measure.
 
     Parameters
     ----------
-    topology : str, Path, mapping or derivation.Topology
-        A topology TOML file, its parsed contents, or an object with ``source_text``.
+    topology : Model, str, Path or derivation.Topology
+        A Model, a shipped name, a topology TOML file or a derivation Topology (its file).
     params : mapping, optional
-        Parameter name -> SI value [kg, kg m^2, N/m, N s/m, m]; default
-        :func:`activemount.params.default_parameters`.
+        Parameter overrides, name -> SI value [kg, kg m^2, N/m, N s/m, m], on the model's
+        (default :func:`activemount.params.default_parameters`).
     title : str, optional
     ax : matplotlib Axes, optional
         Draw there; default a new figure.
@@ -661,25 +736,28 @@ def topology_sketch(topology, params=None, title="", ax=None, save=None,
     from matplotlib.lines import Line2D
     from matplotlib.patches import FancyArrowPatch, Patch, Rectangle
 
-    if _runtime_sketch(topology):
-        return topology_views(topology, params, title, ax, save, views)
-    raw = _read_topology(topology)
-    kinds = {k: v["kind"] if isinstance(v, dict) else v  # "kind" or { kind, default }
-             for k, v in raw.get("parameters", {}).items()}
-    if params is None:
-        from types import SimpleNamespace
-
-        from .params import default_parameters
-
-        params = default_parameters(SimpleNamespace(PARAM_NAMES=tuple(kinds),
-                                                    PARAM_KINDS=tuple(kinds.values())))
-    values = {k: float(v) for k, v in dict(params).items()}
-    bodies = {b["name"]: b for b in raw["bodies"]}
-    rigid = {n: "pitch" in b.get("dofs", {}) for n, b in bodies.items()}
-    dof_owner = {sym: (n, axis) for n, b in bodies.items() for axis, sym in b["dofs"].items()}
-    pts = {n: (p["body"], _eval_expr(p.get("x", "0"), values), _eval_expr(p.get("z", "0"), values))
-           for n, p in raw["points"].items()}
-    elements = raw.get("elements", [])
+    model, planar = _sketch_model(topology)
+    if not planar:
+        return topology_views(model, params, title, ax, save, views)
+    if params:
+        model = model.with_params(**dict(params))
+    k = model.kernels
+    g = np.zeros(k.NGEOMETRY)
+    k.geometry(model.params.array(), g)
+    npt, nel = len(k.POINT_NAMES), len(k.ELEMENT_NAMES)
+    offsets = dict(zip(k.POINT_NAMES, g[:3 * npt].reshape(npt, 3), strict=True))
+    el_axes = g[3 * npt:3 * npt + 9 * nel].reshape(nel, 3, 3)
+    load_dirs = g[3 * npt + 9 * nel:].reshape(-1, 3)[:, [0, 2]]  # (x, z) of every input
+    body_params = _body_parameters(model)
+    bodies = dict.fromkeys(k.BODY_NAMES)
+    dof_owner = {d: (b, ax) for d, b, ax in zip(k.DOF_NAMES, k.DOF_BODY, k.DOF_AXIS,
+                                                 strict=True)}
+    rigid = {n: any(o == (n, "pitch") for o in dof_owner.values()) for n in bodies}
+    pts = {n: (b, float(offsets[n][0]), float(offsets[n][2]))
+           for n, b in zip(k.POINT_NAMES, k.POINT_BODY, strict=True)}
+    elements = [{"name": n, "a": a, "b": b, "k": m}
+                for n, (a, b), m in zip(k.ELEMENT_NAMES, k.ELEMENT_POINTS,
+                                        _element_matrices(model, offsets, el_axes), strict=True)]
 
     def owner(point):
         return "ground" if point == "ground" else pts[point][0]
@@ -746,8 +824,9 @@ def topology_sketch(topology, params=None, title="", ax=None, save=None,
                     lw=0)
     ax.plot([x0 * mm, x1 * mm], [0, 0], color="0.3", lw=1.2)
     # bodies
-    for n, b in bodies.items():
+    for n in bodies:
         X, Z = body_x[n], body_z[n]
+        mass, inertia = body_params[n]
         if rigid[n]:
             xs = [X] + [xy(p)[0] for p, v in pts.items() if v[0] == n]
             left, right = min(xs) - 0.02, max(xs) + 0.02
@@ -757,20 +836,19 @@ def topology_sketch(topology, params=None, title="", ax=None, save=None,
             ax.plot(X * mm, Z * mm, marker="o", ms=9, mfc="white", mec="k", zorder=4)
             ax.plot(X * mm, Z * mm, marker="+", ms=9, color="k", zorder=5)
             ax.text((left + 0.04) * mm, (Z + half[n] - 0.002) * mm,
-                    f"{n} ({b['mass']}, {b.get('inertia', '')})", fontsize=7, ha="left",
+                    f"{n} ({mass}, {inertia})", fontsize=7, ha="left",
                     va="top", zorder=6)
         else:
             ax.plot(X * mm, Z * mm, marker="s", ms=11, color="0.35", zorder=4)
-            ax.text((X - 0.012) * mm, Z * mm, f"{n}\n{b['mass']}", fontsize=7, ha="right",
+            ax.text((X - 0.012) * mm, Z * mm, f"{n}\n{mass}", fontsize=7, ha="right",
                     va="center", zorder=6)
     # elements
     for e in elements:
         a = xy(e["a"])
         b = np.array([a[0], 0.0]) if e["b"] == "ground" else xy(e["b"])
         ax.plot(*(c * mm for c in _spring_xy(a, b)), color="C0", lw=1.3, zorder=2)
-        dirs = [lab for lab, keys in (("z", ("kz", "cz")), ("x", ("kx", "cx")),
-                                      ("zx", ("kzx", "czx")))
-                if any(_eval_expr(e.get(k, "0"), values) != 0 for k in keys)]
+        dirs = [lab for lab, (r, c) in (("z", (2, 2)), ("x", (0, 0)), ("zx", (2, 0)))
+                if np.any(e["k"][:, r, c] != 0)]
         mid = (a + b) / 2
         ax.text((mid[0] + 0.012) * mm, mid[1] * mm, f"{e['name']} ({', '.join(dirs) or '-'})",
                 fontsize=7, color="C0", va="center", zorder=6)
@@ -788,11 +866,14 @@ def topology_sketch(topology, params=None, title="", ax=None, save=None,
         ax.text(*((q + 0.006 * d + np.array([0.004, 0.0])) * mm), label, color=color,
                 fontsize=8, fontweight="bold", zorder=7)
 
-    for kind, color in (("excitations", "C3"), ("actuators", "C2")):
-        for load in raw.get(kind, []):
-            d = unit[load.get("direction", "z")]
-            if "dof" in load:
-                bname, axis = dof_owner[load["dof"]]
+    for kind, color in (("excitation", "C3"), ("actuator", "C2")):
+        for i, (name, (how, pa, pb, dof, _)) in enumerate(zip(k.INPUT_NAMES, k.INPUT_AT,
+                                                               strict=True)):
+            if k.INPUT_KINDS[i] != kind:
+                continue
+            d = load_dirs[i]
+            if how == "dof":
+                bname, axis = dof_owner[dof]
                 p = np.array([body_x[bname], body_z[bname]])
                 if axis == "pitch":
                     ax.add_patch(FancyArrowPatch(((p[0] + 0.02) * mm, p[1] * mm),
@@ -800,26 +881,22 @@ def topology_sketch(topology, params=None, title="", ax=None, save=None,
                                                  connectionstyle="arc3,rad=0.5",
                                                  arrowstyle="-|>", color=color, lw=1.8,
                                                  mutation_scale=10, zorder=7))
-                    ax.text((p[0] + 0.02) * mm, (p[1] + 0.02) * mm, load["name"], color=color,
+                    ax.text((p[0] + 0.02) * mm, (p[1] + 0.02) * mm, name, color=color,
                             fontsize=8, fontweight="bold")
                 else:
-                    arrow(p, unit[axis], color, load["name"])
-            elif "point" in load:
-                arrow(xy(load["point"]), d, color, load["name"])
+                    arrow(p, unit[axis], color, name)
+            elif how == "point":
+                arrow(xy(pa), d, color, name)
             else:
-                arrow(xy(load["a"]), d, color, f"+{load['name']}")
-                arrow(xy(load["b"]), -d, color, f"-{load['name']}")
-    # named positions
-    import re
-
+                arrow(xy(pa), d, color, f"+{name}")
+                arrow(xy(pb), -d, color, f"-{name}")
+    # named positions: at the first point each reads, else at the body of its first DOF
     at: dict = {}
-    for name, expr in raw.get("outputs", {}).items():
-        found = re.findall(r"u[zx]\(\s*([A-Za-z_]\w*)\s*\)", str(expr))
-        if found:
-            key = ("point", found[0])
-        else:
-            dofs = [d for d in dof_owner if re.search(rf"\b{re.escape(d)}\b", str(expr))]
-            key = ("body", dof_owner[dofs[0]][0]) if dofs else None
+    L, Q = model.L, model.Q
+    for o, (name, used) in enumerate(zip(k.OUTPUT_NAMES, k.OUTPUT_POINTS, strict=True)):
+        dofs = np.flatnonzero((L[o] != 0) | np.any(Q[o] != 0, axis=0))
+        key = ("point", used[0]) if used else \
+            ("body", k.DOF_BODY[dofs[0]]) if dofs.size else None
         if key is not None:
             at.setdefault(key, []).append(name)
     for (kind, ref), labels in at.items():
@@ -847,7 +924,7 @@ def topology_sketch(topology, params=None, title="", ax=None, save=None,
     ax.set_xlabel("x [mm] (offsets from the centres of gravity, to scale)")
     ax.set_ylabel("z [mm] (bodies stacked, gaps not to scale)")
     ax.set_title(title or "\n".join(textwrap.wrap(
-        f"Topology {raw.get('name', '')}: {raw.get('description', '')}", 90)), fontsize=10)
+        f"Topology {k.TOPOLOGY}: {k.DESCRIPTION}", 90)), fontsize=10)
     ax.grid(alpha=0.2)
     return lay.finish(save)
 
@@ -931,7 +1008,7 @@ def frf(responses, positions=None, modes=None, mark_hz=400.0, title="", ax=None,
         Undamped natural frequencies [Hz] to mark with dotted lines (per response label when
         a mapping; zero-stiffness modes at 0 Hz are left out of the log axis).
     mark_hz : float or None
-        A frequency [Hz] to mark with a dashed line (default the paper's 400 Hz).
+        A frequency [Hz] to mark with a dashed line (default 400 Hz).
     title : str, optional
     ax : array of Axes, optional
         One response: 2 (magnitude, phase); several: 2 per position (rows of magnitude,
@@ -996,7 +1073,7 @@ def frf(responses, positions=None, modes=None, mark_hz=400.0, title="", ax=None,
     return lay.finish(save)
 
 
-def transmissibility(responses, pairs=(("P1", "P4"), ("P2", "P5_vert")), modes=None,
+def transmissibility(responses, pairs=None, modes=None,
                      mark_hz=400.0, title="", ax=None, save=None):
     """Source -> receiver transmissibility |y_receiver / y_source| [m/m] over frequency.
 
@@ -1004,9 +1081,10 @@ def transmissibility(responses, pairs=(("P1", "P4"), ("P2", "P5_vert")), modes=N
     ----------
     responses : FrequencyResponse or mapping of str to FrequencyResponse
         One curve per response (e.g. per topology), all driven by the same single input.
-    pairs : sequence of (str, str)
-        (source position, receiver position); one panel each.  Default the vertical path
-        P1 -> P4 and the horizontal path P2 -> P5_vert.
+    pairs : sequence of (str, str), optional
+        (source position, receiver position); one panel each.  Default: the pairs of the
+        study that covers the responses' topology (:func:`activemount.studies.
+        transmissibility_pairs`); other topologies need them given.
     modes : sequence of float or mapping of str to sequence of float, optional
         Natural frequencies [Hz] to mark (as in :func:`frf`).
     mark_hz : float or None
@@ -1021,6 +1099,15 @@ def transmissibility(responses, pairs=(("P1", "P4"), ("P2", "P5_vert")), modes=N
     PlotResult
     """
     series = _as_series(responses)
+    if pairs is None:
+        from .studies import transmissibility_pairs
+
+        topology = next(iter(series.values())).topology
+        pairs = transmissibility_pairs(topology)
+        if pairs is None:
+            raise ActivemountError(f"pairs: topology {topology} has no default source -> "
+                                   f"receiver pairs; give (source, receiver) positions")
+    pairs = tuple(pairs)
     mode_map = modes if isinstance(modes, dict) else {lab: modes for lab in series}
     lay = _Layout(ax, (1, len(pairs)), (5.5 * len(pairs), 4.2), "one per pair")
     for a, (src, rcv) in zip(lay.axes[0], pairs, strict=True):
@@ -1216,56 +1303,6 @@ def change_bars(panels, positions=None, title="", ax=None, save=None):
     return lay.finish(save)
 
 
-def failure_bars(report, title="", ax=None, save=None):
-    """RMS per position [µm]: uncontrolled, healthy control and damaged control (log scale).
-
-    Parameters
-    ----------
-    report : FailureReport
-        From :func:`activemount.optimize.failure_analysis`.
-    """
-    rows = report.to_table()
-    names = [r["position"] for r in rows]
-    x = np.arange(len(names))
-    lay = _Layout(ax, (1, 1), (8, 3.6), "one")
-    a = lay.axes[0, 0]
-    for off, key, label, color in ((-0.27, "rms_uncontrolled_um", "uncontrolled", "0.6"),
-                                   (0.0, "rms_healthy_um", "healthy (both actuators)", "C2"),
-                                   (0.27, "rms_damaged_um", "damaged (vertical off)", "C3")):
-        a.bar(x + off, [max(r[key], 1e-12) for r in rows], 0.27, label=label, color=color)
-    a.set_xticks(x, names)
-    a.set_yscale("log")
-    a.set_xlabel("position")
-    a.set_ylabel("steady-state RMS [µm]")
-    a.set_title(title or f"least-squares control at {report.freq_hz:g} Hz", fontsize=10)
-    lay.legend(a, fontsize=8)
-    a.grid(alpha=0.3, axis="y")
-    return lay.finish(save)
-
-
-def authority_curve(sweep_result, title="", ax=None, save=None):
-    """Objective of the damaged model relative to the healthy one vs vertical authority.
-
-    Parameters
-    ----------
-    sweep_result : AuthoritySweep
-        From :func:`activemount.optimize.authority_sweep`.
-    """
-    rows = sweep_result.to_table()
-    auth = [r["authority"] for r in rows]
-    ratio = [r["objective_over_healthy"] for r in rows]
-    lay = _Layout(ax, (1, 1), (7, 3.4), "one")
-    a = lay.axes[0, 0]
-    a.semilogy(auth, ratio, "o-", color="C3", label="J(damaged) / J(healthy)")
-    a.axhline(1.0, color="k", lw=0.8, ls="--", label="healthy")
-    a.set_xlabel("vertical actuator authority [-] (0 = failed, 1 = healthy)")
-    a.set_ylabel("objective ratio [-]")
-    a.set_title(title or f"force-limited control at {sweep_result.freq_hz:g} Hz", fontsize=10)
-    lay.legend(a, fontsize=8)
-    a.grid(alpha=0.3, which="both")
-    return lay.finish(save)
-
-
 def sweep_map(da, x, y, title="", cbar_label="", log_color=True, contour=None, ax=None,
               save=None):
     """2-D colour map of a swept quantity (an xarray DataArray with dims ``x`` and ``y``).
@@ -1302,43 +1339,4 @@ def sweep_map(da, x, y, title="", cbar_label="", log_color=True, contour=None, a
         if is_log_grid(d[name].values):
             (a.set_xscale if name == x else a.set_yscale)("log")
     a.set_title(title, fontsize=10)
-    return lay.finish(save)
-
-
-def failure_frequency(reports, title="", ax=None, save=None):
-    """Forces [N] and objective ratio [-] of healthy vs damaged control over frequency.
-
-    Parameters
-    ----------
-    reports : sequence of FailureReport
-        One per frequency (:func:`activemount.optimize.failure_analysis`), same objective.
-    ax : array of 2 Axes, optional
-        Forces, objective ratio.
-    """
-    reports = list(reports)
-    if not reports:
-        raise ActivemountError("reports: give one FailureReport per frequency")
-    freqs = np.array([r.freq_hz for r in reports])
-    h0, d0 = reports[0].healthy, reports[0].damaged
-    lay = _Layout(ax, (2, 1), (8, 5.5), "forces, objective ratio", sharex=True)
-    ax1, ax2 = lay.axes[:, 0]
-    for i, act in enumerate(h0.actuators):
-        ax1.loglog(freqs, [abs(r.healthy.forces[act]) for r in reports], color="C2",
-                   ls=_LINESTYLES[i % len(_LINESTYLES)], label=f"healthy: {act}")
-    live = [a for a in d0.actuators if d0.authority[a] > 0]
-    for i, act in enumerate(live):
-        note = " alone" if len(live) == 1 else ""
-        ax1.loglog(freqs, [abs(r.damaged.forces[act]) for r in reports], color="C3",
-                   ls=_LINESTYLES[i % len(_LINESTYLES)], label=f"damaged: {act}{note}")
-    ax1.set_ylabel("force amplitude [N]")
-    lay.legend(ax1, fontsize=8)
-    ax2.loglog(freqs, [r.healthy.objective_ratio for r in reports], color="C2", label="healthy")
-    ax2.loglog(freqs, [r.damaged.objective_ratio for r in reports], color="C3", label="damaged")
-    ax2.set_ylabel("J(controlled) / J(uncontrolled) [-]")
-    ax2.set_xlabel("frequency [Hz]")
-    lay.legend(ax2, fontsize=8)
-    for a in (ax1, ax2):
-        a.grid(alpha=0.3, which="both")
-    lay.suptitle(title, f"least-squares control over {', '.join(h0.positions)}, "
-                        f"W = {h0.excitation_n:g} N", fontsize=11)
     return lay.finish(save)
