@@ -149,6 +149,9 @@ def test_every_flag_of_the_table_exists():
      "target: P3 is quadratic; see `activemount info`"),
     ("position P9 unknown; give `positions`", "failure", "position P9 unknown; give --positions"),
     ("force: must be finite", "runup", "force: must be finite"),
+    # an API call a library message points to prints as the command showing the same
+    ("overrides: unknown parameter 'x'; `Model.params.names` lists them", "response",
+     "--set: unknown parameter 'x'; `activemount info` lists them"),
 ])
 def test_to_flags(message, command, printed):
     assert to_flags(message, command) == printed

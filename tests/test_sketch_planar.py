@@ -83,6 +83,7 @@ def test_labels_follow_the_parameters_the_model_feels():
     """mount_3's x stiffness: zero by default; given, it shows where a DOF deflects it
     (``paper``: the actuator mass moves along x) and not where none does (``paper-5dof``)."""
     import matplotlib.pyplot as plt
+
     from derivation.topology import load_topology
 
     out = {}
@@ -94,8 +95,9 @@ def test_labels_follow_the_parameters_the_model_feels():
     assert out == {"paper": ["mount_3 (z, x)"], "paper-5dof": ["mount_3 (z)"]}
 
 
-def test_file_and_topology_object_draw_the_same(tmp_path):
+def test_file_and_topology_object_draw_the_same():
     import matplotlib.pyplot as plt
+
     from derivation.topology import load_topology
 
     a = plots.topology_sketch(TOPOLOGIES / "both-active.toml")
