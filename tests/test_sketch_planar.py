@@ -25,11 +25,7 @@ def _texts(result) -> list:
 def _element_sum(model):
     """sum over elements of G^T k_e G (and c_e) from the sketch's per-element matrices."""
     k = model.kernels
-    g = np.zeros(k.NGEOMETRY)
-    k.geometry(model.params.array(), g)
-    npt, nel = len(k.POINT_NAMES), len(k.ELEMENT_NAMES)
-    offsets = dict(zip(k.POINT_NAMES, g[:3 * npt].reshape(npt, 3), strict=True))
-    axes = g[3 * npt:3 * npt + 9 * nel].reshape(nel, 3, 3)
+    offsets, axes, _ = plots.geometry_arrays(model)
     motion = plots._dof_motion(model, offsets)
     zero = np.zeros((3, k.NDOF))
     KC = np.zeros((2, k.NDOF, k.NDOF))

@@ -509,6 +509,19 @@ class SketchGeometry:
     outputs: dict  # point -> [output names]
 
 
+def geometry_arrays(model) -> tuple[dict, np.ndarray, np.ndarray]:
+    """The generated ``geometry`` kernel at the model's parameters: point -> (3,) offset from
+    its body's centre of gravity [m], the element axes (NELEMENT, 3, 3) (rows x, y, z) and
+    the load directions (NINPUT, 3) (0 for a generalised force)."""
+    k = model.kernels
+    g = np.zeros(k.NGEOMETRY)
+    k.geometry(model.params.array(), g)
+    npt, nel = len(k.POINT_NAMES), len(k.ELEMENT_NAMES)
+    offsets = dict(zip(k.POINT_NAMES, g[:3 * npt].reshape(npt, 3), strict=True))
+    return (offsets, g[3 * npt:3 * npt + 9 * nel].reshape(nel, 3, 3),
+            g[3 * npt + 9 * nel:].reshape(-1, 3))
+
+
 def sketch_geometry(model) -> SketchGeometry:
     """The :class:`SketchGeometry` of ``model`` (its ``geometry`` kernel at its parameters)."""
     k = model.kernels
@@ -516,14 +529,8 @@ def sketch_geometry(model) -> SketchGeometry:
         raise ActivemountError(f"topology {model.topology}: its generated module has no "
                                f"geometry; regenerate it (`make derive`, or delete the cached "
                                f"module of a topology file)")
-    g = np.zeros(k.NGEOMETRY)
-    k.geometry(model.params.array(), g)
-    npt, nel = len(k.POINT_NAMES), len(k.ELEMENT_NAMES)
-    offs = g[:3 * npt].reshape(npt, 3)
-    axes = g[3 * npt:3 * npt + 9 * nel].reshape(nel, 3, 3)
-    dirs = g[3 * npt + 9 * nel:].reshape(-1, 3)
+    off, axes, dirs = geometry_arrays(model)
     body = dict(zip(k.POINT_NAMES, k.POINT_BODY, strict=True))
-    off = dict(zip(k.POINT_NAMES, offs, strict=True))
     names = list(k.BODY_NAMES)
     rows, rhs = [], []
     for a, b in k.ELEMENT_POINTS:
@@ -742,12 +749,8 @@ def topology_sketch(topology, params=None, title="", ax=None, save=None,
     if params:
         model = model.with_params(**dict(params))
     k = model.kernels
-    g = np.zeros(k.NGEOMETRY)
-    k.geometry(model.params.array(), g)
-    npt, nel = len(k.POINT_NAMES), len(k.ELEMENT_NAMES)
-    offsets = dict(zip(k.POINT_NAMES, g[:3 * npt].reshape(npt, 3), strict=True))
-    el_axes = g[3 * npt:3 * npt + 9 * nel].reshape(nel, 3, 3)
-    load_dirs = g[3 * npt + 9 * nel:].reshape(-1, 3)[:, [0, 2]]  # (x, z) of every input
+    offsets, el_axes, load_dirs = geometry_arrays(model)
+    load_dirs = load_dirs[:, [0, 2]]  # (x, z) of every input
     body_params = _body_parameters(model)
     bodies = dict.fromkeys(k.BODY_NAMES)
     dof_owner = {d: (b, ax) for d, b, ax in zip(k.DOF_NAMES, k.DOF_BODY, k.DOF_AXIS,
