@@ -110,8 +110,7 @@ def _add_frf(sub) -> None:
     p = add_command(sub, "frf", cmd_frf)
     model_args(p)
     p.add_argument("--input", default=None, metavar="INPUT",
-                   help="the driven input (default the topology's first, its excitation; "
-                        "`activemount info` lists the inputs)")
+                   help="the driven input (default: the topology's first, its excitation)")
     p.add_argument("--outputs", default=None, metavar="POS,POS,...",
                    help="linear output positions (default all of them; for a "
                         "transmissibility all but the reference)")
