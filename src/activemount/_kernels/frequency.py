@@ -36,8 +36,16 @@ from .interface import (
     sweep_constants,
     sweep_solve_lane,
 )
+from .simd import prefer_wide_vectors
+from .threads import fetch_add, team_size
 
 PIVOT_GROWTH2 = 1e6  # |multiplier|^2 above which a frequency is re-solved with pivoting
+#: work items per thread of a batch sweep (:func:`sweep_batch`): enough that a thread delayed
+#: for a while leaves its items to the others, few enough that claiming them costs nothing
+ITEMS_PER_THREAD = 32
+#: fewest blocks of WBLOCK frequencies in a work item (its coefficients, block array and
+#: claim cost about a block's time)
+MIN_ITEM_BLOCKS = 8
 
 
 @njit(inline="always")
@@ -203,6 +211,7 @@ def solve_sym_block(c, b0, blk):
     its solution is not finite: above PIVOT_GROWTH2 (or nan) the caller re-solves that
     frequency with partial pivoting (:func:`solve_lu`).
     """
+    prefer_wide_vectors()
     k = sweep_constants(c, b0)  # loop-invariant: registers, no loads in the loop
     for t in range(WBLOCK):
         x = sweep_solve_lane(k, blk[t])
@@ -280,20 +289,59 @@ def frequency_response(omega, p, u, y1, y0, y2):
     return frequency_sweep_set(omega, c, b0, y1, y0, y2, np.empty(0, np.int64), e, e, e, 0)
 
 
+@kernel(inline="always")
+def sweep_batch(omega, params, u, y1, y0, y2, positions, re, im, rms, mode):
+    """:func:`frequency_sweep_set` for every parameter set, the work shared dynamically.
+
+    The (set, block of WBLOCK frequencies) pairs, sets major, are cut into work items of
+    equal runs of blocks (a run may span sets, a set may span runs: a few parameter sets
+    with many frequencies keep every thread busy too); one worker per thread claims item
+    after item (:func:`.threads.fetch_add`) and sweeps the part of each set in it.  Blocks
+    start at multiples of WBLOCK within a set, as in :func:`frequency_sweep_set` over the
+    whole grid, so every frequency gets the same bits whoever computes it.  mode 0: y1, y0,
+    y2 (NS, NW, NOUTPUT); mode 1: re, im, rms (NS, NW, NP) at ``positions``; the other
+    three are (1, 1, 1) placeholders.
+    """
+    ns = params.shape[0]
+    nw = omega.shape[0]
+    nb = (nw + WBLOCK - 1) // WBLOCK  # blocks per set
+    total = ns * nb
+    nthreads = team_size()
+    size = max(MIN_ITEM_BLOCKS, (total + nthreads * ITEMS_PER_THREAD - 1)
+               // (nthreads * ITEMS_PER_THREAD))
+    nitems = (total + size - 1) // size
+    claimed = np.zeros(1, np.int64)
+    for _ in prange(min(nthreads, nitems)):
+        c = np.empty(NCOEF)
+        b0 = np.empty(NDOF, dtype=np.complex128)
+        j = fetch_add(claimed, 1)
+        while j < nitems:
+            f0 = j * size
+            f1 = min(f0 + size, total)
+            s = f0 // nb
+            while s < ns and s * nb < f1:
+                w0 = max(f0 - s * nb, 0) * WBLOCK
+                w1 = min(min(f1 - s * nb, nb) * WBLOCK, nw)
+                coefficients(params[s], c)
+                force_vector(c, u, b0)
+                if mode == 0:
+                    frequency_sweep_set(omega[w0:w1], c, b0, y1[s, w0:w1], y0[s, w0:w1],
+                                        y2[s, w0:w1], positions, re[0], im[0], rms[0], 0)
+                else:
+                    frequency_sweep_set(omega[w0:w1], c, b0, y1[0], y0[0], y2[0], positions,
+                                        re[s, w0:w1], im[s, w0:w1], rms[s, w0:w1], 1)
+                s += 1
+            j = fetch_add(claimed, 1)
+
+
 @kernel(parallel=True)
 def frequency_response_batch(omega, params, u, y1, y0, y2):
-    """:func:`frequency_response` for many parameter sets, parallel over sets.
+    """:func:`frequency_response` for many parameter sets, in parallel (:func:`sweep_batch`).
 
     params : (NS, NPARAM); y1, y2 : (NS, NW, NOUTPUT) complex128; y0 : (NS, NW, NOUTPUT).
     """
-    for s in prange(params.shape[0]):
-        c = np.empty(NCOEF)
-        b0 = np.empty(NDOF, dtype=np.complex128)
-        coefficients(params[s], c)
-        force_vector(c, u, b0)
-        e = np.empty((1, 1))
-        frequency_sweep_set(omega, c, b0, y1[s], y0[s], y2[s], np.empty(0, np.int64), e, e,
-                            e, 0)
+    e = np.empty((1, 1, 1))
+    sweep_batch(omega, params, u, y1, y0, y2, np.empty(0, np.int64), e, e, e, 0)
 
 
 @kernel(parallel=True)
@@ -302,16 +350,12 @@ def response_batch(omega, params, u, positions, re, im, rms):
     selected outputs.
 
     positions : (NP,) int64 output indices; re, im, rms : (NS, NW, NP).  Fuses
-    :func:`frequency_response_batch` with the reductions, so no complex temporaries.
+    :func:`frequency_response_batch` with the reductions, so no complex temporaries; in
+    parallel as it (:func:`sweep_batch`).
     """
-    for s in prange(params.shape[0]):
-        c = np.empty(NCOEF)
-        b0 = np.empty(NDOF, dtype=np.complex128)
-        coefficients(params[s], c)
-        force_vector(c, u, b0)
-        y = np.empty((1, NOUTPUT), dtype=np.complex128)
-        y0 = np.empty((1, NOUTPUT))
-        frequency_sweep_set(omega, c, b0, y, y0, y, positions, re[s], im[s], rms[s], 1)
+    y = np.empty((1, 1, NOUTPUT), dtype=np.complex128)
+    y0 = np.empty((1, 1, NOUTPUT))
+    sweep_batch(omega, params, u, y, y0, y, positions, re, im, rms, 1)
 
 
 @kernel(parallel=True)
