@@ -8,6 +8,18 @@ A point is one (parameter set, frequency) complex response at the requested posi
 kernel ``response_batch`` (Re, Im and RMS there), against numpy's batched solve of the same
 points.  The full-output kernel ``frequency_response_batch`` (y1, y0, y2 of every output) is
 timed too, with the time of merely writing its output arrays (a memory-bandwidth bound).
+
+Timing: every figure is the best wall time of repeated calls.  numpy's batched solve takes
+~0.4 s a call, so its best of ``--repeat`` (5) calls samples ~2 s of the machine; a 7-8 ms
+kernel call's best of 5 sampled only 40 ms, and on this shared virtual machine the speed of
+a core drifts for seconds at a time (measured: the block solver alone, looping in L1, has
+windows of 1-2 s 20-25 % slower; the whole call up to 1.5x), so one run's kernel figure
+depended on which phase its 40 ms fell in.  The kernels are therefore timed for at least
+``--min-time`` seconds (0.5 s, ~70 calls; at least ``--repeat`` calls): the same kernel,
+the same call, its undisturbed time sampled over a window like numpy's (until this session
+it was the best of 5).  The median of those calls is printed and written too, and so is the
+CPU time other processes took while the kernels were timed (from /proc/stat): the load
+that the minimum hides.
 """
 
 from __future__ import annotations
@@ -33,9 +45,50 @@ def _cpu_ghz() -> float:
     return 3.0
 
 
+def _busy_cpu_s() -> float:
+    """CPU seconds the whole machine has spent busy (not idle or waiting on I/O), from
+    /proc/stat; nan where there is none."""
+    try:
+        with open("/proc/stat") as fh:
+            f = [int(x) for x in fh.readline().split()[1:]]
+    except (OSError, ValueError):
+        return float("nan")
+    return (sum(f) - f[3] - f[4]) / os.sysconf("SC_CLK_TCK")  # all but idle and iowait
+
+
+class _Others:
+    """CPU seconds other processes used while inside ``with`` blocks of this (summed)."""
+
+    def __init__(self):
+        self.cpu = self.wall = 0.0
+
+    def __enter__(self):
+        t = os.times()
+        self._start = (_busy_cpu_s(), t.user + t.system, time.perf_counter())
+        return self
+
+    def __exit__(self, *exc):
+        t = os.times()
+        busy, own, wall = self._start
+        self.cpu += (_busy_cpu_s() - busy) - (t.user + t.system - own)
+        self.wall += time.perf_counter() - wall
+
+
+def timed(fn, repeat: int, min_time: float) -> tuple[float, float, int]:
+    """Best and median wall time [s] of calls of ``fn``, at least ``repeat`` of them and for
+    at least ``min_time`` seconds; and the number of calls."""
+    ts = []
+    start = time.perf_counter()
+    while len(ts) < repeat or time.perf_counter() - start < min_time:
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return min(ts), float(np.median(ts)), len(ts)
+
+
 def main(argv=None):
     args = parser(__doc__, "frequency", topology="paper", sets=2000, freqs=200,
-                  positions="", repeat=5).parse_args(argv)
+                  positions="", repeat=5, min_time=0.5).parse_args(argv)
 
     model = am.Model(args.topology)
     k = model.kernels
@@ -60,8 +113,12 @@ def main(argv=None):
     t0 = time.perf_counter()
     k.frequency_response_batch(omega, P[:2], u, y1[:2], y0[:2], y2[:2])
     first_call_full = time.perf_counter() - t0
-    t_kernel = best(lambda: k.response_batch(omega, P, u, pos, re, im, rms), rep)
-    t_full = best(lambda: k.frequency_response_batch(omega, P, u, y1, y0, y2), rep)
+    others = _Others()
+    with others:
+        t_kernel, med_kernel, n_kernel = timed(
+            lambda: k.response_batch(omega, P, u, pos, re, im, rms), rep, args.min_time)
+    t_full = timed(lambda: k.frequency_response_batch(omega, P, u, y1, y0, y2), rep,
+                   args.min_time)[0]
     import numba
 
     @numba.njit(parallel=True, cache=False)
@@ -74,11 +131,13 @@ def main(argv=None):
                     y2[s, w, o] = complex(o, w)
 
     write_only(y1[:1], y0[:1], y2[:1])
-    t_write = best(lambda: write_only(y1, y0, y2), rep)
+    t_write = timed(lambda: write_only(y1, y0, y2), rep, args.min_time)[0]
     k.frequency_response_batch(omega, P, u, y1, y0, y2)
     threads = numba.get_num_threads()
     numba.set_num_threads(1)
-    t_kernel_1 = best(lambda: k.response_batch(omega, P, u, pos, re, im, rms), rep)
+    with others:
+        t_kernel_1, med_kernel_1, n_kernel_1 = timed(
+            lambda: k.response_batch(omega, P, u, pos, re, im, rms), rep, args.min_time)
     numba.set_num_threads(threads)
 
     # numpy baseline: matrices per set (from the same generated coefficients, so only the
@@ -164,7 +223,8 @@ def main(argv=None):
         "cpu_count": os.cpu_count(), "load_average": os.getloadavg(),
         "machine": platform.machine(), "first_call_s": first_call,
         "first_call_full_s": first_call_full, "kernel": "response_batch",
-        "kernel_s": t_kernel, "numpy_batched_solve_s": t_numpy,
+        "kernel_s": t_kernel, "kernel_median_s": med_kernel, "kernel_calls": n_kernel,
+        "numpy_batched_solve_s": t_numpy,
         "full_output_kernel_s": t_full, "full_output_points_per_s": n_pts / t_full,
         "write_only_s": t_write, "write_only_points_per_s": n_pts / t_write,
         "scipy_freqresp_s_extrapolated": t_scipy,
@@ -172,7 +232,10 @@ def main(argv=None):
         "speedup_vs_numpy": t_numpy / t_kernel, "speedup_vs_scipy_freqresp": t_scipy / t_kernel,
         "python_control_s_extrapolated": t_ctrl,
         "speedup_vs_python_control": None if t_ctrl is None else t_ctrl / t_kernel,
-        "kernel_1_thread_s": t_kernel_1, "thread_speedup": t_kernel_1 / t_kernel,
+        "kernel_1_thread_s": t_kernel_1, "kernel_1_thread_median_s": med_kernel_1,
+        "kernel_1_thread_calls": n_kernel_1, "thread_speedup": t_kernel_1 / t_kernel,
+        "min_time_s": args.min_time, "other_processes_cpu_s": others.cpu,
+        "kernel_timing_wall_s": others.wall,
         "flops_per_point": flops, "achieved_gflops": gflops / 1e9,
         "fraction_of_scalar_peak": gflops / peak_scalar,
         "fraction_of_simd_peak": gflops / peak_simd, "cpu_ghz": ghz,
@@ -193,6 +256,9 @@ def main(argv=None):
         rows.append((f"python-control freq. resp. (x{args.sets // n_sub})", t_ctrl))
     for name, t in rows:
         print(f"  {name:<36}{t:>10.4f}{n_pts / t:>14.3e}{t / t_kernel:>8.1f}x")
+    print(f"  kernel: best of {n_kernel} calls (median {med_kernel * 1e3:.2f} ms), 1 thread best "
+          f"of {n_kernel_1} (median {med_kernel_1 * 1e3:.2f} ms); other processes used "
+          f"{others.cpu:.2f} CPU-s during these {others.wall:.2f} s")
     print(f"  2-thread speed-up {t_kernel_1 / t_kernel:.2f}x; {flops} flops/point -> "
           f"{gflops / 1e9:.2f} GFLOP/s = {100 * gflops / peak_scalar:.0f} % of the scalar "
           f"FMA peak, {100 * gflops / peak_simd:.1f} % of the AVX-512 peak "
