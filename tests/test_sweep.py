@@ -130,6 +130,21 @@ def test_dask_local_cluster_equals_in_process(m5, tmp_path, monkeypatch, process
     assert b.content_sha256 == local.content_sha256
 
 
+@pytest.mark.parametrize("enabled", [True, False])
+def test_import_dask_pauses_the_collector_for_the_import_only(enabled):
+    pytest.importorskip("distributed")
+    import subprocess
+    import sys
+
+    code = ("import gc, sys; from activemount import sweep as sw; seen = []; "
+            f"gc.enable() if {enabled} else gc.disable(); "
+            "gc.callbacks.append(lambda phase, info: seen.append(phase)); sw.import_dask(); "
+            "print('distributed' in sys.modules, gc.isenabled(), len(seen))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["True", str(enabled), "0"]  # imported, the collector as it was, no pass
+
+
 def test_workers_capped_to_the_cores_unless_forced():
     cores = __import__("os").cpu_count()
     with pytest.warns(RuntimeWarning, match=f"capped to the {cores} cores"):

@@ -1263,24 +1263,28 @@ def _worker_chunk(threads, *args):
 LOCAL_PROCESSES = False
 
 
-_PREFETCH: list = []
+def import_dask() -> None:
+    """Import dask.distributed (0.2 s of CPU, ~90 collections of the cyclic collector) with
+    the collector paused, as a command does before its model loads; :func:`_run_dask` imports
+    it otherwise.  A failed import is reported there, not here.
 
+    The import holds the GIL throughout, so a thread overlapping it with the model's load
+    gains nothing on the critical path and loses to GIL hand-offs (measured: 0.03-0.1 s
+    later to the first chunk than importing it in turn); the collections it triggers only
+    walk the new modules' objects, which live until the process ends (0.03 s).
+    """
+    import gc
 
-def prefetch_dask() -> None:
-    """Start importing dask.distributed (0.25 s of CPU) in a thread while the model loads;
-    :func:`_run_dask` waits for it.  A failed import is reported there, not here."""
-    import threading
-
-    if "distributed" in sys.modules or _PREFETCH:
+    if "distributed" in sys.modules:
         return
-
-    def load():
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
         with contextlib.suppress(Exception):
             import distributed  # noqa: F401
-
-    t = threading.Thread(target=load, name="activemount-dask-import", daemon=True)
-    t.start()
-    _PREFETCH.append(t)
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def _run_dask(scheduler, workers, plan, model, args, todo, accept, seconds=None):
@@ -1292,8 +1296,7 @@ def _run_dask(scheduler, workers, plan, model, args, todo, accept, seconds=None)
     """
     seconds = {} if seconds is None else seconds
     t0 = time.perf_counter()
-    if _PREFETCH:
-        _PREFETCH.pop().join()
+    import_dask()
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
@@ -1303,15 +1306,19 @@ def _run_dask(scheduler, workers, plan, model, args, todo, accept, seconds=None)
     import dask
 
     with dask.config.set(IN_PROCESS_DASK if scheduler == "local" and not LOCAL_PROCESSES
-                         else {}):
+                         else LOCAL_DASK if scheduler == "local" else {}):
         _dask_session(Client, LocalCluster, as_completed, scheduler, workers, plan, model, args,
                       todo, accept, seconds)
 
 
-#: Dask settings for workers in this process: no statistical profiler sampling every thread
-#: (and taking the GIL) every 10 ms, slower event-loop and memory watchdogs (a kernel holds the
-#: GIL for a whole chunk; the result is the same)
-IN_PROCESS_DASK = {"distributed.worker.profile.enabled": False,
+#: Dask settings for a LocalCluster: its HTTP servers (which a private cluster's scheduler and
+#: workers start anyway, the scheduler's on every interface at port 8787, or another with a
+#: warning when that one is taken) serve no routes, so none of their modules is imported
+LOCAL_DASK = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
+#: ... and for workers in this process: no statistical profiler sampling every thread (and
+#: taking the GIL) every 10 ms, slower event-loop and memory watchdogs (a kernel holds the GIL
+#: for a whole chunk; the result is the same)
+IN_PROCESS_DASK = {**LOCAL_DASK, "distributed.worker.profile.enabled": False,
                    "distributed.admin.tick.interval": "1s",
                    "distributed.admin.tick.limit": "30s",
                    "distributed.admin.system-monitor.interval": "5s",
@@ -1325,7 +1332,8 @@ def _dask_session(Client, LocalCluster, as_completed, scheduler, workers, plan, 
     if scheduler == "local":
         cluster = LocalCluster(n_workers=int(workers or os.cpu_count() or 1),
                                threads_per_worker=1, processes=LOCAL_PROCESSES,
-                               dashboard_address=None)
+                               dashboard_address=None,  # and its HTTP server on loopback only
+                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
         client = Client(cluster)
     else:
         try:
@@ -1357,13 +1365,16 @@ def _dask_session(Client, LocalCluster, as_completed, scheduler, workers, plan, 
             futures[fut] = i
             return fut
 
-        ac = as_completed([submit() for _ in range(min(len(pending), 2 * nw))])
-        for fut in ac:
+        # results are fetched by the client's event loop as tasks finish; the next chunk is
+        # submitted before this one is checked and written, so the workers keep their queue
+        ac = as_completed([submit() for _ in range(min(len(pending), 2 * nw))],
+                          with_results=True)
+        for fut, arrays in ac:
             i = futures.pop(fut)
-            accept(i, fut.result())
             fut.release()
             if pending:
                 ac.add(submit())
+            accept(i, arrays)
     finally:
         client.close()
         if cluster is not None:

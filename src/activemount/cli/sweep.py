@@ -104,12 +104,16 @@ def cmd_sweep(args) -> int:
     stays bounded and re-running the same command resumes from the chunks that verify;
     FILE.nc (netCDF4) is exported from the verified store at the end. Also writes a flat
     CSV/Parquet table."""
-    from ..sweep import check_out, check_scheduler, prefetch_dask, run_sweep
+    from ..sweep import check_out, check_scheduler, import_dask, run_sweep
 
     check_out(args.out)
     check_scheduler(args.scheduler)
     if args.scheduler:
-        prefetch_dask()  # while the model loads
+        import gc
+
+        import_dask()
+        if gc.get_freeze_count():  # the command's process froze its imports (main()): these
+            gc.freeze()            # too live until it ends, no collection need walk them
     if args.workers is not None and args.workers < 1:
         raise ActivemountError(f"--workers: must be >= 1, got {args.workers}")
     model = load_model(args)
