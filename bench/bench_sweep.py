@@ -10,7 +10,9 @@ Run with ``make bench``.  `activemount sweep` over 1000 values of k_m2z x 10000 
 - the command writing its zarr store (``--out big.zarr``), its netCDF4 file (``--out big.nc``),
   nothing (in memory), and the finished store again (verification only);
 - the command on a Dask LocalCluster of 2 workers, writing the same store (workers in the
-  process, the default; and worker processes, for what spawning them costs);
+  process, the default: ``--pairs`` rounds of it and of the in-process command, in turn first,
+  its ratio the ratio of the medians; and worker processes once, for what spawning them
+  costs);
 - a 2-point sweep into a store: the fixed cost of a command (interpreter, imports, JIT cache).
 
 Where the stored run spends its time comes from its own ``timing_s``: ``kernel`` (the batched
@@ -28,6 +30,7 @@ import argparse
 import json
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -73,8 +76,9 @@ def sweep_cmd(topology, args, out=None):
     return cmd
 
 
-def _dask(topology, out, reference, processes: bool) -> dict:
-    """The stored sweep on a LocalCluster of 2 workers, compared bit for bit with ``reference``."""
+def _dask(topology, out, reference, processes: bool, compare: bool = True) -> dict:
+    """The stored sweep on a LocalCluster of 2 workers, compared bit for bit with ``reference``
+    (unless not ``compare``: then only its content hash is there to compare)."""
     args = BIG + ["--scheduler", "local", "--workers", "2"]
     cmd = sweep_cmd(topology, args, out)
     if processes:  # the library's switch; the command has no flag for it
@@ -83,7 +87,7 @@ def _dask(topology, out, reference, processes: bool) -> dict:
                "sys.exit(main(sys.argv[1:]))", *cmd[3:]]
     dt, rss, text = measure(cmd)
     doc = json.loads(text)
-    same = subprocess.run([sys.executable, "-c", (
+    same = "" if not compare else subprocess.run([sys.executable, "-c", (
         "import sys, xarray as xr; a = xr.open_zarr(sys.argv[1]); "
         "b = xr.open_zarr(sys.argv[2]); "
         "print(all(a[v].values.tobytes() == b[v].values.tobytes() "
@@ -92,7 +96,30 @@ def _dask(topology, out, reference, processes: bool) -> dict:
     shutil.rmtree(out, ignore_errors=True)
     return {"wall_s": dt, "rss_mb_client": rss, "cpu_s": CPU[-1], "load_avg": _load(),
             "timing_s": doc["timing_s"], "content_sha256": doc["content_sha256"],
-            "bit_identical_to_in_process": same == "True"}
+            "bit_identical_to_in_process": same == "True" if compare else None}
+
+
+def _dask_pairs(topology, tmp, reference, first_in: float, pairs: int) -> dict:
+    """:func:`_dask` (workers in the process) against the same command in process, in
+    ``pairs`` rounds of the two whole commands, in turn first (the in-process run just before
+    is the first round's), each into a fresh store: the ratio of the medians, and the spread.
+    The first Dask run is compared bit for bit, every one by its content hash (in ``main``)."""
+    ins, walls, runs = [first_in], [], []
+    for r in range(pairs):
+        order = ("dask",) if r == 0 else ("dask", "in") if r % 2 else ("in", "dask")
+        for what in order:
+            if what == "in":
+                out = tmp / f"in{r}.zarr"
+                ins.append(measure(sweep_cmd(topology, BIG, out))[0])
+                shutil.rmtree(out, ignore_errors=True)
+            else:
+                run = _dask(topology, tmp / "dask.zarr", reference, False, compare=(r == 0))
+                walls.append(run["wall_s"])
+                runs.append(run)
+    med_d, med_i = statistics.median(walls), statistics.median(ins)
+    return {**runs[0], "wall_s": med_d, "wall_s_runs": walls, "in_process_wall_s_runs": ins,
+            "in_process_wall_s": med_i, "ratio_to_in_process": med_d / med_i,
+            "content_sha256_runs": [r["content_sha256"] for r in runs]}
 
 
 def numpy_loop(topology: str) -> None:
@@ -146,6 +173,9 @@ def main(argv=None):
     ap.add_argument("--child-numpy", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--huge", action="store_true", help="also a 10^9-point sweep")
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--pairs", type=int, default=3,
+                    help="rounds of the in-process and the Dask command, in turn first, for "
+                         "the Dask ratio (default 3; medians)")
     ap.add_argument("--out", default=str(Path(__file__).with_name("results") / "sweep.json"))
     args = ap.parse_args(argv)
     if args.child_numpy:
@@ -163,10 +193,12 @@ def main(argv=None):
         for name, target in (("zarr", tmp / "big.zarr"), ("netcdf", tmp / "big.nc"),
                              ("in_memory", None)):
             if name == "netcdf" and not args.no_dask:  # right after the in-process run
-                res["dask_local_2"] = _dask(t, tmp / "dask.zarr", tmp / "big.zarr", False)
+                res["dask_local_2"] = _dask_pairs(t, tmp, tmp / "big.zarr",
+                                                  res["zarr"]["wall_s"], args.pairs)
             dt, rss, out = measure(sweep_cmd(t, BIG, target))
             doc = json.loads(out)
             res[name] = {"wall_s": dt, "rss_mb": rss, "timing_s": doc["timing_s"],
+                         "content_sha256": doc["content_sha256"],
                          "stored_mb": (doc["stored_bytes"] or 0) / 1e6, "points": doc["points"],
                          "cpu_s": CPU[-1], "load_avg": _load()}
         dt, rss, out = measure(sweep_cmd(t, BIG, None) + ["--out", str(tmp / "big.zarr")])
@@ -184,9 +216,13 @@ def main(argv=None):
     base = res["numpy_loop"]["wall_s"]
     for name in ("zarr", "netcdf", "in_memory"):
         res[name]["speedup_vs_numpy_loop"] = base / res[name]["wall_s"]
-    for name in ("dask_local_2", "dask_local_2_processes"):
-        if name in res:
-            res[name]["ratio_to_in_process"] = res[name]["wall_s"] / res["zarr"]["wall_s"]
+    if "dask_local_2_processes" in res:
+        r = res["dask_local_2_processes"]
+        r["ratio_to_in_process"] = r["wall_s"] / res["zarr"]["wall_s"]
+    if "dask_local_2" in res:  # every Dask run gave the in-process run's content hash
+        r = res["dask_local_2"]
+        r["same_content_hash_every_run"] = all(h == res["zarr"]["content_sha256"]
+                                               for h in r.pop("content_sha256_runs"))
     write_results(args.out, res)
     print(f"sweep of {t}: 1000 k_m2z x 10000 frequencies = 10^7 points, P1 and P4, "
           f"whole command (fresh process, warm JIT cache), {os.cpu_count()} cores")
@@ -213,10 +249,16 @@ def main(argv=None):
         if name in res:
             r = res[name]
             ts = r["timing_s"]
+            runs = ""
+            if "wall_s_runs" in r:
+                d, i = r["wall_s_runs"], r["in_process_wall_s_runs"]
+                runs = (f"; medians of {len(d)} runs each, in turn first: Dask {min(d):.2f}.."
+                        f"{max(d):.2f} s, in process {min(i):.2f}..{max(i):.2f} s; same "
+                        f"content hash every run: {r['same_content_hash_every_run']}")
             _row(label, r, note=f"{r['ratio_to_in_process']:.2f}x the "
                  f"in-process time (import dask {ts.get('dask_import', 0):.2f}, cluster "
                  f"start {ts.get('cluster_start', 0):.2f}, compute {ts.get('compute', 0):.2f}); "
-                 f"bit-identical: {r['bit_identical_to_in_process']}")
+                 f"bit-identical: {r['bit_identical_to_in_process']}{runs}")
     if "huge_1e9" in res:
         r = res["huge_1e9"]
         _row("10^9 points (float32, P1) --out huge.zarr", r,

@@ -108,10 +108,14 @@ def cmd_sweep(args) -> int:
 
     check_out(args.out)
     check_scheduler(args.scheduler)
+    imported = None
     if args.scheduler:
         import gc
+        import time
 
+        t0 = time.perf_counter()
         import_dask()
+        imported = time.perf_counter() - t0
         if gc.get_freeze_count():  # the command's process froze its imports (main()): these
             gc.freeze()            # too live until it ends, no collection need walk them
     if args.workers is not None and args.workers < 1:
@@ -133,6 +137,8 @@ def cmd_sweep(args) -> int:
         print(f"activemount: {exc}", file=sys.stderr)
         return 130
     sec = run.seconds
+    if imported is not None:  # before the model loaded, outside run_sweep's total
+        sec["dask_import"] = imported + sec.get("dask_import", 0.0)
     points = int(np.prod([n for d, n in run.dims.items() if d not in (
         "position", "case", "mode", "order", "actuator", "error_sensor")]))
     if args.json:
