@@ -20,3 +20,20 @@ def run(capsys, *argv):
 def cli(capsys):
     """:func:`run` bound to ``capsys``: ``code, stdout, stderr = cli("frf", "--json")``."""
     return lambda *argv: run(capsys, *argv)
+
+
+def interrupt_at_chunk(monkeypatch, n):
+    """Make the ``n``-th chunk evaluation in this process (``activemount.sweep.evaluate_chunk``)
+    raise KeyboardInterrupt, as Ctrl-C would; returns the real function, to put back."""
+    from activemount import sweep
+
+    real, calls = sweep.evaluate_chunk, {"n": 0}
+
+    def interrupted(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == n:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(sweep, "evaluate_chunk", interrupted)
+    return real

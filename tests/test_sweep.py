@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 import xarray as xr
+from conftest import interrupt_at_chunk
 
 import activemount as am
 from activemount import sweep as sw
@@ -72,16 +73,7 @@ def test_resume_after_interruption_equals_uninterrupted(m5, tmp_path, monkeypatc
     args = dict(vary={"k_m2z": "1e5:2e6:12"}, freq="100:900:5", progress=False,
                 chunk_points=10, command="test")
     ref = sw.sweep(m5, out=tmp_path / "ref.nc", **args)
-    calls = {"n": 0}
-    real = sw.evaluate_chunk
-
-    def flaky(*a, **k):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise KeyboardInterrupt
-        return real(*a, **k)
-
-    monkeypatch.setattr(sw, "evaluate_chunk", flaky)
+    real = interrupt_at_chunk(monkeypatch, 3)
     out = tmp_path / "run.nc"
     with pytest.raises(KeyboardInterrupt, match="resume"):
         sw.sweep(m5, out=out, **args)

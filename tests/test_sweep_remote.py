@@ -9,6 +9,7 @@ import sys
 import time
 
 import pytest
+from conftest import interrupt_at_chunk
 
 from activemount import sweep as sw
 
@@ -74,15 +75,7 @@ def test_remote_cluster_equals_in_process_and_resumes_there(m5, address, tmp_pat
     for name in ref.data_vars:  # bit for bit, from other processes into this one's store
         assert ds[name].values.tobytes() == ref[name].values.tobytes()
 
-    real, calls = sw.evaluate_chunk, {"n": 0}
-
-    def interrupted(*a, **k):  # the in-process run stops after its first chunk
-        calls["n"] += 1
-        if calls["n"] == 2:
-            raise KeyboardInterrupt
-        return real(*a, **k)
-
-    monkeypatch.setattr(sw, "evaluate_chunk", interrupted)
+    real = interrupt_at_chunk(monkeypatch, 2)  # the in-process run stops after one chunk
     out = tmp_path / "c.zarr"
     with pytest.raises(KeyboardInterrupt, match="resume"):
         sw.run_sweep(m5, out=out, **ARGS)
