@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 import xarray as xr
+from conftest import interrupt_at_chunk
 
 import activemount as am
 from activemount import sweep as sw
@@ -72,16 +73,7 @@ def test_resume_after_interruption_equals_uninterrupted(m5, tmp_path, monkeypatc
     args = dict(vary={"k_m2z": "1e5:2e6:12"}, freq="100:900:5", progress=False,
                 chunk_points=10, command="test")
     ref = sw.sweep(m5, out=tmp_path / "ref.nc", **args)
-    calls = {"n": 0}
-    real = sw.evaluate_chunk
-
-    def flaky(*a, **k):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise KeyboardInterrupt
-        return real(*a, **k)
-
-    monkeypatch.setattr(sw, "evaluate_chunk", flaky)
+    real = interrupt_at_chunk(monkeypatch, 3)
     out = tmp_path / "run.nc"
     with pytest.raises(KeyboardInterrupt, match="resume"):
         sw.sweep(m5, out=out, **args)
@@ -128,6 +120,21 @@ def test_dask_local_cluster_equals_in_process(m5, tmp_path, monkeypatch, process
     for name in a.data_vars:  # bit for bit, streamed from the workers into the store
         assert b.dataset[name].values.tobytes() == a[name].values.tobytes()
     assert b.content_sha256 == local.content_sha256
+
+
+@pytest.mark.parametrize("enabled", [True, False])
+def test_import_dask_pauses_the_collector_for_the_import_only(enabled):
+    pytest.importorskip("distributed")
+    import subprocess
+    import sys
+
+    code = ("import gc, sys; from activemount import sweep as sw; seen = []; "
+            f"gc.enable() if {enabled} else gc.disable(); "
+            "gc.callbacks.append(lambda phase, info: seen.append(phase)); sw.import_dask(); "
+            "print('distributed' in sys.modules, gc.isenabled(), len(seen))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["True", str(enabled), "0"]  # imported, the collector as it was, no pass
 
 
 def test_workers_capped_to_the_cores_unless_forced():
