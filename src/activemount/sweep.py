@@ -1316,8 +1316,8 @@ def _run_dask(scheduler, workers, plan, model, args, todo, accept, seconds=None)
 #: warning when that one is taken) serve no routes, so none of their modules is imported
 LOCAL_DASK = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
 #: ... and for workers in this process: no statistical profiler sampling every thread (and
-#: taking the GIL) every 10 ms, slower event-loop and memory watchdogs (a kernel holds the GIL
-#: for a whole chunk; the result is the same)
+#: taking the GIL) every 10 ms, slower event-loop and memory watchdogs (they would only
+#: sample threads that spend a whole chunk inside a kernel; the result is the same)
 IN_PROCESS_DASK = {**LOCAL_DASK, "distributed.worker.profile.enabled": False,
                    "distributed.admin.tick.interval": "1s",
                    "distributed.admin.tick.limit": "30s",
