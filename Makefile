@@ -11,6 +11,9 @@ $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
+	@# byte code of the editable sources, read even where PYTHONDONTWRITEBYTECODE is set
+	@# (each command would compile them again: 0.46 -> 0.40 s for a warm `response`)
+	$(PY) -m compileall -q src generated derivation > /dev/null
 	touch $(STAMP)
 
 install: $(STAMP)
