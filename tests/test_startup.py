@@ -361,3 +361,20 @@ def _assert_blocks_equal_kernel(k, omega, p, c, u) -> int:
     for g, w in zip(got, want, strict=True):
         assert same_bits(g, w)
     return nfb
+
+
+@pytest.mark.parametrize("name", ["paper", "powertrain-3d"])
+def test_jacobian_matrix_is_the_compiled_jacobian_to_the_bit(name):
+    """KernelSet.jacobian_matrix runs coefficient_jacobian as plain Python until it is
+    compiled (the sketch's one-off use): the same bits as the compiled kernel."""
+    model = activemount.Model(name)
+    k = model.kernels
+    p = model.params.array() * np.random.default_rng(3).uniform(0.8, 1.2, k.NPARAM)
+    plain = k._plain("coefficient_jacobian")
+    dc_py = np.zeros((k.NPARAM, k.NCOEF))
+    plain(p, dc_py)
+    np.testing.assert_array_equal(k.jacobian_matrix(p), dc_py)
+    if name == "paper":  # compiled once here (7 s); powertrain-3d's 28 s compile is skipped
+        dc = np.zeros_like(dc_py)
+        k.coefficient_jacobian(p, dc)
+        assert np.array_equal(dc, dc_py)

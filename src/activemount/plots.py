@@ -432,8 +432,7 @@ def _element_matrices(model, offsets, axes) -> list:
     k = model.kernels
     n = k.NDOF
     p = model.params.array()
-    dc = np.zeros((k.NPARAM, k.NCOEF))
-    k.coefficient_jacobian(p, dc)
+    dc = k.jacobian_matrix(p)
     motion = _dof_motion(model, offsets)
     zero = np.zeros((3, n))
     pairs = [(r, s) for r in range(3) for s in range(r, 3)]
@@ -476,8 +475,7 @@ def _body_parameters(model) -> dict:
     whose dM/dp has a diagonal entry at the body's translation (rotation) DOF."""
     k = model.kernels
     n = k.NDOF
-    dc = np.zeros((k.NPARAM, k.NCOEF))
-    k.coefficient_jacobian(model.params.array(), dc)
+    dc = k.jacobian_matrix(model.params.array())
     diag = dc[:, k.OFF_M:k.OFF_M + n * n][:, ::n + 1]  # (NPARAM, NDOF) of dM/dp
     out = {}
     for body in k.BODY_NAMES:

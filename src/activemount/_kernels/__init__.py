@@ -184,6 +184,24 @@ class KernelSet:
         self.coefficients(p, c)
         return c
 
+    def jacobian_matrix(self, p) -> np.ndarray:
+        """``coefficient_jacobian(p, dc)``'s dc (NPARAM, NCOEF) for one parameter vector p:
+        as plain Python unless the kernel is compiled already (a one-off use, such as the
+        planar sketch's attribution of stiffness to elements, does not wait 8-30 s for the
+        largest generated function to compile); the compiled kernel where CPython refuses
+        (a division by zero) and for every call once it is compiled (``fit``)."""
+        dc = np.zeros((self.NPARAM, self.NCOEF))
+        p = np.asarray(p, dtype=float)
+        if not self.coefficient_jacobian.signatures:
+            try:
+                self._plain("coefficient_jacobian")(p, dc)
+            except (ArithmeticError, ValueError):
+                dc[:] = 0.0
+            else:
+                return dc
+        self.coefficient_jacobian(p, dc)
+        return dc
+
     def response_grid(self, omega, p, c, u, y1, y0, y2) -> int:
         """``frequency_response(omega, p, u, y1, y0, y2)`` given also c = ``coefficients(p)``:
         the same bits.  For the first :data:`PY_BLOCKS` blocks of frequencies of a process
