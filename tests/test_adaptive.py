@@ -341,7 +341,7 @@ def test_diagnostics_are_computed_when_first_asked_and_match_the_eager_formulas(
     model = am.Model("paper-5dof")
     r = run_adaptive(model, signals.sine(10.0, 400.0), NLMS(), duration=1.05, fs=15000.0,
                      window=(1.0, 1.05))
-    assert r.diagnostics._paths is None and r.diagnostics._tones is None
+    assert not {"secondary_path", "sensor_components"} & set(vars(r.diagnostics))
     S = secondary_path(model, "f_ac1", "P1", [400.0], 15000.0)
     np.testing.assert_array_equal(r.secondary_path, S[None, None, :])
     np.testing.assert_array_equal(

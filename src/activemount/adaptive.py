@@ -55,6 +55,7 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass, field, fields, replace
+from functools import cached_property
 from pathlib import Path
 from typing import ClassVar
 
@@ -982,23 +983,17 @@ class Diagnostics:
     def __init__(self, model, sensors, acts, freqs, fs, y_sensors, t_end):
         self._args = (model, tuple(sensors), tuple(acts), tuple(freqs), float(fs))
         self._y, self._t_end = y_sensors, float(t_end)
-        self._paths = self._tones = None
 
-    @property
+    @cached_property
     def secondary_path(self) -> np.ndarray:
-        if self._paths is None:
-            model, sensors, acts, freqs, fs = self._args
-            self._paths = np.array([[secondary_path(model, a, s, freqs, fs) for a in acts]
-                                    for s in sensors])
-        return self._paths
+        model, sensors, acts, freqs, fs = self._args
+        return np.array([[secondary_path(model, a, s, freqs, fs) for a in acts]
+                         for s in sensors])
 
-    @property
+    @cached_property
     def sensor_components(self) -> np.ndarray:
-        if self._tones is None:
-            fs, freqs = self._args[4], self._args[3]
-            t = np.arange(self._y.shape[0]) / fs
-            self._tones = _tones(self._y, t, freqs, self._t_end)
-        return self._tones
+        freqs, fs = self._args[3], self._args[4]
+        return _tones(self._y, np.arange(self._y.shape[0]) / fs, freqs, self._t_end)
 
 
 def diagnostic_fields(model, signal, sensors, acts, freqs, fs, y_sensors, t_end, noise_rms,

@@ -165,6 +165,18 @@ class KernelSet:
             self._py[name] = interpreted(getattr(self, name))
         return self._py[name]
 
+    def _ran_plain(self, name: str, *args) -> bool:
+        """Run generated function ``name`` on ``args`` as plain Python unless its kernel is
+        compiled already; False (nothing to trust in the outputs) when it is compiled or
+        CPython refuses what the kernel computes (a division by zero)."""
+        if getattr(self, name).signatures:
+            return False
+        try:
+            self._plain(name)(*args)
+        except (ArithmeticError, ValueError):
+            return False
+        return True
+
     def coefficient_vector(self, p) -> np.ndarray:
         """``coefficients(p, c)``'s c (NCOEF,) for one parameter vector p.  The first
         :data:`INTERPRETED_CALLS` calls of a process, unless the kernel is compiled already,
@@ -173,13 +185,9 @@ class KernelSet:
         kernel."""
         c = np.empty(self.NCOEF)
         p = np.asarray(p, dtype=float)
-        if self._py_coefficients < INTERPRETED_CALLS and not self.coefficients.signatures:
+        if self._py_coefficients < INTERPRETED_CALLS:
             self._py_coefficients += 1
-            try:
-                self._plain("coefficients")(p.tolist(), c)
-            except (ArithmeticError, ValueError):
-                pass
-            else:
+            if self._ran_plain("coefficients", p.tolist(), c):
                 return c
         self.coefficients(p, c)
         return c
@@ -189,17 +197,11 @@ class KernelSet:
         as plain Python unless the kernel is compiled already (a one-off use, such as the
         planar sketch's attribution of stiffness to elements, does not wait 8-30 s for the
         largest generated function to compile); the compiled kernel where CPython refuses
-        (a division by zero) and for every call once it is compiled (``fit``)."""
-        dc = np.zeros((self.NPARAM, self.NCOEF))
+        and for every call once it is compiled (``fit``).  Either writes every entry."""
+        dc = np.empty((self.NPARAM, self.NCOEF))
         p = np.asarray(p, dtype=float)
-        if not self.coefficient_jacobian.signatures:
-            try:
-                self._plain("coefficient_jacobian")(p, dc)
-            except (ArithmeticError, ValueError):
-                dc[:] = 0.0
-            else:
-                return dc
-        self.coefficient_jacobian(p, dc)
+        if not self._ran_plain("coefficient_jacobian", p, dc):
+            self.coefficient_jacobian(p, dc)
         return dc
 
     def response_grid(self, omega, p, c, u, y1, y0, y2) -> int:
