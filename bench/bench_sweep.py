@@ -20,8 +20,10 @@ kernels), ``check_write`` (non-finite check, checksums, compression, chunk files
 ``open``/``finish`` (store metadata, consolidation), the rest is start-up.
 
 Warm JIT cache (a tiny sweep runs first).  One run, ratios from the same run; JSON in
-bench/results/sweep.json.  ``--huge`` adds a 10^9-point sweep (float32, P1) to show that
-memory stays bounded (it writes a ~10 GB store, then deletes it).  Not a test.
+bench/results/sweep.json.  A 10^8-point sweep runs in process and on the LocalCluster once
+each (``--no-large`` skips it): Dask's cost per chunk, without the fixed cost that dominates
+at 10^7 points.  ``--huge`` adds a 10^9-point sweep (float32, P1) to show that memory stays
+bounded (it writes a ~10 GB store, then deletes it).  Not a test.
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ from _common import write_results
 BIG = ["--vary", "k_m2z=1e5:2e6:1000", "--freq", "10:2000:10000", "--positions", "P1,P4",
        "--no-progress", "--json", "--table", "none"]
 TINY = ["--vary", "k_m2z=1e5:2e6:2", "--freq", "400", "--no-progress", "--json"]
+#: ten times BIG (10^8 points, a 4.8 GB store): Dask's fixed cost against its cost per chunk
+LARGE = ["--vary", "k_m2z=1e5:2e6:10000", *BIG[2:]]
 HUGE = ["--vary", "k_m2z=1e5:2e6:100000", "--freq", "10:2000:10000", "--positions", "P1",
         "--dtype", "float32", "--no-progress", "--json", "--table", "none"]
 
@@ -122,6 +126,21 @@ def _dask_pairs(topology, tmp, reference, first_in: float, pairs: int) -> dict:
             "content_sha256_runs": [r["content_sha256"] for r in runs]}
 
 
+def _large(topology, tmp) -> dict:
+    """The 10^8-point sweep in process, then on the LocalCluster of 2 workers (one run each,
+    each store deleted after): where Dask's fixed cost (import, cluster) no longer dominates."""
+    walls, hashes, rss = {}, {}, {}
+    for what, extra in (("in_process", []), ("dask", ["--scheduler", "local", "--workers", "2"])):
+        out = tmp / f"large_{what}.zarr"
+        dt, rss[what], text = measure(sweep_cmd(topology, LARGE + extra, out))
+        walls[what], hashes[what] = dt, json.loads(text)["content_sha256"]
+        shutil.rmtree(out, ignore_errors=True)
+    return {"points": 10**8, "in_process_wall_s": walls["in_process"], "wall_s": walls["dask"],
+            "rss_mb_client": rss["dask"], "in_process_rss_mb": rss["in_process"],
+            "ratio_to_in_process": walls["dask"] / walls["in_process"],
+            "same_content_hash": hashes["dask"] == hashes["in_process"]}
+
+
 def numpy_loop(topology: str) -> None:
     """The baseline: same 10^7 points, plain numpy, nothing written (run as a child)."""
     import numpy as np
@@ -173,6 +192,8 @@ def main(argv=None):
     ap.add_argument("--child-numpy", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--huge", action="store_true", help="also a 10^9-point sweep")
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--no-large", action="store_true",
+                    help="skip the 10^8-point sweep in process and on Dask (~12 s, 4.8 GB)")
     ap.add_argument("--pairs", type=int, default=3,
                     help="rounds of the in-process and the Dask command, in turn first, for "
                          "the Dask ratio (default 3; medians)")
@@ -206,6 +227,8 @@ def main(argv=None):
                                       "points_computed": json.loads(out)["points_computed"]}
         if not args.no_dask:
             res["dask_local_2_processes"] = _dask(t, tmp / "daskp.zarr", tmp / "big.zarr", True)
+        if not args.no_dask and not args.no_large:
+            res["dask_local_2_1e8"] = _large(t, tmp)
         if args.huge:
             dt, rss, out = measure(sweep_cmd(t, HUGE, tmp / "huge.zarr"))
             doc = json.loads(out)
@@ -259,6 +282,12 @@ def main(argv=None):
                  f"in-process time (import dask {ts.get('dask_import', 0):.2f}, cluster "
                  f"start {ts.get('cluster_start', 0):.2f}, compute {ts.get('compute', 0):.2f}); "
                  f"bit-identical: {r['bit_identical_to_in_process']}{runs}")
+    if "dask_local_2_1e8" in res:
+        r = res["dask_local_2_1e8"]
+        _row("10^8 points --scheduler local --workers 2", r,
+             note=f"{r['ratio_to_in_process']:.2f}x the in-process time "
+                  f"({r['in_process_wall_s']:.2f} s, one run each); same content hash: "
+                  f"{r['same_content_hash']}")
     if "huge_1e9" in res:
         r = res["huge_1e9"]
         _row("10^9 points (float32, P1) --out huge.zarr", r,

@@ -122,6 +122,47 @@ def test_dask_local_cluster_equals_in_process(m5, tmp_path, monkeypatch, process
     assert b.content_sha256 == local.content_sha256
 
 
+def test_dask_tasks_group_chunks_in_order_with_single_ends():
+    class Var:
+        trail_shape = (2,)
+
+    class Lay:  # 3 variables x 50 x 10000 x 2 float64: 24 MB a chunk
+        chunk_lead, variables, dtype = (50, 10000), [Var()] * 3, "<f8"
+
+    for n in (0, 1, 3, 4, 5, 7, 20, 21, 200):
+        tasks = sw._dask_tasks(Lay, list(range(n)), 2)
+        assert [i for t in tasks for i in t] == list(range(n))  # every chunk once, in order
+        assert all(len(t) == 1 for t in tasks[:2] + tasks[-4:])
+        assert max(map(len, tasks), default=1) <= 2  # 64 MiB holds two 24 MB chunks
+    assert len(sw._dask_tasks(Lay, list(range(200)), 2)) == 2 + 97 + 4
+    Lay.dtype = "<f4"  # 12 MB chunks: up to DASK_GROUP_MAX
+    assert max(map(len, sw._dask_tasks(Lay, list(range(40)), 2))) == sw.DASK_GROUP_MAX
+
+
+def test_dask_grouped_tasks_equal_in_process_and_malformed_groups_are_refused(m5, tmp_path,
+                                                                             monkeypatch):
+    pytest.importorskip("distributed")
+    monkeypatch.setattr(sw, "LOCAL_PROCESSES", False)
+    args = dict(vary={"k_m2z": "1e5:2e6:6"}, freq="100:900:4", quantity="response",
+                progress=False, chunk_points=2, command="test")  # 12 chunks of 2 points
+    seen = []
+    real_tasks = sw._dask_tasks
+    monkeypatch.setattr(sw, "_dask_tasks",
+                        lambda *a: seen.append(real_tasks(*a)) or list(seen[-1]))
+    local = sw.run_sweep(m5, out=tmp_path / "a.zarr", **args)
+    b = sw.run_sweep(m5, scheduler="local", workers=2, out=tmp_path / "b.zarr", **args)
+    assert b.chunks == 12 and max(map(len, seen[0])) == sw.DASK_GROUP_MAX
+    assert b.content_sha256 == local.content_sha256
+    for name in local.dataset.data_vars:
+        assert b.dataset[name].values.tobytes() == local.dataset[name].values.tobytes()
+
+    real = sw._worker_chunks
+    monkeypatch.setattr(sw, "_worker_chunks",  # a group comes back one chunk short
+                        lambda *a: r[:-1] if len(r := real(*a)) > 1 else r)
+    with pytest.raises(sw.ActivemountError, match=r"chunks \[2, 3, 4, 5\] came back malformed"):
+        sw.run_sweep(m5, scheduler="local", workers=2, out=tmp_path / "c.zarr", **args)
+
+
 @pytest.mark.parametrize("enabled", [True, False])
 def test_import_dask_pauses_the_collector_for_the_import_only(enabled):
     pytest.importorskip("distributed")
@@ -135,6 +176,51 @@ def test_import_dask_pauses_the_collector_for_the_import_only(enabled):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
     assert out == ["True", str(enabled), "0"]  # imported, the collector as it was, no pass
+
+
+def test_import_dask_reads_the_same_configuration_and_restores_yaml():
+    """The import through libyaml gives dask the configuration its own import gives, and
+    leaves ``yaml.safe_load`` as it was."""
+    pytest.importorskip("distributed")
+    import subprocess
+    import sys
+
+    dump = "import json, dask; print(json.dumps(dask.config.config, sort_keys=True, default=str))"
+    ours = subprocess.run([sys.executable, "-c", (
+        "import yaml; saved = yaml.safe_load; from activemount import sweep as sw; "
+        "sw.import_dask(); assert yaml.safe_load is saved; " + dump)],
+        capture_output=True, text=True, check=True).stdout
+    plain = subprocess.run([sys.executable, "-c", "import distributed; " + dump],
+                           capture_output=True, text=True, check=True).stdout
+    assert len(ours) > 1000 and ours == plain
+
+
+def test_sweeps_run_on_base_pages_and_restore_numpy_setting(m5, monkeypatch):
+    """Huge-page advice is off while any sweep computes (nested or concurrent ones too), back
+    as it was after the last, and untouched when NUMPY_MADVISE_HUGEPAGE is the user's."""
+    setter = pytest.importorskip("numpy._core.multiarray")._set_madvise_hugepage
+
+    def state():
+        prev = setter(False)
+        setter(prev)
+        return prev
+
+    seen = []
+    real = sw.compute_chunk
+    monkeypatch.setattr(sw, "compute_chunk", lambda *a: seen.append(state()) or real(*a))
+    monkeypatch.delenv("NUMPY_MADVISE_HUGEPAGE", raising=False)
+    before = setter(True)
+    try:
+        with sw.small_pages():
+            assert state() is False
+            sw.sweep(m5, vary={"k_m2z": "1e5:2e6:2"}, freq="400", progress=False)
+            assert state() is False  # the outer one still runs
+        assert state() is True and seen == [False]
+        monkeypatch.setenv("NUMPY_MADVISE_HUGEPAGE", "1")
+        sw.sweep(m5, vary={"k_m2z": "1e5:2e6:2"}, freq="400", progress=False)
+        assert seen == [False, True]
+    finally:
+        setter(before)
 
 
 def test_workers_capped_to_the_cores_unless_forced():

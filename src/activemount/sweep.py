@@ -18,6 +18,7 @@ import os
 import re
 import shutil
 import sys
+import threading
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -970,6 +971,46 @@ def _run_to_store(plan, model, key, attrs, out_path, overwrite, progress, schedu
 
 def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: SweepRun):
     """Evaluate the chunks ``todo``; each result is checked, then stored (or kept)."""
+    with small_pages():
+        return _compute_chunks(plan, model, todo, store, progress, scheduler, nworkers, run)
+
+
+_PAGES_LOCK = threading.Lock()
+_PAGES_USERS = [0, True]  # sweeps in progress, NumPy's setting before the first
+
+
+@contextlib.contextmanager
+def small_pages():
+    """NumPy's arrays on the system's base pages while a sweep runs in this process.
+
+    NumPy asks Linux for transparent huge pages (``madvise(MADV_HUGEPAGE)``) for every array
+    of 4 MiB or more (its global state, ``NUMPY_MADVISE_HUGEPAGE``).  A sweep's chunk buffers
+    are filled once and freed once written, so huge pages save them no TLB misses, and where
+    the host's memory is fragmented the first touch of each one can stall in direct
+    compaction: on this machine's VM 0.15-0.3 s of system CPU inside a single 24 MB chunk,
+    and 0.95 s against 0.35 s of system CPU for a whole 10^7-point sweep.  The setting is
+    process-wide: it is restored when the last concurrent sweep ends, and left alone when
+    ``NUMPY_MADVISE_HUGEPAGE`` is set (the user's choice).  Results are unchanged.
+    """
+    setter = getattr(getattr(getattr(np, "_core", None), "multiarray", None),
+                     "_set_madvise_hugepage", None)
+    if setter is None or "NUMPY_MADVISE_HUGEPAGE" in os.environ:
+        yield
+        return
+    with _PAGES_LOCK:
+        if _PAGES_USERS[0] == 0:
+            _PAGES_USERS[1] = setter(False)
+        _PAGES_USERS[0] += 1
+    try:
+        yield
+    finally:
+        with _PAGES_LOCK:
+            _PAGES_USERS[0] -= 1
+            if _PAGES_USERS[0] == 0:
+                setter(_PAGES_USERS[1])
+
+
+def _compute_chunks(plan, model, todo, store, progress, scheduler, nworkers, run: SweepRun):
     lay = plan.layout
     spec = plan.spec
     kept: dict = {}
@@ -983,6 +1024,7 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
         kept = {v.name: np.empty(lay.full_shape(v), dtype=lay.dtype) for v in lay.variables}
 
     split = {"kernel": 0.0, "check_write": 0.0}  # of "compute": in the kernels, after them
+    closing = None  # the Dask cluster's shutdown, in a thread while the last writes finish
 
     def accept(i, arrays):
         t = time.perf_counter()
@@ -999,7 +1041,8 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
 
     try:
         if scheduler:
-            _run_dask(scheduler, nworkers, plan, model, args, todo, accept, run.seconds)
+            closing = _run_dask(scheduler, nworkers, plan, model, args, todo, accept,
+                                run.seconds)
         else:
             from concurrent.futures import ThreadPoolExecutor
 
@@ -1036,6 +1079,8 @@ def _compute(plan, model, todo, store, progress, scheduler, nworkers, run: Sweep
             t = time.perf_counter()
             store.drain()
             split["check_write"] += time.perf_counter() - t
+        if closing is not None:
+            closing.join()
     except KeyboardInterrupt:
         _settle(store)
         bar.close()
@@ -1247,13 +1292,37 @@ def _progress(enabled: bool, total: int, done: int, desc: str):
                 file=sys.stderr, smoothing=0.1, mininterval=0.5)
 
 
-def _worker_chunk(threads, *args):
-    """:func:`compute_chunk` on a Dask worker, with ``threads`` kernel threads (None: all)."""
+def _worker_chunks(threads, topology, quantity, args, orders, jobs):
+    """:func:`compute_chunk` of each ``(params, freq_hz, lead)`` in ``jobs`` on a Dask worker,
+    with ``threads`` kernel threads (None: all): a list of the chunks' arrays."""
     if threads:
         import numba
 
         numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
-    return compute_chunk(*args)
+    return [compute_chunk(topology, P, freq_hz, quantity, *args, lead, orders)
+            for P, freq_hz, lead in jobs]
+
+
+#: chunks per Dask task: as many as fit in this many bytes of results (at least one, at most
+#: :data:`DASK_GROUP_MAX`): each task costs its worker, the scheduler and the client ~5 ms of
+#: event-loop CPU whatever its size (1.0 s of 12 s of CPU for a 10^8-point sweep in 200 tasks)
+DASK_GROUP_BYTES = 64 * 2**20
+DASK_GROUP_MAX = 4
+
+
+def _dask_tasks(layout, todo: list, nworkers: int) -> list:
+    """``todo`` cut into the chunk lists of Dask tasks, in order: single chunks for the first
+    ``nworkers`` and the last ``2 * nworkers`` tasks (the first results arrive, and the last
+    ones are written, without waiting for a group), groups in between (as many chunks as
+    fit in :data:`DASK_GROUP_BYTES`, at most :data:`DASK_GROUP_MAX`)."""
+    lead = math.prod(layout.chunk_lead)
+    nbytes = sum(lead * math.prod(v.trail_shape) for v in layout.variables) \
+        * np.dtype(layout.dtype).itemsize
+    group = max(1, min(DASK_GROUP_MAX, DASK_GROUP_BYTES // max(1, nbytes)))
+    head, tail = nworkers, max(0, len(todo) - 2 * nworkers)
+    tasks = [[i] for i in todo[:head]]
+    tasks += [todo[k:min(k + group, tail)] for k in range(head, tail, group)]
+    return tasks + [[i] for i in todo[max(head, tail):]]
 
 
 #: ``scheduler="local"``: a LocalCluster of worker processes (True) or of workers in this
@@ -1280,11 +1349,32 @@ def import_dask() -> None:
     enabled = gc.isenabled()
     gc.disable()
     try:
-        with contextlib.suppress(Exception):
+        with contextlib.suppress(Exception), _libyaml():
             import distributed  # noqa: F401
     finally:
         if enabled:
             gc.enable()
+
+
+@contextlib.contextmanager
+def _libyaml():
+    """``yaml.safe_load`` through libyaml's ``CSafeLoader`` (the same safe constructors),
+    while dask and distributed read their YAML configuration as they import: PyYAML's pure
+    Python parser takes 14 ms of the import's 0.18 s for ``distributed.yaml`` and
+    ``dask.yaml``, libyaml 1.6 ms.  Without libyaml, nothing changes."""
+    try:
+        import yaml
+    except ImportError:  # dask needs it; its import reports that
+        yield
+        return
+    fast = getattr(yaml, "CSafeLoader", None)
+    saved = yaml.safe_load
+    if fast is not None:
+        yaml.safe_load = lambda stream: yaml.load(stream, Loader=fast)
+    try:
+        yield
+    finally:
+        yaml.safe_load = saved
 
 
 def _run_dask(scheduler, workers, plan, model, args, todo, accept, seconds=None):
@@ -1293,6 +1383,8 @@ def _run_dask(scheduler, workers, plan, model, args, todo, accept, seconds=None)
     Only a trusted scheduler may be named: Dask unpickles what the workers send back.  The
     results are still checked like local ones (variables, shapes, dtype, finite) before use.
     ``seconds`` gets the time to import dask.distributed and to start (or reach) the cluster.
+    Returns the thread closing the client (and a LocalCluster) once every chunk is accepted:
+    join it when the last writes are done.
     """
     seconds = {} if seconds is None else seconds
     t0 = time.perf_counter()
@@ -1307,8 +1399,8 @@ def _run_dask(scheduler, workers, plan, model, args, todo, accept, seconds=None)
 
     with dask.config.set(IN_PROCESS_DASK if scheduler == "local" and not LOCAL_PROCESSES
                          else LOCAL_DASK if scheduler == "local" else {}):
-        _dask_session(Client, LocalCluster, as_completed, scheduler, workers, plan, model, args,
-                      todo, accept, seconds)
+        return _dask_session(Client, LocalCluster, as_completed, scheduler, workers, plan, model,
+                             args, todo, accept, seconds)
 
 
 #: Dask settings for a LocalCluster: its HTTP servers (which a private cluster's scheduler and
@@ -1351,31 +1443,66 @@ def _dask_session(Client, LocalCluster, as_completed, scheduler, workers, plan, 
         if cluster is not None else None
     try:
         nw = max(1, len(client.scheduler_info().get("workers", {})) or int(workers or 1))
-        pending = list(todo)
+        pending = _dask_tasks(lay, list(todo), nw)
         futures = {}
 
+        flight = [0]  # chunks submitted and not yet accepted
+
         def submit():
-            i = pending.pop(0)
-            region = lay.region(i)
-            P = plan.params(region)
-            _validate_sets(model, P)
-            lead = tuple(s.stop - s.start for s in region)
-            fut = client.submit(_worker_chunk, threads, model.source, P, plan.freqs(region),
-                                spec.quantity, *args, lead, spec.orders, pure=False)
-            futures[fut] = i
+            chunks, jobs = pending.pop(0), []
+            flight[0] += len(chunks)
+            for i in chunks:
+                region = lay.region(i)
+                P = plan.params(region)
+                _validate_sets(model, P)
+                jobs.append((P, plan.freqs(region), tuple(s.stop - s.start for s in region)))
+            fut = client.submit(_worker_chunks, threads, model.source, spec.quantity, args,
+                                spec.orders, jobs, pure=False)
+            futures[fut] = chunks
             return fut
 
-        # results are fetched by the client's event loop as tasks finish; the next chunk is
-        # submitted before this one is checked and written, so the workers keep their queue
-        ac = as_completed([submit() for _ in range(min(len(pending), 2 * nw))],
-                          with_results=True)
-        for fut, arrays in ac:
-            i = futures.pop(fut)
+        def room() -> bool:  # a task queued behind each running one, ~2 chunks per worker
+            return bool(pending) and (len(futures) < nw + 1
+                                      or flight[0] + len(pending[0]) <= 2 * nw)
+
+        # results are fetched by the client's event loop as tasks finish; the next tasks are
+        # submitted before this one's chunks are checked and written, so the workers keep
+        # their queue
+        first = []
+        while room():
+            first.append(submit())
+        ac = as_completed(first, with_results=True)
+        for fut, results in ac:
+            chunks = futures.pop(fut)
             fut.release()
-            if pending:
+            flight[0] -= len(chunks)
+            while room():
                 ac.add(submit())
-            accept(i, arrays)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+            if not isinstance(results, list) or len(results) != len(chunks):
+                raise ActivemountError(f"sweep: chunks {chunks} came back malformed "
+                                       f"({type(results).__name__} of "
+                                       f"{len(results) if isinstance(results, list) else '?'})")
+            for i, arrays in zip(chunks, results, strict=True):
+                accept(i, arrays)
+    except BaseException:
+        _close_dask(client, cluster)
+        raise
+    # every chunk is accepted: the cluster shuts down (0.01-0.04 s of its event loop) while
+    # the store finishes the last writes (threads waiting on the disk)
+    closing = threading.Thread(target=_close_dask, args=(client, cluster, True), daemon=True,
+                               name="activemount-dask-close")
+    closing.start()
+    return closing
+
+
+def _close_dask(client, cluster, quiet: bool = False) -> None:
+    """Close the client, then the LocalCluster (``cluster``, or None for a remote one).
+
+    ``quiet``: after a complete run a failure to close changes no result (Dask logs it).
+    """
+    with contextlib.suppress(Exception) if quiet else contextlib.nullcontext():
+        try:
+            client.close()
+        finally:
+            if cluster is not None:
+                cluster.close()
