@@ -123,20 +123,20 @@ def test_dask_local_cluster_equals_in_process(m5, tmp_path, monkeypatch, process
 
 
 def test_dask_tasks_group_chunks_in_order_with_single_ends():
-    class Var:
-        trail_shape = (2,)
+    from activemount.store import Layout, Var
 
-    class Lay:  # 3 variables x 50 x 10000 x 2 float64: 24 MB a chunk
-        chunk_lead, variables, dtype = (50, 10000), [Var()] * 3, "<f8"
-
+    var = Var("x", ("position",), (2,), {})  # 3 variables x 50 x 10000 x 2 float64: 24 MB
+    lay = Layout(("k", "freq"), (1000, 10000), (50, 10000), [var] * 3, [])
+    assert lay.chunk_nbytes == 24_000_000
     for n in (0, 1, 3, 4, 5, 7, 20, 21, 200):
-        tasks = sw._dask_tasks(Lay, list(range(n)), 2)
+        tasks = sw._dask_tasks(lay.chunk_nbytes, list(range(n)), 2)
         assert [i for t in tasks for i in t] == list(range(n))  # every chunk once, in order
         assert all(len(t) == 1 for t in tasks[:2] + tasks[-4:])
         assert max(map(len, tasks), default=1) <= 2  # 64 MiB holds two 24 MB chunks
-    assert len(sw._dask_tasks(Lay, list(range(200)), 2)) == 2 + 97 + 4
-    Lay.dtype = "<f4"  # 12 MB chunks: up to DASK_GROUP_MAX
-    assert max(map(len, sw._dask_tasks(Lay, list(range(40)), 2))) == sw.DASK_GROUP_MAX
+    assert len(sw._dask_tasks(lay.chunk_nbytes, list(range(200)), 2)) == 2 + 97 + 4
+    lay.dtype = "<f4"  # 12 MB chunks: up to DASK_GROUP_MAX
+    assert max(map(len, sw._dask_tasks(lay.chunk_nbytes, list(range(40)), 2))) \
+        == sw.DASK_GROUP_MAX
 
 
 def test_dask_grouped_tasks_equal_in_process_and_malformed_groups_are_refused(m5, tmp_path,
@@ -159,7 +159,10 @@ def test_dask_grouped_tasks_equal_in_process_and_malformed_groups_are_refused(m5
     real = sw._worker_chunks
     monkeypatch.setattr(sw, "_worker_chunks",  # a group comes back one chunk short
                         lambda *a: r[:-1] if len(r := real(*a)) > 1 else r)
-    with pytest.raises(sw.ActivemountError, match=r"chunks \[2, 3, 4, 5\] came back malformed"):
+    # whichever group finishes first is refused, with its chunks named
+    with pytest.raises(sw.ActivemountError,
+                       match=r"chunks \[(2, 3, 4, 5\] came back malformed \(list of 3"
+                             r"|6, 7\] came back malformed \(list of 1)\)"):
         sw.run_sweep(m5, scheduler="local", workers=2, out=tmp_path / "c.zarr", **args)
 
 

@@ -268,6 +268,12 @@ class Layout:
     def full_shape(self, v: Var) -> tuple:
         return tuple(self.lead_shape) + tuple(v.trail_shape)
 
+    @property
+    def chunk_nbytes(self) -> int:
+        """Bytes of one full chunk of every variable."""
+        return math.prod(self.chunk_lead) * np.dtype(self.dtype).itemsize \
+            * sum(math.prod(v.trail_shape) for v in self.variables)
+
     def describe(self) -> dict:
         """The manifest's record of the layout (what must match for chunks to be reused)."""
         return {"lead_dims": list(self.lead_dims), "lead_shape": list(self.lead_shape),

@@ -1135,6 +1135,10 @@ def _settle(store) -> None:
         store.abandon()
 
 
+#: what a malformed result from a worker asks of the user
+MALFORMED_FIX = "; run the workers with this activemount version, or sweep in process"
+
+
 def _check_chunk(plan, i: int, arrays) -> None:
     """A chunk must have exactly the layout's variables, shapes and dtype, all finite."""
     lay = plan.layout
@@ -1142,14 +1146,15 @@ def _check_chunk(plan, i: int, arrays) -> None:
     lead = tuple(s.stop - s.start for s in region)
     if not isinstance(arrays, dict) or sorted(arrays) != sorted(v.name for v in lay.variables):
         raise ActivemountError(f"sweep: chunk {i} came back malformed (variables "
-                               f"{sorted(arrays) if isinstance(arrays, dict) else type(arrays)})")
+                               f"{sorted(arrays) if isinstance(arrays, dict) else type(arrays)})"
+                               f"{MALFORMED_FIX}")
     for v in lay.variables:
         a = arrays[v.name]
         want = lead + tuple(v.trail_shape)
         if not isinstance(a, np.ndarray) or a.shape != want or a.dtype.str != lay.dtype:
             raise ActivemountError(f"sweep: chunk {i} came back malformed ({v.name}: "
                                    f"{getattr(a, 'dtype', type(a))} {getattr(a, 'shape', '')}, "
-                                   f"expected {np.dtype(lay.dtype)} {want})")
+                                   f"expected {np.dtype(lay.dtype)} {want}){MALFORMED_FIX}")
     for v in lay.variables:
         a = arrays[v.name]
         if not np.isfinite(a).all():
@@ -1310,15 +1315,12 @@ DASK_GROUP_BYTES = 64 * 2**20
 DASK_GROUP_MAX = 4
 
 
-def _dask_tasks(layout, todo: list, nworkers: int) -> list:
+def _dask_tasks(chunk_nbytes: int, todo: list, nworkers: int) -> list:
     """``todo`` cut into the chunk lists of Dask tasks, in order: single chunks for the first
     ``nworkers`` and the last ``2 * nworkers`` tasks (the first results arrive, and the last
-    ones are written, without waiting for a group), groups in between (as many chunks as
-    fit in :data:`DASK_GROUP_BYTES`, at most :data:`DASK_GROUP_MAX`)."""
-    lead = math.prod(layout.chunk_lead)
-    nbytes = sum(lead * math.prod(v.trail_shape) for v in layout.variables) \
-        * np.dtype(layout.dtype).itemsize
-    group = max(1, min(DASK_GROUP_MAX, DASK_GROUP_BYTES // max(1, nbytes)))
+    ones are written, without waiting for a group), groups in between (as many chunks of
+    ``chunk_nbytes`` as fit in :data:`DASK_GROUP_BYTES`, at most :data:`DASK_GROUP_MAX`)."""
+    group = max(1, min(DASK_GROUP_MAX, DASK_GROUP_BYTES // max(1, chunk_nbytes)))
     head, tail = nworkers, max(0, len(todo) - 2 * nworkers)
     tasks = [[i] for i in todo[:head]]
     tasks += [todo[k:min(k + group, tail)] for k in range(head, tail, group)]
@@ -1443,14 +1445,14 @@ def _dask_session(Client, LocalCluster, as_completed, scheduler, workers, plan, 
         if cluster is not None else None
     try:
         nw = max(1, len(client.scheduler_info().get("workers", {})) or int(workers or 1))
-        pending = _dask_tasks(lay, list(todo), nw)
+        pending = _dask_tasks(lay.chunk_nbytes, list(todo), nw)
         futures = {}
-
-        flight = [0]  # chunks submitted and not yet accepted
+        flight = 0  # chunks submitted and not yet accepted
 
         def submit():
+            nonlocal flight
             chunks, jobs = pending.pop(0), []
-            flight[0] += len(chunks)
+            flight += len(chunks)
             for i in chunks:
                 region = lay.region(i)
                 P = plan.params(region)
@@ -1463,7 +1465,7 @@ def _dask_session(Client, LocalCluster, as_completed, scheduler, workers, plan, 
 
         def room() -> bool:  # a task queued behind each running one, ~2 chunks per worker
             return bool(pending) and (len(futures) < nw + 1
-                                      or flight[0] + len(pending[0]) <= 2 * nw)
+                                      or flight + len(pending[0]) <= 2 * nw)
 
         # results are fetched by the client's event loop as tasks finish; the next tasks are
         # submitted before this one's chunks are checked and written, so the workers keep
@@ -1475,13 +1477,14 @@ def _dask_session(Client, LocalCluster, as_completed, scheduler, workers, plan, 
         for fut, results in ac:
             chunks = futures.pop(fut)
             fut.release()
-            flight[0] -= len(chunks)
+            flight -= len(chunks)
             while room():
                 ac.add(submit())
             if not isinstance(results, list) or len(results) != len(chunks):
                 raise ActivemountError(f"sweep: chunks {chunks} came back malformed "
                                        f"({type(results).__name__} of "
-                                       f"{len(results) if isinstance(results, list) else '?'})")
+                                       f"{len(results) if isinstance(results, list) else '?'})"
+                                       f"{MALFORMED_FIX}")
             for i, arrays in zip(chunks, results, strict=True):
                 accept(i, arrays)
     except BaseException:
