@@ -11,12 +11,13 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from _common import parser, write_results
+from common import parser, write_results
 
 import activemount as am
-from activemount import signals
-from activemount.adaptive import MultiNLMS, reference_signals, run_adaptive
-from activemount.timesim import discretize, state_space
+from activemount.adaptive.core import MultiNLMS, reference_signals, run_adaptive
+from activemount.model.statespace import state_space
+from activemount.timedomain import signals
+from activemount.timedomain.simulate import discretize
 
 
 def plant_arrays(model, fs, nt):

@@ -15,12 +15,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _common import write_results
+from common import write_results
 from scipy.optimize import least_squares
 
 import activemount as am
-from activemount.fit import fit, model_frf
-from activemount.measured import Measurement
+from activemount.measured.fit import fit, model_frf
+from activemount.measured.readers import Measurement
 
 TRUTH = {"k_m1z": 5.46e6 * 1.15, "c_m1z": 22.0 * 0.8, "k_m2z": 5e5 * 0.9, "c_m2z": 140.0 * 1.2}
 

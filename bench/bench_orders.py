@@ -15,18 +15,19 @@ import time
 import timeit
 
 import numpy as np
-from _common import parser, write_results
+from common import parser, write_results
 
 import activemount as am
-from activemount.order_control import (
+from activemount.model.statespace import state_space
+from activemount.orders.control import (
     OrderControlSettings,
     _Plant,
     order_fxlms_reference,
     order_fxlms_zoh,
     path_table,
 )
-from activemount.orders import OrderExcitation, RpmProfile
-from activemount.timesim import discretize, state_space
+from activemount.orders.profiles import OrderExcitation, RpmProfile
+from activemount.timedomain.simulate import discretize
 
 SENSORS, ACTUATORS = ("P1", "P4"), ("f_ac1", "f_ac2")
 

@@ -13,11 +13,12 @@ import time
 import warnings
 
 import numpy as np
-from _common import best, parser, write_results
+from common import best, parser, write_results
 
 import activemount as am
-from activemount import signals, timesim
-from activemount.control import zeroing_force
+from activemount.control.zeroing import zeroing_force
+from activemount.timedomain import signals
+from activemount.timedomain import simulate as timesim
 
 #: the target of issue 12: the whole simulate() within this factor of its bare stepping kernel
 OVERHEAD_TARGET = 3.0

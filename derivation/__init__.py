@@ -1,11 +1,13 @@
 """Symbolic side of activemount: topology files -> SymPy model -> generated Numba kernels.
 
-Not imported by the runtime (``src/activemount``); needs sympy and jinja2.
+The runtime (``src/activemount``) imports only :mod:`derivation.quantities` (parameter kinds
+and units, no SymPy) and derives a user's topology file by running
+``python -m derivation render FILE``; everything else needs the derive extra (SymPy,
+Jinja2).  The public API, by module:
+
+- :mod:`derivation.topology` — ``load_topology``, ``Topology``, ``TopologyError``;
+- :mod:`derivation.model` — ``derive``, ``SymbolicModel``;
+- :mod:`derivation.closed_form` — ``closed_form``, ``compliance_entry``, ``kappa_values``,
+  ``transfer_function``;
+- :mod:`derivation.codegen` — ``render_all``, ``render_file``, ``stale_files``.
 """
-
-from .closed_form import ClosedForm, closed_form, compliance_entry, kappa_values, transfer_function
-from .model import SymbolicModel, derive
-from .topology import Topology, TopologyError, load_topology
-
-__all__ = ["ClosedForm", "SymbolicModel", "Topology", "TopologyError", "closed_form",
-           "compliance_entry", "derive", "kappa_values", "load_topology", "transfer_function"]

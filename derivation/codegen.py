@@ -320,6 +320,12 @@ def _sections(model: SymbolicModel, layout: _Layout, columns, nnz: int) -> tuple
     default_values = tuple(float(defaults[p]) if p in defaults else math.nan for p in names)
     n_in = model.B.shape[1]
     off = layout.off
+    quadratic = tuple(any(x != 0 for x in Q) for Q in model.Q)
+    for number, (target, _, _) in enumerate(topo.cases, 1):
+        if quadratic[model.output_names.index(target)]:
+            raise TopologyError(f"{topo.path.name}: cases[{number - 1}].target: {target} is "
+                                f"quadratic in the motion, so no force at the fundamental "
+                                f"zeroes it; choose a linear output")
 
     def lit(v) -> str:
         if isinstance(v, tuple):
@@ -344,7 +350,15 @@ def _sections(model: SymbolicModel, layout: _Layout, columns, nnz: int) -> tuple
             const("INPUT_KINDS", tuple(["excitation"] * len(topo.excitations)
                                        + ["actuator"] * len(topo.actuators))),
             const("OUTPUT_NAMES", tuple(model.output_names)),
-            const("OUTPUT_IS_QUADRATIC", tuple(any(x != 0 for x in Q) for Q in model.Q)),
+            const("OUTPUT_IS_QUADRATIC", quadratic),
+            const("OUTPUT_LABELS", tuple(topo.labels.get(o, o) for o in model.output_names),
+                  "display label of every output ([labels], else its name)"),
+            const("INPUT_LABELS", tuple(topo.labels.get(ld.name, ld.name) for ld in topo.inputs),
+                  "display label of every input ([labels], else its name)"),
+            const("CASES", tuple(topo.cases),
+                  "[[cases]]: (target, actuator or '' for the run's, label), case 1..N"),
+            const("TRANSMISSIBILITY_PAIRS", tuple(topo.transmissibility),
+                  "[[transmissibility]]: (source, receiver) outputs"),
             const("MOUNT_NAMES", tuple(model.mount_names) if model.mount_names
                   else tuple(topo.dofs)),
             const("DOF_BODY", tuple(model.dof_body), "body of every DOF"),
@@ -1099,9 +1113,30 @@ def stale_files(files: dict[str, str] | None = None) -> dict[str, str]:
     return stale
 
 
+def render_main(argv) -> int:
+    """``python -m derivation render FILE``: the generated module of one topology file on
+    standard output (exit 0), or one line on standard error naming the file and field
+    (exit 2).  The runtime derives a user's topology file this way, in a child process."""
+    ap = argparse.ArgumentParser(prog="python -m derivation render",
+                                 description="Derive one topology file and print its module.")
+    ap.add_argument("file", help="the topology .toml file")
+    args = ap.parse_args(argv)
+    try:
+        _, text = render_file(args.file)
+    except TopologyError as exc:
+        print(" ".join(str(exc).split()), file=sys.stderr)
+        return 2
+    sys.stdout.write(text)
+    return 0
+
+
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["render"]:
+        return render_main(argv[1:])
     ap = argparse.ArgumentParser(prog="python -m derivation",
-                                 description="Derive every topology and render generated/.")
+                                 description="Derive every topology and render generated/ "
+                                             "(`render FILE`: one file's module on stdout).")
     ap.add_argument("--check", action="store_true",
                     help="do not write; exit 1 and print a diff if generated/ is stale")
     args = ap.parse_args(argv)

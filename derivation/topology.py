@@ -152,6 +152,11 @@ class Topology:
     #: ``base = "..."``: a shipped topology this one extends (e.g. by an actuator); its
     #: generated module imports the base module's kernels whose derived code is identical.
     base: str = ""
+    #: ``[[cases]]``: named zeroing cases, (target output, actuator or "", label), numbered
+    #: 1..N in file order (the force of one actuator that zeroes the target).
+    cases: list[tuple[str, str, str]] = field(default_factory=list)
+    #: ``[[transmissibility]]``: (source, receiver) output pairs a transmissibility plot shows.
+    transmissibility: list[tuple[str, str]] = field(default_factory=list)
 
     @property
     def inputs(self) -> list[Load]:
@@ -264,7 +269,8 @@ def load_topology(path: str | Path) -> Topology:
         ld.fail(f"not valid TOML ({str(exc).splitlines()[0][:120]})")
     ld.check_keys(raw, {"name", "description", "dof_order", "parameters", "bodies", "points",
                         "elements", "excitations", "actuators", "outputs", "labels",
-                        "mount_coordinates", "free", "base"}, "<top>")
+                        "mount_coordinates", "free", "base", "cases", "transmissibility"},
+                  "<top>")
     name = ld.require(raw, "name", "<top>")
     if not _TOPOLOGY_NAME_RE.match(name) or name == GROUND:
         ld.fail(f"name {snippet(name)} must be letters, digits, '-' and '_' (starting with a "
@@ -341,9 +347,11 @@ def load_topology(path: str | Path) -> Topology:
         ld.fail(f"mount_coordinates.names has {len(mount)} entries; the model has "
                 f"{len(dof_names)} DOFs and needs one coordinate per DOF")
 
+    cases = _cases(ld, raw, list(outputs), [a.name for a in actuators])
+    pairs = _transmissibility(ld, raw, list(outputs))
     topo = Topology(name, description, path, text, params, bodies, points, elements,
                     excitations, actuators, outputs, list(mount), dof_names, defaults, labels,
-                    free, symbols, dof_symbols, output_points, output_text, base)
+                    free, symbols, dof_symbols, output_points, output_text, base, cases, pairs)
     if not free:
         _check_connected(topo)
     return topo
@@ -745,6 +753,44 @@ def _outputs(ld: _Loader, raw, symbols, dof_symbols, points):
         outputs[oname] = ld.expr(value, names, f"outputs.{oname}", point_fn)
         text[oname] = value if isinstance(value, str) else repr(value)
     return outputs, {s: key for key, s in placeholders.items()}, text
+
+
+def _output_name(ld: _Loader, value, where: str, outputs: list[str]) -> str:
+    if not isinstance(value, str) or value not in outputs:
+        ld.fail(f"{where}: {snippet(value)} is not an output{_suggest(value, outputs)}; "
+                f"outputs: {', '.join(outputs)}")
+    return value
+
+
+def _cases(ld: _Loader, raw, outputs: list[str], actuators: list[str]) -> list:
+    """``[[cases]]``: ``{target = OUTPUT, actuator = ACTUATOR (optional), label = TEXT}``."""
+    cases = []
+    for i, entry in enumerate(ld.items(raw, "cases", list)):
+        where = f"cases[{i}]"
+        ld.check_keys(entry, {"target", "actuator", "label"}, where)
+        target = _output_name(ld, ld.require(entry, "target", where), f"{where}.target",
+                              outputs)
+        actuator = entry.get("actuator", "")
+        if actuator != "" and actuator not in actuators:
+            ld.fail(f"{where}.actuator: {snippet(actuator)} is not an actuator"
+                    f"{_suggest(actuator, actuators)}; actuators: "
+                    f"{', '.join(actuators) or 'none'}")
+        if not actuators:
+            ld.fail(f"{where}: a zeroing case needs an actuator; add [[actuators]] or remove "
+                    f"[[cases]]")
+        cases.append((target, actuator, ld.text(entry.get("label", ""), f"{where}.label")))
+    return cases
+
+
+def _transmissibility(ld: _Loader, raw, outputs: list[str]) -> list:
+    """``[[transmissibility]]``: ``{source = OUTPUT, receiver = OUTPUT}``."""
+    pairs = []
+    for i, entry in enumerate(ld.items(raw, "transmissibility", list)):
+        where = f"transmissibility[{i}]"
+        ld.check_keys(entry, {"source", "receiver"}, where)
+        pairs.append(tuple(_output_name(ld, ld.require(entry, key, where), f"{where}.{key}",
+                                        outputs) for key in ("source", "receiver")))
+    return pairs
 
 
 def _check_connected(topo: Topology) -> None:

@@ -25,7 +25,7 @@ def cli(capsys):
 def interrupt_at_chunk(monkeypatch, n):
     """Make the ``n``-th chunk evaluation in this process (``activemount.sweep.evaluate_chunk``)
     raise KeyboardInterrupt, as Ctrl-C would; returns the real function, to put back."""
-    from activemount import sweep
+    from activemount.sweep import core as sweep
 
     real, calls = sweep.evaluate_chunk, {"n": 0}
 

@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 import activemount as am
-from activemount import signals
-from activemount.adaptive import (
+from activemount.adaptive.core import (
     ALGORITHMS,
     LMS,
     NLMS,
@@ -23,8 +22,10 @@ from activemount.adaptive import (
 )
 from activemount.cli import main
 from activemount.errors import ActivemountError
+from activemount.model.statespace import state_space
 from activemount.studies.hong2024 import REFERENCE_COMPONENTS_HZ
-from activemount.timesim import discretize, state_space
+from activemount.timedomain import signals
+from activemount.timedomain.simulate import discretize
 
 SINE = signals.sine(10.0, 400.0, -math.pi / 2)  # Eq. 40: 10 sin(2 pi 400 t)
 
@@ -207,7 +208,7 @@ def test_nlms_cli_errors(capsys, argv, needle):
 def test_multichannel_fxlms_zeroes_two_sensors_with_two_actuators():
     """both-active, sensors P1 and P4, actuators f_ac1 and f_ac2: a square 2x2 problem, so
     the controller converges to the least-squares (here exact) solution zeroing both."""
-    from activemount.optimize import least_squares_control
+    from activemount.control.least_squares import least_squares_control
 
     model = am.Model("both-active")
     s = MultiFxLMS(1e-2, frequencies_hz=(400.0,))
@@ -336,7 +337,7 @@ def test_cli_runs_the_registered_class(capsys):
 def test_diagnostics_are_computed_when_first_asked_and_match_the_eager_formulas():
     """run_adaptive does not pay for the diagnosis (secondary paths, tone fit) until it is
     asked; what it then gives is the model's secondary path and the uncontrolled tones."""
-    from activemount.adaptive import _tones, secondary_path
+    from activemount.adaptive.core import _tones, secondary_path
 
     model = am.Model("paper-5dof")
     r = run_adaptive(model, signals.sine(10.0, 400.0), NLMS(), duration=1.05, fs=15000.0,

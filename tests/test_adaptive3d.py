@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 
 import activemount as am
-from activemount.adaptive import MultiFxLMS, _tones, run_adaptive
-from activemount.order_control import (
+from activemount.adaptive.core import MultiFxLMS, _tones, run_adaptive
+from activemount.model.statespace import state_space
+from activemount.orders.control import (
     OrderControlSettings,
     order_fxlms_reference,
     path_tables,
@@ -24,9 +25,9 @@ from activemount.order_control import (
     run_runup,
     secondary_paths,
 )
-from activemount.orders import OrderExcitation, RpmProfile
-from activemount.scenarios import build_signal
-from activemount.timesim import discretize, state_space
+from activemount.orders.profiles import OrderExcitation, RpmProfile
+from activemount.timedomain.scenarios import build_signal
+from activemount.timedomain.simulate import discretize
 
 P3D = "powertrain-3d"
 SENSORS = ("em1_subframe_z", "em2_subframe_z")

@@ -9,7 +9,7 @@ import pytest
 
 import activemount as am
 from activemount.cli import main
-from activemount.control import zeroing_force
+from activemount.control.zeroing import zeroing_force
 from activemount.errors import ActivemountError
 from activemount.studies.hong2024.cases import CASES, run_cases
 

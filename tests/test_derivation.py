@@ -15,14 +15,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from derivation import (
-    TopologyError,
-    closed_form,
-    compliance_entry,
-    derive,
-    kappa_values,
-    load_topology,
-)
+from derivation.closed_form import closed_form, compliance_entry, kappa_values
 from derivation.codegen import (
     DYNAMICS_FUNCTIONS,
     GENERATED_DIR,
@@ -32,6 +25,8 @@ from derivation.codegen import (
     render_all,
     stale_files,
 )
+from derivation.model import derive
+from derivation.topology import TopologyError, load_topology
 
 TOPOLOGY_FILES = {"paper": "paper.toml", "paper-5dof": "paper-5dof.toml",
                   "both-active": "both-active.toml"}

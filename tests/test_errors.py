@@ -201,7 +201,7 @@ def test_cli_maps_warnings_to_flags(capsys):
 def test_library_messages_keep_api_names():
     """Outside the CLI the same messages read in API terms, backticks as they are."""
     from activemount import Model
-    from activemount.scenarios import run_scenario
+    from activemount.timedomain.scenarios import run_scenario
 
     with pytest.raises(ActivemountError) as exc:
         run_scenario(Model("paper-5dof"), duration=0.2, window=(0.1, 0.3))

@@ -24,7 +24,7 @@ import scipy.signal
 
 import activemount as am
 from activemount.errors import ActivemountError
-from activemount.export import export_model, to_statespace
+from activemount.model.export import export_model, to_statespace
 
 FREQ = np.geomspace(1.0, 2000.0, 200)
 W = 2 * np.pi * FREQ
@@ -151,7 +151,7 @@ def test_export_json_summary_and_model_method(cli, tmp_path):
 
 
 def test_export_refuses_non_finite(monkeypatch, tmp_path):
-    from activemount import timesim
+    from activemount.timedomain import simulate as timesim
 
     real = timesim.state_space
 

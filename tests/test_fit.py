@@ -14,8 +14,8 @@ import pytest
 
 import activemount as am
 from activemount.errors import ActivemountError
-from activemount.fit import fit, model_frf
-from activemount.measured import Measurement
+from activemount.measured.fit import fit, model_frf
+from activemount.measured.readers import Measurement
 
 TOPOLOGIES = ("paper", "paper-5dof", "both-active")
 TRUTH = {"k_m1z": 5.46e6 * 1.15, "c_m1z": 22.0 * 0.8, "k_m2z": 5e5 * 0.9, "c_m2z": 140.0 * 1.2}

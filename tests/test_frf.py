@@ -18,9 +18,9 @@ import pytest
 import xarray as xr
 
 import activemount as am
-from activemount.bode import bode_plot, is_log_grid, label_of, sweep_plot
 from activemount.errors import ActivemountError
-from activemount.frf import QUANTITIES, frequency_response_function
+from activemount.model.frf import QUANTITIES, frequency_response_function
+from activemount.plotting.bode import bode_plot, is_log_grid, label_of, sweep_plot
 
 FREQ = "1:2000:300:log"
 GRID = np.geomspace(1.0, 2000.0, 300)

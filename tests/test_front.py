@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 
 import activemount as am
-from activemount import plots, signals
-from activemount.adaptive import NLMS, run_adaptive, step_size_for, write_timeseries
+from activemount.adaptive.core import NLMS, run_adaptive, step_size_for, write_timeseries
 from activemount.cli import build_parser
 from activemount.errors import ActivemountError
-from activemount.model import DEFAULT_TOPOLOGY
+from activemount.plotting import figures as plots
+from activemount.timedomain import signals
+from activemount.topologies import DEFAULT_TOPOLOGY
 from activemount.units import change_db
 
 FS = 15000.0
@@ -102,11 +103,11 @@ def test_phase_sine_is_the_reports_table6_run(cli):
 
 def test_phase_of_am_and_fm_and_refused_for_noise(cli):
     t = np.linspace(0, 0.01, 9)
-    a = am.scenarios.build_signal("am", 10.0, 400.0, phase="cosine")
+    a = am.timedomain.scenarios.build_signal("am", 10.0, 400.0, phase="cosine")
     assert np.allclose(a(t), 5 * np.cos(2 * np.pi * 400 * t) * (1 + np.cos(2 * np.pi * 20 * t)))
-    f = am.scenarios.build_signal("fm", 10.0, 400.0, phase="sine")
+    f = am.timedomain.scenarios.build_signal("fm", 10.0, 400.0, phase="sine")
     assert np.allclose(f(t), 10 * np.sin(2 * np.pi * 400 * t + np.sin(2 * np.pi * 20 * t)))
-    assert signals.phase_name(am.scenarios.build_signal("am", 10.0, 400.0)) == "sine"
+    assert signals.phase_name(am.timedomain.scenarios.build_signal("am", 10.0, 400.0)) == "sine"
     code, out, err = cli("simulate", "--signal", "noise", "--phase", "sine", *SHORT)
     assert code == 2 and out == "" and err.startswith("activemount: error: --phase:")
 
@@ -263,7 +264,7 @@ def test_diagnosis_numbers_against_an_independent_solve():
     assert path["phase_deg"][0] == pytest.approx(math.degrees(np.angle(S)), abs=1e-7)
     assert d.loop_phase_deg == pytest.approx(abs(math.degrees(np.angle(-S))), abs=1e-7)
     # the force that cancels P4: Eq. 32 (the zeroing force, with the hold) within 1e-3
-    from activemount.control import zeroing_force
+    from activemount.control.zeroing import zeroing_force
 
     # (the hold's sinc and half-step delay are in both the response and the path: they cancel)
     assert d.force_needed_n == pytest.approx(abs(zeroing_force(m, "P4", 400.0, 10.0).force),
@@ -364,7 +365,7 @@ def test_file_excitation_requires_ref_freqs(cli, tmp_path):
 
 # --- simulate --switch-on: the transient, marked -------------------------------------------------
 def test_switch_on_plot_shows_the_transient_and_marks_it(cli, tmp_path):
-    sc = am.scenarios.run_scenario(am.Model(), target="P1", duration=1.2, window=(1.1, 1.15),
+    sc = am.timedomain.scenarios.run_scenario(am.Model(), target="P1", duration=1.2, window=(1.1, 1.15),
                                    switch_on=0.5)
     res = sc.plot()
     ax = res.axes[0, 0]
@@ -406,7 +407,7 @@ def test_spectra_in_db_with_window_scaling_markers_and_2f():
 
 # --- sweeps: modes with damping, no position; sweep_map labels and log axes --------------------
 def test_modes_sweep_has_damping_and_no_position(tmp_path):
-    from activemount import sweep as sw
+    from activemount.sweep import core as sw
 
     m = am.Model()
     ds = sw.sweep(m, {"k_m1z": "2e6:8e6:3"}, quantity="modes", progress=False)
@@ -481,7 +482,7 @@ def test_state_space_is_public_and_explicit_about_quadratic_outputs():
 
 # --- runup --phase -------------------------------------------------------------------------------
 def test_runup_phase_sine_drives_sin_and_keeps_the_feedforward_exact(cli):
-    from activemount.orders import OrderExcitation, RpmProfile
+    from activemount.orders.profiles import OrderExcitation, RpmProfile
 
     exc = OrderExcitation(RpmProfile.constant(3000, 1.0), (2.0, 4.0), (10.0, 2.0), phase="sine")
     t = np.linspace(0, 0.02, 11)

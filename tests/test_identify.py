@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from activemount.errors import ActivemountError
-from activemount.identify import identify_mount
+from activemount.measured.identify import identify_mount
 
 M, K, C = 0.5, 2e5, 20.0  # fn = 100.7 Hz, zeta = 0.032
 FS = 4096.0

@@ -14,7 +14,7 @@ from conftest import run
 
 import activemount as am
 from activemount.cli import NON_FINITE
-from activemount.cli._common import finite_doc
+from activemount.cli.common import finite_doc
 from activemount.errors import ActivemountError
 
 SECRET = "s3cr3t-Token-4242"
@@ -171,16 +171,16 @@ def test_nlms_zero_force_is_refused(capsys):
 
 def test_nlms_zero_signal_in_the_library():
     m = am.Model("paper-5dof")
-    sig = am.signals.sine(0.0, 400.0)
+    sig = am.timedomain.signals.sine(0.0, 400.0)
     with pytest.raises(ActivemountError, match="^signal: the excitation leaves P1 at rest"):
-        am.adaptive.run_adaptive(m, sig, am.adaptive.NLMS(), duration=0.2, window=(0.1, 0.2))
+        am.adaptive.core.run_adaptive(m, sig, am.adaptive.core.NLMS(), duration=0.2, window=(0.1, 0.2))
 
 
 def test_convergence_of_a_silent_run_is_finite():
     """The attenuation of a run whose error sensor is silent at the end is 0 dB, not a math
     domain error (log10 of 0)."""
     m = am.Model("paper-5dof")
-    r = am.adaptive.run_adaptive(m, am.signals.sine(10.0, 400.0), am.adaptive.NLMS(),
+    r = am.adaptive.core.run_adaptive(m, am.timedomain.signals.sine(10.0, 400.0), am.adaptive.core.NLMS(),
                                  duration=0.2, window=(0.1, 0.2))
     r.error_before[:] = 0.0
     r.error[:] = 0.0
@@ -245,7 +245,7 @@ def test_response_rms_does_not_underflow(capsys):
 
 
 def test_rms_of_harmonics_is_scale_free():
-    from activemount.model import rms_of_harmonics
+    from activemount.model.core import rms_of_harmonics
 
     rng = np.random.default_rng(3)
     y0, y1, y2 = rng.normal(size=4), rng.normal(size=4) + 1j * rng.normal(size=4), \
@@ -374,7 +374,8 @@ def test_cases_zero_force_is_refused(capsys):
 # --- time domain -----------------------------------------------------------------------------
 def test_simulate_far_too_low_fs(capsys):
     """A LinAlgError traceback (expm of A x 1e150 s) before."""
-    from activemount.timesim import discretize, state_space
+    from activemount.model.statespace import state_space
+    from activemount.timedomain.simulate import discretize
 
     with pytest.raises(ActivemountError, match="^fs: 1e-150 Hz is too low to discretise"):
         discretize(state_space(am.Model("paper-5dof"), "linear"), 1e-150)
@@ -406,7 +407,7 @@ def test_parameters_that_overflow_the_equations(capsys):
 
 
 def test_step_count_overflow():
-    from activemount.timesim import MAX_STEPS, check_steps
+    from activemount.validation import MAX_STEPS, check_steps
 
     assert check_steps(4.05, 15000.0) == 60751 and check_steps(MAX_STEPS - 1, 1.0) == MAX_STEPS
     for d, fs in ((MAX_STEPS, 1.0), (1e304, 1e10)):
@@ -416,7 +417,7 @@ def test_step_count_overflow():
 
 def test_noise_is_sized_before_it_is_drawn():
     with pytest.raises(ActivemountError, match="^fs/duration: "):
-        am.signals.noise(10.0, 1e144, 1e8)
+        am.timedomain.signals.noise(10.0, 1e144, 1e8)
 
 
 # --- outputs -----------------------------------------------------------------------------------
@@ -473,7 +474,7 @@ def test_online_fxlms_shares_the_snr_and_zero_rules(capsys):
 
 def test_fit_loss_scale_is_bounded(capsys, tmp_path):
     """fit --loss-scale 1e160 was an OverflowError inside scipy's robust loss."""
-    from activemount.measured import Measurement
+    from activemount.measured.readers import Measurement
 
     m = am.Model("paper-5dof")
     f = np.geomspace(10, 1000, 40)

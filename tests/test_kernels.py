@@ -829,7 +829,7 @@ def test_dense_natural_frequencies_and_state_space(dense):
 
 
 def _dense_disc(k, p, s, fs, hold):
-    from activemount import timesim
+    from activemount.timedomain import simulate as timesim
 
     n = k.NDOF
     A, B, C = np.empty((2 * n, 2 * n)), np.empty((2 * n, k.NINPUT)), np.empty((k.NOUTPUT, 2 * n))
@@ -1065,8 +1065,8 @@ def test_online_kernel_cache_is_keyed_on_the_dense_step_it_inlines(tmp_path):
     """Numba's cache watches only a function's own file: the online FxLMS kernel (online.py)
     inlines the dense step of _kernels/stepping.py, so its name carries that file's token,
     and njit_keyed gives a new name, hence a new cache entry, when a keyed file changes."""
-    from activemount import online
     from activemount._kernels import binding, stepping
+    from activemount.adaptive import online
 
     token = binding.source_token(stepping.__file__)[:16]
     assert online.online_fxlms_kernel.py_func.__qualname__ == f"_online_fxlms__{token}"

@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 import activemount as am
-from activemount import measured, signals
-from activemount.adaptive import FxLMS, run_adaptive
+from activemount.adaptive.core import FxLMS, run_adaptive
 from activemount.errors import ActivemountError
-from activemount.fit import model_frf
-from activemount.measured import Measurement, load_measurement
+from activemount.measured import readers as measured
+from activemount.measured.fit import model_frf
+from activemount.measured.readers import Measurement, load_measurement
+from activemount.timedomain import signals
 
 FREQ = np.geomspace(20.0, 800.0, 50)
 
@@ -141,7 +142,7 @@ def test_uff_without_pyuff_names_the_extra(tmp_path, monkeypatch, model):
 
 
 def test_sweep_netcdf(tmp_path, model):
-    from activemount.sweep import sweep
+    from activemount.sweep.core import sweep
 
     out = tmp_path / "s.nc"
     sweep(model, ["k_m1z=5.46e6"], "20:800:30", positions=["P1", "P4"], out=str(out),
@@ -186,7 +187,7 @@ def test_sweep_magphase_float32_and_unfinished_store(tmp_path, model):
     """--complex magphase (amplitude, phase in degrees) in float32 reads back to float32
     precision (rtol 1e-6: 6e-8 per stored value, the phase's 1e-5 deg ~ 2e-7 rad); a store
     killed before it finished is refused in one line."""
-    from activemount.sweep import sweep
+    from activemount.sweep.core import sweep
 
     out = tmp_path / "m.zarr"
     sweep(model, ["k_m1z=5.46e6"], "20:800:30", positions=["P4", "P1"], out=str(out),
@@ -215,7 +216,7 @@ def test_h1_from_simulated_chirp_recovers_the_frf(tmp_path, model):
     the coherence exceeds 0.999, the Welch H1 estimate matches the model's receptance within
     2 % (H1's random error is about sqrt((1 - g^2) / (2 n g^2)) ~ 0.6 % for ~15 averages;
     at coherence 0.99 it reaches 3 %)."""
-    from activemount.timesim import simulate
+    from activemount.timedomain.simulate import simulate
 
     fs, dur = 4000.0, 16.0
     t = np.arange(int(dur * fs) + 1) / fs
@@ -295,7 +296,8 @@ def test_fxlms_with_measured_frf_converges_like_the_model(tmp_path, model, senso
 
 def test_fxlms_with_measured_fir(tmp_path, model):
     """FIR taps of the discretised path (what a rig's system identification returns)."""
-    from activemount.timesim import discretize, state_space
+    from activemount.model.statespace import state_space
+    from activemount.timedomain.simulate import discretize
 
     ss = state_space(model, "linear")
     d = discretize(ss, 15000.0, "zoh")
@@ -308,7 +310,7 @@ def test_fxlms_with_measured_fir(tmp_path, model):
     p.write_text("tap,P4\n" + "\n".join(f"{i},{float(v):.17g}" for i, v in enumerate(h)))
     src = measured.load_secondary_paths(f"f_ac1={p}", model, ("f_ac1",), ("P4",))
     S_fir = measured.secondary_path_estimate(src, ("P4",), ("f_ac1",), [400.0], 15000.0)
-    from activemount.adaptive import secondary_path
+    from activemount.adaptive.core import secondary_path
 
     S_mod = secondary_path(model, "f_ac1", "P4", [400.0], 15000.0)
     assert abs(S_fir[0, 0, 0] / S_mod[0] - 1) < 0.01
@@ -338,8 +340,8 @@ def test_measured_path_errors(tmp_path, model):
         FxLMS(measured_path=np.ones(3))
     with pytest.raises(ActivemountError, match=r"measured_path: returned \(2,\) values"):
         _fxlms(model, "P1", measured_path=lambda s, a, fr, fs: np.ones(2))
-    from activemount.adaptive import NLMS
-    from activemount.online import run_online_fxlms
+    from activemount.adaptive.core import NLMS
+    from activemount.adaptive.online import run_online_fxlms
 
     with pytest.raises(ActivemountError, match="algorithm: online .* needs fxlms"):
         run_online_fxlms(model, signals.sine(10.0, 400.0), NLMS())
@@ -350,7 +352,7 @@ def test_measured_path_errors(tmp_path, model):
 def test_online_identification_reaches_20_db_at_p4(model):
     """No model of the path: FxLMS with Eriksson's online identification (band-limited
     auxiliary noise, disturbance canceller) at P4, where plain NLMS diverges."""
-    from activemount.online import run_online_fxlms
+    from activemount.adaptive.online import run_online_fxlms
 
     r = run_online_fxlms(model, signals.sine(10.0, 400.0), FxLMS(), error_sensor="P4")
     assert r.diverged_at is None

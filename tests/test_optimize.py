@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import activemount as am
-from activemount.control import zeroing_force
+from activemount.control.least_squares import LSControlResult, evaluate_objective, least_squares_control
+from activemount.control.zeroing import zeroing_force
 from activemount.errors import ActivemountError
-from activemount.optimize import LSControlResult, evaluate_objective, least_squares_control
 from activemount.studies.hong2024.cases import CASES
 from activemount.studies.hong2024.failure import FailureReport, authority_sweep, failure_analysis
 

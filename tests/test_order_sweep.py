@@ -8,12 +8,12 @@ import pytest
 import xarray as xr
 
 import activemount as am
-from activemount import sweep as sw
 from activemount.cli import main
 from activemount.errors import ActivemountError
-from activemount.order_control import order_optimum
-from activemount.order_sweep import OrderSweep
-from activemount.orders import OrderExcitation, RpmProfile
+from activemount.orders.control import order_optimum
+from activemount.orders.profiles import OrderExcitation, RpmProfile
+from activemount.sweep import core as sw
+from activemount.sweep.orders import OrderSweep
 
 RPM = "1200:6000:13"
 
@@ -226,7 +226,7 @@ def test_api_orders_alone_and_bad_orders(m5):
 def test_plot_of_an_order_sweep_defaults_to_each_orders_amplitude(m5):
     """With no ``var`` an order sweep (re/im stored) is drawn as each order's amplitude over
     rpm, one line per order and position, not as its imaginary part."""
-    from activemount.bode import sweep_plot
+    from activemount.plotting.bode import sweep_plot
 
     ds = sw.sweep(m5, {"rpm": RPM}, positions=["P1", "P4"], orders=OrderSweep((2, 4), 10.0),
                   progress=False)

@@ -8,8 +8,8 @@ import pytest
 from conftest import run
 
 from activemount.errors import ActivemountError
-from activemount.order_analysis import campbell, default_window_revs, tracked_dft
-from activemount.orders import OrderExcitation, RpmProfile
+from activemount.orders.analysis import campbell, default_window_revs, tracked_dft
+from activemount.orders.profiles import OrderExcitation, RpmProfile
 
 
 # --- rpm profiles and the crank angle ----------------------------------------------------
@@ -138,7 +138,7 @@ def test_bad_rpm_files_are_one_line_errors(tmp_path, capsys, name):
 
 
 def test_rpm_file_size_row_and_encoding_limits(tmp_path, capsys, monkeypatch):
-    from activemount import orders
+    from activemount.orders import profiles as orders
 
     f = tmp_path / "big.csv"
     f.write_text("0,1000\n" + "".join(f"{i},1000\n" for i in range(1, 50)), encoding="utf-8")
@@ -290,7 +290,7 @@ def test_runup_bad_input_one_line_exit_2(capsys, argv, match):
 @pytest.fixture(scope="module")
 def short_run():
     import activemount as am
-    from activemount.order_control import OrderControlSettings, run_runup
+    from activemount.orders.control import OrderControlSettings, run_runup
 
     exc = OrderExcitation(RpmProfile.linear(2000, 4000, 2.0), (2, 4), (10, 2))
     return run_runup(am.Model("paper-5dof"), exc, OrderControlSettings("fxlms"))
@@ -311,7 +311,7 @@ def test_plots_draw_on_the_given_axes_and_return_artists(short_run):
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
 
-    from activemount.order_analysis import plot_campbell, plot_force_orders, plot_order_cuts
+    from activemount.orders.analysis import plot_campbell, plot_force_orders, plot_order_cuts
 
     ax = Figure().subplots(2, 2)
     arts = short_run.plot(ax=ax[0, 0])
@@ -327,7 +327,7 @@ def test_plots_draw_on_the_given_axes_and_return_artists(short_run):
 
 
 def test_to_xarray_matches_to_dict_and_netcdf_refuses_non_finite(short_run, tmp_path):
-    from activemount.order_analysis import write_netcdf
+    from activemount.orders.analysis import write_netcdf
 
     ds = short_run.to_xarray()
     doc = short_run.to_dict()

@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 import activemount as am
-from activemount.adaptive import secondary_path
+from activemount.adaptive.core import secondary_path
 from activemount.cli import main
-from activemount.control import zeroing_force
-from activemount.optimize import least_squares_control
-from activemount.order_control import (
+from activemount.control.least_squares import least_squares_control
+from activemount.control.zeroing import zeroing_force
+from activemount.model.statespace import state_space
+from activemount.orders.control import (
     SP_TABLE_RTOL,
     OrderControlSettings,
     order_fxlms_reference,
@@ -18,8 +19,8 @@ from activemount.order_control import (
     path_table,
     run_runup,
 )
-from activemount.orders import OrderExcitation, RpmProfile
-from activemount.timesim import discretize, simulate, state_space
+from activemount.orders.profiles import OrderExcitation, RpmProfile
+from activemount.timedomain.simulate import discretize, simulate
 
 FS = 15000.0
 MIMO = {"error_sensor": ("P1", "P4"), "actuator": ("f_ac1", "f_ac2")}

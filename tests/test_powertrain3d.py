@@ -15,9 +15,9 @@ import pytest
 from test_topology_files import TINY
 
 from activemount import Model
-from activemount.control import zeroing_force
-from activemount.optimize import least_squares_control
-from activemount.topology_files import CACHE_ENV
+from activemount.control.least_squares import least_squares_control
+from activemount.control.zeroing import zeroing_force
+from activemount.topologies.files import CACHE_ENV
 
 P3D = "powertrain-3d"
 

@@ -11,19 +11,20 @@ import numpy as np
 import pytest
 
 import activemount as am
-from activemount import plots, signals
-from activemount.adaptive import run_adaptive
+from activemount.adaptive.core import run_adaptive
 from activemount.cli import main
-from activemount.control import zeroing_force, zeroing_sweep
+from activemount.control.least_squares import least_squares_control
+from activemount.control.zeroing import case_of_control, zeroing_force, zeroing_sweep
 from activemount.errors import ActivemountError
-from activemount.model import DEFAULT_TOPOLOGY
-from activemount.optimize import least_squares_control
-from activemount.scenarios import build_signal, run_scenario
-from activemount.studies.hong2024 import adaptive_algorithm
+from activemount.plotting import figures as plots
 from activemount.studies.hong2024 import plots as study_plots
-from activemount.studies.hong2024.cases import case_target, run_cases
+from activemount.studies.hong2024.adaptive import adaptive_algorithm
+from activemount.studies.hong2024.cases import run_cases
 from activemount.studies.hong2024.failure import authority_sweep, failure_analysis
-from activemount.timesim import simulate
+from activemount.timedomain import signals
+from activemount.timedomain.scenarios import build_signal, run_scenario
+from activemount.timedomain.simulate import simulate
+from activemount.topologies import DEFAULT_TOPOLOGY
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -92,7 +93,8 @@ def test_case_results_to_dict_is_cases_json(capsys, argv, call):
 
 @pytest.mark.parametrize("control, switch_on", [("none", 0.0), ("case2", 0.5)])
 def test_scenario_to_dict_is_simulate_json(capsys, m5, control, switch_on):
-    sc = run_scenario(m5, "sine", target=case_target(control), control_name=control, force=10.0,
+    case = case_of_control(m5, control)
+    sc = run_scenario(m5, "sine", target=case and case.target, control_name=control, force=10.0,
                       freq_hz=400.0, duration=1.05, fs=15000.0, window=(1.0, 1.05),
                       switch_on=switch_on)
     doc = cli_json(capsys, "simulate", "--control", control, "--duration", "1.05",
@@ -377,7 +379,7 @@ def test_import_and_response_do_not_load_matplotlib_or_xarray():
 
 
 def test_json_float_helper():
-    from activemount._views import json_float
+    from activemount.views import json_float
 
     assert json_float(math.inf) is None and json_float(float("nan")) is None
     assert json_float(np.float64(2.5)) == 2.5 and type(json_float(np.float64(2.5))) is float

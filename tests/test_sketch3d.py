@@ -10,9 +10,9 @@ import pytest
 from test_topology_files import TINY
 
 import activemount as am
-from activemount import plots
 from activemount.errors import ActivemountError
-from activemount.topology_files import CACHE_ENV
+from activemount.plotting import figures as plots
+from activemount.topologies.files import CACHE_ENV
 
 pytest.importorskip("matplotlib")
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import activemount as am
-from activemount import plots
 from activemount.errors import ActivemountError
+from activemount.plotting import figures as plots
 
 pytest.importorskip("matplotlib")
 ROOT = Path(__file__).resolve().parent.parent

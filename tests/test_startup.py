@@ -15,9 +15,10 @@ import numpy as np
 import pytest
 
 import activemount
-from activemount import signals, timesim
 from activemount._kernels import INTERPRETED_CALLS
 from activemount._kernels.binding import interpreted
+from activemount.timedomain import signals
+from activemount.timedomain import simulate as timesim
 
 HEAVY = ("xarray", "pint", "matplotlib", "dask", "distributed", "pandas", "scipy.signal",
          "sympy", "jinja2")

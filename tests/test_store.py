@@ -20,10 +20,10 @@ import xarray as xr
 import zarr
 
 import activemount as am
-from activemount import store as st
-from activemount import sweep as sw
 from activemount.cli import main
 from activemount.errors import ActivemountError
+from activemount.sweep import core as sw
+from activemount.sweep import store as st
 
 # 12 sets x 5 frequencies, chunks of 2 sets: 6 chunks of 10 points
 ARGS = dict(vary={"k_m2z": "1e5:2e6:12"}, freq="100:900:5", progress=False, chunk_points=10,

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from test_store import ARGS, _same, m5, ref  # noqa: F401, F811 (fixtures of test_store.py)
 
-from activemount import store as st
-from activemount import sweep as sw
+from activemount.sweep import core as sw
+from activemount.sweep import store as st
 
 
 def _needs_direct(folder):

@@ -67,7 +67,7 @@ def _assert_clean(folder, out):
 def reference(tmp_path_factory):
     """The uninterrupted run (in process: the same bytes as the command's, by design)."""
     import activemount as am
-    from activemount import sweep as sw
+    from activemount.sweep import core as sw
 
     folder = tmp_path_factory.mktemp("ref")
     out = folder / "s.nc"

@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 
 import activemount as am
+from activemount.control.zeroing import case_of_control
 from activemount.errors import ActivemountError
 from activemount.params import default_parameters, to_si
-from activemount.scenarios import run_scenario
 from activemount.studies import hong2024
-from activemount.studies.hong2024.cases import CASES, case_target
+from activemount.studies.hong2024.cases import CASES
+from activemount.timedomain.scenarios import run_scenario
 
 
 def _namespace(model, **extra):
@@ -80,11 +81,15 @@ def test_linear_outputs_and_coefficients():
     assert np.all(np.isfinite(m.coefficients)) and np.all(np.isfinite(m.M))
 
 
-def test_case_target():
-    assert [case_target(f"case{c}") for c in CASES] == list(CASES.values())
-    assert case_target("none") is None
+def test_declared_cases_name_the_control_targets():
+    """``--control caseN`` runs the topology's declared zeroing case N ([[cases]])."""
+    m = am.Model()
+    assert [case_of_control(m, f"case{c}").target for c in CASES] == list(CASES.values())
+    assert case_of_control(m, "none") is None
     with pytest.raises(ActivemountError, match="^control: 'case5' is not one of none, case1"):
-        case_target("case5")
+        case_of_control(m, "case5")
+    with pytest.raises(ActivemountError, match="^control: powertrain-3d declares no zeroing"):
+        case_of_control(am.Model("powertrain-3d"), "case1")
 
 
 def test_scenario_zeroes_any_linear_target_with_any_actuator():

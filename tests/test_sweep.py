@@ -8,10 +8,10 @@ import xarray as xr
 from conftest import interrupt_at_chunk
 
 import activemount as am
-from activemount import sweep as sw
 from activemount.cli import main
 from activemount.errors import ActivemountError
 from activemount.studies.hong2024.cases import run_cases
+from activemount.sweep import core as sw
 
 
 @pytest.fixture(scope="module")
@@ -123,7 +123,7 @@ def test_dask_local_cluster_equals_in_process(m5, tmp_path, monkeypatch, process
 
 
 def test_dask_tasks_group_chunks_in_order_with_single_ends():
-    from activemount.store import Layout, Var
+    from activemount.sweep.store import Layout, Var
 
     var = Var("x", ("position",), (2,), {})  # 3 variables x 50 x 10000 x 2 float64: 24 MB
     lay = Layout(("k", "freq"), (1000, 10000), (50, 10000), [var] * 3, [])

@@ -7,8 +7,8 @@ import numpy as np
 
 import activemount as am
 from activemount import studies
-from activemount import sweep as sw
 from activemount.studies.hong2024.cases import CASE_LABELS, CASES
+from activemount.sweep import core as sw
 
 
 def test_the_runtime_sweep_imports_no_study():

@@ -11,7 +11,7 @@ import time
 import pytest
 from conftest import interrupt_at_chunk
 
-from activemount import sweep as sw
+from activemount.sweep import core as sw
 
 ARGS = dict(vary={"k_m2z": "1e5:2e6:6"}, freq="100:900:4", quantity="cases", progress=False,
             chunk_points=8, command="test")

@@ -8,10 +8,11 @@ import scipy.signal as sig
 from scipy.integrate import solve_ivp
 
 import activemount as am
-from activemount import signals, timesim
-from activemount.control import zeroing_force
+from activemount.control.zeroing import zeroing_force
 from activemount.errors import ActivemountError
 from activemount.studies.hong2024.cases import CASES
+from activemount.timedomain import signals
+from activemount.timedomain import simulate as timesim
 
 FS = 15000.0
 

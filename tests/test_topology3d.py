@@ -20,9 +20,9 @@ import pytest
 import scipy.linalg as sla
 import sympy as sp
 
-from derivation import TopologyError, derive, load_topology
 from derivation.expr import ExpressionError, parse_expression
-from derivation.model import CLOSED_FORM_MAX_DOF
+from derivation.model import CLOSED_FORM_MAX_DOF, derive
+from derivation.topology import TopologyError, load_topology
 
 ROOT = Path(__file__).resolve().parent.parent
 TOPOLOGY_DIR = ROOT / "derivation" / "topologies"

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from activemount import Model
-from activemount.topology_files import CACHE_ENV, cache_dir, is_topology_file, module_name
+from activemount.topologies.files import CACHE_ENV, cache_dir, is_topology_file, module_name
 
 #: a two-body planar-in-3D system: an engine block (z, pitch) on two mounts on a subframe (z)
 TINY = """

@@ -1,12 +1,12 @@
 """activemount: active engine-mount models with symbolically derived, generated Numba kernels."""
 
-from ._kernels import kernel_set as kernels
+from ._version import __version__
 from .errors import ActivemountError
-from .model import FrequencyResponse, ModalResult, Mode, Model, available_topologies
+from .model.core import Model
+from .model.results import FrequencyResponse, ModalResult, Mode
+from .model.statespace import StateSpace, state_space
 from .params import Parameters, default_parameters
-from .timesim import StateSpace, state_space
-
-__version__ = "0.1.0"
+from .topologies import available_topologies, kernels
 
 __all__ = ["ActivemountError", "FrequencyResponse", "ModalResult", "Mode", "Model",
            "Parameters", "StateSpace", "available_topologies", "default_parameters",

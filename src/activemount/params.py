@@ -223,10 +223,8 @@ def read_parameter_file(parameter_file: str | Path) -> dict:
 def default_parameters(kernels) -> Parameters:
     """The default parameters of a topology, in SI: the one place defaults come from.
 
-    ``kernels`` is a generated module (or any object with ``PARAM_NAMES`` and
-    ``PARAM_KINDS``).  When it carries ``PARAM_DEFAULTS`` (SI values aligned with
-    ``PARAM_NAMES``, nan = no default) those are used; otherwise the values come from the
-    parameter table of the study :mod:`activemount.studies.hong2024` (its Table 1).
+    ``kernels`` is a generated module (or any object with ``PARAM_NAMES``, ``PARAM_KINDS``
+    and ``PARAM_DEFAULTS``: SI values aligned with ``PARAM_NAMES``, nan = no default).
 
     Raises
     ------
@@ -234,24 +232,11 @@ def default_parameters(kernels) -> Parameters:
         A parameter without a default (one line, naming it).
     """
     names, kinds = tuple(kernels.PARAM_NAMES), tuple(kernels.PARAM_KINDS)
-    generated = getattr(kernels, "PARAM_DEFAULTS", None)
-    values = {}
-    if generated is not None:
-        for name, value in zip(names, generated, strict=True):
-            if not math.isnan(value):
-                values[name] = float(value)
-        where = f"topology {getattr(kernels, 'TOPOLOGY', '')}".rstrip()
-        missing = "has no default for"
-    else:
-        from .studies.hong2024 import TABLE1_FILE, table1
-
-        raw = table1()
-        for name, kind in zip(names, kinds, strict=True):
-            if name in raw:
-                values[name] = to_si(raw[name], kind, f"{TABLE1_FILE} {name}")
-        where, missing = "Table 1", "has no value for"
+    values = {name: float(value) for name, value in zip(names, kernels.PARAM_DEFAULTS, strict=True)
+              if not math.isnan(value)}
+    where = f"topology {getattr(kernels, 'TOPOLOGY', '')}".rstrip()
     for name in names:
         if name not in values:
-            raise ActivemountError(f"parameters: {where} {missing} {name!r}; "
+            raise ActivemountError(f"parameters: {where} has no default for {name!r}; "
                                    f"give one with `overrides` {name}=VALUE")
     return Parameters(names, kinds, values)

@@ -409,3 +409,17 @@ def snippet(value, limit: int = 60) -> str:
     text = repr(value)
     text = "".join(ch if ch.isprintable() else "?" for ch in text)
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+#: the largest simulation held in memory at once (samples); about 5 GB of outputs
+MAX_STEPS = 50_000_000
+
+
+def check_steps(duration: float, fs: float) -> int:
+    """Number of samples of a run, or a one-line error when it would not fit in memory."""
+    steps = duration * fs + 1e-9
+    if not steps < MAX_STEPS:  # also inf (and a count too large for an int)
+        count = f"{math.floor(steps) + 1:,}" if math.isfinite(steps) else "infinitely many"
+        raise ActivemountError(f"fs/duration: {count} samples exceed the {MAX_STEPS:,} "
+                               f"limit; lower `fs` or `duration`")
+    return int(math.floor(steps)) + 1

@@ -11,13 +11,11 @@ state step the time kernels and the online FxLMS loop inline.
 from __future__ import annotations
 
 import functools
-import importlib
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import ActivemountError
 from . import frequency, interface, timestep
 from .binding import bind, interpreted, kernels_of, source_token
 
@@ -292,32 +290,15 @@ class KernelSet:
         return f"<KernelSet {self.TOPOLOGY!r} ({self.tag})>"
 
 
-def kernel_set(topology) -> KernelSet:
-    """The :class:`KernelSet` of a shipped topology or of a topology file (a path to a
-    ``.toml``, derived on first use: :mod:`activemount.topology_files`); one per process
-    and module."""
-    from ..topology_files import is_topology_file, load_file
-
-    if is_topology_file(topology):
-        return _module_kernel_set(load_file(topology).__name__)
-    return _shipped_kernel_set(topology)
+def kernel_set(module) -> KernelSet:
+    """The :class:`KernelSet` of a generated topology module, one per process and module
+    (:func:`activemount.topologies.kernels` finds the module of a name or a file)."""
+    return _kernel_set(module.__name__)
 
 
 @functools.cache
-def _module_kernel_set(name: str) -> KernelSet:
-    import sys
-
+def _kernel_set(name: str) -> KernelSet:
     return KernelSet(sys.modules[name])
-
-
-@functools.cache
-def _shipped_kernel_set(topology: str) -> KernelSet:
-    from ..generated import TOPOLOGIES
-
-    if topology not in TOPOLOGIES:
-        raise ActivemountError(f"no generated kernels for topology {topology!r}; "
-                               f"choose from {', '.join(TOPOLOGIES)}")
-    return KernelSet(importlib.import_module(f"activemount.generated.{TOPOLOGIES[topology]}"))
 
 
 __all__ = ["KernelSet", "kernel_set"]

@@ -6,31 +6,28 @@ import argparse
 import re
 import sys
 
+from .._version import __version__
 from ..errors import ActivemountError
-from . import measured, model, study, sweep, time
-from ._common import Parser, fail
+from .common import Parser, fail
 from .flags import to_flags
-
-#: Command families in --help order; each module has add_parsers(sub) and COMMANDS.
-FAMILIES = (model, study, time, sweep, measured)
-COMMANDS = {name: fn for fam in FAMILIES for name, fn in fam.COMMANDS.items()}
+from .registry import COMMANDS, module_of
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
-    """The whole parser, or with ``command`` (a command name) only its family's subcommands:
-    their options need the constants of heavier modules (the adaptive algorithms, the
-    study's cases and positions), which a run of another family does not import."""
-    families = [f for f in FAMILIES if command in f.COMMANDS] or FAMILIES
+    """The parser of ``command`` (a command name: the full parsers of the commands its module
+    defines), or with None the command list alone (``activemount --help``: every command's
+    line, no command module imported)."""
     ap = Parser(prog="activemount",
                  description="Active engine-mount models (Hong, Moon & Kim 2024) with "
                              "generated Numba kernels.")
-    from .. import __version__
-
     ap.add_argument("--version", action="version", version=f"activemount {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=Parser,
                             metavar="COMMAND")
-    for fam in families:
-        fam.add_parsers(sub)
+    if command is None:
+        for c in COMMANDS.values():
+            sub.add_parser(c.name, help=c.summary)
+    else:
+        module_of(command).add_parsers(sub)
     return ap
 
 
@@ -38,6 +35,11 @@ def _command_of(argv) -> str | None:
     """The command name of a command line (its first word, when it is one), else None."""
     argv = sys.argv[1:] if argv is None else list(argv)
     return argv[0] if argv and argv[0] in COMMANDS else None
+
+
+def handler(command: str):
+    """The function that runs ``command`` (from its module's ``COMMANDS``)."""
+    return module_of(command).COMMANDS[command]
 
 
 def main(argv=None) -> int:
@@ -99,10 +101,10 @@ def _run_checked(args) -> int:
     import io
 
     if args.command in STREAMING:
-        return COMMANDS[args.command](args)
+        return handler(args.command)(args)
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        code = COMMANDS[args.command](args)
+        code = handler(args.command)(args)
     text = buf.getvalue()
     m = NON_FINITE.search(text.replace(PERFECT_ZERO_DB, ""))
     if m:

@@ -6,7 +6,10 @@ import json
 import math
 
 from ..errors import ActivemountError
-from ._common import (
+from ..measured.fit import fit, parse_bounds
+from ..measured.identify import identify_mount
+from ..measured.readers import load_measurement
+from .common import (
     add_command,
     check_output,
     finite_float,
@@ -86,8 +89,6 @@ def cmd_fit(args) -> int:
     UFF 58, sweep netCDF/zarr, or time records -> H1), with the Jacobian from the derived
     sensitivities; prints values, standard errors, correlations and the residual; --out
     writes a --params file of the fitted model."""
-    from ..fit import fit, parse_bounds
-    from ..measured import load_measurement
 
     check_output(args.out, (".toml",), "--out")
     check_output(args.plot, PLOT_SUFFIXES, "--plot")
@@ -149,7 +150,6 @@ def cmd_identify_mount(args) -> int:
     displacement/velocity/acceleration of the mass on the mount, as the paper's rig):
     dynamic stiffness k* = k' + i k'', loss factor, and k, c by least squares and by the
     half-power method."""
-    from ..identify import identify_mount
 
     check_output(args.plot, PLOT_SUFFIXES, "--plot")
     r = identify_mount(args.file, args.mass, args.fs, args.nperseg, parse_band(args.band),

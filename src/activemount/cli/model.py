@@ -6,7 +6,11 @@ import json
 import math
 
 from ..errors import ActivemountError
-from ._common import (
+from ..model.export import FORMATS, export_model
+from ..model.frf import format_table, frequency_response_function
+from ..params import DISPLAY_UNITS, KIND_UNITS, _ureg
+from ..topologies.files import derive_file, module_name
+from .common import (
     add_command,
     check_output,
     excitation_args,
@@ -32,7 +36,6 @@ def cmd_info(args) -> int:
 
     Show a topology: DOFs, inputs, named positions, parameters (SI and paper units) and
     its modes, with zero-stiffness modes flagged."""
-    from ..params import DISPLAY_UNITS, KIND_UNITS, _ureg
 
     model = load_model(args)
     k = model.kernels
@@ -138,7 +141,6 @@ def cmd_frf(args) -> int:
     Quadratic positions (P3, P5_horiz) have no FRF and are refused. --plot draws a Bode
     plot with the modes marked and, for an actuator, the phase band where plain NLMS
     converges."""
-    from ..frf import format_table, frequency_response_function
 
     check_output(args.out, (".csv", ".nc"), "--out")
     check_output(args.plot, (".png", ".pdf", ".svg"), "--plot")
@@ -175,7 +177,6 @@ def cmd_export(args) -> int:
     so)."""
     from pathlib import Path
 
-    from ..export import FORMATS, export_model
 
     out = check_output(args.out, (".mat", ".json"), "--out")
     fmt = args.format or out.suffix.lower().lstrip(".")
@@ -240,7 +241,6 @@ def cmd_derive(args) -> int:
     module is kept."""
     import time
 
-    from ..topology_files import derive_file, module_name
 
     t0 = time.perf_counter()
     target = derive_file(args.file, args.out)

@@ -10,8 +10,11 @@ import sys
 import numpy as np
 
 from ..errors import ActivemountError
+from ..plotting.bode import sweep_plot
+from ..sweep.core import check_out, check_scheduler, import_dask, run_sweep
+from ..sweep.orders import OrderSweep
 from ..validation import first_line
-from ._common import (
+from .common import (
     add_command,
     check_output,
     finite_float,
@@ -104,7 +107,6 @@ def cmd_sweep(args) -> int:
     stays bounded and re-running the same command resumes from the chunks that verify;
     FILE.nc (netCDF4) is exported from the verified store at the end. Also writes a flat
     CSV/Parquet table."""
-    from ..sweep import check_out, check_scheduler, import_dask, run_sweep
 
     check_out(args.out)
     check_scheduler(args.scheduler)
@@ -183,7 +185,6 @@ def cmd_sweep(args) -> int:
 def _orders(args):
     """The engine orders of ``--orders`` (None without), or a one-line error for an order
     flag without --orders / --freq or --force with it."""
-    from ..order_sweep import OrderSweep
 
     given = {k: v for k, v in (("amplitudes", args.order_amplitudes),
                                ("force_law", args.force_law), ("ref_rpm", args.ref_rpm),
@@ -230,7 +231,6 @@ def cmd_plot(args) -> int:
     attributes."""
     from pathlib import Path
 
-    from ..bode import sweep_plot
 
     src = Path(args.file)
     if src.suffix.lower() not in (".nc", ".zarr"):

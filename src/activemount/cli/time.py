@@ -2,10 +2,28 @@
 
 from __future__ import annotations
 
+from ..adaptive.core import (
+    ALGORITHMS,
+    TIMESERIES_SUFFIXES,
+    algorithm_class,
+    run_adaptive,
+    step_size_for,
+)
+from ..adaptive.core import write_timeseries as write_adaptive_timeseries
+from ..adaptive.online import run_online_fxlms
+from ..control.zeroing import case_of_control
 from ..errors import ActivemountError
-from ..studies import hong2024 as study
-from ..studies import sine_phase_note
-from ._common import (
+from ..extensions import note
+from ..measured.readers import MeasuredSecondaryPath
+from ..orders.analysis import plot_campbell, plot_force_orders, plot_order_cuts, write_netcdf
+from ..orders.control import OrderControlSettings, run_runup
+from ..orders.profiles import OrderExcitation, RpmProfile, order_label
+from ..plotting.figures import save_atomic
+from ..studies.hong2024 import REFERENCE_COMPONENTS_HZ
+from ..studies.hong2024.adaptive import adaptive_algorithm
+from ..timedomain.scenarios import SIGNALS, build_signal, run_scenario, write_timeseries
+from ..validation import number_list
+from .common import (
     add_command,
     change_cell,
     check_output,
@@ -35,14 +53,15 @@ def add_parsers(sub) -> None:
 
 
 def _add_simulate(sub) -> None:
-    p = add_command(sub, "simulate", cmd_simulate, six_dof=study.SIX_DOF_TOPOLOGY)
+    p = add_command(sub, "simulate", cmd_simulate)
     model_args(p)
     excitation_args(p)
     p.add_argument("--signal", default="sine", metavar="sine|am|fm|noise|FILE",
                    help="excitation: sine (Eq. 40), am (Eq. 41), fm (Eq. 45), seeded noise "
                         "(--force is its RMS), or a .csv/.npy file of forces [N] (default sine)")
-    p.add_argument("--control", default="none", metavar="none|case1..case4",
-                   help="Case N control force of Eq. 32 at the (carrier) frequency")
+    p.add_argument("--control", default="none", metavar="none|caseN",
+                   help="the control force of the topology's zeroing case N ([[cases]] in its "
+                        "file; Eq. 32) at the (carrier) frequency")
     p.add_argument("--actuator", default=None,
                    help="actuator for the control (default: the topology's first)")
     p.add_argument("--hold", default="quadratic", choices=("quadratic", "zoh"),
@@ -59,19 +78,16 @@ def cmd_simulate(args) -> int:
     """state-space time simulation, optionally with a Case
 
     Time simulation from rest of the excitation alone and, with --control caseN, with the
-    Case N control force; prints the steady-state RMS per position over --window (the 6-DOF
-    {six_dof} model has a zero-stiffness mode and drifts in time)."""
-
-    from ..scenarios import run_scenario, write_timeseries
-    from ..studies.hong2024.cases import case_target
-
+    control force of the topology's zeroing case N; prints the steady-state RMS per position
+    over --window (a model with a zero-stiffness mode drifts in time)."""
     check_output(args.out, (".csv", ".npz"), "--out")
     check_output(args.plot, (".png", ".pdf", ".svg"), "--plot")
     model = load_model(args)
     window = parse_window(args.window)
-    target = case_target(args.control)
+    case = case_of_control(model, args.control)
+    target = None if case is None else case.target
     if args.switch_on > 0 and target is None:
-        raise ActivemountError("--switch-on: needs --control case1..case4")
+        raise ActivemountError("--switch-on: needs --control caseN")
     sc = run_scenario(model, args.signal, target=target, control_name=args.control,
                       force=args.force, freq_hz=args.freq, duration=args.duration, fs=args.fs,
                       window=window, hold=args.hold, seed=args.seed, switch_on=args.switch_on,
@@ -118,7 +134,6 @@ def _add_nlms(sub) -> None:
                    help="excitation (default sine); noise is not a tonal reference; a .csv/.npy "
                         "file needs --ref-freqs")
     phase_args(p)
-    from ..adaptive import ALGORITHMS
 
     p.add_argument("--algorithm", default="auto",
                    help=f"{' | '.join(ALGORITHMS)} (default: nlms for sine, multi-nlms for "
@@ -142,7 +157,7 @@ def _add_nlms(sub) -> None:
                    help="regularisation delta of Eq. 39 (default 0)")
     p.add_argument("--ref-freqs", default=None, metavar="F1,F2,...",
                    help="reference components [Hz] (default: the carrier --freq; "
-                        f"{','.join(f'{f:g}' for f in study.REFERENCE_COMPONENTS_HZ)} for "
+                        f"{','.join(f'{f:g}' for f in REFERENCE_COMPONENTS_HZ)} for "
                         "multi-); required with a file excitation")
     p.add_argument("--error-sensor", default=None, metavar="POS[,POS,...]",
                    help="position(s) used as error (default: the topology's first linear "
@@ -191,15 +206,6 @@ def cmd_nlms(args) -> int:
     import warnings
     from dataclasses import replace
 
-    from ..adaptive import (
-        TIMESERIES_SUFFIXES,
-        algorithm_class,
-        run_adaptive,
-        step_size_for,
-        write_timeseries,
-    )
-    from ..scenarios import SIGNALS, build_signal
-    from ..validation import number_list
 
     check_output(args.plot, (".png", ".pdf", ".svg"), "--plot")
     check_output(args.spectra, (".png", ".pdf", ".svg"), "--spectra")
@@ -242,12 +248,11 @@ def cmd_nlms(args) -> int:
         raise ActivemountError(f"--secondary-path: needs --algorithm fxlms or multi-fxlms, "
                                f"not {algorithm}")
     if args.secondary_path and args.secondary_path != "online":
-        from ..measured import MeasuredSecondaryPath
 
         options["measured_path"] = MeasuredSecondaryPath.load(args.secondary_path, model,
                                                               sensors, acts)
     taken = cls.parameter_names()
-    alg = study.adaptive_algorithm(algorithm, **{k: v for k, v in options.items()
+    alg = adaptive_algorithm(algorithm, **{k: v for k, v in options.items()
                                                  if k in taken and v is not None})
     if args.mu_normalized is not None:
         alg = replace(alg, step_size=step_size_for(
@@ -255,7 +260,6 @@ def cmd_nlms(args) -> int:
             acts and acts.split(","), alg.reference_frequencies(args.freq), args.fs,
             alg.length))
     if args.secondary_path == "online":
-        from ..online import run_online_fxlms
 
         r = run_online_fxlms(model, signal, alg, **run, aux_noise=args.aux_noise,
                              sp_length=args.sp_length, sp_mu=args.sp_mu,
@@ -277,7 +281,7 @@ def cmd_nlms(args) -> int:
                   (args.spectra, lambda p: r.plot(
                       kind="spectra", band=(max(band[0] - 50, 0), band[1] + 50), save=p,
                       title=f"{model.topology}: {algorithm}, {args.signal} excitation")),
-                  (args.out, lambda p: write_timeseries(r, p)))
+                  (args.out, lambda p: write_adaptive_timeseries(r, p)))
     code = 0
     if r.worse:  # exit 3: the controller made the error sensor worse
         warnings.warn(r.worse_message(), RuntimeWarning, stacklevel=1)
@@ -301,9 +305,9 @@ def cmd_nlms(args) -> int:
             f"identified online ({args.aux_noise:g} N auxiliary noise, {args.sp_length} taps, "
             f"{args.sp_warmup:g} s before the control)" if args.secondary_path == "online"
             else f"measured ({args.secondary_path})"))
-    note = sine_phase_note(model.topology)
-    if args.signal == "sine" and r.phase == "cosine" and note:
-        print(f"  {to_flags(note, 'nlms')}")
+    phase_note = note(model.topology, "sine_phase")
+    if args.signal == "sine" and r.phase == "cosine" and phase_note:
+        print(f"  {to_flags(phase_note, 'nlms')}")
     print(f"  {r.hold_note}")
     print(f"  RMS [um] over {window[0]:g}-{window[1]:g} s; band RMS {band[0]:g}-{band[1]:g} Hz "
           f"over the last 1 s")
@@ -365,10 +369,6 @@ def cmd_runup(args) -> int:
     (broadband), the per-rpm least-squares force as feedforward (optimal) or none; order
     attenuation at the error sensors (tracked DFT, after the first second) and RMS per
     position."""
-    from ..order_analysis import write_netcdf
-    from ..order_control import OrderControlSettings, run_runup
-    from ..orders import OrderExcitation, RpmProfile, order_label
-    from ..validation import number_list
 
     check_output(args.plot, (".png", ".pdf", ".svg"), "--plot")
     check_output(args.out, (".nc",), "--out")
@@ -396,8 +396,6 @@ def cmd_runup(args) -> int:
     def plot(path):
         from matplotlib.figure import Figure
 
-        from ..order_analysis import plot_campbell, plot_force_orders, plot_order_cuts
-        from ..plots import save_atomic
 
         fig = Figure(figsize=(9, 14), layout="constrained")
         ax = fig.subplots(4, 1)

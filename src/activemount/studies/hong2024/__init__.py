@@ -34,6 +34,8 @@ from __future__ import annotations
 import tomllib
 from importlib import resources
 
+from ...extensions import register_command, register_note
+
 #: The 6-DOF model of Eq. 5-7 (with Table 1 it has a zero-stiffness mode, so it is
 #: reported in the frequency domain only).
 SIX_DOF_TOPOLOGY = "paper"
@@ -77,13 +79,9 @@ def paper_tables() -> dict:
     return _read_toml("tables.toml")
 
 
-def adaptive_algorithm(name: str, **params):
-    """An adaptive algorithm by name (``activemount.adaptive.ALGORITHMS``) with the paper's
-    reference components (:data:`REFERENCE_COMPONENTS_HZ`) for a multi-component one unless
-    ``frequencies_hz`` is given."""
-    from ...adaptive import algorithm_class
-
-    cls = algorithm_class(name)
-    if cls.needs_frequencies and params.get("frequencies_hz") is None:
-        params["frequencies_hz"] = REFERENCE_COMPONENTS_HZ
-    return cls(**params)
+register_note(TOPOLOGIES, "sine_phase", SINE_PHASE_NOTE)
+for _name, _summary in (
+        ("cases", "the paper's Cases 1-4: control force zeroing one position"),
+        ("failure", "healthy vs damaged vertical actuator (least squares)"),
+        ("reproduce", "the paper's Sections 3.1-3.2 on Table 1: tables, figures")):
+    register_command(_name, f"{__name__}.cli", _summary)

@@ -7,23 +7,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..._views import per_position_db, per_position_pct, per_position_um, plots, strings, xarray
-from ...control import FORCE_KEYS, ControlForce, zeroing_force
+from ...control.zeroing import FORCE_KEYS, ControlForce, zeroing_force
 from ...errors import ActivemountError
+from ...plotting import figures as plots
+from ...topologies import load
 from ...units import change_pct
-from ...validation import choice, positive
+from ...validation import positive
+from ...views import per_position_db, per_position_pct, per_position_um, strings, xarray
+from . import TIME_DOMAIN_TOPOLOGY
 
-#: The paper's four cases (Section 3.1): case number -> target position.
-CASES = {1: "P1", 2: "P4", 3: "P2", 4: "P5_vert"}
-CASE_LABELS = {
-    1: "source at the vertical mount",
-    2: "receiver at the vertical mount",
-    3: "source at the horizontal mount",
-    4: "receiver at the horizontal mount",
-}
-#: Names of the time-domain controls of ``activemount simulate --control``.
-CONTROLS = ("none",) + tuple(f"case{c}" for c in CASES)
-
+#: The paper's four cases (Section 3.1), as its topology files declare them (``[[cases]]``):
+#: case number -> target position, and -> description.
+_DECLARED = load(TIME_DOMAIN_TOPOLOGY).CASES
+CASES = {i: target for i, (target, _, _) in enumerate(_DECLARED, 1)}
+CASE_LABELS = {i: label for i, (_, _, label) in enumerate(_DECLARED, 1)}
 
 @dataclass
 class CaseResult:
@@ -69,7 +66,7 @@ class CaseResult:
         """RMS before/after per position (:func:`activemount.plots.rms_bars`)."""
         kw.setdefault("title", f"Case {self.case}: zero {self.control.target} with "
                                f"{self.control.actuator}")
-        return plots().rms_bars(self, ax=ax, **kw)
+        return plots.rms_bars(self, ax=ax, **kw)
 
 
 @dataclass
@@ -126,7 +123,7 @@ class CaseResults:
         panels = {f"Case {r.case}: zero {r.control.target}": {"change": r} for r in self.cases}
         kw.setdefault("title", f"{self.topology}: RMS change after control at "
                                f"{self.freq_hz:g} Hz")
-        return plots().change_bars(panels, ax=ax, **kw)
+        return plots.change_bars(panels, ax=ax, **kw)
 
 
 def run_cases(model, freq_hz: float = 400.0, force: float = 10.0, actuator: str | None = None,
@@ -145,9 +142,3 @@ def run_cases(model, freq_hz: float = 400.0, force: float = 10.0, actuator: str 
         out.append(CaseResult(case, ctl, before.outputs, before.rms[0], after.rms[0],
                               CASE_LABELS[case], force))
     return CaseResults(model.topology, freq_hz, force, out, model.kernels.DERIVATION_HASH)
-
-
-def case_target(control: str) -> str | None:
-    """Target position of a control name ``caseN`` (None for ``none``)."""
-    choice(control, "control", CONTROLS)
-    return None if control == "none" else CASES[int(control[4:])]

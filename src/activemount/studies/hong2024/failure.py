@@ -13,12 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..._views import json_float
+from ...control.least_squares import AUTHORITY_NOTE, LSControlResult, least_squares_control
 from ...errors import ActivemountError
-from ...model import Model
-from ...optimize import AUTHORITY_NOTE, LSControlResult, least_squares_control
+from ...model.core import Model
 from ...units import change_db, format_change
 from ...validation import fraction
+from ...views import json_float
 from . import HEALTHY_TOPOLOGY, VERTICAL_ACTUATOR
 from .cases import CASES
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...errors import ActivemountError
-from ...plots import _LINESTYLES, _Layout
+from ...plotting.figures import _LINESTYLES, _Layout
 
 #: (source, receiver) positions: the vertical path P1 -> P4, the horizontal P2 -> P5_vert.
 TRANSMISSIBILITY_PAIRS = (("P1", "P4"), ("P2", "P5_vert"))

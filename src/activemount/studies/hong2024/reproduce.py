@@ -5,19 +5,25 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from ..._views import json_float
+from ...adaptive.core import run_adaptive
 from ...atomic import write_text
-from ...control import FORCE_KEYS
-from ...model import Model
-from ...scenarios import run_scenario
+from ...control.zeroing import FORCE_KEYS
+from ...model.core import Model
+from ...timedomain import signals as sg
+from ...timedomain.scenarios import run_scenario
+from ...timedomain.simulate import simulate
 from ...units import change_pct
+from ...views import json_float
 from . import HEALTHY_TOPOLOGY, SIX_DOF_TOPOLOGY, TIME_DOMAIN_TOPOLOGY, paper_tables
+from .adaptive import adaptive_algorithm
 from .cases import CASE_LABELS, CASES, run_cases
+from .failure import DEFAULT_POSITIONS, failure_analysis
 
 FREQ_HZ, FORCE_N = 400.0, 10.0
 WINDOW = (4.0, 4.05)
@@ -115,8 +121,6 @@ def run(out_dir, topology: str = TIME_DOMAIN_TOPOLOGY, plots: bool = True, echo=
         before_sc.before.plot(window=WINDOW, save=out_dir / "figures" / "before.png",
                               title=f"Steady state, excitation only ({topology}) — cf. Figure 8")
     nlms_doc = _section_3_2(model, ref, names, out_dir, plots, echo)
-    from .failure import DEFAULT_POSITIONS, failure_analysis
-
     echo(f"  failure analysis: {HEALTHY_TOPOLOGY}, least squares over "
          f"{', '.join(DEFAULT_POSITIONS)}")
     failure = failure_analysis(FREQ_HZ, FORCE_N)
@@ -154,12 +158,6 @@ NLMS_SIGNALS = (("sine", "nlms"), ("am", "multi-nlms"), ("fm", "multi-nlms"))
 
 def _section_3_2(model, ref, names, out_dir, plots, echo) -> list:
     """Tables 6-9: the paper's adaptive runs with our default settings."""
-    import math
-
-    from ... import signals as sg
-    from ...adaptive import run_adaptive
-    from . import adaptive_algorithm
-
     sigs = {"sine": sg.sine(FORCE_N, FREQ_HZ, -math.pi / 2), "am": sg.am(), "fm": sg.fm()}
     out = []
     for name, algorithm in NLMS_SIGNALS:
@@ -226,9 +224,6 @@ def _nlms_md(e, names) -> str:
 
 def run_scenario_control_only(model, sc) -> np.ndarray:
     """Response to the control force alone (same discretisation) for the superposition check."""
-    from ... import signals as sg
-    from ...timesim import simulate
-
     c = sc.control
     sig = sg.sine(abs(c.force), c.freq_hz, float(np.angle(c.force)))
     with warnings.catch_warnings():

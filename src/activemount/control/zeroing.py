@@ -1,0 +1,257 @@
+"""Quantified secondary-path input (Eq. 24-32): the actuator force that zeroes one position."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import validation
+from ..errors import ActivemountError
+from ..plotting import figures as plots
+from ..views import phase_deg, strings, xarray
+
+#: |H_target,actuator| below this fraction of the actuator's largest response over the named
+#: positions and mount coordinates is "not controllable" (the force would be round-off noise).
+CONTROLLABILITY_RTOL = 1e-8
+
+
+@dataclass
+class ControlForce:
+    """Complex actuator force zeroing one position at one frequency.
+
+    The force is ``Re(force * e^{i omega t})`` for the excitation ``W cos(omega t)``.
+
+    Attributes
+    ----------
+    force : complex
+        Complex amplitude [N] (Eq. 32 evaluated with complex H).
+    amplitude_n, phase_deg : float
+        ``|force|`` [N] and ``angle(force)`` [deg] (our convention, amplitude >= 0).
+    signed_amplitude_n, paper_phase_deg : float
+        The paper's convention (Eq. 29-32): amplitude ``-|force|`` with phase
+        ``beta_mj - beta_mj.ac1`` (Eq. 30); the same force, since -|f| e^{i phi} = f.
+    """
+
+    actuator: str
+    target: str
+    freq_hz: float
+    force: complex
+    gain_excitation: complex = field(repr=False)
+    gain_actuator: complex = field(repr=False)
+
+    @property
+    def amplitude_n(self) -> float:
+        return abs(self.force)
+
+    @property
+    def phase_deg(self) -> float:
+        return phase_deg(self.force)
+
+    @property
+    def signed_amplitude_n(self) -> float:
+        return -abs(self.force)
+
+    @property
+    def paper_phase_deg(self) -> float:
+        b = np.angle(self.gain_excitation) - np.angle(self.gain_actuator)
+        return math.degrees(math.remainder(b, 2 * math.pi))
+
+    def to_dict(self) -> dict:
+        """Actuator, target, frequency [Hz], amplitude [N] and phase [deg] in both conventions
+        (the ``control_force`` entries of ``activemount cases`` / ``simulate``)."""
+        return {"actuator": self.actuator, "target": self.target, "freq_hz": self.freq_hz,
+                "amplitude_n": self.amplitude_n, "phase_deg": self.phase_deg,
+                "signed_amplitude_n": self.signed_amplitude_n,
+                "paper_phase_deg": self.paper_phase_deg}
+
+
+#: the amplitude/phase keys of :meth:`ControlForce.to_dict`, in JSON order
+FORCE_KEYS = ("amplitude_n", "phase_deg", "signed_amplitude_n", "paper_phase_deg")
+
+
+def _linear_index(model, target: str) -> int:
+    return validation.position(model, target, "target", linear=True)
+
+
+def position_gains(model, freq_hz: float, actuator: str) -> tuple[np.ndarray, np.ndarray]:
+    """Fundamental response of every position per unit excitation and per unit actuator force.
+
+    Returns
+    -------
+    g_exc, g_act : ndarray (NOUT,) complex
+        [m/N]: the paper's H'_j1 + H'_j4 d and H'_j3 for every named position j.
+    """
+    x_exc, x_act = _dof_gains(model, freq_hz, actuator)
+    L = model.L
+    return L @ x_exc, L @ x_act
+
+
+def _dof_gains(model, freq_hz: float, actuator: str) -> tuple[np.ndarray, np.ndarray]:
+    """DOF phasors per unit excitation and per unit force of ``actuator`` [m/N]."""
+    validation.actuator(model, actuator)
+    omega = 2 * math.pi * validation.positive(freq_hz, "freq_hz", "Hz")
+    return (model.dof_response(omega, force=1.0),
+            model.dof_response(omega, force=0.0, controls={actuator: 1.0}))
+
+
+def zeroing_force(model, target: str, freq_hz: float, force: float = 10.0,
+                  actuator: str | None = None) -> ControlForce:
+    """Force of ``actuator`` that zeroes ``target`` under excitation ``force`` at ``freq_hz``.
+
+    Eq. 32: f = -W (H'_j1 + H'_j4 d) / H'_j3, from the generated closed-form compliance.
+
+    Raises
+    ------
+    ActivemountError
+        If the target is not controllable from the actuator at this frequency:
+        ``|H'_j3| < CONTROLLABILITY_RTOL * max_j |H'_j3|``.
+    """
+    j = _linear_index(model, target)
+    actuator = validation.actuator(model, actuator, default_first=True)
+    x_exc, x_act = _dof_gains(model, freq_hz, actuator)
+    g_exc, g_act = model.L @ x_exc, model.L @ x_act
+    lin = [i for i, q in enumerate(model.kernels.OUTPUT_IS_QUADRATIC) if not q]
+    # what the actuator moves anywhere: named positions and mount coordinates (q' = T q)
+    scale = max(np.abs(g_act[lin]).max(), np.abs(model.T @ x_act).max())
+    if not (scale > 0 and abs(g_act[j]) >= CONTROLLABILITY_RTOL * scale):
+        raise ActivemountError(
+            f"target: {target} is not controllable from {actuator} at {freq_hz:g} Hz "
+            f"(|H| = {abs(g_act[j]):.3g} m/N < {CONTROLLABILITY_RTOL:g} x {scale:.3g} m/N); "
+            f"choose another target, actuator or frequency")
+    f = -force * g_exc[j] / g_act[j]
+    return ControlForce(actuator, target, float(freq_hz), complex(f), complex(g_exc[j]),
+                        complex(g_act[j]))
+
+
+@dataclass
+class ZeroingSweep:
+    """Eq. 32 over a frequency grid: the force of one actuator that zeroes one position at
+    each frequency, and the steady-state RMS of every position before and after.
+
+    Attributes
+    ----------
+    freq_hz : ndarray (NF,)
+        Frequencies [Hz].
+    force : ndarray (NF,) complex
+        Control force [N] (``Re(force e^{i omega t})`` for the excitation ``W cos(omega t)``);
+        NaN where the target is not controllable from the actuator.
+    rms_before, rms_after : ndarray (NF, NOUT)
+        RMS [m] without and with the control (``rms_after`` NaN where not controllable).
+    """
+
+    topology: str
+    target: str
+    actuator: str
+    freq_hz: np.ndarray
+    excitation_n: float
+    outputs: tuple
+    force: np.ndarray
+    rms_before: np.ndarray
+    rms_after: np.ndarray
+    derivation_hash: str = field(default="", repr=False)
+
+    @property
+    def controllable(self) -> np.ndarray:
+        """Whether the target is controllable at each frequency."""
+        return ~np.isnan(self.force)
+
+    def to_dict(self) -> dict:
+        """Lists over frequency: force amplitude [N] and phase [deg] (None where not
+        controllable) and, per position, the RMS before/after [µm]."""
+        ok = self.controllable
+
+        def col(v, keep=ok):
+            return [float(x) if k else None for x, k in zip(v, keep, strict=True)]
+
+        force = [complex(f) for f in self.force]  # as ControlForce.amplitude_n / phase_deg
+        return {"topology": self.topology, "target": self.target, "actuator": self.actuator,
+                "force_n": self.excitation_n, "derivation_hash": self.derivation_hash,
+                "freq_hz": [float(f) for f in self.freq_hz],
+                "control_force": {"amplitude_n": col([abs(f) for f in force]),
+                                  "phase_deg": col([phase_deg(f) for f in force])},
+                "rms_before_um": {n: [float(v) * 1e6 for v in self.rms_before[:, j]]
+                                  for j, n in enumerate(self.outputs)},
+                "rms_after_um": {n: col(self.rms_after[:, j] * 1e6)
+                                 for j, n in enumerate(self.outputs)}}
+
+    def to_xarray(self):
+        """An ``xarray.Dataset`` over dims ``freq_hz`` (x ``output``): ``force`` [N] (complex),
+        ``rms_before`` and ``rms_after`` [m]."""
+        xr = xarray()
+        dims = ("freq_hz", "output")
+        return xr.Dataset(
+            {"force": ("freq_hz", self.force, {"units": "N",
+                                               "long_name": f"{self.actuator} zeroing "
+                                                            f"{self.target}"}),
+             "rms_before": (dims, self.rms_before, {"units": "m"}),
+             "rms_after": (dims, self.rms_after, {"units": "m"})},
+            coords={"freq_hz": ("freq_hz", self.freq_hz, {"units": "Hz"}),
+                    "output": ("output", strings(self.outputs))},
+            attrs={"topology": self.topology, "target": self.target,
+                   "actuator": self.actuator, "force_n": self.excitation_n,
+                   "derivation_hash": self.derivation_hash})
+
+    def plot(self, ax=None, kind: str = "force", **kw):
+        """``kind="force"``: amplitude and phase of the force
+        (:func:`activemount.plots.control_force_sweep`); ``"response"``: RMS before/after per
+        position (:func:`activemount.plots.controlled_response_sweep`)."""
+        p = plots
+        if kind == "force":
+            return p.control_force_sweep(self, ax=ax, **kw)
+        if kind == "response":
+            return p.controlled_response_sweep(self, ax=ax, **kw)
+        raise ActivemountError(f"kind: must be force or response, got {kind!r}")
+
+
+def zeroing_sweep(model, target: str, freq_hz, force: float = 10.0,
+                  actuator: str | None = None) -> ZeroingSweep:
+    """:func:`zeroing_force` at every frequency of ``freq_hz`` [Hz] and the RMS before/after.
+
+    Frequencies at which the target is not controllable from the actuator (see
+    :func:`zeroing_force`) get NaN force and RMS after control.
+    """
+    _linear_index(model, target)
+    actuator = validation.actuator(model, actuator, default_first=True)
+    freqs = validation.frequency_grid(freq_hz)
+    before = model.frequency_response(freq=freqs, force=force).rms
+    F = np.full(freqs.size, np.nan, complex)
+    after = np.full(before.shape, np.nan)
+    for i, f in enumerate(freqs):
+        try:
+            F[i] = zeroing_force(model, target, f, force, actuator).force
+        except ActivemountError:  # not controllable at this frequency (arguments checked)
+            continue
+        after[i] = model.frequency_response(freq=[f], force=force,
+                                            controls={actuator: F[i]}).rms[0]
+    return ZeroingSweep(model.topology, target, actuator, freqs, force, model.outputs, F,
+                        before, after, model.kernels.DERIVATION_HASH)
+
+
+@dataclass(frozen=True)
+class ZeroingCase:
+    """A zeroing case a topology file declares (``[[cases]]``): the force of ``actuator``
+    ('' for the run's actuator) that zeroes ``target``."""
+
+    number: int
+    target: str
+    actuator: str
+    label: str
+
+
+def declared_cases(model) -> dict[int, ZeroingCase]:
+    """The topology's declared zeroing cases, number (1..N, file order) -> :class:`ZeroingCase`
+    (empty when it declares none)."""
+    return {i: ZeroingCase(i, *c) for i, c in enumerate(model.kernels.CASES, 1)}
+
+
+def case_of_control(model, control: str) -> ZeroingCase | None:
+    """The declared case a control name ``caseN`` names (None for ``none``): a one-line error
+    naming ``control`` and the topology's cases otherwise."""
+    cases = declared_cases(model)
+    if control != "none" and not cases:
+        raise validation.fail("control", f"{model.topology} declares no zeroing cases "
+                                         f"([[cases]] in its topology file); use none")
+    validation.choice(control, "control", ("none", *(f"case{i}" for i in cases)))
+    return None if control == "none" else cases[int(control[4:])]

@@ -1,0 +1,466 @@
+"""Runtime model: a topology's generated kernels, its parameters, responses and modes.
+
+A topology (``derivation/topologies/*.toml``) names its DOFs, inputs (excitations and
+actuators) and positions; the kernels come from ``generated/`` (rendered by
+``make derive``); nothing here imports sympy.  The shipped topologies are those of the
+study :mod:`activemount.studies.hong2024` (its module docstring draws the structure).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import cached_property
+
+import numpy as np
+
+from .. import validation
+from ..errors import ActivemountError
+from ..params import KIND_UNITS, Parameters, default_parameters
+from ..rigid_body import damped_modes, kinetic_energy_fractions, rigid_bodies
+from ..topologies import DEFAULT_TOPOLOGY, check_topology, kernels
+from ..validation import finite_result, frequency_grid, positive, suggest
+from .export import to_statespace
+from .results import FrequencyResponse, ModalResult, Mode
+
+
+class Model:
+    """A topology's generated kernels bound to a parameter set.
+
+    Parameters
+    ----------
+    topology : str or path
+        Name of a shipped topology (:func:`available_topologies`; default
+        ``DEFAULT_TOPOLOGY``) or the path of a topology ``.toml`` file, derived on first use
+        (:mod:`activemount.topology_files`).
+    params : Parameters, optional
+        Defaults to the topology's defaults (:func:`activemount.params.default_parameters`).
+
+    Examples
+    --------
+    >>> m = Model()
+    >>> fr = m.frequency_response(freq=[400.0], force=10.0)
+    >>> bool(fr.rms[0, 0] > 0)
+    True
+    """
+
+    def __init__(self, topology=DEFAULT_TOPOLOGY, params: Parameters | None = None):
+        check_topology(topology)
+        #: what was given (a name or a file path): with_params builds from it
+        self.source = topology
+        self.kernels = kernels(topology)
+        self.topology = self.kernels.TOPOLOGY
+        k = self.kernels
+        self.params = params if params is not None else self.default_parameters()
+        if tuple(self.params.names) != tuple(k.PARAM_NAMES):
+            raise ActivemountError(f"params: the parameters do not match topology {topology!r}; "
+                                   f"give those of {topology} (Model.default_parameters)")
+        _ = self._coef  # computes and validates the geometry once (finite M, C, K, Pi, ...)
+        self._check_spread()
+
+    # --- metadata -------------------------------------------------------------------------
+    @property
+    def dofs(self) -> tuple:
+        return self.kernels.DOF_NAMES
+
+    @property
+    def inputs(self) -> tuple:
+        return self.kernels.INPUT_NAMES
+
+    @property
+    def actuators(self) -> tuple:
+        k = self.kernels
+        return tuple(n for n, kind in zip(k.INPUT_NAMES, k.INPUT_KINDS, strict=True)
+                     if kind == "actuator")
+
+    @property
+    def outputs(self) -> tuple:
+        return self.kernels.OUTPUT_NAMES
+
+    @property
+    def linear_outputs(self) -> tuple:
+        """Positions linear in the DOFs (the ones a force at the fundamental can zero)."""
+        k = self.kernels
+        return tuple(n for n, q in zip(k.OUTPUT_NAMES, k.OUTPUT_IS_QUADRATIC, strict=True)
+                     if not q)
+
+    @property
+    def output_labels(self) -> dict:
+        """Position name -> display label: the kernels' ``OUTPUT_LABELS`` when generated, else
+        the labels of the study that covers the topology, else the name."""
+        k = self.kernels
+        labels = getattr(k, "OUTPUT_LABELS", None) or k.OUTPUT_NAMES
+        return dict(zip(k.OUTPUT_NAMES, labels, strict=True))
+
+    @property
+    def mount_coordinates(self) -> tuple:
+        return self.kernels.MOUNT_NAMES
+
+    def to_dict(self) -> dict:
+        """The JSON document of ``activemount info``: DOFs, inputs, positions, mount
+        coordinates, parameters (SI value, unit, kind) and the modes (:meth:`ModalResult.to_dict`)."""
+        k, params = self.kernels, self.params
+        return {"topology": self.topology, "description": k.DESCRIPTION,
+                "derivation_hash": k.DERIVATION_HASH, "dofs": list(self.dofs),
+                "inputs": [{"name": n, "kind": kind}
+                           for n, kind in zip(k.INPUT_NAMES, k.INPUT_KINDS, strict=True)],
+                "positions": list(self.outputs),
+                "mount_coordinates": list(self.mount_coordinates),
+                "parameters": {n: {"value": params[n], "unit": KIND_UNITS[params.kinds[n]],
+                                   "kind": params.kinds[n]} for n in params},
+                **self.modal.to_dict(),
+                "rigid_bodies": [b.to_dict() for b in self.rigid_bodies()]}
+
+    def rigid_bodies(self) -> list:
+        """Bodies with all six DOFs: inertia tensor, torque axis, torque roll axis
+        (:func:`activemount.rigid_body.rigid_bodies`)."""
+        return rigid_bodies(self)
+
+    def default_parameters(self) -> Parameters:
+        """The topology's default parameters in SI (:func:`activemount.params.default_parameters`)."""
+        return default_parameters(self.kernels)
+
+    def with_params(self, params: Parameters | None = None, **overrides) -> Model:
+        """A model of the same topology with other parameters (values SI or unit strings)."""
+        p = params if params is not None else self.params
+        return Model(self.source, p.replace(overrides) if overrides else p)
+
+    def _check_spread(self) -> None:
+        """Masses (or inertias) more than 1e12 apart are refused, any group more than 1e6
+        apart warns: double precision cannot resolve them in one matrix.  A parameter that
+        overflows the equations of motion (M^-1 K, M^-1 C) is refused, named."""
+        import warnings
+
+        p = self.params
+        spread = validation.parameter_spread(p.names, [p.kinds[n] for n in p.names],
+                                             [p[n] for n in p.names])
+        notes = []
+        for ratio, name, other, group in spread:
+            unit = KIND_UNITS[p.kinds[name]]
+            times = f"{ratio:.2g} times" if math.isfinite(ratio) else "more than 1e308 times"
+            what = (f"{p[name]:g} {unit} is {times} "
+                    f"{'smaller' if abs(p[name]) < abs(p[other]) else 'larger'} than {other} "
+                    f"= {p[other]:g} {unit}")
+            if group in validation.SPREAD_REFUSED and ratio > validation.SPREAD_MAX:
+                raise validation.fail(name, f"{what}: {group} values this far apart (> "
+                                            f"{validation.SPREAD_MAX:g}) cannot be resolved "
+                                            f"in double precision; give a realistic {name}")
+            notes.append(f"{name}: {what}; results with {group} values this far apart (> "
+                         f"{validation.SPREAD_WARN:g}) lose accuracy (modes at extreme "
+                         f"frequencies); check {name}")
+        with np.errstate(all="ignore"):
+            try:
+                ok = np.all(np.isfinite(np.linalg.solve(self.M, np.hstack([self.K, self.C]))))
+            except np.linalg.LinAlgError:
+                ok = False
+        if not ok:
+            name = spread[0][1] if spread else max(p.names, key=lambda n: abs(p[n]))
+            raise validation.fail(name, f"{p[name]:g} {KIND_UNITS[p.kinds[name]]} overflows "
+                                        f"the equations of motion (M^-1 K, M^-1 C are not "
+                                        f"finite); give a realistic {name}")
+        for note in notes:
+            warnings.warn(note, RuntimeWarning, stacklevel=3)
+
+    # --- matrices -------------------------------------------------------------------------
+    @cached_property
+    def _coef(self) -> np.ndarray:
+        c = self.kernels.coefficient_vector(self.params.array())
+        if not np.all(np.isfinite(c)):
+            k = self.kernels
+            lengths = [n for n, kind in zip(k.PARAM_NAMES, k.PARAM_KINDS, strict=True)
+                       if kind == "length"]
+            raise ActivemountError(
+                "parameters: the geometry is degenerate (a position formula or the mount-"
+                "coordinate transform Pi divides by zero); check the lengths "
+                f"{', '.join(lengths)} (a divisor such as a distance between two points "
+                f"must not be 0)")
+        return c
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        """Flat coefficient vector the generated kernels take (M, C, K, B, L, Q, T, Pi at the
+        kernels' ``OFF_*`` offsets), a copy."""
+        return self._coef.copy()
+
+    def _block(self, off: int, rows: int, cols: int) -> np.ndarray:
+        return self._coef[off:off + rows * cols].reshape(rows, cols).copy()
+
+    @property
+    def M(self) -> np.ndarray:
+        """Mass matrix [kg, kg m^2] in CG coordinates."""
+        n = self.kernels.NDOF
+        return self._block(self.kernels.OFF_M, n, n)
+
+    @property
+    def C(self) -> np.ndarray:
+        """Damping matrix [N s/m, ...]."""
+        n = self.kernels.NDOF
+        return self._block(self.kernels.OFF_C, n, n)
+
+    @property
+    def K(self) -> np.ndarray:
+        """Stiffness matrix [N/m, ...]."""
+        n = self.kernels.NDOF
+        return self._block(self.kernels.OFF_K, n, n)
+
+    @property
+    def B(self) -> np.ndarray:
+        """Generalised force per unit input, (NDOF, NINPUT) (Eq. 6-7 as columns)."""
+        return self._block(self.kernels.OFF_B, self.kernels.NDOF, self.kernels.NINPUT)
+
+    @property
+    def L(self) -> np.ndarray:
+        """Linear part of each named output, (NOUT, NDOF)."""
+        return self._block(self.kernels.OFF_L, self.kernels.NOUTPUT, self.kernels.NDOF)
+
+    @property
+    def Q(self) -> np.ndarray:
+        """Quadratic part of each named output, (NOUT, NDOF, NDOF), symmetric."""
+        k = self.kernels
+        return self._coef[k.OFF_Q:k.OFF_Q + k.NOUTPUT * k.NDOF * k.NDOF].reshape(
+            k.NOUTPUT, k.NDOF, k.NDOF).copy()
+
+    @property
+    def T(self) -> np.ndarray:
+        """Mount-coordinate transform q' = T q."""
+        n = self.kernels.NDOF
+        return self._block(self.kernels.OFF_T, n, n)
+
+    @property
+    def Pi(self) -> np.ndarray:
+        """Inverse transform q = Pi q' (Eq. 9)."""
+        n = self.kernels.NDOF
+        return self._block(self.kernels.OFF_PI, n, n)
+
+    def dynamic_stiffness(self, omega: float) -> np.ndarray:
+        """kappa(omega) = -omega^2 M + i omega C + K (omega in rad/s)."""
+        out = np.empty((self.kernels.NDOF, self.kernels.NDOF), dtype=np.complex128)
+        self.kernels.dynamic_stiffness(float(omega), self.params.array(), out)
+        return out
+
+    def compliance(self, omega: float) -> np.ndarray:
+        """H' (NDOF x NCOLUMN): mount coordinate j, CG equation ``force_columns[k]`` (Eq. 22)."""
+        k = self.kernels
+        out = np.empty((k.NDOF, k.NCOLUMN), dtype=np.complex128)
+        k.compliance(_check_omega(omega), self.params.array(), out)
+        return out
+
+    @property
+    def force_columns(self) -> tuple:
+        """CG equations (by DOF name) whose compliance columns the kernels compute."""
+        return tuple(self.dofs[i] for i in self.kernels.FORCE_COLUMNS)
+
+    # --- responses ------------------------------------------------------------------------
+    def input_vector(self, force: float = 10.0, controls: dict | None = None) -> np.ndarray:
+        """Complex input amplitudes: every excitation ``force`` [N], actuators from ``controls``."""
+        k = self.kernels
+        u = np.zeros(k.NINPUT, dtype=np.complex128)
+        for i, kind in enumerate(k.INPUT_KINDS):
+            if kind == "excitation":
+                u[i] = force
+        for name, value in (controls or {}).items():
+            if name not in k.INPUT_NAMES:
+                raise ActivemountError(f"controls: unknown input {name!r}"
+                                       f"{suggest(name, k.INPUT_NAMES)}; inputs: "
+                                       f"{', '.join(k.INPUT_NAMES)}")
+            u[k.INPUT_NAMES.index(name)] = value
+        return u
+
+    def frequency_response(self, freq=None, *, omega=None, force: float = 10.0,
+                           controls: dict | None = None) -> FrequencyResponse:
+        """Steady-state response of every named position.
+
+        Parameters
+        ----------
+        freq : array_like, optional
+            Frequencies [Hz] (give this or ``omega``).
+        omega : array_like, optional
+            Frequencies [rad/s].
+        force : float
+            Excitation amplitude W [N].
+        controls : dict, optional
+            Actuator name -> complex force amplitude [N].
+        """
+        w = _omega_grid(freq, omega)
+        k = self.kernels
+        if not np.isfinite(force):
+            raise ActivemountError(f"force: must be finite, got {force!r}; give the "
+                                   f"excitation amplitude in N")
+        u = self.input_vector(force, controls)
+        y1 = np.empty((w.size, k.NOUTPUT), dtype=np.complex128)
+        y0 = np.empty((w.size, k.NOUTPUT))
+        y2 = np.empty((w.size, k.NOUTPUT), dtype=np.complex128)
+        k.response_grid(w, self.params.array(), self._coef, u, y1, y0, y2)
+        _check_finite(y1, y0, y2)
+        self._warn_near_singular(w)
+        return FrequencyResponse(self.topology, w, k.OUTPUT_NAMES, y1, y0, y2,
+                                 dict(zip(k.INPUT_NAMES, u, strict=True)),
+                                 k.OUTPUT_IS_QUADRATIC, _requested_hz(freq), force,
+                                 k.DERIVATION_HASH)
+
+    def dynamic_stiffness_condition(self, omega) -> np.ndarray:
+        """Condition number of ``Z = K - omega^2 M + i omega C`` per frequency [rad/s], with
+        Z's rows and columns scaled to a unit diagonal (units and scale drop out): about
+        1e16 at an undamped resonance, where the response is round-off."""
+        w = np.atleast_1d(np.asarray(omega, dtype=float))[:, None, None]
+        Z = self.K[None] - w**2 * self.M[None] + 1j * w * self.C[None]
+        d = np.sqrt(np.abs(np.einsum("fii->fi", Z)))
+        d[d == 0] = 1.0
+        with np.errstate(all="ignore"):
+            return np.linalg.cond(Z / d[:, :, None] / d[:, None, :])
+
+    def _warn_near_singular(self, w: np.ndarray) -> None:
+        """One warning when the response is solved at a near-singular frequency, naming the
+        mode and the parameter to change."""
+        import warnings
+
+        cond = self.dynamic_stiffness_condition(w)
+        bad = ~(cond <= NEAR_SINGULAR_COND)
+        if not bad.any():
+            return
+        i = int(np.argmax(np.where(bad, np.nan_to_num(cond, nan=np.inf), 0.0)))
+        f = float(w[i] / (2 * np.pi))
+        modes = self.modal.modes
+        r = int(np.argmin([abs(m.freq_hz - f) for m in modes]))
+        m = modes[r]
+        k = self.kernels
+        if m.zero_stiffness:
+            cause = f"mode {r + 1} has zero stiffness"
+            fix = (f"a non-zero {' or '.join(self.modal.remedies)} removes it"
+                   if self.modal.remedies else "give the structure a spring on that mode")
+        elif not m.damping_ratio > NEAR_SINGULAR_ZETA:
+            undamped = [n for n, kind in zip(k.PARAM_NAMES, k.PARAM_KINDS, strict=True)
+                        if kind == "damping" and self.params[n] == 0]
+            cause = (f"an undamped resonance of mode {r + 1} ({m.freq_hz:.6g} Hz, zeta "
+                     f"{m.damping_ratio:.2g})")
+            fix = (f"give damping (a non-zero {', '.join(undamped[:3])}) or move `freq` off "
+                   f"{m.freq_hz:.6g} Hz" if undamped else f"move `freq` off {m.freq_hz:.6g} Hz")
+        else:
+            cause = "the parameters make the system nearly singular"
+            fix = "check them and the modes (`Model.modes()`)"
+        c = f"{cond[i]:.2g}" if np.isfinite(cond[i]) else "infinite"
+        warnings.warn(f"freq: at {f:.6g} Hz the dynamic stiffness K - w^2 M + i w C is "
+                      f"near-singular (condition number {c}): {cause}, so the response is "
+                      f"not reliable; {fix}", RuntimeWarning, stacklevel=3)
+
+    def dof_response(self, omega: float, force: float = 10.0, controls=None) -> np.ndarray:
+        """DOF phasors (CG coordinates) at one frequency [rad/s]."""
+        out = self.kernels.dof_phasors(_check_omega(omega), self.params.array(), self._coef,
+                                       self.input_vector(force, controls))
+        _check_finite(out)
+        return out
+
+    # --- modes ----------------------------------------------------------------------------
+    @cached_property
+    def modal(self) -> ModalResult:
+        """:meth:`modes` with the default tolerance, computed once per model."""
+        return self.modes()
+
+    def modes(self, zero_tol: float = 1e-9) -> ModalResult:
+        """Modal analysis: undamped modes of (K, M), modal damping estimates, damped poles.
+
+        Zero-stiffness modes are flagged and, where setting one zero-valued stiffness
+        parameter removes them, that parameter is named in ``remedies``.  A mode is
+        zero-stiffness when no spring acts on its shape: its modal stiffness ``phi' K phi`` is
+        below ``zero_tol`` times ``||K||_2 phi' phi`` (see :func:`_zero_stiffness`), whatever
+        the masses (a 1e9 kg mass makes a mode slow, not stiffness-free).
+        """
+        M, C, K = self.M, self.C, self.K
+        lam, phi, zeros = _zero_stiffness(K, M, zero_tol)
+        modes = []
+        for r in range(lam.size):
+            v = phi[:, r]
+            v = v / v[np.argmax(np.abs(v))]
+            zero = bool(zeros[r])
+            wn = 0.0 if zero else np.sqrt(max(lam[r], 0.0))
+            zeta = (v @ C @ v) / (2 * wn * (v @ M @ v)) if not zero else float("nan")
+            modes.append(Mode(float(wn / (2 * np.pi)), float(zeta), v, bool(zero)))
+        shapes = np.array([m.shape for m in modes])
+        _, fd, zd = damped_modes(M, C, K, shapes)
+        ke = kinetic_energy_fractions(M, shapes)
+        modes = [dataclasses.replace(m, damped_freq_hz=float(fd[r]),
+                                     pole_damping_ratio=np.nan if m.zero_stiffness
+                                     else float(zd[r]),
+                                     kinetic_energy_fraction=ke[r])
+                 for r, m in enumerate(modes)]
+        n = M.shape[0]
+        A = np.block([[np.zeros((n, n)), np.eye(n)],
+                      [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+        poles = np.linalg.eigvals(A)
+        poles = poles[np.argsort(np.abs(poles))]
+        remedies = []
+        if any(m.zero_stiffness for m in modes):
+            remedies = self._zero_mode_remedies(zero_tol)
+        return ModalResult(self.dofs, modes, poles, remedies)
+
+    def _zero_mode_remedies(self, zero_tol: float) -> list:
+        k = self.kernels
+        stiff = [n for n, kind in zip(k.PARAM_NAMES, k.PARAM_KINDS, strict=True)
+                 if kind == "stiffness"]
+        nonzero = [self.params[n] for n in stiff if self.params[n] > 0]
+        trial = float(np.median(nonzero)) if nonzero else 1.0
+        out = []
+        for name in stiff:
+            if self.params[name] != 0:
+                continue
+            other = self.with_params(**{name: trial})
+            if not _zero_stiffness(other.K, other.M, zero_tol)[2].any():
+                out.append(name)
+        return out
+
+    # --- export ---------------------------------------------------------------------------
+    def to_statespace(self, kind: str = "control"):
+        """The state space x = [q, q_dot] with named signals: a python-control
+        ``StateSpace`` (``kind="control"``) or a ``NamedStateSpace`` around a
+        ``scipy.signal.StateSpace`` (``kind="scipy"``); see :mod:`activemount.export`
+        (quadratic outputs warn: their C row is the linear part only)."""
+        return to_statespace(self, kind)
+
+
+#: scaled condition number of the dynamic stiffness above which a response warns (it keeps
+#: fewer than ~6 significant digits), and the modal damping below which the mode is called
+#: undamped in that warning
+NEAR_SINGULAR_COND = 1e10
+NEAR_SINGULAR_ZETA = 1e-3
+
+
+def _zero_stiffness(K: np.ndarray, M: np.ndarray, zero_tol: float):
+    """``(lam, phi, zero)``: eigenpairs of ``K phi = lam M phi`` (``phi' M phi = 1``) and which
+    modes no spring acts on, ``phi' K phi = lam <= zero_tol ||K||_2 phi' phi``.
+
+    The test compares each mode's stiffness with the stiffness scale itself, so it does not
+    depend on the masses (comparing eigenvalues with the largest one labels the slow mode of
+    a heavy mass as stiffness-free).
+    """
+    import scipy.linalg as sla
+
+    try:
+        lam, phi = sla.eigh(K, M)
+    except (np.linalg.LinAlgError, ValueError):
+        raise ActivemountError("parameters: the mass matrix is not positive definite (or the "
+                               "matrices are not finite); check the masses and inertias in "
+                               "`Model.params`") from None
+    scale = np.linalg.norm(K, 2) * np.einsum("ir,ir->r", phi, phi)
+    return lam, phi, lam <= zero_tol * scale
+
+
+def _check_finite(*arrays) -> None:
+    """A response must be finite: an overflow is an error, never a number that is printed."""
+    finite_result(*arrays)
+
+
+def _check_omega(omega) -> float:
+    return positive(omega, "omega", "rad/s")
+
+
+def _requested_hz(freq) -> np.ndarray | None:
+    """The frequencies [Hz] as given (validated by :func:`_omega_grid`), or None."""
+    return None if freq is None else np.atleast_1d(np.asarray(freq, dtype=float)).copy()
+
+
+def _omega_grid(freq, omega) -> np.ndarray:
+    if (freq is None) == (omega is None):
+        raise ActivemountError("freq: give exactly one of `freq` [Hz] or `omega` [rad/s]")
+    if freq is not None:
+        return np.ascontiguousarray(2 * np.pi * frequency_grid(freq, "freq"))
+    return frequency_grid(omega, "omega", "rad/s")

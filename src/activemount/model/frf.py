@@ -1,0 +1,371 @@
+"""Frequency-response functions (FRFs) of one input to named outputs, as an engineer reads them.
+
+``frequency_response_function(model, input, outputs, freq_hz, quantity)`` drives one input
+(the excitation ``W`` or an actuator) with a unit-amplitude harmonic force ``cos(omega t)``,
+every other input zero, and returns an :class:`FRF`: per output the complex ratio
+
+============================  ==================================  ==============
+quantity                      value                               unit
+============================  ==================================  ==============
+``receptance``                H = y / F                           m/N
+``mobility``                  i omega H (velocity / force)        m/s/N
+``accelerance``               -omega^2 H (acceleration / force)   m/s^2/N
+``dynamic-stiffness``         1 / H (force / displacement)        N/m
+``transmissibility``          H_out / H_reference                 m/m (-)
+============================  ==================================  ==============
+
+with its magnitude and its phase [deg] relative to the input's ``cos(omega t)``, unwrapped
+along frequency (continuous; it starts at the principal value of the first frequency).
+
+Quadratic outputs (the horizontal trends P3 and P5_horiz, Eq. 15 and 17) are *not* linear
+in the force: their mean and second harmonic grow with the square of the amplitude, so they
+have no FRF.  They are refused with a one-line error naming them (their fundamental is just
+their linear part: P3 = l_s3/l_s2 x P2, P5_horiz has none; ``activemount response`` reports
+their mean and 2f content).  The values come from the model's generated
+``frequency_response`` kernel (:meth:`Model.frequency_response`); nothing is re-derived here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import validation
+from ..atomic import atomic_path
+from ..errors import ActivemountError
+from ..plotting.bode import bode_plot
+from ..ranges import parse_range
+from ..units import db20
+from ..validation import suggest
+
+QUANTITIES = ("receptance", "mobility", "accelerance", "dynamic-stiffness", "transmissibility")
+UNITS = {"receptance": "m/N", "mobility": "m/s/N", "accelerance": "m/s^2/N",
+         "dynamic-stiffness": "N/m", "transmissibility": "m/m"}
+LONG_NAMES = {"receptance": "receptance (displacement / force)",
+              "mobility": "mobility (velocity / force)",
+              "accelerance": "accelerance (acceleration / force)",
+              "dynamic-stiffness": "dynamic stiffness (force / displacement)",
+              "transmissibility": "transmissibility (output / reference displacement)"}
+#: the phase a quantity adds to the receptance's (dynamic stiffness negates it instead)
+PHASE_OFFSET_DEG = {"receptance": 0.0, "mobility": 90.0, "accelerance": 180.0,
+                    "dynamic-stiffness": 0.0, "transmissibility": 0.0}
+#: largest frequency grid accepted (NW x NOUT complex values held in memory several times)
+MAX_POINTS = 1_000_000
+
+
+@dataclass
+class FRF:
+    """Frequency-response function of one input to several outputs.
+
+    Attributes
+    ----------
+    topology, input : str
+        Model and the driven input (unit amplitude, every other input zero).
+    input_kind : str
+        ``"excitation"`` or ``"actuator"`` (an actuator's FRF is a secondary path).
+    quantity, unit : str
+        One of :data:`QUANTITIES` and its unit.
+    freq_hz : ndarray (NW,)
+        Frequencies [Hz], strictly increasing.
+    outputs : tuple of str
+    values : ndarray (NW, NOUT) complex
+        The FRF, phase relative to the input's cos(omega t).
+    reference : str or None
+        The reference output of a transmissibility.
+    modes : tuple of (int, float, float)
+        (mode number as in ``activemount info``, undamped natural frequency [Hz], modal
+        damping ratio) of the model, for marking on plots.
+    """
+
+    topology: str
+    input: str
+    input_kind: str
+    quantity: str
+    unit: str
+    freq_hz: np.ndarray
+    outputs: tuple
+    values: np.ndarray = field(repr=False)
+    reference: str | None = None
+    modes: tuple = ()
+    derivation_hash: str = ""
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """The complex FRF of one output over frequency."""
+        if name not in self.outputs:
+            raise ActivemountError(f"output {name!r} is not in this FRF{suggest(name, self.outputs)}"
+                                   f"; it has {', '.join(self.outputs)}")
+        return self.values[:, self.outputs.index(name)]
+
+    @property
+    def omega(self) -> np.ndarray:
+        return 2 * np.pi * self.freq_hz
+
+    @property
+    def magnitude(self) -> np.ndarray:
+        """|FRF| in :attr:`unit`, (NW, NOUT)."""
+        return np.abs(self.values)
+
+    @property
+    def phase_deg(self) -> np.ndarray:
+        """Phase [deg] relative to the input's cos(omega t), unwrapped along frequency."""
+        return np.degrees(np.unwrap(np.angle(self.values), axis=0))
+
+    def magnitude_db(self) -> np.ndarray:
+        """20 log10(|FRF| / 1 unit) [dB re 1 :attr:`unit`]."""
+        return db20(self.magnitude)
+
+    @property
+    def label(self) -> str:
+        """E.g. ``"receptance of f_ac1 (actuator)"``, with ``", reference P1"`` for a
+        transmissibility."""
+        ref = f", reference {self.reference}" if self.reference else ""
+        return f"{self.quantity} of {self.input} ({self.input_kind}){ref}"
+
+    def to_dict(self) -> dict:
+        """The JSON document of ``activemount frf --json``.
+
+        ``{"topology", "input", "quantity", "unit", "freq_hz": [...], "responses": {OUTPUT:
+        {"magnitude": [...], "phase_deg": [...]}}}`` plus ``"reference"`` for a
+        transmissibility.  Magnitudes are in ``unit`` (linear, never dB).
+        """
+        mag, ph = self.magnitude, self.phase_deg
+        doc = {"topology": self.topology, "input": self.input, "quantity": self.quantity,
+               "unit": self.unit, "freq_hz": self.freq_hz.tolist(),
+               "responses": {n: {"magnitude": mag[:, j].tolist(), "phase_deg": ph[:, j].tolist()}
+                             for j, n in enumerate(self.outputs)}}
+        if self.reference is not None:
+            doc["reference"] = self.reference
+        return doc
+
+    def to_xarray(self):
+        """An xarray Dataset: ``magnitude``, ``phase_deg``, ``real``, ``imag`` over
+        (``freq``, ``output``), with ``long_name``/``units`` attributes."""
+        import xarray as xr
+
+        dims = ("freq", "output")
+        long = LONG_NAMES[self.quantity]
+        ds = xr.Dataset(
+            {"magnitude": (dims, self.magnitude, {"long_name": f"{long}, magnitude",
+                                                  "units": self.unit}),
+             "phase_deg": (dims, self.phase_deg,
+                           {"long_name": f"{long}, phase (unwrapped, relative to the input's "
+                                         f"cos(wt))", "units": "deg"}),
+             "real": (dims, self.values.real, {"long_name": f"{long}, real part",
+                                               "units": self.unit}),
+             "imag": (dims, self.values.imag, {"long_name": f"{long}, imaginary part",
+                                               "units": self.unit})},
+            coords={"freq": ("freq", self.freq_hz, {"long_name": "frequency", "units": "Hz"}),
+                    "output": ("output", list(self.outputs), {"long_name": "output position"})})
+        ds.attrs.update({"title": f"activemount FRF of {self.topology}: {self.label}",
+                         "topology": self.topology, "input": self.input,
+                         "input_kind": self.input_kind, "quantity": self.quantity,
+                         "unit": self.unit, "reference": self.reference or "",
+                         "derivation_hash": self.derivation_hash})
+        return ds
+
+    def plot(self, ax=None, db: bool = False, **kwargs):
+        """A Bode plot (see :func:`activemount.bode.bode_plot`); returns a ``BodePlot``."""
+        return bode_plot(self, ax=ax, db=db, **kwargs)
+
+    def save(self, path) -> None:
+        """Write ``.csv`` (freq_hz, then magnitude and phase per output) or ``.nc`` (the
+        :meth:`to_xarray` dataset), atomically."""
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if suffix not in (".csv", ".nc"):
+            raise ActivemountError(f"path: {path.name!r} must end in .csv or .nc")
+        with atomic_path(path) as tmp:
+            if suffix == ".nc":
+                self.to_xarray().to_netcdf(tmp, engine="scipy")
+                return
+            mag, ph = self.magnitude, self.phase_deg
+            head = ["freq_hz"] + [c for n in self.outputs
+                                  for c in (f"{n}_magnitude [{self.unit}]", f"{n}_phase_deg")]
+            cols = [self.freq_hz] + [c for j in range(len(self.outputs))
+                                     for c in (mag[:, j], ph[:, j])]
+            table = np.column_stack(cols)
+            with open(tmp, "w", encoding="utf-8", newline="") as fh:
+                fh.write(",".join(head) + "\n")
+                np.savetxt(fh, table, delimiter=",", fmt="%.17g")
+
+
+def frequency_response_function(model, input: str | None = None, outputs=None, freq_hz=None,
+                                quantity: str = "receptance", reference: str | None = None
+                                ) -> FRF:
+    """The FRF of one input of ``model`` to named outputs.
+
+    Parameters
+    ----------
+    model : Model
+    input : str, optional
+        An input of ``model`` (``model.inputs``: an excitation or an actuator), driven with
+        1 N cos(omega t), every other input zero.  Default: the topology's first input
+        (``model.inputs[0]``, its excitation).
+    outputs : sequence of str or str, optional
+        Linear output positions (comma-separated string accepted).  Default: every linear
+        output (for a transmissibility, every linear output but the reference).
+    freq_hz : array_like or str
+        Frequencies [Hz], finite, > 0, strictly increasing; or ``"START:STOP:N[:log]"``.
+    quantity : str
+        One of :data:`QUANTITIES`.
+    reference : str, optional
+        The reference output of a transmissibility (required for it, refused otherwise).
+
+    Raises
+    ------
+    ActivemountError
+        Unknown input/output/quantity (with the closest name suggested), a quadratic output,
+        a malformed grid, a reference missing or out of place, or a zero response that a
+        dynamic stiffness or transmissibility would divide by.
+    """
+    k = model.kernels
+    validation.choice(quantity, "quantity", QUANTITIES)
+    if input is None:
+        input = k.INPUT_NAMES[0]
+    if input not in k.INPUT_NAMES:
+        raise ActivemountError(f"input: unknown input {input!r}{suggest(input, k.INPUT_NAMES)};"
+                               f" {model.topology} has {_kinds(k)}")
+    linear = model.linear_outputs
+    if quantity == "transmissibility":
+        if reference is None:
+            raise ActivemountError(f"reference: a transmissibility needs a reference output, "
+                                   f"e.g. `reference` {linear[0]} (one of {', '.join(linear)})")
+        _check_outputs(model, [reference], "reference")
+    elif reference is not None:
+        raise ActivemountError(f"reference: only a transmissibility has a reference output, "
+                               f"not a {quantity}; drop `reference` or use `quantity` "
+                               f"transmissibility")
+    outputs = _check_outputs(model, outputs, "outputs", allow_empty=True)
+    if not outputs:
+        outputs = tuple(n for n in linear if n != reference)
+    f = _freq_grid(freq_hz)
+
+    fr = model.frequency_response(freq=f, force=0.0, controls={input: 1.0})
+    cols = [fr.outputs.index(n) for n in outputs]
+    h = fr.y1[:, cols]
+    w = fr.omega[:, None]
+    if quantity == "receptance":
+        values = h.copy()
+    elif quantity == "mobility":
+        values = 1j * w * h
+    elif quantity == "accelerance":
+        values = -(w**2) * h
+    elif quantity == "dynamic-stiffness":
+        _nonzero(h, outputs, f, "quantity", "a dynamic stiffness")
+        values = 1.0 / h
+    else:
+        ref = fr.y1[:, fr.outputs.index(reference)]
+        _nonzero(ref[:, None], (reference,), f, "reference", "the transmissibility")
+        values = h / ref[:, None]
+    if not np.all(np.isfinite(values)):
+        raise ActivemountError("freq_hz: the FRF is not finite (floating-point overflow); use "
+                               "a smaller frequency range")
+    _warn_coarse(values, outputs, f)
+    modal = model.modal
+    modes = tuple((i, float(m.freq_hz), float(m.damping_ratio))
+                  for i, m in enumerate(modal.modes, 1))
+    kind = k.INPUT_KINDS[k.INPUT_NAMES.index(input)]
+    return FRF(model.topology, input, kind, quantity, UNITS[quantity], f, outputs,
+               np.ascontiguousarray(values), reference, modes, k.DERIVATION_HASH)
+
+
+def _kinds(k) -> str:
+    return ", ".join(f"{n} ({kind})" for n, kind in zip(k.INPUT_NAMES, k.INPUT_KINDS, strict=True))
+
+
+#: why a quadratic output has no FRF (in its error message)
+NO_FRF_NOTE = ("(the mean and 2f part grow with the square of the force), so no FRF exists "
+               "(`Model.frequency_response` gives them)")
+
+
+def _check_outputs(model, names, arg: str, allow_empty: bool = False) -> tuple:
+    return validation.positions(model, names, arg, linear=True, allow_empty=allow_empty,
+                                noun="output", note=NO_FRF_NOTE)
+
+
+def _nonzero(h, names, f, arg: str, what: str) -> None:
+    zero = np.abs(h) == 0
+    if np.any(zero):
+        j = int(np.nonzero(zero.any(axis=0))[0][0])
+        at = f[zero[:, j]][0]
+        raise ActivemountError(f"{arg}: the response of {names[j]} is exactly 0 at {at:g} Hz, "
+                               f"which {what} would divide by; choose another output")
+
+
+#: a phase step between neighbouring frequencies above this [deg] may be unwrapped wrongly
+COARSE_PHASE_STEP_DEG = 90.0
+
+
+def _warn_coarse(values, outputs, f) -> None:
+    """Warn when the grid is too coarse to unwrap the phase with confidence (np.unwrap
+    assumes the true change between neighbours is below 180 deg)."""
+    import warnings
+
+    if f.size < 2:
+        return
+    step = np.abs(np.diff(np.unwrap(np.angle(values), axis=0), axis=0))
+    i, j = np.unravel_index(int(np.argmax(step)), step.shape)
+    if np.degrees(step[i, j]) > COARSE_PHASE_STEP_DEG:
+        warnings.warn(f"freq_hz: the phase of {outputs[j]} changes by "
+                      f"{np.degrees(step[i, j]):.0f} deg between {f[i]:g} and {f[i + 1]:g} Hz; "
+                      f"the grid may be too coarse to unwrap the phase, use more points",
+                      UserWarning, stacklevel=3)
+
+
+def _freq_grid(freq_hz) -> np.ndarray:
+    if freq_hz is None:
+        raise ActivemountError("freq_hz: give the frequencies, START:STOP:N[:log] [Hz]")
+    if isinstance(freq_hz, str):
+        r = parse_range(freq_hz, "freq_hz")
+        _max_points(r.n)
+        freq_hz = r.values()
+    f = validation.frequency_grid(freq_hz, "freq_hz")
+    _max_points(f.size)
+    if f.size > 1 and not np.all(np.diff(f) > 0):
+        raise ActivemountError("freq_hz: frequencies must be strictly increasing (an FRF's "
+                               "phase is unwrapped along them)")
+    return f
+
+
+def _max_points(n) -> None:
+    if n is not None and n > MAX_POINTS:
+        raise ActivemountError(f"freq_hz: {n} points is more than {MAX_POINTS:,}; use a "
+                               f"coarser grid or several runs")
+
+
+def nlms_phase_band(quantity: str) -> list[tuple[float, float]] | None:
+    """Where plain NLMS converges, in this quantity's phase, as offsets from 180 + 360 k.
+
+    Plain NLMS (Eq. 39 as printed) assumes the secondary path (actuator -> error sensor
+    displacement) inverts the sign: it converges where the receptance's phase is within
+    +-90 deg of 180 deg (mod 360).  Returns ``[(offset_lo, offset_hi)]`` in degrees to add
+    to ``180 + 360 k``, or ``None`` for a transmissibility (not a secondary path).
+    """
+    if quantity == "transmissibility":
+        return None
+    off = PHASE_OFFSET_DEG[quantity]
+    return [(off - 90.0, off + 90.0)]
+
+
+def format_table(frf: FRF, db: bool = False) -> str:
+    """The text table of ``activemount frf``: one row per frequency, magnitude and phase per
+    output, in columns that never run together."""
+    mag = frf.magnitude_db() if db else frf.magnitude
+    ph = frf.phase_deg
+    munit = f"dB re 1 {frf.unit}" if db else frf.unit
+    w = max(14, *(len(n) + 9 for n in frf.outputs))
+    lines = [f"{'freq [Hz]':>12}" + "".join(f"  {n + ' |H|':>{w}}  {n + ' phase':>{w}}"
+                                             for n in frf.outputs),
+             f"{'':>12}" + "".join(f"  {'[' + munit + ']':>{w}}  {'[deg]':>{w}}"
+                                   for _ in frf.outputs)]
+    for i, f in enumerate(frf.freq_hz):
+        cells = []
+        for j in range(len(frf.outputs)):
+            m = mag[i, j]
+            cm = (f"{m:.3f}" if math.isfinite(m) else str(m)) if db else f"{m:.5e}"
+            cells.append(f"  {cm:>{w}}  {ph[i, j]:>{w}.2f}")
+        lines.append(f"{f:>12.6g}" + "".join(cells))
+    return "\n".join(lines)

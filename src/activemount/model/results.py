@@ -1,0 +1,253 @@
+"""Results of a model in the frequency domain: steady-state responses and modes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ActivemountError
+from ..plotting import figures as plots
+from ..validation import suggest
+from ..views import json_float, pandas, phase_deg, strings, xarray
+
+
+def rms_of_harmonics(y0, y1, y2) -> np.ndarray:
+    """``sqrt(y0^2 + |y1|^2/2 + |y2|^2/2)``, also where the squares would under- or overflow
+    (amplitudes below 1e-154 m or above 1e154 m): those entries are scaled by their largest
+    term first, so the RMS of a finite response is finite and never a spurious 0."""
+    a0, a1, a2 = np.abs(y0), np.abs(y1), np.abs(y2)
+    with np.errstate(over="ignore", under="ignore"):
+        out = np.sqrt(a0**2 + 0.5 * a1**2 + 0.5 * a2**2)
+    top = np.maximum(np.maximum(a0, a1), a2)
+    redo = (top > 0) & ((out == 0) | ~np.isfinite(out) | (out < 1e-150) | (out > 1e150))
+    if np.any(redo):
+        s = np.where(redo, top, 1.0)
+        scaled = s * np.sqrt((a0 / s) ** 2 + 0.5 * (a1 / s) ** 2 + 0.5 * (a2 / s) ** 2)
+        out = np.where(redo, scaled, out)
+    return out
+
+
+@dataclass
+class FrequencyResponse:
+    """Steady-state response of the named positions to harmonic inputs.
+
+    Every output is ``y(t) = y0 + Re(y1 e^{i omega t}) + Re(y2 e^{2 i omega t})``: linear
+    positions have only the fundamental ``y1``; quadratic ones (the horizontal trends, Eq. 15
+    and 17) also have a mean ``y0`` and a second harmonic ``y2``.
+
+    Attributes
+    ----------
+    omega : ndarray (NW,)
+        Frequencies [rad/s].
+    outputs : tuple of str
+        Position names.
+    y1, y2 : ndarray (NW, NOUT) complex
+        Fundamental and second-harmonic phasors [m], phase relative to the excitation.
+    y0 : ndarray (NW, NOUT)
+        Mean [m].
+    inputs : dict
+        Input name -> complex amplitude [N].
+    quadratic : tuple of bool
+        Whether each output is quadratic in the DOFs.
+    """
+
+    topology: str
+    omega: np.ndarray
+    outputs: tuple
+    y1: np.ndarray
+    y0: np.ndarray
+    y2: np.ndarray
+    inputs: dict
+    quadratic: tuple
+    #: the frequencies [Hz] as requested (None when given as omega): the JSON and xarray
+    #: coordinates show them exactly, not omega / 2 pi
+    freq_hz: np.ndarray | None = field(default=None, repr=False)
+    #: excitation amplitude W [N] as given
+    force: complex | float | None = None
+    derivation_hash: str = field(default="", repr=False)
+
+    @property
+    def freq(self) -> np.ndarray:
+        """Frequencies [Hz]."""
+        return self.omega / (2 * np.pi)
+
+    @property
+    def rms(self) -> np.ndarray:
+        """Steady-state RMS [m] per frequency and output: sqrt(y0^2 + |y1|^2/2 + |y2|^2/2)."""
+        return rms_of_harmonics(self.y0, self.y1, self.y2)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """Fundamental phasor [m] of one output over frequency."""
+        return self.y1[:, self._index(name)]
+
+    def _index(self, name: str) -> int:
+        try:
+            return self.outputs.index(name)
+        except ValueError:
+            raise ActivemountError(f"position {name!r} unknown{suggest(name, self.outputs)}; "
+                                   f"positions: {', '.join(self.outputs)}") from None
+
+    # --- views ----------------------------------------------------------------------------
+    def _hz(self) -> np.ndarray:
+        return self.freq_hz if self.freq_hz is not None else self.freq
+
+    def _entry(self, i: int, j: int, rms: np.ndarray) -> dict:
+        y1 = complex(self.y1[i, j])
+        entry = {"amplitude_m": abs(y1), "phase_deg": phase_deg(y1),
+                 "rms_um": float(rms[i, j]) * 1e6}
+        if self.quadratic[j]:
+            y2 = complex(self.y2[i, j])
+            entry.update({"quadratic": True, "mean_m": float(self.y0[i, j]),
+                          "amplitude_2f_m": abs(y2), "phase_2f_deg": phase_deg(y2)})
+        return entry
+
+    def to_dict(self) -> dict:
+        """The JSON document of ``activemount response``.
+
+        Per position: amplitude [m] and phase [deg] of the fundamental (relative to the
+        excitation) and the steady-state RMS [µm]; quadratic positions add their mean [m]
+        and second harmonic (amplitude [m], phase [deg]).  With one frequency every value is
+        a number; with several, each becomes a list over frequency.
+        """
+        f = self._hz()
+        rms = self.rms
+        positions = {}
+        for j, name in enumerate(self.outputs):
+            rows = [self._entry(i, j, rms) for i in range(f.size)]
+            positions[name] = rows[0] if f.size == 1 else {k: [r[k] for r in rows]
+                                                           for k in rows[0]}
+        force = self.force
+        if isinstance(force, complex | np.complexfloating):
+            force = float(force.real) if force.imag == 0 else {"re": float(force.real),
+                                                               "im": float(force.imag)}
+        elif force is not None:
+            force = float(force)
+        return {"topology": self.topology,
+                "freq_hz": float(f[0]) if f.size == 1 else [float(v) for v in f],
+                "force_n": force, "derivation_hash": self.derivation_hash,
+                "positions": positions}
+
+    def to_xarray(self):
+        """An ``xarray.Dataset`` with dims ``freq_hz`` x ``output``.
+
+        Variables ``y1``, ``y2`` (complex phasors), ``y0`` (mean) and ``rms``, all [m];
+        coordinates ``freq_hz`` [Hz], ``omega`` [rad/s] and ``quadratic`` per output; the
+        input amplitudes [N] over dim ``input``.
+        """
+        xr = xarray()
+        dims = ("freq_hz", "output")
+        m = {"units": "m"}
+        return xr.Dataset(
+            {"y1": (dims, self.y1, {**m, "long_name": "fundamental phasor, phase relative "
+                                                      "to the excitation"}),
+             "y0": (dims, self.y0, {**m, "long_name": "mean"}),
+             "y2": (dims, self.y2, {**m, "long_name": "second-harmonic phasor"}),
+             "rms": (dims, self.rms, {**m, "long_name": "steady-state RMS"}),
+             "input_amplitude": ("input", np.array(list(self.inputs.values()), complex),
+                                 {"units": "N", "long_name": "complex input amplitude"})},
+            coords={"freq_hz": ("freq_hz", np.asarray(self._hz(), float), {"units": "Hz"}),
+                    "omega": ("freq_hz", self.omega, {"units": "rad/s"}),
+                    "output": ("output", strings(self.outputs)),
+                    "quadratic": ("output", np.array(self.quadratic, dtype=bool)),
+                    "input": ("input", strings(self.inputs))},
+            attrs={"topology": self.topology, "derivation_hash": self.derivation_hash})
+
+    def to_pandas(self):
+        """A ``pandas.DataFrame`` indexed by (freq_hz, output): y1, y0, y2, rms [m]."""
+        pandas()
+        return self.to_xarray()[["y1", "y0", "y2", "rms"]].to_dataframe()
+
+    def plot(self, ax=None, **kw):
+        """Receptance magnitude and phase (:func:`activemount.plots.frf`)."""
+        return plots.frf(self, ax=ax, **kw)
+
+
+@dataclass
+class Mode:
+    """One undamped mode.
+
+    Attributes
+    ----------
+    freq_hz : float
+        Undamped natural frequency [Hz] (0 for a zero-stiffness mode).
+    damping_ratio : float
+        Modal damping estimate phi^T C phi / (2 omega phi^T M phi) (exact for proportional
+        damping; nan for a zero-stiffness mode).
+    shape : ndarray
+        Mode shape over the DOFs, largest entry +1.
+    zero_stiffness : bool
+        Eigenvalue of (K, M) below 1e-9 of the largest: the structure can move with no
+        restoring force, so a time simulation from rest drifts.
+    damped_freq_hz, pole_damping_ratio : float
+        From the damped eigenproblem: |Im lambda| / 2 pi and -Re lambda / |lambda| of the
+        pole paired with this mode (:func:`activemount.rigid_body.damped_modes`; nan for a
+        zero pole).
+    kinetic_energy_fraction : ndarray
+        Share of the modal kinetic energy per DOF (sums to 1; the decoupling table).
+    """
+
+    freq_hz: float
+    damping_ratio: float
+    shape: np.ndarray
+    zero_stiffness: bool
+    damped_freq_hz: float = float("nan")
+    pole_damping_ratio: float = float("nan")
+    kinetic_energy_fraction: np.ndarray | None = field(default=None, repr=False)
+
+
+@dataclass
+class ModalResult:
+    """Modes of a model, sorted by frequency, plus the exact damped poles."""
+
+    dofs: tuple
+    modes: list
+    poles: np.ndarray = field(repr=False)
+    remedies: list = field(default_factory=list)
+
+    @property
+    def freq_hz(self) -> np.ndarray:
+        return np.array([m.freq_hz for m in self.modes])
+
+    @property
+    def damping_ratio(self) -> np.ndarray:
+        return np.array([m.damping_ratio for m in self.modes])
+
+    @property
+    def zero_stiffness(self) -> list:
+        return [m for m in self.modes if m.zero_stiffness]
+
+    def to_dict(self) -> dict:
+        """The modes of ``activemount info --json``: per mode frequency [Hz], damping ratio
+        (None for a zero-stiffness mode), the flag and the shape per DOF; and the stiffness
+        parameters whose non-zero value removes a zero-stiffness mode."""
+        return {"modes": [{"freq_hz": m.freq_hz, "damping_ratio": json_float(m.damping_ratio),
+                           "zero_stiffness": m.zero_stiffness,
+                           "shape": dict(zip(self.dofs, map(float, m.shape), strict=True)),
+                           "damped_freq_hz": json_float(m.damped_freq_hz),
+                           "pole_damping_ratio": json_float(m.pole_damping_ratio),
+                           "kinetic_energy_fraction": dict(zip(
+                               self.dofs, map(float, m.kinetic_energy_fraction), strict=True))}
+                          for m in self.modes],
+                "zero_stiffness_remedies": self.remedies}
+
+    def to_xarray(self):
+        """An ``xarray.Dataset``: ``freq_hz``, ``damping_ratio``, ``zero_stiffness`` over dim
+        ``mode`` (1, 2, ...), ``shape`` over ``mode`` x ``dof``, damped ``poles`` [rad/s]."""
+        xr = xarray()
+        return xr.Dataset(
+            {"freq_hz": ("mode", self.freq_hz, {"units": "Hz",
+                                                "long_name": "undamped natural frequency"}),
+             "damping_ratio": ("mode", self.damping_ratio, {"units": "1"}),
+             "zero_stiffness": ("mode", np.array([m.zero_stiffness for m in self.modes])),
+             "shape": (("mode", "dof"), np.array([m.shape for m in self.modes], float),
+                       {"units": "1", "long_name": "mode shape, largest entry +1"}),
+             "poles": ("pole", np.asarray(self.poles, complex),
+                       {"units": "rad/s", "long_name": "damped poles"})},
+            coords={"mode": ("mode", np.arange(1, len(self.modes) + 1)),
+                    "dof": ("dof", strings(self.dofs))},
+            attrs={"zero_stiffness_remedies": ", ".join(self.remedies)})
+
+    def plot(self, ax=None, **kw):
+        """Mode shapes (:func:`activemount.plots.mode_shapes`)."""
+        return plots.mode_shapes(self, ax=ax, **kw)

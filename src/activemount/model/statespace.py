@@ -1,0 +1,83 @@
+"""The continuous state space x' = A x + B u, y = C x (+ q^T Q q) of a model (Eq. 33-36)."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import validation
+
+
+@dataclass
+class StateSpace:
+    """Continuous state space x' = A x + B u, y = C x + D u (D = 0) with x = [q, q_dot].
+
+    Public as ``activemount.state_space(model)`` (and ``activemount.StateSpace``); for
+    python-control or ``scipy.signal`` objects see :meth:`activemount.Model.to_statespace`.
+
+    ``C`` holds the linear part of every output in ``outputs``.  The quadratic outputs (the
+    horizontal trends, Eq. 15 and 17; ``quadratic[j]`` True) are not linear in the state:
+    their full value is ``C[j] x + q^T Q[j] q`` with ``q = x[:NDOF]``, and their C row alone
+    can be all zero (P5_horiz).  Inputs are the topology's excitations and actuators in order.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    Q: np.ndarray
+    inputs: tuple
+    outputs: tuple
+    states: tuple
+    #: per output: quadratic in the motion (its value adds q^T Q[j] q)
+    quadratic: tuple = ()
+
+    @property
+    def quadratic_outputs(self) -> tuple:
+        """Names of the outputs whose C row is only their linear part."""
+        return tuple(n for n, q in zip(self.outputs, self.quadratic, strict=True) if q)
+
+
+#: What :func:`state_space` does with the quadratic outputs.
+QUADRATIC_MODES = ("linear", "drop")
+
+
+def state_space(model, quadratic: str | None = None) -> StateSpace:
+    """A, B, C, D of Eq. 35-36 (and Q) from the topology's generated ``state_space`` kernel.
+
+    Parameters
+    ----------
+    model : Model
+    quadratic : {None, "linear", "drop"}
+        The quadratic outputs (P3, P5_horiz: ``y_j = C_j x + q^T Q_j q``) are not linear.
+        ``"linear"``: keep them, C holding their linear part (add ``q^T Q_j q`` for the
+        value; the time simulation does); ``"drop"``: only the linear outputs (C, D, Q and
+        ``outputs`` without them); None (default): as ``"linear"`` with a ``UserWarning``
+        naming them, so a zero C row is never taken silently for the output.
+    """
+    if quadratic is not None:
+        validation.choice(quadratic, "quadratic", QUADRATIC_MODES)
+    k = model.kernels
+    ns = 2 * k.NDOF
+    A = np.empty((ns, ns))
+    B = np.empty((ns, k.NINPUT))
+    C = np.empty((k.NOUTPUT, ns))
+    k.state_space(model.params.array(), A, B, C)
+    D = np.zeros((k.NOUTPUT, k.NINPUT))
+    states = tuple(model.dofs) + tuple(f"{d}_dot" for d in model.dofs)
+    quad = tuple(bool(q) for q in k.OUTPUT_IS_QUADRATIC)
+    ss = StateSpace(A, B, C, D, model.Q, model.inputs, model.outputs, states, quad)
+    if quadratic == "drop":
+        keep = [j for j, q in enumerate(quad) if not q]
+        return StateSpace(A, B, C[keep], D[keep], ss.Q[keep], model.inputs,
+                          tuple(model.outputs[j] for j in keep), states, (False,) * len(keep))
+    if quadratic is None and any(quad):
+        names = ss.quadratic_outputs
+        one = len(names) == 1
+        warnings.warn(f"quadratic: {', '.join(names)} {'is' if one else 'are'} quadratic in "
+                      f"the motion (y = C x + q^T Q q): {'its' if one else 'their'} C row is "
+                      f"the linear part only; pass `quadratic` 'linear' (and add q^T Q q) or "
+                      f"'drop'", UserWarning, stacklevel=2)
+    return ss

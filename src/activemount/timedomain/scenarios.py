@@ -1,0 +1,276 @@
+"""Time-domain scenarios: an excitation, optionally a force zeroing one position, RMS, settling."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import validation
+from ..atomic import write_columns
+from ..control.zeroing import FORCE_KEYS, ControlForce, zeroing_force
+from ..errors import ActivemountError
+from ..model.statespace import state_space
+from ..plotting import figures as plots
+from ..units import change_pct
+from ..views import per_position_db, per_position_pct, per_position_um, xarray
+from . import signals as sg
+from .simulate import SimulationResult, discretize, hold_note, simulate
+
+SIGNALS = ("sine", "am", "fm", "noise")
+SETTLE_TOL = 0.02
+
+
+def build_signal(signal_spec: str, force: float = 10.0, freq_hz: float = 400.0,
+                 duration: float = 4.05, fs: float = 15000.0, seed: int = 0,
+                 phase: str | None = None) -> sg.Signal:
+    """The excitation W(t) [N] named by ``signal_spec``: sine, am, fm, noise, or a .csv/.npy
+    file.
+
+    ``force`` is the sine and FM amplitude, the AM carrier amplitude (Eq. 41 has 5 N with
+    the 1 + cos envelope, peak 10 N) and the noise RMS; ``freq_hz`` the (carrier) frequency.
+    ``phase`` (``"sine"`` or ``"cosine"``) makes the carrier sin(wt) or cos(wt); None keeps
+    each signal's definition (sine: cos(wt), the phasor convention of ``response`` and
+    ``cases``; am: Eq. 41's sin; fm: Eq. 45's cos) -- see :func:`activemount.signals.carrier_phase`.
+    """
+    spec = signal_spec
+    if phase is not None and spec not in ("sine", "am", "fm"):
+        sg.carrier_phase(spec, phase)  # validates the name, refuses noise and files
+    if spec == "sine":
+        return sg.sine(force, freq_hz, sg.carrier_phase(spec, phase))
+    if spec == "am":
+        return sg.am(force / 2, freq_hz, phase=sg.carrier_phase(spec, phase))
+    if spec == "fm":
+        return sg.fm(force, freq_hz, phase=sg.carrier_phase(spec, phase))
+    if spec == "noise":
+        return sg.noise(force, duration, fs, seed)
+    if Path(spec).suffix in (".csv", ".npy", ".txt") or Path(spec).exists():
+        sig = sg.from_file(spec, fs, arg="signal_spec")
+        covered = (sig.values.size - 1) / sig.fs
+        if covered + 0.5 / fs < duration:
+            raise ActivemountError(f"signal_spec: {Path(spec).name} covers {covered:g} s, "
+                                   f"shorter than `duration` {duration:g} s; give a longer "
+                                   f"signal or a shorter `duration`")
+        return sig
+    raise ActivemountError(f"signal_spec: {spec!r} is not one of {', '.join(SIGNALS)} nor a "
+                           f".csv/.npy file")
+
+
+def _carrier(signal) -> tuple[float, complex] | None:
+    """(frequency [Hz], complex amplitude [N]) of the carrier component a zeroing control
+    cancels, in the phasor convention W(t) = Re(W e^{i omega t}).
+
+    Sine: amplitude e^{i phase}; AM (Eq. 41, a sin(wt + phase)(1 + cos(wm t))): the carrier
+    line a sin(wt + phase) = Re(-i a e^{i phase} e^{iwt}); FM (Eq. 45): the carrier line
+    a J0(beta) cos(wt + phase).
+    """
+    if isinstance(signal, sg.Sine):
+        return signal.freq_hz, signal.amplitude * complex(np.exp(1j * signal.phase))
+    if isinstance(signal, sg.AM):
+        return signal.carrier_hz, -1j * signal.amplitude * complex(np.exp(1j * signal.phase))
+    if isinstance(signal, sg.FM):
+        from scipy.special import j0
+
+        return signal.carrier_hz, complex(signal.amplitude * j0(signal.index)
+                                          * np.exp(1j * signal.phase))
+    return None
+
+
+@dataclass
+class ScenarioResult:
+    """Before/after time simulations of one scenario.
+
+    Attributes
+    ----------
+    rms_before, rms_after : ndarray (NOUT,)
+        Steady-state RMS [m] over ``window``.
+    settling_time : dict or None
+        Position -> time [s] after control switch-on until the response stays within
+        2 % (of the larger of the before/after steady-state amplitude) of its controlled
+        steady state; sine excitation with a switch-on time only.
+    """
+
+    topology: str
+    signal: str
+    control_name: str
+    control: ControlForce | None
+    window: tuple
+    before: SimulationResult
+    after: SimulationResult | None
+    rms_before: np.ndarray
+    rms_after: np.ndarray | None
+    switch_on: float = 0.0
+    settling_time: dict | None = None
+    #: the excitation as a formula (e.g. "10 cos(2 pi 400 t) N") and its carrier phase name
+    excitation: str = ""
+    phase: str | None = None
+    #: the (carrier) frequency [Hz] the hold note speaks of (None for noise and files)
+    carrier_hz: float | None = None
+
+    @property
+    def outputs(self) -> tuple:
+        return self.before.outputs
+
+    @property
+    def change_pct(self) -> np.ndarray | None:
+        """RMS change per position [%] (:func:`activemount.units.change_pct`), or None
+        without control."""
+        if self.rms_after is None:
+            return None
+        return change_pct(self.rms_before, self.rms_after)
+
+    def to_dict(self) -> dict:
+        """The JSON document of ``activemount simulate``: run settings, RMS per position [µm]
+        before (and after) control, the control force, the change in % and dB (``change_db``,
+        20 log10(after / before)) and settling times [s]."""
+        names, b = self.outputs, self.before
+        out = {"topology": self.topology, "signal": self.signal, "control": self.control_name,
+               "fs_hz": b.fs, "duration_s": float(b.timepts[-1]), "hold": b.hold,
+               "method": b.method, "window_s": list(self.window),
+               "excitation": self.excitation, "phase": self.phase,
+               "hold_note": self.hold_note,
+               "rms_before_um": per_position_um(names, self.rms_before)}
+        if self.control is not None:
+            cf = self.control.to_dict()
+            out["control_force"] = {k: cf[k] for k in ("actuator", "freq_hz", *FORCE_KEYS)}
+            out["rms_after_um"] = per_position_um(names, self.rms_after)
+            out["change_pct"] = per_position_pct(names, self.change_pct)
+            out["change_db"] = per_position_db(names, self.rms_before, self.rms_after)
+            out["switch_on_s"] = self.switch_on
+            out["settling_time_s"] = self.settling_time
+        return out
+
+    @property
+    def hold_note(self) -> str | None:
+        """What the input hold does to the carrier (:func:`activemount.timesim.hold_note`)."""
+        if self.carrier_hz is None:
+            return None
+        return hold_note(self.before.hold, self.carrier_hz, self.before.fs)
+
+    def to_xarray(self):
+        """An ``xarray.Dataset`` over dims ``time`` x ``output``: ``y_before`` and ``y_after``
+        [m], the inputs ``u`` [N] (``time`` x ``input``, of the controlled run when there is
+        one) and the RMS over the window per output."""
+        xr = xarray()
+        b, a = self.before, self.after
+        ds = b.to_xarray().rename({"y": "y_before"})
+        ds["y_before"].attrs["long_name"] = "without control"
+        ds["rms_before"] = ("output", self.rms_before, {"units": "m",
+                                                        "long_name": "RMS over window_s"})
+        if a is not None:
+            ds["y_after"] = (("time", "output"), a.y, {"units": "m",
+                                                        "long_name": "with control"})
+            ds["u"] = xr.DataArray(a.u, dims=("time", "input"), attrs={"units": "N"})
+            ds["rms_after"] = ("output", self.rms_after, {"units": "m",
+                                                          "long_name": "RMS over window_s"})
+        ds.attrs.update({"signal": self.signal, "control": self.control_name,
+                         "window_s": list(self.window), "switch_on_s": self.switch_on})
+        if self.control is not None:
+            ds.attrs["control_actuator"] = self.control.actuator
+        return ds
+
+    def plot(self, ax=None, **kw):
+        """Steady-state traces before/after control over the RMS window
+        (:func:`activemount.plots.time_traces`)."""
+        return plots.time_traces(self, ax=ax, **kw)
+
+
+def run_scenario(model, signal_spec: str = "sine", *, target: str | None = None,
+                 control_name: str | None = None, force: float = 10.0, freq_hz: float = 400.0,
+                 duration: float = 4.05, fs: float = 15000.0, window=(4.0, 4.05),
+                 hold: str = "quadratic", seed: int = 0, switch_on: float = 0.0,
+                 actuator: str | None = None, phase: str | None = None) -> ScenarioResult:
+    """Simulate the excitation alone and, with a ``target``, with the force that zeroes it.
+
+    The force is Eq. 32 (:func:`activemount.control.zeroing_force`) evaluated at the
+    excitation's (carrier) frequency and amplitude, applied as a sine from ``switch_on`` [s]
+    (0: from the start, as the paper).  ``control_name`` labels the control in the result
+    (default ``"none"`` without a target, else ``"zero <target>"``).  ``phase`` (``"sine"`` or
+    ``"cosine"``) picks the carrier of a sine, am or fm excitation (:func:`build_signal`).
+    """
+    control = control_name or ("none" if target is None else f"zero {target}")
+    fs = validation.positive(fs, "fs", "Hz")
+    duration = validation.positive(duration, "duration", "s")
+    t0, t1 = validation.window(*window, duration, tol=0.5 / fs, fs=fs)
+    validation.start_time(switch_on, duration)
+    signal = build_signal(signal_spec, force, freq_hz, duration, fs, seed, phase)
+    validation.sampling_rate(fs, getattr(signal, "max_freq_hz", None))
+    carrier = _carrier(signal)
+    meta = {"excitation": signal.formula, "phase": sg.phase_name(signal),
+            "carrier_hz": None if carrier is None else carrier[0]}
+    exc = model.inputs[0]
+    disc = discretize(state_space(model, "linear"), fs, hold)
+    before = simulate(model, {exc: signal}, duration, fs, hold, disc=disc)
+    rms_b = before.rms(t0, t1)
+    if target is None:
+        return ScenarioResult(model.topology, signal_spec, control, None, (t0, t1), before, None,
+                              rms_b, None, **meta)
+    if carrier is None:
+        raise ActivemountError(f"target: {control} needs a harmonic excitation (sine, am, "
+                               f"fm) to compute Eq. 32; got {signal_spec}")
+    f_c, amp = carrier
+    ctl = zeroing_force(model, target, f_c, amp, actuator)  # Eq. 32 with complex W
+    csig = sg.sine(abs(ctl.force), f_c, float(np.angle(ctl.force)))
+    if switch_on > 0:
+        base = csig
+
+        def csig(t, base=base, t_on=switch_on):
+            t = np.asarray(t)
+            return np.where(t >= t_on, base(t), 0.0)
+
+        csig.max_freq_hz = base.max_freq_hz
+    after = simulate(model, {exc: signal, ctl.actuator: csig}, duration, fs, hold, disc=disc)
+    rms_a = after.rms(t0, t1)
+    settle = None
+    if switch_on > 0 and isinstance(signal, sg.Sine):
+        settle = settling_times(model, after, signal, ctl, switch_on)
+    return ScenarioResult(model.topology, signal_spec, control, ctl, (t0, t1), before, after,
+                          rms_b, rms_a, switch_on, settle, **meta)
+
+
+def settling_times(model, result, signal, ctl: ControlForce, t_on: float,
+                   tol: float = SETTLE_TOL) -> dict:
+    """Per position: time after ``t_on`` [s] until |y - y_ss| stays below tol x reference.
+
+    y_ss is the controlled steady state from the phasors; the reference is the larger of the
+    uncontrolled and controlled steady-state peak of that position.  ``None`` when the
+    response has not settled by the end of the simulation.
+    """
+    w = 2 * np.pi * signal.freq_hz
+    ph = np.exp(1j * signal.phase)
+    fb = model.frequency_response(freq=[signal.freq_hz], force=signal.amplitude * ph)
+    fa = model.frequency_response(freq=[signal.freq_hz], force=signal.amplitude * ph,
+                                  controls={ctl.actuator: ctl.force})
+    t = result.timepts
+    e1, e2 = np.exp(1j * w * t), np.exp(2j * w * t)
+    peaks = [np.abs(f.y0[0]) + np.abs(f.y1[0]) + np.abs(f.y2[0]) for f in (fb, fa)]
+    out = {}
+    for j, name in enumerate(result.outputs):
+        y_ss = fa.y0[0, j] + (fa.y1[0, j] * e1).real + (fa.y2[0, j] * e2).real
+        ref = max(peaks[0][j], peaks[1][j])
+        err = np.abs(result.y[:, j] - y_ss)
+        bad = np.nonzero((err > tol * ref) & (t >= t_on))[0]
+        if bad.size == 0:
+            out[name] = 0.0
+        elif bad[-1] >= t.size - max(2, int(0.05 * result.fs / signal.freq_hz)):
+            out[name] = None
+        else:
+            out[name] = float(t[bad[-1] + 1] - t_on)
+    return out
+
+
+def write_timeseries(scenario: ScenarioResult, path) -> Path:
+    """Write the before/after traces to .csv or .npz atomically (:mod:`activemount.atomic`)."""
+    path = Path(path)
+    if path.suffix not in (".csv", ".npz"):
+        raise ActivemountError(f"path: {path.name} must end in .csv or .npz")
+    b, a = scenario.before, scenario.after
+    cols = {"time_s": b.timepts}
+    for i, name in enumerate(b.inputs):
+        cols[f"{name}_N"] = (a.u if a is not None else b.u)[:, i]
+    for j, name in enumerate(b.outputs):
+        cols[f"{name}_before_m"] = b.y[:, j]
+        if a is not None:
+            cols[f"{name}_after_m"] = a.y[:, j]
+    return write_columns(path, cols)

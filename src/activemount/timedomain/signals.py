@@ -1,0 +1,313 @@
+"""Excitation signals: sine (Eq. 40), AM (Eq. 41), FM (Eq. 45), seeded noise, sampled files.
+
+The tonal signals carry the phase of their carrier: :func:`sine` is ``a cos(wt + phase)``
+(the phasor convention of the frequency-domain results, ``W cos(wt)``; the paper's Eq. 40 is
+``phase = -pi/2``, a sine), :func:`am` Eq. 41's ``sin`` carrier and :func:`fm` Eq. 45's
+``cos`` carrier, each shifted by ``phase`` [rad].  :data:`PHASES` names the two choices of
+``activemount simulate|nlms --phase``; :func:`carrier_phase` gives each signal's offset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..validation import check_steps, choice, fail, is_number, positive
+
+#: Carrier phases by name: sin(wt) or cos(wt).
+PHASES = ("sine", "cosine")
+
+
+def carrier_phase(signal: str, phase: str | None) -> float:
+    """The ``phase`` [rad] of :func:`sine`, :func:`am` or :func:`fm` whose carrier is
+    ``sin(wt)`` (``phase="sine"``) or ``cos(wt)`` (``"cosine"``); None: the signal's own
+    definition (sine: cosine, the phasor convention; am: Eq. 41's sine; fm: Eq. 45's cosine).
+    """
+    if phase is None:
+        return 0.0
+    choice(phase, "phase", PHASES)
+    own = {"sine": "cosine", "am": "sine", "fm": "cosine"}.get(signal)
+    if own is None:
+        raise fail("phase", f"applies to sine, am and fm excitations, not {signal!r}")
+    if phase == own:
+        return 0.0
+    return -np.pi / 2 if phase == "sine" else np.pi / 2  # cos(x - pi/2) = sin x, and back
+
+
+def phase_name(signal) -> str | None:
+    """``"sine"`` or ``"cosine"``: the carrier of a sine, AM or FM signal when it is exactly
+    one of them (else None, as for noise and files)."""
+    base = {Sine: "cosine", AM: "sine", FM: "cosine"}.get(type(signal))
+    if base is None:
+        return None
+    ph = float(signal.phase)
+    if ph == 0.0:
+        return base
+    if abs(ph - (-np.pi / 2 if base == "cosine" else np.pi / 2)) < 1e-12:
+        return "sine" if base == "cosine" else "cosine"
+    return None
+
+
+@dataclass(frozen=True)
+class Signal:
+    """A force signal f(t) [N] that can be evaluated at any time [s].
+
+    Attributes
+    ----------
+    name : str
+        ``sine``, ``am``, ``fm``, ``noise`` or ``file``.
+    max_freq_hz : float
+        Highest frequency with significant content [Hz] (for the sampling check).
+    """
+
+    name: str
+    max_freq_hz: float
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class Sine(Signal):
+    """``amplitude * cos(2 pi freq t + phase)`` — Eq. 40 up to the phase origin."""
+
+    amplitude: float = 10.0
+    freq_hz: float = 400.0
+    phase: float = 0.0  # rad
+
+    def __call__(self, t):
+        t = np.asarray(t)
+        if t.ndim == 0:
+            return self.amplitude * np.cos(2 * np.pi * self.freq_hz * t + self.phase)
+        # the same operations in place (one temporary, bit-identical): a 4 s, 15 kHz
+        # simulation spends as long sampling its sines as stepping
+        x = np.multiply(2 * np.pi * self.freq_hz, t)
+        x += self.phase
+        np.cos(x, out=x)
+        x *= self.amplitude
+        return x
+
+    @property
+    def formula(self) -> str:
+        return f"{self.amplitude:g} {_carrier(self.freq_hz, self.phase, 'cos')} N"
+
+
+@dataclass(frozen=True)
+class _Modulated(Signal):
+    """A carrier at ``carrier_hz`` modulated at ``mod_hz`` (AM and FM)."""
+
+    amplitude: float = 1.0
+    carrier_hz: float = 400.0
+    mod_hz: float = 20.0
+
+    def _angles(self, t):
+        """``2 pi fc t`` and ``2 pi fm t`` at the times ``t``."""
+        t = np.asarray(t)
+        return 2 * np.pi * self.carrier_hz * t, 2 * np.pi * self.mod_hz * t
+
+
+@dataclass(frozen=True)
+class AM(_Modulated):
+    """Eq. 41: ``a sin(2 pi fc t + phase) (1 + cos(2 pi fm t))``, components fc and fc +- fm."""
+
+    amplitude: float = 5.0
+    phase: float = 0.0  # rad
+
+    def __call__(self, t):
+        carrier, mod = self._angles(t)
+        return self.amplitude * np.sin(carrier + self.phase) * (1 + np.cos(mod))
+
+    @property
+    def formula(self) -> str:
+        return (f"{self.amplitude:g} {_carrier(self.carrier_hz, self.phase, 'sin')} "
+                f"(1 + cos(2 pi {self.mod_hz:g} t)) N")
+
+
+@dataclass(frozen=True)
+class FM(_Modulated):
+    """Eq. 45: ``a cos(2 pi fc t + beta sin(2 pi fm t) + phase)``."""
+
+    amplitude: float = 10.0
+    index: float = 1.0
+    phase: float = 0.0  # rad
+
+    def __call__(self, t):
+        carrier, mod = self._angles(t)
+        return self.amplitude * np.cos(carrier + self.phase + self.index * np.sin(mod))
+
+    @property
+    def formula(self) -> str:
+        inner = _carrier(self.carrier_hz, self.phase, "cos")
+        return (f"{self.amplitude:g} {inner[:-1]} + {self.index:g} sin(2 pi {self.mod_hz:g} "
+                f"t)) N")
+
+
+def _carrier(freq_hz: float, phase: float, base: str) -> str:
+    """``sin(2 pi 400 t)``, ``cos(2 pi 400 t)`` or ``cos(2 pi 400 t + 0.5 rad)``."""
+    shift = {("cos", -np.pi / 2): "sin", ("sin", np.pi / 2): "cos"}
+    for (b, ph), name in shift.items():
+        if base == b and abs(phase - ph) < 1e-12:
+            return f"{name}(2 pi {freq_hz:g} t)"
+    extra = f" {'+' if phase > 0 else '-'} {abs(phase):.4g} rad" if phase else ""
+    return f"{base}(2 pi {freq_hz:g} t{extra})"
+
+
+@dataclass(frozen=True)
+class Sampled(Signal):
+    """A sampled signal, linearly interpolated between samples, zero outside them."""
+
+    values: np.ndarray = None
+    fs: float = 15000.0
+
+    def __call__(self, t):
+        tt = np.arange(self.values.size) / self.fs
+        return np.interp(np.asarray(t), tt, self.values, left=0.0, right=0.0)
+
+    @property
+    def formula(self) -> str:
+        return f"of {self.values.size} samples at {self.fs:g} Hz"
+
+
+def sine(amplitude=10.0, freq_hz=400.0, phase=0.0) -> Sine:
+    positive(freq_hz, "freq_hz", "Hz")
+    return Sine("sine", float(freq_hz), float(amplitude), float(freq_hz), float(phase))
+
+
+def am(amplitude=5.0, carrier_hz=400.0, mod_hz=20.0, phase=0.0) -> AM:
+    positive(carrier_hz, "carrier_hz", "Hz")
+    positive(mod_hz, "mod_hz", "Hz")
+    return AM("am", carrier_hz + mod_hz, float(amplitude), float(carrier_hz), float(mod_hz),
+              float(phase))
+
+
+def fm(amplitude=10.0, carrier_hz=400.0, mod_hz=20.0, index=1.0, phase=0.0) -> FM:
+    positive(carrier_hz, "carrier_hz", "Hz")
+    positive(mod_hz, "mod_hz", "Hz")
+    # Carson's rule: 98 % of the power lies within fc +- (index + 1) fm
+    return FM("fm", carrier_hz + (index + 1) * mod_hz, float(amplitude), float(carrier_hz),
+              float(mod_hz), float(index), float(phase))
+
+
+def noise(rms=10.0, duration=4.05, fs=15000.0, seed=0, band_hz=None) -> Sampled:
+    """Gaussian noise of the given RMS [N], seeded; optionally low-passed below ``band_hz``."""
+    positive(fs, "fs", "Hz")
+    positive(duration, "duration", "s")
+    check_steps(duration, fs)  # the run's own size limit, before anything is drawn
+    rng = np.random.default_rng(seed)
+    n = int(np.ceil(duration * fs)) + 2
+    x = rng.standard_normal(n)
+    top = fs / 2
+    if band_hz is not None:
+        positive(band_hz, "band_hz", "Hz")
+        spec = np.fft.rfft(x)
+        spec[np.fft.rfftfreq(n, 1 / fs) > band_hz] = 0
+        x = np.fft.irfft(spec, n)
+        top = min(band_hz, top)
+    x *= rms / np.sqrt(np.mean(x**2))
+    return Sampled("noise", float(top), np.ascontiguousarray(x), float(fs))
+
+
+def from_file(path, fs=15000.0, *, arg: str = "path") -> Sampled:
+    """Load a force signal [N]: ``.npy`` (1-D) or ``.csv`` (one column, or time,value).
+
+    Errors name ``arg``, the caller's argument holding the path.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise fail(arg, f"{str(path)!r} is a folder; give a .csv or .npy file")
+    if not path.is_file():
+        raise fail(arg, f"file {str(path)!r} does not exist; give a .csv or .npy file or one "
+                        f"of sine, am, fm, noise")
+    data = _read_npy(path, arg) if path.suffix == ".npy" else _read_csv(path, arg)
+    if data.ndim == 2 and data.shape[1] == 2:
+        t, v = data[:, 0], data[:, 1]
+        dt = np.diff(t)
+        if t.size < 2 or np.any(dt <= 0) or not np.allclose(dt, dt[0], rtol=1e-6):
+            raise fail(arg, f"{path.name}: the time column must be uniformly increasing")
+        fs = 1.0 / dt[0]
+        if abs(t[0]) > 1e-12:
+            raise fail(arg, f"{path.name}: the time column must start at 0")
+    elif data.ndim == 2 and data.shape[1] == 1 or data.ndim == 1:
+        v = data.reshape(-1)
+    else:
+        raise fail(arg, f"{path.name}: expected one column (force) or two (time, force), got "
+                        f"shape {data.shape}")
+    if v.size < 2:
+        raise fail(arg, f"{path.name}: needs at least 2 samples")
+    if not np.all(np.isfinite(v)):
+        bad = int(np.nonzero(~np.isfinite(v))[0][0])
+        raise fail(arg, f"{path.name}: sample {bad} is not finite; give finite forces in N")
+    return Sampled("file", float(fs) / 2, np.ascontiguousarray(v), float(fs))
+
+
+def _read_npy(path: Path, arg: str) -> np.ndarray:
+    """A numeric array from a ``.npy`` file (no pickles; mapped, so a header claiming more
+    data than the file holds is an error, not an allocation)."""
+    try:
+        data = np.load(path, allow_pickle=False, mmap_mode="r")
+    except (ValueError, OSError, EOFError):
+        raise fail(arg, f"cannot read {path.name} as a .npy array of numbers (not a NumPy "
+                        f"file, damaged, or holding Python objects); save it with "
+                        f"numpy.save(name, forces)") from None
+    if not isinstance(data, np.ndarray):  # a zip (.npz) renamed .npy
+        data.close()
+        raise fail(arg, f"{path.name}: not a single .npy array; save one array with "
+                        f"numpy.save(name, forces)")
+    if data.dtype.names is not None or data.dtype.kind not in "iuf":
+        what = "a structured array" if data.dtype.names is not None else \
+            f"{_DTYPE_KINDS.get(data.dtype.kind, 'non-numeric')} values"
+        raise fail(arg, f"{path.name} holds {what}; give real numbers (forces in N), e.g. "
+                        f"numpy.save(name, forces.astype(float))")
+    return np.array(data, dtype=float)
+
+
+_DTYPE_KINDS = {"U": "text", "S": "byte-string", "b": "boolean", "c": "complex",
+                "M": "date-time", "m": "time-delta", "O": "Python object", "V": "raw"}
+
+
+def _read_csv(path: Path, arg: str) -> np.ndarray:
+    """One or two comma-separated numeric columns, ``#`` comments, an optional header line.
+
+    An error names the line and column at fault and never quotes the file (it may be any
+    file a user points at by mistake, e.g. one holding secrets).
+    """
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            first = fh.readline(1 << 16)
+    except OSError as exc:
+        raise fail(arg, f"cannot read {path.name} ({exc.strerror or type(exc).__name__})") \
+            from None
+    has_header = not all(is_number(x) for x in first.split(",") if x.strip())
+    try:
+        return np.loadtxt(path, delimiter=",", ndmin=2, comments="#",
+                          skiprows=1 if has_header else 0)
+    except (ValueError, OSError):
+        where = _first_bad_cell(path, has_header)
+        raise fail(arg, f"cannot read {path.name} ({where}); give numbers, one per line or "
+                        f"time,value per line") from None
+
+
+def _first_bad_cell(path: Path, has_header: bool) -> str:
+    """Where a CSV of numbers first goes wrong (``line 3, column 2 is not a number``)."""
+    width = None
+    try:
+        with open(path, encoding="utf-8", errors="strict") as fh:
+            for lineno, line in enumerate(fh, 1):
+                if lineno == 1 and has_header:
+                    continue
+                cells = [c.strip() for c in line.split("#", 1)[0].split(",")]
+                if cells == [""]:
+                    continue
+                for col, cell in enumerate(cells, 1):
+                    if not is_number(cell):
+                        return f"line {lineno}, column {col} is not a number"
+                if width is not None and len(cells) != width:
+                    return f"line {lineno} has {len(cells)} columns, the lines before {width}"
+                width = len(cells)
+    except UnicodeDecodeError:
+        return "not UTF-8 text"
+    except OSError as exc:
+        return exc.strerror or type(exc).__name__
+    return "not a table of numbers"

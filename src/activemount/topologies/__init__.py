@@ -1,0 +1,64 @@
+"""Topologies by name or file: which exist, their generated modules and their kernels.
+
+A topology is either shipped (``derivation/topologies/NAME.toml``, rendered into
+``activemount.generated`` by ``make derive``) or a user's ``.toml`` file, derived on first
+use into the cache (:mod:`.files`).  :func:`load` returns its generated module,
+:func:`kernels` the general numerics bound to it (:class:`activemount._kernels.KernelSet`).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+
+from .._kernels import KernelSet, kernel_set
+from ..errors import ActivemountError
+from ..generated import TOPOLOGIES
+from ..validation import suggest
+from .files import is_topology_file, load_file
+
+#: The topology of ``Model()`` and of every CLI command that takes ``--topology``: the
+#: 5-coordinate model the paper's Sections 2.3 and 3 compute with (no zero-stiffness mode, so
+#: its time response does not drift; the 6-DOF ``paper`` needs ``--topology paper``).
+DEFAULT_TOPOLOGY = "paper-5dof"
+
+
+def available_topologies() -> tuple[str, ...]:
+    """Names of the shipped topologies (those with generated kernels)."""
+    return tuple(TOPOLOGIES)
+
+
+def check_topology(topology) -> None:
+    """Refuse a name that is neither a shipped topology nor a file path (one line)."""
+    names = available_topologies()
+    if not is_topology_file(topology) and topology not in names:
+        raise ActivemountError(f"topology: unknown topology {topology!r}"
+                               f"{suggest(topology, names)}; choose from {', '.join(names)}"
+                               f" or give the path of a topology .toml file")
+
+
+def load(topology):
+    """The generated module of a shipped topology name or of a topology file (derived on
+    first use, :func:`.files.load_file`)."""
+    if is_topology_file(topology):
+        return load_file(topology)
+    return _shipped_module(topology)
+
+
+def kernels(topology) -> KernelSet:
+    """The :class:`~activemount._kernels.KernelSet` of a shipped topology or of a topology
+    file; one per process and generated module."""
+    return kernel_set(load(topology))
+
+
+@functools.cache
+def _shipped_module(topology: str):
+    if topology not in TOPOLOGIES:
+        raise ActivemountError(f"no generated kernels for topology {topology!r}; "
+                               f"choose from {', '.join(TOPOLOGIES)}")
+    return importlib.import_module(f"{__package__.rpartition('.')[0]}.generated."
+                                   f"{TOPOLOGIES[topology]}")
+
+
+__all__ = ["DEFAULT_TOPOLOGY", "available_topologies", "check_topology", "is_topology_file",
+           "kernels", "load", "load_file"]

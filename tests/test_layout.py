@@ -1,0 +1,207 @@
+"""The house rules, checked on the sources (issue 22): data flows one way, no import loops,
+modules of one job, narrow entry points.
+
+The import graph is read from the sources with ``ast`` and counts imports inside functions
+too (a lazy import hides a loop, it does not break it) and the parent packages an import
+executes (``import a.b.c`` runs ``a/__init__`` and ``a/b/__init__`` first).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src" / "activemount"
+DERIVATION = ROOT / "derivation"
+OWN = ("activemount", "derivation")
+#: third-party packages that may be imported inside a function (heavy or optional)
+LAZY_OK = {"numba", "llvmlite", "scipy", "matplotlib", "mpl_toolkits", "xarray", "pandas",
+           "pint", "dask", "distributed", "sympy", "jinja2", "pyuff", "control", "h5py",
+           "h5netcdf", "zarr", "numcodecs", "pyarrow", "tqdm", "platformdirs", "yaml",
+           "xxhash", "pymoo"}
+#: the most lines a hand-written module may have, and the most parameters of a public function
+MAX_LINES = 800
+MAX_PARAMS = 8
+
+
+def _modules() -> dict[str, Path]:
+    mods = {}
+    for base, name in ((SRC, "activemount"), (DERIVATION, "derivation")):
+        for p in sorted(base.rglob("*.py")):
+            parts = [name, *p.relative_to(base).with_suffix("").parts]
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            mods[".".join(parts)] = p
+    return mods
+
+
+MODULES = _modules()
+
+
+def _is_package(path: Path) -> bool:
+    return path.name == "__init__.py"
+
+
+def _targets(mod: str, path: Path, node) -> list[str]:
+    """The project modules an import statement runs (the module itself, a submodule named in
+    ``from pkg import sub``, and every parent package on the way)."""
+    if isinstance(node, ast.Import):
+        names = [a.name for a in node.names]
+    else:
+        if node.level:
+            base = mod.split(".") if _is_package(path) else mod.split(".")[:-1]
+            base = base[: len(base) - node.level + 1]
+            target = ".".join(base + ([node.module] if node.module else []))
+        else:
+            target = node.module or ""
+        subs = [f"{target}.{a.name}" for a in node.names if f"{target}.{a.name}" in MODULES]
+        names = subs or [target]
+    out = []
+    for name in names:
+        parts = name.split(".")
+        for i in range(1, len(parts) + 1):
+            prefix = ".".join(parts[:i])
+            if prefix in MODULES and prefix != mod and not mod.startswith(prefix + "."):
+                out.append(prefix)
+    return out
+
+
+def _in_function(tree) -> set[int]:
+    return {id(n) for f in ast.walk(tree) if isinstance(f, ast.FunctionDef | ast.AsyncFunctionDef)
+            for n in ast.walk(f)}
+
+
+def _graph():
+    edges, lazy = {m: {} for m in MODULES}, []
+    for mod, path in MODULES.items():
+        tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+        inside = _in_function(tree)
+        for node in ast.walk(tree):
+            if not isinstance(node, ast.Import | ast.ImportFrom):
+                continue
+            where = f"{path.relative_to(ROOT)}:{node.lineno}"
+            if id(node) in inside:
+                top = (node.names[0].name if isinstance(node, ast.Import) else
+                       ("." if node.level else node.module or "")).split(".")[0]
+                if top in OWN or top == ".":
+                    lazy.append(f"{where} imports {ast.unparse(node)} inside a function")
+            for t in _targets(mod, path, node):
+                edges[mod].setdefault(t, where)
+    return edges, lazy
+
+
+EDGES, LAZY = _graph()
+
+
+def _cycles(edges) -> list[list[str]]:
+    index, low, stack, on, out, counter = {}, {}, [], set(), [], [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in edges[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(edges):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_project_import_inside_a_function():
+    """Imports of activemount or derivation sit at the top of a module (third-party packages
+    that are heavy or optional may be imported where they are used)."""
+    assert not LAZY, "\n".join(LAZY)
+
+
+def test_no_import_cycle():
+    cycles = _cycles(EDGES)
+    lines = []
+    for comp in cycles:
+        lines.append(f"cycle of {len(comp)}: {', '.join(comp)}")
+        lines += [f"  {a} -> {b} ({EDGES[a][b]})" for a in comp for b in EDGES[a] if b in comp]
+    assert not cycles, "\n".join(lines)
+
+
+def _edges_between(src_prefix: str, dst_prefixes: tuple[str, ...]) -> list[str]:
+    return [f"{a} -> {b} ({w})" for a, out in EDGES.items() if a.startswith(src_prefix)
+            for b, w in out.items() if b.startswith(dst_prefixes)]
+
+
+def test_derivation_imports_nothing_from_the_runtime():
+    assert not _edges_between("derivation", ("activemount",))
+
+
+def test_runtime_imports_neither_studies_nor_cli():
+    """The runtime sits below the study and the command line: neither is imported from it
+    (a study registers what it adds through activemount.extensions)."""
+    runtime = [m for m in MODULES if m.startswith("activemount")
+               and not m.startswith(("activemount.studies", "activemount.cli"))
+               and m not in ("activemount.__main__",)]
+    bad = [f"{a} -> {b} ({EDGES[a][b]})" for a in runtime for b in EDGES[a]
+           if b.startswith(("activemount.studies", "activemount.cli"))]
+    assert not bad, "\n".join(bad)
+
+
+def test_runtime_imports_only_the_quantities_of_derivation():
+    """The runtime derives a user's topology file in a child process
+    (``python -m derivation render``); of the symbolic side it imports only the parameter
+    kinds and units (no SymPy)."""
+    bad = [e for e in _edges_between("activemount", ("derivation",))
+           if not e.split(" -> ")[1].startswith(("derivation.quantities ", "derivation "))]
+    assert not bad, "\n".join(bad)
+
+
+HAND_WRITTEN = [p for p in sorted(SRC.rglob("*.py")) + sorted(DERIVATION.rglob("*.py"))]
+
+
+@pytest.mark.parametrize("path", HAND_WRITTEN, ids=lambda p: str(p.relative_to(ROOT)))
+def test_module_does_one_job_in_at_most_800_lines(path):
+    n = len(path.read_text(encoding="utf-8").splitlines())
+    assert n <= MAX_LINES, f"{path.relative_to(ROOT)} has {n} lines; split it by role"
+
+
+def _is_kernel(fn) -> bool:
+    """A Numba kernel (jitted, or a plain function compiled per topology by _kernels)."""
+    text = " ".join(ast.unparse(d) for d in fn.decorator_list)
+    return "njit" in text or "jit" in text or "kernel" in text
+
+
+def _wide_functions() -> list[str]:
+    out = []
+    for path in HAND_WRITTEN:
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if not isinstance(node, ast.FunctionDef) or node.name.startswith("_"):
+                continue
+            a = node.args
+            names = [x.arg for x in a.posonlyargs + a.args + a.kwonlyargs]
+            n = len(names) - (1 if names[:1] in (["self"], ["cls"]) else 0)
+            if n > MAX_PARAMS and not _is_kernel(node):
+                out.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name} takes {n}")
+    return out
+
+
+def test_public_functions_take_at_most_8_parameters():
+    """Settings dataclasses instead of loose arguments (Numba kernels excepted)."""
+    wide = _wide_functions()
+    assert not wide, "\n".join(wide)
