@@ -11,6 +11,7 @@ from conftest import run
 import activemount
 from activemount.cli import build_parser
 from activemount.cli.flags import COMMAND_FLAGS, FLAGS, flag, to_flags
+from activemount.cli.registry import COMMANDS
 from activemount.errors import ActivemountError
 
 SRC = Path(activemount.__file__).parent
@@ -21,8 +22,8 @@ FLAG = re.compile(r"(?<![\w-])--[a-z][a-z0-9-]*")
 def _library_files():
     for p in sorted(SRC.rglob("*.py")):
         rel = p.relative_to(SRC).as_posix()
-        if rel.startswith("cli/"):
-            continue
+        if rel.startswith("cli/") or re.fullmatch(r"studies/\w+/cli\.py", rel):
+            continue  # the command lines (the CLI's and the studies' commands) name flags
         yield rel, p
 
 
@@ -96,7 +97,8 @@ def test_the_scan_of_raised_messages_alone_skips_other_strings():
 
 
 def test_the_scan_covers_the_sweep_and_its_store():
-    assert {"sweep.py", "store.py", "model.py"} <= {rel for rel, _ in _library_files()}
+    rels = {rel for rel, _ in _library_files()}
+    assert "model/core.py" in rels and sum(r.startswith("sweep/") for r in rels) >= 3
 
 
 # --- the error's argument -------------------------------------------------------------------
@@ -115,11 +117,13 @@ def test_arg_is_read_from_the_leading_name(message, arg):
 
 # --- the one table ----------------------------------------------------------------------------
 def _options() -> dict:
-    """Command -> its option strings."""
-    ap = build_parser()
-    sub = next(a for a in ap._actions if a.dest == "command")
-    return {name: {s for act in p._actions for s in act.option_strings}
-            for name, p in sub.choices.items()}
+    """Command -> its option strings (each command's parser, as its command line builds it)."""
+    out = {}
+    for command in COMMANDS:
+        ap = build_parser(command)
+        sub = next(a for a in ap._actions if a.dest == "command")
+        out[command] = {s for act in sub.choices[command]._actions for s in act.option_strings}
+    return out
 
 
 def test_every_flag_of_the_table_exists():

@@ -151,16 +151,16 @@ def test_export_json_summary_and_model_method(cli, tmp_path):
 
 
 def test_export_refuses_non_finite(monkeypatch, tmp_path):
-    from activemount.timedomain import simulate as timesim
+    from activemount.model import export as export_module
 
-    real = timesim.state_space
+    real = export_module.state_space
 
     def broken(model, quadratic=None):
         ss = real(model, quadratic)
         ss.A[0, 0] = np.nan
         return ss
 
-    monkeypatch.setattr(timesim, "state_space", broken)
+    monkeypatch.setattr(export_module, "state_space", broken)
     with pytest.raises(ActivemountError, match="state-space matrix A is not finite"):
         export_model(am.Model("paper-5dof"), tmp_path / "x.mat")
     assert list(tmp_path.iterdir()) == []

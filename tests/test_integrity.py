@@ -245,7 +245,7 @@ def test_response_rms_does_not_underflow(capsys):
 
 
 def test_rms_of_harmonics_is_scale_free():
-    from activemount.model.core import rms_of_harmonics
+    from activemount.model.results import rms_of_harmonics
 
     rng = np.random.default_rng(3)
     y0, y1, y2 = rng.normal(size=4), rng.normal(size=4) + 1j * rng.normal(size=4), \

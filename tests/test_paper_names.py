@@ -14,12 +14,7 @@ PAPER = re.compile(r"(?<![\w-])(P[1-5]|P5_vert|P5_horiz|f_ac[12]|paper-5dof|both
                    r"table1(?:\.toml)?|[Pp]aper)(?![\w-])")
 #: (file, the literal) -> why it may name the paper.  Short on purpose: a new entry needs a
 #: reason as good as these.
-ALLOWED = {
-    ("cli/study.py", " deg (paper convention "):
-        "the study's `cases` command prints the paper's sign convention beside ours",
-    ("cli/study.py", " (the paper's Section 3 model) or "):
-        "the study's `reproduce` command names the study's time-domain topology",
-}
+ALLOWED: dict = {}  # the study's own commands live in the study (studies/hong2024/cli.py)
 
 
 def _runtime_files():
@@ -65,8 +60,9 @@ def test_the_scan_finds_paper_names():
 
 def test_the_scan_covers_the_runtime_and_the_cli_but_not_the_study():
     rels = {rel for rel, _ in _runtime_files()}
-    assert {"model.py", "plots.py", "frf.py", "order_control.py", "cli/time.py",
-            "cli/sweep.py", "cli/model.py"} <= rels
+    assert {"model/core.py", "model/frf.py", "cli/time.py", "cli/sweep.py",
+            "cli/model.py"} <= rels
+    assert all(any(r.startswith(f"{pkg}/") for r in rels) for pkg in ("plotting", "orders"))
     assert not any(r.startswith("studies/") for r in rels)
 
 

@@ -69,23 +69,34 @@ def test_model_and_response_compile_only_what_they_use(tmp_path, topology):
     assert got["scipy_linalg"] is False
 
 
-def test_family_parser_is_the_whole_parsers_subcommand():
-    """``activemount CMD`` builds only CMD's family of subcommands: each has the same options,
-    defaults and help as in the whole parser."""
-    from activemount.cli import COMMANDS, FAMILIES, build_parser
+def test_command_table_is_what_the_commands_define():
+    """``activemount --help`` lists the command table without importing a command module;
+    each command's module defines it (parser and handler), and its docstring's first line is
+    the table's summary."""
+    import inspect
+
+    from activemount.cli import build_parser, handler
+    from activemount.cli.registry import COMMANDS, module_of
 
     def sub(ap, name):
         action = next(a for a in ap._actions if getattr(a, "choices", None)
                       and name in a.choices)
         return action.choices[name]
 
-    whole = build_parser()
-    assert set(COMMANDS) == {n for f in FAMILIES for n in f.COMMANDS}
-    for name in COMMANDS:
+    listing = build_parser()
+    for name, command in COMMANDS.items():
+        assert name in module_of(name).COMMANDS, name
+        assert inspect.getdoc(handler(name)).splitlines()[0] == command.summary, name
         own = build_parser(name)
-        assert sub(own, name).format_help() == sub(whole, name).format_help(), name
-        assert ([(a.dest, a.default, a.choices) for a in sub(own, name)._actions]
-                == [(a.dest, a.default, a.choices) for a in sub(whole, name)._actions]), name
+        assert sub(own, name).description, name  # the docstring's paragraphs
+        assert sub(listing, name).format_help() != sub(own, name).format_help()
+    proc = subprocess.run([sys.executable, "-c", (
+        "import sys\nfrom activemount.cli import build_parser\n"
+        "from activemount.cli.registry import COMMANDS\n"
+        "build_parser().format_help()\n"
+        "print(sorted({c.module for c in COMMANDS.values()} & set(sys.modules)))")],
+        capture_output=True, text=True, check=True)
+    assert proc.stdout.strip() == "[]"
 
 
 def same_bits(a, b) -> bool:

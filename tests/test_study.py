@@ -29,13 +29,15 @@ def test_study_files_are_package_data():
     assert [tables[f"case{c}"]["target"] for c in CASES] == list(CASES.values())
 
 
-def test_defaults_without_generated_defaults_are_table1():
-    m = am.Model("paper-5dof")
-    p = default_parameters(_namespace(m))
+def test_the_paper_topologies_default_to_table1():
+    """The paper's topology files declare Table 1 as their defaults (the study's table1.toml
+    is the transcription they were written from)."""
     raw = hong2024.table1()
-    for name, kind in zip(p.names, m.kernels.PARAM_KINDS, strict=True):
-        assert p[name] == to_si(raw[name], kind, name)
-    assert p == m.params
+    for topology in hong2024.TOPOLOGIES:
+        p = am.Model(topology).params
+        for name, kind in p.kinds.items():
+            if name in raw:
+                assert p[name] == to_si(raw[name], kind, name), (topology, name)
 
 
 def test_generated_defaults_take_precedence():
@@ -50,23 +52,20 @@ def test_generated_defaults_take_precedence():
         default_parameters(_namespace(m, PARAM_DEFAULTS=gap))
 
 
-def test_missing_table1_value_names_it():
-    ns = types.SimpleNamespace(PARAM_NAMES=("m_1", "k_new"), PARAM_KINDS=("mass", "stiffness"))
-    with pytest.raises(ActivemountError, match="Table 1 has no value for 'k_new'"):
-        default_parameters(ns)
-
-
 def test_output_labels(monkeypatch):
+    """The labels a topology file declares ([labels]): the paper's positions read as in its
+    Figure 9, the same in its three topologies; without a label, the name."""
     for topology in hong2024.TOPOLOGIES:
         m = am.Model(topology)
-        assert m.output_labels == {n: hong2024.POSITION_LABELS[n] for n in m.outputs}
+        assert m.output_labels["P1"] == "P1: source at vertical mount (z)"
+        assert all(label.startswith(f"{n}: ") for n, label in m.output_labels.items())
+        assert m.output_labels == am.Model("paper-5dof").output_labels
     m = am.Model("both-active")
     labels = tuple(f"position {i}" for i in range(len(m.outputs)))
     monkeypatch.setattr(m.kernels, "OUTPUT_LABELS", labels, raising=False)
     assert list(m.output_labels.values()) == list(labels)
-    monkeypatch.delattr(m.kernels, "OUTPUT_LABELS")
-    monkeypatch.setattr(hong2024, "TOPOLOGIES", ())
-    assert m.output_labels == {n: n for n in m.outputs}  # no study covers it: the names
+    monkeypatch.setattr(m.kernels, "OUTPUT_LABELS", m.kernels.OUTPUT_NAMES)
+    assert m.output_labels == {n: n for n in m.outputs}
 
 
 def test_linear_outputs_and_coefficients():

@@ -54,15 +54,6 @@ SINE_PHASE_NOTE = ("the report's Table 6 drives the paper's sine (Eq. 40, `phase
                    "convergence time and attenuation reached by the end of the run")
 #: The parameter table (Table 1 with units) of the study's topologies.
 TABLE1_FILE = "table1.toml"
-#: Display labels of the positions (Figure 9).
-POSITION_LABELS = {
-    "P1": "P1: source at vertical mount (z)",
-    "P2": "P2: source at horizontal mount (z)",
-    "P3": "P3: source at horizontal mount (x trend)",
-    "P4": "P4: receiver at vertical mount (z)",
-    "P5_vert": "P5_vert: receiver at horizontal path (z)",
-    "P5_horiz": "P5_horiz: receiver at horizontal path (x trend)",
-}
 
 
 def _read_toml(name: str) -> dict:
