@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 AM := $(VENV)/bin/activemount
 STAMP := $(VENV)/.installed
 
-.PHONY: run docs check install derive check-derive test lint bench clean notebooks
+.PHONY: run docs docs-site check install derive check-derive test lint bench clean notebooks
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -28,8 +28,13 @@ run: $(STAMP)
 docs: $(STAMP)
 	$(AM) reproduce --out docs
 
-## Everything CI runs: lint, generated/ up to date, the test suite.
-check: $(STAMP) lint check-derive test
+## The documentation site (mkdocs-material, mkdocstrings): built into site/, every warning an
+## error (a broken link, a missing page, a docstring mkdocstrings cannot read).
+docs-site: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict
+
+## Everything CI runs: lint, generated/ up to date, the test suite, the documentation site.
+check: $(STAMP) lint check-derive test docs-site
 
 derive: $(STAMP)       ## regenerate generated/ from derivation/topologies/*.toml
 	$(PY) -m derivation
@@ -47,7 +52,7 @@ notebooks: $(STAMP)    ## execute every notebooks/*.ipynb top to bottom (exit 1 
 	$(PY) tools/run_notebooks.py
 
 clean:
-	rm -rf build dist *.egg-info .pytest_cache .ruff_cache
+	rm -rf build dist site *.egg-info .pytest_cache .ruff_cache
 	find . -name __pycache__ -prune -exec rm -rf {} +
 
 bench: $(STAMP)        ## speed vs numpy / scipy / python-control baselines (one run, ratios)
