@@ -18,6 +18,9 @@ from pathlib import Path
 #: Where packages are looked up, relative to mkdocs.yml (set by ``on_config``).
 ROOTS: tuple[Path, ...] = (Path("src"), Path("."))
 MARKER = re.compile(r"^<!-- api: ([\w.]+)((?: \+\w+)*) -->$", re.MULTILINE)
+#: A Sphinx role before inline code in a rendered docstring (``:func:`x``` renders as
+#: ":func:" and then ``x`` as code): the role's text is dropped, the code stays.
+SPHINX_ROLE = re.compile(r":(?:py:)?(?:func|meth|mod|class|attr|data|obj|exc|const):(?=<code>)")
 
 
 def _folder(package: str) -> Path:
@@ -123,3 +126,8 @@ def on_config(config):
 def on_page_markdown(markdown: str, page, config, files) -> str:
     """Expand every API marker of the page."""
     return MARKER.sub(_expand, markdown)
+
+
+def on_page_content(html: str, page, config, files) -> str:
+    """Drop the Sphinx roles some docstrings use (``:func:``, ``:mod:``, ...) before their code."""
+    return SPHINX_ROLE.sub("", html)
