@@ -63,11 +63,6 @@ def _expand(match: re.Match) -> str:
 #: the warning): ``mkdocs build --strict`` logs them as INFO until they are fixed there.
 #: Fix the docstring, then delete its line here; the build says which lines match nothing.
 KNOWN_DOCSTRING_WARNINGS: tuple[tuple[str, str], ...] = (
-    # a "Returns" line inside the Parameters section (no "Returns" heading and underline)
-    ("src/activemount/_kernels/frequency.py", "parameters ['Returns']"),
-    ("src/activemount/_kernels/frequency.py", "Parameter 'Returns' does not appear"),
-    # "[t_start, t_stop] [s]": Markdown reads "[...] [s]" as a reference link to "s"
-    ("src/activemount/validation.py", "cross-reference target 's'"),
     # "[fmin, fmax] [Hz]": the same, a reference link to "Hz"
     ("src/activemount/measured/readers.py", "cross-reference target 'Hz'"),
 )

@@ -264,7 +264,7 @@ def actuators(model, names, arg: str = "actuators", default_all: bool = False) -
 def window(t_start, t_stop, duration: float, arg: str = "window",
            duration_arg: str = "duration", tol: float = 0.0,
            fs: float | None = None) -> tuple[float, float]:
-    """A time window [t_start, t_stop] [s] of a run of ``duration`` s (t_stop None: the end).
+    """A time window ``(t_start, t_stop)`` in s of a run of ``duration`` s (t_stop None: the end).
 
     A window ending after ``duration + tol`` is the run's fault (``duration_arg``: make it
     longer), not the window's.  With ``fs`` [Hz] the window must hold at least one sample.

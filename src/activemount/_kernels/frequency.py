@@ -279,7 +279,10 @@ def frequency_response(omega, p, u, y1, y0, y2):
     y1, y2 : (NW, NOUTPUT) complex128, fundamental and 2nd-harmonic phasors [m]
     y0 : (NW, NOUTPUT) float64, mean (quadratic outputs only) [m]
 
-    Returns the number of frequencies solved with partial pivoting (see solve_sym_block).
+    Returns
+    -------
+    int
+        The number of frequencies solved with partial pivoting (see solve_sym_block).
     """
     c = np.empty(NCOEF)
     coefficients(p, c)
