@@ -20,7 +20,8 @@ import xarray as xr
 import activemount as am
 from activemount.errors import ActivemountError
 from activemount.model.frf import QUANTITIES, frequency_response_function
-from activemount.plotting.bode import bode_plot, is_log_grid, label_of, sweep_plot
+from activemount.plotting.frequency import bode_plot
+from activemount.plotting.sweep import is_log_grid, label_of, sweep_plot
 
 FREQ = "1:2000:300:log"
 GRID = np.geomspace(1.0, 2000.0, 300)
@@ -164,27 +165,28 @@ def test_bode_plot_features():
     m5 = am.Model("paper-5dof")
     r = frequency_response_function(m5, "f_ac1", None, GRID)
     bp = bode_plot(r)
-    ax_m, ax_p = bp.axes
+    ax_m, ax_p = bp.axes[:, 0]
     assert ax_m.get_xscale() == "log" and ax_p.get_xscale() == "log"
     assert ax_m.get_yscale() == "log"
     in_range = [f for _, f, _ in r.modes if 1.0 <= f <= 2000.0]
-    assert len(bp.mode_lines) == 2 * len(in_range) == 10
+    assert len(bp.info["mode_lines"]) == 2 * len(in_range) == 10
     labels = [t.get_text() for t in ax_m.texts]
     assert labels[0] == f"1: {in_range[0]:.4g} Hz" and len(labels) == len(in_range)
-    assert bp.bands  # actuator input: the plain-NLMS band is shaded
-    for lo, hi in bp.bands:  # 180 + 360 k +- 90
+    assert bp.info["bands"]  # actuator input: the plain-NLMS band is shaded
+    for lo, hi in bp.info["bands"]:  # 180 + 360 k +- 90
         assert (lo - 90) % 360 == 0 and hi - lo == 180
     p_lo, p_hi = ax_p.get_ylim()  # every band that meets the drawn phases, none beyond
     want = [(90 + 360 * k, 270 + 360 * k) for k in range(-5, 5)
             if 270 + 360 * k > p_lo and 90 + 360 * k < p_hi]
-    assert sorted(bp.bands) == want and len(want) == 2  # 180 and -180 (P1 reaches -630)
-    np.testing.assert_allclose(bp.lines["P1"][1].get_ydata(), r.phase_deg[:, 0])
+    assert sorted(bp.info["bands"]) == want and len(want) == 2  # 180 and -180 (P1: -630)
+    np.testing.assert_allclose(bp.info["output_lines"]["P1"][1].get_ydata(), r.phase_deg[:, 0])
     bd = bode_plot(r, db=True)
-    assert "dB re 1 m/N" in bd.axes[0].get_ylabel() and bd.axes[0].get_yscale() == "linear"
-    np.testing.assert_allclose(bd.lines["P4"][0].get_ydata(), 20 * np.log10(r.magnitude[:, 2]))
+    assert "dB re 1 m/N" in bd.axes[0, 0].get_ylabel() and bd.axes[0, 0].get_yscale() == "linear"
+    np.testing.assert_allclose(bd.info["output_lines"]["P4"][0].get_ydata(),
+                               20 * np.log10(r.magnitude[:, 2]))
     rw = frequency_response_function(m5, "W", "P1", GRID)
-    assert bode_plot(rw).bands == []  # an excitation is no secondary path
-    assert bode_plot(r, modes=False, nlms_band=False).mode_lines == []
+    assert bode_plot(rw).info["bands"] == []  # an excitation is no secondary path
+    assert bode_plot(r, modes=False, nlms_band=False).info["mode_lines"] == []
 
 
 def test_nlms_band_matches_the_measured_divergence():
@@ -269,24 +271,25 @@ def _synthetic_sweep():
 def test_sweep_plot_maps_lines_labels_and_log_axes():
     ds = _synthetic_sweep()
     sp = sweep_plot(ds)
-    assert sp.kind == "map" and (sp.x, sp.y) == ("freq", "k_m2z") and sp.log_x and sp.log_y
-    assert len(sp.axes) == 2 and [a.get_title() for a in sp.axes] == ["position P1",
-                                                                       "position P4"]
-    for a in sp.axes:
+    info, axes = sp.info, list(sp.axes.flat)
+    assert info["kind"] == "map" and (info["x"], info["y"]) == ("freq", "k_m2z")
+    assert info["log_x"] and info["log_y"]
+    assert len(axes) == 2 and [a.get_title() for a in axes] == ["position P1", "position P4"]
+    for a in axes:
         assert a.get_xscale() == "log" and a.get_yscale() == "log"
-    cbar_labels = [a.get_ylabel() for a in sp.figure.axes if a not in sp.axes]
+    cbar_labels = [a.get_ylabel() for a in sp.figure.axes if a not in axes]
     assert cbar_labels == ["steady-state RMS [m]"] * 2  # never the bare "rms_m"
-    assert sp.axes[0].get_xlabel() == "frequency [Hz]"
-    assert sp.axes[0].get_ylabel() == "k_m2z [N/m]"
+    assert axes[0].get_xlabel() == "frequency [Hz]"
+    assert axes[0].get_ylabel() == "k_m2z [N/m]"
     lines = sweep_plot(ds, select={"freq": "400"})
-    assert lines.kind == "lines" and lines.x == "k_m2z" and lines.log_x
-    assert lines.selected == {"freq": pytest.approx(ds.freq.values[2])}  # nearest to 400
-    assert len(lines.axes[0].get_lines()) == 2
+    assert lines.info["kind"] == "lines" and lines.info["x"] == "k_m2z" and lines.info["log_x"]
+    assert lines.info["selected"] == {"freq": pytest.approx(ds.freq.values[2])}  # nearest
+    assert len(lines.axes[0, 0].get_lines()) == 2
     ph = sweep_plot(ds, var="force_phase_deg", select={"k_m2z": 1e5})
-    assert ph.kind == "lines" and not ph.log_y and ph.axes[0].get_ylabel() == \
-        "control force phase [deg]"
+    assert ph.info["kind"] == "lines" and not ph.info["log_y"]
+    assert ph.axes[0, 0].get_ylabel() == "control force phase [deg]"
     lin = ds.assign_coords(freq=("freq", np.linspace(100.0, 2000.0, 6), {"units": "Hz"}))
-    assert not sweep_plot(lin, select={"position": "P1"}).log_x
+    assert not sweep_plot(lin, select={"position": "P1"}).info["log_x"]
     dbp = sweep_plot(ds, select={"position": "P1"}, db=True)
     assert dbp.figure.axes[-1].get_ylabel() == "steady-state RMS [dB re 1 m]"
     assert label_of(xr.DataArray([1.0], attrs={"units": "N"}), "peak_force_n") == "peak force [N]"
@@ -299,7 +302,7 @@ def test_sweep_plot_maps_lines_labels_and_log_axes():
     with pytest.raises(ActivemountError, match="^x: 'frq' is not a swept dimension"):
         sweep_plot(ds, x="frq")
     flipped = sweep_plot(ds, x="k_m2z", select={"position": "P4"})
-    assert (flipped.x, flipped.y) == ("k_m2z", "freq")
+    assert (flipped.info["x"], flipped.info["y"]) == ("k_m2z", "freq")
 
 
 def test_plot_command_on_a_real_sweep_file(cli, tmp_path):

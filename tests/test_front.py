@@ -15,7 +15,7 @@ import activemount as am
 from activemount.adaptive.core import NLMS, run_adaptive, step_size_for, write_timeseries
 from activemount.cli import build_parser
 from activemount.errors import ActivemountError
-from activemount.plotting import figures as plots
+from activemount.plotting.sweep import sweep_map_plot
 from activemount.timedomain import signals
 from activemount.topologies import DEFAULT_TOPOLOGY
 from activemount.units import change_db
@@ -444,7 +444,7 @@ def test_sweep_map_labels_from_attributes_and_log_grid_of_ratio_20():
                                                    "long_name": "excitation frequency"})},
                       name="rms_m", attrs={"units": "m",
                                            "long_name": "steady-state RMS of the position"})
-    res = plots.sweep_map(da, "freq", "k_m2z")
+    res = sweep_map_plot(da, x="freq", y="k_m2z")
     ax = res.axes[0, 0]
     assert ax.get_yscale() == "log" and ax.get_xscale() == "linear"
     assert ax.get_xlabel() == "excitation frequency [Hz]"

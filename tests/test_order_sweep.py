@@ -226,14 +226,15 @@ def test_api_orders_alone_and_bad_orders(m5):
 def test_plot_of_an_order_sweep_defaults_to_each_orders_amplitude(m5):
     """With no ``var`` an order sweep (re/im stored) is drawn as each order's amplitude over
     rpm, one line per order and position, not as its imaginary part."""
-    from activemount.plotting.bode import sweep_plot
+    from activemount.plotting.sweep import sweep_plot
 
     ds = sw.sweep(m5, {"rpm": RPM}, positions=["P1", "P4"], orders=OrderSweep((2, 4), 10.0),
                   progress=False)
     assert "response_amp_m" not in ds.data_vars
     sp = sweep_plot(ds)
-    assert (sp.variable, sp.kind, sp.x) == ("response_amp_m", "lines", "rpm")
-    lines = [ln for a in sp.axes for ln in a.get_lines()]
+    assert (sp.info["variable"], sp.info["kind"], sp.info["x"]) == ("response_amp_m", "lines",
+                                                                    "rpm")
+    lines = [ln for a in sp.axes.flat for ln in a.get_lines()]
     assert len(lines) == 4  # 2 orders x 2 positions
     amp = np.hypot(ds["response_re_m"], ds["response_im_m"])
     drawn = sorted(np.asarray(ln.get_ydata(), dtype=float)[0] for ln in lines)

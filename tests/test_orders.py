@@ -311,18 +311,19 @@ def test_plots_draw_on_the_given_axes_and_return_artists(short_run):
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
 
-    from activemount.orders.analysis import plot_campbell, plot_force_orders, plot_order_cuts
+    from activemount.plotting.orders import campbell_plot, force_orders_plot, order_cuts_plot
 
     ax = Figure().subplots(2, 2)
-    arts = short_run.plot(ax=ax[0, 0])
+    arts = short_run.plot(ax=ax[0, 0]).artists
     assert arts and all(isinstance(a, Line2D) and a.axes is ax[0, 0] for a in arts)
     # before/after of each order, plus the (zero-residual) LS optimum legend entry
     assert len(arts) == 6 and len(ax[0, 0].lines) == 6
-    mesh, lines = plot_campbell(short_run, "P4", "after", ax=ax[0, 1])
+    res = campbell_plot(short_run, ax=ax[0, 1], position="P4", which="after")
+    mesh, lines = res.info["mesh"], res.info["order_lines"]
     assert isinstance(mesh, QuadMesh) and len(lines) == 2 and mesh.axes is ax[0, 1]
-    arts = plot_force_orders(short_run, ax=ax[1, 0])
+    arts = force_orders_plot(short_run, ax=ax[1, 0]).artists
     assert arts[-1].get_ydata()[0] == short_run.force_limit  # the limit line
-    arts = plot_order_cuts(short_run, "P2", orders=[4], ax=ax[1, 1])
+    arts = order_cuts_plot(short_run, ax=ax[1, 1], position="P2", orders=[4]).artists
     assert len(arts) == 2  # P2 is not an error sensor: no LS curve
 
 

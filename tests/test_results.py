@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 import activemount as am
+from activemount import plotting as plots
 from activemount.adaptive.core import run_adaptive
 from activemount.cli import main
 from activemount.control.least_squares import least_squares_control
 from activemount.control.zeroing import case_of_control, zeroing_force, zeroing_sweep
 from activemount.errors import ActivemountError
-from activemount.plotting import figures as plots
 from activemount.studies.hong2024 import plots as study_plots
 from activemount.studies.hong2024.adaptive import adaptive_algorithm
 from activemount.studies.hong2024.cases import run_cases
@@ -259,36 +259,45 @@ def results(m5):
 
 NPOS5 = 6  # positions of paper-5dof
 PLOTS = {  # name -> (call(results, ax), number of Axes)
-    "frf": (lambda r, ax: plots.frf(r["fr"], ax=ax), 2),
-    "frf several": (lambda r, ax: plots.frf({"a": r["fr"], "b": r["fr2"]},
-                                            positions=["P1", "P4"], ax=ax), 4),
+    "frequency_response_plot": (lambda r, ax: plots.frequency_response_plot(r["fr"], ax=ax), 2),
+    "frequency_response_plot several": (lambda r, ax: plots.frequency_response_plot(
+        {"a": r["fr"], "b": r["fr2"]}, positions=["P1", "P4"], ax=ax), 4),
     "FrequencyResponse.plot": (lambda r, ax: r["fr"].plot(ax=ax), 2),
-    "transmissibility": (lambda r, ax: plots.transmissibility(r["fr"], ax=ax), 2),
-    "mode_shapes": (lambda r, ax: plots.mode_shapes(r["modal"], ax=ax), 1),
+    "transmissibility_plot": (lambda r, ax: plots.transmissibility_plot(
+        r["fr"], ax=ax, pairs=[("P1", "P4"), ("P2", "P5_vert")]), 2),
+    "FrequencyResponse.plot transmissibility": (lambda r, ax: r["fr"].plot(
+        kind="transmissibility", ax=ax), 2),
+    "mode_shapes_plot": (lambda r, ax: plots.mode_shapes_plot(r["modal"], ax=ax), 1),
     "ModalResult.plot": (lambda r, ax: r["modal"].plot(ax=ax), 1),
-    "time_traces": (lambda r, ax: plots.time_traces(r["scenario"].before, ax=ax,
-                                                    positions=["P1", "P4"]), 2),
+    "time_plot": (lambda r, ax: plots.time_plot(r["scenario"].before, ax=ax,
+                                                positions=["P1", "P4"]), 2),
     "SimulationResult.plot": (lambda r, ax: r["scenario"].after.plot(ax=ax), NPOS5),
     "ScenarioResult.plot": (lambda r, ax: r["scenario"].plot(ax=ax), NPOS5),
-    "rms_bars": (lambda r, ax: plots.rms_bars(r["scenario"], ax=ax), 1),
+    "rms_bars_plot": (lambda r, ax: plots.rms_bars_plot(r["scenario"], ax=ax), 1),
     "CaseResult.plot": (lambda r, ax: r["cases"][0].plot(ax=ax), 1),
     "LSControlResult.plot": (lambda r, ax: r["ls"].plot(ax=ax), 1),
     "CaseResults.plot": (lambda r, ax: r["cases"].plot(ax=ax), 4),
-    "change_bars": (lambda r, ax: plots.change_bars(
+    "change_bars_plot": (lambda r, ax: plots.change_bars_plot(
         {"Case 1": {"ours": r["cases"][0], "reference": [-100, 1, 2, 3, 4, 5]}}, ax=ax), 1),
-    "error_convergence": (lambda r, ax: plots.error_convergence(r["adaptive"], ax=ax), 2),
+    "error_convergence_plot": (lambda r, ax: plots.error_convergence_plot(r["adaptive"],
+                                                                          ax=ax), 2),
     "AdaptiveResult.plot": (lambda r, ax: r["adaptive"].plot(ax=ax), 2),
     "spectra": (lambda r, ax: r["adaptive"].plot(kind="spectra", ax=ax, seconds=0.1), 6),  # P3, P5_horiz too
-    "control_force_sweep": (lambda r, ax: plots.control_force_sweep(r["sweep"], ax=ax), 2),
+    "control_force_sweep_plot": (lambda r, ax: plots.control_force_sweep_plot(r["sweep"],
+                                                                              ax=ax), 2),
     "ZeroingSweep.plot response": (lambda r, ax: r["sweep"].plot(kind="response", ax=ax,
                                                                  positions=["P1", "P2", "P4"]),
                                    3),
-    "failure_bars": (lambda r, ax: study_plots.failure_bars(r["failure"], ax=ax), 1),
-    "failure_frequency": (lambda r, ax: study_plots.failure_frequency(r["failures"], ax=ax), 2),
-    "authority_curve": (lambda r, ax: study_plots.authority_curve(r["authority"], ax=ax), 1),
-    "sweep_map": (lambda r, ax: plots.sweep_map(r["map"], "freq", "k", contour=6.0, ax=ax), 1),
-    "topology_sketch": (lambda r, ax: plots.topology_sketch(
-        ROOT / "derivation" / "topologies" / "paper-5dof.toml", ax=ax), 1),
+    "failure_bars_plot": (lambda r, ax: study_plots.failure_bars_plot(r["failure"], ax=ax), 1),
+    "failure_frequency_plot": (lambda r, ax: study_plots.failure_frequency_plot(r["failures"],
+                                                                               ax=ax), 2),
+    "authority_curve_plot": (lambda r, ax: study_plots.authority_curve_plot(r["authority"],
+                                                                           ax=ax), 1),
+    "sweep_map_plot": (lambda r, ax: plots.sweep_map_plot(r["map"], ax=ax, x="freq", y="k",
+                                                          contour=6.0), 1),
+    "topology_sketch_plot": (lambda r, ax: plots.topology_sketch_plot(am.Model("paper-5dof"),
+                                                                      ax=ax), 1),
+    "sweep_plot": (lambda r, ax: plots.sweep_plot(r["map"].to_dataset(), ax=ax), 1),
 }
 
 

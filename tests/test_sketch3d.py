@@ -1,4 +1,4 @@
-"""plots.topology_sketch in three views from the generated module's geometry (any topology)."""
+"""topology_sketch_plot in three views from the generated module's geometry (any topology)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ from test_topology_files import TINY
 
 import activemount as am
 from activemount.errors import ActivemountError
-from activemount.plotting import figures as plots
+from activemount.plotting.sketch import THREE_VIEWS, topology_sketch_plot
+from activemount.rigid_body import sketch_geometry
 from activemount.topologies.files import CACHE_ENV
 
 pytest.importorskip("matplotlib")
@@ -37,7 +38,7 @@ def test_points_are_drawn_at_their_coordinates(p3d):
     import matplotlib.pyplot as plt
 
     p = p3d.params
-    r = plots.topology_sketch(p3d)
+    r = topology_sketch_plot(p3d)
     try:
         assert r.axes.shape == (1, 3) and all(len(g) > 10 for g in r.lines.flat)
         eng = np.array([[p[f"x_{n}"], p[f"y_{n}"], p[f"z_{n}"]]
@@ -60,7 +61,7 @@ def test_points_are_drawn_at_their_coordinates(p3d):
 def test_geometry_kernel_agrees_with_the_output_rows(p3d):
     """Independent check of the generated geometry: every ux/uy/uz(point) row of L is the
     point's [I, -skew(r)] row for the offset r the geometry kernel gives."""
-    geo = plots.sketch_geometry(p3d)
+    geo = sketch_geometry(p3d)
     k = p3d.kernels
     L = p3d.L
     for j, (name, pts) in enumerate(zip(k.OUTPUT_NAMES, k.OUTPUT_POINTS, strict=True)):
@@ -79,13 +80,13 @@ def test_axes_given_and_bad_views(p3d):
 
     fig, axes = plt.subplots(1, 2)
     try:
-        r = plots.topology_sketch(p3d, ax=axes, views=("xz", "xy"))
+        r = topology_sketch_plot(p3d, ax=axes, views=("xz", "xy"))
         assert r.figure is fig and list(r.axes.flat) == list(axes)
         assert all(len(g) > 0 for g in r.lines.flat)
         with pytest.raises(ActivemountError, match="ax:"):
-            plots.topology_sketch(p3d, ax=axes[0])
+            topology_sketch_plot(p3d, ax=axes[0])
         with pytest.raises(ActivemountError, match="views:"):
-            plots.topology_sketch(p3d, views=("xq",))
+            topology_sketch_plot(p3d, views=("xq",))
     finally:
         plt.close("all")
 
@@ -97,7 +98,7 @@ def test_user_file_in_three_views(tmp_path, monkeypatch):
     f = tmp_path / "tiny.toml"
     f.write_text(TINY, encoding="utf-8")
     m = am.Model(str(f))
-    r = plots.topology_sketch(m, params={"a": 0.3})
+    r = topology_sketch_plot(m, params={"a": 0.3}, views=THREE_VIEWS)  # planar: asked for
     try:
         front = _line(r, 0, "points:engine")[0]
         assert front == pytest.approx([300.0, 0.0])  # x = a, z = 0 in the side view
@@ -106,8 +107,9 @@ def test_user_file_in_three_views(tmp_path, monkeypatch):
 
 
 def test_a_shipped_sketch_needs_no_sympy(tmp_path):
-    code = ("import sys, matplotlib; matplotlib.use('Agg'); from activemount import plots; "
-            "plots.topology_sketch('powertrain-3d', save=sys.argv[1]); "
+    code = ("import sys, matplotlib; matplotlib.use('Agg'); import activemount as am; "
+            "from activemount.plotting import topology_sketch_plot; "
+            "topology_sketch_plot(am.Model('powertrain-3d'), save=sys.argv[1]); "
             "assert 'sympy' not in sys.modules and 'derivation' not in sys.modules")
     out = tmp_path / "p3d.png"
     subprocess.run([sys.executable, "-c", code, str(out)], check=True, timeout=300)

@@ -1,5 +1,5 @@
-"""plots.topology_sketch of a planar topology file, drawn from the model (its generated
-geometry and sensitivities), not from the file's expressions."""
+"""topology_sketch_plot of a planar model, drawn from its generated geometry and sensitivities
+(:mod:`activemount.rigid_body`), not from a topology file's expressions."""
 
 from __future__ import annotations
 
@@ -10,7 +10,10 @@ import pytest
 
 import activemount as am
 from activemount.errors import ActivemountError
-from activemount.plotting import figures as plots
+from activemount.plotting.frequency import transmissibility_plot
+from activemount.plotting.sketch import topology_sketch_plot
+from activemount.rigid_body import dof_motion, element_matrices, geometry_arrays
+from activemount.topologies.files import CACHE_ENV
 
 pytest.importorskip("matplotlib")
 ROOT = Path(__file__).resolve().parent.parent
@@ -25,11 +28,11 @@ def _texts(result) -> list:
 def _element_sum(model):
     """sum over elements of G^T k_e G (and c_e) from the sketch's per-element matrices."""
     k = model.kernels
-    offsets, axes, _ = plots.geometry_arrays(model)
-    motion = plots._dof_motion(model, offsets)
+    offsets, axes, _ = geometry_arrays(model)
+    motion = dof_motion(model, offsets)
     zero = np.zeros((3, k.NDOF))
     KC = np.zeros((2, k.NDOF, k.NDOF))
-    for (a, b), R, m in zip(k.ELEMENT_POINTS, axes, plots._element_matrices(model, offsets, axes),
+    for (a, b), R, m in zip(k.ELEMENT_POINTS, axes, element_matrices(model, offsets, axes),
                             strict=True):
         G = R @ (motion.get(a, zero) - motion.get(b, zero))
         KC += np.einsum("ri,wrs,sj->wij", G, m, G)
@@ -54,7 +57,7 @@ def test_element_matrices_rebuild_k_and_c(name):
 
 
 def test_planar_sketch_parses_no_toml(monkeypatch):
-    """The file is not re-read as TOML: the sketch of a shipped file is its module's."""
+    """No TOML is read: the sketch of a shipped topology is its generated module's."""
     import tomllib
 
     def refuse(*_a, **_k):
@@ -62,7 +65,7 @@ def test_planar_sketch_parses_no_toml(monkeypatch):
 
     monkeypatch.setattr(tomllib, "loads", refuse)
     monkeypatch.setattr(tomllib, "load", refuse)
-    r = plots.topology_sketch(TOPOLOGIES / "paper-5dof.toml")
+    r = topology_sketch_plot(am.Model("paper-5dof"))
     try:
         texts = _texts(r)
     finally:
@@ -80,24 +83,21 @@ def test_labels_follow_the_parameters_the_model_feels():
     (``paper``: the actuator mass moves along x) and not where none does (``paper-5dof``)."""
     import matplotlib.pyplot as plt
 
-    from derivation.topology import load_topology
-
     out = {}
     for name in ("paper", "paper-5dof"):
-        params = am.Model(name).params.replace({"k_m3x": 1000.0})
-        r = plots.topology_sketch(load_topology(TOPOLOGIES / f"{name}.toml"), params)
+        model = am.Model(name)
+        r = topology_sketch_plot(model, params=model.params.replace({"k_m3x": 1000.0}))
         out[name] = [t for t in _texts(r) if t.startswith("mount_3")]
         plt.close(r.figure)
     assert out == {"paper": ["mount_3 (z, x)"], "paper-5dof": ["mount_3 (z)"]}
 
 
-def test_file_and_topology_object_draw_the_same():
+def test_a_topology_file_and_its_shipped_module_draw_the_same(tmp_path, monkeypatch):
     import matplotlib.pyplot as plt
 
-    from derivation.topology import load_topology
-
-    a = plots.topology_sketch(TOPOLOGIES / "both-active.toml")
-    b = plots.topology_sketch(load_topology(TOPOLOGIES / "both-active.toml"))
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
+    a = topology_sketch_plot(am.Model(str(TOPOLOGIES / "both-active.toml")))  # derived here
+    b = topology_sketch_plot(am.Model("both-active"))
     try:
         la, lb = a.axes.flat[0].lines, b.axes.flat[0].lines
         assert len(la) == len(lb) > 20
@@ -108,20 +108,22 @@ def test_file_and_topology_object_draw_the_same():
     finally:
         plt.close(a.figure)
         plt.close(b.figure)
-    with pytest.raises(ActivemountError, match="topology: give a Model"):
-        plots.topology_sketch({"name": "x"})
+    with pytest.raises(ActivemountError, match="model: give a Model"):
+        topology_sketch_plot({"name": "x"})
 
 
-def test_transmissibility_pairs_come_from_the_study_or_the_caller():
+def test_transmissibility_pairs_come_from_the_topology_file_or_the_caller():
     import matplotlib.pyplot as plt
 
     fr = am.Model().frequency_response(freq=np.geomspace(50.0, 800.0, 12))
-    r = plots.transmissibility(fr)
+    r = fr.plot(kind="transmissibility")  # the [[transmissibility]] pairs of the file
     assert [a.get_title() for a in r.axes.flat] == ["P4 / P1", "P5_vert / P2"]
     plt.close(r.figure)
+    with pytest.raises(ActivemountError, match="pairs: give the"):
+        transmissibility_plot(fr)
     p3d = am.Model("powertrain-3d").frequency_response(freq=np.geomspace(5.0, 200.0, 12))
     with pytest.raises(ActivemountError, match="pairs: topology powertrain-3d has no default"):
-        plots.transmissibility(p3d)
-    r = plots.transmissibility(p3d, pairs=[("em1_engine_z", "em1_subframe_z")])
+        p3d.plot(kind="transmissibility")
+    r = p3d.plot(kind="transmissibility", pairs=[("em1_engine_z", "em1_subframe_z")])
     assert [a.get_title() for a in r.axes.flat] == ["em1_subframe_z / em1_engine_z"]
     plt.close(r.figure)

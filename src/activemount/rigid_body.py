@@ -11,6 +11,12 @@ Powertrain engineers read three things off the modes of a body on mounts:
   body's x axis if no excitation is a pure moment on it);
 - the **modal kinetic-energy fractions** per DOF, e_ri = phi_ri (M phi_r)_i / (phi_r^T M phi_r)
   (summing to 1 over the DOFs; a mode is decoupled when one DOF holds nearly all of it).
+
+And where a topology's bodies, points, elements and loads are, for drawing it
+(:func:`sketch_geometry`, used by :mod:`activemount.plotting.sketch`): the generated
+``geometry`` kernel at the model's parameters, the motion of every point per unit DOF, and the
+local stiffness and damping of every element, read off the generated sensitivities.  Pure
+numpy on a duck-typed model (its ``kernels`` and ``params``); no matplotlib.
 """
 
 from __future__ import annotations
@@ -18,6 +24,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from .errors import ActivemountError
 
 ROTATIONS = ("roll", "pitch", "yaw")
 TRANSLATIONS = ("x", "y", "z")
@@ -128,4 +136,255 @@ def rigid_bodies(model) -> list[RigidBody]:
     return out
 
 
-__all__ = ["RigidBody", "damped_modes", "kinetic_energy_fractions", "rigid_bodies"]
+
+
+# --- geometry of a topology, for drawing it ---------------------------------------------------
+#: rotation DOF axis -> index of the rotation vector
+_ROTATION_INDEX = {a: i for i, a in enumerate(ROTATIONS)}
+
+
+def is_rotation(axis: str) -> bool:
+    """Whether a DOF axis (``DOF_AXIS`` entry) is a rotation (roll, pitch, yaw)."""
+    return axis in _ROTATION_INDEX
+
+
+def dof_motion(model, offsets) -> dict:
+    """Point -> (3, NDOF) displacement per unit DOF (rotations about the body's centre of
+    gravity: u = t + theta x r).
+
+    Parameters
+    ----------
+    model : Model
+        Duck-typed: its ``kernels`` (``POINT_NAMES``, ``POINT_BODY``, ``DOF_BODY``,
+        ``DOF_AXIS``, ``NDOF``).
+    offsets : mapping of str to ndarray (3,)
+        Point -> offset r from its body's centre of gravity [m] (:func:`geometry_arrays`).
+
+    Returns
+    -------
+    dict of str to ndarray (3, NDOF)
+    """
+    k = model.kernels
+    out = {}
+    for p, body in zip(k.POINT_NAMES, k.POINT_BODY, strict=True):
+        U = np.zeros((3, k.NDOF))
+        r = offsets[p]
+        for i, (b, axis) in enumerate(zip(k.DOF_BODY, k.DOF_AXIS, strict=True)):
+            if b != body:
+                continue
+            if is_rotation(axis):
+                e = np.zeros(3)
+                e[_ROTATION_INDEX[axis]] = 1.0
+                U[:, i] = np.cross(e, r)
+            else:
+                U["xyz".index(axis), i] = 1.0
+        out[p] = U
+    return out
+
+
+def element_matrices(model, offsets, axes) -> list:
+    """Per element, its local (3, 3) stiffness and damping at the model's parameters.
+
+    From the generated sensitivities: each stiffness (damping) parameter is attributed to the
+    element whose deflection map reproduces its dK/dp (dC/dp) by least squares (a parameter
+    several elements share: to all of them, fitted together).  A stiffness no DOF deflects
+    leaves K unchanged and so reads as 0 here.
+
+    Parameters
+    ----------
+    model : Model
+        Duck-typed: ``kernels`` (``jacobian_matrix``, ``ELEMENT_POINTS``, ``PARAM_KINDS``,
+        ``OFF_K``, ``OFF_C`` ...) and ``params.array()``.
+    offsets : mapping of str to ndarray (3,)
+        Point offsets from their body's centre of gravity [m] (:func:`geometry_arrays`).
+    axes : ndarray (NELEMENT, 3, 3)
+        Element axes, rows x, y, z (:func:`geometry_arrays`).
+
+    Returns
+    -------
+    list of ndarray (2, 3, 3)
+        Per element: local stiffness [N/m] and damping [N s/m].
+    """
+    k = model.kernels
+    n = k.NDOF
+    p = model.params.array()
+    dc = k.jacobian_matrix(p)
+    motion = dof_motion(model, offsets)
+    zero = np.zeros((3, n))
+    pairs = [(r, s) for r in range(3) for s in range(r, 3)]
+    bases = []
+    for i, (a, b) in enumerate(k.ELEMENT_POINTS):
+        G = axes[i] @ (motion.get(a, zero) - motion.get(b, zero))  # local deflection per DOF
+        bases.append(np.column_stack([(np.outer(G[r], G[s]) + np.outer(G[s], G[r])).ravel()
+                                      / (1.0 if r != s else 2.0) for r, s in pairs]))
+    out = [np.zeros((2, 3, 3)) for _ in k.ELEMENT_NAMES]
+    for which, off, kinds in ((0, k.OFF_K, ("stiffness", "coupling_stiffness")),
+                              (1, k.OFF_C, ("damping", "coupling_damping"))):
+        for j, kind in enumerate(k.PARAM_KINDS):
+            D = dc[j, off:off + n * n]
+            if kind not in kinds or not np.any(D):
+                continue
+            fits = [(e, _fit(B, D)) for e, B in enumerate(bases)]
+            fits = [(e, c) for e, c in fits if c is not None]
+            if len(fits) != 1:  # shared by several elements (or none alone): all together
+                coef = _fit(np.hstack(bases), D)
+                if coef is None:
+                    continue
+                fits = list(enumerate(coef.reshape(len(bases), len(pairs))))
+            for e, coef in fits:
+                for (r, s), c in zip(pairs, coef, strict=True):
+                    out[e][which, r, s] += p[j] * c
+                    if r != s:
+                        out[e][which, s, r] += p[j] * c
+    return out
+
+
+def _fit(B, D):
+    """Least-squares coefficients of D in the columns of B when they reproduce it (relative
+    residual <= 1e-9), else None."""
+    coef = np.linalg.lstsq(B, D, rcond=None)[0]
+    return coef if np.linalg.norm(B @ coef - D) <= 1e-9 * np.linalg.norm(D) else None
+
+
+def body_parameters(model) -> dict:
+    """Body -> (mass parameter, inertia parameter or "") names: those of kind mass (inertia)
+    whose dM/dp has a diagonal entry at the body's translation (rotation) DOF.
+
+    Parameters
+    ----------
+    model : Model
+        Duck-typed: ``kernels`` and ``params.array()``.
+
+    Returns
+    -------
+    dict of str to (str, str)
+    """
+    k = model.kernels
+    n = k.NDOF
+    dc = k.jacobian_matrix(model.params.array())
+    diag = dc[:, k.OFF_M:k.OFF_M + n * n][:, ::n + 1]  # (NPARAM, NDOF) of dM/dp
+    out = {}
+    for body in k.BODY_NAMES:
+        found = {}
+        for kind, rotation in (("mass", False), ("inertia", True)):
+            dofs = [i for i, (b, ax) in enumerate(zip(k.DOF_BODY, k.DOF_AXIS, strict=True))
+                    if b == body and is_rotation(ax) == rotation]
+            found[kind] = next((nm for j, (nm, kd) in enumerate(zip(k.PARAM_NAMES, k.PARAM_KINDS,
+                                                                   strict=True))
+                                if kd == kind and any(diag[j, i] != 0 for i in dofs)), "")
+        out[body] = (found["mass"], found["inertia"])
+    return out
+
+
+@dataclass
+class SketchGeometry:
+    """Where everything of a topology is, in topology axes [m], from its generated module.
+
+    Bodies are placed so that the elements between them are as short as possible (least
+    squares; the first body's centre of gravity at the origin): the file gives offsets from
+    each body's centre of gravity only, and a mount joins coincident points.
+
+    Attributes
+    ----------
+    origin : dict of str to ndarray (3,)
+        Body -> centre of gravity.
+    points : dict of str to ndarray (3,)
+        Point -> position.
+    point_body : dict of str to str
+    elements : list of (str, str, str, ndarray (3, 3), bool)
+        (name, point a, point b, axes, whether an actuator acts along it).
+    loads : list of (str, str, str or None, ndarray (3,), str or None)
+        (name, kind "excitation"/"actuator", point or None, direction, DOF).
+    outputs : dict of str to list of str
+        Point -> the named positions read there.
+    """
+
+    origin: dict
+    points: dict
+    point_body: dict
+    elements: list
+    loads: list
+    outputs: dict
+
+
+def geometry_arrays(model) -> tuple[dict, np.ndarray, np.ndarray]:
+    """The generated ``geometry`` kernel at the model's parameters.
+
+    Parameters
+    ----------
+    model : Model
+        Duck-typed: ``kernels`` (``geometry``, ``NGEOMETRY``, ``POINT_NAMES``,
+        ``ELEMENT_NAMES``) and ``params.array()``.
+
+    Returns
+    -------
+    offsets : dict of str to ndarray (3,)
+        Point -> offset from its body's centre of gravity [m].
+    axes : ndarray (NELEMENT, 3, 3)
+        The element axes (rows x, y, z).
+    directions : ndarray (NINPUT, 3)
+        The load directions (0 for a generalised force).
+    """
+    k = model.kernels
+    g = np.zeros(k.NGEOMETRY)
+    k.geometry(model.params.array(), g)
+    npt, nel = len(k.POINT_NAMES), len(k.ELEMENT_NAMES)
+    offsets = dict(zip(k.POINT_NAMES, g[:3 * npt].reshape(npt, 3), strict=True))
+    return (offsets, g[3 * npt:3 * npt + 9 * nel].reshape(nel, 3, 3),
+            g[3 * npt + 9 * nel:].reshape(-1, 3))
+
+
+def sketch_geometry(model) -> SketchGeometry:
+    """The :class:`SketchGeometry` of ``model`` (its ``geometry`` kernel at its parameters).
+
+    Parameters
+    ----------
+    model : Model
+
+    Returns
+    -------
+    SketchGeometry
+    """
+    k = model.kernels
+    if not hasattr(k, "geometry"):
+        raise ActivemountError(f"topology {model.topology}: its generated module has no "
+                               f"geometry; regenerate it (`make derive`, or delete the cached "
+                               f"module of a topology file)")
+    off, axes, dirs = geometry_arrays(model)
+    body = dict(zip(k.POINT_NAMES, k.POINT_BODY, strict=True))
+    names = list(k.BODY_NAMES)
+    rows, rhs = [], []
+    for a, b in k.ELEMENT_POINTS:
+        if "ground" in (a, b) or body[a] == body[b]:
+            continue
+        for j in range(3):
+            row = np.zeros(3 * len(names))
+            row[3 * names.index(body[a]) + j] += 1.0
+            row[3 * names.index(body[b]) + j] -= 1.0
+            rows.append(row)
+            rhs.append(off[b][j] - off[a][j])
+    for i in range(3 * len(names)):
+        row = np.zeros(3 * len(names))
+        row[i] = 1.0 if i < 3 else 1e-6
+        rows.append(row)
+        rhs.append(0.0)
+    sol = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)[0].reshape(-1, 3)
+    origin = {n: sol[i] for i, n in enumerate(names)}
+    points = {p: origin[body[p]] + off[p] for p in k.POINT_NAMES}
+    active = {(a, b) for kind, a, b, _, _ in k.INPUT_AT if kind == "pair"}
+    elements = [(n, a, b, axes[i], (a, b) in active)
+                for i, (n, (a, b)) in enumerate(zip(k.ELEMENT_NAMES, k.ELEMENT_POINTS,
+                                                    strict=True))]
+    loads = [(n, kind, at[1] or None, dirs[i], at[3] or None)
+             for i, (n, kind, at) in enumerate(zip(k.INPUT_NAMES, k.INPUT_KINDS, k.INPUT_AT,
+                                                   strict=True))]
+    outputs: dict = {}
+    for name, used in zip(k.OUTPUT_NAMES, k.OUTPUT_POINTS, strict=True):
+        for p in used:
+            outputs.setdefault(p, []).append(name)
+    return SketchGeometry(origin, points, body, elements, loads, outputs)
+
+
+__all__ = ["RigidBody", "SketchGeometry", "body_parameters", "damped_modes", "dof_motion",
+           "element_matrices", "geometry_arrays", "is_rotation", "kinetic_energy_fractions",
+           "rigid_bodies", "sketch_geometry"]

@@ -64,9 +64,10 @@ import numpy as np
 from .. import validation
 from ..errors import ActivemountError
 from ..model.statespace import state_space
-from ..plotting import figures as plots
+from ..plotting.time import error_convergence_plot, spectra_plot
 from ..timedomain import signals as sg
 from ..timedomain.simulate import discretize
+from ..topologies import output_labels
 from ..units import change_db, change_pct
 from ..validation import check_steps
 from ..views import json_float, strings, xarray
@@ -818,14 +819,13 @@ class AdaptiveResult:
 
     def plot(self, ax=None, kind: str = "convergence", **kw):
         """``kind="convergence"``: error signal and its moving RMS
-        (:func:`activemount.plots.error_convergence`); ``"spectra"``: amplitude spectra per
-        position (:func:`activemount.plots.spectra`)."""
-        p = plots
-        if kind == "convergence":
-            return p.error_convergence(self, ax=ax, **kw)
-        if kind == "spectra":
-            return p.spectra(self, ax=ax, **kw)
-        raise ActivemountError(f"kind: must be convergence or spectra, got {kind!r}")
+        (:func:`activemount.plotting.time.error_convergence_plot`); ``"spectra"``: amplitude
+        spectra per position with the topology's labels
+        (:func:`activemount.plotting.time.spectra_plot`)."""
+        if validation.choice(kind, "kind", ("convergence", "spectra")) == "convergence":
+            return error_convergence_plot(self, ax=ax, **kw)
+        kw.setdefault("labels", output_labels(self.topology))
+        return spectra_plot(self, ax=ax, **kw)
 
 
 #: The file types of :func:`write_timeseries` (``activemount nlms --out``).

@@ -147,7 +147,7 @@ def cmd_frf(args) -> int:
     model = load_model(args)
     r = frequency_response_function(model, args.input, args.outputs or None, args.freq,
                                     args.quantity, args.reference)
-    write_outputs((args.plot, lambda p: r.plot(db=args.db, path=p)), (args.out, r.save))
+    write_outputs((args.plot, lambda p: r.plot(db=args.db, save=p)), (args.out, r.save))
     if args.json:
         print(json.dumps(r.to_dict()))
         return 0

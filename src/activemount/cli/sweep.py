@@ -10,7 +10,7 @@ import sys
 import numpy as np
 
 from ..errors import ActivemountError
-from ..plotting.bode import sweep_plot
+from ..plotting.sweep import sweep_plot
 from ..sweep.core import check_out, check_scheduler, import_dask, run_sweep
 from ..sweep.orders import OrderSweep
 from ..validation import first_line
@@ -246,18 +246,19 @@ def cmd_plot(args) -> int:
             raise ActivemountError(f"--select: expected DIM=VALUE, got {item!r}")
         select[dim.strip()] = value.strip()
     ds = _open_dataset(src)
-    drawn = sweep_plot(ds, args.var, args.x, select, args.db, path=out)
-    doc = {"file": str(src), "out": str(out), **drawn.summary()}
+    drawn = sweep_plot(ds, var=args.var, x=args.x, select=select, db=args.db, save=out).info
+    doc = {"file": str(src), "out": str(out), **drawn}
     if args.json:
         print(json.dumps(doc, indent=2, default=str))
         return 0
-    axes = [a for a in (drawn.x, drawn.y) if a]
-    logs = [n for n, flag in ((drawn.x, drawn.log_x), (drawn.y, drawn.log_y)) if n and flag]
-    print(f"{drawn.kind} of {drawn.variable}" + (f" over {' x '.join(axes)}" if axes else "")
-          + f", {len(drawn.panels)} curve(s)/panel(s)"
+    axes = [a for a in (drawn["x"], drawn["y"]) if a]
+    logs = [n for n, flag in ((drawn["x"], drawn["log_x"]), (drawn["y"], drawn["log_y"]))
+            if n and flag]
+    print(f"{drawn['kind']} of {drawn['variable']}" + (f" over {' x '.join(axes)}" if axes else "")
+          + f", {len(drawn['panels'])} curve(s)/panel(s)"
           + (f", log axis: {', '.join(logs)}" if logs else "")
-          + (f", fixed {', '.join(f'{k}={v}' for k, v in drawn.selected.items())}"
-             if drawn.selected else ""))
+          + (f", fixed {', '.join(f'{k}={v}' for k, v in drawn['selected'].items())}"
+             if drawn["selected"] else ""))
     print(f"wrote plot to {out}")
     return 0
 

@@ -15,10 +15,16 @@ from ..control.zeroing import case_of_control
 from ..errors import ActivemountError
 from ..extensions import note
 from ..measured.readers import MeasuredSecondaryPath
-from ..orders.analysis import plot_campbell, plot_force_orders, plot_order_cuts, write_netcdf
+from ..orders.analysis import write_netcdf
 from ..orders.control import OrderControlSettings, run_runup
 from ..orders.profiles import OrderExcitation, RpmProfile, order_label
-from ..plotting.figures import save_atomic
+from ..plotting.base import savefig
+from ..plotting.orders import (
+    CampbellOptions,
+    campbell_plot,
+    force_orders_plot,
+    order_cuts_plot,
+)
 from ..studies.hong2024 import REFERENCE_COMPONENTS_HZ
 from ..studies.hong2024.adaptive import adaptive_algorithm
 from ..timedomain.scenarios import SIGNALS, build_signal, run_scenario, write_timeseries
@@ -399,11 +405,12 @@ def cmd_runup(args) -> int:
 
         fig = Figure(figsize=(9, 14), layout="constrained")
         ax = fig.subplots(4, 1)
-        plot_order_cuts(r, ax=ax[0])
-        mesh, _ = plot_campbell(r, which="before", ax=ax[1])
-        plot_campbell(r, which="after", ax=ax[2], vmax=mesh.get_clim()[1])
-        plot_force_orders(r, ax=ax[3])
-        save_atomic(fig, path)
+        order_cuts_plot(r, ax=ax[0])
+        before = campbell_plot(r, ax=ax[1], which="before")
+        vmax = before.info["mesh"].get_clim()[1]
+        campbell_plot(r, ax=ax[2], which="after", options=CampbellOptions(vmax=vmax))
+        force_orders_plot(r, ax=ax[3])
+        savefig(fig, path)
 
     write_outputs((args.plot, plot), (args.out, lambda p: write_netcdf(r, p)))
     if printed_json(args, doc):

@@ -36,7 +36,7 @@ import numpy as np
 from .. import validation
 from ..errors import ActivemountError
 from ..model.core import Model
-from ..plotting import figures as plots
+from ..plotting.time import rms_bars_plot
 from ..units import change_pct
 from ..views import json_float, phase_deg, strings, xarray
 from .zeroing import position_gains
@@ -204,10 +204,10 @@ class LSControlResult:
                    "positions": ", ".join(self.positions)})
 
     def plot(self, ax=None, **kw):
-        """RMS before/after per position (:func:`activemount.plots.rms_bars`)."""
+        """RMS before/after per position (:func:`activemount.plotting.time.rms_bars_plot`)."""
         kw.setdefault("title", f"least-squares control at {self.freq_hz:g} Hz with "
                                f"{', '.join(self.actuators)}")
-        return plots.rms_bars(self, ax=ax, **kw)
+        return rms_bars_plot(self, ax=ax, **kw)
 
 
 # --- the optimiser -------------------------------------------------------------------------------

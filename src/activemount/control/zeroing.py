@@ -9,7 +9,8 @@ import numpy as np
 
 from .. import validation
 from ..errors import ActivemountError
-from ..plotting import figures as plots
+from ..plotting.sweep import control_force_sweep_plot, controlled_response_sweep_plot
+from ..topologies import output_labels
 from ..views import phase_deg, strings, xarray
 
 #: |H_target,actuator| below this fraction of the actuator's largest response over the named
@@ -195,14 +196,13 @@ class ZeroingSweep:
 
     def plot(self, ax=None, kind: str = "force", **kw):
         """``kind="force"``: amplitude and phase of the force
-        (:func:`activemount.plots.control_force_sweep`); ``"response"``: RMS before/after per
-        position (:func:`activemount.plots.controlled_response_sweep`)."""
-        p = plots
-        if kind == "force":
-            return p.control_force_sweep(self, ax=ax, **kw)
-        if kind == "response":
-            return p.controlled_response_sweep(self, ax=ax, **kw)
-        raise ActivemountError(f"kind: must be force or response, got {kind!r}")
+        (:func:`activemount.plotting.sweep.control_force_sweep_plot`); ``"response"``: RMS
+        before/after per position with the topology's labels
+        (:func:`activemount.plotting.sweep.controlled_response_sweep_plot`)."""
+        if validation.choice(kind, "kind", ("force", "response")) == "force":
+            return control_force_sweep_plot(self, ax=ax, **kw)
+        kw.setdefault("labels", output_labels(self.topology))
+        return controlled_response_sweep_plot(self, ax=ax, **kw)
 
 
 def zeroing_sweep(model, target: str, freq_hz, force: float = 10.0,

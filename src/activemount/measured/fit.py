@@ -34,6 +34,7 @@ from .. import validation as vd
 from ..atomic import write_text
 from ..errors import ActivemountError
 from ..params import KIND_UNITS, to_si
+from ..plotting.base import Layout
 from ..validation import snippet, suggest
 from .readers import Measurement
 
@@ -478,12 +479,10 @@ class FitResult:
 
         ``ax``: None (a new figure, magnitude above phase), a pair (magnitude axes, phase
         axes), or one Axes (magnitude only); ``save``: write the figure (PNG, PDF, SVG).
-        Returns a :class:`activemount.plots.PlotResult`.
+        Returns a :class:`activemount.plotting.base.PlotResult`.
         """
-        from ..plotting.figures import _Layout
-
         n = 1 if hasattr(ax, "get_figure") else 2
-        lay = _Layout(ax, (n, 1), (8, 3 * n), "magnitude" + (" and phase" if n == 2 else ""),
+        lay = Layout(ax, (n, 1), (8, 3 * n), "magnitude" + (" and phase" if n == 2 else ""),
                       sharex=True)
         am_ = lay.axes[0, 0]
         ap_ = lay.axes[1, 0] if n == 2 else None

@@ -27,6 +27,7 @@ import numpy as np
 
 from .. import validation as vd
 from ..errors import ActivemountError
+from ..plotting.base import Layout
 from ..validation import snippet
 from .readers import FORCE_COLUMN, h1_estimate, read_time_record
 
@@ -84,11 +85,9 @@ class MountIdentification:
     def plot(self, ax=None, save=None, title: str | None = None):
         """k' and k'' over the identification band, and (with two Axes, the default) the
         loss factor and the coherence; ``save`` writes the figure.  Returns a
-        :class:`activemount.plots.PlotResult`."""
-        from ..plotting.figures import _Layout
-
+        :class:`activemount.plotting.base.PlotResult`."""
         n = 1 if hasattr(ax, "get_figure") else 2
-        lay = _Layout(ax, (n, 1), (8, 3 * n), "dynamic stiffness"
+        lay = Layout(ax, (n, 1), (8, 3 * n), "dynamic stiffness"
                       + (", loss factor" if n == 2 else ""), sharex=True)
         axs = lay.axes[:, 0]
         sel = self._band()

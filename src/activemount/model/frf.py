@@ -36,7 +36,7 @@ import numpy as np
 from .. import validation
 from ..atomic import atomic_path
 from ..errors import ActivemountError
-from ..plotting.bode import bode_plot
+from ..plotting.frequency import bode_plot
 from ..ranges import parse_range
 from ..units import db20
 from ..validation import suggest
@@ -166,8 +166,15 @@ class FRF:
                          "derivation_hash": self.derivation_hash})
         return ds
 
+    @property
+    def nlms_phase_band(self) -> list[tuple[float, float]] | None:
+        """Where plain NLMS converges in this FRF's phase (:func:`nlms_phase_band`) for an
+        actuator input (a secondary path); None for an excitation or a transmissibility."""
+        return nlms_phase_band(self.quantity) if self.input_kind == "actuator" else None
+
     def plot(self, ax=None, db: bool = False, **kwargs):
-        """A Bode plot (see :func:`activemount.bode.bode_plot`); returns a ``BodePlot``."""
+        """A Bode plot (:func:`activemount.plotting.frequency.bode_plot`); returns a
+        :class:`~activemount.plotting.base.PlotResult`."""
         return bode_plot(self, ax=ax, db=db, **kwargs)
 
     def save(self, path) -> None:

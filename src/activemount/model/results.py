@@ -7,8 +7,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ActivemountError
-from ..plotting import figures as plots
-from ..validation import suggest
+from ..plotting.frequency import frequency_response_plot, transmissibility_plot
+from ..plotting.modes import mode_shapes_plot
+from ..topologies import output_labels, transmissibility_pairs
+from ..validation import choice, suggest
 from ..views import json_float, pandas, phase_deg, strings, xarray
 
 
@@ -158,9 +160,19 @@ class FrequencyResponse:
         pandas()
         return self.to_xarray()[["y1", "y0", "y2", "rms"]].to_dataframe()
 
-    def plot(self, ax=None, **kw):
-        """Receptance magnitude and phase (:func:`activemount.plots.frf`)."""
-        return plots.frf(self, ax=ax, **kw)
+    def plot(self, ax=None, kind: str = "frf", **kw):
+        """``kind="frf"``: receptance magnitude and phase with the topology's position labels
+        (:func:`activemount.plotting.frequency.frequency_response_plot`);
+        ``"transmissibility"``: source -> receiver ratios, by default of the pairs the
+        topology declares (:func:`activemount.plotting.frequency.transmissibility_plot`)."""
+        if choice(kind, "kind", ("frf", "transmissibility")) == "frf":
+            kw.setdefault("labels", output_labels(self.topology))
+            return frequency_response_plot(self, ax=ax, **kw)
+        kw["pairs"] = kw.get("pairs") or transmissibility_pairs(self.topology)
+        if not kw["pairs"]:
+            raise ActivemountError(f"pairs: topology {self.topology} has no default source -> "
+                                   f"receiver pairs; give (source, receiver) positions")
+        return transmissibility_plot(self, ax=ax, **kw)
 
 
 @dataclass
@@ -249,5 +261,5 @@ class ModalResult:
             attrs={"zero_stiffness_remedies": ", ".join(self.remedies)})
 
     def plot(self, ax=None, **kw):
-        """Mode shapes (:func:`activemount.plots.mode_shapes`)."""
-        return plots.mode_shapes(self, ax=ax, **kw)
+        """Mode shapes (:func:`activemount.plotting.modes.mode_shapes_plot`)."""
+        return mode_shapes_plot(self, ax=ax, **kw)

@@ -20,8 +20,7 @@ enough.  Its price: the amplitude is averaged over the window (4 revolutions by 
 samples whose window does not fit inside the record are left out.
 
 The **Campbell diagram** is an STFT (Hann window, amplitude scaling) in dB re 1 um with the
-order lines ``f = o rpm / 60``.  Plotting functions take ``ax=`` and return their artists;
-matplotlib is imported only when one is called.
+order lines ``f = o rpm / 60``.  The figures are :mod:`activemount.plotting.orders`'s.
 """
 
 from __future__ import annotations
@@ -36,14 +35,13 @@ import numpy as np
 from .. import validation
 from ..atomic import atomic_path
 from ..errors import ActivemountError
+from ..plotting.orders import order_cuts_plot
 from .profiles import order_label
 
 #: Order cuts kept in :meth:`RunupResult.to_xarray` (decimated evenly over the valid samples).
 MAX_CUT_POINTS = 2000
 #: Attenuation is capped here [dB] (perfect cancellation is round-off).
 MAX_ATTENUATION_DB = 300.0
-#: A least-squares residual below this fraction of the uncontrolled response is zero (round-off).
-ZERO_RTOL = 1e-9
 
 
 def default_window_revs(orders, min_revs: float = 4.0) -> float:
@@ -363,10 +361,20 @@ class RunupResult:
                    "summary": json.dumps(self.to_dict())})
         return ds
 
-    def plot(self, ax=None, position: str | None = None):
+    def campbell(self, position: str | None = None, which: str = "before",
+                 nperseg: int | None = None) -> dict:
+        """:func:`campbell` of ``position`` (default the first error sensor) without
+        (``which="before"``) or with control (``"after"``)."""
+        j = self._position(position or self.sensors[0])
+        if which == "after":
+            self._check()
+        y = (self.y_before if which == "before" else self.y_after)[:, j]
+        return campbell(y, self.fs, self.rpm, nperseg)
+
+    def plot(self, ax=None, position: str | None = None, **kw):
         """Order cuts before/after at ``position`` (default the first error sensor) with the
-        per-rpm optimum; see :func:`plot_order_cuts`."""
-        return plot_order_cuts(self, position=position, ax=ax)
+        per-rpm optimum (:func:`activemount.plotting.orders.order_cuts_plot`)."""
+        return order_cuts_plot(self, ax=ax, position=position, **kw)
 
 
 def write_netcdf(result: RunupResult, path) -> Path:
@@ -381,136 +389,3 @@ def write_netcdf(result: RunupResult, path) -> Path:
     with atomic_path(path) as tmp:
         ds.to_netcdf(tmp, engine="scipy")
     return path
-
-
-# --- plots (matplotlib imported lazily) -------------------------------------------------------
-def _axes(ax):
-    if ax is not None:
-        return ax
-    from matplotlib.figure import Figure
-
-    return Figure(figsize=(7, 4), layout="constrained").subplots()
-
-
-def plot_order_cuts(result: RunupResult, position: str | None = None, orders=None, ax=None,
-                    bound: bool = True):
-    """Amplitude of each order against rpm at ``position``, before and after control.
-
-    ``bound``: also the steady-state least-squares residual per rpm (when ``position`` is an
-    error sensor).  Returns the list of Line2D.
-    """
-    ax = _axes(ax)
-    position = position or result.sensors[0]
-    j = result._position(position)
-    idx = result.cut_index()
-    rpm = result.rpm[idx]
-    artists = []
-    for n, o in enumerate(orders or result.orders):
-        lab = order_label(o)
-        b = np.abs(result.order_amplitudes("before", o)[idx, j]) * 1e6
-        a = np.abs(result.order_amplitudes("after", o)[idx, j]) * 1e6
-        (lb,) = ax.plot(rpm, b, "--", color=f"C{n}", label=f"order {lab} before")
-        (la,) = ax.plot(rpm, a, "-", color=f"C{n}", label=f"order {lab} after "
-                        f"({result.algorithm})")
-        artists += [lb, la]
-        if bound and position in result.sensors and result.model is not None:
-            opt = result.optimum()
-            k = result.orders.index(float(o))
-            s = result.sensors.index(position)
-            r = np.abs(opt.residual[:, k, s]) * 1e6
-            # a square (or over-actuated) system zeroes the sensors: nothing to draw on a log axis
-            if r.max() > ZERO_RTOL * np.abs(opt.uncontrolled[:, k, s]).max() * 1e6:
-                (lo,) = ax.plot(rpm, r, ":", color=f"C{n}", label=f"order {lab} LS optimum")
-            else:
-                (lo,) = ax.plot([], [], ":", color=f"C{n}",
-                                label=f"order {lab} LS optimum: zero residual")
-            artists.append(lo)
-    ax.set_yscale("log")
-    ax.set_xlabel("engine speed [rpm]")
-    ax.set_ylabel(f"order amplitude at {position} [um]")
-    ax.set_title(f"{result.topology}: order cuts at {position} (tracked DFT, "
-                 f"{result.window_revs:g} rev)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
-    return artists
-
-
-def plot_campbell(result: RunupResult, position: str | None = None, which: str = "before",
-                  ax=None, nperseg: int | None = None, fmax: float | None = None,
-                  order_lines: bool = True, vmax: float | None = None, span_db: float = 80.0,
-                  colorbar: bool = True):
-    """Campbell / waterfall diagram (STFT in dB re 1 um) of ``position`` with the order lines.
-
-    The x axis is the rpm when it is monotonic, else the time; the colour scale spans
-    ``span_db`` below ``vmax`` (default the largest value; give the same ``vmax`` to compare
-    before with after).  Returns (QuadMesh, [Line2D]).
-    """
-    ax = _axes(ax)
-    position = position or result.sensors[0]
-    j = result._position(position)
-    if which == "after":
-        result._check()
-    y = (result.y_before if which == "before" else result.y_after)[:, j]
-    c = campbell(y, result.fs, result.rpm, nperseg)
-    d = np.diff(c["rpm"])
-    by_rpm = c["rpm"].size > 1 and (np.all(d > 0) or np.all(d < 0))
-    x = c["rpm"] if by_rpm else c["t"]
-    fmax = fmax or min(result.fs / 2, 1.5 * result.excitation.max_freq_hz)
-    sel = c["f"] <= fmax
-    db = c["db"][sel]
-    top = float(np.nanmax(db)) if vmax is None else float(vmax)
-    mesh = ax.pcolormesh(x, c["f"][sel], db, shading="nearest", vmin=top - span_db, vmax=top,
-                         cmap="viridis")
-    lines = []
-    if order_lines:
-        for o in result.orders:
-            (ln,) = ax.plot(x, o * c["rpm"] / 60, "w--", lw=0.8)
-            ax.annotate(f"{order_label(o)}", (x[-1], o * c["rpm"][-1] / 60), color="w",
-                        fontsize=8, ha="right", va="bottom")
-            lines.append(ln)
-    ax.set_ylim(0, fmax)
-    ax.set_xlabel("engine speed [rpm]" if by_rpm else "time [s]")
-    ax.set_ylabel("frequency [Hz]")
-    ax.set_title(f"{result.topology}: {position} {which} control, dB re 1 um")
-    if colorbar:
-        ax.figure.colorbar(mesh, ax=ax, label="amplitude [dB re 1 um]")
-    return mesh, lines
-
-
-def plot_force_orders(result: RunupResult, ax=None, bound: bool = True):
-    """Actuator force of each order against rpm (tracked DFT of the force), with the force
-    limit and (``bound``) the least-squares force per rpm.  Returns the list of artists."""
-    ax = _axes(ax)
-    idx = result.cut_index()
-    rpm = result.rpm[idx]
-    artists = []
-    n = 0
-    opt = result.optimum() if bound and result.model is not None else None
-    for k, o in enumerate(result.orders):
-        F = np.abs(result.force_amplitudes(o)[idx])
-        for a, act in enumerate(result.actuators):
-            (ln,) = ax.plot(rpm, F[:, a], "-", color=f"C{n}",
-                            label=f"{act} order {order_label(o)}")
-            artists.append(ln)
-            if opt is not None:
-                (lo,) = ax.plot(rpm, np.abs(opt.forces[:, k, a]), ":", color=f"C{n}",
-                                label=f"{act} order {order_label(o)} LS optimum")
-                artists.append(lo)
-            n += 1
-    artists.append(ax.axhline(result.force_limit, color="k", lw=1.2, ls="-.",
-                              label=f"force limit {result.force_limit:g} N"))
-    ax.set_yscale("log")
-    ax.set_xlabel("engine speed [rpm]")
-    ax.set_ylabel("actuator force amplitude [N]")
-    ax.set_title(f"{result.topology}: actuator force per order ({result.algorithm})")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
-    return artists
-
-
-def save_figure(artists_or_ax, path) -> Path:
-    """Save the figure of an Axes (or of the first artist) atomically."""
-    from ..plotting.figures import save_atomic
-
-    obj = artists_or_ax[0] if isinstance(artists_or_ax, list | tuple) else artists_or_ax
-    return save_atomic(obj.figure, path)

@@ -12,7 +12,8 @@ from ..atomic import write_columns
 from ..control.zeroing import FORCE_KEYS, ControlForce, zeroing_force
 from ..errors import ActivemountError
 from ..model.statespace import state_space
-from ..plotting import figures as plots
+from ..plotting.time import time_plot
+from ..topologies import output_labels
 from ..units import change_pct
 from ..views import per_position_db, per_position_pct, per_position_um, xarray
 from . import signals as sg
@@ -172,8 +173,9 @@ class ScenarioResult:
 
     def plot(self, ax=None, **kw):
         """Steady-state traces before/after control over the RMS window
-        (:func:`activemount.plots.time_traces`)."""
-        return plots.time_traces(self, ax=ax, **kw)
+        with the topology's labels (:func:`activemount.plotting.time.time_plot`)."""
+        kw.setdefault("labels", output_labels(self.topology))
+        return time_plot(self, ax=ax, **kw)
 
 
 def run_scenario(model, signal_spec: str = "sine", *, target: str | None = None,

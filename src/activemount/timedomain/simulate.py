@@ -14,7 +14,8 @@ from .. import validation
 from .._kernels.sampling import sample_sines
 from ..errors import ActivemountError
 from ..model.statespace import StateSpace, state_space
-from ..plotting import figures as plots
+from ..plotting.time import time_plot
+from ..topologies import output_labels
 from ..validation import check_steps
 from ..views import pandas, strings, xarray
 from .signals import Sampled, Sine
@@ -306,8 +307,10 @@ class SimulationResult:
                             columns=list(self.outputs))
 
     def plot(self, ax=None, **kw):
-        """Time traces per position (:func:`activemount.plots.time_traces`)."""
-        return plots.time_traces(self, ax=ax, **kw)
+        """Time traces per position with the topology's labels
+        (:func:`activemount.plotting.time.time_plot`)."""
+        kw.setdefault("labels", output_labels(self.topology))
+        return time_plot(self, ax=ax, **kw)
 
 
 def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: str = "quadratic",

@@ -51,6 +51,26 @@ def kernels(topology) -> KernelSet:
     return kernel_set(load(topology))
 
 
+def output_labels(topology) -> dict:
+    """Position name -> display label of a shipped topology (its generated
+    ``OUTPUT_LABELS``, from the file's ``[labels]``); ``{}`` for any other name, whose plots
+    then show the names."""
+    if topology not in TOPOLOGIES:
+        return {}
+    module = _shipped_module(topology)
+    labels = getattr(module, "OUTPUT_LABELS", None) or module.OUTPUT_NAMES
+    return dict(zip(module.OUTPUT_NAMES, labels, strict=True))
+
+
+def transmissibility_pairs(topology) -> tuple:
+    """The (source, receiver) positions a shipped topology declares
+    (``[[transmissibility]]``, its generated ``TRANSMISSIBILITY_PAIRS``); ``()`` for any
+    other name."""
+    if topology not in TOPOLOGIES:
+        return ()
+    return tuple(getattr(_shipped_module(topology), "TRANSMISSIBILITY_PAIRS", ()))
+
+
 @functools.cache
 def _shipped_module(topology: str):
     if topology not in TOPOLOGIES:
@@ -61,4 +81,4 @@ def _shipped_module(topology: str):
 
 
 __all__ = ["DEFAULT_TOPOLOGY", "available_topologies", "check_topology", "is_topology_file",
-           "kernels", "load", "load_file"]
+           "kernels", "load", "load_file", "output_labels", "transmissibility_pairs"]

@@ -9,7 +9,7 @@ import numpy as np
 
 from ...control.zeroing import FORCE_KEYS, ControlForce, zeroing_force
 from ...errors import ActivemountError
-from ...plotting import figures as plots
+from ...plotting.time import change_bars_plot, rms_bars_plot
 from ...topologies import load
 from ...units import change_pct
 from ...validation import positive
@@ -63,10 +63,10 @@ class CaseResult:
                 "change_db": per_position_db(names, self.rms_before, self.rms_after)}
 
     def plot(self, ax=None, **kw):
-        """RMS before/after per position (:func:`activemount.plots.rms_bars`)."""
+        """RMS before/after per position (:func:`activemount.plotting.time.rms_bars_plot`)."""
         kw.setdefault("title", f"Case {self.case}: zero {self.control.target} with "
                                f"{self.control.actuator}")
-        return plots.rms_bars(self, ax=ax, **kw)
+        return rms_bars_plot(self, ax=ax, **kw)
 
 
 @dataclass
@@ -119,11 +119,12 @@ class CaseResults:
                    "force_n": self.force_n, "derivation_hash": self.derivation_hash})
 
     def plot(self, ax=None, **kw):
-        """RMS change per position, one panel per case (:func:`activemount.plots.change_bars`)."""
+        """RMS change per position, one panel per case
+        (:func:`activemount.plotting.time.change_bars_plot`)."""
         panels = {f"Case {r.case}: zero {r.control.target}": {"change": r} for r in self.cases}
         kw.setdefault("title", f"{self.topology}: RMS change after control at "
                                f"{self.freq_hz:g} Hz")
-        return plots.change_bars(panels, ax=ax, **kw)
+        return change_bars_plot(panels, ax=ax, **kw)
 
 
 def run_cases(model, freq_hz: float = 400.0, force: float = 10.0, actuator: str | None = None,

@@ -1,8 +1,6 @@
 """The failure study's figures (:mod:`.failure`), drawn as the general
-:mod:`activemount.plots` are: ``ax=`` in, a :class:`~activemount.plots.PlotResult` out.
-
-Also the study's source -> receiver pairs of :func:`activemount.plots.transmissibility`
-(:data:`TRANSMISSIBILITY_PAIRS`, its default for the study's topologies).
+:mod:`activemount.plotting` figures are: ``ax=`` in, a
+:class:`~activemount.plotting.base.PlotResult` out.
 """
 
 from __future__ import annotations
@@ -10,24 +8,29 @@ from __future__ import annotations
 import numpy as np
 
 from ...errors import ActivemountError
-from ...plotting.figures import _LINESTYLES, _Layout
-
-#: (source, receiver) positions: the vertical path P1 -> P4, the horizontal P2 -> P5_vert.
-TRANSMISSIBILITY_PAIRS = (("P1", "P4"), ("P2", "P5_vert"))
+from ...plotting.base import LINESTYLES, Layout
 
 
-def failure_bars(report, title="", ax=None, save=None):
+def failure_bars_plot(report, ax=None, title="", save=None):
     """RMS per position [µm]: uncontrolled, healthy control and damaged control (log scale).
 
     Parameters
     ----------
     report : FailureReport
         From :func:`~activemount.studies.hong2024.failure.failure_analysis`.
+    ax : Axes, optional
+    title : str, optional
+    save : str or Path, optional
+        Write the figure there; a figure created here is then closed.
+
+    Returns
+    -------
+    PlotResult
     """
     rows = report.to_table()
     names = [r["position"] for r in rows]
     x = np.arange(len(names))
-    lay = _Layout(ax, (1, 1), (8, 3.6), "one")
+    lay = Layout(ax, (1, 1), (8, 3.6), "one")
     a = lay.axes[0, 0]
     for off, key, label, color in ((-0.27, "rms_uncontrolled_um", "uncontrolled", "0.6"),
                                    (0.0, "rms_healthy_um", "healthy (both actuators)", "C2"),
@@ -43,31 +46,38 @@ def failure_bars(report, title="", ax=None, save=None):
     return lay.finish(save)
 
 
-def failure_frequency(reports, title="", ax=None, save=None):
+def failure_frequency_plot(reports, ax=None, title="", save=None):
     """Forces [N] and objective ratio [-] of healthy vs damaged control over frequency.
 
     Parameters
     ----------
     reports : sequence of FailureReport
-        One per frequency (:func:`~activemount.studies.hong2024.failure.failure_analysis`), same objective.
+        One per frequency (:func:`~activemount.studies.hong2024.failure.failure_analysis`),
+        same objective.
     ax : array of 2 Axes, optional
         Forces, objective ratio.
+    title : str, optional
+    save : str or Path, optional
+
+    Returns
+    -------
+    PlotResult
     """
     reports = list(reports)
     if not reports:
         raise ActivemountError("reports: give one FailureReport per frequency")
     freqs = np.array([r.freq_hz for r in reports])
     h0, d0 = reports[0].healthy, reports[0].damaged
-    lay = _Layout(ax, (2, 1), (8, 5.5), "forces, objective ratio", sharex=True)
+    lay = Layout(ax, (2, 1), (8, 5.5), "forces, objective ratio", sharex=True)
     ax1, ax2 = lay.axes[:, 0]
     for i, act in enumerate(h0.actuators):
         ax1.loglog(freqs, [abs(r.healthy.forces[act]) for r in reports], color="C2",
-                   ls=_LINESTYLES[i % len(_LINESTYLES)], label=f"healthy: {act}")
+                   ls=LINESTYLES[i % len(LINESTYLES)], label=f"healthy: {act}")
     live = [a for a in d0.actuators if d0.authority[a] > 0]
     for i, act in enumerate(live):
         note = " alone" if len(live) == 1 else ""
         ax1.loglog(freqs, [abs(r.damaged.forces[act]) for r in reports], color="C3",
-                   ls=_LINESTYLES[i % len(_LINESTYLES)], label=f"damaged: {act}{note}")
+                   ls=LINESTYLES[i % len(LINESTYLES)], label=f"damaged: {act}{note}")
     ax1.set_ylabel("force amplitude [N]")
     lay.legend(ax1, fontsize=8)
     ax2.loglog(freqs, [r.healthy.objective_ratio for r in reports], color="C2", label="healthy")
@@ -82,18 +92,25 @@ def failure_frequency(reports, title="", ax=None, save=None):
     return lay.finish(save)
 
 
-def authority_curve(sweep_result, title="", ax=None, save=None):
+def authority_curve_plot(sweep_result, ax=None, title="", save=None):
     """Objective of the damaged model relative to the healthy one vs vertical authority.
 
     Parameters
     ----------
     sweep_result : AuthoritySweep
         From :func:`~activemount.studies.hong2024.failure.authority_sweep`.
+    ax : Axes, optional
+    title : str, optional
+    save : str or Path, optional
+
+    Returns
+    -------
+    PlotResult
     """
     rows = sweep_result.to_table()
     auth = [r["authority"] for r in rows]
     ratio = [r["objective_over_healthy"] for r in rows]
-    lay = _Layout(ax, (1, 1), (7, 3.4), "one")
+    lay = Layout(ax, (1, 1), (7, 3.4), "one")
     a = lay.axes[0, 0]
     a.semilogy(auth, ratio, "o-", color="C3", label="J(damaged) / J(healthy)")
     a.axhline(1.0, color="k", lw=0.8, ls="--", label="healthy")
@@ -103,3 +120,6 @@ def authority_curve(sweep_result, title="", ax=None, save=None):
     lay.legend(a, fontsize=8)
     a.grid(alpha=0.3, which="both")
     return lay.finish(save)
+
+
+__all__ = ["authority_curve_plot", "failure_bars_plot", "failure_frequency_plot"]
