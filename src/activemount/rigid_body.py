@@ -144,7 +144,17 @@ _ROTATION_INDEX = {a: i for i, a in enumerate(ROTATIONS)}
 
 
 def is_rotation(axis: str) -> bool:
-    """Whether a DOF axis (``DOF_AXIS`` entry) is a rotation (roll, pitch, yaw)."""
+    """Whether a DOF axis is a rotation (roll, pitch, yaw).
+
+    Parameters
+    ----------
+    axis : str
+        A ``DOF_AXIS`` entry of a generated module.
+
+    Returns
+    -------
+    bool
+    """
     return axis in _ROTATION_INDEX
 
 

@@ -363,8 +363,22 @@ class RunupResult:
 
     def campbell(self, position: str | None = None, which: str = "before",
                  nperseg: int | None = None) -> dict:
-        """:func:`campbell` of ``position`` (default the first error sensor) without
-        (``which="before"``) or with control (``"after"``)."""
+        """:func:`campbell` (STFT in dB re 1 um) of one position of the run.
+
+        Parameters
+        ----------
+        position : str, optional
+            Default: the first error sensor.
+        which : {"before", "after"}
+            The run without or with control.
+        nperseg : int, optional
+            STFT segment length [samples].
+
+        Returns
+        -------
+        dict
+            ``t``, ``f``, ``rpm``, ``db`` as :func:`campbell` returns them.
+        """
         j = self._position(position or self.sensors[0])
         if which == "after":
             self._check()

@@ -28,7 +28,12 @@ DPI = 120
 
 def pyplot():
     """``matplotlib.pyplot``, on the non-interactive Agg backend unless ``MPLBACKEND`` is
-    set (imported on first use)."""
+    set (imported on first use).
+
+    Returns
+    -------
+    module
+    """
     import matplotlib
 
     if os.environ.get("MPLBACKEND") is None:
@@ -159,13 +164,32 @@ class Layout:
         self.legends = []
 
     def legend(self, ax, *args, **kw):
-        """``ax.legend(*args, **kw)``, recorded in the result's ``legend``."""
+        """``ax.legend(*args, **kw)``, recorded in the result's ``legend``.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes
+        *args, **kw
+            Passed to ``ax.legend``.
+
+        Returns
+        -------
+        matplotlib.legend.Legend
+        """
         leg = ax.legend(*args, **kw)
         self.legends.append(leg)
         return leg
 
     def suptitle(self, title, default="", **kw):
-        """The figure title: ``title``, else ``default`` on a figure created here only."""
+        """The figure title: ``title``, else ``default`` on a figure created here only.
+
+        Parameters
+        ----------
+        title : str
+        default : str
+        **kw
+            Passed to ``Figure.suptitle``.
+        """
         text = title or (default if self.created else "")
         if text:
             self.fig.suptitle(text, **kw)
@@ -197,8 +221,19 @@ class Layout:
 
 
 def label(labels, name: str) -> str:
-    """The display label of position ``name`` in ``labels`` (a mapping, e.g. a model's
-    ``output_labels``; None: the name itself)."""
+    """The display label of a position.
+
+    Parameters
+    ----------
+    labels : mapping of str to str or None
+        E.g. a model's ``output_labels``; None: every name is its own label.
+    name : str
+
+    Returns
+    -------
+    str
+        ``labels[name]``, else ``name``.
+    """
     return (labels or {}).get(name, name)
 
 

@@ -28,8 +28,23 @@ from .base import LINESTYLES, Layout, label
 
 def mark_frequencies(ax, modes=None, mark_hz=None, color="0.5", text="natural frequencies",
                      xlim=None):
-    """Dotted lines at natural frequencies [Hz] (> 0, inside ``xlim``; the first labelled
-    ``text``), a dashed line at ``mark_hz``."""
+    """Dotted lines at natural frequencies, a dashed line at one frequency.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+    modes : sequence of float, optional
+        Natural frequencies [Hz]; those > 0 and inside ``xlim`` are drawn, the first
+        labelled ``text``.
+    mark_hz : float, optional
+        A frequency [Hz] drawn dashed, labelled with its value.
+    color : str
+        Colour of the mode lines.
+    text : str
+        Legend label of the mode lines.
+    xlim : (float, float), optional
+        Frequency range [Hz] of the axis.
+    """
     done = False
     for f in np.atleast_1d(modes if modes is not None else []):
         if f > 0 and (xlim is None or xlim[0] <= f <= xlim[1]):
@@ -40,7 +55,17 @@ def mark_frequencies(ax, modes=None, mark_hz=None, color="0.5", text="natural fr
 
 
 def wrapped_phase_deg(z):
-    """Phase [deg] in (-180, 180] with NaN at the wraps (no vertical lines when plotted)."""
+    """Phase in (-180, 180] with NaN at the wraps (no vertical lines when plotted).
+
+    Parameters
+    ----------
+    z : array_like of complex
+
+    Returns
+    -------
+    ndarray of float
+        Phase [deg].
+    """
     ph = np.degrees(np.angle(z))
     jump = np.abs(np.diff(ph)) > 180
     ph = ph.astype(float).copy()
@@ -49,8 +74,15 @@ def wrapped_phase_deg(z):
 
 
 def frequency_axis(ax, xlim=None):
-    """Frequency axis limits [Hz], major and faint minor grid, plain frequency labels
-    (1, 10, 100 or 20, 50, 200, ...)."""
+    """Frequency axis limits, major and faint minor grid, plain frequency labels (1, 10, 100
+    or 20, 50, 200, ...).
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+    xlim : (float, float), optional
+        Limits [Hz].
+    """
     from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
 
     if xlim is not None:

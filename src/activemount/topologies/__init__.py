@@ -52,9 +52,19 @@ def kernels(topology) -> KernelSet:
 
 
 def output_labels(topology) -> dict:
-    """Position name -> display label of a shipped topology (its generated
-    ``OUTPUT_LABELS``, from the file's ``[labels]``); ``{}`` for any other name, whose plots
-    then show the names."""
+    """The display labels of a shipped topology's positions.
+
+    Parameters
+    ----------
+    topology : str
+        A topology name (e.g. a result's ``topology``).
+
+    Returns
+    -------
+    dict of str to str
+        Position name -> label (the generated ``OUTPUT_LABELS``, from the file's
+        ``[labels]``); ``{}`` for a name that is not shipped (its plots show the names).
+    """
     if topology not in TOPOLOGIES:
         return {}
     module = _shipped_module(topology)
@@ -63,9 +73,18 @@ def output_labels(topology) -> dict:
 
 
 def transmissibility_pairs(topology) -> tuple:
-    """The (source, receiver) positions a shipped topology declares
-    (``[[transmissibility]]``, its generated ``TRANSMISSIBILITY_PAIRS``); ``()`` for any
-    other name."""
+    """The source -> receiver pairs a shipped topology declares.
+
+    Parameters
+    ----------
+    topology : str
+
+    Returns
+    -------
+    tuple of (str, str)
+        The generated ``TRANSMISSIBILITY_PAIRS`` (the file's ``[[transmissibility]]``);
+        ``()`` for a name that is not shipped.
+    """
     if topology not in TOPOLOGIES:
         return ()
     return tuple(getattr(_shipped_module(topology), "TRANSMISSIBILITY_PAIRS", ()))

@@ -1,0 +1,82 @@
+"""plotting.frequency: Bode plots, frequency responses and transmissibility; labels come from
+the caller (a result's .plot() passes its topology's)."""
+
+import numpy as np
+import pytest
+
+import activemount as am
+from activemount.errors import ActivemountError
+from activemount.model.frf import frequency_response_function
+from activemount.plotting.frequency import (
+    bode_plot,
+    frequency_response_plot,
+    transmissibility_plot,
+    wrapped_phase_deg,
+)
+from activemount.topologies import output_labels
+
+plt = pytest.importorskip("matplotlib.pyplot")
+
+
+@pytest.fixture(scope="module")
+def m5():
+    return am.Model("paper-5dof")
+
+
+@pytest.fixture(scope="module")
+def fr(m5):
+    return m5.frequency_response(freq=np.geomspace(50.0, 800.0, 20), force=10.0)
+
+
+def test_bode_plot_on_one_axes_draws_the_magnitude_only(m5):
+    r = frequency_response_function(m5, "f_ac1", "P1,P4", np.geomspace(10.0, 1000.0, 400))
+    fig, ax = plt.subplots()
+    try:
+        res = bode_plot(r, ax=ax)
+        assert res.axes.shape == (1, 1) and res.figure is fig
+        assert all(p is None for _, p in res.info["output_lines"].values())
+        assert res.info["bands"] == []  # no phase Axes: nothing shaded
+        assert ax.get_xlabel() == "frequency [Hz]"
+    finally:
+        plt.close(fig)
+
+
+def test_the_nlms_band_is_the_frfs(m5):
+    act = frequency_response_function(m5, "f_ac1", "P1", [400.0])
+    exc = frequency_response_function(m5, "W", "P1", [400.0])
+    assert act.nlms_phase_band == [(-90.0, 90.0)] and exc.nlms_phase_band is None
+
+
+def test_labels_are_the_callers_and_the_result_passes_its_topologys(fr):
+    labels = output_labels("paper-5dof")
+    assert labels["P1"] != "P1"  # the file's [labels]
+    named = frequency_response_plot(fr, positions=["P1", "P4"])
+    own = fr.plot(positions=["P1", "P4"])
+    given = frequency_response_plot(fr, positions=["P1", "P4"], labels={"P1": "source"})
+    try:
+        def legend(res):
+            return [ln.get_label() for ln in res.axes[0, 0].lines[:2]]
+
+        assert legend(named) == ["P1", "P4"]
+        assert legend(own) == [labels["P1"], labels["P4"]]
+        assert legend(given) == ["source", "P4"]
+    finally:
+        for r in (named, own, given):
+            plt.close(r.figure)
+
+
+def test_transmissibility_needs_its_pairs(fr):
+    with pytest.raises(ActivemountError, match="^pairs: give the"):
+        transmissibility_plot(fr)
+    res = transmissibility_plot({"a": fr, "b": fr}, pairs=[("P1", "P4")])
+    try:
+        assert res.axes.shape == (1, 1) and res.axes[0, 0].get_title() == "P4 / P1"
+        ratio = res.axes[0, 0].lines[0].get_ydata()
+        np.testing.assert_allclose(ratio, np.abs(fr["P4"]) / np.abs(fr["P1"]))
+    finally:
+        plt.close(res.figure)
+
+
+def test_wrapped_phase_breaks_the_line_at_each_wrap():
+    ph = wrapped_phase_deg(np.exp(1j * np.radians([170.0, 179.0, -179.0, -170.0])))
+    assert np.isnan(ph[2]) and ph[1] == pytest.approx(179.0) and ph[3] == pytest.approx(-170.0)
