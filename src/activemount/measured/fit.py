@@ -483,7 +483,7 @@ class FitResult:
         """
         n = 1 if hasattr(ax, "get_figure") else 2
         lay = Layout(ax, (n, 1), (8, 3 * n), "magnitude" + (" and phase" if n == 2 else ""),
-                      sharex=True)
+                     sharex=True)
         am_ = lay.axes[0, 0]
         ap_ = lay.axes[1, 0] if n == 2 else None
         model = self.model()

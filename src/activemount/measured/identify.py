@@ -88,7 +88,7 @@ class MountIdentification:
         :class:`activemount.plotting.base.PlotResult`."""
         n = 1 if hasattr(ax, "get_figure") else 2
         lay = Layout(ax, (n, 1), (8, 3 * n), "dynamic stiffness"
-                      + (", loss factor" if n == 2 else ""), sharex=True)
+                     + (", loss factor" if n == 2 else ""), sharex=True)
         axs = lay.axes[:, 0]
         sel = self._band()
         f = self.freq_hz[sel]
