@@ -9,7 +9,7 @@ import pytest
 from conftest import run
 
 import activemount
-from activemount.cli import build_parser
+from activemount.cli import command_parser
 from activemount.cli.flags import COMMAND_FLAGS, FLAGS, flag, to_flags
 from activemount.cli.registry import COMMANDS
 from activemount.errors import ActivemountError
@@ -118,12 +118,8 @@ def test_arg_is_read_from_the_leading_name(message, arg):
 # --- the one table ----------------------------------------------------------------------------
 def _options() -> dict:
     """Command -> its option strings (each command's parser, as its command line builds it)."""
-    out = {}
-    for command in COMMANDS:
-        ap = build_parser(command)
-        sub = next(a for a in ap._actions if a.dest == "command")
-        out[command] = {s for act in sub.choices[command]._actions for s in act.option_strings}
-    return out
+    return {command: {s for act in command_parser(command)._actions for s in act.option_strings}
+            for command in COMMANDS}
 
 
 def test_every_flag_of_the_table_exists():

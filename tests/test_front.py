@@ -13,7 +13,8 @@ import pytest
 
 import activemount as am
 from activemount.adaptive.core import NLMS, run_adaptive, step_size_for, write_timeseries
-from activemount.cli import build_parser
+from activemount.cli import command_parser
+from activemount.cli.registry import COMMANDS
 from activemount.errors import ActivemountError
 from activemount.plotting.sweep import sweep_map_plot
 from activemount.timedomain import signals
@@ -48,10 +49,9 @@ def _assert_columns_apart(out: str, first: str, ncols: int, nrows: int = 6) -> l
 # --- one default topology ----------------------------------------------------------------------
 def test_one_default_topology_for_every_command_and_said_in_each_help():
     assert DEFAULT_TOPOLOGY == "paper-5dof" and am.Model().topology == DEFAULT_TOPOLOGY
-    parser = build_parser()
-    sub = next(a for a in parser._actions if a.dest == "command")
     with_topology = []
-    for name, p in sub.choices.items():
+    for name in COMMANDS:
+        p = command_parser(name)
         opts = {o: a for a in p._actions for o in a.option_strings}
         if "--topology" in opts:
             with_topology.append(name)

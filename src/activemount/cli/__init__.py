@@ -31,6 +31,12 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return ap
 
 
+def command_parser(command: str) -> argparse.ArgumentParser:
+    """The full parser of one command (``activemount COMMAND``'s options, defaults, help)."""
+    sub = next(a for a in build_parser(command)._actions if a.dest == "command")
+    return sub.choices[command]
+
+
 def _command_of(argv) -> str | None:
     """The command name of a command line (its first word, when it is one), else None."""
     argv = sys.argv[1:] if argv is None else list(argv)
