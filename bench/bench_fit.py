@@ -2,7 +2,7 @@
 
 Run with ``make bench``.  A 4-parameter fit (k_m1z, c_m1z, k_m2z, c_m2z of ``paper-5dof``)
 to 200 frequencies x 2 outputs (P1, P4) with 0.5 % complex noise, one start from the
-defaults, warm (kernels compiled): activemount.fit.fit (generated coefficient_jacobian,
+defaults, warm (kernels compiled): activemount.measured.fit (generated coefficient_jacobian,
 exact dH/dp) against scipy.optimize.least_squares with '2-point' finite differences on
 numpy solves (batched numpy.linalg.solve over frequency), the same residual, weights and
 tolerances.  Ratios from one run; JSON in bench/results/fit.json.  Not a test.
@@ -19,8 +19,7 @@ from common import write_results
 from scipy.optimize import least_squares
 
 import activemount as am
-from activemount.measured.fit import fit, model_frf
-from activemount.measured.readers import Measurement
+from activemount.measured import FitSettings, Measurement, fit, model_frf
 
 TRUTH = {"k_m1z": 5.46e6 * 1.15, "c_m1z": 22.0 * 0.8, "k_m2z": 5e5 * 0.9, "c_m2z": 140.0 * 1.2}
 
@@ -60,9 +59,9 @@ def main(argv=None):
              / np.sqrt(2))
     meas = Measurement(f, H, ("P1", "P4"), ("W", "W"), "bench")
     names = list(TRUTH)
-    fit(model, meas, names, starts=1)  # warm-up: compile
+    fit(model, meas, names, FitSettings(starts=1))  # warm-up: compile
     t = time.perf_counter()
-    r = fit(model, meas, names, starts=1)
+    r = fit(model, meas, names, FitSettings(starts=1))
     t_am = time.perf_counter() - t
     numpy_fit(model, meas, names)
     t = time.perf_counter()

@@ -1,4 +1,4 @@
-"""activemount.fit: derived sensitivities, dH/dp, and the least-squares identification.
+"""activemount.measured.fit: derived sensitivities, dH/dp, and the least-squares identification.
 
 Synthetic measurements come from an independent numpy path (dense M, C, K, B, L and
 numpy.linalg.solve per frequency), not from the kernels the fit uses.
@@ -14,8 +14,7 @@ import pytest
 
 import activemount as am
 from activemount.errors import ActivemountError
-from activemount.measured.fit import fit, model_frf
-from activemount.measured.readers import Measurement
+from activemount.measured import FitSettings, Measurement, fit, model_frf
 
 TOPOLOGIES = ("paper", "paper-5dof", "both-active")
 TRUTH = {"k_m1z": 5.46e6 * 1.15, "c_m1z": 22.0 * 0.8, "k_m2z": 5e5 * 0.9, "c_m2z": 140.0 * 1.2}
@@ -145,14 +144,14 @@ def test_fit_secondary_path_channel_and_multi_measurement():
     truth = {"k_m3z": 6.1e5 * 1.1, "c_m3z": 64.0 * 0.9}
     a = synthetic(m, truth, (("P4", "f_ac1"),), noise=0.0)
     b = synthetic(m, truth, (("P1", "W"),), noise=0.0)
-    r = fit(m, [a, b], list(truth), starts=1)
+    r = fit(m, [a, b], list(truth), FitSettings(starts=1))
     for n, v in zip(r.names, r.values, strict=True):
         assert abs(v / truth[n] - 1) < 1e-6
 
 
 def test_to_dict_is_the_issue_schema():
     m = am.Model("paper-5dof")
-    r = fit(m, synthetic(m, TRUTH, noise=0.005), ["k_m1z", "c_m1z"], starts=1)
+    r = fit(m, synthetic(m, TRUTH, noise=0.005), ["k_m1z", "c_m1z"], FitSettings(starts=1))
     d = r.to_dict()
     assert list(d) == ["topology", "parameters", "correlation", "residual_rms_rel", "iterations"]
     assert list(d["parameters"]["k_m1z"]) == ["value", "stderr", "initial"]
@@ -166,7 +165,7 @@ def test_to_dict_is_the_issue_schema():
 
 def test_write_params_is_a_params_file(tmp_path):
     m = am.Model("paper-5dof")
-    r = fit(m, synthetic(m, TRUTH), list(TRUTH), starts=1)
+    r = fit(m, synthetic(m, TRUTH), list(TRUTH), FitSettings(starts=1))
     path = r.write_params(tmp_path / "fitted.toml")
     p = m.params.with_file(path)
     for n in m.params.names:
@@ -182,18 +181,18 @@ def test_identifiability_warnings():
     m = am.Model("paper-5dof")
     meas = synthetic(m, {}, (("P1", "W"),), noise=0.005)
     with pytest.warns(RuntimeWarning, match="rank-deficient"):
-        r = fit(m, meas, ["l_s2", "l_s3"], starts=1)
+        r = fit(m, meas, ["l_s2", "l_s3"], FitSettings(starts=1))
     assert all(math.isnan(s) for s in r.stderr)
     assert r.to_dict()["parameters"]["l_s2"]["stderr"] is None
     with pytest.warns(RuntimeWarning, match="k_m2z and k_m2x are correlated"):
-        fit(m, meas, ["k_m2z", "k_m2x"], starts=1)
+        fit(m, meas, ["k_m2z", "k_m2x"], FitSettings(starts=1))
 
 
 def test_parameter_without_influence_is_an_error():
     m = am.Model("paper-5dof")
     meas = synthetic(m, {}, noise=0.0)
     with pytest.raises(ActivemountError, match="k_m3x: does not influence"):
-        fit(m, meas, ["k_m1z", "k_m3x"], bounds={"k_m3x": (0.0, 1e6)})
+        fit(m, meas, ["k_m1z", "k_m3x"], FitSettings(bounds={"k_m3x": (0.0, 1e6)}))
     with pytest.raises(ActivemountError, match="start value is 0"):
         fit(m, meas, ["k_m3x"])
 
@@ -203,10 +202,10 @@ def test_bounds_and_robust_loss():
     meas = synthetic(m, TRUTH, noise=0.005)
     # an outlier at one frequency: the robust loss keeps the fit within 2 %
     meas.frf[50] *= 3.0
-    r = fit(m, meas, list(TRUTH), loss="soft_l1", loss_scale=0.02, starts=1)
+    r = fit(m, meas, list(TRUTH), FitSettings(loss="soft_l1", loss_scale=0.02, starts=1))
     for n, v in zip(r.names, r.values, strict=True):
         assert abs(v / TRUTH[n] - 1) < 0.02, n
-    r = fit(m, meas, ["k_m1z"], bounds={"k_m1z": (1e6, 5.5e6)}, starts=1)
+    r = fit(m, meas, ["k_m1z"], FitSettings(bounds={"k_m1z": (1e6, 5.5e6)}, starts=1))
     assert r.values[0] <= 5.5e6 * (1 + 1e-12)
 
 

@@ -303,7 +303,7 @@ def rig_csv(tmp_path_factory):
     import numpy as np
 
     import activemount as am
-    from activemount.measured.readers import Measurement
+    from activemount.measured import Measurement
 
     m = am.Model("paper-5dof").with_params(k_m1z=6e6, c_m1z=30.0)
     f = np.geomspace(10, 1000, 60)

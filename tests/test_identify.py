@@ -1,4 +1,4 @@
-"""activemount.identify: a single-DOF mount's k and c from a chirp record."""
+"""activemount.measured.identify: a single-DOF mount's k and c from a chirp record."""
 
 import json
 import subprocess
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from activemount.errors import ActivemountError
-from activemount.measured.identify import identify_mount
+from activemount.measured import IdentifySettings, identify_mount
 
 M, K, C = 0.5, 2e5, 20.0  # fn = 100.7 Hz, zeta = 0.032
 FS = 4096.0
@@ -89,4 +89,4 @@ def test_half_power_needs_a_peak(tmp_path):
     p = tmp_path / "rig.npy"
     np.save(p, np.column_stack([f, y]))
     with pytest.raises(ActivemountError, match="no resonance peak inside the band"):
-        identify_mount(p, mass=M, fs=FS, band=(150.0, 300.0))
+        identify_mount(p, mass=M, fs=FS, settings=IdentifySettings(band=(150.0, 300.0)))

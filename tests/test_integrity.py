@@ -474,7 +474,7 @@ def test_online_fxlms_shares_the_snr_and_zero_rules(capsys):
 
 def test_fit_loss_scale_is_bounded(capsys, tmp_path):
     """fit --loss-scale 1e160 was an OverflowError inside scipy's robust loss."""
-    from activemount.measured.readers import Measurement
+    from activemount.measured import Measurement
 
     m = am.Model("paper-5dof")
     f = np.geomspace(10, 1000, 40)

@@ -10,11 +10,10 @@ import numpy as np
 import pytest
 
 import activemount as am
+from activemount import measured
 from activemount.adaptive.core import FxLMS, run_adaptive
 from activemount.errors import ActivemountError
-from activemount.measured import readers as measured
-from activemount.measured.fit import model_frf
-from activemount.measured.readers import Measurement, load_measurement
+from activemount.measured import Measurement, load_measurement, model_frf
 from activemount.timedomain import signals
 
 FREQ = np.geomspace(20.0, 800.0, 50)
@@ -91,7 +90,7 @@ def test_bad_frf_files_are_one_line_errors(tmp_path, text, needle):
 def test_absurd_size_and_missing_file(tmp_path, monkeypatch, model):
     p = tmp_path / "big.csv"
     p.write_text(GOOD)
-    monkeypatch.setattr(measured, "MAX_FILE_BYTES", 10)
+    monkeypatch.setattr(measured.files, "MAX_FILE_BYTES", 10)
     with pytest.raises(ActivemountError, match="big.csv: .* exceed the 10-byte limit"):
         load_measurement(p, model)
     with pytest.raises(ActivemountError, match="does not exist"):

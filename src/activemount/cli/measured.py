@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import math
 
 from ..errors import ActivemountError
-from ..measured.fit import fit, parse_bounds
-from ..measured.identify import identify_mount
-from ..measured.readers import load_measurement
+from ..measured.fit import LOSSES, FitSettings, fit, parse_bounds
+from ..measured.frf import load_measurement
+from ..measured.identify import IdentifySettings, identify_mount
+from ..measured.measurement import QUANTITIES
 from .common import (
     add_command,
     check_output,
@@ -55,8 +55,7 @@ def _add_fit(sub) -> None:
                    help="bounds (SI or units; default p0/100..100 p0 for positive kinds)")
     p.add_argument("--weights", default=None, metavar="relative|uniform|coherence[,OUT=W]",
                    help="residual weighting (default relative: 1/|H_measured|)")
-    p.add_argument("--loss", default="linear",
-                   choices=("linear", "soft_l1", "huber", "cauchy", "arctan"),
+    p.add_argument("--loss", default="linear", choices=LOSSES,
                    help="robust loss of scipy.optimize.least_squares (default linear)")
     p.add_argument("--loss-scale", type=finite_float("--loss-scale", positive=True),
                    default=0.02, help="f_scale of the robust loss (default 0.02)")
@@ -65,8 +64,7 @@ def _add_fit(sub) -> None:
     p.add_argument("--input", default=None,
                    help="input of the FRFs (default the excitation; an actuator for a "
                         "measured secondary path)")
-    p.add_argument("--quantity", default="receptance",
-                   choices=("receptance", "mobility", "accelerance"),
+    p.add_argument("--quantity", default="receptance", choices=QUANTITIES,
                    help="what the FRF columns hold (converted to receptance m/N)")
     p.add_argument("--mapping", default=None, metavar="FILE|NODE:DIR=OUT,...",
                    help="UFF: node:direction -> position (and @NODE:DIR=INPUT)")
@@ -95,35 +93,40 @@ def cmd_fit(args) -> int:
     model = load_model(args)
     band = parse_band(args.band)
     vary = [v.strip() for v in args.vary.split(",") if v.strip()]
-    meas = []
-    for f in args.measured:
-        m = load_measurement(f, model, input=args.input, quantity=args.quantity,
+    meas = [load_measurement(f, model, input=args.input, quantity=args.quantity,
                              mapping=args.mapping, fs=args.fs, channels=args.channels,
-                             nperseg=args.nperseg)
-        meas.append(m.band(*band) if band else m)
-    r = fit(model, meas, vary, parse_bounds(args.bounds, model.params), args.weights,
-            args.loss, args.loss_scale, args.starts, args.seed)
+                             nperseg=args.nperseg) for f in args.measured]
+    settings = FitSettings(bounds=parse_bounds(args.bounds, model.params), weights=args.weights,
+                           loss=args.loss, loss_scale=args.loss_scale, starts=args.starts,
+                           seed=args.seed, band=band)
+    r = fit(model, meas, vary, settings)
     write_outputs((args.plot, lambda p: r.plot(save=p)), (args.out, r.write_params))
-    if args.json:  # the document only when asked for
-        print(json.dumps(r.to_dict(), indent=2))
+    if printed_json(args, r.to_dict()):  # the document only when asked for
         return 0
-    npts = sum(m.frf.size for m in meas)
-    print(f"topology {model.topology}: fit of {', '.join(vary)} to {npts} complex FRF points "
-          f"({', '.join(f'{o}/{i}' for m in meas for o, i in m.channels)}); {r.starts} "
-          f"start(s), {r.iterations} iterations, residual {100 * r.residual_rms_rel:.3g} % "
-          f"relative RMS")
-    print(f"  {'parameter':<10}{'initial':>14}{'fitted':>14}{'stderr':>12}{'stderr %':>10}  unit")
+    print(_fit_text(r))
+    print_written(("parameters", args.out), ("plot", args.plot))
+    return 0
+
+
+def _fit_text(r) -> str:
+    """The text report of ``activemount fit``: the problem, a table of the parameters and
+    (for several) their correlations; an undeterminable value prints as a dash."""
+    npts = sum(m.frf.size for m in r.measurements)
+    lines = [f"topology {r.topology}: fit of {', '.join(r.names)} to {npts} complex FRF points "
+             f"({', '.join(f'{o}/{i}' for m in r.measurements for o, i in m.channels)}); "
+             f"{r.starts} start(s), {r.iterations} iterations, residual "
+             f"{100 * r.residual_rms_rel:.3g} % relative RMS",
+             f"  {'parameter':<10}{'initial':>14}{'fitted':>14}{'stderr':>12}{'stderr %':>10}  unit"]
     for n, i, v, e, u in zip(r.names, r.initial, r.values, r.stderr, r.units, strict=True):
         rel = f"{100 * e / abs(v):>10.3g}" if math.isfinite(e) and v else f"{'—':>10}"
         err = f"{e:>12.4g}" if math.isfinite(e) else f"{'—':>12}"
-        print(f"  {n:<10}{i:>14.6g}{v:>14.6g}{err}{rel}  {u}")
+        lines.append(f"  {n:<10}{i:>14.6g}{v:>14.6g}{err}{rel}  {u}")
     if len(r.names) > 1:
-        print("  correlation")
+        lines.append("  correlation")
         for a, row in zip(r.names, r.correlation, strict=True):
-            print(f"  {a:<10}" + "".join(f"{x:>9.3f}" if math.isfinite(x) else f"{'—':>9}"
-                                         for x in row))  # undeterminable (rank-deficient)
-    print_written(("parameters", args.out), ("plot", args.plot))
-    return 0
+            lines.append(f"  {a:<10}" + "".join(f"{x:>9.3f}" if math.isfinite(x) else f"{'—':>9}"
+                                                for x in row))  # undeterminable (rank-deficient)
+    return "\n".join(lines)
 
 
 def _add_identify_mount(sub) -> None:
@@ -152,29 +155,34 @@ def cmd_identify_mount(args) -> int:
     half-power method."""
 
     check_output(args.plot, PLOT_SUFFIXES, "--plot")
-    r = identify_mount(args.file, args.mass, args.fs, args.nperseg, parse_band(args.band),
-                       args.coherence_min)
+    settings = IdentifySettings(band=parse_band(args.band), coherence_min=args.coherence_min,
+                                nperseg=args.nperseg)
+    r = identify_mount(args.file, args.mass, args.fs, settings)
     if args.plot:
         r.plot(save=args.plot)
     doc = r.to_dict()
     if printed_json(args, doc):
         return 0
-    print(f"{doc['file']}: {doc['frequencies']} frequencies in {r.band_hz[0]:g}-"
-          f"{r.band_hz[1]:g} Hz at {r.fs:g} Hz sampling, moving mass {r.mass:g} kg; "
-          f"coherence >= {doc['coherence_min']:.3f}")
-    d = doc["direct"]
-    print(f"  dynamic stiffness (least squares of k' = k, k'' = c w): k = {d['k']:.6g} N/m, "
-          f"c = {d['c']:.6g} N s/m; mean loss factor {doc['loss_factor_mean']:.4g}")
-    hp = doc["half_power"]
-    if hp:
-        print(f"  half-power: f_n = {hp['natural_frequency_hz']:.5g} Hz (f1 {hp['f1_hz']:.5g}, "
-              f"f2 {hp['f2_hz']:.5g} Hz), zeta = {hp['damping_ratio']:.5g}, "
-              f"k = {hp['k']:.6g} N/m, c = {hp['c']:.6g} N s/m")
-    else:
-        print("  half-power: needs --mass (the moving mass) for a resonance")
-    if args.plot:
-        print(f"wrote plot to {args.plot}")
+    print(_mount_text(r, doc))
+    print_written(("plot", args.plot))
     return 0
+
+
+def _mount_text(r, doc: dict) -> str:
+    """The text report of ``activemount identify-mount``."""
+    d, hp = doc["direct"], doc["half_power"]
+    lines = [f"{doc['file']}: {doc['frequencies']} frequencies in {r.band_hz[0]:g}-"
+             f"{r.band_hz[1]:g} Hz at {r.fs:g} Hz sampling, moving mass {r.mass:g} kg; "
+             f"coherence >= {doc['coherence_min']:.3f}",
+             f"  dynamic stiffness (least squares of k' = k, k'' = c w): k = {d['k']:.6g} N/m, "
+             f"c = {d['c']:.6g} N s/m; mean loss factor {doc['loss_factor_mean']:.4g}"]
+    if hp:
+        lines.append(f"  half-power: f_n = {hp['natural_frequency_hz']:.5g} Hz (f1 "
+                     f"{hp['f1_hz']:.5g}, f2 {hp['f2_hz']:.5g} Hz), zeta = "
+                     f"{hp['damping_ratio']:.5g}, k = {hp['k']:.6g} N/m, c = {hp['c']:.6g} N s/m")
+    else:
+        lines.append("  half-power: needs --mass (the moving mass) for a resonance")
+    return "\n".join(lines)
 
 
 COMMANDS = {"fit": cmd_fit, "identify-mount": cmd_identify_mount}

@@ -14,7 +14,7 @@ from ..adaptive.online import run_online_fxlms
 from ..control.zeroing import case_of_control
 from ..errors import ActivemountError
 from ..extensions import note
-from ..measured.readers import MeasuredSecondaryPath
+from ..measured.secondary import MeasuredSecondaryPath
 from ..orders.analysis import plot_campbell, plot_force_orders, plot_order_cuts, write_netcdf
 from ..orders.control import OrderControlSettings, run_runup
 from ..orders.profiles import OrderExcitation, RpmProfile, order_label

@@ -1,23 +1,13 @@
 """Identify model parameters from measured FRFs: weighted nonlinear least squares.
 
-The model's receptance of channel (output o, input m) at omega is
-``H = L_o x``, ``x = Z^-1 B_m`` with the dynamic stiffness ``Z = K - omega^2 M + i omega C``.
-Its derivative with respect to a parameter p is exact::
-
-    dx/dp = Z^-1 (dB_m/dp - dZ/dp x),    dH/dp = dL_o/dp x + L_o dx/dp,
-    dZ/dp = dK/dp - omega^2 dM/dp + i omega dC/dp,
-
-where dM/dp, dC/dp, dK/dp, dB/dp, dL/dp are the symbolically derived sensitivities of the
-generated ``coefficient_jacobian`` kernel (derivation/sensitivity.py): one LU factorisation
-of Z per frequency serves H and every parameter's derivative (:func:`frf_jacobian`).
-
 :func:`fit` minimises ``sum |w (H_model - H_measured)|^2`` (real and imaginary parts) with
 ``scipy.optimize.least_squares`` (trust-region reflective, bounded, optional robust loss) from
 several starts around the topology defaults, over log-parameters for the positive kinds
-(masses, inertias, stiffnesses, dampings) and scaled parameters for the others.  Standard
-errors and correlations come from the Jacobian at the optimum (cov = s^2 (J^T J)^-1); a
-rank or condition warning flags parameters the data cannot tell apart, and a parameter the
-data do not depend on is a one-line error.
+(masses, inertias, stiffnesses, dampings) and scaled parameters for the others; the Jacobian
+is exact (:mod:`.jacobian`: the derived sensitivities).  Standard errors and correlations come
+from the Jacobian at the optimum (cov = s^2 (J^T J)^-1); a rank or condition warning flags
+parameters the data cannot tell apart, and a parameter the data do not depend on is a
+one-line error.  :class:`FitSettings` holds how to fit (bounds, weights, loss, starts, band).
 """
 
 from __future__ import annotations
@@ -28,14 +18,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 
 from .. import validation as vd
 from ..atomic import write_text
 from ..errors import ActivemountError
+from ..model.core import Model
 from ..params import KIND_UNITS, to_si
 from ..validation import snippet, suggest
-from .readers import Measurement
+from .jacobian import model_frf
+from .measurement import Measurement, band_hz
+from .plots import fit_plot
 
 POSITIVE_KINDS = ("mass", "inertia", "stiffness", "damping")
 LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
@@ -48,148 +40,58 @@ CONDITION_WARN = 1e8
 INFLUENCE_RTOL = 1e-9
 
 
-# --- kernels --------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FitSettings:
+    """How :func:`fit` identifies the parameters (checked on construction).
 
-@njit(cache=True, error_model="numpy")
-def _lu_factor(A, piv):
-    """In-place LU with partial pivoting of the complex (n, n) A; piv (n,) int64."""
-    n = A.shape[0]
-    for k in range(n):
-        p = k
-        best = abs(A[k, k])
-        for i in range(k + 1, n):
-            v = abs(A[i, k])
-            if v > best:
-                best = v
-                p = i
-        piv[k] = p
-        if p != k:
-            for j in range(n):
-                t = A[k, j]
-                A[k, j] = A[p, j]
-                A[p, j] = t
-        inv = 1.0 / A[k, k]
-        for i in range(k + 1, n):
-            A[i, k] *= inv
-            f = A[i, k]
-            for j in range(k + 1, n):
-                A[i, j] -= f * A[k, j]
-
-
-@njit(cache=True, error_model="numpy")
-def _lu_solve(A, piv, X):
-    """Solve in place for the columns of X (n, m) with the factors of :func:`_lu_factor`."""
-    n = A.shape[0]
-    m = X.shape[1]
-    for k in range(n):
-        p = piv[k]
-        if p != k:
-            for c in range(m):
-                t = X[k, c]
-                X[k, c] = X[p, c]
-                X[p, c] = t
-    for c in range(m):
-        for i in range(1, n):
-            acc = X[i, c]
-            for j in range(i):
-                acc -= A[i, j] * X[j, c]
-            X[i, c] = acc
-        for i in range(n - 1, -1, -1):
-            acc = X[i, c]
-            for j in range(i + 1, n):
-                acc -= A[i, j] * X[j, c]
-            X[i, c] = acc / A[i, i]
-
-
-@njit(cache=True, error_model="numpy")
-def frf_jacobian(omega, c, dc, n, nin, offs, in_idx, ch_out, ch_in, prm, H, J):
-    """Receptances H (NW, NCH) and their derivatives J (NW, NCH, NP) for channels
-    (output ``ch_out[j]``, input ``in_idx[ch_in[j]]``) over ``omega`` [rad/s].
-
-    c (NCOEF,) from ``coefficients``; dc (NPARAM, NCOEF) from ``coefficient_jacobian``;
-    offs = [OFF_M, OFF_C, OFF_K, OFF_B, OFF_L]; prm (NP,) the parameter rows of dc.
-    """
-    om, oc, ok, ob, ol = offs[0], offs[1], offs[2], offs[3], offs[4]
-    nu = in_idx.shape[0]
-    npar = prm.shape[0]
-    nch = ch_out.shape[0]
-    Z = np.empty((n, n), np.complex128)
-    piv = np.empty(n, np.int64)
-    X = np.empty((n, nu), np.complex128)
-    R = np.empty((n, nu * npar), np.complex128)
-    for w in range(omega.shape[0]):
-        wv = omega[w]
-        w2 = wv * wv
-        for i in range(n):
-            for j in range(n):
-                Z[i, j] = complex(c[ok + i * n + j] - w2 * c[om + i * n + j],
-                                  wv * c[oc + i * n + j])
-            for m in range(nu):
-                X[i, m] = c[ob + i * nin + in_idx[m]]
-        _lu_factor(Z, piv)
-        _lu_solve(Z, piv, X)
-        for a in range(npar):
-            q = prm[a]
-            for i in range(n):
-                for m in range(nu):
-                    acc = complex(dc[q, ob + i * nin + in_idx[m]], 0.0)
-                    for j in range(n):
-                        dz = complex(dc[q, ok + i * n + j] - w2 * dc[q, om + i * n + j],
-                                     wv * dc[q, oc + i * n + j])
-                        acc -= dz * X[j, m]
-                    R[i, m + nu * a] = acc
-        _lu_solve(Z, piv, R)
-        for ch in range(nch):
-            o = ch_out[ch]
-            m = ch_in[ch]
-            acc = 0j
-            for i in range(n):
-                acc += c[ol + o * n + i] * X[i, m]
-            H[w, ch] = acc
-            for a in range(npar):
-                q = prm[a]
-                acc = 0j
-                for i in range(n):
-                    acc += dc[q, ol + o * n + i] * X[i, m] + c[ol + o * n + i] * R[i, m + nu * a]
-                J[w, ch, a] = acc
-
-
-def model_frf(model, measurement: Measurement, vary=(), params=None):
-    """Model receptances on a measurement's channels and their derivatives.
-
-    Parameters
+    Attributes
     ----------
-    model : Model
-    measurement : Measurement
-        Validated against ``model`` (channels and frequencies).
-    vary : sequence of str
-        Parameters to differentiate with respect to.
-    params : ndarray (NPARAM,), optional
-        SI parameter vector (default ``model.params``).
-
-    Returns
-    -------
-    H : ndarray (NW, NCH) complex [m/N]
-    J : ndarray (NW, NCH, len(vary)) complex [m/N per SI unit]: dH/dp
+    bounds : dict
+        Parameter name -> (lo, hi) in SI (:func:`parse_bounds` reads ``NAME=LO:HI`` items);
+        default [p0/100, 100 p0] for positive kinds, p0 +- 10 |p0| for the others.
+    weights : str or None
+        ``relative`` (default: each point by 1/|H_meas|, i.e. relative errors), ``uniform``
+        (each channel by its RMS), ``coherence`` (relative x sqrt(g^2/(1-g^2))), plus
+        ``OUTPUT=FACTOR`` multipliers, comma-separated (:func:`parse_weights`).
+    loss : {"linear", "soft_l1", "huber", "cauchy", "arctan"}
+        scipy's robust loss.
+    loss_scale : float
+        Its f_scale (a relative deviation for relative weights), in [1e-12, 1e6].
+    starts : int
+        Number of starts (1-100): the defaults, then seeded perturbations (x 1/3..3 for
+        positive kinds) inside the bounds; the lowest cost wins.
+    seed : int
+        Seed of the perturbed starts.
+    band : tuple of float, optional
+        (LO, HI) [Hz]: fit only the frequencies within the band of every measurement.
+    max_nfev : int
+        Evaluations allowed per start.
+    tol : float
+        ``ftol``, ``xtol`` and ``gtol`` of ``least_squares``.
     """
-    k = model.kernels
-    p = model.params.array() if params is None else np.ascontiguousarray(params, float)
-    c = np.empty(k.NCOEF)
-    k.coefficients(p, c)
-    dc = np.empty((k.NPARAM, k.NCOEF))
-    k.coefficient_jacobian(p, dc)
-    ins = sorted(set(measurement.inputs), key=measurement.inputs.index)
-    in_idx = np.array([k.INPUT_NAMES.index(i) for i in ins], np.int64)
-    ch_out = np.array([k.OUTPUT_NAMES.index(o) for o in measurement.outputs], np.int64)
-    ch_in = np.array([ins.index(i) for i in measurement.inputs], np.int64)
-    prm = np.array([k.PARAM_NAMES.index(v) for v in vary], np.int64)
-    offs = np.array([k.OFF_M, k.OFF_C, k.OFF_K, k.OFF_B, k.OFF_L], np.int64)
-    nw, nch = measurement.freq_hz.size, ch_out.size
-    H = np.empty((nw, nch), np.complex128)
-    J = np.empty((nw, nch, prm.size), np.complex128)
-    frf_jacobian(np.ascontiguousarray(measurement.omega), c, dc, k.NDOF, k.NINPUT, offs,
-                 in_idx, ch_out, ch_in, prm, H, J)
-    return H, J
+
+    bounds: dict = field(default_factory=dict)
+    weights: str | None = None
+    loss: str = "linear"
+    loss_scale: float = 0.02
+    starts: int = 3
+    seed: int = 0
+    band: tuple | None = None
+    max_nfev: int = 200
+    tol: float = 1e-10
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        set_(self, "bounds", dict(self.bounds or {}))
+        vd.choice(self.loss, "loss", LOSSES)
+        # residuals are relative (O(1)): a scale outside [1e-12, 1e6] squares past float64
+        set_(self, "loss_scale", vd.interval(self.loss_scale, "loss_scale", 1e-12, 1e6, "[]"))
+        set_(self, "starts", vd.integer(self.starts, "starts", 1, 100))
+        set_(self, "seed", vd.integer(self.seed, "seed", 0))
+        set_(self, "band", None if self.band is None else band_hz(self.band))
+        set_(self, "max_nfev", vd.integer(self.max_nfev, "max_nfev", 1))
+        set_(self, "tol", vd.positive(self.tol, "tol"))
+        parse_weights(self.weights)
 
 
 # --- the problem ----------------------------------------------------------------------------
@@ -216,7 +118,20 @@ class _Par:
 
 
 def parse_bounds(items, params) -> dict:
-    """``NAME=LO:HI`` items (SI numbers or unit strings) -> {name: (lo, hi)}."""
+    """Bounds from ``NAME=LO:HI`` items (SI numbers or unit strings).
+
+    Parameters
+    ----------
+    items : sequence of str
+        ``NAME=LO:HI`` items, e.g. ``k_m1z=1e6:1e7`` or ``k_m1z=1 kN/mm:10 kN/mm``.
+    params : Parameters
+        The model's parameters (names and kinds).
+
+    Returns
+    -------
+    dict
+        Name -> (lo, hi) in SI, for :attr:`FitSettings.bounds`.
+    """
     out = {}
     for item in items or ():
         name, sep, rng = str(item).partition("=")
@@ -280,9 +195,6 @@ def _setup_parameters(model, vary, bounds) -> list[_Par]:
 
 def _weights(m: Measurement, weighting: str, multipliers: dict) -> np.ndarray:
     mag = np.abs(m.frf)
-    if weighting not in WEIGHTINGS:
-        raise ActivemountError(f"weights: {snippet(weighting)} is not one of "
-                               f"{', '.join(WEIGHTINGS)} (optionally with OUTPUT=FACTOR items)")
     if weighting == "uniform":
         w = np.broadcast_to(1.0 / np.sqrt(np.mean(mag**2, axis=0)), mag.shape).copy()
     else:
@@ -303,7 +215,21 @@ def _weights(m: Measurement, weighting: str, multipliers: dict) -> np.ndarray:
 
 
 def parse_weights(text: str | None) -> tuple[str, dict]:
-    """``relative|uniform|coherence[,OUTPUT=FACTOR,...]`` -> (weighting, multipliers)."""
+    """The weighting and per-output multipliers of ``relative|uniform|coherence[,OUT=W,...]``.
+
+    Parameters
+    ----------
+    text : str or None
+        Comma-separated items: one weighting (default relative) and ``OUTPUT=FACTOR``
+        multipliers (numbers >= 0).
+
+    Returns
+    -------
+    weighting : str
+        One of :data:`WEIGHTINGS`.
+    multipliers : dict
+        Output -> factor.
+    """
     if not text:
         return "relative", {}
     mode, mult = "relative", {}
@@ -321,12 +247,8 @@ def parse_weights(text: str | None) -> tuple[str, dict]:
                 raise ActivemountError(f"weights: {snippet(item)}: the factor must be a "
                                        f"number >= 0")
             mult[name.strip()] = f
-        elif item in WEIGHTINGS:
-            mode = item
         else:
-            raise ActivemountError(f"weights: {snippet(item)} is not one of "
-                                   f"{', '.join(WEIGHTINGS)} or OUTPUT=FACTOR"
-                                   f"{suggest(item, WEIGHTINGS)}")
+            mode = vd.choice(item, "weights", (*WEIGHTINGS, "OUTPUT=FACTOR"))
     return mode, mult
 
 
@@ -411,10 +333,20 @@ class FitResult:
         Jacobian evaluations (trust-region iterations) of the best start.
     condition : float
         Condition number of the column-scaled Jacobian at the optimum.
-    warnings : list of str
-        Identifiability warnings (also issued as RuntimeWarning).
+    nfev : int
+        Residual evaluations over every start.
+    starts : int
+        Starts tried.
+    cost : float
+        Half the sum of squared (robust-loss) residuals of the best start.
     params : Parameters
         The full fitted parameter set.
+    measurements : list of Measurement
+        What was fitted (validated, within the band).
+    warnings : list of str
+        Identifiability warnings (also issued as RuntimeWarning).
+    units : tuple of str
+        The SI unit of each varied parameter.
     """
 
     topology: str
@@ -435,8 +367,15 @@ class FitResult:
     units: tuple = ()
 
     def to_dict(self) -> dict:
-        """``{"topology", "parameters": {NAME: {"value", "stderr", "initial"}}, "correlation",
-        "residual_rms_rel", "iterations"}`` (SI; an undeterminable stderr is null)."""
+        """The JSON document of ``activemount fit --json``.
+
+        Returns
+        -------
+        dict
+            ``{"topology", "parameters": {NAME: {"value", "stderr", "initial"}},
+            "correlation", "residual_rms_rel", "iterations"}`` (SI; an undeterminable
+            stderr or correlation is null).
+        """
         def num(x):
             return float(x) if math.isfinite(x) else None
 
@@ -452,14 +391,39 @@ class FitResult:
             "iterations": int(self.iterations),
         }
 
-    def model(self):
-        """The fitted Model."""
-        from ..model.core import Model
+    def model(self) -> Model:
+        """The fitted Model.
 
+        Returns
+        -------
+        Model
+            The topology with :attr:`params`.
+        """
         return Model(self.topology, self.params)
 
+    def fitted(self) -> list[np.ndarray]:
+        """The fitted model's receptances on the channels of each measurement.
+
+        Returns
+        -------
+        list of ndarray (NW, NCH) complex
+            One per entry of :attr:`measurements` [m/N].
+        """
+        model = self.model()
+        return [model_frf(model, m, ())[0] for m in self.measurements]
+
     def write_params(self, path) -> Path:
-        """Write every parameter (SI) as a ``--params`` TOML file, atomically."""
+        """Write every parameter (SI) as a ``--params`` TOML file, atomically.
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        Path
+            The file written.
+        """
         path = Path(path)
         lines = [f"# activemount fit: {self.topology}, fitted {', '.join(self.names)} "
                  f"(residual {self.residual_rms_rel:.3g} relative RMS); values in SI",
@@ -476,45 +440,23 @@ class FitResult:
     def plot(self, ax=None, save=None, title: str | None = None):
         """Measured (markers) and fitted (lines) Bode curves of every channel.
 
-        ``ax``: None (a new figure, magnitude above phase), a pair (magnitude axes, phase
-        axes), or one Axes (magnitude only); ``save``: write the figure (PNG, PDF, SVG).
-        Returns a :class:`activemount.plots.PlotResult`.
-        """
-        from ..plotting.figures import _Layout
+        Drawn by :func:`.plots.fit_plot`.
 
-        n = 1 if hasattr(ax, "get_figure") else 2
-        lay = _Layout(ax, (n, 1), (8, 3 * n), "magnitude" + (" and phase" if n == 2 else ""),
-                      sharex=True)
-        am_ = lay.axes[0, 0]
-        ap_ = lay.axes[1, 0] if n == 2 else None
-        model = self.model()
-        for m in self.measurements:
-            H, _ = model_frf(model, m, ())
-            for j, (o, i) in enumerate(m.channels):
-                lab = f"{o}/{i}"
-                pts = am_.loglog(m.freq_hz, np.abs(m.frf[:, j]), ".", ms=3,
-                                 label=f"measured {lab}")[0]
-                am_.loglog(m.freq_hz, np.abs(H[:, j]), "-", color=pts.get_color(),
-                           label=f"fitted {lab}")
-                if ap_ is not None:
-                    ap_.semilogx(m.freq_hz, np.degrees(np.angle(m.frf[:, j])), ".", ms=3,
-                                 color=pts.get_color())
-                    ap_.semilogx(m.freq_hz, np.degrees(np.angle(H[:, j])), "-",
-                                 color=pts.get_color())
-        am_.set_ylabel("|H| [m/N]")
-        am_.grid(True, which="both", alpha=0.3)
-        lay.legend(am_, fontsize=7, ncol=2)
-        am_.set_title(title if title is not None else
-                      f"{self.topology}: fit of {', '.join(self.names)} "
-                      f"(residual {100 * self.residual_rms_rel:.2g} %)")
-        if ap_ is not None:
-            ap_.set_ylabel("phase [deg]")
-            ap_.set_xlabel("frequency [Hz]")
-            ap_.set_ylim(-185, 185)
-            ap_.grid(True, which="both", alpha=0.3)
-        else:
-            am_.set_xlabel("frequency [Hz]")
-        return lay.finish(save)
+        Parameters
+        ----------
+        ax : matplotlib Axes, pair of Axes, or None
+            None (a new figure, magnitude above phase), a pair (magnitude axes, phase
+            axes), or one Axes (magnitude only).
+        save : str or Path, optional
+            Write the figure (PNG, PDF, SVG).
+        title : str, optional
+            The magnitude axes' title (default: the parameters and the residual).
+
+        Returns
+        -------
+        PlotResult
+        """
+        return fit_plot(self, ax, save, title)
 
 
 # --- the fit --------------------------------------------------------------------------------
@@ -536,50 +478,45 @@ def _starts(pars, n_starts: int, seed: int) -> list[np.ndarray]:
     return out
 
 
-def fit(model, measurements, vary, bounds: dict | None = None, weights: str | None = None,
-        loss: str = "linear", loss_scale: float = 0.02, starts: int = 3, seed: int = 0,
-        max_nfev: int = 200, tol: float = 1e-10) -> FitResult:
-    """Fit ``vary`` to measured FRFs.
+def fit(model, measurements, vary, settings: FitSettings | None = None) -> FitResult:
+    """Fit the parameters ``vary`` to measured FRFs.
 
     Parameters
     ----------
     model : Model
         Topology and start parameters (defaults, or a ``--params`` file).
     measurements : Measurement or list of Measurement
-        Validated against ``model`` (:func:`activemount.measured.load_measurement`).
+        Validated against ``model`` here (:func:`activemount.measured.load_measurement`
+        reads them).
     vary : sequence of str
-    bounds : dict, optional
-        name -> (lo, hi) SI (:func:`parse_bounds`); default [p0/100, 100 p0] for positive
-        kinds, p0 +- 10 |p0| for the others.
-    weights : str, optional
-        ``relative`` (default: each point by 1/|H_meas|, i.e. relative errors), ``uniform``
-        (each channel by its RMS), ``coherence`` (relative x sqrt(g^2/(1-g^2))), plus
-        ``OUTPUT=FACTOR`` multipliers, comma-separated.
-    loss, loss_scale : str, float
-        scipy's robust loss and its f_scale (a relative deviation for relative weights).
-    starts : int
-        Number of starts: the defaults, then seeded perturbations (x 1/3..3 for positive
-        kinds) inside the bounds; the lowest cost wins.
+        The parameters to identify (``Model.params.names``).
+    settings : FitSettings, optional
+        Bounds, weights, loss, starts, seed, band and tolerances (default
+        ``FitSettings()``).
+
+    Returns
+    -------
+    FitResult
     """
     from scipy.optimize import least_squares
 
+    s = FitSettings() if settings is None else settings
+    if not isinstance(s, FitSettings):
+        raise vd.fail("settings", f"must be a FitSettings, got {type(s).__name__}")
     if isinstance(measurements, Measurement):
         measurements = [measurements]
     measurements = [m.validate(model) for m in measurements]
-    vd.choice(loss, "loss", LOSSES)
-    # residuals are relative (O(1)): a scale outside [1e-12, 1e6] squares past float64
-    loss_scale = vd.interval(loss_scale, "loss_scale", 1e-12, 1e6, "[]")
-    starts = vd.integer(starts, "starts", 1, 100)
-    seed = vd.integer(seed, "seed", 0)
+    if s.band is not None:
+        measurements = [m.band(*s.band) for m in measurements]
     vary = tuple(vary)
-    pars = _setup_parameters(model, vary, bounds or {})
-    weighting, mult = parse_weights(weights)
+    pars = _setup_parameters(model, vary, s.bounds)
+    weighting, mult = parse_weights(s.weights)
     prob = _Problem(model, measurements, pars, weighting, mult)
     npts = sum(2 * m.frf.size for m in measurements)
     if npts <= len(pars):
         raise ActivemountError(f"measurements: {npts // 2} complex points cannot determine "
                                f"{len(pars)} parameters; measure more frequencies")
-    t_starts = _starts(pars, starts, seed)
+    t_starts = _starts(pars, s.starts, s.seed)
     _check_influence(prob, t_starts[0])
     lo = np.array([p.to_theta(p.lo) if not (p.log and p.lo <= 0) else -np.inf for p in pars])
     hi = np.array([p.to_theta(p.hi) for p in pars])
@@ -588,8 +525,8 @@ def fit(model, measurements, vary, bounds: dict | None = None, weights: str | No
     for t0 in t_starts:
         t0 = np.clip(t0, lo + 1e-12 * np.abs(lo), hi - 1e-12 * np.abs(hi))
         res = least_squares(prob.residuals, t0, jac=prob.jacobian, bounds=(lo, hi),
-                            method="trf", loss=loss, f_scale=loss_scale, x_scale=1.0,
-                            ftol=tol, xtol=tol, gtol=tol, max_nfev=max_nfev)
+                            method="trf", loss=s.loss, f_scale=s.loss_scale, x_scale=1.0,
+                            ftol=s.tol, xtol=s.tol, gtol=s.tol, max_nfev=s.max_nfev)
         total += res.nfev
         if best is None or res.cost < best.cost:
             best = res

@@ -28,9 +28,38 @@ import numpy as np
 from .. import validation as vd
 from ..errors import ActivemountError
 from ..validation import snippet
-from .readers import FORCE_COLUMN, h1_estimate, read_time_record
+from .measurement import band_hz
+from .plots import dynamic_stiffness_plot
+from .records import FORCE_COLUMN, h1_estimate, read_time_record
 
 RESPONSE_COLUMNS = {"displacement": 0, "velocity": 1, "acceleration": 2}
+
+
+@dataclass(frozen=True)
+class IdentifySettings:
+    """How :func:`identify_mount` estimates k and c (checked on construction).
+
+    Attributes
+    ----------
+    band : tuple of float, optional
+        (LO, HI) identification band [Hz] (default: from the first to the last frequency
+        whose coherence reaches ``coherence_min``).
+    coherence_min : float
+        Coherence threshold in [0, 1) of the frequencies used.
+    nperseg : int, optional
+        Welch segment length of the H1 estimate (:func:`~.records.h1_estimate`).
+    """
+
+    band: tuple | None = None
+    coherence_min: float = 0.9
+    nperseg: int | None = None
+
+    def __post_init__(self):
+        cmin = vd.fraction(self.coherence_min, "coherence_min")
+        if cmin == 1:
+            raise vd.fail("coherence_min", "must be < 1 (a threshold the estimate can reach)")
+        object.__setattr__(self, "coherence_min", cmin)
+        object.__setattr__(self, "band", None if self.band is None else band_hz(self.band))
 
 
 @dataclass
@@ -39,6 +68,12 @@ class MountIdentification:
 
     Attributes
     ----------
+    source : str
+        The record's file name.
+    fs : float
+        Its sampling frequency [Hz].
+    mass : float
+        The moving mass [kg].
     freq_hz, receptance, coherence : ndarray
         H1 estimate X/F [m/N] and its coherence.
     dynamic_stiffness : ndarray complex
@@ -48,6 +83,8 @@ class MountIdentification:
     half_power : dict or None
         ``k``, ``c``, ``damping_ratio``, ``natural_frequency_hz``, ``f1_hz``, ``f2_hz``
         (None when m = 0: no resonance).
+    band_hz : tuple of float
+        The identification band (LO, HI) [Hz].
     """
 
     source: str
@@ -62,15 +99,26 @@ class MountIdentification:
 
     @property
     def dynamic_stiffness(self) -> np.ndarray:
+        """k*(omega) = 1/H + m omega^2 [N/m], complex."""
         return 1.0 / self.receptance + self.mass * (2 * np.pi * self.freq_hz) ** 2
 
     @property
     def loss_factor(self) -> np.ndarray:
+        """eta = k'' / k' at each frequency."""
         ks = self.dynamic_stiffness
         return ks.imag / ks.real
 
     def to_dict(self) -> dict:
-        sel = self._band()
+        """The JSON document of ``activemount identify-mount --json``.
+
+        Returns
+        -------
+        dict
+            ``file``, ``fs_hz``, ``mass_kg``, ``band_hz``, ``frequencies`` (in the band),
+            ``direct``, ``half_power``, ``loss_factor_mean``, ``coherence_min`` (the
+            smallest coherence in the band).
+        """
+        sel = self.in_band
         ks = self.dynamic_stiffness[sel]
         return {"file": self.source, "fs_hz": self.fs, "mass_kg": self.mass,
                 "band_hz": list(self.band_hz), "frequencies": int(sel.sum()),
@@ -78,44 +126,49 @@ class MountIdentification:
                 "loss_factor_mean": float(np.mean(ks.imag / ks.real)),
                 "coherence_min": float(self.coherence[sel].min())}
 
-    def _band(self):
+    @property
+    def in_band(self) -> np.ndarray:
+        """Which frequencies lie in :attr:`band_hz` (a boolean mask of :attr:`freq_hz`)."""
         return (self.freq_hz >= self.band_hz[0]) & (self.freq_hz <= self.band_hz[1])
 
     def plot(self, ax=None, save=None, title: str | None = None):
-        """k' and k'' over the identification band, and (with two Axes, the default) the
-        loss factor and the coherence; ``save`` writes the figure.  Returns a
-        :class:`activemount.plots.PlotResult`."""
-        from ..plotting.figures import _Layout
+        """k' and k'' over the band, the loss factor and the coherence.
 
-        n = 1 if hasattr(ax, "get_figure") else 2
-        lay = _Layout(ax, (n, 1), (8, 3 * n), "dynamic stiffness"
-                      + (", loss factor" if n == 2 else ""), sharex=True)
-        axs = lay.axes[:, 0]
-        sel = self._band()
-        f = self.freq_hz[sel]
-        ks = self.dynamic_stiffness[sel]
-        axs[0].plot(f, ks.real, label="k' (storage)")
-        axs[0].plot(f, ks.imag, label="k'' (loss)")
-        axs[0].axhline(self.direct["k"], color="0.4", ls="--", lw=0.8, label="direct k")
-        if self.half_power:
-            axs[0].axhline(self.half_power["k"], color="C3", ls=":", label="half-power k")
-        axs[0].set_ylabel("N/m")
-        lay.legend(axs[0], fontsize=8)
-        axs[0].grid(alpha=0.3)
-        axs[0].set_title(title or f"{self.source}: dynamic stiffness k* = k' + i k''")
-        if n > 1:
-            axs[1].plot(f, ks.imag / ks.real, label="loss factor")
-            axs[1].plot(f, self.coherence[sel], label="coherence", alpha=0.6)
-            axs[1].set_xlabel("frequency [Hz]")
-            lay.legend(axs[1], fontsize=8)
-            axs[1].grid(alpha=0.3)
-        else:
-            axs[0].set_xlabel("frequency [Hz]")
-        return lay.finish(save)
+        Drawn by :func:`.plots.dynamic_stiffness_plot`.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes, pair of Axes, or None
+            None (a new figure of two rows), a pair, or one Axes (k' and k'' only).
+        save : str or Path, optional
+            Write the figure (PNG, PDF, SVG).
+        title : str, optional
+
+        Returns
+        -------
+        PlotResult
+        """
+        return dynamic_stiffness_plot(self, ax, save, title)
 
 
 def half_power(freq_hz, receptance, mass: float) -> dict:
-    """Half-power estimate of k and c of a mass-on-mount receptance (see the module)."""
+    """Half-power estimate of k and c of a mass-on-mount receptance (see the module).
+
+    Parameters
+    ----------
+    freq_hz : ndarray (NF,)
+        Frequencies [Hz] across one resonance.
+    receptance : ndarray (NF,) complex
+        X/F [m/N].
+    mass : float
+        The moving mass [kg], > 0.
+
+    Returns
+    -------
+    dict
+        ``k`` [N/m], ``c`` [N s/m], ``damping_ratio``, ``natural_frequency_hz``,
+        ``f1_hz``, ``f2_hz`` (the half-power points).
+    """
     f = np.asarray(freq_hz, float)
     a = np.abs(np.asarray(receptance))
     if not mass > 0:
@@ -163,18 +216,32 @@ def half_power(freq_hz, receptance, mass: float) -> dict:
 
 
 def identify_mount(path, mass: float = 0.0, fs: float | None = None,
-                   nperseg: int | None = None, band: tuple | None = None,
-                   coherence_min: float = 0.9) -> MountIdentification:
+                   settings: IdentifySettings | None = None) -> MountIdentification:
     """Identify one mount from a chirp record (CSV or NPY with ``time_s`` or ``fs``).
 
     The record has a ``force`` column [N] and one response column named ``displacement``
     [m], ``velocity`` [m/s] or ``acceleration`` [m/s^2] of the mass (for .npy, columns
-    ``force,displacement`` in that order unless ``channels`` says otherwise).
+    ``force,displacement`` in that order).
+
+    Parameters
+    ----------
+    path : str or Path
+    mass : float
+        The moving mass on the mount [kg] (> 0 for the half-power estimate).
+    fs : float, optional
+        Sampling frequency [Hz] of a record without ``time_s``.
+    settings : IdentifySettings, optional
+        Band, coherence threshold and Welch segment length.
+
+    Returns
+    -------
+    MountIdentification
     """
     mass = vd.nonnegative(mass, "mass", "kg")
-    coherence_min = vd.fraction(coherence_min, "coherence_min")
-    if coherence_min == 1:
-        raise vd.fail("coherence_min", "must be < 1 (a threshold the estimate can reach)")
+    s = IdentifySettings() if settings is None else settings
+    if not isinstance(s, IdentifySettings):
+        raise vd.fail("settings", f"must be an IdentifySettings, got {type(s).__name__}")
+    coherence_min, band = s.coherence_min, s.band
     p = Path(path)
     channels = None
     if p.suffix.lower() == ".npy":
@@ -188,7 +255,7 @@ def identify_mount(path, mass: float = 0.0, fs: float | None = None,
         raise ActivemountError(f"{p.name}: needs exactly one response column named "
                                f"displacement, velocity or acceleration, found "
                                f"{snippet(','.join(resp) or 'none', 40)}")
-    f, H, coh = h1_estimate(cols[FORCE_COLUMN], cols[resp[0]], fs, nperseg)
+    f, H, coh = h1_estimate(cols[FORCE_COLUMN], cols[resp[0]], fs, s.nperseg)
     H, coh = H[:, 0], coh[:, 0]
     order = RESPONSE_COLUMNS[resp[0]]
     H = H / (1j * 2 * np.pi * f) ** order
@@ -197,10 +264,8 @@ def identify_mount(path, mass: float = 0.0, fs: float | None = None,
         if not good.any():
             raise ActivemountError(f"{p.name}: coherence never reaches {coherence_min:g}; "
                                    f"check the channels or lower `coherence_min`")
-        band = (float(f[good][0]), float(f[good][-1]))
-    lo, hi = vd.finite(band[0], "band", "Hz"), vd.finite(band[1], "band", "Hz")
-    if not (0 <= lo < hi):
-        raise vd.fail("band", f"need 0 <= LO < HI [Hz], got {lo:g}:{hi:g}")
+        band = band_hz((float(f[good][0]), float(f[good][-1])))
+    lo, hi = band
     sel = (f >= lo) & (f <= hi)
     use = sel & (coh >= coherence_min)
     if use.sum() < 3:
