@@ -62,10 +62,7 @@ def _expand(match: re.Match) -> str:
 #: Docstring warnings in sources the documentation does not own, as (source file, words of
 #: the warning): ``mkdocs build --strict`` logs them as INFO until they are fixed there.
 #: Fix the docstring, then delete its line here; the build says which lines match nothing.
-KNOWN_DOCSTRING_WARNINGS: tuple[tuple[str, str], ...] = (
-    # "[fmin, fmax] [Hz]": the same, a reference link to "Hz"
-    ("src/activemount/measured/readers.py", "cross-reference target 'Hz'"),
-)
+KNOWN_DOCSTRING_WARNINGS: tuple[tuple[str, str], ...] = ()
 
 
 class _KnownWarnings(logging.Filter):

@@ -111,7 +111,7 @@ class Measurement:
         return replace(self, inputs=inputs)
 
     def band(self, fmin: float | None = None, fmax: float | None = None) -> Measurement:
-        """The frequencies within [fmin, fmax] [Hz].
+        """The frequencies from fmin to fmax [Hz], both included.
 
         Parameters
         ----------
