@@ -84,9 +84,10 @@ def _graph():
                 continue
             where = f"{path.relative_to(ROOT)}:{node.lineno}"
             if id(node) in inside:
+                relative = isinstance(node, ast.ImportFrom) and node.level > 0
                 top = (node.names[0].name if isinstance(node, ast.Import) else
-                       ("." if node.level else node.module or "")).split(".")[0]
-                if top in OWN or top == ".":
+                       node.module or "").split(".")[0]
+                if relative or top in OWN:
                     lazy.append(f"{where} imports {ast.unparse(node)} inside a function")
             for t in _targets(mod, path, node):
                 edges[mod].setdefault(t, where)
