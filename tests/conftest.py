@@ -23,11 +23,12 @@ def cli(capsys):
 
 
 def interrupt_at_chunk(monkeypatch, n):
-    """Make the ``n``-th chunk evaluation in this process (``activemount.sweep.evaluate_chunk``)
-    raise KeyboardInterrupt, as Ctrl-C would; returns the real function, to put back."""
-    from activemount.sweep import core as sweep
+    """Make the ``n``-th chunk evaluation in this process
+    (``activemount.sweep.compute.evaluate_chunk``) raise KeyboardInterrupt, as Ctrl-C would;
+    returns the real function, to put back."""
+    from activemount.sweep import compute
 
-    real, calls = sweep.evaluate_chunk, {"n": 0}
+    real, calls = compute.evaluate_chunk, {"n": 0}
 
     def interrupted(*a, **k):
         calls["n"] += 1
@@ -35,5 +36,5 @@ def interrupt_at_chunk(monkeypatch, n):
             raise KeyboardInterrupt
         return real(*a, **k)
 
-    monkeypatch.setattr(sweep, "evaluate_chunk", interrupted)
+    monkeypatch.setattr(compute, "evaluate_chunk", interrupted)
     return real

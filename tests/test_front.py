@@ -407,10 +407,11 @@ def test_spectra_in_db_with_window_scaling_markers_and_2f():
 
 # --- sweeps: modes with damping, no position; sweep_map labels and log axes --------------------
 def test_modes_sweep_has_damping_and_no_position(tmp_path):
-    from activemount.sweep import core as sw
+    from activemount.sweep import ComputeOptions, StoreOptions, SweepSpec, sweep
 
     m = am.Model()
-    ds = sw.sweep(m, {"k_m1z": "2e6:8e6:3"}, quantity="modes", progress=False)
+    quiet = ComputeOptions(progress=False)
+    ds = sweep(m, SweepSpec({"k_m1z": "2e6:8e6:3"}, quantity="modes"), compute=quiet)
     assert "position" not in ds.dims and "position" not in ds.coords
     assert set(ds.data_vars) == {"natural_frequency_hz", "damping_ratio"}
     assert ds["damping_ratio"].attrs["units"] == "1"
@@ -419,13 +420,14 @@ def test_modes_sweep_has_damping_and_no_position(tmp_path):
     for i, kv in enumerate(ds["k_m1z"].values):
         ref = m.with_params(k_m1z=float(kv)).modes()
         assert np.allclose(ds["damping_ratio"].values[i], ref.damping_ratio, rtol=1e-10, atol=0)
-    six = sw.sweep(am.Model("paper"), {"k_m1z": "2e6:8e6:2"}, quantity="modes", progress=False)
+    six = sweep(am.Model("paper"), SweepSpec({"k_m1z": "2e6:8e6:2"}, quantity="modes"),
+                compute=quiet)
     ref = am.Model("paper").with_params(k_m1z=2e6).modes()
     zero = [mo.zero_stiffness for mo in ref.modes]
     assert zero[0] and six["damping_ratio"].values[0, 0] == 0.0  # no damping ratio: 0 stored
     assert np.allclose(six["damping_ratio"].values[0, 1:], ref.damping_ratio[1:], rtol=1e-10)
     out = tmp_path / "m.nc"
-    sw.sweep(m, {"k_m1z": "2e6:8e6:3"}, quantity="modes", progress=False, out=str(out))
+    sweep(m, SweepSpec({"k_m1z": "2e6:8e6:3"}, quantity="modes"), StoreOptions(str(out)), quiet)
     import xarray as xr
 
     back = xr.load_dataset(out)

@@ -141,17 +141,18 @@ def test_uff_without_pyuff_names_the_extra(tmp_path, monkeypatch, model):
 
 
 def test_sweep_netcdf(tmp_path, model):
-    from activemount.sweep.core import sweep
+    from activemount.sweep import ComputeOptions, StoreOptions, SweepSpec, sweep
 
     out = tmp_path / "s.nc"
-    sweep(model, ["k_m1z=5.46e6"], "20:800:30", positions=["P1", "P4"], out=str(out),
-          progress=False, table="none")
+    quiet = ComputeOptions(progress=False)
+    sweep(model, SweepSpec(["k_m1z=5.46e6"], "20:800:30", positions=["P1", "P4"]),
+          StoreOptions(str(out), table="none"), quiet)
     m = load_measurement(out, model)
     f = np.linspace(20, 800, 30)
     assert np.allclose(m.freq_hz, f)
     assert np.allclose(m.frf, frf(model, freq=f), rtol=1e-10)
-    sweep(model, ["k_m1z=5e6:6e6:2"], "400", out=str(out), overwrite=True, progress=False,
-          table="none")
+    sweep(model, SweepSpec(["k_m1z=5e6:6e6:2"], "400"),
+          StoreOptions(str(out), overwrite=True, table="none"), quiet)
     with pytest.raises(ActivemountError, match="holds 2 parameter sets"):
         load_measurement(out, model)
 
@@ -186,11 +187,12 @@ def test_sweep_magphase_float32_and_unfinished_store(tmp_path, model):
     """--complex magphase (amplitude, phase in degrees) in float32 reads back to float32
     precision (rtol 1e-6: 6e-8 per stored value, the phase's 1e-5 deg ~ 2e-7 rad); a store
     killed before it finished is refused in one line."""
-    from activemount.sweep.core import sweep
+    from activemount.sweep import ComputeOptions, StoreOptions, SweepSpec, sweep
 
     out = tmp_path / "m.zarr"
-    sweep(model, ["k_m1z=5.46e6"], "20:800:30", positions=["P4", "P1"], out=str(out),
-          progress=False, table="none", complex_as="magphase", dtype="float32")
+    sweep(model, SweepSpec(["k_m1z=5.46e6"], "20:800:30", positions=["P4", "P1"],
+                           complex_as="magphase", dtype="float32"),
+          StoreOptions(str(out), table="none"), ComputeOptions(progress=False))
     m = load_measurement(out, model)
     f = np.linspace(20, 800, 30)
     assert m.outputs == ("P4", "P1")

@@ -12,10 +12,17 @@ from activemount.cli import main
 from activemount.errors import ActivemountError
 from activemount.orders.control import order_optimum
 from activemount.orders.profiles import OrderExcitation, RpmProfile
-from activemount.sweep import core as sw
-from activemount.sweep.orders import OrderSweep
+from activemount.sweep import (
+    ComputeOptions,
+    OrderSweep,
+    StoreOptions,
+    SweepSpec,
+    run_sweep,
+    sweep,
+)
 
 RPM = "1200:6000:13"
+QUIET = ComputeOptions(progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -34,10 +41,10 @@ def test_order_response_equals_frequency_response_times_amplitude(m5):
     at the same frequency in double precision (measured differences ~1e-15)."""
     names = ("k_m2z", "c_m1z", "m_1")
     orders = (2.0, 4.5)
-    ds = sw.sweep(m5, {"rpm": RPM, "k_m2z": "1e5:2e6", "c_m1z": "10:60", "m_1": "1.2:2.5"},
-                  sample="random", count=5, seed=11, positions=["P1", "P4", "P2"],
-                  orders=OrderSweep(orders, (8.0, 1.5), "rpm2", 2500.0, "sine"),
-                  progress=False)
+    spec = SweepSpec({"rpm": RPM, "k_m2z": "1e5:2e6", "c_m1z": "10:60", "m_1": "1.2:2.5"},
+                     sample="random", count=5, seed=11, positions=["P1", "P4", "P2"],
+                     orders=OrderSweep(orders, (8.0, 1.5), "rpm2", 2500.0, "sine"))
+    ds = sweep(m5, spec, compute=QUIET)
     assert ds["response_re_m"].dims == ("sample", "rpm", "order", "position")
     assert "order_freq_hz" in ds.coords
     rpm = ds.rpm.values
@@ -62,9 +69,9 @@ def test_order_response_equals_frequency_response_times_amplitude(m5):
 def test_order_response_grid_with_parameters_and_magphase(m5):
     """rpm combined with parameter axes is a grid (rpm last); amplitude/phase as the sweep's
     --complex magphase."""
-    ds = sw.sweep(m5, {"k_m2z": "1e5:2e6:3", "rpm": "1500:4500:4", "m_1": "1.5:2:2"},
-                  positions=["P1"], orders=OrderSweep((2,), 10.0), complex_as="magphase",
-                  progress=False)
+    ds = sweep(m5, SweepSpec({"k_m2z": "1e5:2e6:3", "rpm": "1500:4500:4", "m_1": "1.5:2:2"},
+                             positions=["P1"], orders=OrderSweep((2,), 10.0),
+                             complex_as="magphase"), compute=QUIET)
     assert ds["response_amp_m"].dims == ("k_m2z", "m_1", "rpm", "order", "position")
     kv, mv, r = 1.05e6, 2.0, 3500.0
     sel = ds.sel(k_m2z=kv, m_1=mv, rpm=r, order=2.0, position="P1")
@@ -84,10 +91,11 @@ def test_order_control_force_equals_order_optimum():
     mb = am.Model("both-active")
     sensors, acts = ("P1", "P4", "P2"), ("f_ac1", "f_ac2")
     orders, amps = (2.0, 3.5), (8.0, 2.0)
-    ds = sw.sweep(mb, {"rpm": RPM, "k_m2z": "2e5:2e6", "c_m2z": "20:80"}, sample="random",
-                  count=3, seed=4, quantity="control-force", complex_as="reim",
-                  orders=OrderSweep(orders, amps, "rpm2", 3000.0, error_sensor=sensors,
-                                    actuator=acts), progress=False)
+    spec = SweepSpec({"rpm": RPM, "k_m2z": "2e5:2e6", "c_m2z": "20:80"}, sample="random",
+                     count=3, seed=4, quantity="control-force", complex_as="reim",
+                     orders=OrderSweep(orders, amps, "rpm2", 3000.0, error_sensor=sensors,
+                                       actuator=acts))
+    ds = sweep(mb, spec, compute=QUIET)
     assert ds["force_re_n"].dims == ("sample", "rpm", "order", "actuator")
     assert ds["residual_re_m"].dims == ("sample", "rpm", "order", "error_sensor")
     assert list(ds.actuator.values) == list(acts)
@@ -112,8 +120,8 @@ def test_order_control_force_equals_order_optimum():
 
 def test_order_control_one_actuator_one_sensor_cancels(m5):
     """One actuator, one sensor: the optimum zeroes the order (Eq. 32); magphase default."""
-    ds = sw.sweep(m5, {"rpm": "1200:6000:5"}, quantity="control-force",
-                  orders=OrderSweep((2, 4)), progress=False)
+    ds = sweep(m5, SweepSpec({"rpm": "1200:6000:5"}, quantity="control-force",
+                             orders=OrderSweep((2, 4))), compute=QUIET)
     assert set(ds.data_vars) == {"force_amplitude_n", "force_phase_deg", "residual_amp_m",
                                  "residual_phase_deg"}
     exc = OrderExcitation(RpmProfile.constant(3000, 1.0), (2.0, 4.0), (10.0,))
@@ -127,21 +135,24 @@ def test_store_resume_and_attributes(m5, tmp_path):
     """The sweep's verified store: .zarr and .nc equal the in-memory result, a damaged chunk
     is recomputed (the others verified and kept), the orders are in the attributes and the
     key."""
-    args = dict(vary={"rpm": "1200:6000:25", "k_m2z": "1e5:2e6:4"}, positions=["P1", "P4"],
-                orders=OrderSweep((2, 4), (10.0, 3.0)), progress=False, chunk_points=20,
-                command="test")
-    ref = sw.sweep(m5, **args)
+    spec = SweepSpec({"rpm": "1200:6000:25", "k_m2z": "1e5:2e6:4"}, positions=["P1", "P4"],
+                     orders=OrderSweep((2, 4), (10.0, 3.0)))
+
+    def run(spec, out, **store):
+        return run_sweep(m5, spec, StoreOptions(out, chunk_points=20, **store), QUIET, "test")
+
+    ref = sweep(m5, spec, StoreOptions(chunk_points=20), QUIET, "test")
     out = tmp_path / "o.zarr"
-    first = sw.run_sweep(m5, out=out, **args)
+    first = run(spec, out)
     assert first.chunks == 8 and first.points_computed == 100
     (out / "response_re_m" / "1.1.0.0").write_bytes(b"")  # one chunk damaged
     with pytest.warns(RuntimeWarning, match="failed verification"):
-        run = sw.run_sweep(m5, out=out, **args)
-    assert (run.chunks_verified, run.points_computed) == (7, 5)
-    assert run.content_sha256 == first.content_sha256
-    nc = sw.run_sweep(m5, out=tmp_path / "o.nc", table="none", **args)
+        again = run(spec, out)
+    assert (again.chunks_verified, again.points_computed) == (7, 5)
+    assert again.content_sha256 == first.content_sha256
+    nc = run(spec, tmp_path / "o.nc", table="none")
     assert nc.content_sha256 == first.content_sha256
-    for ds in (run.dataset, nc.dataset):
+    for ds in (again.dataset, nc.dataset):
         assert "order_freq_hz" in ds.coords
         for name in ("response_re_m", "response_im_m", "order_freq_hz"):
             assert np.array_equal(ds[name].values, ref[name].values), name
@@ -151,9 +162,9 @@ def test_store_resume_and_attributes(m5, tmp_path):
         assert "force_n" not in ds.attrs
         ds.close()
     # another set of orders is another sweep: refused, not mixed
-    other = dict(args, orders=OrderSweep((2,), 10.0))
+    other = SweepSpec(spec.vary, positions=spec.positions, orders=OrderSweep((2,), 10.0))
     with pytest.raises(ActivemountError, match="different command"):
-        sw.run_sweep(m5, out=tmp_path / "o.nc", **other)
+        run(other, tmp_path / "o.nc")
     table = (tmp_path / "o.csv").read_text().splitlines()
     assert table[0].split(",")[:4] == ["k_m2z", "rpm", "order", "position"]
     assert "order_freq_hz" in table[0] and len(table) == 1 + 4 * 25 * 2 * 2
@@ -215,12 +226,16 @@ def test_cli_bad_input_is_one_line(tmp_path, capsys, extra, message):
 
 
 def test_api_orders_alone_and_bad_orders(m5):
-    ds = sw.sweep(m5, {"rpm": "1200:6000:3"}, orders="2,4", positions=["P1"], progress=False)
+    ds = sweep(m5, SweepSpec({"rpm": "1200:6000:3"}, orders="2,4", positions=["P1"]),
+               compute=QUIET)
     assert dict(ds.sizes) == {"rpm": 3, "order": 2, "position": 1}
     with pytest.raises(ActivemountError, match="^orders: expected numbers"):
-        sw.sweep(m5, {"rpm": "1200:6000:3"}, orders=object(), progress=False)
+        sweep(m5, SweepSpec({"rpm": "1200:6000:3"}, orders=object()), compute=QUIET)
     with pytest.raises(ActivemountError, match="^orders: need an engine-speed axis"):
-        sw.sweep(m5, {"k_m2z": "1e5:2e6:3"}, orders=(2,), progress=False)
+        sweep(m5, SweepSpec({"k_m2z": "1e5:2e6:3"}, orders=(2,)), compute=QUIET)
+    for name, value in (("freq", "400"), ("force", 3.0)):  # the order amplitudes instead
+        with pytest.raises(ActivemountError, match=f"^{name}: not used with `orders`"):
+            SweepSpec({"rpm": "1200:6000:3"}, orders=(2,), **{name: value})
 
 
 def test_plot_of_an_order_sweep_defaults_to_each_orders_amplitude(m5):
@@ -228,8 +243,8 @@ def test_plot_of_an_order_sweep_defaults_to_each_orders_amplitude(m5):
     rpm, one line per order and position, not as its imaginary part."""
     from activemount.plotting.sweep import sweep_plot
 
-    ds = sw.sweep(m5, {"rpm": RPM}, positions=["P1", "P4"], orders=OrderSweep((2, 4), 10.0),
-                  progress=False)
+    ds = sweep(m5, SweepSpec({"rpm": RPM}, positions=["P1", "P4"],
+                             orders=OrderSweep((2, 4), 10.0)), compute=QUIET)
     assert "response_amp_m" not in ds.data_vars
     sp = sweep_plot(ds)
     assert (sp.info["variable"], sp.info["kind"], sp.info["x"]) == ("response_amp_m", "lines",

@@ -20,14 +20,22 @@ import xarray as xr
 import zarr
 
 import activemount as am
+from activemount.atomic import TEMP_PREFIX
 from activemount.cli import main
 from activemount.errors import ActivemountError
-from activemount.sweep import core as sw
+from activemount.sweep import ComputeOptions, StoreOptions, SweepSpec, files, run_sweep, sweep
 from activemount.sweep import store as st
+from activemount.sweep.layout import DIGEST
 
 # 12 sets x 5 frequencies, chunks of 2 sets: 6 chunks of 10 points
-ARGS = dict(vary={"k_m2z": "1e5:2e6:12"}, freq="100:900:5", progress=False, chunk_points=10,
-            command="test")
+SPEC = SweepSpec({"k_m2z": "1e5:2e6:12"}, "100:900:5")
+QUIET = ComputeOptions(progress=False)
+
+
+def _run(m5, out, spec=SPEC, **store):
+    """``run_sweep`` of ``spec`` into ``out`` in chunks of 10 points (``store``: the other
+    store options)."""
+    return run_sweep(m5, spec, StoreOptions(out, chunk_points=10, **store), QUIET, "test")
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +45,7 @@ def m5():
 
 @pytest.fixture(scope="module")
 def ref(m5):
-    return sw.sweep(m5, **ARGS)
+    return sweep(m5, SPEC, StoreOptions(chunk_points=10), QUIET, "test")
 
 
 def _same(ds, ref):
@@ -46,9 +54,9 @@ def _same(ds, ref):
         assert ds[name].values.tobytes() == ref[name].values.tobytes()
 
 
-def _fresh(m5, tmp_path, name="s.zarr", **kw):
+def _fresh(m5, tmp_path, name="s.zarr", spec=SPEC, **store):
     out = tmp_path / name
-    run = sw.run_sweep(m5, out=out, **{**ARGS, **kw})
+    run = _run(m5, out, spec, **store)
     assert run.points_computed == 60 and run.chunks == 6
     return out
 
@@ -104,7 +112,7 @@ def test_damaged_chunk_is_recomputed(m5, ref, tmp_path, damage):
     out = _fresh(m5, tmp_path)
     DAMAGE[damage](out)
     with pytest.warns(RuntimeWarning, match="failed verification") as rec:
-        run = sw.run_sweep(m5, out=out, **ARGS)
+        run = _run(m5, out)
     notes = [str(w.message) for w in rec]
     assert len(notes) == 1 and "\n" not in notes[0]
     assert run.points_computed == RECOMPUTED.get(damage, 10)
@@ -115,11 +123,11 @@ def test_damaged_chunk_is_recomputed(m5, ref, tmp_path, damage):
 
 def test_foreign_chunk_is_recomputed(m5, ref, tmp_path):
     out = _fresh(m5, tmp_path)
-    other = _fresh(m5, tmp_path, "other.zarr", vary={"k_m2z": "2e5:3e6:12"})
+    other = _fresh(m5, tmp_path, "other.zarr", SweepSpec({"k_m2z": "2e5:3e6:12"}, "100:900:5"))
     shutil.copy(_chunk(other, i=4), _chunk(out, i=4))  # valid data of another sweep
     with pytest.warns(RuntimeWarning, match=r"1 chunk\(s\) failed verification .*4: rms_m: "
                                             r"checksum"):
-        run = sw.run_sweep(m5, out=out, **ARGS)
+        run = _run(m5, out)
     assert run.points_computed == 10
     _same(run.dataset, ref)
 
@@ -132,7 +140,7 @@ def test_down_cast_array_is_recreated(m5, ref, tmp_path):
     root.create_array("rms_m", shape=data.shape, chunks=root["response_re_m"].chunks,
                       dtype="float32", overwrite=True, attributes=attrs)[:] = data
     with pytest.warns(RuntimeWarning, match="rms_m: dtype float32, expected float64; recreated"):
-        run = sw.run_sweep(m5, out=out, **ARGS)
+        run = _run(m5, out)
     assert run.points_computed == 60  # every chunk of the variable is gone
     _same(run.dataset, ref)
     assert xr.open_zarr(out)["rms_m"].dtype == np.float64
@@ -149,10 +157,10 @@ def test_lost_manifest_is_recovered_not_a_different_sweep(m5, ref, tmp_path, how
     else:
         manifest.write_bytes(manifest.read_bytes()[:40])
     with pytest.warns(RuntimeWarning, match="manifest missing or unreadable; recovered"):
-        run = sw.run_sweep(m5, out=out, **ARGS)
+        run = _run(m5, out)
     assert run.points_computed == 60  # nothing could be vouched for
     _same(run.dataset, ref)
-    again = sw.run_sweep(m5, out=out, **ARGS)
+    again = _run(m5, out)
     assert again.points_computed == 0 and again.finished_before
 
 
@@ -162,7 +170,7 @@ def test_torn_manifest_line_costs_only_its_chunk(m5, ref, tmp_path):
     lines = manifest.read_bytes().split(b"\n")
     lines[3] = lines[3][: len(lines[3]) // 2]  # chunk 2's record, cut as by a kill mid-append
     manifest.write_bytes(b"\n".join(lines))
-    run = sw.run_sweep(m5, out=out, **ARGS)  # nothing to report: the chunk is simply missing
+    run = _run(m5, out)  # nothing to report: the chunk is simply missing
     assert run.points_computed == 10 and run.chunks_verified == 5
     _same(run.dataset, ref)
 
@@ -170,15 +178,15 @@ def test_torn_manifest_line_costs_only_its_chunk(m5, ref, tmp_path):
 def test_different_sweep_and_foreign_folder_are_refused(m5, tmp_path):
     out = _fresh(m5, tmp_path)
     with pytest.raises(ActivemountError, match="holds a different sweep.*`overwrite`"):
-        sw.run_sweep(m5, out=out, **{**ARGS, "freq": "100:900:6"})
-    run = sw.run_sweep(m5, out=out, overwrite=True, **{**ARGS, "freq": "100:900:6"})
+        _run(m5, out, SweepSpec(SPEC.vary, "100:900:6"))
+    run = _run(m5, out, SweepSpec(SPEC.vary, "100:900:6"), overwrite=True)
     assert run.points_computed == 72
     mine = tmp_path / "mine.zarr"
     mine.mkdir()
     (mine / "notes.txt").write_text("keep me")
     for overwrite in (False, True):
         with pytest.raises(ActivemountError, match="not a zarr store|different"):
-            sw.run_sweep(m5, out=mine, overwrite=overwrite, **ARGS)
+            _run(m5, mine, overwrite=overwrite)
     assert (mine / "notes.txt").read_text() == "keep me"
 
 
@@ -186,9 +194,9 @@ def test_finished_netcdf_is_trusted_only_by_its_content_hash(m5, ref, tmp_path):
     import h5py
 
     out = tmp_path / "s.nc"
-    first = sw.run_sweep(m5, out=out, **ARGS)
+    first = _run(m5, out)
     assert not (tmp_path / "s.nc.parts.zarr").exists()
-    again = sw.run_sweep(m5, out=out, **ARGS)
+    again = _run(m5, out)
     assert again.finished_before and again.points_computed == 0
     assert again.content_sha256 == first.content_sha256
     first.dataset.close()  # the returned datasets read the file lazily
@@ -196,14 +204,14 @@ def test_finished_netcdf_is_trusted_only_by_its_content_hash(m5, ref, tmp_path):
     with h5py.File(out, "r+") as f:  # corrupt the data, keep the key: must not be trusted
         f["response_im_m"][5, 2, 1] = 0.0
     with pytest.warns(RuntimeWarning, match="failed its content check.*recomputing"):
-        run = sw.run_sweep(m5, out=out, **ARGS)
+        run = _run(m5, out)
     assert run.points_computed == 60
     _same(run.dataset, ref)
     _same(xr.load_dataset(out, engine="h5netcdf"), ref)
     junk = tmp_path / "junk.nc"
     junk.write_bytes(b"not a netCDF file at all")
     with pytest.raises(ActivemountError, match="exists from a different command"):
-        sw.run_sweep(m5, out=junk, **ARGS)
+        _run(m5, junk)
     assert junk.read_bytes() == b"not a netCDF file at all"
 
 
@@ -215,7 +223,7 @@ def test_stale_temporaries_are_removed(m5, tmp_path):
     (tmp_path / f".activemount-tmp-{dead}-deadbeef-s.csv").write_bytes(b"x")
     (out / "rms_m" / f".activemount-tmp-{dead}-deadbeef-1.0.0").write_bytes(b"x")
     (out / "rms_m" / "1.0.0.0123abcd.partial").write_bytes(b"x")  # zarr's own temporary
-    run = sw.run_sweep(m5, out=tmp_path / "s.nc", **ARGS)
+    run = _run(m5, tmp_path / "s.nc")
     assert run.points_computed == 0 and run.chunks_verified == 6
     left = sorted(p.name for p in tmp_path.iterdir())
     assert left == ["s.csv", "s.nc"], left
@@ -230,7 +238,7 @@ def _dead_pid() -> int:
 HOLD_LOCK = textwrap.dedent("""
     import sys, time
     from pathlib import Path
-    from activemount.store import OutputLock
+    from activemount.sweep.files import OutputLock
     OutputLock(Path(sys.argv[1])).acquire()
     print("locked", flush=True)
     time.sleep(60)
@@ -314,17 +322,17 @@ def test_full_disk_names_the_file_and_leaves_no_temporary(tmp_path, limit, where
     assert proc.stderr.count("\n") == 1 and "File too large" in proc.stderr, proc.stderr
     assert where in proc.stderr and "free some space or choose another --out" in proc.stderr
     left = [p for p in tmp_path.rglob("*") if p.name.endswith((".tmp", ".partial"))
-            or p.name.startswith(st.TEMP_PREFIX)]
+            or p.name.startswith(TEMP_PREFIX)]
     assert left == [] and not out.exists()
 
 
 def test_lock_is_exclusive_within_a_process_too(tmp_path):
     target = tmp_path / "x.zarr"
-    with st.OutputLock(target):
+    with files.OutputLock(target):
         with pytest.raises(ActivemountError, match=f"pid {os.getpid()}"):
-            st.OutputLock(target).acquire()
+            files.OutputLock(target).acquire()
     assert not (tmp_path / "x.zarr.lock").exists()
-    with st.OutputLock(target):  # free again
+    with files.OutputLock(target):  # free again
         pass
 
 
@@ -345,8 +353,8 @@ def test_atomic_write_leaves_old_file_on_failure(tmp_path):
 
 def test_content_hash_is_layout_independent(m5, tmp_path):
     """The .nc exported from a store carries the store's content hash, and verifies."""
-    z = sw.run_sweep(m5, out=tmp_path / "a.zarr", **ARGS)
-    n = sw.run_sweep(m5, out=tmp_path / "a.nc", table="none", **ARGS)
+    z = _run(m5, tmp_path / "a.zarr")
+    n = _run(m5, tmp_path / "a.nc", table="none")
     assert z.content_sha256 == n.content_sha256
     assert xr.open_zarr(tmp_path / "a.zarr").attrs["content_sha256"] == z.content_sha256
     lines = (tmp_path / "a.zarr/activemount/manifest.jsonl").read_text().splitlines()
@@ -361,12 +369,13 @@ def test_content_hash_is_layout_independent(m5, tmp_path):
     ({"k_m2z": "1e5:2e6:3", "m_1": "1.5:2:2"}, "100:900:4", 5, 6),  # two grid axes
 ])
 def test_edge_and_split_chunks_round_trip(m5, tmp_path, vary, freq, chunk_points, chunks):
-    args = dict(vary=vary, freq=freq, progress=False, chunk_points=chunk_points, command="t")
-    mem = sw.sweep(m5, **args)
-    run = sw.run_sweep(m5, out=tmp_path / "e.zarr", table="none", **args)
+    spec = SweepSpec(vary, freq)
+    mem = sweep(m5, spec, StoreOptions(chunk_points=chunk_points), QUIET, "t")
+    store = StoreOptions(tmp_path / "e.zarr", table="none", chunk_points=chunk_points)
+    run = run_sweep(m5, spec, store, QUIET, "t")
     assert run.chunks == chunks
     _same(run.dataset, mem)
-    again = sw.run_sweep(m5, out=tmp_path / "e.zarr", table="none", **args)
+    again = run_sweep(m5, spec, store, QUIET, "t")
     assert again.finished_before and again.chunks_verified == chunks
 
 
@@ -399,7 +408,7 @@ def test_store_written_without_zarr_is_what_zarr_writes(m5, ref, tmp_path):
     assert theirs == json.loads((out / ".zmetadata").read_text())
     _same(xr.open_zarr(out, consolidated=True).load(), ref)
     rec = json.loads((out / "activemount" / "manifest.jsonl").read_text().splitlines()[1])
-    assert set(rec["record"]["rms_m"]) == {st.DIGEST, "dtype", "shape"}
+    assert set(rec["record"]["rms_m"]) == {DIGEST, "dtype", "shape"}
 
 
 def test_write_error_in_flight_keeps_the_chunks_before_it(m5, ref, tmp_path, monkeypatch):
@@ -417,9 +426,9 @@ def test_write_error_in_flight_keeps_the_chunks_before_it(m5, ref, tmp_path, mon
 
     monkeypatch.setattr(st.ChunkStore, "_put_chunk", put)
     with pytest.raises(ActivemountError, match="No space left on device; free some space"):
-        sw.run_sweep(m5, out=out, table="none", **ARGS)
-    assert [p for p in out.rglob(f"{st.TEMP_PREFIX}*")] == []
+        _run(m5, out, table="none")
+    assert [p for p in out.rglob(f"{TEMP_PREFIX}*")] == []
     monkeypatch.setattr(st.ChunkStore, "_put_chunk", real)
-    run = sw.run_sweep(m5, out=out, table="none", **ARGS)
+    run = _run(m5, out, table="none")
     assert run.chunks_verified == 3 and run.points_computed == 30
     _same(run.dataset, ref)

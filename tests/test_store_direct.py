@@ -1,4 +1,5 @@
-"""Chunk files written with O_DIRECT (activemount.store.write_durable): same bytes, same store.
+"""Chunk files written with O_DIRECT (activemount.sweep.files.write_durable): same bytes, same
+store.
 
 Chunks of a real sweep are at least ``DIRECT_MIN`` (1 MiB) large; the suite's sweeps are tiny,
 so these tests lower the threshold to send every chunk file through the O_DIRECT path, and
@@ -10,10 +11,9 @@ import os
 
 import numpy as np
 import pytest
-from test_store import ARGS, _same, m5, ref  # noqa: F401, F811 (fixtures of test_store.py)
+from test_store import _run, _same, m5, ref  # noqa: F401, F811 (fixtures of test_store.py)
 
-from activemount.sweep import core as sw
-from activemount.sweep import store as st
+from activemount.sweep import files
 
 
 def _needs_direct(folder):
@@ -33,11 +33,11 @@ def _needs_direct(folder):
                                3 * (1 << 16), 3 * (1 << 16) + 1])
 def test_write_durable_writes_exactly_the_bytes(tmp_path, monkeypatch, n):
     """Any length, in one piece or several (a 64 KiB buffer here: pieces end on blocks)."""
-    monkeypatch.setattr(st, "DIRECT_MIN", 0)
-    monkeypatch.setattr(st, "DIRECT_PIECE", 1 << 16)
+    monkeypatch.setattr(files, "DIRECT_MIN", 0)
+    monkeypatch.setattr(files, "DIRECT_PIECE", 1 << 16)
     data = np.random.default_rng(n).integers(0, 256, n, dtype=np.uint8).tobytes()
     p = tmp_path / "f"
-    st.write_durable(p, memoryview(data))
+    files.write_durable(p, memoryview(data))
     assert p.read_bytes() == data  # the block padding is truncated away
 
 
@@ -50,10 +50,10 @@ def test_write_durable_uses_o_direct_above_the_threshold(tmp_path, monkeypatch):
         flags.append(fl)
         return real_open(path, fl, *a, **kw)
 
-    monkeypatch.setattr(st.os, "open", spy)
-    big = bytes(range(256)) * (st.DIRECT_MIN // 256 + 3)
-    st.write_durable(tmp_path / "big", memoryview(big))
-    st.write_durable(tmp_path / "small", memoryview(big[:1000]))
+    monkeypatch.setattr(files.os, "open", spy)
+    big = bytes(range(256)) * (files.DIRECT_MIN // 256 + 3)
+    files.write_durable(tmp_path / "big", memoryview(big))
+    files.write_durable(tmp_path / "small", memoryview(big[:1000]))
     assert [bool(f & os.O_DIRECT) for f in flags] == [True]  # small: a plain open()
     assert (tmp_path / "big").read_bytes() == big
     assert (tmp_path / "small").read_bytes() == big[:1000]
@@ -63,7 +63,7 @@ def test_write_durable_uses_o_direct_above_the_threshold(tmp_path, monkeypatch):
 def test_write_durable_falls_back_when_o_direct_is_refused(tmp_path, monkeypatch, where):
     """tmpfs refuses O_DIRECT at open, some devices a buffer alignment at write: EINVAL."""
     _needs_direct(tmp_path)
-    monkeypatch.setattr(st, "DIRECT_MIN", 0)
+    monkeypatch.setattr(files, "DIRECT_MIN", 0)
     real_open, real_write = os.open, os.write
 
     def open_(path, fl, *a, **kw):
@@ -76,42 +76,42 @@ def test_write_durable_falls_back_when_o_direct_is_refused(tmp_path, monkeypatch
             raise OSError(errno.EINVAL, "Invalid argument")
         return real_write(fd, b)
 
-    monkeypatch.setattr(st.os, "open", open_)
-    monkeypatch.setattr(st.os, "write", write)
+    monkeypatch.setattr(files.os, "open", open_)
+    monkeypatch.setattr(files.os, "write", write)
     data = b"x" * 10_000
     p = tmp_path / "f"
-    st.write_durable(p, memoryview(data))
+    files.write_durable(p, memoryview(data))
     assert p.read_bytes() == data
     assert sorted(q.name for q in tmp_path.iterdir()) == ["f"]
 
 
 def test_write_durable_reports_a_full_disk(tmp_path, monkeypatch):
     _needs_direct(tmp_path)
-    monkeypatch.setattr(st, "DIRECT_MIN", 0)
+    monkeypatch.setattr(files, "DIRECT_MIN", 0)
 
     def full(fd, b):
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(st.os, "write", full)
+    monkeypatch.setattr(files.os, "write", full)
     with pytest.raises(OSError) as exc:
-        st.write_durable(tmp_path / "f", memoryview(b"x" * 10_000))
+        files.write_durable(tmp_path / "f", memoryview(b"x" * 10_000))
     assert exc.value.errno == errno.ENOSPC
 
 
 def test_sweep_through_o_direct_round_trips_and_resumes(m5, ref, tmp_path, monkeypatch):  # noqa: F811
     """Every chunk file through the O_DIRECT path: the store is the in-memory result bit for
     bit, each file decodes to exactly its chunk, and the finished store verifies on re-run."""
-    monkeypatch.setattr(st, "DIRECT_MIN", 0)
+    monkeypatch.setattr(files, "DIRECT_MIN", 0)
     out = tmp_path / "d.zarr"
-    run = sw.run_sweep(m5, out=out, table="none", **ARGS)
+    run = _run(m5, out, table="none")
     assert run.points_computed == 60 and run.chunks == 6
     _same(run.dataset, ref)
-    again = sw.run_sweep(m5, out=out, table="none", **ARGS)
+    again = _run(m5, out, table="none")
     assert again.finished_before and again.points_computed == 0 and again.chunks_verified == 6
     # a chunk damaged after an O_DIRECT write is caught like any other
     p = out / "rms_m" / "1.0.0"
     p.write_bytes(p.read_bytes()[:-3])
     with pytest.warns(RuntimeWarning, match="failed verification"):
-        fixed = sw.run_sweep(m5, out=out, table="none", **ARGS)
+        fixed = _run(m5, out, table="none")
     assert fixed.points_computed == 10
     _same(fixed.dataset, ref)

@@ -67,12 +67,13 @@ def _assert_clean(folder, out):
 def reference(tmp_path_factory):
     """The uninterrupted run (in process: the same bytes as the command's, by design)."""
     import activemount as am
-    from activemount.sweep import core as sw
+    from activemount.sweep import ComputeOptions, StoreOptions, SweepSpec, run_sweep
 
     folder = tmp_path_factory.mktemp("ref")
     out = folder / "s.nc"
-    sw.run_sweep(am.Model("paper-5dof"), ["k_m2z=1e5:2e6:12"], "100:900:5",
-                 positions=["P1", "P4", "P5_horiz"], out=out, chunk_points=10, progress=False)
+    run_sweep(am.Model("paper-5dof"),
+              SweepSpec(["k_m2z=1e5:2e6:12"], "100:900:5", positions=["P1", "P4", "P5_horiz"]),
+              StoreOptions(out, chunk_points=10), ComputeOptions(progress=False))
     return _load(out), (folder / "s.csv").read_bytes()
 
 

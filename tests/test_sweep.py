@@ -10,8 +10,15 @@ from conftest import interrupt_at_chunk
 import activemount as am
 from activemount.cli import main
 from activemount.errors import ActivemountError
+from activemount.ranges import parse_range
 from activemount.studies.hong2024.cases import run_cases
-from activemount.sweep import core as sw
+from activemount.sweep import ComputeOptions, StoreOptions, SweepSpec, run_sweep, sweep
+from activemount.sweep import compute as sweep_compute
+from activemount.sweep import dask as sweep_dask
+from activemount.sweep import plan as sweep_plan
+from activemount.sweep import run as sweep_run
+
+QUIET = ComputeOptions(progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -20,8 +27,8 @@ def m5():
 
 
 def test_response_equals_point_evaluations(m5):
-    ds = sw.sweep(m5, {"k_m2z": "1e5:2e6:4", "m_1": "1.5 kg:2 kg:3"}, "50:1500:7:log",
-                  progress=False)
+    ds = sweep(m5, SweepSpec({"k_m2z": "1e5:2e6:4", "m_1": "1.5 kg:2 kg:3"}, "50:1500:7:log"),
+               compute=QUIET)
     assert ds["response_re_m"].dims == ("k_m2z", "m_1", "freq", "position")
     for kv in ds.k_m2z.values[[0, 3]]:
         for mv in ds.m_1.values[[0, 2]]:
@@ -34,7 +41,7 @@ def test_response_equals_point_evaluations(m5):
 
 
 def test_cases_equal_run_cases(m5):
-    ds = sw.sweep(m5, ["c_m1z=10:40:3"], "400", quantity="cases", progress=False)
+    ds = sweep(m5, SweepSpec(["c_m1z=10:40:3"], "400", quantity="cases"), compute=QUIET)
     for cv in ds.c_m1z.values:
         ref = run_cases(m5.with_params(c_m1z=float(cv)), 400.0, 10.0)
         sel = ds.sel(c_m1z=cv, freq=400.0)
@@ -50,38 +57,38 @@ def test_cases_equal_run_cases(m5):
 
 
 def test_modes_equal_modal_analysis(m5):
-    ds = sw.sweep(m5, {"k_m1z": "2e6:8e6:3"}, quantity="modes", progress=False)
+    ds = sweep(m5, SweepSpec({"k_m1z": "2e6:8e6:3"}, quantity="modes"), compute=QUIET)
     for kv in ds.k_m1z.values:
         ref = m5.with_params(k_m1z=float(kv)).modes().freq_hz
         assert np.allclose(ds["natural_frequency_hz"].sel(k_m1z=kv).values, ref, rtol=1e-10)
 
 
 def test_sampling_is_seeded_and_lhs_stratified(m5):
-    a = sw.sweep(m5, {"k_m2z": "1e5:1e6", "d": "0.01:0.1"}, "400", sample="lhs", count=16,
-                 seed=5, progress=False)
-    b = sw.sweep(m5, {"k_m2z": "1e5:1e6", "d": "0.01:0.1"}, "400", sample="lhs", count=16,
-                 seed=5, progress=False)
+    spec = SweepSpec({"k_m2z": "1e5:1e6", "d": "0.01:0.1"}, "400", sample="lhs", count=16,
+                     seed=5)
+    a = sweep(m5, spec, compute=QUIET)
+    b = sweep(m5, spec, compute=QUIET)
     assert a.identical(b) and a["rms_m"].dims[0] == "sample"
     u = (a.k_m2z.values - 1e5) / 9e5
     assert sorted(np.floor(u * 16).astype(int)) == list(range(16))  # one per stratum
-    r = sw.sweep(m5, {"k_m2z": "1e5:1e6:log"}, "400", sample="random", count=50, seed=1,
-                 progress=False)
+    r = sweep(m5, SweepSpec({"k_m2z": "1e5:1e6:log"}, "400", sample="random", count=50,
+                            seed=1), compute=QUIET)
     assert r.k_m2z.min() >= 1e5 and r.k_m2z.max() <= 1e6
 
 
 def test_resume_after_interruption_equals_uninterrupted(m5, tmp_path, monkeypatch):
-    args = dict(vary={"k_m2z": "1e5:2e6:12"}, freq="100:900:5", progress=False,
-                chunk_points=10, command="test")
-    ref = sw.sweep(m5, out=tmp_path / "ref.nc", **args)
-    real = interrupt_at_chunk(monkeypatch, 3)
+    spec = SweepSpec({"k_m2z": "1e5:2e6:12"}, "100:900:5")
     out = tmp_path / "run.nc"
+    ref = sweep(m5, spec, StoreOptions(tmp_path / "ref.nc", chunk_points=10), QUIET, "test")
+    real = interrupt_at_chunk(monkeypatch, 3)
+    store = StoreOptions(out, chunk_points=10)
     with pytest.raises(KeyboardInterrupt, match="resume"):
-        sw.sweep(m5, out=out, **args)
+        sweep(m5, spec, store, QUIET, "test")
     assert not out.exists()  # no partial output file
     lines = (tmp_path / "run.nc.parts.zarr/activemount/manifest.jsonl").read_text().splitlines()
     assert [json.loads(ln)["chunk"] for ln in lines[1:]] == [0, 1]  # finished chunks are kept
-    monkeypatch.setattr(sw, "evaluate_chunk", real)
-    run = sw.run_sweep(m5, out=out, **args)
+    monkeypatch.setattr(sweep_compute, "evaluate_chunk", real)
+    run = run_sweep(m5, spec, store, QUIET, "test")
     assert (run.chunks, run.chunks_verified, run.points_computed) == (6, 2, 40)
     ds = run.dataset
     assert ds.identical(ref.assign_attrs(ds.attrs))
@@ -92,8 +99,8 @@ def test_resume_after_interruption_equals_uninterrupted(m5, tmp_path, monkeypatc
 
 def test_metadata_round_trips(m5, tmp_path):
     out = tmp_path / "s.nc"
-    ds = sw.sweep(m5.with_params(c_m1z=30.0), {"k_m2z": "1e5:2e6:3"}, "400:500:2",
-                  out=out, progress=False, command="activemount sweep ...")
+    ds = sweep(m5.with_params(c_m1z=30.0), SweepSpec({"k_m2z": "1e5:2e6:3"}, "400:500:2"),
+               StoreOptions(out), QUIET, command="activemount sweep ...")
     back = xr.load_dataset(out, engine="h5netcdf")
     assert back.attrs["topology"] == "paper-5dof"
     assert back.attrs["derivation_hash"] == m5.kernels.DERIVATION_HASH
@@ -109,12 +116,13 @@ def test_metadata_round_trips(m5, tmp_path):
 @pytest.mark.parametrize("processes", [False, True])  # in-process workers (the default) and
 def test_dask_local_cluster_equals_in_process(m5, tmp_path, monkeypatch, processes):  # spawned
     pytest.importorskip("distributed")
-    monkeypatch.setattr(sw, "LOCAL_PROCESSES", processes)
-    args = dict(vary={"k_m2z": "1e5:2e6:6"}, freq="100:900:4", quantity="cases",
-                progress=False, chunk_points=8, command="test")
-    a = sw.sweep(m5, **args)
-    local = sw.run_sweep(m5, out=tmp_path / "a.zarr", **args)
-    b = sw.run_sweep(m5, scheduler="local", workers=2, out=tmp_path / "b.zarr", **args)
+    monkeypatch.setattr(sweep_dask, "LOCAL_PROCESSES", processes)
+    spec = SweepSpec({"k_m2z": "1e5:2e6:6"}, "100:900:4", quantity="cases")
+    a = sweep(m5, spec, StoreOptions(chunk_points=8), QUIET, "test")
+    local = run_sweep(m5, spec, StoreOptions(tmp_path / "a.zarr", chunk_points=8), QUIET,
+                      "test")
+    b = run_sweep(m5, spec, StoreOptions(tmp_path / "b.zarr", chunk_points=8),
+                  ComputeOptions("local", 2, progress=False), "test")
     assert b.points_computed == 24 and b.chunks == 3
     assert b.dataset.identical(a.assign_attrs(b.dataset.attrs))
     for name in a.data_vars:  # bit for bit, streamed from the workers into the store
@@ -123,47 +131,51 @@ def test_dask_local_cluster_equals_in_process(m5, tmp_path, monkeypatch, process
 
 
 def test_dask_tasks_group_chunks_in_order_with_single_ends():
-    from activemount.sweep.store import Layout, Var
+    from activemount.sweep.layout import Layout, Var
 
     var = Var("x", ("position",), (2,), {})  # 3 variables x 50 x 10000 x 2 float64: 24 MB
     lay = Layout(("k", "freq"), (1000, 10000), (50, 10000), [var] * 3, [])
     assert lay.chunk_nbytes == 24_000_000
     for n in (0, 1, 3, 4, 5, 7, 20, 21, 200):
-        tasks = sw._dask_tasks(lay.chunk_nbytes, list(range(n)), 2)
+        tasks = sweep_dask._dask_tasks(lay.chunk_nbytes, list(range(n)), 2)
         assert [i for t in tasks for i in t] == list(range(n))  # every chunk once, in order
         assert all(len(t) == 1 for t in tasks[:2] + tasks[-4:])
         assert max(map(len, tasks), default=1) <= 2  # 64 MiB holds two 24 MB chunks
-    assert len(sw._dask_tasks(lay.chunk_nbytes, list(range(200)), 2)) == 2 + 97 + 4
+    assert len(sweep_dask._dask_tasks(lay.chunk_nbytes, list(range(200)), 2)) == 2 + 97 + 4
     lay.dtype = "<f4"  # 12 MB chunks: up to DASK_GROUP_MAX
-    assert max(map(len, sw._dask_tasks(lay.chunk_nbytes, list(range(40)), 2))) \
-        == sw.DASK_GROUP_MAX
+    assert max(map(len, sweep_dask._dask_tasks(lay.chunk_nbytes, list(range(40)), 2))) \
+        == sweep_dask.DASK_GROUP_MAX
 
 
 def test_dask_grouped_tasks_equal_in_process_and_malformed_groups_are_refused(m5, tmp_path,
                                                                              monkeypatch):
     pytest.importorskip("distributed")
-    monkeypatch.setattr(sw, "LOCAL_PROCESSES", False)
-    args = dict(vary={"k_m2z": "1e5:2e6:6"}, freq="100:900:4", quantity="response",
-                progress=False, chunk_points=2, command="test")  # 12 chunks of 2 points
+    monkeypatch.setattr(sweep_dask, "LOCAL_PROCESSES", False)
+    spec = SweepSpec({"k_m2z": "1e5:2e6:6"}, "100:900:4", quantity="response")
+    dask2 = ComputeOptions("local", 2, progress=False)
+
+    def store(name):  # 12 chunks of 2 points
+        return StoreOptions(tmp_path / name, chunk_points=2)
+
     seen = []
-    real_tasks = sw._dask_tasks
-    monkeypatch.setattr(sw, "_dask_tasks",
+    real_tasks = sweep_dask._dask_tasks
+    monkeypatch.setattr(sweep_dask, "_dask_tasks",
                         lambda *a: seen.append(real_tasks(*a)) or list(seen[-1]))
-    local = sw.run_sweep(m5, out=tmp_path / "a.zarr", **args)
-    b = sw.run_sweep(m5, scheduler="local", workers=2, out=tmp_path / "b.zarr", **args)
-    assert b.chunks == 12 and max(map(len, seen[0])) == sw.DASK_GROUP_MAX
+    local = run_sweep(m5, spec, store("a.zarr"), QUIET, "test")
+    b = run_sweep(m5, spec, store("b.zarr"), dask2, "test")
+    assert b.chunks == 12 and max(map(len, seen[0])) == sweep_dask.DASK_GROUP_MAX
     assert b.content_sha256 == local.content_sha256
     for name in local.dataset.data_vars:
         assert b.dataset[name].values.tobytes() == local.dataset[name].values.tobytes()
 
-    real = sw._worker_chunks
-    monkeypatch.setattr(sw, "_worker_chunks",  # a group comes back one chunk short
+    real = sweep_dask._worker_chunks
+    monkeypatch.setattr(sweep_dask, "_worker_chunks",  # a group comes back one chunk short
                         lambda *a: r[:-1] if len(r := real(*a)) > 1 else r)
     # whichever group finishes first is refused, with its chunks named
-    with pytest.raises(sw.ActivemountError,
+    with pytest.raises(ActivemountError,
                        match=r"chunks \[(2, 3, 4, 5\] came back malformed \(list of 3"
                              r"|6, 7\] came back malformed \(list of 1)\)"):
-        sw.run_sweep(m5, scheduler="local", workers=2, out=tmp_path / "c.zarr", **args)
+        run_sweep(m5, spec, store("c.zarr"), dask2, "test")
 
 
 @pytest.mark.parametrize("enabled", [True, False])
@@ -209,18 +221,18 @@ def test_sweeps_run_on_base_pages_and_restore_numpy_setting(m5, monkeypatch):
         return prev
 
     seen = []
-    real = sw.compute_chunk
-    monkeypatch.setattr(sw, "compute_chunk", lambda *a: seen.append(state()) or real(*a))
+    real = sweep_run.compute_chunk
+    monkeypatch.setattr(sweep_run, "compute_chunk", lambda *a: seen.append(state()) or real(*a))
     monkeypatch.delenv("NUMPY_MADVISE_HUGEPAGE", raising=False)
     before = setter(True)
     try:
-        with sw.small_pages():
+        with sweep_run.small_pages():
             assert state() is False
-            sw.sweep(m5, vary={"k_m2z": "1e5:2e6:2"}, freq="400", progress=False)
+            sweep(m5, SweepSpec({"k_m2z": "1e5:2e6:2"}, "400"), compute=QUIET)
             assert state() is False  # the outer one still runs
         assert state() is True and seen == [False]
         monkeypatch.setenv("NUMPY_MADVISE_HUGEPAGE", "1")
-        sw.sweep(m5, vary={"k_m2z": "1e5:2e6:2"}, freq="400", progress=False)
+        sweep(m5, SweepSpec({"k_m2z": "1e5:2e6:2"}, "400"), compute=QUIET)
         assert seen == [False, True]
     finally:
         setter(before)
@@ -228,15 +240,18 @@ def test_sweeps_run_on_base_pages_and_restore_numpy_setting(m5, monkeypatch):
 
 def test_workers_capped_to_the_cores_unless_forced():
     cores = __import__("os").cpu_count()
+    def capped(scheduler, workers, forced):
+        return ComputeOptions(scheduler, workers, forced).capped_workers()
+
     with pytest.warns(RuntimeWarning, match=f"capped to the {cores} cores"):
-        assert sw._workers("local", cores + 5, False) == cores
-    assert sw._workers("local", cores + 5, True) == cores + 5
-    assert sw._workers(None, 1, False) == 1
+        assert capped("local", cores + 5, False) == cores
+    assert capped("local", cores + 5, True) == cores + 5
+    assert capped(None, 1, False) == 1
     threads = __import__("numba").config.NUMBA_NUM_THREADS
     for forced in (False, True):  # in process: the kernel threads Numba has, forced or not
         with pytest.warns(RuntimeWarning, match=f"capped to the {threads} kernel threads"):
-            assert sw._workers(None, threads + 3, forced) == threads
-    assert sw._workers("tcp://10.0.0.1:8786", cores + 5, False) == cores + 5  # remote: its own
+            assert capped(None, threads + 3, forced) == threads
+    assert capped("tcp://10.0.0.1:8786", cores + 5, False) == cores + 5  # remote: its own
 
 
 @pytest.mark.parametrize("vary,freq,needle", [
@@ -253,25 +268,26 @@ def test_workers_capped_to_the_cores_unless_forced():
 ])
 def test_bad_ranges(m5, vary, freq, needle):
     with pytest.raises(ActivemountError, match=needle) as exc:
-        sw.sweep(m5, vary, freq, progress=False)
+        sweep(m5, SweepSpec(vary, freq), compute=QUIET)
     assert "\n" not in str(exc.value)
 
 
 def test_memory_guard_and_existing_output(m5, tmp_path, monkeypatch):
-    monkeypatch.setattr(sw, "_available_memory", lambda: 1000)
+    monkeypatch.setattr(sweep_plan, "_available_memory", lambda: 1000)
     with pytest.raises(ActivemountError, match="GiB"):
-        sw.sweep(m5, {"k_m2z": "1e5:2e6:10"}, "1:100:10", progress=False)
+        sweep(m5, SweepSpec({"k_m2z": "1e5:2e6:10"}, "1:100:10"), compute=QUIET)
     monkeypatch.undo()
     out = tmp_path / "o.nc"
-    sw.sweep(m5, {"k_m2z": "1e5:2e6:3"}, "400", out=out, progress=False, command="a")
+    three, four = SweepSpec({"k_m2z": "1e5:2e6:3"}, "400"), SweepSpec({"k_m2z": "1e5:2e6:4"}, "400")
+    sweep(m5, three, StoreOptions(out), QUIET, "a")
     before = out.read_bytes()
     with pytest.raises(ActivemountError, match="`overwrite`"):
-        sw.sweep(m5, {"k_m2z": "1e5:2e6:4"}, "400", out=out, progress=False)
+        sweep(m5, four, StoreOptions(out), QUIET)
     assert out.read_bytes() == before
     # the same command again returns the finished result without recomputing
-    again = sw.sweep(m5, {"k_m2z": "1e5:2e6:3"}, "400", out=out, progress=False, command="a")
+    again = sweep(m5, three, StoreOptions(out), QUIET, "a")
     assert again.sizes["k_m2z"] == 3
-    sw.sweep(m5, {"k_m2z": "1e5:2e6:4"}, "400", out=out, overwrite=True, progress=False)
+    sweep(m5, four, StoreOptions(out, overwrite=True), QUIET)
 
 
 def test_sweep_cli(capsys, tmp_path):
@@ -313,7 +329,7 @@ _RANGE = hs.one_of(
 @settings(max_examples=300, deadline=None)
 def test_parse_range_is_a_range_or_one_line_error(text):
     try:
-        r = sw.parse_range(text, "vary['k_m2z']", "stiffness")
+        r = parse_range(text, "vary['k_m2z']", "stiffness")
     except ActivemountError as exc:
         assert "\n" not in str(exc) and str(exc).startswith("vary['k_m2z']: ")
         return
@@ -468,8 +484,8 @@ def test_non_finite_results_are_never_written(tmp_path, capsys, argv, needle):
     (["--vary", "k_m2z=1e5:1e6:3", "--out", "OUT.txt"], "must end in .zarr"),
 ])
 def test_requests_refused_before_any_allocation(tmp_path, capsys, monkeypatch, argv, needle):
-    monkeypatch.setattr(sw, "_free_disk", lambda path: 50 * 2**30)
-    monkeypatch.setattr(sw, "_available_memory", lambda: 16 * 2**30)
+    monkeypatch.setattr(sweep_plan, "_free_disk", lambda path: 50 * 2**30)
+    monkeypatch.setattr(sweep_plan, "_available_memory", lambda: 16 * 2**30)
     argv = [str(tmp_path / "big.zarr") if a == "OUT" else
             str(tmp_path / "big.txt") if a == "OUT.txt" else a for a in argv]
     code = main(["sweep", "--no-progress", *argv])

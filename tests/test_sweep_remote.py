@@ -11,10 +11,14 @@ import time
 import pytest
 from conftest import interrupt_at_chunk
 
-from activemount.sweep import core as sw
+from activemount.sweep import ComputeOptions, StoreOptions, SweepSpec, compute, run_sweep, sweep
 
-ARGS = dict(vary={"k_m2z": "1e5:2e6:6"}, freq="100:900:4", quantity="cases", progress=False,
-            chunk_points=8, command="test")
+SPEC = SweepSpec({"k_m2z": "1e5:2e6:6"}, "100:900:4", quantity="cases")
+QUIET = ComputeOptions(progress=False)
+
+
+def _store(out=None):
+    return StoreOptions(out, chunk_points=8)
 
 
 @pytest.fixture(scope="module")
@@ -65,9 +69,10 @@ def m5():
 
 def test_remote_cluster_equals_in_process_and_resumes_there(m5, address, tmp_path,
                                                             monkeypatch):
-    ref = sw.sweep(m5, **ARGS)
-    local = sw.run_sweep(m5, out=tmp_path / "a.zarr", **ARGS)
-    remote = sw.run_sweep(m5, scheduler=address, out=tmp_path / "b.zarr", **ARGS)
+    remote_cluster = ComputeOptions(address, progress=False)
+    ref = sweep(m5, SPEC, _store(), QUIET, "test")
+    local = run_sweep(m5, SPEC, _store(tmp_path / "a.zarr"), QUIET, "test")
+    remote = run_sweep(m5, SPEC, _store(tmp_path / "b.zarr"), remote_cluster, "test")
     assert (remote.chunks, remote.points_computed) == (3, 24)
     assert remote.content_sha256 == local.content_sha256
     ds = remote.dataset
@@ -78,9 +83,9 @@ def test_remote_cluster_equals_in_process_and_resumes_there(m5, address, tmp_pat
     real = interrupt_at_chunk(monkeypatch, 2)  # the in-process run stops after one chunk
     out = tmp_path / "c.zarr"
     with pytest.raises(KeyboardInterrupt, match="resume"):
-        sw.run_sweep(m5, out=out, **ARGS)
-    monkeypatch.setattr(sw, "evaluate_chunk", real)
-    resumed = sw.run_sweep(m5, scheduler=address, out=out, **ARGS)
+        run_sweep(m5, SPEC, _store(out), QUIET, "test")
+    monkeypatch.setattr(compute, "evaluate_chunk", real)
+    resumed = run_sweep(m5, SPEC, _store(out), remote_cluster, "test")
     assert (resumed.chunks_verified, resumed.points_computed) == (1, 16)
     assert resumed.content_sha256 == local.content_sha256
 

@@ -3,16 +3,20 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import re
 import sys
-
-import numpy as np
+import time
+from pathlib import Path
 
 from ..errors import ActivemountError
 from ..plotting.sweep import sweep_plot
-from ..sweep.core import check_out, check_scheduler, import_dask, run_sweep
+from ..sweep.dask import import_dask
+from ..sweep.options import CHUNK_POINTS, TABLES, ComputeOptions, StoreOptions
 from ..sweep.orders import OrderSweep
+from ..sweep.run import run_sweep
+from ..sweep.spec import COMPLEX, DTYPES, SAMPLES, SweepSpec
 from ..validation import first_line
 from .common import (
     add_command,
@@ -58,7 +62,7 @@ def _add_sweep(sub) -> None:
     p.add_argument("--error-sensor", default=None, metavar="POS[,POS,...]",
                    help="with --orders and --quantity control-force: the position(s) "
                         "minimised (default the first linear position)")
-    p.add_argument("--sample", default="grid", choices=("grid", "random", "lhs"),
+    p.add_argument("--sample", default="grid", choices=SAMPLES,
                    help="grid (default), seeded random or Latin-hypercube sampling")
     p.add_argument("--count", type=_count, default=None,
                    help="samples for random/lhs (not with a grid)")
@@ -70,16 +74,16 @@ def _add_sweep(sub) -> None:
     p.add_argument("--actuator", default=None,
                    help="actuator of the cases (default the first); with --orders the actuator(s) "
                         "A[,B] driven (default the topology's first)")
-    p.add_argument("--complex", dest="complex_as", default=None, choices=("reim", "magphase"),
+    p.add_argument("--complex", dest="complex_as", default=None, choices=COMPLEX,
                    help="complex outputs as re/im or amplitude/phase [deg] (default: re/im "
                         "for the response, amplitude/phase for the forces)")
-    p.add_argument("--dtype", default="float64", choices=("float64", "float32"),
+    p.add_argument("--dtype", default="float64", choices=DTYPES,
                    help="stored precision (default float64)")
     p.add_argument("--out", default=None, metavar="FILE.zarr|FILE.nc",
                    help="FILE.zarr: the chunked store itself; FILE.nc: netCDF4 for MATLAB's "
                         "ncread, exported at the end from FILE.nc.parts.zarr (kept until then "
                         "for resume)")
-    p.add_argument("--table", default="auto", choices=("auto", "csv", "parquet", "none"),
+    p.add_argument("--table", default="auto", choices=TABLES,
                    help="flat table next to --out (auto: CSV up to 10^6 rows; none: no table)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace an existing --out (and its table)")
@@ -108,52 +112,56 @@ def cmd_sweep(args) -> int:
     FILE.nc (netCDF4) is exported from the verified store at the end. Also writes a flat
     CSV/Parquet table."""
 
-    check_out(args.out)
-    check_scheduler(args.scheduler)
-    imported = None
-    if args.scheduler:
-        import gc
-        import time
-
-        t0 = time.perf_counter()
-        import_dask()
-        imported = time.perf_counter() - t0
-        if gc.get_freeze_count():  # the command's process froze its imports (main()): these
-            gc.freeze()            # too live until it ends, no collection need walk them
-    if args.workers is not None and args.workers < 1:
-        raise ActivemountError(f"--workers: must be >= 1, got {args.workers}")
+    store = StoreOptions(args.out, args.overwrite, args.table,
+                         args.chunk_points or CHUNK_POINTS)
+    compute = ComputeOptions(args.scheduler, args.workers, args.force_workers,
+                             progress=not args.no_progress)
+    imported = _import_dask_first() if args.scheduler else None
     model = load_model(args)
-    positions = [p.strip() for p in args.positions.split(",")] if args.positions else None
     orders = _orders(args)
+    spec = SweepSpec(args.vary, args.freq, args.quantity, args.positions, args.sample,
+                     args.count, args.seed, args.force, args.actuator, args.dtype,
+                     args.complex_as, orders)
     try:
-        run = run_sweep(model, args.vary, args.freq or "400", args.quantity, positions,
-                        args.sample, args.count, args.seed,
-                        10.0 if args.force is None else args.force, args.actuator, args.out,
-                        args.overwrite, args.scheduler, args.workers,
-                        progress=not args.no_progress,
-                        command=" ".join(["activemount"] + sys.argv[1:]), table=args.table,
-                        dtype=args.dtype, complex_as=args.complex_as,
-                        force_workers=args.force_workers, orders=orders,
-                        **({"chunk_points": args.chunk_points} if args.chunk_points else {}))
+        run = run_sweep(model, spec, store, compute, " ".join(["activemount"] + sys.argv[1:]))
     except KeyboardInterrupt as exc:
         print(f"activemount: {exc}", file=sys.stderr)
         return 130
-    sec = run.seconds
     if imported is not None:  # before the model loaded, outside run_sweep's total
-        sec["dask_import"] = imported + sec.get("dask_import", 0.0)
-    points = int(np.prod([n for d, n in run.dims.items() if d not in (
-        "position", "case", "mode", "order", "actuator", "error_sensor")]))
+        run.seconds["dask_import"] = imported + run.seconds.get("dask_import", 0.0)
     if args.json:
-        doc = {"topology": model.topology, "quantity": args.quantity, "points": points,
-               "points_computed": run.points_computed, "chunks": run.chunks,
-               "chunks_verified": run.chunks_verified, "seconds": sec.get("total"),
-               "timing_s": sec, "out": args.out, "stored_bytes": run.stored_bytes,
-               "content_sha256": run.content_sha256,
-               "table": str(run.table) if run.table else None,
-               "table_note": to_flags(run.table_note, "sweep"),
-               "dims": run.dims, "variables": run.variables}
-        print(json.dumps(doc, indent=2))
-        return 0
+        print(json.dumps(_sweep_doc(model, args, run), indent=2))
+    else:
+        _print_sweep(model, args, run)
+    return 0
+
+
+def _import_dask_first() -> float:
+    """dask.distributed imported before the model loads (:func:`import_dask`); its seconds."""
+    t0 = time.perf_counter()
+    import_dask()
+    imported = time.perf_counter() - t0
+    if gc.get_freeze_count():  # the command's process froze its imports (main()): these
+        gc.freeze()            # too live until it ends, no collection need walk them
+    return imported
+
+
+def _sweep_doc(model, args, run) -> dict:
+    """The JSON document of ``sweep --json``."""
+    sec = run.seconds
+    return {"topology": model.topology, "quantity": args.quantity, "points": run.points,
+            "points_computed": run.points_computed, "chunks": run.chunks,
+            "chunks_verified": run.chunks_verified, "seconds": sec.get("total"),
+            "timing_s": sec, "out": args.out, "stored_bytes": run.stored_bytes,
+            "content_sha256": run.content_sha256,
+            "table": str(run.table) if run.table else None,
+            "table_note": to_flags(run.table_note, "sweep"),
+            "dims": run.dims, "variables": run.variables}
+
+
+def _print_sweep(model, args, run) -> None:
+    """The text report of ``sweep``: resume, points and rate, the files written."""
+    sec = run.seconds
     total = sec.get("total", 0.0)
     rate = (f" ({run.points_computed / sec['compute']:,.0f} points/s computed)"
             if run.points_computed and sec.get("compute") else "")
@@ -163,28 +171,27 @@ def cmd_sweep(args) -> int:
               if not run.finished_before else
               f"already done: {args.out} verified (content sha256) in {sec.get('open', 0.0):.2f} s, "
               f"0 points computed")
-    print(f"sweep {model.topology}: {args.quantity}, {points:,} points in {total:.2f} s"
+    print(f"sweep {model.topology}: {args.quantity}, {run.points:,} points in {total:.2f} s"
           f"{rate}; dims {run.dims}")
-    if args.out:
-        steps = ", ".join(f"{name} {sec[name]:.2f} s" for name in ("open", "compute", "finish",
-                                                                    "export", "table")
-                          if name in sec)
-        size = (f"{run.stored_bytes / 1e6:,.1f} MB" if run.stored_bytes >= 1e5 else
-                f"{run.stored_bytes / 1e3:,.1f} kB")
-        ratio = (f", {run.data_bytes / run.stored_bytes:.2f}x compressed"
-                 if args.out.endswith(".zarr") and run.stored_bytes else "")
-        verb = "kept" if run.finished_before else "wrote"
-        print(f"{verb} {args.out} ({size}{ratio}; content sha256 "
-              f"{(run.content_sha256 or '')[:16]}); table: {to_flags(run.table_note, 'sweep')}"
-              + (f"; {steps}" if steps else ""))
-    else:
+    if not args.out:
         print(run.dataset)
-    return 0
+        return
+    steps = ", ".join(f"{name} {sec[name]:.2f} s" for name in ("open", "compute", "finish",
+                                                                "export", "table")
+                      if name in sec)
+    size = (f"{run.stored_bytes / 1e6:,.1f} MB" if run.stored_bytes >= 1e5 else
+            f"{run.stored_bytes / 1e3:,.1f} kB")
+    ratio = (f", {run.data_bytes / run.stored_bytes:.2f}x compressed"
+             if args.out.endswith(".zarr") and run.stored_bytes else "")
+    verb = "kept" if run.finished_before else "wrote"
+    print(f"{verb} {args.out} ({size}{ratio}; content sha256 "
+          f"{(run.content_sha256 or '')[:16]}); table: {to_flags(run.table_note, 'sweep')}"
+          + (f"; {steps}" if steps else ""))
 
 
 def _orders(args):
     """The engine orders of ``--orders`` (None without), or a one-line error for an order
-    flag without --orders / --freq or --force with it."""
+    flag without --orders."""
 
     given = {k: v for k, v in (("amplitudes", args.order_amplitudes),
                                ("force_law", args.force_law), ("ref_rpm", args.ref_rpm),
@@ -196,11 +203,6 @@ def _orders(args):
             raise ActivemountError(f"{to_flags(name + ':', 'sweep')} only with --orders (and "
                                    f"--vary rpm=START:STOP:N); add --orders or drop it")
         return None
-    for flag, value in (("--freq", args.freq), ("--force", args.force)):
-        if value is not None:
-            raise ActivemountError(f"{flag}: not used with --orders (the order frequencies "
-                                   f"are o rpm/60 of --vary rpm=..., the amplitudes "
-                                   f"--order-amplitudes); drop {flag}")
     return OrderSweep(args.orders, actuator=args.actuator, **given)
 
 
@@ -229,9 +231,6 @@ def cmd_plot(args) -> int:
     one swept dimension, colour maps over two (one panel per position/case), a scatter for
     random/LHS samples; log axes on logarithmic grids; labels from the long_name/units
     attributes."""
-    from pathlib import Path
-
-
     src = Path(args.file)
     if src.suffix.lower() not in (".nc", ".zarr"):
         raise ActivemountError(f"FILE: {src.name!r} must end in .nc or .zarr (a sweep dataset)")
