@@ -73,6 +73,10 @@ def import_dask() -> None:
     gains nothing on the critical path and loses to GIL hand-offs (measured: 0.03-0.1 s
     later to the first chunk than importing it in turn); the collections it triggers only
     walk the new modules' objects, which live until the process ends (0.03 s).
+
+    Returns
+    -------
+    None
     """
     if "distributed" in sys.modules:
         return

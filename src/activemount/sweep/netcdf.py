@@ -27,6 +27,15 @@ def export_netcdf(store: ChunkStore, path: Path, progress=None) -> None:
     written to a per-process temporary, fsynced and renamed: ``path`` is either the old file
     or the complete new one.  Uncompressed: deflate gains ~1.1x on float data at ~1/7 the
     speed (the zarr store is the compressed copy).
+
+    Parameters
+    ----------
+    store : ChunkStore
+        The finished, verified store.
+    path : Path
+        The ``.nc`` file.
+    progress : progress bar, optional
+        Updated with the points of every chunk copied.
     """
     try:
         import h5netcdf
@@ -96,9 +105,21 @@ def _nc_attrs(attrs: dict) -> dict:
 def verify_netcdf(path: Path, key: str, layout: Layout) -> tuple[str, str | None]:
     """Can the finished netCDF ``path`` be trusted as the dataset of ``key``?
 
-    ``("ok", content_sha256)``; ``("different", why)`` (another sweep's); ``("foreign", why)`` (not a
-    readable sweep dataset: never ours to replace); ``("damaged", why)`` (ours, but its
-    content hash does not match: recompute it).
+    Parameters
+    ----------
+    path : Path
+        The ``.nc`` file.
+    key : str
+        The sweep's key (:meth:`ResolvedSweep.key`).
+    layout : Layout
+        The sweep's layout (its chunk grid is read from the file).
+
+    Returns
+    -------
+    tuple of (str, str or None)
+        ``("ok", content_sha256)``; ``("different", why)`` (another sweep's);
+        ``("foreign", why)`` (not a readable sweep dataset: never ours to replace);
+        ``("damaged", why)`` (ours, but its content hash does not match: recompute it).
     """
     try:
         import h5netcdf

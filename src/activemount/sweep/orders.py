@@ -1,19 +1,20 @@
 """Engine speed as a sweep axis: the steady-state response and least-squares force per order.
 
-``sweep(model, {"rpm": "1200:6000:49", "k_m2z": ...}, orders=OrderSweep((2, 4)))`` evaluates,
-at every rpm of the axis (and every parameter set of the other axes, a grid or a sample), the
-steady state of each engine order ``o`` of the excitation of :class:`~activemount.orders.
-OrderExcitation` (amplitude ``A_o(rpm)``, constant or on the rpm^2 law, phase of its cosine or
-sine): at the order frequency ``f_o = o rpm / 60`` [Hz] the order's force phasor is
-``A_o(rpm) e^{i phase}`` relative to ``e^{i o theta}`` (the crank angle), and
+``sweep(model, SweepSpec({"rpm": "1200:6000:49", "k_m2z": ...}, orders=OrderSweep((2, 4))))``
+evaluates, at every rpm of the axis (and every parameter set of the other axes, a grid or a
+sample), the steady state of each engine order ``o`` of the excitation of
+:class:`~activemount.orders.profiles.OrderExcitation` (amplitude ``A_o(rpm)``, constant or on
+the rpm^2 law, phase of its cosine or sine): at the order frequency ``f_o = o rpm / 60`` [Hz]
+the order's force phasor is ``A_o(rpm) e^{i phase}`` relative to ``e^{i o theta}`` (the crank
+angle), and
 
 - ``quantity="response"``: the fundamental phasor of every position,
   ``A_o e^{i phase} H(f_o)`` (``H`` the response per newton of excitation);
 - ``quantity="control-force"``: the complex least-squares force of every order with the
   chosen actuators against the chosen error sensors, and the residual at those sensors --
   the steady-state optimum of ``runup --algorithm optimal``
-  (:func:`activemount.order_control.least_squares_forces`, the same solve as
-  :func:`~activemount.order_control.order_optimum`).
+  (:func:`activemount.orders.control.least_squares_forces`, the same solve as
+  :func:`~activemount.orders.control.order_optimum`).
 
 The rpm axis takes the place of the sweep's frequency axis (the last lead dimension,
 ``rpm``); ``order`` (and ``actuator`` / ``error_sensor``) are trailing dimensions, and the
@@ -69,7 +70,7 @@ VAR_INFO = {  # name -> (units, long_name)
 class OrderSweep:
     """The engine orders of an rpm sweep (the definitions of ``activemount runup``).
 
-    Attributes
+    Parameters
     ----------
     orders : tuple of float or str
         Engine orders, e.g. ``(2, 4)`` or ``"2,4"``.
@@ -97,7 +98,7 @@ class OrderSweep:
 class Prepared:
     """What :func:`prepare` hands back to the sweep."""
 
-    rpm: object  # sweep.Range of the rpm axis
+    rpm: object  # activemount.ranges.Range of the rpm axis
     quantity: str  # internal quantity (order-response, order-control)
     doc: dict  # the JSON-able definition: part of the sweep key, sent to every chunk
 

@@ -85,7 +85,7 @@ class SweepSpec:
     actuator: str | None = None
     dtype: str = "float64"
     complex_as: str | None = None
-    orders: object = None
+    orders: order_sweep.OrderSweep | tuple | str | None = None
 
     def __post_init__(self):
         if self.orders is not None:
@@ -112,7 +112,7 @@ class SweepSpec:
             raise ActivemountError(f"force: must be finite, got {self.force!r}")
         positions = self.positions
         if isinstance(positions, str):
-            positions = [p.strip() for p in positions.split(",")]
+            positions = [p.strip() for p in positions.split(",")] if positions else None
         object.__setattr__(self, "positions", tuple(positions) if positions else None)
 
     def resolve(self, model) -> ResolvedSweep:
@@ -212,8 +212,35 @@ def _parse_vary(vary) -> dict:
 @dataclass
 class ResolvedSweep:
     """Everything that defines a sweep's result on its model (its :meth:`key` guards resume
-    and overwrite): the ranges in SI, the internal quantity (``order-response`` and
-    ``order-control`` with engine orders), the fixed parameters and the derivation."""
+    and overwrite), made by :meth:`SweepSpec.resolve`.
+
+    Parameters
+    ----------
+    topology : str
+        The model's topology name.
+    vary : list of Range
+        The varied parameters' ranges, SI.
+    freq : Range
+        The frequencies [Hz] (the engine speeds [rpm] with ``orders``; 0 for the modes).
+    quantity : str
+        As :class:`SweepSpec`, or ``order-response`` / ``order-control`` with engine orders.
+    positions : tuple of str
+        Positions reported (empty for the modes and the order forces).
+    sample, count, seed :
+        As :class:`SweepSpec` (``count`` None for a grid).
+    force : float
+        Excitation amplitude [N].
+    actuator : str or None
+        Actuator of the zeroing cases (None: the first; always None with orders).
+    fixed : dict
+        Every parameter not varied -> its value, SI.
+    derivation_hash : str
+        The generated kernels' derivation.
+    dtype, complex_as : str
+        Stored precision and complex form.
+    orders : dict or None
+        The engine orders' JSON definition (:func:`activemount.sweep.orders.prepare`).
+    """
 
     topology: str
     vary: list
@@ -232,7 +259,13 @@ class ResolvedSweep:
     orders: dict | None = None  # engine orders (activemount.sweep.orders): freq is the rpm axis
 
     def key(self) -> str:
-        """sha256 of the definition (the sweep's identity in its store and files)."""
+        """sha256 of the definition (the sweep's identity in its store and files).
+
+        Returns
+        -------
+        str
+            64 hex digits.
+        """
         doc = {"topology": self.topology, "quantity": self.quantity,
                "positions": list(self.positions), "sample": self.sample, "count": self.count,
                "seed": self.seed, "force": self.force, "actuator": self.actuator,

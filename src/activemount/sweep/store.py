@@ -607,7 +607,17 @@ def _array_mismatch(root, name: str, want) -> str | None:
 
 
 def open_dataset(path: Path):
-    """The finished dataset at ``path`` (.zarr or .nc), lazily (data loads when touched)."""
+    """The finished dataset at ``path`` (.zarr or .nc), lazily (data loads when touched).
+
+    Parameters
+    ----------
+    path : Path
+        A sweep's output (``FILE.zarr`` or ``FILE.nc``).
+
+    Returns
+    -------
+    xarray.Dataset
+    """
     import xarray as xr
 
     if path.suffix == ".nc":

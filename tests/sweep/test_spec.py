@@ -1,0 +1,113 @@
+"""activemount.sweep.spec: the SweepSpec's rules, its resolution against a model, the key."""
+
+import dataclasses
+
+import pytest
+
+import activemount as am
+from activemount.errors import ActivemountError
+from activemount.sweep import OrderSweep, SweepSpec
+from activemount.sweep.spec import ResolvedSweep, variables
+
+
+@pytest.fixture(scope="module")
+def m5():
+    return am.Model("paper-5dof")
+
+
+def test_vary_and_positions_are_normalised_and_idempotent():
+    a = SweepSpec({"k_m2z": "1e5:2e6:3", "m_1": 2.0}, positions="P1, P4")
+    b = SweepSpec(["k_m2z=1e5:2e6:3", "m_1=2.0"], positions=("P1", "P4"))
+    assert a.vary == ("k_m2z=1e5:2e6:3", "m_1=2.0") and a.positions == ("P1", "P4")
+    assert a == b and hash(a) == hash(b)
+    assert SweepSpec(a.vary).vary == a.vary  # a spec's vary makes the same spec again
+    assert SweepSpec(a.vary, positions="").positions is None  # all positions
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"quantity": "respons"}, "quantity: 'respons' is not one of response, control-force, "
+                              "cases, modes (did you mean 'response'?)"),
+    ({"sample": "LHS"}, "sample: 'LHS' is not one of grid, random, lhs"),
+    ({"dtype": "float16"}, "dtype: 'float16' is not one of float64, float32"),
+    ({"complex_as": "polar"}, "complex_as: 'polar' is not one of reim, magphase"),
+    ({"count": 5}, "count: only with `sample` random or lhs"),
+    ({"sample": "random"}, "count: random sampling needs `count` N with N >= 1"),
+    ({"sample": "lhs", "count": 0}, "count: lhs sampling needs `count`"),
+    ({"sample": "lhs", "count": True}, "count: lhs sampling needs `count`"),
+    ({"force": float("inf")}, "force: must be finite, got inf"),
+    ({"vary": ["k_m2z"]}, "vary: expected NAME=START:STOP:N[:log], got 'k_m2z'"),
+    ({"vary": ["k_m2z=1:2:3", "k_m2z=3:4:5"]}, "vary: k_m2z is given twice"),
+    ({"orders": (2,), "freq": "400"}, "freq: not used with `orders`"),
+    ({"orders": (2,), "force": 3.0}, "force: not used with `orders`"),
+])
+def test_rules_without_a_model_are_one_line_errors_when_made(kw, message):
+    kw = {"vary": {"k_m2z": "1e5:2e6:3"}, **kw}
+    with pytest.raises(ActivemountError) as exc:
+        SweepSpec(**kw)
+    assert str(exc.value).startswith(message) and "\n" not in str(exc.value)
+
+
+def test_resolve_gives_the_definition_in_si(m5):
+    r = SweepSpec({"k_m2z": "0.1 kN/mm:2 kN/mm:4:log"}, "100:500:5").resolve(m5)
+    assert isinstance(r, ResolvedSweep)
+    assert [(v.name, v.start, v.stop, v.n, v.log) for v in r.vary] == \
+        [("k_m2z", 1e5, 2e6, 4, True)]
+    assert (r.freq.start, r.freq.stop, r.freq.n) == (100.0, 500.0, 5)
+    assert r.positions == tuple(m5.outputs) and r.force == 10.0 and r.complex_as == "reim"
+    assert "k_m2z" not in r.fixed and r.fixed["m_1"] == m5.params["m_1"]
+    assert r.derivation_hash == m5.kernels.DERIVATION_HASH
+    modes = SweepSpec({"k_m2z": "1e5:2e6:4"}, quantity="modes").resolve(m5)
+    assert modes.positions == () and modes.freq.n == 1
+    cases = SweepSpec({"k_m2z": "1e5:2e6:4"}, quantity="cases").resolve(m5)
+    assert cases.complex_as == "magphase"  # the forces' default
+    orders = SweepSpec({"rpm": "1200:6000:5"}, quantity="control-force",
+                       orders=OrderSweep((2, 4))).resolve(m5)
+    assert orders.quantity == "order-control" and orders.positions == ()
+    assert orders.force == 10.0 and orders.actuator is None  # the key of every rpm sweep
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"vary": {"k_m2": "1:2:3"}}, "vary: unknown parameter 'k_m2' (did you mean 'k_m2z'?)"),
+    ({"positions": "P1,P9"}, "positions: unknown position 'P9'"),
+    ({"positions": "P1,P1"}, "positions: a position is given twice"),
+    ({"quantity": "cases", "actuator": "f_ac9"}, "actuator: 'f_ac9' is not an actuator"),
+    ({"freq": "0:400:3"}, "freq: frequencies must be > 0 Hz"),
+    ({"freq": "100:400"}, "freq: expected START:STOP:N[:log], got '100:400'"),
+    ({"vary": {"m_1": "-1:2:3"}}, "vary['m_1']: mass must be > 0, got -1"),
+    ({"vary": {"rpm": "1200:6000:3"}}, "vary['rpm']: is the engine speed and needs `orders`"),
+])
+def test_rules_of_the_model_are_one_line_errors_when_resolved(m5, kw, message):
+    spec = SweepSpec(**{"vary": {"k_m2z": "1e5:2e6:3"}, **kw})
+    with pytest.raises(ActivemountError) as exc:
+        spec.resolve(m5)
+    assert str(exc.value).startswith(message) and "\n" not in str(exc.value)
+
+
+def test_cases_need_the_topology_to_declare_them():
+    spec = SweepSpec({"k_em1z": "1e5:2e6:2"}, quantity="control-force")
+    with pytest.raises(ActivemountError, match=r"needs zeroing cases \(\[\[cases\]\] in the "
+                                               r"topology file\) and powertrain-3d has none"):
+        spec.resolve(am.Model("powertrain-3d"))
+
+
+def test_the_key_names_the_result_and_nothing_else(m5):
+    base = SweepSpec({"k_m2z": "1e5:2e6:3"}, "100:500:5")
+    key = base.resolve(m5).key()
+    assert key == SweepSpec(["k_m2z=1e5:2e6:3"], "100:500:5", force=10.0).resolve(m5).key()
+    others = [dataclasses.replace(base, **kw) for kw in (
+        {"freq": "100:500:6"}, {"positions": "P1"}, {"force": 3.0}, {"dtype": "float32"},
+        {"complex_as": "magphase"}, {"quantity": "cases"}, {"vary": {"k_m2z": "1e5:2e6:4"}})]
+    keys = {s.resolve(m5).key() for s in others}
+    assert len(keys) == len(others) and key not in keys
+    assert base.resolve(m5.with_params(m_1=2.5)).key() != key  # a fixed parameter
+
+
+def test_variables_per_quantity():
+    assert variables("response", "reim") == {"response_re_m": ("position",),
+                                             "response_im_m": ("position",),
+                                             "rms_m": ("position",)}
+    assert set(variables("cases", "magphase")) == {"force_amplitude_n", "force_phase_deg",
+                                                   "rms_before_m", "rms_after_m"}
+    assert variables("modes", "reim") == {"natural_frequency_hz": ("mode",),
+                                          "damping_ratio": ("mode",)}
+    assert variables("order-response", "reim")["response_re_m"] == ("order", "position")
