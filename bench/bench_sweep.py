@@ -86,8 +86,8 @@ def _dask(topology, out, reference, processes: bool, compare: bool = True) -> di
     args = BIG + ["--scheduler", "local", "--workers", "2"]
     cmd = sweep_cmd(topology, args, out)
     if processes:  # the library's switch; the command has no flag for it
-        cmd = [sys.executable, "-c", "import sys; import activemount.sweep as sw; "
-               "sw.LOCAL_PROCESSES = True; from activemount.cli import main; "
+        cmd = [sys.executable, "-c", "import sys; import activemount.sweep.dask as sd; "
+               "sd.LOCAL_PROCESSES = True; from activemount.cli import main; "
                "sys.exit(main(sys.argv[1:]))", *cmd[3:]]
     dt, rss, text = measure(cmd)
     doc = json.loads(text)
