@@ -344,8 +344,9 @@ def make_plan(model, spec: ResolvedSweep, chunk_points: int, out_path: Path | No
     # arrays from here on: grid axes, frequencies, LHS draws (all guarded above)
     axes = {r.name: r.values() for r in spec.vary} if spec.sample == "grid" else {}
     freq_hz = None if spec.quantity == "modes" else spec.freq.values()
-    base_job = ChunkJob(model.source, spec.quantity, spec.positions, spec.force,
-                        spec.actuator, spec.complex_as, spec.dtype, spec.orders)
+    base_job = ChunkJob(topology=model.source, quantity=spec.quantity,
+                        positions=spec.positions, force=spec.force, actuator=spec.actuator,
+                        complex_as=spec.complex_as, dtype=spec.dtype, orders=spec.orders)
     plan = Plan(spec, None, s.set_dims, s.set_shape, freq_hz, axes, model.params.array(),
                 {n: i for i, n in enumerate(k.PARAM_NAMES)}, k, base_job,
                 data_bytes=s.data_bytes, coord_bytes=s.axis_bytes + s.sample_bytes)

@@ -163,9 +163,9 @@ def run_sweep(model, spec: SweepSpec, store: StoreOptions | None = None,
     for v in lay.variables:
         run.dims.update(zip(v.trail_dims, v.trail_shape, strict=True))
     run.variables = [v.name for v in lay.variables]
-    job = _Job(plan, compute, compute.capped_workers(), run)
+    state = _RunState(plan, compute, compute.capped_workers(), run)
     if out_path is None:
-        data = _compute(job, list(range(lay.n_chunks)), None)
+        data = _compute(state, list(range(lay.n_chunks)), None)
         run.dataset = _assemble(plan, data, attrs)
         run.seconds["total"] = time.perf_counter() - t_start
         return run
@@ -175,7 +175,7 @@ def run_sweep(model, spec: SweepSpec, store: StoreOptions | None = None,
         if lock.stale_pid:
             warnings.warn(f"out: took over the lock of pid {lock.stale_pid}, which is no "
                           f"longer running", RuntimeWarning, stacklevel=2)
-        _run_to_store(job, resolved.key(), attrs, store)
+        _run_to_store(state, resolved.key(), attrs, store)
     finally:
         lock.release()
     run.seconds["total"] = time.perf_counter() - t_start
@@ -183,8 +183,9 @@ def run_sweep(model, spec: SweepSpec, store: StoreOptions | None = None,
 
 
 @dataclass
-class _Job:
-    """One run of a sweep: its plan, how it computes, the workers, the report it fills."""
+class _RunState:
+    """What one run of a sweep works with: its plan, how it computes, the workers, the
+    report it fills."""
 
     plan: Plan
     compute: ComputeOptions
@@ -207,8 +208,8 @@ def _assemble(plan, data: dict, attrs: dict):
     return order_sweep.as_coordinate(xr.Dataset(dvars, coords=coords, attrs=attrs))
 
 
-def _run_to_store(job: _Job, key: str, attrs: dict, options: StoreOptions) -> None:
-    lay, run = job.plan.layout, job.run
+def _run_to_store(state: _RunState, key: str, attrs: dict, options: StoreOptions) -> None:
+    lay, run = state.plan.layout, state.run
     out_path, overwrite, table = options.out, options.overwrite, options.table
     final, store_path = out_paths(out_path)
     run.store = store_path
@@ -229,7 +230,7 @@ def _run_to_store(job: _Job, key: str, attrs: dict, options: StoreOptions) -> No
             run._opener = lambda: open_dataset(final)
             run.content_sha256 = why
             run.stored_bytes = final.stat().st_size
-            _maybe_table(job, table, table_path, exists_ok=True)
+            _maybe_table(state, table, table_path, exists_ok=True)
             return
         if status in ("different", "foreign"):
             raise ActivemountError(f"out: {final} exists from a different command"
@@ -252,7 +253,7 @@ def _run_to_store(job: _Job, key: str, attrs: dict, options: StoreOptions) -> No
     run.finished_before = store.complete
     todo = [i for i in range(lay.n_chunks) if not store.has(i)]
     try:
-        _compute(job, todo, store)
+        _compute(state, todo, store)
     except ActivemountError:
         if fresh and not store.records:
             store.remove()  # nothing of this run is worth keeping
@@ -263,7 +264,7 @@ def _run_to_store(job: _Job, key: str, attrs: dict, options: StoreOptions) -> No
     run.seconds["finish"] = time.perf_counter() - t0
     if final.suffix == ".nc":
         t0 = time.perf_counter()
-        bar = _progress(job.compute.progress, run.points, 0, f"write {final.name}")
+        bar = _progress(state.compute.progress, run.points, 0, f"write {final.name}")
         try:
             export_netcdf(store, final, bar)
         finally:
@@ -277,13 +278,13 @@ def _run_to_store(job: _Job, key: str, attrs: dict, options: StoreOptions) -> No
         except OSError as exc:
             raise write_error(exc, final) from None
     run._opener = lambda: open_dataset(final)
-    _maybe_table(job, table, table_path, exists_ok=False)
+    _maybe_table(state, table, table_path, exists_ok=False)
 
 
-def _maybe_table(job: _Job, table: str, table_path: Path | None, exists_ok: bool) -> None:
+def _maybe_table(state: _RunState, table: str, table_path: Path | None, exists_ok: bool) -> None:
     """The flat table, unless none is asked for, ``auto`` finds it too long, or (resumed)
     it is there already; ``run.table_note`` says which."""
-    run, lay = job.run, job.plan.layout
+    run, lay = state.run, state.plan.layout
     rows = table_rows(lay)
     run.table_rows = rows
     if table_path is None:
@@ -298,7 +299,7 @@ def _maybe_table(job: _Job, table: str, table_path: Path | None, exists_ok: bool
         run.table_note = f"{table_path.name} kept ({rows:,} rows)"
         return
     t0 = time.perf_counter()
-    bar = _progress(job.compute.progress, math.prod(lay.lead_shape), 0,
+    bar = _progress(state.compute.progress, math.prod(lay.lead_shape), 0,
                     f"write {table_path.name}")
     try:
         write_table(run.dataset, lay, table_path, bar)
@@ -328,19 +329,19 @@ def _progress(enabled: bool, total: int, done: int, desc: str):
 
 
 # --- the chunks -----------------------------------------------------------------------------
-def _compute(job: _Job, todo: list, store: ChunkStore | None) -> dict:
+def _compute(state: _RunState, todo: list, store: ChunkStore | None) -> dict:
     """Evaluate the chunks ``todo``; each result is checked, then stored (or kept)."""
     with small_pages():
-        return _compute_chunks(job, todo, store)
+        return _compute_chunks(state, todo, store)
 
 
-def _compute_chunks(job: _Job, todo: list, store: ChunkStore | None) -> dict:
-    plan, run = job.plan, job.run
+def _compute_chunks(state: _RunState, todo: list, store: ChunkStore | None) -> dict:
+    plan, run = state.plan, state.run
     lay = plan.layout
-    scheduler, nworkers = job.compute.scheduler, job.nworkers
+    scheduler, nworkers = state.compute.scheduler, state.nworkers
     kept: dict = {}
     done_pts = run.points - sum(lay.region_points(i) for i in todo)
-    bar = _progress(job.compute.progress, run.points, done_pts, "sweep")
+    bar = _progress(state.compute.progress, run.points, done_pts, "sweep")
     t0 = time.perf_counter()
     _sleeping_kernel_threads()
 
@@ -398,7 +399,7 @@ def _compute_here(plan: Plan, todo: list, accept, nworkers: int | None, split: d
     """The chunks in this process: the next one computes in a thread while this one is
     checked and handed to the store (what the GIL-free parts of checking and writing overlap
     with)."""
-    def job(i):
+    def work(i):
         if nworkers:  # Numba's thread count is per calling thread
             import numba
 
@@ -409,11 +410,11 @@ def _compute_here(plan: Plan, todo: list, accept, nworkers: int | None, split: d
         return arrays, time.perf_counter() - t
 
     with ThreadPoolExecutor(1, thread_name_prefix="activemount-kernel") as ex:
-        nxt = ex.submit(job, todo[0]) if todo else None
+        nxt = ex.submit(work, todo[0]) if todo else None
         for n, i in enumerate(todo):
             arrays, dt = nxt.result()
             split["kernel"] += dt
-            nxt = ex.submit(job, todo[n + 1]) if n + 1 < len(todo) else None
+            nxt = ex.submit(work, todo[n + 1]) if n + 1 < len(todo) else None
             try:
                 accept(i, arrays)
             except BaseException:
