@@ -4,10 +4,15 @@ Exit 3 with one line when the derive extra (SymPy, Jinja2) is missing."""
 
 import sys
 
+#: the packages of the derive extra
+EXTRA = ("sympy", "jinja2")
+
 try:
-    from .codegen import main
-except ImportError as exc:  # the derive extra is not installed
-    missing = getattr(exc, "name", None) or "sympy/jinja2"
+    from .cli import main
+except ImportError as exc:
+    missing = (getattr(exc, "name", None) or "").split(".")[0]
+    if missing not in EXTRA:  # not the extra: a real error, with its traceback
+        raise
     print(f"derivation needs the derive extra ({missing} is missing): "
           f"pip install activemount[derive]", file=sys.stderr)
     sys.exit(3)

@@ -8,11 +8,11 @@ vector registers.
 
 This module works on the structural non-zero pattern only (which entries of K, M, C, B are
 symbolically zero, with the fill-in of the elimination), and returns the lines as
-``(target, expression, comment)`` triples; :mod:`.codegen` wraps them into functions.  Every
-value is assigned once: an entry of kappa (or of b) is written when its row becomes the
-pivot row, as one expression holding all its updates, so an entry costs one line for its
-real and one for its imaginary part, however many pivots update it.  A reciprocal or product
-whose operands have both parts is one line, a call of a helper of
+``(target, expression, comment)`` triples; :mod:`.emitters.frequency` wraps them into
+functions.  Every value is assigned once: an entry of kappa (or of b) is written when its row
+becomes the pivot row, as one expression holding all its updates, so an entry costs one line
+for its real and one for its imaginary part, however many pivots update it.  A reciprocal or
+product whose operands have both parts is one line, a call of a helper of
 ``activemount._kernels.helpers`` (``cinv``, ``cmul``: inlined, the same real operations); with
 a structurally zero part it is written out in real arithmetic, its zero terms dropped.
 
@@ -26,6 +26,7 @@ with partial pivoting; g is made nan when the solution is not finite (an exact z
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 #: frequencies per block of the sweep (its vector lanes): a constant trip count of at least 16
@@ -112,19 +113,33 @@ class Constants:
         return name
 
 
-def solve_lines(n, k_nz, m_nz, c_nz, force_rows, off_k, off_m, off_c, consts):
+@dataclass(frozen=True)
+class Pattern:
+    """One of K, M, C as the solve reads it from the coefficient vector c.
+
+    Attributes
+    ----------
+    nonzero : callable (i, j) -> bool
+        Whether entry [i, j] (i <= j) is structurally non-zero.
+    offset : int
+        Offset of the dense row-major block in c.
+    """
+
+    nonzero: Callable[[int, int], bool]
+    offset: int
+
+
+def solve_lines(n, stiffness: Pattern, mass: Pattern, damping: Pattern, force_rows, consts):
     """Lines of the per-lane solve: inputs, intermediates and the returned tuple.
 
     Parameters
     ----------
     n : int
         Degrees of freedom.
-    k_nz, m_nz, c_nz : callable (i, j) -> bool
-        Whether K, M, C [i, j] (i <= j) is structurally non-zero.
+    stiffness, mass, damping : Pattern
+        K, M and C: their structural non-zeros and offsets in the coefficient vector c.
     force_rows : sequence of int
         Rows of b0 = B u that some input loads (FORCE_COLUMNS).
-    off_k, off_m, off_c : int
-        Offsets of the dense row-major K, M, C blocks in the coefficient vector c.
     consts : Constants
         Collects the coefficients read (K_i_j, M_i_j, C_i_j, br_i, bi_i).
 
@@ -136,6 +151,8 @@ def solve_lines(n, k_nz, m_nz, c_nz, force_rows, off_k, off_m, off_c, consts):
     x : list of _C
         The solution's pattern (structurally zero DOFs have None parts).
     """
+    k_nz, m_nz, c_nz = stiffness.nonzero, mass.nonzero, damping.nonzero
+    off_k, off_m, off_c = stiffness.offset, mass.offset, damping.offset
     inputs = [("w2", "w * w", "")]
     a = {}
     for i in range(n):

@@ -81,7 +81,7 @@ def split_repeated_segments(entries: Sequence[tuple[int, int, sp.Expr]],
     entries : sequence of (param index, coefficient index, Expr)
         From :func:`coefficient_sensitivities`, ordered by parameter then coefficient.
     blocks : sequence of (start, size)
-        The blocks of c (codegen.BLOCK_ORDER), covering every coefficient index.
+        The blocks of c (emitters.layout.BLOCK_ORDER), covering every coefficient index.
 
     Returns
     -------

@@ -15,17 +15,12 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from derivation import render
 from derivation.closed_form import closed_form, compliance_entry, kappa_values
-from derivation.codegen import (
-    DYNAMICS_FUNCTIONS,
-    GENERATED_DIR,
-    ROOT,
-    TOPOLOGY_DIR,
-    module_name,
-    render_all,
-    stale_files,
-)
+from derivation.emitters import DYNAMICS_FUNCTIONS, Layout, kernel_spec
 from derivation.model import derive
+from derivation.render import GENERATED_DIR, TOPOLOGY_DIR, render_all, stale_files
+from derivation.spec import ROOT, Function, KernelSpec, module_name
 from derivation.topology import TopologyError, load_topology
 
 TOPOLOGY_FILES = {"paper": "paper.toml", "paper-5dof": "paper-5dof.toml",
@@ -352,11 +347,9 @@ def test_malformed_topology(tmp_path, case):
 def test_base_topology_shares_identical_kernels(models):
     """both-active (base = paper-5dof) imports exactly the kernels whose derived code equals
     paper-5dof's, and renders the others; on its own (a topology file) it renders all."""
-    from derivation import codegen
-
-    own = codegen.kernel_spec(models["both-active"])
-    base = codegen.kernel_spec(models["paper-5dof"])
-    shared = codegen.kernel_spec(models["both-active"], base)
+    own = kernel_spec(models["both-active"])
+    base = kernel_spec(models["paper-5dof"])
+    shared = kernel_spec(models["both-active"], base)
     assert {f.name for f in shared.shared} == {f.name for f in own.functions
                                                if f in set(base.functions)}
     assert {"coefficients_mck", "coefficient_jacobian_mck"} <= {f.name for f in shared.shared}
@@ -376,7 +369,6 @@ def test_jacobian_segments_and_mirrors_are_exact(models, monkeypatch):
     Run as plain Python (``py_func``: the 12-DOF Jacobian takes minutes to compile).
     Tolerance 1e-12 relative to the row's scale: the same expressions, evaluated in another
     order by lambdify."""
-    from derivation.codegen import _layout
     from derivation.sensitivity import coefficient_sensitivities, split_repeated_segments
 
     rng = np.random.default_rng(11)
@@ -385,7 +377,7 @@ def test_jacobian_segments_and_mirrors_are_exact(models, monkeypatch):
         kern = importlib.import_module(f"activemount.generated.{module_name(name)}")
         monkeypatch.setattr(kern, "coefficient_jacobian_mck",
                             kern.coefficient_jacobian_mck.py_func)
-        layout = _layout(m)
+        layout = Layout.of(m)
         entries = coefficient_sensitivities(m, [(i, e) for i, e, _ in layout.entries])
         explicit, copies = split_repeated_segments(entries, layout.blocks)
         assert copies and len(explicit) < len(entries)
@@ -534,11 +526,9 @@ def test_kernel_spec_is_typed_and_hashes_what_it_renders(models, tmp_path, monke
     the derivation hash is a function of the derived code and the templates only."""
     import dataclasses
 
-    from derivation import codegen
-
-    spec = codegen.kernel_spec(models["paper-5dof"])
-    assert isinstance(spec, codegen.KernelSpec)
-    assert all(isinstance(f, codegen.Function) for f in spec.functions)
+    spec = render.module_spec(models["paper-5dof"])
+    assert isinstance(spec, KernelSpec)
+    assert all(isinstance(f, Function) for f in spec.functions)
     coef = next(f for f in spec.functions if f.name == "coefficients_mck")
     # the parameters it reads, unpacked in PARAM_NAMES order from one slice of p
     assert len(coef.inputs) == 1 and coef.inputs[0].expr == "p[0:31]"
@@ -547,27 +537,27 @@ def test_kernel_spec_is_typed_and_hashes_what_it_renders(models, tmp_path, monke
     assert all(ln.comment for ln in coef.outputs)
     kern = importlib.import_module("activemount.generated.paper_5dof")
     assert spec.derivation_hash == kern.DERIVATION_HASH
-    assert codegen.derivation_hash(spec) == spec.derivation_hash  # the hash field is excluded
+    assert render.derivation_hash(spec) == spec.derivation_hash  # the hash field is excluded
     # another SymPy version alone changes nothing; another expression does
-    assert codegen.derivation_hash(dataclasses.replace(spec, sympy_version="0.0")) == \
+    assert render.derivation_hash(dataclasses.replace(spec, sympy_version="0.0")) == \
         spec.derivation_hash
     line = coef.outputs[5]
     other = dataclasses.replace(coef, outputs=coef.outputs[:5] + (
         dataclasses.replace(line, expr=line.expr + " + 1"),) + coef.outputs[6:])
     changed = dataclasses.replace(spec, functions=(other,) + spec.functions[1:])
-    assert codegen.derivation_hash(changed) != spec.derivation_hash
+    assert render.derivation_hash(changed) != spec.derivation_hash
     # ... and so does a template
-    for f in codegen.TEMPLATE_DIR.iterdir():
+    for f in render.TEMPLATE_DIR.iterdir():
         (tmp_path / f.name).write_bytes(f.read_bytes())
-    (tmp_path / codegen.MACRO_TEMPLATE).write_text(
-        (tmp_path / codegen.MACRO_TEMPLATE).read_text() + "{# edited #}\n")
-    monkeypatch.setattr(codegen, "TEMPLATE_DIR", tmp_path)
-    assert codegen.derivation_hash(spec) != spec.derivation_hash
+    (tmp_path / render.MACRO_TEMPLATE).write_text(
+        (tmp_path / render.MACRO_TEMPLATE).read_text() + "{# edited #}\n")
+    monkeypatch.setattr(render, "TEMPLATE_DIR", tmp_path)
+    assert render.derivation_hash(spec) != spec.derivation_hash
 
 
 def test_comments_in_derivation_sources_do_not_change_the_output(tmp_path):
     """A copy of derivation/ with a comment added to model.py and a docstring changed in
-    codegen.py renders byte-identical generated/ files (same derivation hashes)."""
+    render.py renders byte-identical generated/ files (same derivation hashes)."""
     import shutil
 
     root = tmp_path / "root"
@@ -575,12 +565,14 @@ def test_comments_in_derivation_sources_do_not_change_the_output(tmp_path):
                     ignore=shutil.ignore_patterns("__pycache__"))
     model = root / "derivation" / "model.py"
     model.write_text("# a comment that derives nothing\n" + model.read_text())
-    cg = root / "derivation" / "codegen.py"
-    cg.write_text(cg.read_text().replace('"""Render the', '"""Renders the', 1))
+    rd = root / "derivation" / "render.py"
+    text = rd.read_text()
+    assert text.startswith('"""Render generated/')
+    rd.write_text(text.replace('"""Render generated/', '"""Renders generated/', 1))
     code = ("import json, sys\n"
-            "from derivation import codegen\n"
-            "assert codegen.ROOT.resolve() == __import__('pathlib').Path.cwd().resolve()\n"
-            "print(json.dumps(codegen.render_all()))\n")
+            "from derivation import render\n"
+            "assert render.ROOT.resolve() == __import__('pathlib').Path.cwd().resolve()\n"
+            "print(json.dumps(render.render_all()))\n")
     proc = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True,
                           text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -590,33 +582,35 @@ def test_comments_in_derivation_sources_do_not_change_the_output(tmp_path):
 
 
 def test_sympy_version_line_is_not_staleness(rendered):
-    from derivation.codegen import _same_output
-
     text = rendered["generated/paper.py"]
     other = re.sub(r"^# Derived with SymPy .*$", "# Derived with SymPy 0.0.1", text,
                    flags=re.MULTILINE)
-    assert other != text and _same_output(other, text)
-    assert not _same_output(text.replace("c[0] = ", "c[0] = 2 * ", 1), text)
+    assert other != text and render.same_output(other, text)
+    assert not render.same_output(text.replace("c[0] = ", "c[0] = 2 * ", 1), text)
 
 
 # --- 7. the runtime does not need the symbolic side ----------------------------------------------
 
 def test_runtime_does_not_import_sympy(tmp_path):
-    """The runtime works with sympy, jinja2 and derivation made unimportable.
+    """The runtime works with sympy and jinja2 made unimportable, and of derivation/ it
+    imports the dependency-free quantities module only.
 
     (Blocking is the precise test: pint imports dask when it is installed, and dask's widgets
     import jinja2 — a third-party optional path, not ours.)"""
     code = ("import sys\n"
-            "for name in ('sympy', 'jinja2', 'derivation'):\n"
+            "for name in ('sympy', 'jinja2'):\n"
             "    sys.modules[name] = None  # any import of them now raises ImportError\n"
             "import activemount\n"
-            "from activemount import Model, signals, timesim\n"
+            "from activemount import Model\n"
+            "from activemount.timedomain import signals, simulate\n"
             "m = Model('paper-5dof')\n"
             "m.frequency_response(freq=[400.0]); m.modes()\n"
-            "timesim.simulate(m, {'W': signals.sine()}, duration=0.01)\n"
+            "simulate.simulate(m, {'W': signals.sine()}, duration=0.01)\n"
             "from activemount.studies.hong2024.cases import run_cases; run_cases(m)\n"
-            "bad = [k for k in sys.modules if k.split('.')[0] in ('sympy', 'derivation')\n"
-            "       and sys.modules[k] is not None]\n"
+            "bad = [k for k in sys.modules if sys.modules[k] is not None and (\n"
+            "       k.split('.')[0] == 'sympy' or k.split('.')[0] == 'derivation'\n"
+            "       and k not in ('derivation', 'derivation.quantities'))]\n"
+            "print(bad)\n"
             "sys.exit(1 if bad else 0)\n")
     assert Path(tmp_path).resolve() != ROOT
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
@@ -625,34 +619,38 @@ def test_runtime_does_not_import_sympy(tmp_path):
 
 
 FORBIDDEN = ("sympy", "jinja2", "derivation")
+#: the one module of derivation/ the runtime imports (no SymPy)
+ALLOWED = "derivation.quantities"
 
 
 def _forbidden_imports(path: Path) -> list[str]:
+    """The modules of ``FORBIDDEN`` that ``path`` imports (statements or import_module calls),
+    ``ALLOWED`` left out."""
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-    bad = []
+    found = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
-            bad += [a.name for a in node.names if a.name.split(".")[0] in FORBIDDEN]
-        elif isinstance(node, ast.ImportFrom):
-            if node.level == 0 and node.module and node.module.split(".")[0] in FORBIDDEN:
-                bad.append(node.module)
+            found += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            # ``from derivation import quantities`` imports derivation.quantities
+            found += [f"{node.module}.{a.name}" if node.module == "derivation" else node.module
+                      for a in node.names]
         elif isinstance(node, ast.Call):
             fn = node.func
             fname = fn.attr if isinstance(fn, ast.Attribute) else getattr(fn, "id", "")
             if fname in ("import_module", "__import__") and node.args:
                 arg = node.args[0]
-                if (isinstance(arg, ast.Constant) and isinstance(arg.value, str)
-                        and arg.value.split(".")[0] in FORBIDDEN):
-                    bad.append(arg.value)
-    return bad
+                if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+                    found.append(arg.value)
+    return sorted({name for name in found if name.split(".")[0] in FORBIDDEN
+                   and name != ALLOWED and not name.startswith(ALLOWED + ".")})
 
 
 def test_runtime_sources_have_no_symbolic_imports():
+    """Of the symbolic side the runtime (and generated/) imports derivation.quantities only:
+    a user topology file is derived by ``python -m derivation render`` in a child process
+    (tests/test_topology_files.py checks a derived file then loads without sympy)."""
     files = sorted((ROOT / "src" / "activemount").rglob("*.py")) + sorted(GENERATED_DIR.glob("*.py"))
     assert len(files) >= 5
     bad = {str(f.relative_to(ROOT)): b for f in files if (b := _forbidden_imports(f))}
-    # the one sanctioned entry: deriving a user topology file on first use (lazily, in
-    # topology_files.render; tests/test_topology_files.py checks a derived file then loads
-    # without sympy)
-    assert bad == {"src/activemount/topology_files.py": ["derivation.codegen",
-                                                         "derivation.topology"]}
+    assert bad == {}

@@ -83,8 +83,8 @@ def test_no_topology_file_error_names_a_cli_flag():
     ``python -m derivation`` has its own command line (``--check``)."""
     import derivation
 
-    files = sorted(Path(derivation.__file__).parent.glob("*.py"))
-    assert {"topology.py", "expr.py", "codegen.py"} <= {p.name for p in files}
+    files = sorted(Path(derivation.__file__).parent.rglob("*.py"))
+    assert {"loader.py", "sections.py", "expr.py", "render.py"} <= {p.name for p in files}
     found = [f"{p.name}:{line}: {text!r}" for p in files
              for line, text in _flag_literals(ast.parse(p.read_text(encoding="utf-8")),
                                               any_string=False)]

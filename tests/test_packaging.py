@@ -20,7 +20,9 @@ def test_every_package_folder_is_listed_in_pyproject():
     found = {".".join(p.parent.relative_to(ROOT / "src").parts)
              for p in (ROOT / "src" / "activemount").rglob("__init__.py")
              if "__pycache__" not in p.parts}
-    found |= {"activemount.generated", "derivation"}
+    found |= {".".join(p.parent.relative_to(ROOT).parts)
+              for p in (ROOT / "derivation").rglob("__init__.py") if "__pycache__" not in p.parts}
+    found |= {"activemount.generated"}
     assert found - packages == set(), "add these to [tool.setuptools] packages"
     for name in packages:  # and each listed one exists where package-dir puts it
         top = next((k for k in sorted(dirs, key=len, reverse=True)

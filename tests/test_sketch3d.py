@@ -110,7 +110,8 @@ def test_a_shipped_sketch_needs_no_sympy(tmp_path):
     code = ("import sys, matplotlib; matplotlib.use('Agg'); import activemount as am; "
             "from activemount.plotting import topology_sketch_plot; "
             "topology_sketch_plot(am.Model('powertrain-3d'), save=sys.argv[1]); "
-            "assert 'sympy' not in sys.modules and 'derivation' not in sys.modules")
+            "assert 'sympy' not in sys.modules and set(m for m in sys.modules "
+            "if m.startswith('derivation')) <= {'derivation', 'derivation.quantities'}")
     out = tmp_path / "p3d.png"
     subprocess.run([sys.executable, "-c", code, str(out)], check=True, timeout=300)
     assert out.stat().st_size > 10_000

@@ -729,7 +729,8 @@ def test_topology_path_with_newline_is_one_line(tmp_path):
     assert "\n" not in str(info.value)
 
 
-OWN_FILES = ("topology.py", "model.py", "expr.py")
+OWN_FILES = ("topology/structure.py", "topology/reader.py", "topology/sections.py",
+             "topology/loader.py", "model.py", "expr.py", "quantities.py")
 FORBIDDEN_CALLS = {"sympify", "eval", "exec", "parse_expr", "S", "__import__"}
 
 

@@ -101,15 +101,33 @@ def write(tmp_path, text=TINY, name="tiny.toml") -> Path:
     return p
 
 
+#: Python lines making the derive extra unimportable (any import of it raises ImportError)
+BLOCK_EXTRA = ("import sys\n"
+               "for name in ('sympy', 'jinja2'):\n"
+               "    sys.modules[name] = None\n")
+#: Python expression: the modules of the symbolic side a process holds (of derivation/, the
+#: dependency-free quantities module is allowed)
+SYMBOLIC_LOADED = ("[k for k in sys.modules if sys.modules[k] is not None and (k.split('.')[0] == "
+                   "'sympy' or k.split('.')[0] == 'derivation' and k not in ('derivation', "
+                   "'derivation.quantities'))]")
+
+
 def blocked(code: str) -> str:
-    """``code`` run with sympy, jinja2 and derivation unimportable."""
-    return ("import sys\n"
-            "for name in ('sympy', 'jinja2', 'derivation'):\n"
-            "    sys.modules[name] = None\n" + code)
+    """``code`` run with sympy and jinja2 unimportable."""
+    return BLOCK_EXTRA + code
 
 
-def run_py(code, cache, cwd):
-    env = {**os.environ, CACHE_ENV: str(cache)}
+def without_extra(tmp_path) -> dict:
+    """Environment variables under which every Python process, the child that would derive a
+    file too, finds no sympy or jinja2 (a sitecustomize on PYTHONPATH)."""
+    site = tmp_path / "site"
+    site.mkdir(exist_ok=True)
+    (site / "sitecustomize.py").write_text(BLOCK_EXTRA, encoding="utf-8")
+    return {"PYTHONPATH": os.pathsep.join([str(site), *filter(None, [os.environ.get("PYTHONPATH")])])}
+
+
+def run_py(code, cache, cwd, env=None):
+    env = {**os.environ, CACHE_ENV: str(cache), **(env or {})}
     return subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env, capture_output=True,
                           text=True, timeout=300)
 
@@ -127,7 +145,7 @@ def test_cache_dir_and_names(cache, tmp_path, monkeypatch):
 
 def test_derived_on_first_use_then_loaded_without_sympy(cache, tmp_path):
     """First use derives into the cache (written atomically: no temporaries left); a second
-    process with sympy, jinja2 and derivation blocked loads it, and its answers equal the
+    process with sympy and jinja2 blocked loads it, and its answers equal the
     first process's; a numpy solve of the model's own matrices agrees to 1e-10."""
     # content of its own: not derived (nor loaded) earlier in this process
     p = write(tmp_path, TINY.replace("a test topology", "a first-use test topology"))
@@ -148,8 +166,7 @@ def test_derived_on_first_use_then_loaded_without_sympy(cache, tmp_path):
         "from activemount import Model\n"
         f"m = Model({str(p)!r})\n"
         "fr = m.frequency_response(freq=[5.0, 40.0, 300.0], force=10.0, controls={'f_1': 2.0})\n"
-        "bad = [k for k in sys.modules if k.split('.')[0] in ('sympy', 'derivation')\n"
-        "       and sys.modules[k] is not None]\n"
+        f"bad = {SYMBOLIC_LOADED}\n"
         "print(json.dumps({'bad': bad, 're': fr.y1.real.tolist(), 'im': fr.y1.imag.tolist()}))\n")
     proc = run_py(code, cache, tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -162,7 +179,7 @@ def test_without_the_derive_extra_the_error_names_it(cache, tmp_path):
     p = write(tmp_path, name="never-derived.toml")
     code = blocked("from activemount.cli import main\n"
                    f"sys.exit(main(['info', '--topology', {str(p)!r}]))\n")
-    proc = run_py(code, cache, tmp_path)
+    proc = run_py(code, cache, tmp_path, without_extra(tmp_path))
     assert proc.returncode == 2 and proc.stdout == ""
     assert "pip install activemount[derive]" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr

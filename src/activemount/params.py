@@ -3,35 +3,24 @@
 from __future__ import annotations
 
 import math
-import re
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
+from derivation import quantities
+from derivation.quantities import KIND_UNITS, QuantityError, unit_registry  # noqa: F401
+
 from .errors import ActivemountError
 from .validation import (  # noqa: F401  (suggest: re-exported)
+    fail,
     first_line,
     parameter_value,
     snippet,
     suggest,
 )
 
-#: SI unit of each parameter kind (what every value is converted to).
-KIND_UNITS = {
-    "mass": "kg",
-    "inertia": "kg*m**2",
-    "inertia_product": "kg*m**2",
-    "stiffness": "N/m",
-    "damping": "N*s/m",
-    "coupling_stiffness": "N/m",
-    "coupling_damping": "N*s/m",
-    "length": "m",
-    "force": "N",
-    "frequency": "Hz",
-    "angle": "rad",
-}
 #: Display units for reports (the paper's).
 DISPLAY_UNITS = {
     "mass": "kg",
@@ -42,81 +31,34 @@ DISPLAY_UNITS = {
     "coupling_damping": "N*s/m",
     "length": "mm",
 }
-_UREG = None
-#: longest unit string read (a value with units is a few dozen characters)
-MAX_QUANTITY_CHARS = 200
-#: an integer literal not part of a float or a name (``10`` in ``10**3 kg``, not in ``1e10``)
-_INTEGER = re.compile(r"(?<![\w.])(\d+)(?![\w.])")
-
-
-def _ureg():
-    global _UREG
-    if _UREG is None:
-        import pint  # imported lazily: plain numbers never pay for it
-
-        _UREG = pint.UnitRegistry()
-    return _UREG
 
 
 def to_si(value, kind: str, field: str) -> float:
-    """Convert a number (already SI) or a unit string such as ``"5.46 kN/mm"`` to SI.
+    """Convert a number (already SI) or a unit string such as ``"5.46 kN/mm"`` to SI
+    (:func:`derivation.quantities.to_si`).
+
+    Parameters
+    ----------
+    value : int, float or str
+        A number in the kind's SI unit (:data:`KIND_UNITS`), or a value with units.
+    kind : str
+        The parameter kind.
+    field : str
+        What the value is, for the error message.
+
+    Returns
+    -------
+    float
 
     Raises
     ------
     ActivemountError
         Non-numeric, non-finite, or of the wrong dimension; the message names ``field``.
     """
-    unit = KIND_UNITS[kind]
-    if isinstance(value, bool):
-        raise ActivemountError(f"{field}: expected a number or a value with units, got "
-                               f"{snippet(value)}")
-    if isinstance(value, int | float):
-        out = float(value)
-    elif isinstance(value, str):
-        text = value.strip()
-        try:
-            out = float(text)
-        except ValueError:
-            out = _parse_quantity(text, unit, kind, field)
-    else:
-        raise ActivemountError(f"{field}: expected a number or a string such as '1.5 {unit}', "
-                               f"got {snippet(value)}")
-    if not math.isfinite(out):
-        raise ActivemountError(f"{field}: value {snippet(value)} is not finite; give a finite "
-                               f"number")
-    return out
-
-
-def _parse_quantity(text: str, unit: str, kind: str, field: str) -> float:
-    import pint
-
-    if len(text) > MAX_QUANTITY_CHARS:
-        raise ActivemountError(f"{field}: {len(text):,} characters are not a value with units; "
-                               f"give a number in {unit} or e.g. '1.5 {unit}'")
-    ureg = _ureg()
     try:
-        # integer literals as floats: pint evaluates powers, and 10**10**10 in Python integers
-        # would run for hours; in floats it overflows at once (and is refused below)
-        q = ureg.Quantity(_INTEGER.sub(r"\1.0", text))
-    except OverflowError:
-        raise ActivemountError(f"{field}: {snippet(text)} is out of range; give a finite value") \
-            from None
-    except Exception:  # pint's parser raises many types (TokenError, AssertionError, ...)
-        raise ActivemountError(
-            f"{field}: cannot read {snippet(text)}; give a number in {unit} or a value with units, "
-            f"e.g. '1.5 {unit}'"
-        ) from None
-    try:
-        if not isinstance(q, pint.Quantity):
-            return float(q)
-        return float(q.to(unit).magnitude)
-    except pint.errors.DimensionalityError:
-        raise ActivemountError(
-            f"{field}: {snippet(text)} is not a {kind}; give it in {unit} or a compatible unit"
-        ) from None
-    except (OverflowError, TypeError, ValueError):
-        raise ActivemountError(f"{field}: {snippet(text)} is out of range; give a finite value") \
-            from None
+        return quantities.to_si(value, kind, field)
+    except QuantityError as exc:
+        raise fail(exc.field, exc.reason) from None
 
 
 def validate(name: str, kind: str, value: float, field: str | None = None) -> None:

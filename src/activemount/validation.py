@@ -14,23 +14,10 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from .errors import ActivemountError
+from derivation import quantities
+from derivation.quantities import QuantityError, snippet
 
-#: Parameter kinds and the rule each obeys (``positive``: > 0, ``nonneg``: >= 0, ``any``).
-KIND_RULES = {
-    "mass": "positive",
-    "inertia": "positive",
-    "length": "any",
-    "stiffness": "nonneg",
-    "damping": "nonneg",
-    "coupling_stiffness": "any",
-    "coupling_damping": "any",
-    "inertia_product": "any",
-    "force": "any",
-    "frequency": "positive",
-    "angle": "any",
-    "dimensionless": "any",
-}
+from .errors import ActivemountError
 
 
 def suggest(name: str, choices: Iterable[str]) -> str:
@@ -303,18 +290,12 @@ def sampling_rate(fs, max_freq_hz: float | None = None, arg: str = "fs",
 
 
 def parameter_value(name: str, kind: str, value: float, arg: str | None = None) -> float:
-    """Physical range of one parameter by its kind (see :data:`KIND_RULES`)."""
-    arg = arg or name
-    rule = KIND_RULES.get(kind)
-    if rule is None:
-        raise fail(arg, f"unknown parameter kind {kind!r}; use one of {', '.join(KIND_RULES)}")
-    if not math.isfinite(value):
-        raise fail(arg, f"value {value!r} is not finite; give a finite number")
-    if rule == "positive" and not value > 0:
-        raise fail(arg, f"{kind} must be > 0, got {value:g}; give a positive value")
-    if rule == "nonneg" and value < 0:
-        raise fail(arg, f"{kind} must be >= 0, got {value:g}; give a value >= 0")
-    return value
+    """Physical range of one parameter by its kind (:func:`derivation.quantities.validate`,
+    the rules in ``derivation.quantities.KIND_RULES``)."""
+    try:
+        return quantities.validate(name, kind, value, arg)
+    except QuantityError as exc:
+        raise fail(exc.field, exc.reason) from None
 
 
 #: parameter kinds whose values sit in one matrix together (units alike), and which side of
@@ -400,15 +381,6 @@ def first_line(text, limit: int = 120) -> str:
     line = str(text).strip().splitlines()[0] if str(text).strip() else ""
     line = "".join(ch if ch.isprintable() else "?" for ch in line)
     return line if len(line) <= limit else line[: limit - 3] + "..."
-
-
-def snippet(value, limit: int = 60) -> str:
-    """A bounded, printable quotation of untrusted input for an error message: its ``repr``
-    (a string quoted, its control characters escaped), any character that still does not
-    print as ``?``, cut to ``limit`` characters (ending ``...``) when longer."""
-    text = repr(value)
-    text = "".join(ch if ch.isprintable() else "?" for ch in text)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 #: the largest simulation held in memory at once (samples); about 5 GB of outputs

@@ -8,7 +8,7 @@ import math
 from ..errors import ActivemountError
 from ..model.export import FORMATS, export_model
 from ..model.frf import format_table, frequency_response_function
-from ..params import DISPLAY_UNITS, KIND_UNITS, _ureg
+from ..params import DISPLAY_UNITS, KIND_UNITS, unit_registry
 from ..topologies.files import derive_file, module_name
 from .common import (
     add_command,
@@ -44,7 +44,7 @@ def cmd_info(args) -> int:
     if args.json:  # the document only when asked for
         print(json.dumps(model.to_dict(), indent=2))
         return 0
-    ureg = _ureg()
+    ureg = unit_registry()
     print(f"topology {model.topology}: {k.DESCRIPTION}")
     print(f"derivation hash {k.DERIVATION_HASH[:16]}")
     print(f"DOFs (q): {', '.join(model.dofs)}")

@@ -81,7 +81,7 @@ def _generator_token() -> str:
         return ""
     root = Path(next(iter(spec.submodule_search_locations)))
     h = hashlib.sha256()
-    # with the runtime helpers the generated code calls (derivation.codegen.RUNTIME_HELPERS)
+    # with the runtime helpers the generated code calls (derivation.spec.RUNTIME_HELPERS)
     helpers = Path(__file__).parent.parent / "_kernels" / "helpers.py"
     for f in sorted(root.rglob("*.py")) + sorted((root / "templates").glob("*.j2")) + [helpers]:
         h.update(str(f.relative_to(root) if f.is_relative_to(root) else f.name).encode()

@@ -1,0 +1,170 @@
+"""The data types of a topology: bodies, points, elements, loads, the whole file read.
+
+:func:`~derivation.topology.load_topology` returns a :class:`Topology`; every error of a file
+is a one-line :class:`TopologyError`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import sympy as sp
+
+#: the parameter kinds a topology file may declare (units: derivation.quantities.KIND_UNITS)
+KINDS = ("mass", "inertia", "inertia_product", "stiffness", "damping", "coupling_stiffness",
+         "coupling_damping", "length", "angle")
+TRANSLATIONS = {"x": 0, "y": 1, "z": 2}
+ROTATIONS = {"roll": 0, "pitch": 1, "yaw": 2}
+DOF_AXES = tuple(TRANSLATIONS) + tuple(ROTATIONS)
+DIRECTIONS = ("x", "y", "z")
+GROUND = "ground"
+TENSOR_KEYS = ("xx", "yy", "zz", "xy", "yz", "zx")
+STIFFNESS_KEYS = ("kx", "ky", "kz", "kxy", "kyz", "kzx")
+DAMPING_KEYS = ("cx", "cy", "cz", "cxy", "cyz", "czx")
+ORTHO_TOL = 1e-9
+
+
+class TopologyError(ValueError):
+    """A topology file is malformed; the message names the file, the field and the fix."""
+
+
+@dataclass(frozen=True)
+class Body:
+    """A rigid body: ``dofs`` maps an axis (x, y, z, roll, pitch, yaw) to a DOF name.
+
+    ``inertia`` is the 3 x 3 tensor about the centre of gravity in topology axes when the
+    file gives a table, else None; ``rotational`` is the block of the mass matrix on the
+    body's rotation DOFs (in roll, pitch, yaw order), or None without rotations.
+    """
+
+    name: str
+    mass: sp.Expr
+    inertia: sp.Matrix | None
+    rotational: sp.Matrix | None
+    dofs: dict[str, str]
+
+
+@dataclass(frozen=True)
+class Point:
+    """An attachment point at offset ``r`` (x, y, z) from its body's centre of gravity."""
+
+    name: str
+    body: str
+    r: tuple
+
+    @property
+    def x(self):
+        return self.r[0]
+
+    @property
+    def y(self):
+        return self.r[1]
+
+    @property
+    def z(self):
+        return self.r[2]
+
+
+@dataclass(frozen=True)
+class Element:
+    """A Kelvin-Voigt element between points ``a`` and ``b`` (``b`` may be ground).
+
+    ``k`` and ``c`` are symmetric 3 x 3 matrices in the element's own axes; ``R`` has the
+    element's x, y, z directions as rows (None: the topology axes).  Strain energy
+    1/2 (R d)^T k (R d) with d = u(a) - u(b).
+    """
+
+    name: str
+    a: str
+    b: str
+    k: sp.Matrix
+    c: sp.Matrix
+    R: sp.Matrix | None
+
+
+@dataclass(frozen=True)
+class Load:
+    """An excitation or actuator.
+
+    kind ``dof``: a generalised force on DOF ``dof``; ``point``: a force along ``vector`` at
+    point ``a``; ``pair``: +f on ``a`` and -f on ``b`` along ``vector`` (``element`` names
+    the element when the pair was given as one); ``moment``: a moment about ``vector`` on
+    body ``body``.
+    """
+
+    name: str
+    kind: str = "dof"
+    dof: str | None = None
+    a: str | None = None
+    b: str | None = None
+    body: str | None = None
+    element: str | None = None
+    direction: str = "z"
+    vector: tuple | None = None
+
+
+@dataclass
+class Topology:
+    """A topology file read and validated: what :mod:`derivation.model` derives from.
+
+    Expressions are SymPy expressions of the parameter ``symbols`` (and, in ``outputs``, of
+    the DOF symbols and point placeholders); ``path`` and ``source_text`` are the file.
+    """
+
+    name: str
+    description: str
+    path: Path
+    source_text: str
+    parameters: dict[str, str]  # name -> kind, in file order
+    bodies: list[Body]
+    points: dict[str, Point]
+    elements: list[Element]
+    excitations: list[Load]
+    actuators: list[Load]
+    outputs: dict[str, sp.Expr]  # name -> expression with point placeholders
+    mount_coordinates: list[str]
+    dofs: list[str] = field(default_factory=list)
+    #: SI default of every parameter that has one.
+    defaults: dict[str, float] = field(default_factory=dict)
+    #: Optional one-line description of outputs (and inputs), ``[labels]``.
+    labels: dict[str, str] = field(default_factory=dict)
+    #: ``free = true``: bodies need no chain of elements to ground (rigid-body modes).
+    free: bool = False
+    symbols: dict[str, sp.Symbol] = field(default_factory=dict)
+    dof_symbols: dict[str, sp.Symbol] = field(default_factory=dict)
+    #: Placeholder symbol in ``outputs`` -> (axis 0/1/2, point name).
+    output_points: dict = field(default_factory=dict)
+    output_text: dict[str, str] = field(default_factory=dict)
+    #: ``base = "..."``: a shipped topology this one extends (e.g. by an actuator); its
+    #: generated module imports the base module's kernels whose derived code is identical.
+    base: str = ""
+    #: ``[[cases]]``: named zeroing cases, (target output, actuator or "", label), numbered
+    #: 1..N in file order (the force of one actuator that zeroes the target).
+    cases: list[tuple[str, str, str]] = field(default_factory=list)
+    #: ``[[transmissibility]]``: (source, receiver) output pairs a transmissibility plot shows.
+    transmissibility: list[tuple[str, str]] = field(default_factory=list)
+
+    @property
+    def inputs(self) -> list[Load]:
+        """Excitations, then actuators: the inputs u in order."""
+        return self.excitations + self.actuators
+
+
+@dataclass(frozen=True)
+class ParameterSet:
+    """The ``[parameters]`` of a file, as the later sections read them.
+
+    Attributes
+    ----------
+    kinds : dict
+        Parameter name -> kind (one of :data:`KINDS`), in file order.
+    defaults : dict
+        Parameter name -> SI default, for the parameters that have one.
+    symbols : dict
+        Parameter name -> real SymPy symbol.
+    """
+
+    kinds: dict[str, str]
+    defaults: dict[str, float]
+    symbols: dict[str, sp.Symbol]
