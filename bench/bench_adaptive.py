@@ -14,9 +14,11 @@ import numpy as np
 from common import parser, write_results
 
 import activemount as am
-from activemount.adaptive.core import MultiNLMS, reference_signals, run_adaptive
+from activemount.adaptive import MultiNLMS, run_adaptive
+from activemount.adaptive.base import reference_signals
 from activemount.model.statespace import state_space
 from activemount.timedomain import signals
+from activemount.timedomain.settings import RunSettings
 from activemount.timedomain.simulate import discretize
 
 
@@ -77,9 +79,10 @@ def main(argv=None):
     nt = int(round(T * fs)) + 1
     s = MultiNLMS(frequencies_hz=(380.0, 400.0, 420.0))
     mu = s.step_size
-    run_adaptive(model, signals.am(), s, duration=T, fs=fs, window=(T - 0.05, T))  # compile
+    run = RunSettings(duration=T, fs=fs, window=(T - 0.05, T))
+    run_adaptive(model, signals.am(), s, run)  # compile
     t0 = time.perf_counter()
-    r = run_adaptive(model, signals.am(), s, duration=T, fs=fs, window=(T - 0.05, T))
+    r = run_adaptive(model, signals.am(), s, run)
     t_whole = time.perf_counter() - t0
 
     # the fused kernel alone (one closed-loop run), same inputs as the loops

@@ -19,14 +19,10 @@ from common import parser, write_results
 
 import activemount as am
 from activemount.model.statespace import state_space
-from activemount.orders.control import (
-    OrderControlSettings,
-    _Plant,
-    order_fxlms_reference,
-    order_fxlms_zoh,
-    path_table,
-)
+from activemount.orders.control import OrderFxLMS
+from activemount.orders.kernel import OrderPlant, order_fxlms_reference, order_fxlms_zoh
 from activemount.orders.profiles import OrderExcitation, RpmProfile
+from activemount.orders.steady import path_table
 from activemount.timedomain.simulate import discretize
 
 SENSORS, ACTUATORS = ("P1", "P4"), ("f_ac1", "f_ac2")
@@ -38,10 +34,10 @@ def main(argv=None):
     model = am.Model("both-active")
     fs, T = args.fs, args.duration
     exc = OrderExcitation(RpmProfile.linear(1200, 6000, T), (2.0, 4.0), (10.0, 2.0))
-    s = OrderControlSettings("fxlms", SENSORS, ACTUATORS).validated(model)
+    s = OrderFxLMS()
     ss = state_space(model, "linear")
     disc = discretize(ss, fs, "zoh")
-    plant = _Plant(model, disc, SENSORS, ACTUATORS)
+    plant = OrderPlant(model, disc, SENSORS, ACTUATORS)
     nt = int(round(T * fs)) + 1
     t = np.arange(nt) / fs
     rps = exc.profile.rpm_at(t) / 60
@@ -76,8 +72,8 @@ def main(argv=None):
     C = ss.C[[model.outputs.index(x) for x in SENSORS]]
     acts = [model.inputs.index(a) for a in ACTUATORS]
     t0 = time.perf_counter()
-    e_np, f_np, _ = order_fxlms_reference(disc.Phi, disc.G[0], C, 0, acts, w_exc[:n_np],
-                                          theta[:n_np], rps[:n_np], orders, table, s.step_size)
+    part = exc.track(t[:n_np])
+    e_np, f_np, _ = order_fxlms_reference(disc.Phi, disc.G[0], C, (0, acts), part, table, s)
     t_np_part = time.perf_counter() - t0
     t_np = t_np_part * (nt / n_np)
     err_e = float(np.abs(e_np - e_kernel[:n_np]).max() / np.abs(e_kernel[:n_np]).max())

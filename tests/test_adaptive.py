@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import activemount as am
-from activemount.adaptive.core import (
+from activemount.adaptive import (
     ALGORITHMS,
     LMS,
     NLMS,
@@ -20,11 +20,13 @@ from activemount.adaptive.core import (
     run_adaptive,
     secondary_path,
 )
+from activemount.adaptive.diagnosis import tones
 from activemount.cli import main
 from activemount.errors import ActivemountError
 from activemount.model.statespace import state_space
 from activemount.studies.hong2024 import REFERENCE_COMPONENTS_HZ
 from activemount.timedomain import signals
+from activemount.timedomain.settings import RunSettings
 from activemount.timedomain.simulate import discretize
 
 SINE = signals.sine(10.0, 400.0, -math.pi / 2)  # Eq. 40: 10 sin(2 pi 400 t)
@@ -77,7 +79,7 @@ def test_secondary_path_estimate_matches_discrete_plant(m5):
 
 
 def test_single_tone_nlms_attenuates_error_sensor(m5):
-    r = run_adaptive(m5, SINE, NLMS(), signal_name="sine")
+    r = run_adaptive(m5, SINE, NLMS())
     assert r.diverged_at is None
     assert _att_db(r) > 40.0  # stated: at least 40 dB at P1 in the 4.0-4.05 s window
     # it converges to the Case 1 solution (P1 zeroed), so the other positions follow it
@@ -101,9 +103,11 @@ def test_sine_attenuated_more_than_am_and_fm(m5):
 def test_multi_nlms_cancels_am_completely_unlike_the_paper(m5):
     """Eq. 41 is exactly the three reference tones 380/400/420 Hz: multi-NLMS removes it.
     The paper's weaker AM result (17.67 %) is not reproduced; FM (infinitely many
-    components) stays partly uncancelled."""
-    s = MultiNLMS(frequencies_hz=REFERENCE_COMPONENTS_HZ)
-    assert _att_db(run_adaptive(m5, signals.am(), s)) > 40.0
+    components) stays partly uncancelled.  The tones come from the signal: the paper's."""
+    s = MultiNLMS()
+    r = run_adaptive(m5, signals.am(), s)
+    assert r.algorithm.frequencies_hz == REFERENCE_COMPONENTS_HZ
+    assert _att_db(r) > 40.0
     assert 0 < _att_db(run_adaptive(m5, signals.fm(), s)) < 20.0
 
 
@@ -111,19 +115,19 @@ def test_fxlms_converges_where_nlms_does_not(m5):
     """At P4 the secondary path's phase (about -68 deg at 400 Hz) is more than 90 deg away
     from the -180 deg that Eq. 39's sign assumes: plain NLMS drives the error up until the
     guard stops it; FxLMS with the model's S^ converges."""
-    nl = run_adaptive(m5, SINE, NLMS(), error_sensor="P4")
+    nl = run_adaptive(m5, SINE, NLMS(), RunSettings(error_sensor="P4"))
     assert nl.diverged_at is not None
     assert not np.isnan(nl.error[: nl.n_done]).any()
     with pytest.raises(ActivemountError, match="diverged"):
         nl.rms()
-    fx = run_adaptive(m5, SINE, FxLMS(1e-3), error_sensor="P4")
+    fx = run_adaptive(m5, SINE, FxLMS(1e-3), RunSettings(error_sensor="P4"))
     assert fx.diverged_at is None and _att_db(fx, 3) > 20.0
 
 
 @pytest.mark.parametrize("phase,converges", [(60.0, True), (120.0, False)])
 def test_fxlms_phase_mismatch(m5, phase, converges):
     s = FxLMS(1e-3, secondary_path_phase_deg=phase)
-    r = run_adaptive(m5, SINE, s, duration=2.05, window=(2.0, 2.05))
+    r = run_adaptive(m5, SINE, s, RunSettings(duration=2.05, window=(2.0, 2.05)))
     if converges:
         assert r.diverged_at is None and _att_db(r) > 20.0
     else:
@@ -131,7 +135,7 @@ def test_fxlms_phase_mismatch(m5, phase, converges):
 
 
 def test_noise_limits_attenuation(m5):
-    r = run_adaptive(m5, SINE, FxLMS(1e-2), snr_db=20.0, seed=3)
+    r = run_adaptive(m5, SINE, FxLMS(1e-2), RunSettings(snr_db=20.0, seed=3))
     att = r.convergence()["final_attenuation_db"]
     # the moving RMS of the *measured* error cannot drop below the 20 dB noise floor
     assert 15.0 < att < 21.0
@@ -157,8 +161,6 @@ def test_unstable_step_is_reported_not_nan(m5):
     (lambda: NLMS(max_force=0.0), {}, "^max_force:"),
     (lambda: NLMS(frequencies_hz=(0.0,)), {}, "^frequencies_hz:"),
     (lambda: NLMS(frequencies_hz=()), {}, "^frequencies_hz:"),
-    (lambda: MultiNLMS(), {}, "^frequencies_hz: multi-nlms needs"),
-    (lambda: MultiFxLMS(), {}, "^frequencies_hz: multi-fxlms needs"),
     (lambda: FxLMS(secondary_path_gain=0.0), {}, "^secondary_path_gain:"),
     (lambda: FxLMS(secondary_path_phase_deg=math.inf), {}, "^secondary_path_phase_deg:"),
     (lambda: "nlms", {}, "^algorithm: expected an adaptive algorithm"),
@@ -171,14 +173,34 @@ def test_unstable_step_is_reported_not_nan(m5):
     (NLMS, {"duration": 0.07}, "^duration: .*shorter than the RMS window"),
     (NLMS, {"switch_on": 0.2}, "^switch_on:"),
     (NLMS, {"snr_db": math.nan}, "^snr_db:"),
-    (NLMS, {"carrier_hz": -400.0}, "^carrier_hz:"),
+    (NLMS, {"seed": -1}, "^seed:"),
 ])
 def test_bad_settings(m5, make, kw, needle):
     """Errors name the API parameter (the CLI maps them to its flags)."""
     args = {"duration": 0.1, "window": (0.05, 0.1), **kw}
     with pytest.raises(ActivemountError, match=needle) as exc:
-        run_adaptive(m5, SINE, make(), **args)
+        run_adaptive(m5, SINE, make(), RunSettings(**args))
     assert "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize("signal,needle", [
+    (signals.noise(duration=0.1), "^signal: noise has no tonal reference"),
+    (signals.Sampled("file", 7500.0, np.cos(2 * np.pi * 400.0 * np.arange(1500) / 15000.0)),
+     r"^frequencies_hz: the file excitation 'file' has no known tone; .* `frequencies_hz` 400$"),
+    (lambda t: np.sin(t), "^frequencies_hz: the excitation has no known tone"),
+])
+def test_the_references_come_from_the_excitation(m5, signal, needle):
+    """No ``frequencies_hz``: a sine's frequency, the carrier (nlms) or the carrier and first
+    sidebands (multi-) of AM and FM; an excitation without tones needs them given (a file's
+    strongest line is the example)."""
+    short = RunSettings(duration=0.1, window=(0.05, 0.1))
+    with pytest.raises(ActivemountError, match=needle):
+        run_adaptive(m5, signal, MultiNLMS(), short)
+    assert NLMS().reference_frequencies(signals.am(carrier_hz=300.0)) == (300.0,)
+    assert MultiFxLMS().reference_frequencies(signals.fm(carrier_hz=300.0, mod_hz=25.0)) == (
+        275.0, 300.0, 325.0)
+    assert MultiNLMS().reference_frequencies(SINE) == (400.0,)
+    assert MultiNLMS(frequencies_hz=(1.0, 2.0)).reference_frequencies(None) == (1.0, 2.0)
 
 
 def test_nlms_cli_json(capsys):
@@ -213,8 +235,8 @@ def test_multichannel_fxlms_zeroes_two_sensors_with_two_actuators():
     model = am.Model("both-active")
     s = MultiFxLMS(1e-2, frequencies_hz=(400.0,))
     # the 2x2 path matrix is ill-conditioned: its weak direction converges slowly (8 s)
-    r = run_adaptive(model, SINE, s, error_sensor=("P1", "P4"), actuator=("f_ac1", "f_ac2"),
-                     duration=8.05, window=(8.0, 8.05))
+    r = run_adaptive(model, SINE, s, RunSettings(("P1", "P4"), ("f_ac1", "f_ac2"),
+                                                 duration=8.05, window=(8.0, 8.05)))
     assert r.diverged_at is None and r.errors.shape[1] == 2 and r.forces.shape[1] == 2
     assert _att_db(r, 0) > 40.0 and _att_db(r, 3) > 40.0
     ls = least_squares_control(model, 400.0, ["P1", "P4"])
@@ -225,8 +247,8 @@ def test_multichannel_fxlms_zeroes_two_sensors_with_two_actuators():
 
 def test_multichannel_needs_fxlms(m5):
     with pytest.raises(ActivemountError, match="fxlms"):
-        run_adaptive(m5, SINE, NLMS(), error_sensor=("P1", "P2"), duration=0.1,
-                     window=(0.05, 0.1))
+        run_adaptive(m5, SINE, NLMS(), RunSettings(("P1", "P2"), duration=0.1,
+                                                   window=(0.05, 0.1)))
 
 
 # --- the algorithm classes ----------------------------------------------------------------------
@@ -234,12 +256,15 @@ def test_registry():
     assert tuple(ALGORITHMS) == ("lms", "nlms", "multi-nlms", "fxlms", "multi-fxlms")
     for name, cls in ALGORITHMS.items():
         assert issubclass(cls, AdaptiveAlgorithm) and cls.name == name
-        assert algorithm_class(name) is cls
+        assert algorithm_class(name) is cls and algorithm_class(cls) is cls
     assert [c.filtered_x for c in ALGORITHMS.values()] == [False, False, False, True, True]
     assert [c.normalized for c in ALGORITHMS.values()] == [False, True, True, True, True]
+    assert [c.multi_component for c in ALGORITHMS.values()] == [False, False, True, False, True]
     assert FxLMS.parameter_names() == NLMS.parameter_names() + (
-        "secondary_path_gain", "secondary_path_phase_deg", "measured_path", "update",
+        "secondary_path_gain", "secondary_path_phase_deg", "secondary_path", "update",
         "regularization")
+    with pytest.raises(ActivemountError, match="^algorithm: .* is not one of"):
+        algorithm_class(AdaptiveAlgorithm)
     # parameters are normalised on construction and the instances are immutable
     alg = NLMS(step_size=3, length=np.int64(4), frequencies_hz=400)
     assert alg.parameters() == {"step_size": 3.0, "length": 4, "leakage": 1.0, "offset": 0.0,
@@ -255,14 +280,14 @@ def test_registry():
     ("multi-nlms", signals.am(), 60.0), ("multi-fxlms", signals.am(), 40.0),
 ])
 def test_every_algorithm_cancels_its_excitation(m5, name, signal, min_db):
-    """Each registered algorithm, with its default step size (and the paper's 380/400/420 Hz
-    references for the multi-component ones), reduces the error sensor's steady-state RMS."""
+    """Each registered algorithm, with its default step size (and the excitation's tones,
+    the paper's 380/400/420 Hz, for the multi-component ones), reduces the error sensor's
+    steady-state RMS."""
     cls = algorithm_class(name)
-    alg = cls(frequencies_hz=REFERENCE_COMPONENTS_HZ) if cls.needs_frequencies else cls()
-    r = run_adaptive(m5, signal, alg, duration=2.05, window=(2.0, 2.05))
+    r = run_adaptive(m5, signal, cls(), RunSettings(duration=2.05, window=(2.0, 2.05)))
     assert r.diverged_at is None and r.sensors == ("P1",) and r.actuators == ("f_ac1",)
     assert _att_db(r) > min_db
-    assert r.algorithm.frequencies_hz == ((400.0,) if not cls.needs_frequencies
+    assert r.algorithm.frequencies_hz == ((400.0,) if not cls.multi_component
                                           else REFERENCE_COMPONENTS_HZ)
 
 
@@ -279,7 +304,7 @@ def test_kernel_arguments_drive_the_update_of_a_numpy_loop(m5, alg):
     agree to round-off amplified by the feedback loop: error signal and final weights within
     1e-10 of their peaks (measured 1e-13 to 3.4e-13 for these four)."""
     fs, duration = 15000.0, 0.1
-    r = run_adaptive(m5, SINE, alg, duration=duration, fs=fs, window=(0.05, 0.1))
+    r = run_adaptive(m5, SINE, alg, RunSettings(duration=duration, fs=fs, window=(0.05, 0.1)))
     nt = r.timepts.size
     t = np.arange(nt) / fs
     freqs = alg.frequencies_hz or (400.0,)
@@ -317,15 +342,14 @@ def test_kernel_arguments_drive_the_update_of_a_numpy_loop(m5, alg):
 
 
 def test_cli_runs_the_registered_class(capsys):
-    """`activemount nlms --algorithm multi-fxlms` = MultiFxLMS with the study's references."""
+    """`activemount nlms --algorithm multi-fxlms` = MultiFxLMS with the excitation's tones."""
     argv = ["nlms", "--signal", "am", "--algorithm", "multi-fxlms", "--sp-phase-deg", "30",
             "--duration", "0.55", "--window", "0.5:0.55", "--json"]
     assert main(argv) == 0
     doc = json.loads(capsys.readouterr().out)
     r = run_adaptive(am.Model("paper-5dof"), signals.am(),
-                     MultiFxLMS(frequencies_hz=REFERENCE_COMPONENTS_HZ,
-                                secondary_path_phase_deg=30.0),
-                     duration=0.55, window=(0.5, 0.55))
+                     MultiFxLMS(secondary_path_phase_deg=30.0),
+                     RunSettings(duration=0.55, window=(0.5, 0.55)))
     b, a = r.rms()
     assert doc["algorithm"] == "multi-fxlms" and doc["settings"]["step_size"] == 2e-3
     assert doc["settings"]["reference_hz"] == list(REFERENCE_COMPONENTS_HZ)
@@ -337,15 +361,13 @@ def test_cli_runs_the_registered_class(capsys):
 def test_diagnostics_are_computed_when_first_asked_and_match_the_eager_formulas():
     """run_adaptive does not pay for the diagnosis (secondary paths, tone fit) until it is
     asked; what it then gives is the model's secondary path and the uncontrolled tones."""
-    from activemount.adaptive.core import _tones, secondary_path
-
     model = am.Model("paper-5dof")
-    r = run_adaptive(model, signals.sine(10.0, 400.0), NLMS(), duration=1.05, fs=15000.0,
-                     window=(1.0, 1.05))
+    r = run_adaptive(model, signals.sine(10.0, 400.0), NLMS(),
+                     RunSettings(duration=1.05, fs=15000.0, window=(1.0, 1.05)))
     assert not {"secondary_path", "sensor_components"} & set(vars(r.diagnostics))
     S = secondary_path(model, "f_ac1", "P1", [400.0], 15000.0)
     np.testing.assert_array_equal(r.secondary_path, S[None, None, :])
     np.testing.assert_array_equal(
-        r.sensor_components, _tones(r.y_before[:, [r.outputs.index("P1")]], r.timepts,
+        r.sensor_components, tones(r.y_before[:, [r.outputs.index("P1")]], r.timepts,
                                     [400.0], 1.05))
     assert r.diagnosis().secondary_path["P1"]["f_ac1"]["freq_hz"] == [400.0]

@@ -15,24 +15,23 @@ import numpy as np
 import pytest
 
 import activemount as am
-from activemount.adaptive.core import MultiFxLMS, _tones, run_adaptive
+from activemount.adaptive import MultiFxLMS, run_adaptive
+from activemount.adaptive.diagnosis import tones
+from activemount.adaptive.secondary import preconditioner
 from activemount.model.statespace import state_space
-from activemount.orders.control import (
-    OrderControlSettings,
-    order_fxlms_reference,
-    path_tables,
-    preconditioner,
-    run_runup,
-    secondary_paths,
-)
-from activemount.orders.profiles import OrderExcitation, RpmProfile
-from activemount.timedomain.scenarios import build_signal
+from activemount.orders import OrderExcitation, OrderFxLMS, RpmProfile, run_runup
+from activemount.orders.kernel import order_fxlms_reference
+from activemount.orders.steady import path_tables, secondary_paths
+from activemount.timedomain.settings import RunSettings
+from activemount.timedomain.signals import build_signal
 from activemount.timedomain.simulate import discretize
 
 P3D = "powertrain-3d"
 SENSORS = ("em1_subframe_z", "em2_subframe_z")
 ACTS = ("f_em1", "f_em2")
 FS = 15000.0
+#: both active mounts of powertrain-3d, the subframe-side sensors
+MOUNTS = RunSettings(SENSORS, ACTS)
 
 
 @pytest.fixture(scope="module")
@@ -67,20 +66,18 @@ def test_preconditioned_kernel_matches_the_numpy_reference_loop(seed):
     m = base.with_params(**{n: base.params[n] * rng.uniform(0.7, 1.3) for n in base.params.names
                             if n[:2] in ("m_", "I_", "k_", "c_")})
     exc = OrderExcitation(RpmProfile.linear(1500, 4000, 0.3), (2.0, 4.0), (10.0, 3.0))
-    s = OrderControlSettings("fxlms", ("P1", "P4"), ("f_ac1", "f_ac2"), 0.003, leakage=0.9999,
-                             secondary_path_phase_deg=20.0, update="preconditioned")
-    r = run_runup(m, exc, s, skip_s=0.0)
+    c = OrderFxLMS(0.003, leakage=0.9999, secondary_path_phase_deg=20.0,
+                   update="preconditioned")
+    r = run_runup(m, exc, c, RunSettings(("P1", "P4"), ("f_ac1", "f_ac2")), skip_s=0.0)
     assert r.divergence_cause is None
-    v = r.settings
-    _, est = path_tables(m, exc.min_freq_hz, exc.max_freq_hz, v.sensors, v.actuators, FS,
-                         transform=v.estimate)
+    _, est = path_tables(m, exc.min_freq_hz, exc.max_freq_hz, r.sensors, r.actuators, FS,
+                         transform=r.controller.estimate)
     ss = state_space(m, "linear")
     disc = discretize(ss, FS, "zoh")
     C = ss.C[[m.outputs.index("P1"), m.outputs.index("P4")]]
-    acts = [m.inputs.index(a) for a in v.actuators]
-    e_ref, f_ref, w_ref = order_fxlms_reference(
-        disc.Phi, disc.G[0], C, 0, acts, r.excitation_force, r.theta, r.rpm / 60,
-        np.array(exc.orders), est, 0.003, 0.0, 0.9999, normalized=False)
+    acts = [m.inputs.index(a) for a in r.actuators]
+    e_ref, f_ref, w_ref = order_fxlms_reference(disc.Phi, disc.G[0], C, (0, acts), r.track,
+                                                est, c)
     assert np.abs(r.forces - f_ref).max() < 1e-10 * np.abs(f_ref).max()
     w = np.stack([r.weights.real, -r.weights.imag], -1)
     assert np.abs(w - w_ref).max() < 1e-10 * np.abs(w_ref).max()
@@ -97,8 +94,7 @@ def test_runup_both_active_mounts_of_powertrain_3d(cli, p3d):
     doc = json.loads(out)
     assert doc["orders"]["2"]["attenuation_db"] >= 20.0
     exc = OrderExcitation(RpmProfile.linear(1200, 6000, 8.0), (2.0,), (10.0,))
-    r = run_runup(p3d, exc, OrderControlSettings("fxlms", SENSORS, ACTS, 3e-3,
-                                                 update="preconditioned"))
+    r = run_runup(p3d, exc, OrderFxLMS(3e-3, update="preconditioned"), MOUNTS)
     for p in SENSORS:
         assert r.attenuation_db(2.0, positions=[p]) >= 20.0
         # no out-of-band growth: the broadband RMS falls too
@@ -108,18 +104,16 @@ def test_runup_both_active_mounts_of_powertrain_3d(cli, p3d):
 @pytest.mark.parametrize("phase_deg", [60.0, -60.0])
 def test_preconditioned_with_a_60_deg_mistuned_estimate_converges(p3d, phase_deg):
     exc = OrderExcitation(RpmProfile.linear(1200, 6000, 8.0), (2.0,), (10.0,))
-    r = run_runup(p3d, exc, OrderControlSettings(
-        "fxlms", SENSORS, ACTS, 3e-3, secondary_path_phase_deg=phase_deg,
-        update="preconditioned"))
+    r = run_runup(p3d, exc, OrderFxLMS(3e-3, secondary_path_phase_deg=phase_deg,
+                                       update="preconditioned"), MOUNTS)
     assert r.divergence_cause is None
     assert r.attenuation_db(2.0) > 20.0  # measured 31.6 / 26.8 dB
 
 
 def test_preconditioned_beyond_90_deg_is_the_reported_cause(p3d):
     exc = OrderExcitation(RpmProfile.linear(1200, 6000, 8.0), (2.0,), (10.0,))
-    r = run_runup(p3d, exc, OrderControlSettings(
-        "fxlms", SENSORS, ACTS, 3e-3, secondary_path_phase_deg=-120.0,
-        update="preconditioned"))
+    r = run_runup(p3d, exc, OrderFxLMS(3e-3, secondary_path_phase_deg=-120.0,
+                                       update="preconditioned"), MOUNTS)
     assert r.diverged_at is not None
     assert r.divergence_cause.startswith("secondary_path_phase_deg:")
     assert "phase error is 120 deg" in r.divergence_cause
@@ -129,13 +123,13 @@ def test_multi_fxlms_steady_sine_on_powertrain_3d(cli, p3d):
     """Steady 100 Hz sine, multi-fxlms, 2 x 2: the preconditioned update cancels the tone at
     both sensors (measured 86 / 87 dB over the last second at 4.05 s; the normalised one
     leaves -0.7 / -2.3 dB there, i.e. worse).  The CLI run agrees with the API's."""
-    sig = build_signal("sine", 10.0, 100.0, 4.05, FS, 0, None)
+    sig = build_signal("sine", MOUNTS, force=10.0, freq_hz=100.0)
     alg = MultiFxLMS(step_size=3e-3, frequencies_hz=(100.0,), update="preconditioned")
-    r = run_adaptive(p3d, sig, alg, error_sensor=SENSORS, actuator=ACTS, duration=4.05)
+    r = run_adaptive(p3d, sig, alg, MOUNTS)
     assert r.diverged_at is None
     cols = [p3d.outputs.index(p) for p in SENSORS]
-    before = _tones(r.y_before[:, cols], r.timepts, [100.0], 4.05)
-    after = _tones(r.y_after[:, cols], r.timepts, [100.0], 4.05)
+    before = tones(r.y_before[:, cols], r.timepts, [100.0], 4.05)
+    after = tones(r.y_after[:, cols], r.timepts, [100.0], 4.05)
     assert np.all(20 * np.log10(np.abs(before) / np.abs(after)) > 40.0)
     code, out, err = cli("nlms", "--topology", P3D, "--freq", "100", "--ref-freqs", "100",
                          "--algorithm", "multi-fxlms", "--error-sensor", ",".join(SENSORS),

@@ -200,10 +200,9 @@ def test_cli_maps_warnings_to_flags(capsys):
 
 def test_library_messages_keep_api_names():
     """Outside the CLI the same messages read in API terms, backticks as they are."""
-    from activemount import Model
-    from activemount.timedomain.scenarios import run_scenario
+    from activemount.timedomain.settings import RunSettings
 
     with pytest.raises(ActivemountError) as exc:
-        run_scenario(Model("paper-5dof"), duration=0.2, window=(0.1, 0.3))
+        RunSettings(duration=0.2, window=(0.1, 0.3))
     assert str(exc.value).startswith("duration: 0.2 s is shorter than the RMS window end")
     assert "make `duration` at least 0.3 s" in str(exc.value) and exc.value.arg == "duration"

@@ -12,12 +12,13 @@ import numpy as np
 import pytest
 
 import activemount as am
-from activemount.adaptive.core import NLMS, run_adaptive, step_size_for, write_timeseries
+from activemount.adaptive import NLMS, run_adaptive, step_size_for, write_timeseries
 from activemount.cli import command_parser
 from activemount.cli.registry import COMMANDS
 from activemount.errors import ActivemountError
 from activemount.plotting.sweep import sweep_map_plot
 from activemount.timedomain import signals
+from activemount.timedomain.settings import RunSettings
 from activemount.topologies import DEFAULT_TOPOLOGY
 from activemount.units import change_db
 
@@ -103,11 +104,11 @@ def test_phase_sine_is_the_reports_table6_run(cli):
 
 def test_phase_of_am_and_fm_and_refused_for_noise(cli):
     t = np.linspace(0, 0.01, 9)
-    a = am.timedomain.scenarios.build_signal("am", 10.0, 400.0, phase="cosine")
+    a = am.timedomain.signals.build_signal("am", phase="cosine")
     assert np.allclose(a(t), 5 * np.cos(2 * np.pi * 400 * t) * (1 + np.cos(2 * np.pi * 20 * t)))
-    f = am.timedomain.scenarios.build_signal("fm", 10.0, 400.0, phase="sine")
+    f = am.timedomain.signals.build_signal("fm", phase="sine")
     assert np.allclose(f(t), 10 * np.sin(2 * np.pi * 400 * t + np.sin(2 * np.pi * 20 * t)))
-    assert signals.phase_name(am.timedomain.scenarios.build_signal("am", 10.0, 400.0)) == "sine"
+    assert signals.phase_name(am.timedomain.signals.build_signal("am")) == "sine"
     code, out, err = cli("simulate", "--signal", "noise", "--phase", "sine", *SHORT)
     assert code == 2 and out == "" and err.startswith("activemount: error: --phase:")
 
@@ -225,8 +226,8 @@ def test_divergence_names_the_secondary_path_phase_and_writes_the_marked_plot(cl
 
 def test_diverged_plot_marks_the_divergence():
     m = am.Model()
-    r = run_adaptive(m, signals.sine(), NLMS(), error_sensor="P4", duration=3.0,
-                      window=(2.9, 3.0))
+    r = run_adaptive(m, signals.sine(), NLMS(),
+                     RunSettings(error_sensor="P4", duration=3.0, window=(2.9, 3.0)))
     assert r.diverged_at is not None
     res = r.plot()
     marks = [ln for ln in res.artists if getattr(ln, "get_label", lambda: "")().startswith(
@@ -256,7 +257,7 @@ def test_noise_that_buries_the_residual_is_named(cli):
 
 def test_diagnosis_numbers_against_an_independent_solve():
     m = am.Model()
-    r = run_adaptive(m, signals.sine(), NLMS(step_size=2000.0), error_sensor="P4")
+    r = run_adaptive(m, signals.sine(), NLMS(step_size=2000.0), RunSettings(error_sensor="P4"))
     d = r.diagnosis()
     S = _independent_path(m, "f_ac1", "P4", 400.0)
     path = d.secondary_path["P4"]["f_ac1"]
@@ -270,7 +271,7 @@ def test_diagnosis_numbers_against_an_independent_solve():
     assert d.force_needed_n == pytest.approx(abs(zeroing_force(m, "P4", 400.0, 10.0).force),
                                              rel=1e-3)
     assert d.normalized_step == pytest.approx(2000.0 * abs(S), rel=1e-9)
-    good = run_adaptive(m, signals.sine(), NLMS(), duration=1.05, window=(1.0, 1.05))
+    good = run_adaptive(m, signals.sine(), NLMS(), RunSettings(duration=1.05, window=(1.0, 1.05)))
     assert not good.worse and good.diagnosis().cause is None
 
 
@@ -280,7 +281,7 @@ def test_mu_normalized_maps_by_the_path_gain(cli):
     S1 = abs(_independent_path(m, "f_ac1", "P1", 400.0))
     assert step_size_for("nlms", 0.01, m) == pytest.approx(0.01 / S1, rel=1e-9)
     assert step_size_for("lms", 0.01, m, length=4) == pytest.approx(0.01 / (S1 * 2), rel=1e-9)
-    assert step_size_for("fxlms", 0.01, m, error_sensor="P4") == 0.01
+    assert step_size_for("fxlms", 0.01, m, RunSettings(error_sensor="P4")) == 0.01
     S_multi = max(abs(_independent_path(m, "f_ac1", "P1", f)) for f in (380, 400, 420))
     assert step_size_for("multi-nlms", 0.01, m, frequencies_hz=(380, 400, 420)) == \
         pytest.approx(0.01 / S_multi, rel=1e-9)
@@ -315,7 +316,8 @@ def test_nlms_out_writes_the_time_series(cli, tmp_path, suffix):
     out = tmp_path / f"ts{suffix}"
     code, text, err = cli("nlms", *SHORT, "--out", out)
     assert code == 0, err and f"wrote time series to {out}" in text
-    r = run_adaptive(am.Model(), signals.sine(), NLMS(), duration=1.05, window=(1.0, 1.05))
+    r = run_adaptive(am.Model(), signals.sine(), NLMS(),
+                     RunSettings(duration=1.05, window=(1.0, 1.05)))
     if suffix == ".nc":
         import xarray as xr
 
@@ -342,7 +344,7 @@ def test_nlms_out_refuses_a_diverged_run(cli, tmp_path):
     out = tmp_path / "ts.nc"
     code, _, err = cli("nlms", "--error-sensor", "P4", "--out", out)
     assert code == 2 and "diverged" in err and not out.exists()
-    r = run_adaptive(am.Model(), signals.sine(), NLMS(), error_sensor="P4")
+    r = run_adaptive(am.Model(), signals.sine(), NLMS(), RunSettings(error_sensor="P4"))
     with pytest.raises(ActivemountError, match="^out: the run diverged"):
         write_timeseries(r, out)
     assert list(tmp_path.iterdir()) == []
@@ -365,8 +367,9 @@ def test_file_excitation_requires_ref_freqs(cli, tmp_path):
 
 # --- simulate --switch-on: the transient, marked -------------------------------------------------
 def test_switch_on_plot_shows_the_transient_and_marks_it(cli, tmp_path):
-    sc = am.timedomain.scenarios.run_scenario(am.Model(), target="P1", duration=1.2, window=(1.1, 1.15),
-                                   switch_on=0.5)
+    sc = am.timedomain.scenarios.run_scenario(
+        am.Model(), "sine", RunSettings(duration=1.2, window=(1.1, 1.15), switch_on=0.5),
+        target="P1")
     res = sc.plot()
     ax = res.axes[0, 0]
     lo, hi = ax.get_xlim()
@@ -386,7 +389,8 @@ def test_switch_on_plot_shows_the_transient_and_marks_it(cli, tmp_path):
 
 # --- spectra in dB -----------------------------------------------------------------------------
 def test_spectra_in_db_with_window_scaling_markers_and_2f():
-    r = run_adaptive(am.Model(), signals.sine(), NLMS(), duration=2.05, window=(2.0, 2.05))
+    r = run_adaptive(am.Model(), signals.sine(), NLMS(),
+                     RunSettings(duration=2.05, window=(2.0, 2.05)))
     res = r.plot(kind="spectra")
     assert res.axes.shape == (6, 1)
     texts = " ".join(t.get_text() for t in res.figure.texts)

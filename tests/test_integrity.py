@@ -173,15 +173,16 @@ def test_nlms_zero_signal_in_the_library():
     m = am.Model("paper-5dof")
     sig = am.timedomain.signals.sine(0.0, 400.0)
     with pytest.raises(ActivemountError, match="^signal: the excitation leaves P1 at rest"):
-        am.adaptive.core.run_adaptive(m, sig, am.adaptive.core.NLMS(), duration=0.2, window=(0.1, 0.2))
+        am.adaptive.run_adaptive(m, sig, am.adaptive.NLMS(),
+                                 am.timedomain.RunSettings(duration=0.2, window=(0.1, 0.2)))
 
 
 def test_convergence_of_a_silent_run_is_finite():
     """The attenuation of a run whose error sensor is silent at the end is 0 dB, not a math
     domain error (log10 of 0)."""
     m = am.Model("paper-5dof")
-    r = am.adaptive.core.run_adaptive(m, am.timedomain.signals.sine(10.0, 400.0), am.adaptive.core.NLMS(),
-                                 duration=0.2, window=(0.1, 0.2))
+    r = am.adaptive.run_adaptive(m, am.timedomain.signals.sine(10.0, 400.0), am.adaptive.NLMS(),
+                                 am.timedomain.RunSettings(duration=0.2, window=(0.1, 0.2)))
     r.error_before[:] = 0.0
     r.error[:] = 0.0
     assert r.convergence()["final_attenuation_db"] == 0.0

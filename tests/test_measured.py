@@ -11,10 +11,11 @@ import pytest
 
 import activemount as am
 from activemount import measured
-from activemount.adaptive.core import FxLMS, run_adaptive
+from activemount.adaptive import NLMS, FxLMS, MeasuredPath, OnlinePath, run_adaptive
 from activemount.errors import ActivemountError
 from activemount.measured import Measurement, load_measurement, model_frf
 from activemount.timedomain import signals
+from activemount.timedomain.settings import RunSettings
 
 FREQ = np.geomspace(20.0, 800.0, 50)
 
@@ -271,9 +272,10 @@ def test_time_record_errors(tmp_path, model):
 
 # --- measured secondary paths ----------------------------------------------------------
 
-def _fxlms(model, sensor, **kw):
-    r = run_adaptive(model, signals.sine(10.0, 400.0), FxLMS(**kw), error_sensor=sensor,
-                     duration=2.0, window=(1.95, 2.0))
+def _fxlms(model, sensor, source=None):
+    path = {} if source is None else {"secondary_path": MeasuredPath(source)}
+    r = run_adaptive(model, signals.sine(10.0, 400.0), FxLMS(**path),
+                     RunSettings(error_sensor=sensor, duration=2.0, window=(1.95, 2.0)))
     return r.convergence()["final_attenuation_db"], r
 
 
@@ -286,7 +288,7 @@ def test_fxlms_with_measured_frf_converges_like_the_model(tmp_path, model, senso
     Measurement(f, frf(model, (sensor,), "f_ac1", f), (sensor,), ("f_ac1",)).to_csv(p)
     att_model, _ = _fxlms(model, sensor)
     src = measured.load_secondary_paths(str(p), model, ("f_ac1",), (sensor,))
-    att_meas, r = _fxlms(model, sensor, measured_path=lambda s, a, fr, fs:
+    att_meas, r = _fxlms(model, sensor, lambda s, a, fr, fs:
                          measured.secondary_path_estimate(src, s, a, fr, fs))
     assert att_model > 20 and att_meas > 20 and abs(att_meas - att_model) < 3
     out = _cli("nlms", "--algorithm", "fxlms", "--error-sensor", sensor, "--duration", "2",
@@ -311,11 +313,11 @@ def test_fxlms_with_measured_fir(tmp_path, model):
     p.write_text("tap,P4\n" + "\n".join(f"{i},{float(v):.17g}" for i, v in enumerate(h)))
     src = measured.load_secondary_paths(f"f_ac1={p}", model, ("f_ac1",), ("P4",))
     S_fir = measured.secondary_path_estimate(src, ("P4",), ("f_ac1",), [400.0], 15000.0)
-    from activemount.adaptive.core import secondary_path
+    from activemount.adaptive.secondary import secondary_path
 
     S_mod = secondary_path(model, "f_ac1", "P4", [400.0], 15000.0)
     assert abs(S_fir[0, 0, 0] / S_mod[0] - 1) < 0.01
-    att, r = _fxlms(model, "P4", measured_path=measured.MeasuredSecondaryPath(src))
+    att, r = _fxlms(model, "P4", measured.MeasuredSecondaryPath(src))
     assert att > 20
     assert np.allclose(r.secondary_path_estimate, S_fir, rtol=1e-12)
 
@@ -336,26 +338,26 @@ def test_measured_path_errors(tmp_path, model):
     lines = out.stderr.strip().splitlines()
     assert out.returncode == 2 and len(lines) == 1
     assert "--secondary-path: file" in lines[0] and "does not exist" in lines[0], lines
-    # the FxLMS parameter: a callable returning S^ (NE, NA, NC), checked
-    with pytest.raises(ActivemountError, match="measured_path: must be a callable"):
-        FxLMS(measured_path=np.ones(3))
-    with pytest.raises(ActivemountError, match=r"measured_path: returned \(2,\) values"):
-        _fxlms(model, "P1", measured_path=lambda s, a, fr, fs: np.ones(2))
-    from activemount.adaptive.core import NLMS
-    from activemount.adaptive.online import run_online_fxlms
-
-    with pytest.raises(ActivemountError, match="algorithm: online .* needs fxlms"):
-        run_online_fxlms(model, signals.sine(10.0, 400.0), NLMS())
+    # the FxLMS secondary path: a callable returning S^ (NE, NA, NC), checked
+    with pytest.raises(ActivemountError, match="secondary_path: a measured path must be a "
+                                               "callable"):
+        MeasuredPath(np.ones(3))
+    with pytest.raises(ActivemountError, match="secondary_path: must be ModelPath()"):
+        FxLMS(secondary_path=lambda s, a, fr, fs: np.ones(2))
+    with pytest.raises(ActivemountError,
+                       match=r"secondary_path: the measured path returned \(2,\) values"):
+        _fxlms(model, "P1", lambda s, a, fr, fs: np.ones(2))
+    with pytest.raises(TypeError):  # the path is a field of the filtered-x algorithms only
+        NLMS(secondary_path=OnlinePath())
     with pytest.raises(ActivemountError, match="sp_mu: the normalised step size"):
-        run_online_fxlms(model, signals.sine(10.0, 400.0), FxLMS(), sp_mu=2.0)
+        OnlinePath(sp_mu=2.0)
 
 
 def test_online_identification_reaches_20_db_at_p4(model):
     """No model of the path: FxLMS with Eriksson's online identification (band-limited
     auxiliary noise, disturbance canceller) at P4, where plain NLMS diverges."""
-    from activemount.adaptive.online import run_online_fxlms
-
-    r = run_online_fxlms(model, signals.sine(10.0, 400.0), FxLMS(), error_sensor="P4")
+    r = run_adaptive(model, signals.sine(10.0, 400.0), FxLMS(secondary_path=OnlinePath()),
+                     RunSettings(error_sensor="P4"))
     assert r.diverged_at is None
     cv = r.convergence()
     assert cv["final_attenuation_db"] > 20

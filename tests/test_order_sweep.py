@@ -10,8 +10,8 @@ import xarray as xr
 import activemount as am
 from activemount.cli import main
 from activemount.errors import ActivemountError
-from activemount.orders.control import order_optimum
 from activemount.orders.profiles import OrderExcitation, RpmProfile
+from activemount.orders.steady import order_optimum
 from activemount.sweep import (
     ComputeOptions,
     OrderSweep,

@@ -290,18 +290,17 @@ def test_runup_bad_input_one_line_exit_2(capsys, argv, match):
 @pytest.fixture(scope="module")
 def short_run():
     import activemount as am
-    from activemount.orders.control import OrderControlSettings, run_runup
+    from activemount.orders import OrderFxLMS, run_runup
 
     exc = OrderExcitation(RpmProfile.linear(2000, 4000, 2.0), (2, 4), (10, 2))
-    return run_runup(am.Model("paper-5dof"), exc, OrderControlSettings("fxlms"))
+    return run_runup(am.Model("paper-5dof"), exc, OrderFxLMS())
 
 
 def test_modules_import_without_matplotlib_or_xarray():
     import subprocess
     import sys
 
-    code = ("import sys, activemount.orders, activemount.order_control, "
-            "activemount.order_analysis; "
+    code = ("import sys, activemount.orders, activemount.adaptive, activemount.timedomain; "
             "assert 'matplotlib' not in sys.modules and 'xarray' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)
 
@@ -328,7 +327,7 @@ def test_plots_draw_on_the_given_axes_and_return_artists(short_run):
 
 
 def test_to_xarray_matches_to_dict_and_netcdf_refuses_non_finite(short_run, tmp_path):
-    from activemount.orders.analysis import write_netcdf
+    from activemount.orders.results import write_netcdf
 
     ds = short_run.to_xarray()
     doc = short_run.to_dict()

@@ -6,24 +6,27 @@ import numpy as np
 import pytest
 
 import activemount as am
-from activemount.adaptive.core import secondary_path
+from activemount.adaptive.secondary import secondary_path
 from activemount.cli import main
 from activemount.control.least_squares import least_squares_control
 from activemount.control.zeroing import zeroing_force
 from activemount.model.statespace import state_space
-from activemount.orders.control import (
-    SP_TABLE_RTOL,
-    OrderControlSettings,
-    order_fxlms_reference,
-    order_optimum,
-    path_table,
+from activemount.orders import (
+    BroadbandFxLMS,
+    NoControl,
+    OptimalControl,
+    OrderExcitation,
+    OrderFxLMS,
+    RpmProfile,
     run_runup,
 )
-from activemount.orders.profiles import OrderExcitation, RpmProfile
+from activemount.orders.kernel import order_fxlms_reference
+from activemount.orders.steady import SP_TABLE_RTOL, order_optimum, path_table
+from activemount.timedomain.settings import RunSettings
 from activemount.timedomain.simulate import discretize, simulate
 
 FS = 15000.0
-MIMO = {"error_sensor": ("P1", "P4"), "actuator": ("f_ac1", "f_ac2")}
+MIMO = RunSettings(("P1", "P4"), ("f_ac1", "f_ac2"))
 
 
 @pytest.fixture(scope="module")
@@ -59,16 +62,15 @@ def test_kernel_matches_the_numpy_reference_loop(seed):
     the different rounding of block and dense stepping inside a closed loop."""
     m = _random_model("both-active", seed)
     exc = OrderExcitation(RpmProfile.linear(1500, 4000, 0.3), (2.0, 4.0), (10.0, 3.0))
-    s = OrderControlSettings("fxlms", step_size=0.003, leakage=0.9999, offset=1e-14, **MIMO)
-    r = run_runup(m, exc, s, skip_s=0.0)
+    c = OrderFxLMS(step_size=0.003, leakage=0.9999, offset=1e-14)
+    r = run_runup(m, exc, c, MIMO, skip_s=0.0)
     assert r.divergence_cause is None
     ss = state_space(m, "linear")
     disc = discretize(ss, FS, "zoh")
     C = ss.C[[m.outputs.index("P1"), m.outputs.index("P4")]]
-    acts = [m.inputs.index(a) for a in MIMO["actuator"]]
-    e_ref, f_ref, w_ref = order_fxlms_reference(
-        disc.Phi, disc.G[0], C, 0, acts, r.excitation_force, r.theta, r.rpm / 60,
-        np.array(exc.orders), r.path_table, 0.003, 1e-14, 0.9999)
+    acts = [m.inputs.index(a) for a in MIMO.actuator]
+    e_ref, f_ref, w_ref = order_fxlms_reference(disc.Phi, disc.G[0], C, (0, acts), r.track,
+                                                r.path_table, c)
     assert np.abs(r.forces - f_ref).max() < 1e-10 * np.abs(f_ref).max()
     e = r.y_after[:, [0, 3]]
     assert np.abs(e - e_ref).max() < 1e-10 * np.abs(e_ref).max()
@@ -109,7 +111,7 @@ def test_constant_rpm_converges_to_the_zeroing_force(m5, rpm, phase_deg):
     A +-60 deg mistuned estimate still converges (at cos 60 deg = half the rate)."""
     dur = 4.0
     exc = OrderExcitation(RpmProfile.constant(rpm, dur), (2.0,), (10.0,))
-    r = run_runup(m5, exc, OrderControlSettings("fxlms", secondary_path_phase_deg=phase_deg))
+    r = run_runup(m5, exc, OrderFxLMS(secondary_path_phase_deg=phase_deg))
     assert r.divergence_cause is None
     zf = zeroing_force(m5, "P1", 2 * rpm / 60, 10.0, "f_ac1")
     z = complex(r.weights[0, 0])
@@ -135,7 +137,7 @@ def test_optimal_feedforward_is_eq32_at_constant_speed(m5):
     """`optimal` at constant speed: the per-rpm LS force (Eq. 32 for one actuator and one
     sensor) as feedforward cancels the order (only the start-up transient remains)."""
     exc = OrderExcitation(RpmProfile.constant(3000, 3.0), (2.0,), (10.0,))
-    r = run_runup(m5, exc, OrderControlSettings("optimal"))
+    r = run_runup(m5, exc, OptimalControl())
     opt = order_optimum(m5, exc, ("P1",), ("f_ac1",), [3000.0])
     zf = zeroing_force(m5, "P1", 100.0, 10.0, "f_ac1")
     assert complex(opt.forces[0, 0, 0]) == pytest.approx(zf.force, rel=1e-12)
@@ -164,7 +166,7 @@ def test_order_optimum_is_least_squares_control(mb):
 
 # --- the issue's run-ups ----------------------------------------------------------------------
 def test_runup_attenuates_order_2_at_p1(m5, runup):
-    r = run_runup(m5, runup, OrderControlSettings("fxlms"))
+    r = run_runup(m5, runup, OrderFxLMS())
     assert r.divergence_cause is None
     doc = r.to_dict()
     assert doc["orders"]["2"]["attenuation_db"] >= 20.0  # measured 25.4 dB
@@ -179,7 +181,7 @@ def test_runup_attenuates_order_2_at_p1(m5, runup):
 
 def test_runup_multichannel_both_active(mb, runup):
     """Two actuators x two sensors (P1, P4) on both-active."""
-    r = run_runup(mb, runup, OrderControlSettings("fxlms", **MIMO))
+    r = run_runup(mb, runup, OrderFxLMS(), MIMO)
     assert r.divergence_cause is None
     doc = r.to_dict()
     assert doc["orders"]["2"]["attenuation_db"] >= 20.0  # measured 24.6 dB
@@ -189,15 +191,15 @@ def test_runup_multichannel_both_active(mb, runup):
 
 def test_narrowband_beats_broadband_on_two_orders(m5):
     exc = OrderExcitation(RpmProfile.linear(1200, 6000, 8.0), (2.0, 4.0), (10.0, 2.0))
-    nb = run_runup(m5, exc, OrderControlSettings("fxlms")).to_dict()["orders"]
-    bb = run_runup(m5, exc, OrderControlSettings("broadband")).to_dict()["orders"]
+    nb = run_runup(m5, exc, "fxlms").to_dict()["orders"]
+    bb = run_runup(m5, exc, BroadbandFxLMS).to_dict()["orders"]
     # measured: narrowband 25.4 / 29.4 dB, broadband (32 taps on W) 26.0 / 1.2 dB
     assert bb["2"]["attenuation_db"] > 15.0
     assert nb["4"]["attenuation_db"] > bb["4"]["attenuation_db"] + 15.0
 
 
 def test_none_reports_zero_db(m5, runup):
-    r = run_runup(m5, runup, OrderControlSettings("none"))
+    r = run_runup(m5, runup, NoControl())
     doc = r.to_dict()
     assert doc["orders"]["2"]["attenuation_db"] == 0.0 and doc["actuator_force_max_n"] == 0.0
     assert np.array_equal(r.y_after, r.y_before)
@@ -206,7 +208,7 @@ def test_none_reports_zero_db(m5, runup):
 # --- mistuned estimates and the divergence guard ---------------------------------------------
 @pytest.mark.parametrize("phase_deg", [60.0, -60.0])
 def test_runup_with_a_60_deg_mistuned_estimate_still_converges(m5, runup, phase_deg):
-    r = run_runup(m5, runup, OrderControlSettings("fxlms", secondary_path_phase_deg=phase_deg))
+    r = run_runup(m5, runup, OrderFxLMS(secondary_path_phase_deg=phase_deg))
     assert r.divergence_cause is None
     assert r.to_dict()["orders"]["2"]["attenuation_db"] > 15.0  # measured 27.8 / 18.1 dB
 
@@ -214,9 +216,8 @@ def test_runup_with_a_60_deg_mistuned_estimate_still_converges(m5, runup, phase_
 @pytest.mark.parametrize("phase_deg,setup", [(100.0, "siso"), (-120.0, "siso"),
                                               (150.0, "mimo"), (-95.0, "mimo")])
 def test_phase_error_beyond_90_deg_is_reported_as_the_cause(m5, mb, runup, phase_deg, setup):
-    model, kw = (m5, {}) if setup == "siso" else (mb, MIMO)
-    r = run_runup(model, runup, OrderControlSettings("fxlms", secondary_path_phase_deg=phase_deg,
-                                                     **kw))
+    model, channels = (m5, None) if setup == "siso" else (mb, MIMO)
+    r = run_runup(model, runup, OrderFxLMS(secondary_path_phase_deg=phase_deg), channels)
     assert r.diverged_at is not None
     msg = r.divergence_cause
     assert msg.startswith("secondary_path_phase_deg:") and "beyond +-90 deg" in msg
@@ -228,9 +229,9 @@ def test_phase_error_beyond_90_deg_is_reported_as_the_cause(m5, mb, runup, phase
 
 def test_force_limit_and_step_size_causes(m5):
     exc = OrderExcitation(RpmProfile.constant(3000, 2.0), (2.0,), (10.0,))
-    r = run_runup(m5, exc, OrderControlSettings("fxlms", force_limit=5.0))
+    r = run_runup(m5, exc, OrderFxLMS(force_limit=5.0))
     assert r.divergence_cause.startswith("force_limit:") and "needs up to" in r.divergence_cause
-    r = run_runup(m5, exc, OrderControlSettings("fxlms", step_size=0.5))
+    r = run_runup(m5, exc, OrderFxLMS(step_size=0.5))
     assert (r.divergence_cause.startswith("step_size:")
             and "lower `step_size`" in r.divergence_cause)
 
@@ -247,7 +248,7 @@ def test_force_per_order_matches_the_weights(m5):
     """The tracked DFT of the actuator force reads back the narrowband weights of each order
     (constant speed, converged)."""
     exc = OrderExcitation(RpmProfile.constant(3600, 3.0), (2.0, 4.0), (10.0, 3.0))
-    r = run_runup(m5, exc, OrderControlSettings("fxlms"))
+    r = run_runup(m5, exc, OrderFxLMS())
     th, W = r.weight_history
     for k, o in enumerate(exc.orders):
         A = r.force_amplitudes(o)[:, 0]
@@ -260,9 +261,9 @@ def test_the_default_error_sensor_is_the_topologys_first_linear_output(m5, capsy
     """No ``error_sensor``: ``model.linear_outputs[0]`` (P1 on the paper's topologies, as
     before; the first linear position of any other), in the library and for ``runup``."""
     p3d = am.Model("powertrain-3d")
-    assert OrderControlSettings("fxlms").validated(m5).sensors == ("P1",)
+    assert RunSettings().sensors(m5) == ("P1",)
     first = p3d.linear_outputs[0]
-    assert OrderControlSettings("optimal").validated(p3d).sensors == (first,)
+    assert RunSettings().sensors(p3d) == (first,)
     import json
 
     docs = []

@@ -12,7 +12,7 @@ import pytest
 
 import activemount as am
 from activemount import plotting as plots
-from activemount.adaptive.core import run_adaptive
+from activemount.adaptive import run_adaptive
 from activemount.cli import main
 from activemount.control.least_squares import least_squares_control
 from activemount.control.zeroing import case_of_control, zeroing_force, zeroing_sweep
@@ -22,7 +22,9 @@ from activemount.studies.hong2024.adaptive import adaptive_algorithm
 from activemount.studies.hong2024.cases import run_cases
 from activemount.studies.hong2024.failure import authority_sweep, failure_analysis
 from activemount.timedomain import signals
-from activemount.timedomain.scenarios import build_signal, run_scenario
+from activemount.timedomain.scenarios import run_scenario
+from activemount.timedomain.settings import RunSettings
+from activemount.timedomain.signals import build_signal
 from activemount.timedomain.simulate import simulate
 from activemount.topologies import DEFAULT_TOPOLOGY
 
@@ -94,9 +96,9 @@ def test_case_results_to_dict_is_cases_json(capsys, argv, call):
 @pytest.mark.parametrize("control, switch_on", [("none", 0.0), ("case2", 0.5)])
 def test_scenario_to_dict_is_simulate_json(capsys, m5, control, switch_on):
     case = case_of_control(m5, control)
-    sc = run_scenario(m5, "sine", target=case and case.target, control_name=control, force=10.0,
-                      freq_hz=400.0, duration=1.05, fs=15000.0, window=(1.0, 1.05),
-                      switch_on=switch_on)
+    sc = run_scenario(m5, "sine", RunSettings(duration=1.05, fs=15000.0, window=(1.0, 1.05),
+                                              switch_on=switch_on),
+                      target=case and case.target, control_name=control)
     doc = cli_json(capsys, "simulate", "--control", control, "--duration", "1.05",
                    "--window", "1.0:1.05", "--switch-on", str(switch_on))
     assert as_json(sc.to_dict()) == doc
@@ -106,9 +108,9 @@ def test_scenario_to_dict_is_simulate_json(capsys, m5, control, switch_on):
 @pytest.mark.parametrize("signal, algorithm, band", [("sine", "nlms", (350.0, 450.0)),
                                                      ("am", "multi-fxlms", (300.0, 500.0))])
 def test_adaptive_to_dict_is_nlms_json(capsys, m5, signal, algorithm, band):
-    sig = build_signal(signal, 10.0, 400.0, 1.05, 15000.0, 0)
-    r = run_adaptive(m5, sig, adaptive_algorithm(algorithm), duration=1.05, fs=15000.0,
-                     window=(1.0, 1.05), carrier_hz=400.0, signal_name=signal)
+    run = RunSettings(duration=1.05, fs=15000.0, window=(1.0, 1.05))
+    sig = build_signal(signal, run, force=10.0, freq_hz=400.0)
+    r = run_adaptive(m5, sig, adaptive_algorithm(algorithm), run)
     doc = cli_json(capsys, "nlms", "--signal", signal, "--algorithm", algorithm, "--duration",
                    "1.05", "--window", "1.0:1.05", "--band", f"{band[0]:g}:{band[1]:g}")
     assert as_json(r.to_dict(band)) == doc
@@ -187,8 +189,8 @@ def test_modal_to_xarray(m5):
 
 
 def test_simulation_and_scenario_to_xarray(m5):
-    sc = run_scenario(m5, "sine", target="P1", control_name="case1", force=10.0,
-                      freq_hz=400.0, duration=0.06, fs=15000.0, window=(0.05, 0.06))
+    sc = run_scenario(m5, "sine", RunSettings(duration=0.06, fs=15000.0, window=(0.05, 0.06)),
+                      target="P1", control_name="case1")
     ds = sc.before.to_xarray()
     assert ds["y"].dims == ("time", "output") and ds["u"].dims == ("time", "input")
     assert ds["time"].attrs["units"] == "s" and ds["y"].attrs["units"] == "m"
@@ -216,8 +218,8 @@ def test_cases_sweep_ls_adaptive_to_xarray(m5):
     assert ls["force"].dims == ("actuator",) and list(ls["actuator"].values) == ["f_ac1",
                                                                                    "f_ac2"]
     assert ls["weight"].sel(output="P2").item() == 0.0
-    r = run_adaptive(m5, signals.sine(10.0, 400.0), adaptive_algorithm("nlms"), duration=0.2,
-                     fs=15000.0, window=(0.15, 0.2))
+    r = run_adaptive(m5, signals.sine(10.0, 400.0), adaptive_algorithm("nlms"),
+                     RunSettings(duration=0.2, fs=15000.0, window=(0.15, 0.2)))
     ad = r.to_xarray()
     assert ad["y_after"].dims == ("time", "output") and ad["error"].dims == ("time", "sensor")
     assert ad["weights"].dims == ("actuator", "component", "tap")
@@ -240,11 +242,11 @@ def results(m5):
         "fr": m5.frequency_response(freq=np.geomspace(50.0, 800.0, 30), force=10.0),
         "fr2": ba.frequency_response(freq=np.geomspace(50.0, 800.0, 30), force=10.0),
         "modal": m5.modes(),
-        "scenario": run_scenario(m5, "sine", target="P1", control_name="case1", force=10.0,
-                                 freq_hz=400.0, duration=0.06, fs=15000.0,
-                                 window=(0.05, 0.06)),
+        "scenario": run_scenario(m5, "sine",
+                                 RunSettings(duration=0.06, fs=15000.0, window=(0.05, 0.06)),
+                                 target="P1", control_name="case1"),
         "adaptive": run_adaptive(m5, signals.sine(10.0, 400.0), adaptive_algorithm("nlms"),
-                                 duration=0.3, fs=15000.0, window=(0.25, 0.3)),
+                                 RunSettings(duration=0.3, fs=15000.0, window=(0.25, 0.3))),
         "cases": run_cases(m5, 400.0, 10.0),
         "sweep": zeroing_sweep(m5, "P1", np.geomspace(100.0, 800.0, 8)),
         "ls": least_squares_control(ba, 400.0, ("P1", "P4")),

@@ -13,6 +13,7 @@ from activemount.params import default_parameters, to_si
 from activemount.studies import hong2024
 from activemount.studies.hong2024.cases import CASES
 from activemount.timedomain.scenarios import run_scenario
+from activemount.timedomain.settings import RunSettings
 
 
 def _namespace(model, **extra):
@@ -95,10 +96,10 @@ def test_scenario_zeroes_any_linear_target_with_any_actuator():
     """The time-domain scenario is general: zero P4 with the vertical actuator of
     both-active (no paper case does), and the label defaults to the target."""
     m = am.Model(hong2024.HEALTHY_TOPOLOGY)
-    sc = run_scenario(m, "sine", target="P4", actuator=hong2024.VERTICAL_ACTUATOR,
-                      duration=1.05, window=(1.0, 1.05))
+    sc = run_scenario(m, "sine", RunSettings(actuator=hong2024.VERTICAL_ACTUATOR,
+                                             duration=1.05, window=(1.0, 1.05)), target="P4")
     j = m.outputs.index("P4")
     assert sc.control_name == "zero P4" and sc.control.actuator == hong2024.VERTICAL_ACTUATOR
     assert sc.rms_after[j] < 1e-6 * sc.rms_before[j]
-    none = run_scenario(m, "sine", duration=0.2, window=(0.1, 0.2))
+    none = run_scenario(m, "sine", RunSettings(duration=0.2, window=(0.1, 0.2)))
     assert none.control_name == "none" and none.after is None

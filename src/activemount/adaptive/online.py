@@ -1,5 +1,8 @@
 """FxLMS with online secondary-path identification by auxiliary noise (Eriksson's method).
 
+What ``FxLMS(secondary_path=OnlinePath(...))`` runs (:class:`~.secondary.OnlinePath` holds
+the settings named below; :func:`activemount.adaptive.run.run_adaptive` dispatches here).
+
 No model of the secondary path is used: white auxiliary noise v is added to the actuator
 command, and an FIR S^ (``sp_length`` taps at ``fs``) is identified online from v to the
 error sensor while the control filter adapts (Eriksson & Allie 1989; Kuo & Morgan 1996,
@@ -26,36 +29,24 @@ interpolates across), and the control filter starts after ``sp_warmup`` seconds 
 identification.
 
 The plant is the exactly discretised state space of the model (zero-order hold, the dense
-Phi and G of :func:`activemount.timesim.discretize`); the model only *plays the rig* — the
-controller sees nothing but e, the references and its own noise.
+Phi and G of :func:`activemount.timedomain.simulate.discretize`); the model only *plays the
+rig* — the controller sees nothing but e, the references and its own noise.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import replace
-
 import numpy as np
 
-from .. import validation as vd
 from .._kernels import stepping
 from .._kernels.binding import njit_keyed
 from .._kernels.stepping import dense_step
 from ..errors import ActivemountError
 from ..model.statespace import state_space
+from ..timedomain.settings import measurement_noise
 from ..timedomain.simulate import discretize
-from ..validation import check_steps
-from .core import (
-    AdaptiveAlgorithm,
-    AdaptiveResult,
-    FxLMS,
-    check_run,
-    check_snr,
-    check_uncontrolled,
-    diagnostic_fields,
-    noise_rms_at,
-    reference_signals,
-)
+from .base import reference_signals
+from .diagnosis import ClosedLoop, check_uncontrolled
+from .results import AdaptiveResult, LoopRun, adaptive_result
 
 
 def _online_fxlms(Phi, G, Cy, Q, u, act, err, refs, aux, length, mu, delta, leak,
@@ -174,7 +165,24 @@ def _default_band(freqs, fs):
 
 
 def auxiliary_noise(nt: int, fs: float, rms: float, band_hz, seed: int = 0) -> np.ndarray:
-    """Seeded Gaussian noise of RMS ``rms`` band-limited to ``band_hz`` (FFT mask)."""
+    """Seeded Gaussian noise of RMS ``rms`` band-limited to ``band_hz`` (FFT mask).
+
+    Parameters
+    ----------
+    nt : int
+        Samples.
+    fs : float
+        Sampling frequency [Hz].
+    rms : float
+        RMS [N].
+    band_hz : (float, float)
+        Band [Hz], 0 <= lo < hi <= fs / 2.
+    seed : int
+
+    Returns
+    -------
+    ndarray (nt,)
+    """
     lo, hi = float(band_hz[0]), float(band_hz[1])
     if not (0 <= lo < hi <= fs / 2):
         raise ActivemountError(f"aux_band_hz: need 0 <= LO < HI <= fs/2 = {fs / 2:g} Hz, got "
@@ -187,116 +195,79 @@ def auxiliary_noise(nt: int, fs: float, rms: float, band_hz, seed: int = 0) -> n
     return np.ascontiguousarray(x * (rms / np.sqrt(np.mean(x**2))))
 
 
-def run_online_fxlms(model, signal, algorithm: FxLMS, *, error_sensor=None, actuator=None,
-                     duration: float = 4.05, fs: float = 15000.0, window=(4.0, 4.05),
-                     switch_on: float = 0.0, snr_db: float | None = None, seed: int = 0,
-                     carrier_hz: float | None = None, signal_name: str = "",
-                     aux_noise: float = 0.5, sp_length: int = 256, sp_mu: float = 0.01,
-                     aux_band_hz: tuple | None = None, disturbance_mu: float = 1e-3,
-                     sp_warmup: float = 1.0, sp_track: float = 0.0) -> AdaptiveResult:
-    """FxLMS without any model of the secondary path (online identification, Eriksson).
+def run_online(loop: ClosedLoop) -> AdaptiveResult:
+    """The run of ``loop`` (an FxLMS with an :class:`~.secondary.OnlinePath`) without any
+    model of the secondary path, the path identified online (the module docstring).
 
-    ``algorithm`` is an :class:`~activemount.adaptive.FxLMS` (or ``MultiFxLMS``) whose step
-    size, length, leakage, offset, reference components and force guard the control filter
-    uses (its secondary-path mistuning and ``measured_path`` have no role: the path is
-    identified).  The other parameters are those of :func:`activemount.adaptive.run_adaptive`,
-    plus ``aux_noise`` (RMS of the auxiliary noise added to the actuator [N]),
-    ``aux_band_hz`` (its band, default half the lowest to 1.5 times the highest reference
-    frequency), ``sp_length`` (taps of the identified FIR at ``fs``) and ``sp_mu`` (its
-    normalised step size, 0 < sp_mu < 2).  One error sensor and one actuator.
-    ``disturbance_mu`` > 0 (default 1e-3) adds the disturbance canceller (see the module
-    docstring); 0 is Eriksson's original method.  ``sp_warmup`` [s] after switch-on the
-    control filter starts (the path is identified first; default 1 s); ``sp_track`` in
-    [0, 1] scales the identification step once the control runs (0: frozen).
+    The algorithm's step size, length, leakage, offset, reference components and force guard
+    drive the control filter (its secondary-path mistuning has no role: the path is
+    identified).  One error sensor and one actuator.  The noise is band-limited because the
+    identified FIR is the least-squares fit of the path weighted by the noise spectrum: white
+    noise would spend the taps on the whole band (and a lightly damped path's long ringing
+    would bias a short FIR at the references), where FxLMS needs the path only at the
+    reference frequencies.  ``secondary_path_estimate`` of the result is the identified FIR's
+    response at the reference frequencies, (1, 1, NC).
 
-    The noise is band-limited because the identified FIR is the least-squares fit of the path
-    weighted by the noise spectrum: white noise would spend the taps on the whole band (and a
-    lightly damped path's long ringing would bias a short FIR at the references), where
-    FxLMS needs the path only at the reference frequencies.  ``secondary_path_estimate`` of
-    the result is the identified FIR's response at the reference frequencies, (1, 1, NC).
+    Parameters
+    ----------
+    loop : ClosedLoop
+
+    Returns
+    -------
+    AdaptiveResult
     """
-    if isinstance(algorithm, AdaptiveAlgorithm) and not algorithm.filtered_x:
-        raise ActivemountError(f"algorithm: online secondary-path identification needs fxlms "
-                               f"or multi-fxlms, not {algorithm.name}")
-    sensors, acts, freqs, fs, (t0, t1) = check_run(model, signal, algorithm, error_sensor,
-                                                   actuator, duration, fs, window, switch_on,
-                                                   carrier_hz)
-    if len(sensors) != 1 or len(acts) != 1:
+    model, s, a_ = loop.model, loop.settings, loop.algorithm
+    sp = a_.secondary_path
+    if len(loop.sensors) != 1 or len(loop.actuators) != 1:
         raise ActivemountError("error_sensor: online secondary-path identification takes one "
                                "error sensor and one actuator")
-    aux_noise = vd.positive(aux_noise, "aux_noise", "N")
-    sp_length = vd.integer(sp_length, "sp_length", 1, 4096)
-    disturbance_mu = vd.finite(disturbance_mu, "disturbance_mu")
-    if not 0 <= disturbance_mu < 2:
-        raise vd.fail("disturbance_mu", f"must be in [0, 2), got {disturbance_mu:g}")
-    sp_warmup = vd.finite(sp_warmup, "sp_warmup", "s")
-    if not 0 <= sp_warmup < duration - switch_on:
-        raise vd.fail("sp_warmup", f"must be in [0, duration - switch_on) = [0, "
-                                   f"{duration - switch_on:g}) s, got {sp_warmup:g}")
-    sp_track = vd.fraction(sp_track, "sp_track")
-    sp_mu = vd.finite(sp_mu, "sp_mu")
-    if not 0 < sp_mu < 2:
-        raise vd.fail("sp_mu", f"the normalised step size must be in (0, 2), got {sp_mu:g}")
-    if snr_db is not None:
-        snr_db = check_snr(snr_db)
+    sp.check_run(s.duration, s.switch_on)
     k = model.kernels
-    nt = check_steps(duration, fs)
+    nt, fs, freqs = loop.steps, s.fs, loop.freqs
     ss = state_space(model, "linear")  # Q is added by the kernel
     disc = discretize(ss, fs, "zoh")
     Phi, G = np.ascontiguousarray(disc.Phi), np.ascontiguousarray(disc.G)
     Q = np.ascontiguousarray(ss.Q)
     Cy = np.ascontiguousarray(ss.C)
-    t = np.arange(nt) / fs
     u0 = np.zeros((nt, k.NINPUT))
-    u0[:, k.INPUT_NAMES.index(model.inputs[0])] = signal(t)
-    refs = reference_signals(freqs, t)
-    err = k.OUTPUT_NAMES.index(sensors[0])
-    act = k.INPUT_NAMES.index(acts[0])
-    aux = auxiliary_noise(nt, fs, aux_noise, aux_band_hz or _default_band(freqs, fs), seed)
+    u0[:, k.INPUT_NAMES.index(model.inputs[0])] = loop.excitation_force
+    refs = reference_signals(freqs, loop.timepts)
+    err = k.OUTPUT_NAMES.index(loop.sensors[0])
+    act = k.INPUT_NAMES.index(loop.actuators[0])
+    aux = auxiliary_noise(nt, fs, sp.aux_noise, sp.aux_band_hz or _default_band(freqs, fs),
+                          s.seed)
     nc = len(freqs)
-    a_ = algorithm
+    k_on = s.switch_on_step()
+    phases = {"k_id": 0, "k_ctrl": 0, "dist_fast": 0.0}
 
-    k_id = k_ctrl = dist_fast = 0
-
-    def run(k_on, noise):
+    def run(k_on, noise) -> tuple[LoopRun, np.ndarray]:
         y = np.empty((nt, k.NOUTPUT))
         f = np.zeros(nt)
         e = np.zeros(nt)
         w = np.zeros((nc, a_.length))
-        sh = np.zeros(sp_length)
+        sh = np.zeros(sp.sp_length)
         a = aux.copy()
-        a[:min(k_id, nt)] = 0.0
+        a[:min(phases["k_id"], nt)] = 0.0
         done = online_fxlms_kernel(Phi, G, Cy, Q, u0.copy(), act, err, refs, a, a_.length,
-                                   a_.step_size, a_.offset, a_.leakage, sp_length, sp_mu,
-                                   sp_track * sp_mu, disturbance_mu, dist_fast, k_id, k_on,
-                                   k_ctrl, noise, a_.max_force, y, f, e, w, sh)
-        return y, f, e, w, sh, done
+                                   a_.step_size, a_.offset, a_.leakage, sp.sp_length,
+                                   sp.sp_mu, sp.sp_track * sp.sp_mu, sp.disturbance_mu,
+                                   phases["dist_fast"], phases["k_id"], k_on,
+                                   phases["k_ctrl"], noise, a_.max_force, y, f, e, w, sh)
+        return LoopRun(y, f[:, None], e[:, None], w[None], int(done)), sh
 
-    noise = np.zeros(nt)
-    y_b, _, e_b, _, _, _ = run(nt, noise)
-    check_uncontrolled(y_b, e_b, sensors)
-    noise_rms = None
-    if snr_db is not None:
-        nrng = np.random.default_rng(seed + 1)
-        p_sig = np.mean(y_b[:, err] ** 2)
-        noise_rms = float(noise_rms_at(p_sig, snr_db))
-        noise = nrng.standard_normal(nt) * noise_rms
-        e_b = y_b[:, err] + noise
-    k_on = int(math.ceil(switch_on * fs - 1e-9))
-    dist_fast = DIST_FAST if disturbance_mu > 0 else 0.0
-    k_id = k_on + (int(round(DIST_WARMUP_S * fs)) if disturbance_mu > 0 else 0)
-    k_ctrl = k_on + int(round(sp_warmup * fs))
-    y_a, f, e, w, sh, done = run(k_on, noise)
-    if done < nt:
-        y_a[done:] = np.nan
-    S_fir = np.exp(-2j * np.pi * np.outer(freqs, np.arange(sp_length)) / fs) @ sh
-    return AdaptiveResult(
-        topology=model.topology, signal=signal_name,
-        algorithm=replace(algorithm, frequencies_hz=freqs), sensors=sensors, actuators=acts,
-        fs=fs, timepts=t, outputs=k.OUTPUT_NAMES, y_before=y_b, y_after=y_a, error=e,
-        error_before=e_b, force=f, weights=w[None], switch_on=float(switch_on),
-        window=(t0, t1), n_done=int(done), snr_db=snr_db,
-        secondary_path_estimate=S_fir[None, None, :], errors=e[:, None], forces=f[:, None],
-        quadratic=k.OUTPUT_IS_QUADRATIC,
-        **diagnostic_fields(model, signal, sensors, acts, freqs, fs, y_b[:, [err]], t1,
-                            noise_rms, u0[:, k.INPUT_NAMES.index(model.inputs[0])]))
+    before, _ = run(nt, np.zeros(nt))
+    check_uncontrolled(before.y, before.errors, loop.sensors)
+    noise, noise_rms = measurement_noise(s, np.mean(before.y[:, err] ** 2), (nt,),
+                                         seed_offset=1)
+    e_b = before.errors if noise_rms is None else (before.y[:, err] + noise)[:, None]
+    if sp.disturbance_mu > 0:
+        phases.update(dist_fast=DIST_FAST, k_id=k_on + int(round(DIST_WARMUP_S * fs)))
+    else:
+        phases["k_id"] = k_on
+    phases["k_ctrl"] = k_on + int(round(sp.sp_warmup * fs))
+    after, sh = run(k_on, noise)
+    if after.done < nt:
+        after.y[after.done:] = np.nan
+    S_fir = np.exp(-2j * np.pi * np.outer(freqs, np.arange(sp.sp_length)) / fs) @ sh
+    return adaptive_result(loop, before, after, e_b, S_fir[None, None, :],
+                           None if noise_rms is None else float(noise_rms))

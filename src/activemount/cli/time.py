@@ -2,22 +2,21 @@
 
 from __future__ import annotations
 
-from ..adaptive.core import (
-    ALGORITHMS,
-    TIMESERIES_SUFFIXES,
-    algorithm_class,
-    run_adaptive,
-    step_size_for,
-)
-from ..adaptive.core import write_timeseries as write_adaptive_timeseries
-from ..adaptive.online import run_online_fxlms
+import warnings
+
+from ..adaptive.base import ALGORITHMS, build_algorithm
+from ..adaptive.results import TIMESERIES_SUFFIXES
+from ..adaptive.results import write_timeseries as write_adaptive_timeseries
+from ..adaptive.run import run_adaptive
+from ..adaptive.secondary import MeasuredPath, OnlinePath
 from ..control.zeroing import case_of_control
 from ..errors import ActivemountError
 from ..extensions import note
 from ..measured.secondary import MeasuredSecondaryPath
-from ..orders.analysis import write_netcdf
-from ..orders.control import OrderControlSettings, run_runup
+from ..orders.control import controller_class
 from ..orders.profiles import OrderExcitation, RpmProfile, order_label
+from ..orders.results import write_netcdf
+from ..orders.runup import run_runup
 from ..plotting.base import savefig
 from ..plotting.orders import (
     CampbellOptions,
@@ -25,9 +24,9 @@ from ..plotting.orders import (
     force_orders_plot,
     order_cuts_plot,
 )
-from ..studies.hong2024 import REFERENCE_COMPONENTS_HZ
-from ..studies.hong2024.adaptive import adaptive_algorithm
-from ..timedomain.scenarios import SIGNALS, build_signal, run_scenario, write_timeseries
+from ..timedomain.scenarios import run_scenario, write_timeseries
+from ..timedomain.settings import RunSettings
+from ..timedomain.signals import SIGNALS, build_signal
 from ..validation import number_list
 from .common import (
     add_command,
@@ -89,15 +88,14 @@ def cmd_simulate(args) -> int:
     check_output(args.out, (".csv", ".npz"), "--out")
     check_output(args.plot, (".png", ".pdf", ".svg"), "--plot")
     model = load_model(args)
-    window = parse_window(args.window)
     case = case_of_control(model, args.control)
-    target = None if case is None else case.target
-    if args.switch_on > 0 and target is None:
-        raise ActivemountError("--switch-on: needs --control caseN")
-    sc = run_scenario(model, args.signal, target=target, control_name=args.control,
-                      force=args.force, freq_hz=args.freq, duration=args.duration, fs=args.fs,
-                      window=window, hold=args.hold, seed=args.seed, switch_on=args.switch_on,
-                      actuator=args.actuator, phase=args.phase)
+    settings = RunSettings(actuator=args.actuator, duration=args.duration, fs=args.fs,
+                           window=parse_window(args.window), switch_on=args.switch_on,
+                           seed=args.seed)
+    signal = build_signal(args.signal, settings, force=args.force, freq_hz=args.freq,
+                          phase=args.phase)
+    sc = run_scenario(model, signal, settings, target=None if case is None else case.target,
+                      control_name=args.control, hold=args.hold)
     doc = finite_doc(sc.to_dict())
     title = (f"{sc.topology}: {sc.signal} excitation"
              + (f", {sc.control_name} control" if sc.control else ""))
@@ -105,6 +103,14 @@ def cmd_simulate(args) -> int:
                   (args.out, lambda p: write_timeseries(sc, p)))
     if printed_json(args, doc):
         return 0
+    _print_scenario(sc, doc)
+    print_written(("time series", args.out), ("plot", args.plot))
+    return 0
+
+
+def _print_scenario(sc, doc) -> None:
+    """The text report of ``simulate``: the run, the control, RMS per position."""
+    window = sc.window
     print(f"topology {sc.topology}: {sc.signal} excitation {sc.excitation}"
           + (f" (--phase {sc.phase})" if sc.phase else "")
           + f", {sc.before.timepts[-1]:g} s at {sc.before.fs:g} Hz ({sc.before.hold} hold, "
@@ -128,8 +134,6 @@ def cmd_simulate(args) -> int:
                 row.append(num_cell(sc.settling_time[n], ".4f"))
         rows.append(row)
     print(text_table(header, rows))
-    print_written(("time series", args.out), ("plot", args.plot))
-    return 0
 
 
 def _add_nlms(sub) -> None:
@@ -162,9 +166,9 @@ def _add_nlms(sub) -> None:
     p.add_argument("--offset", type=finite_float("--offset"), default=0.0,
                    help="regularisation delta of Eq. 39 (default 0)")
     p.add_argument("--ref-freqs", default=None, metavar="F1,F2,...",
-                   help="reference components [Hz] (default: the carrier --freq; "
-                        f"{','.join(f'{f:g}' for f in REFERENCE_COMPONENTS_HZ)} for "
-                        "multi-); required with a file excitation")
+                   help="reference components [Hz] (default: the carrier --freq; for multi-: "
+                        "the excitation's tones, the carrier and its sidebands fc-fm,fc,fc+fm "
+                        "for am/fm); required with a file excitation")
     p.add_argument("--error-sensor", default=None, metavar="POS[,POS,...]",
                    help="position(s) used as error (default: the topology's first linear "
                         "position); several: multi-channel FxLMS")
@@ -209,70 +213,22 @@ def cmd_nlms(args) -> int:
     Closed-loop adaptive control (Section 3.2) of sine (Eq. 40), AM (Eq. 41) or FM
     (Eq. 45) excitation, against the same run without control: steady-state and band RMS
     per position, and the convergence of the error sensor."""
-    import warnings
-    from dataclasses import replace
-
-
     check_output(args.plot, (".png", ".pdf", ".svg"), "--plot")
     check_output(args.spectra, (".png", ".pdf", ".svg"), "--spectra")
     check_output(args.out, TIMESERIES_SUFFIXES, "--out")
     model = load_model(args)
-    if args.signal == "noise":
-        raise ActivemountError("--signal: noise has no tonal reference for the NLMS filters; "
-                               "use sine, am, fm or a file (and --ref-freqs)")
-    from_file = args.signal not in SIGNALS
-    if from_file and not args.ref_freqs:
-        raise ActivemountError(f"--ref-freqs: the file excitation {args.signal!r} has no known "
-                               f"tone; give the reference components it contains, e.g. "
-                               f"--ref-freqs {args.freq:g}")
-    window = parse_window(args.window)
     band = parse_window(args.band.replace("-", ":") if ":" not in args.band else args.band)
     if not 0 <= band[0] < band[1]:
         raise ActivemountError(f"--band: need 0 <= LO < HI [Hz], got {args.band!r}")
-    algorithm = args.algorithm
-    if algorithm == "auto":
-        algorithm = "nlms" if args.signal == "sine" else "multi-nlms"
-    freqs = number_list(args.ref_freqs, "frequencies_hz") if args.ref_freqs else None
-    signal = build_signal(args.signal, args.force, args.freq, args.duration, args.fs, args.seed,
-                          args.phase)
-    options = {"step_size": args.mu, "length": args.length, "leakage": args.leakage,
-               "offset": args.offset, "frequencies_hz": freqs,
-               "secondary_path_gain": args.sp_gain,
-               "secondary_path_phase_deg": args.sp_phase_deg, "update": args.update,
-               "regularization": args.regularization}
-    sensors, acts = args.error_sensor, args.actuator or None
-    run = {"error_sensor": sensors, "actuator": acts, "duration": args.duration, "fs": args.fs,
-           "window": window, "switch_on": args.switch_on, "snr_db": args.snr_db,
-           "seed": args.seed, "carrier_hz": None if from_file else args.freq,
-           "signal_name": args.signal}
-    cls = algorithm_class(algorithm)
-    if args.update != "normalized" and (not cls.filtered_x or args.secondary_path == "online"):
-        raise ActivemountError(f"--update: {args.update} needs --algorithm fxlms or multi-fxlms "
-                               f"with a model or measured --secondary-path, not "
-                               f"{args.secondary_path or algorithm}")
-    if args.secondary_path and not cls.filtered_x:
-        raise ActivemountError(f"--secondary-path: needs --algorithm fxlms or multi-fxlms, "
-                               f"not {algorithm}")
-    if args.secondary_path and args.secondary_path != "online":
-
-        options["measured_path"] = MeasuredSecondaryPath.load(args.secondary_path, model,
-                                                              sensors, acts)
-    taken = cls.parameter_names()
-    alg = adaptive_algorithm(algorithm, **{k: v for k, v in options.items()
-                                                 if k in taken and v is not None})
-    if args.mu_normalized is not None:
-        alg = replace(alg, step_size=step_size_for(
-            algorithm, args.mu_normalized, model, sensors and sensors.split(","),
-            acts and acts.split(","), alg.reference_frequencies(args.freq), args.fs,
-            alg.length))
-    if args.secondary_path == "online":
-
-        r = run_online_fxlms(model, signal, alg, **run, aux_noise=args.aux_noise,
-                             sp_length=args.sp_length, sp_mu=args.sp_mu,
-                             sp_warmup=args.sp_warmup)
-    else:
-        r = run_adaptive(model, signal, alg, **run)
-    title = (f"{model.topology}: {algorithm}, {args.signal} excitation, error sensor "
+    settings = RunSettings(args.error_sensor, args.actuator or None, args.duration, args.fs,
+                           parse_window(args.window), args.switch_on, args.snr_db, args.seed)
+    signal = build_signal(args.signal, settings, force=args.force, freq_hz=args.freq,
+                          phase=args.phase)
+    alg = build_algorithm(args.algorithm, signal, model=model, settings=settings,
+                          step_size_normalized=args.mu_normalized,
+                          **_algorithm_options(args, model))
+    r = run_adaptive(model, signal, alg, settings)
+    title = (f"{model.topology}: {alg.name}, {args.signal} excitation, error sensor "
              f"{','.join(r.sensors)}")
     if r.diverged_at is not None:
         msg = r.divergence_message()
@@ -281,12 +237,10 @@ def cmd_nlms(args) -> int:
             msg += f"; wrote the convergence plot (divergence marked) to {args.plot}"
         raise ActivemountError(msg)
     doc = finite_doc(r.to_dict(band))
-    if args.secondary_path:
-        doc["settings"]["secondary_path"] = args.secondary_path
     write_outputs((args.plot, lambda p: r.plot(title=title, save=p)),
                   (args.spectra, lambda p: r.plot(
                       kind="spectra", band=(max(band[0] - 50, 0), band[1] + 50), save=p,
-                      title=f"{model.topology}: {algorithm}, {args.signal} excitation")),
+                      title=f"{model.topology}: {alg.name}, {args.signal} excitation")),
                   (args.out, lambda p: write_adaptive_timeseries(r, p)))
     code = 0
     if r.worse:  # exit 3: the controller made the error sensor worse
@@ -294,10 +248,34 @@ def cmd_nlms(args) -> int:
         code = 3
     if printed_json(args, doc):
         return code
-    cv = doc["convergence"]
-    st = doc["settings"]
-    print(f"topology {model.topology}: {algorithm} on {args.signal} excitation {r.excitation}"
-          + (f" (--phase {r.phase})" if r.phase else "")
+    _print_adaptive(args, r, doc, band)
+    return code
+
+
+def _algorithm_options(args, model) -> dict:
+    """The algorithm's parameters from the flags (None: the algorithm's default)."""
+    path = args.secondary_path
+    if path == "online":
+        path = OnlinePath(aux_noise=args.aux_noise, sp_length=args.sp_length, sp_mu=args.sp_mu,
+                          sp_warmup=args.sp_warmup)
+    elif path:
+        path = MeasuredPath(MeasuredSecondaryPath.load(path, model, args.error_sensor,
+                                                       args.actuator or None))
+    return {"step_size": args.mu, "length": args.length, "leakage": args.leakage,
+            "offset": args.offset,
+            "frequencies_hz": (number_list(args.ref_freqs, "frequencies_hz")
+                               if args.ref_freqs else None),
+            "secondary_path_gain": args.sp_gain, "secondary_path_phase_deg": args.sp_phase_deg,
+            "secondary_path": path or None, "update": args.update,
+            "regularization": args.regularization}
+
+
+def _print_adaptive(args, r, doc, band) -> None:
+    """The text report of ``nlms``: the run, the hold, RMS per position, convergence."""
+    cv, st = doc["convergence"], doc["settings"]
+    window = r.window
+    print(f"topology {r.topology}: {r.algorithm.name} on {args.signal} excitation "
+          f"{r.excitation}" + (f" (--phase {r.phase})" if r.phase else "")
           + f", error sensor {','.join(r.sensors)}, actuator {','.join(r.actuators)}, "
           f"mu {st['step_size']:g}"
           + ("" if st["step_size_normalized"] is None else
@@ -305,13 +283,11 @@ def cmd_nlms(args) -> int:
           + ", "
           f"{st['length']} taps x {len(st['reference_hz'])} component(s) "
           f"{', '.join(f'{f:g}' for f in st['reference_hz'])} Hz"
-          + (" (from --ref-freqs)" if from_file else ""))
-    if args.secondary_path:
-        print("  secondary-path estimate: " + (
-            f"identified online ({args.aux_noise:g} N auxiliary noise, {args.sp_length} taps, "
-            f"{args.sp_warmup:g} s before the control)" if args.secondary_path == "online"
-            else f"measured ({args.secondary_path})"))
-    phase_note = note(model.topology, "sine_phase")
+          + (" (from --ref-freqs)" if args.signal not in SIGNALS else ""))
+    path = getattr(r.algorithm, "secondary_path", None)
+    if path is not None and path.label:
+        print(f"  secondary-path estimate: {path.describe()}")
+    phase_note = note(r.topology, "sine_phase")
     if args.signal == "sine" and r.phase == "cosine" and phase_note:
         print(f"  {to_flags(phase_note, 'nlms')}")
     print(f"  {r.hold_note}")
@@ -326,13 +302,11 @@ def cmd_nlms(args) -> int:
     print(text_table(["position", "before", "after", "change", "band before", "band after",
                       "band change"], rows))
     t90 = cv["time_to_90pct_s"]
-    where = ",".join(r.sensors)
     att = cv["final_attenuation_db"]  # None: the run is shorter than the 50 ms envelope
     print(f"  convergence: final attenuation {'—' if att is None else f'{att:.1f} dB'} at "
-          f"{where}; 90 % reached "
+          f"{','.join(r.sensors)}; 90 % reached "
           + ("never" if t90 is None else f"{t90:.3f} s after switch-on"))
     print_written(("plot", args.plot), ("spectra", args.spectra), ("time series", args.out))
-    return code
 
 
 def _add_runup(sub) -> None:
@@ -375,7 +349,6 @@ def cmd_runup(args) -> int:
     (broadband), the per-rpm least-squares force as feedforward (optimal) or none; order
     attenuation at the error sensors (tracked DFT, after the first second) and RMS per
     position."""
-
     check_output(args.plot, (".png", ".pdf", ".svg"), "--plot")
     check_output(args.out, (".nc",), "--out")
     if (args.rpm is None) == (args.rpm_file is None):
@@ -387,42 +360,48 @@ def cmd_runup(args) -> int:
     exc = OrderExcitation(profile, number_list(args.orders, "orders"),
                           number_list(args.order_amplitudes, "amplitudes"),
                           args.force_law, args.ref_rpm, phase=args.phase)
-    settings = OrderControlSettings(args.algorithm, args.error_sensor, args.actuator or None,
-                                    args.mu, taps=args.taps,
-                                    secondary_path_gain=args.sp_gain,
-                                    secondary_path_phase_deg=args.sp_phase_deg,
-                                    force_limit=args.force_limit, update=args.update,
-                                    regularization=args.regularization)
-    r = run_runup(model, exc, settings, args.fs)
+    controller = controller_class(args.algorithm)(
+        args.mu, taps=args.taps, secondary_path_gain=args.sp_gain,
+        secondary_path_phase_deg=args.sp_phase_deg, force_limit=args.force_limit,
+        update=args.update, regularization=args.regularization)
+    settings = RunSettings(args.error_sensor, args.actuator or None, fs=args.fs)
+    r = run_runup(model, exc, controller, settings)
     if r.divergence_cause is not None:
         raise ActivemountError(r.divergence_cause)
     doc = finite_doc(r.to_dict())  # refuses a run too short for the metrics, or not finite,
     # before any file is written
-
-    def plot(path):
-        from matplotlib.figure import Figure
-
-
-        fig = Figure(figsize=(9, 14), layout="constrained")
-        ax = fig.subplots(4, 1)
-        order_cuts_plot(r, ax=ax[0])
-        before = campbell_plot(r, ax=ax[1], which="before")
-        vmax = before.info["mesh"].get_clim()[1]
-        campbell_plot(r, ax=ax[2], which="after", options=CampbellOptions(vmax=vmax))
-        force_orders_plot(r, ax=ax[3])
-        savefig(fig, path)
-
-    write_outputs((args.plot, plot), (args.out, lambda p: write_netcdf(r, p)))
+    write_outputs((args.plot, lambda p: _runup_figure(r, p)),
+                  (args.out, lambda p: write_netcdf(r, p)))
     if printed_json(args, doc):
         return 0
-    s = r.settings
-    print(f"topology {model.topology}: {profile.source}, {profile.duration:g} s at {args.fs:g} "
+    _print_runup(r, doc)
+    print_written(("plot", args.plot), ("time series", args.out))
+    return 0
+
+
+def _runup_figure(r, path) -> None:
+    """Order cuts, Campbell before and after (one colour scale) and force per order."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9, 14), layout="constrained")
+    ax = fig.subplots(4, 1)
+    order_cuts_plot(r, ax=ax[0])
+    before = campbell_plot(r, ax=ax[1], which="before")
+    vmax = before.info["mesh"].get_clim()[1]
+    campbell_plot(r, ax=ax[2], which="after", options=CampbellOptions(vmax=vmax))
+    force_orders_plot(r, ax=ax[3])
+    savefig(fig, path)
+
+
+def _print_runup(r, doc) -> None:
+    """The text report of ``runup``: the run, attenuation per order, RMS per position."""
+    exc, c = r.excitation, r.controller
+    profile = exc.profile
+    print(f"topology {r.topology}: {profile.source}, {profile.duration:g} s at {r.fs:g} "
           f"Hz; orders {', '.join(order_label(o) for o in exc.orders)} "
           f"({exc.force_law}, A {'sin' if exc.phase == 'sine' else 'cos'}(o theta)); "
-          f"{s.algorithm}, error sensor {','.join(s.sensors)}, actuator "
-          f"{','.join(s.actuators)}"
-          + (f", mu {s.step_size:g}" if s.algorithm in ("fxlms", "broadband") else "")
-          + (f", {s.update} update" if s.algorithm == "fxlms" else ""))
+          f"{c.name}, error sensor {','.join(r.sensors)}, actuator {','.join(r.actuators)}"
+          + "".join(f", {d}" for d in c.details()))
     print(f"  order attenuation at the error sensor(s) after the first {r.skip_s:g} s "
           f"(tracked DFT, {r.window_revs:g} rev)")
     for o, e in doc["orders"].items():
@@ -434,9 +413,7 @@ def cmd_runup(args) -> int:
                        change_cell(e["rms_before_um"], e["rms_after_um"])]
                       for n, e in doc["positions"].items()]))
     print(f"  largest actuator force {doc['actuator_force_max_n']:.4g} N "
-          f"(limit {s.force_limit:g} N)")
-    print_written(("plot", args.plot), ("time series", args.out))
-    return 0
+          f"(limit {c.force_limit:g} N)")
 
 
 COMMANDS = {"simulate": cmd_simulate, "nlms": cmd_nlms, "runup": cmd_runup}

@@ -3,8 +3,8 @@
 An engine's mount disturbance is a set of *orders*: components at frequencies ``o * rpm / 60``
 [Hz] (the 2nd order of an inline four, the 1.5th and 3rd of a six, ...) whose phase follows
 the crank angle.  This module describes the engine speed over time (:class:`RpmProfile`: a
-linear run-up, a constant speed, or a measured ``time,rpm`` CSV file) and the force it puts
-on the source (:class:`OrderExcitation`)::
+linear run-up, a constant speed, or a measured ``time,rpm`` CSV file), the force it puts
+on the source (:class:`OrderExcitation`) and both sampled along a run (:class:`OrderTrack`)::
 
     W(t) = sum_o A_o(rpm(t)) cos(o theta(t)),   theta(t) = 2 pi int_0^t rpm(s) / 60 ds,
 
@@ -300,9 +300,43 @@ class OrderExcitation:
                       axis=1)
 
     def describe(self) -> dict:
+        """The excitation as JSON: orders, amplitudes, law, phase and the rpm profile."""
         return {"orders": list(self.orders), "amplitudes_n": list(self.amplitudes),
                 "force_law": self.force_law, "ref_rpm": self.ref_rpm, "phase": self.phase,
                 "rpm": self.profile.describe()}
+
+    def track(self, t) -> OrderTrack:
+        """The excitation at the sample times ``t`` [s] (:class:`OrderTrack`)."""
+        t = np.asarray(t, dtype=float)
+        return OrderTrack(self, t, self.profile.rpm_at(t), self.profile.crank_angle(t), self(t),
+                          np.asarray(self.orders, dtype=float))
+
+
+@dataclass(frozen=True, eq=False)
+class OrderTrack:
+    """An order excitation along a run: what the order controllers step with.
+
+    Attributes
+    ----------
+    excitation : OrderExcitation
+    timepts : ndarray (NT,)
+        Sample times [s].
+    rpm : ndarray (NT,)
+        Engine speed [rev/min].
+    theta : ndarray (NT,)
+        Crank angle [rad].
+    force : ndarray (NT,)
+        The excitation W(t) [N].
+    orders : ndarray (NO,)
+        The engine orders.
+    """
+
+    excitation: OrderExcitation
+    timepts: np.ndarray
+    rpm: np.ndarray
+    theta: np.ndarray
+    force: np.ndarray
+    orders: np.ndarray
 
 
 def order_label(order: float) -> str:

@@ -35,9 +35,10 @@ import numpy as np
 from .. import validation
 from ..errors import ActivemountError
 from ..model.core import Model
-from ..orders.control import OrderControlSettings, least_squares_forces, order_loads
 from ..orders.profiles import MAX_RPM, OrderExcitation, RpmProfile, order_label
+from ..orders.steady import least_squares_forces, order_loads
 from ..ranges import parse_range
+from ..timedomain.settings import RunSettings
 
 #: The sweep's quantities with ``orders`` -> the internal quantity stored in the dataset.
 QUANTITIES = {"response": "order-response", "control-force": "order-control"}
@@ -153,10 +154,9 @@ def prepare(model, vary: dict, quantity: str, orders, actuator=None) -> Prepared
     doc = {"orders": list(exc.orders), "amplitudes_n": list(exc.amplitudes),
            "force_law": exc.force_law, "ref_rpm": exc.ref_rpm, "phase": exc.phase}
     if quantity == "control-force":
-        s = OrderControlSettings("optimal", orders.error_sensor,
-                                 orders.actuator if orders.actuator is not None else actuator
-                                 ).validated(model)
-        doc["error_sensor"], doc["actuator"] = list(s.sensors), list(s.actuators)
+        s = RunSettings(orders.error_sensor,
+                        orders.actuator if orders.actuator is not None else actuator)
+        doc["error_sensor"], doc["actuator"] = list(s.sensors(model)), list(s.actuators(model))
     elif orders.error_sensor is not None:
         raise ActivemountError("error_sensor: only with `quantity` control-force (the "
                                "least-squares force minimises the error sensors)")

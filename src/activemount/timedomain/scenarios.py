@@ -17,45 +17,10 @@ from ..topologies import output_labels
 from ..units import change_pct
 from ..views import per_position_db, per_position_pct, per_position_um, xarray
 from . import signals as sg
+from .settings import RunSettings
 from .simulate import SimulationResult, discretize, hold_note, simulate
 
-SIGNALS = ("sine", "am", "fm", "noise")
 SETTLE_TOL = 0.02
-
-
-def build_signal(signal_spec: str, force: float = 10.0, freq_hz: float = 400.0,
-                 duration: float = 4.05, fs: float = 15000.0, seed: int = 0,
-                 phase: str | None = None) -> sg.Signal:
-    """The excitation W(t) [N] named by ``signal_spec``: sine, am, fm, noise, or a .csv/.npy
-    file.
-
-    ``force`` is the sine and FM amplitude, the AM carrier amplitude (Eq. 41 has 5 N with
-    the 1 + cos envelope, peak 10 N) and the noise RMS; ``freq_hz`` the (carrier) frequency.
-    ``phase`` (``"sine"`` or ``"cosine"``) makes the carrier sin(wt) or cos(wt); None keeps
-    each signal's definition (sine: cos(wt), the phasor convention of ``response`` and
-    ``cases``; am: Eq. 41's sin; fm: Eq. 45's cos) -- see :func:`activemount.signals.carrier_phase`.
-    """
-    spec = signal_spec
-    if phase is not None and spec not in ("sine", "am", "fm"):
-        sg.carrier_phase(spec, phase)  # validates the name, refuses noise and files
-    if spec == "sine":
-        return sg.sine(force, freq_hz, sg.carrier_phase(spec, phase))
-    if spec == "am":
-        return sg.am(force / 2, freq_hz, phase=sg.carrier_phase(spec, phase))
-    if spec == "fm":
-        return sg.fm(force, freq_hz, phase=sg.carrier_phase(spec, phase))
-    if spec == "noise":
-        return sg.noise(force, duration, fs, seed)
-    if Path(spec).suffix in (".csv", ".npy", ".txt") or Path(spec).exists():
-        sig = sg.from_file(spec, fs, arg="signal_spec")
-        covered = (sig.values.size - 1) / sig.fs
-        if covered + 0.5 / fs < duration:
-            raise ActivemountError(f"signal_spec: {Path(spec).name} covers {covered:g} s, "
-                                   f"shorter than `duration` {duration:g} s; give a longer "
-                                   f"signal or a shorter `duration`")
-        return sig
-    raise ActivemountError(f"signal_spec: {spec!r} is not one of {', '.join(SIGNALS)} nor a "
-                           f".csv/.npy file")
 
 
 def _carrier(signal) -> tuple[float, complex] | None:
@@ -178,42 +143,63 @@ class ScenarioResult:
         return time_plot(self, ax=ax, **kw)
 
 
-def run_scenario(model, signal_spec: str = "sine", *, target: str | None = None,
-                 control_name: str | None = None, force: float = 10.0, freq_hz: float = 400.0,
-                 duration: float = 4.05, fs: float = 15000.0, window=(4.0, 4.05),
-                 hold: str = "quadratic", seed: int = 0, switch_on: float = 0.0,
-                 actuator: str | None = None, phase: str | None = None) -> ScenarioResult:
+def run_scenario(model, signal: sg.Signal | str = "sine", settings: RunSettings | None = None,
+                 *, target: str | None = None, control_name: str | None = None,
+                 hold: str = "quadratic") -> ScenarioResult:
     """Simulate the excitation alone and, with a ``target``, with the force that zeroes it.
 
-    The force is Eq. 32 (:func:`activemount.control.zeroing_force`) evaluated at the
-    excitation's (carrier) frequency and amplitude, applied as a sine from ``switch_on`` [s]
-    (0: from the start, as the paper).  ``control_name`` labels the control in the result
-    (default ``"none"`` without a target, else ``"zero <target>"``).  ``phase`` (``"sine"`` or
-    ``"cosine"``) picks the carrier of a sine, am or fm excitation (:func:`build_signal`).
+    The force is Eq. 32 (:func:`activemount.control.zeroing.zeroing_force`) evaluated at the
+    excitation's (carrier) frequency and amplitude, applied as a sine from
+    ``settings.switch_on`` [s] (0: from the start, as the paper) by ``settings.actuator``
+    (default the topology's first).
+
+    Parameters
+    ----------
+    model : Model
+    signal : Signal or str
+        The excitation W(t) [N] on the topology's first input, or the name
+        :func:`activemount.timedomain.signals.build_signal` builds it from (with its default
+        force and frequency).
+    settings : RunSettings or None
+        Duration, fs, RMS window, switch-on, seed (a noise excitation's) and the control's
+        actuator; default :class:`RunSettings` ().
+    target : str or None
+        The position the control zeroes; None: no control.
+    control_name : str or None
+        Labels the control in the result (default ``"none"`` without a target, else
+        ``"zero <target>"``).
+    hold : {"quadratic", "zoh"}
+        Input hold of the exact discretisation.
+
+    Returns
+    -------
+    ScenarioResult
     """
+    s = settings or RunSettings()
     control = control_name or ("none" if target is None else f"zero {target}")
-    fs = validation.positive(fs, "fs", "Hz")
-    duration = validation.positive(duration, "duration", "s")
-    t0, t1 = validation.window(*window, duration, tol=0.5 / fs, fs=fs)
-    validation.start_time(switch_on, duration)
-    signal = build_signal(signal_spec, force, freq_hz, duration, fs, seed, phase)
-    validation.sampling_rate(fs, getattr(signal, "max_freq_hz", None))
+    if s.switch_on > 0 and target is None:
+        raise validation.fail("switch_on", "switches on the control, so it needs `target`")
+    if isinstance(signal, str):
+        signal = sg.build_signal(signal, s)
+    validation.sampling_rate(s.fs, getattr(signal, "max_freq_hz", None))
     carrier = _carrier(signal)
     meta = {"excitation": signal.formula, "phase": sg.phase_name(signal),
             "carrier_hz": None if carrier is None else carrier[0]}
     exc = model.inputs[0]
-    disc = discretize(state_space(model, "linear"), fs, hold)
-    before = simulate(model, {exc: signal}, duration, fs, hold, disc=disc)
+    t0, t1 = s.window
+    disc = discretize(state_space(model, "linear"), s.fs, hold)
+    before = simulate(model, {exc: signal}, s.duration, s.fs, hold, disc=disc)
     rms_b = before.rms(t0, t1)
     if target is None:
-        return ScenarioResult(model.topology, signal_spec, control, None, (t0, t1), before, None,
-                              rms_b, None, **meta)
+        return ScenarioResult(model.topology, signal.name, control, None, (t0, t1), before,
+                              None, rms_b, None, **meta)
     if carrier is None:
         raise ActivemountError(f"target: {control} needs a harmonic excitation (sine, am, "
-                               f"fm) to compute Eq. 32; got {signal_spec}")
+                               f"fm) to compute Eq. 32; got {signal.name}")
     f_c, amp = carrier
-    ctl = zeroing_force(model, target, f_c, amp, actuator)  # Eq. 32 with complex W
+    ctl = zeroing_force(model, target, f_c, amp, s.actuator)  # Eq. 32 with complex W
     csig = sg.sine(abs(ctl.force), f_c, float(np.angle(ctl.force)))
+    switch_on = s.switch_on
     if switch_on > 0:
         base = csig
 
@@ -222,12 +208,13 @@ def run_scenario(model, signal_spec: str = "sine", *, target: str | None = None,
             return np.where(t >= t_on, base(t), 0.0)
 
         csig.max_freq_hz = base.max_freq_hz
-    after = simulate(model, {exc: signal, ctl.actuator: csig}, duration, fs, hold, disc=disc)
+    after = simulate(model, {exc: signal, ctl.actuator: csig}, s.duration, s.fs, hold,
+                     disc=disc)
     rms_a = after.rms(t0, t1)
     settle = None
     if switch_on > 0 and isinstance(signal, sg.Sine):
         settle = settling_times(model, after, signal, ctl, switch_on)
-    return ScenarioResult(model.topology, signal_spec, control, ctl, (t0, t1), before, after,
+    return ScenarioResult(model.topology, signal.name, control, ctl, (t0, t1), before, after,
                           rms_b, rms_a, switch_on, settle, **meta)
 
 

@@ -5,19 +5,27 @@ The tonal signals carry the phase of their carrier: :func:`sine` is ``a cos(wt +
 ``phase = -pi/2``, a sine), :func:`am` Eq. 41's ``sin`` carrier and :func:`fm` Eq. 45's
 ``cos`` carrier, each shifted by ``phase`` [rad].  :data:`PHASES` names the two choices of
 ``activemount simulate|nlms --phase``; :func:`carrier_phase` gives each signal's offset.
+A tonal signal knows its tones (:attr:`Sine.tones_hz`, :attr:`AM.tones_hz`: the carrier and
+its first sidebands), which adaptive controllers take as their reference components.
+:func:`build_signal` makes the excitation a run names (``sine``, ``am``, ``fm``, ``noise`` or
+a file).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from ..errors import ActivemountError
 from ..validation import check_steps, choice, fail, is_number, positive
+from .settings import RunSettings
 
 #: Carrier phases by name: sin(wt) or cos(wt).
 PHASES = ("sine", "cosine")
+#: The named excitations of :func:`build_signal` (else a .csv/.npy file).
+SIGNALS = ("sine", "am", "fm", "noise")
 
 
 def carrier_phase(signal: str, phase: str | None) -> float:
@@ -57,7 +65,8 @@ class Signal:
     Attributes
     ----------
     name : str
-        ``sine``, ``am``, ``fm``, ``noise`` or ``file``.
+        ``sine``, ``am``, ``fm``, ``noise``, or ``file`` (:func:`build_signal`: the file's
+        path).
     max_freq_hz : float
         Highest frequency with significant content [Hz] (for the sampling check).
     """
@@ -67,6 +76,11 @@ class Signal:
 
     def __call__(self, t: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
+
+    @property
+    def tones_hz(self) -> tuple | None:
+        """The frequencies of its tones [Hz] (None: no known tone, as noise and files)."""
+        return None
 
 
 @dataclass(frozen=True)
@@ -93,6 +107,16 @@ class Sine(Signal):
     def formula(self) -> str:
         return f"{self.amplitude:g} {_carrier(self.freq_hz, self.phase, 'cos')} N"
 
+    @property
+    def carrier_hz(self) -> float:
+        """The tone's frequency [Hz]."""
+        return self.freq_hz
+
+    @property
+    def tones_hz(self) -> tuple:
+        """``(freq_hz,)``."""
+        return (self.freq_hz,)
+
 
 @dataclass(frozen=True)
 class _Modulated(Signal):
@@ -106,6 +130,13 @@ class _Modulated(Signal):
         """``2 pi fc t`` and ``2 pi fm t`` at the times ``t``."""
         t = np.asarray(t)
         return 2 * np.pi * self.carrier_hz * t, 2 * np.pi * self.mod_hz * t
+
+    @property
+    def tones_hz(self) -> tuple:
+        """The carrier and its first sidebands, ``(fc - fm, fc, fc + fm)`` [Hz] (those > 0):
+        all of Eq. 41's AM, the strongest lines of Eq. 45's FM."""
+        fc, fm = self.carrier_hz, self.mod_hz
+        return tuple(f for f in (fc - fm, fc, fc + fm) if f > 0)
 
 
 @dataclass(frozen=True)
@@ -207,6 +238,57 @@ def noise(rms=10.0, duration=4.05, fs=15000.0, seed=0, band_hz=None) -> Sampled:
         top = min(band_hz, top)
     x *= rms / np.sqrt(np.mean(x**2))
     return Sampled("noise", float(top), np.ascontiguousarray(x), float(fs))
+
+
+def build_signal(signal_spec: str, settings: RunSettings | None = None, *,
+                 force: float = 10.0, freq_hz: float = 400.0,
+                 phase: str | None = None) -> Signal:
+    """The excitation W(t) [N] named by ``signal_spec``: sine, am, fm, noise, or a .csv/.npy
+    file (its :attr:`Signal.name` is then the path).
+
+    Parameters
+    ----------
+    signal_spec : str
+        ``sine`` (Eq. 40), ``am`` (Eq. 41), ``fm`` (Eq. 45), ``noise`` or a file path.
+    settings : RunSettings or None
+        The run's duration (a file must cover it; the noise's length), fs and seed (the
+        noise's).
+    force : float
+        The sine and FM amplitude, the AM carrier amplitude (Eq. 41 has 5 N with the
+        1 + cos envelope, peak 10 N) and the noise RMS [N].
+    freq_hz : float
+        The (carrier) frequency [Hz].
+    phase : {"sine", "cosine"} or None
+        The carrier sin(wt) or cos(wt); None keeps each signal's definition (sine: cos(wt),
+        the phasor convention of ``response`` and ``cases``; am: Eq. 41's sin; fm: Eq. 45's
+        cos) -- see :func:`carrier_phase`.
+
+    Returns
+    -------
+    Signal
+    """
+    s = settings or RunSettings()
+    spec = signal_spec
+    if phase is not None and spec not in ("sine", "am", "fm"):
+        carrier_phase(spec, phase)  # validates the name, refuses noise and files
+    if spec == "sine":
+        return sine(force, freq_hz, carrier_phase(spec, phase))
+    if spec == "am":
+        return am(force / 2, freq_hz, phase=carrier_phase(spec, phase))
+    if spec == "fm":
+        return fm(force, freq_hz, phase=carrier_phase(spec, phase))
+    if spec == "noise":
+        return noise(force, s.duration, s.fs, s.seed)
+    if Path(spec).suffix in (".csv", ".npy", ".txt") or Path(spec).exists():
+        sig = from_file(spec, s.fs, arg="signal_spec")
+        covered = (sig.values.size - 1) / sig.fs
+        if covered + 0.5 / s.fs < s.duration:
+            raise ActivemountError(f"signal_spec: {Path(spec).name} covers {covered:g} s, "
+                                   f"shorter than `duration` {s.duration:g} s; give a longer "
+                                   f"signal or a shorter `duration`")
+        return replace(sig, name=str(spec))
+    raise ActivemountError(f"signal_spec: {spec!r} is not one of {', '.join(SIGNALS)} nor a "
+                           f".csv/.npy file")
 
 
 def from_file(path, fs=15000.0, *, arg: str = "path") -> Sampled:

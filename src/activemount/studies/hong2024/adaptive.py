@@ -1,16 +1,28 @@
-"""The paper's adaptive runs (Section 3.2): its algorithms with its reference components."""
+"""The paper's adaptive runs (Section 3.2): its algorithms by name.
+
+The reference components come from the excitation (the library's
+:meth:`~activemount.adaptive.base.AdaptiveAlgorithm.reference_frequencies`): the paper's
+AM and FM signals at 400 Hz have the tones 380, 400 and 420 Hz
+(:data:`~activemount.studies.hong2024.REFERENCE_COMPONENTS_HZ`) that Eq. 42-44 use.
+"""
 
 from __future__ import annotations
 
-from ...adaptive.core import algorithm_class
-from . import REFERENCE_COMPONENTS_HZ
+from ...adaptive.base import AdaptiveAlgorithm, algorithm_class
 
 
-def adaptive_algorithm(name: str, **params):
-    """An adaptive algorithm by name (``activemount.adaptive.ALGORITHMS``) with the paper's
-    reference components (:data:`REFERENCE_COMPONENTS_HZ`) for a multi-component one unless
-    ``frequencies_hz`` is given."""
-    cls = algorithm_class(name)
-    if cls.needs_frequencies and params.get("frequencies_hz") is None:
-        params["frequencies_hz"] = REFERENCE_COMPONENTS_HZ
-    return cls(**params)
+def adaptive_algorithm(name: str, **params) -> AdaptiveAlgorithm:
+    """An adaptive algorithm by name (``activemount.adaptive.ALGORITHMS``) with ``params``.
+
+    Parameters
+    ----------
+    name : str
+        ``lms``, ``nlms``, ``multi-nlms``, ``fxlms`` or ``multi-fxlms``.
+    **params
+        Its parameters.
+
+    Returns
+    -------
+    AdaptiveAlgorithm
+    """
+    return algorithm_class(name)(**params)

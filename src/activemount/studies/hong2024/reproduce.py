@@ -11,12 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ...adaptive.core import run_adaptive
+from ...adaptive.run import run_adaptive
 from ...atomic import write_text
 from ...control.zeroing import FORCE_KEYS
 from ...model.core import Model
 from ...timedomain import signals as sg
 from ...timedomain.scenarios import run_scenario
+from ...timedomain.settings import RunSettings
 from ...timedomain.simulate import simulate
 from ...units import change_pct
 from ...views import json_float
@@ -28,6 +29,8 @@ from .failure import DEFAULT_POSITIONS, failure_analysis
 FREQ_HZ, FORCE_N = 400.0, 10.0
 WINDOW = (4.0, 4.05)
 DURATION = 4.05
+#: The time-domain runs of Sections 3.1-3.2: 4.05 s at 15 kHz, RMS over 4.0-4.05 s.
+RUN = RunSettings(duration=DURATION, window=WINDOW)
 
 
 def _pct(before, after):
@@ -72,8 +75,8 @@ def run(out_dir, topology: str = TIME_DOMAIN_TOPOLOGY, plots: bool = True, echo=
     for case in sorted(CASES):
         echo(f"  Case {case}/4 (Table {ref[f'case{case}']['table']}): zero {CASES[case]}, "
              f"{CASE_LABELS[case]}")
-        sc = run_scenario(model, "sine", target=CASES[case], control_name=f"case{case}",
-                          force=FORCE_N, freq_hz=FREQ_HZ, duration=DURATION, window=WINDOW)
+        sc = run_scenario(model, sg.sine(FORCE_N, FREQ_HZ), RUN, target=CASES[case],
+                          control_name=f"case{case}")
         before_sc = before_sc or sc
         r = fd[case]
         c = sc.control
@@ -162,8 +165,7 @@ def _section_3_2(model, ref, names, out_dir, plots, echo) -> list:
     out = []
     for name, algorithm in NLMS_SIGNALS:
         echo(f"  Section 3.2: {algorithm} on {name} excitation, error sensor P1")
-        r = run_adaptive(model, sigs[name], adaptive_algorithm(algorithm), duration=DURATION,
-                         window=WINDOW, signal_name=name)
+        r = run_adaptive(model, sigs[name], adaptive_algorithm(algorithm), RUN)
         d = r.to_dict((350.0, 450.0))
         paper = ref["nlms"][name]
         entry = {"signal": name, "table": paper["table"], "algorithm": algorithm,

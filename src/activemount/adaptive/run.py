@@ -1,0 +1,97 @@
+"""One closed-loop adaptive run against the same excitation without control.
+
+The control loop, per sample k at ``fs`` (zero-order hold: the controller drives a DAC):
+the error sensor (a named position, default the topology's first linear one — in the
+paper's topologies the source next to the vertical mount) is measured with optional noise;
+one adaptive FIR per reference component (sin 2 pi f_c t, Eq. 42-44) is updated; their
+outputs are summed into the actuator force.  The algorithm (:mod:`activemount.adaptive.base`)
+gives the kernel its arguments; a filtered-x algorithm whose secondary path is identified
+online runs its own kernel (:mod:`activemount.adaptive.online`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ActivemountError
+from ..model.statespace import state_space
+from ..timedomain.settings import RunSettings, measurement_noise
+from ..timedomain.signals import Signal, build_signal
+from ..timedomain.simulate import discretize
+from .base import AdaptiveAlgorithm
+from .diagnosis import ClosedLoop, check_run, check_uncontrolled
+from .online import run_online
+from .results import AdaptiveResult, LoopRun, adaptive_result
+
+
+def run_adaptive(model, signal: Signal | str, algorithm: AdaptiveAlgorithm,
+                 settings: RunSettings | None = None) -> AdaptiveResult:
+    """Simulate the excitation ``signal`` without and with adaptive control.
+
+    Parameters
+    ----------
+    model : Model
+    signal : callable or str
+        Excitation W(t) [N] (see :mod:`activemount.timedomain.signals`) on the topology's
+        first input, or the name :func:`~activemount.timedomain.signals.build_signal`
+        builds it from.  Noise is refused: it has no tonal reference.
+    algorithm : AdaptiveAlgorithm
+        E.g. ``NLMS()``, ``FxLMS(step_size=1e-3)``, ``MultiNLMS()`` (one filter per tone of
+        the excitation), ``FxLMS(secondary_path=OnlinePath())``.
+    settings : RunSettings or None
+        Error sensor(s) (several and/or several actuators need a filtered-x algorithm),
+        actuator(s), duration, fs, RMS window, switch-on, measurement noise (``snr_db``,
+        seeded by ``seed``); default :class:`~activemount.timedomain.settings.RunSettings` ().
+
+    Returns
+    -------
+    AdaptiveResult
+        Its ``diverged_at`` says whether the divergence guard stopped the controlled run.
+    """
+    s = settings or RunSettings()
+    if isinstance(signal, str):
+        signal = build_signal(signal, s)
+    loop = check_run(model, signal, algorithm, s)
+    if getattr(loop.algorithm, "identifies_online", False):
+        return run_online(loop)
+    return _run_model_based(loop)
+
+
+def _run_model_based(loop: ClosedLoop) -> AdaptiveResult:
+    """The fused kernel ``adaptive_blocks_zoh`` of the topology, without and with control."""
+    model, s, alg = loop.model, loop.settings, loop.algorithm
+    k = model.kernels
+    nt, t = loop.steps, loop.timepts
+    disc = discretize(state_space(model, "linear"), s.fs, "zoh")
+    if disc.blocks is None:
+        raise ActivemountError(f"{model.topology}: the discretised plant is ill-conditioned "
+                               f"for modal stepping")
+    Ab, Gb, Vb, _ = disc.blocks
+    u0 = np.zeros((nt, k.NINPUT))
+    u0[:, k.INPUT_NAMES.index(model.inputs[0])] = loop.excitation_force
+    ka = alg.kernel_arguments(model, loop.sensors, loop.actuators, loop.freqs, t, s.fs)
+    ne, na = len(loop.sensors), len(loop.actuators)
+    errs = np.array([k.OUTPUT_NAMES.index(x) for x in loop.sensors], dtype=np.int64)
+    act_idx = np.array([k.INPUT_NAMES.index(x) for x in loop.actuators], dtype=np.int64)
+    c = model.coefficients
+
+    def run(k_on, noise) -> LoopRun:
+        y = np.empty((nt, k.NOUTPUT))
+        f = np.zeros((nt, na))
+        e = np.zeros((nt, ne))
+        w = np.zeros((na, ka.refs.shape[1], ka.length))
+        st = np.empty(2 * k.NDOF)
+        done = k.adaptive_blocks_zoh(Ab, Gb, Vb, c, u0.copy(), act_idx, errs, ka.refs, ka.xf,
+                                     ka.length, ka.step_size, ka.offset, ka.leakage,
+                                     ka.normalized, k_on, noise, ka.max_force, y, f, e, w,
+                                     np.zeros(2 * k.NDOF), st)
+        return LoopRun(y, f, e, w, int(done))
+
+    before = run(nt, np.zeros((nt, ne)))
+    check_uncontrolled(before.y, before.errors, loop.sensors)
+    noise, noise_rms = measurement_noise(s, np.mean(before.y[:, errs] ** 2, axis=0), (nt, ne))
+    e_b = before.errors if noise_rms is None else before.y[:, errs] + noise
+    after = run(s.switch_on_step(), noise)
+    if after.done < nt:
+        after.y[after.done:] = np.nan  # never reported: every metric refuses a diverged run
+    return adaptive_result(loop, before, after, e_b, ka.secondary_path_estimate, noise_rms)

@@ -1,0 +1,311 @@
+"""The result of a run-up: :class:`RunupResult` (order cuts, attenuation per order, the
+per-rpm optimum, JSON, xarray) and :func:`write_netcdf`."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import validation
+from ..atomic import atomic_path
+from ..errors import ActivemountError
+from ..plotting.orders import order_cuts_plot
+from .analysis import campbell, default_window_revs, tracked_dft
+from .control import OrderController
+from .profiles import OrderTrack, order_label
+from .steady import order_optimum
+
+#: Order cuts kept in :meth:`RunupResult.to_xarray` (decimated evenly over the valid samples).
+MAX_CUT_POINTS = 2000
+#: Attenuation is capped here [dB] (perfect cancellation is round-off).
+MAX_ATTENUATION_DB = 300.0
+
+
+@dataclass
+class RunupResult:
+    """An order excitation simulated without and with control
+    (:func:`activemount.orders.runup.run_runup`).
+
+    Attributes
+    ----------
+    topology : str
+    controller : OrderController
+        The controller run (its ``name`` is :attr:`algorithm`).
+    excitation : OrderExcitation
+    sensors, actuators : tuple of str
+        Error sensors and driven actuators.
+    fs : float [Hz]
+    timepts, rpm, theta : ndarray (NT,)
+        Sample times [s], engine speed [rev/min], crank angle [rad].
+    outputs : tuple of str
+        Every named position.
+    excitation_force : ndarray (NT,) [N]
+    y_before, y_after : ndarray (NT, NOUT) [m]
+    forces : ndarray (NT, NA) [N]
+        Actuator forces of the controlled run.
+    n_done : int
+        Steps completed (NT unless the divergence guard stopped the run).
+    divergence_cause : str or None
+        The measured cause, as a one-line message naming the flag to change.
+    skip_s : float
+        Start-up excluded from the metrics [s].
+    weights : ndarray (NA, NO) complex or None
+        Final narrowband weights z = wc - i ws [N] (force phasor of each order).
+    weight_history : (times (NH,), ndarray (NH, NA, NO) complex) or None
+    """
+
+    topology: str
+    controller: OrderController
+    excitation: object
+    sensors: tuple
+    actuators: tuple
+    fs: float
+    timepts: np.ndarray
+    rpm: np.ndarray
+    theta: np.ndarray
+    outputs: tuple
+    excitation_force: np.ndarray
+    y_before: np.ndarray
+    y_after: np.ndarray
+    forces: np.ndarray
+    n_done: int
+    divergence_cause: str | None
+    skip_s: float = 1.0
+    weights: np.ndarray | None = None
+    weight_history: tuple | None = None
+    model: object = field(default=None, repr=False)
+    path_table: object = field(default=None, repr=False)
+    switch_on: float = 0.0
+    window_revs: float | None = None
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self):
+        if self.window_revs is None:
+            self.window_revs = default_window_revs(self.orders)
+
+    # --- basic properties ---------------------------------------------------------------
+    @property
+    def orders(self) -> tuple:
+        return self.excitation.orders
+
+    @property
+    def algorithm(self) -> str:
+        """The controller's name (``fxlms``, ``broadband``, ``none``, ``optimal``)."""
+        return self.controller.name
+
+    @property
+    def force_limit(self) -> float:
+        """The divergence guard [N]."""
+        return self.controller.force_limit
+
+    @property
+    def track(self) -> OrderTrack:
+        """The excitation along the run (what the controllers stepped with)."""
+        return OrderTrack(self.excitation, self.timepts, self.rpm, self.theta,
+                          self.excitation_force, np.asarray(self.orders, dtype=float))
+
+    def settings_dict(self) -> dict:
+        """The controller's settings with the error sensors and actuators (JSON)."""
+        return {"algorithm": self.algorithm, "error_sensor": list(self.sensors),
+                "actuator": list(self.actuators), **self.controller.parameters()}
+
+    @property
+    def diverged_at(self) -> float | None:
+        """Time [s] at which the guard stopped the controlled run, else None."""
+        return None if self.n_done == self.timepts.size else float(self.timepts[self.n_done])
+
+    def _check(self):
+        if self.divergence_cause is not None:
+            raise ActivemountError(self.divergence_cause)
+
+    def _position(self, name) -> int:
+        return validation.position(self.model, name)
+
+    # --- order analysis -----------------------------------------------------------------
+    def order_amplitudes(self, which: str = "after", order: float | None = None):
+        """Tracked-DFT complex amplitude [m] of every position, (NT, NOUT) (NaN where the
+        window does not fit), for ``order`` (default the first)."""
+        order = self.orders[0] if order is None else float(order)
+        key = ("y", which, order)
+        if key not in self._cache:
+            if which not in ("before", "after"):
+                raise ActivemountError(f"which: must be before or after, got {which!r}")
+            if which == "after":
+                self._check()
+            y = self.y_before if which == "before" else self.y_after
+            self._cache[key] = tracked_dft(y, self.theta, order, self.window_revs)
+        return self._cache[key]
+
+    def force_amplitudes(self, order: float | None = None):
+        """Tracked-DFT complex amplitude [N] of each actuator's force, (NT, NA)."""
+        order = self.orders[0] if order is None else float(order)
+        key = ("f", order)
+        if key not in self._cache:
+            self._check()
+            self._cache[key] = tracked_dft(self.forces, self.theta, order, self.window_revs)
+        return self._cache[key]
+
+    def metric_mask(self) -> np.ndarray:
+        """Samples of the order metrics: after ``skip_s`` and with the whole window inside."""
+        A = self.order_amplitudes("before")
+        return (self.timepts >= self.skip_s - 1e-12) & np.isfinite(A[:, 0])
+
+    def order_rms(self, order: float, which: str = "after", positions=None) -> float:
+        """RMS [m] of one order over the metric samples, pooled over ``positions`` (default
+        the error sensors): sqrt(mean |A|^2 / 2)."""
+        cols = [self._position(p) for p in (positions or self.sensors)]
+        m = self.metric_mask()
+        A = self.order_amplitudes(which, order)[m][:, cols]
+        if A.size == 0:
+            raise ActivemountError("duration: no order-analysis window fits after the first "
+                                   f"{self.skip_s:g} s; make the run longer")
+        return float(np.sqrt(np.mean(np.abs(A) ** 2) / 2))
+
+    def attenuation_db(self, order: float, positions=None) -> float:
+        """20 log10(order RMS before / after) [dB] at the error sensors (capped at 300)."""
+        b = self.order_rms(order, "before", positions)
+        a = self.order_rms(order, "after", positions)
+        if a == b:
+            return 0.0
+        return min(MAX_ATTENUATION_DB, 20 * math.log10(b / max(a, 1e-300)))
+
+    def optimum(self, rpm=None):
+        """:func:`activemount.orders.steady.order_optimum` at ``rpm`` (default: the decimated
+        order-cut samples) for the error sensors and actuators of this run."""
+        if rpm is None:
+            key = ("opt",)
+            if key not in self._cache:
+                self._cache[key] = order_optimum(self.model, self.excitation, self.sensors,
+                                                 self.actuators, self.rpm[self.cut_index()])
+            return self._cache[key]
+        return order_optimum(self.model, self.excitation, self.sensors, self.actuators, rpm)
+
+    def cut_index(self) -> np.ndarray:
+        """Sample indices of the order cuts kept for plots and :meth:`to_xarray`: every valid
+        sample (window inside the record) from t = 0, decimated to <= MAX_CUT_POINTS."""
+        valid = np.nonzero(np.isfinite(self.order_amplitudes("before")[:, 0]))[0]
+        if valid.size > MAX_CUT_POINTS:
+            valid = valid[np.linspace(0, valid.size - 1, MAX_CUT_POINTS).round().astype(int)]
+        return valid
+
+    # --- summaries ----------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """The JSON of ``activemount runup --json``.
+
+        ``orders[o]``: ``attenuation_db`` (order RMS at the error sensors before over after,
+        in dB, after ``skip_s``), ``max_residual_um`` (the largest order amplitude at any error
+        sensor after control, after ``skip_s``) and ``rpm_at_max``; ``positions[P]``: the RMS of
+        every position over t >= ``skip_s`` before and after; ``actuator_force_max_n``: the
+        largest |force| of any actuator over the whole run.
+        """
+        self._check()
+        m = self.metric_mask()
+        cols = [self._position(p) for p in self.sensors]
+        orders = {}
+        for o in self.orders:
+            A = np.abs(self.order_amplitudes("after", o)[:, cols])
+            A = np.where(m[:, None], A, -np.inf)
+            k, _ = np.unravel_index(int(np.argmax(A)), A.shape)
+            orders[order_label(o)] = {"attenuation_db": self.attenuation_db(o),
+                                      "max_residual_um": float(A.max()) * 1e6,
+                                      "rpm_at_max": float(self.rpm[k])}
+        sl = self.timepts >= self.skip_s - 1e-12
+        rb = np.sqrt(np.mean(self.y_before[sl] ** 2, axis=0))
+        ra = np.sqrt(np.mean(self.y_after[sl] ** 2, axis=0))
+        positions = {p: {"rms_before_um": float(rb[j]) * 1e6, "rms_after_um": float(ra[j]) * 1e6}
+                     for j, p in enumerate(self.outputs)}
+        fmax = float(np.abs(self.forces).max()) if self.forces.size else 0.0
+        return {"topology": self.topology, "orders": orders, "positions": positions,
+                "actuator_force_max_n": fmax}
+
+    def to_xarray(self):
+        """Time series, order cuts and the per-rpm optimum as an :class:`xarray.Dataset`."""
+        import xarray as xr
+
+        self._check()
+        idx = self.cut_index()
+        opt = self.optimum()
+        ol = [order_label(o) for o in self.orders]
+        cut_b = np.stack([np.abs(self.order_amplitudes("before", o)[idx]) for o in self.orders])
+        cut_a = np.stack([np.abs(self.order_amplitudes("after", o)[idx]) for o in self.orders])
+        cut_f = np.stack([np.abs(self.force_amplitudes(o)[idx]) for o in self.orders])
+        ds = xr.Dataset(
+            {"rpm": (("time",), self.rpm, {"units": "rev/min"}),
+             "crank_angle": (("time",), self.theta, {"units": "rad"}),
+             "excitation": (("time",), self.excitation_force, {"units": "N"}),
+             "y_before": (("time", "position"), self.y_before, {"units": "m"}),
+             "y_after": (("time", "position"), self.y_after, {"units": "m"}),
+             "force": (("time", "actuator"), self.forces, {"units": "N"}),
+             "cut_time": (("cut",), self.timepts[idx], {"units": "s"}),
+             "cut_rpm": (("cut",), self.rpm[idx], {"units": "rev/min"}),
+             "order_amplitude_before": (("order", "cut", "position"), cut_b,
+                                        {"units": "m", "method": "tracked DFT"}),
+             "order_amplitude_after": (("order", "cut", "position"), cut_a,
+                                       {"units": "m", "method": "tracked DFT"}),
+             "order_force": (("order", "cut", "actuator"), cut_f, {"units": "N"}),
+             "optimal_force": (("order", "cut", "actuator"),
+                               np.abs(opt.forces).transpose(1, 0, 2), {"units": "N"}),
+             "optimal_residual": (("order", "cut", "sensor"),
+                                  np.abs(opt.residual).transpose(1, 0, 2), {"units": "m"}),
+             "uncontrolled_steady": (("order", "cut", "sensor"),
+                                     np.abs(opt.uncontrolled).transpose(1, 0, 2),
+                                     {"units": "m"})},
+            coords={"time": ("time", self.timepts, {"units": "s"}),
+                    "position": list(self.outputs), "actuator": list(self.actuators),
+                    "sensor": list(self.sensors), "order": ol},
+            attrs={"topology": self.topology, "algorithm": self.algorithm, "fs_hz": self.fs,
+                   "skip_s": self.skip_s, "window_revs": self.window_revs,
+                   "force_limit_n": self.force_limit,
+                   "settings": json.dumps(self.settings_dict()),
+                   "excitation": json.dumps(self.excitation.describe()),
+                   "summary": json.dumps(self.to_dict())})
+        return ds
+
+    def campbell(self, position: str | None = None, which: str = "before",
+                 nperseg: int | None = None) -> dict:
+        """:func:`~activemount.orders.analysis.campbell` (STFT in dB re 1 um) of one position
+        of the run.
+
+        Parameters
+        ----------
+        position : str, optional
+            Default: the first error sensor.
+        which : {"before", "after"}
+            The run without or with control.
+        nperseg : int, optional
+            STFT segment length [samples].
+
+        Returns
+        -------
+        dict
+            ``t``, ``f``, ``rpm``, ``db`` as :func:`~activemount.orders.analysis.campbell`
+            returns them.
+        """
+        j = self._position(position or self.sensors[0])
+        if which == "after":
+            self._check()
+        y = (self.y_before if which == "before" else self.y_after)[:, j]
+        return campbell(y, self.fs, self.rpm, nperseg)
+
+    def plot(self, ax=None, position: str | None = None, **kw):
+        """Order cuts before/after at ``position`` (default the first error sensor) with the
+        per-rpm optimum (:func:`activemount.plotting.orders.order_cuts_plot`)."""
+        return order_cuts_plot(self, ax=ax, position=position, **kw)
+
+
+def write_netcdf(result: RunupResult, path) -> Path:
+    """Write :meth:`RunupResult.to_xarray` atomically (:mod:`activemount.atomic`).
+
+    Refuses non-finite data (nothing is written)."""
+    ds = result.to_xarray()
+    for name, var in ds.variables.items():
+        if var.dtype.kind == "f" and not np.all(np.isfinite(var.values)):
+            raise ActivemountError(f"result: {name} has non-finite values; nothing written")
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        ds.to_netcdf(tmp, engine="scipy")
+    return path
