@@ -1,0 +1,119 @@
+"""activemount.adaptive.base: the registry (name -> class, a class accepted as it is) and
+build_algorithm, the rules of ``activemount nlms`` in the library (one-line messages in API
+terms, the CLI's flags in ``cli/flags.py``)."""
+
+import pytest
+
+import activemount as am
+from activemount.adaptive import (
+    ALGORITHMS,
+    LMS,
+    NLMS,
+    FxLMS,
+    MultiFxLMS,
+    MultiNLMS,
+    OnlinePath,
+    algorithm_class,
+    build_algorithm,
+    step_size_for,
+)
+from activemount.adaptive.base import auto_algorithm
+from activemount.cli.flags import to_flags
+from activemount.errors import ActivemountError
+from activemount.timedomain import signals
+from activemount.timedomain.settings import RunSettings
+
+
+@pytest.fixture(scope="module")
+def m5():
+    return am.Model("paper-5dof")
+
+
+def test_registry_order_and_lookup():
+    assert list(ALGORITHMS) == ["lms", "nlms", "multi-nlms", "fxlms", "multi-fxlms"]
+    assert list(ALGORITHMS.values()) == [LMS, NLMS, MultiNLMS, FxLMS, MultiFxLMS]
+    for name, cls in ALGORITHMS.items():
+        assert algorithm_class(name) is cls and algorithm_class(cls) is cls
+    with pytest.raises(ActivemountError, match=r"^algorithm: 'nlm' is not one of lms, nlms, "
+                                               r"multi-nlms, fxlms, multi-fxlms \(did you mean"):
+        algorithm_class("nlm")
+    with pytest.raises(ActivemountError, match="^algorithm: <class 'int'> is not one of"):
+        algorithm_class(int)
+
+
+def test_auto_is_nlms_for_a_sine_and_multi_nlms_otherwise():
+    assert auto_algorithm(signals.sine()) == "nlms"
+    assert auto_algorithm(signals.am()) == "multi-nlms"
+    assert auto_algorithm(signals.fm()) == "multi-nlms"
+    assert isinstance(build_algorithm("auto", signals.sine()), NLMS)
+    alg = build_algorithm("auto", signals.am())
+    assert type(alg) is MultiNLMS and alg.reference_frequencies(signals.am()) == (
+        380.0, 400.0, 420.0)
+
+
+def test_options_of_other_algorithms_are_left_out_and_none_is_the_default():
+    alg = build_algorithm("nlms", signals.sine(), step_size=None, length=3,
+                          secondary_path_gain=1.5, update="normalized", regularization=0.1)
+    assert alg == NLMS(length=3)
+    fx = build_algorithm(FxLMS, signals.sine(), secondary_path_gain=1.5, length=None)
+    assert fx == FxLMS(secondary_path_gain=1.5)
+    with pytest.raises(ActivemountError, match="^stepsize: not a parameter of any adaptive "
+                                               "algorithm"):
+        build_algorithm("nlms", signals.sine(), stepsize=1.0)
+
+
+@pytest.mark.parametrize("name,kw,message,printed", [
+    ("nlms", {"update": "preconditioned"},
+     "update: preconditioned needs `algorithm` fxlms or multi-fxlms with a model or measured "
+     "`secondary_path`, not nlms",
+     "--update: preconditioned needs --algorithm fxlms or multi-fxlms with a model or "
+     "measured --secondary-path, not nlms"),
+    ("fxlms", {"update": "preconditioned", "secondary_path": OnlinePath()},
+     "update: preconditioned needs `algorithm` fxlms or multi-fxlms with a model or measured "
+     "`secondary_path`, not online",
+     "--update: preconditioned needs --algorithm fxlms or multi-fxlms with a model or "
+     "measured --secondary-path, not online"),
+    ("multi-nlms", {"secondary_path": OnlinePath()},
+     "secondary_path: needs `algorithm` fxlms or multi-fxlms, not multi-nlms",
+     "--secondary-path: needs --algorithm fxlms or multi-fxlms, not multi-nlms"),
+])
+def test_the_rules_of_nlms_in_api_terms(name, kw, message, printed):
+    with pytest.raises(ActivemountError) as exc:
+        build_algorithm(name, signals.sine(), **kw)
+    assert str(exc.value) == message
+    assert to_flags(message, "nlms") == printed
+
+
+def test_the_online_rule_holds_on_the_class_too():
+    with pytest.raises(ActivemountError, match="^update: preconditioned needs .* not online$"):
+        FxLMS(update="preconditioned", secondary_path=OnlinePath())
+
+
+def test_step_size_normalized_is_step_size_for_the_runs_references(m5):
+    run = RunSettings(error_sensor="P1")
+    for name, sig in (("nlms", signals.sine()), ("multi-nlms", signals.am()),
+                      ("lms", signals.sine()), ("fxlms", signals.sine())):
+        alg = build_algorithm(name, sig, model=m5, settings=run, step_size_normalized=0.003)
+        want = step_size_for(name, 0.003, m5, run, alg.reference_frequencies(sig), alg.length)
+        assert alg.step_size == want
+    assert build_algorithm("fxlms", signals.sine(), model=m5,
+                           step_size_normalized=0.003).step_size == 0.003
+    with pytest.raises(ActivemountError, match="^step_size_normalized: give it or "
+                                               "`step_size`, not both"):
+        build_algorithm("nlms", signals.sine(), model=m5, step_size=1.0,
+                        step_size_normalized=0.003)
+    with pytest.raises(ActivemountError, match="^step_size_normalized: needs the `model`"):
+        build_algorithm("nlms", signals.sine(), step_size_normalized=0.003)
+    with pytest.raises(ActivemountError, match=r"^step_size_normalized: must be in \(0, 2\)"):
+        step_size_for("nlms", 2.0, m5)
+
+
+def test_path_gain_per_family():
+    import numpy as np
+
+    S = np.array([[[2.0, -4.0j]]])
+    assert NLMS.path_gain(S, None, 2) == 4.0
+    assert LMS.path_gain(S, None, 6) == 12.0  # |S| length / 2
+    assert FxLMS.path_gain(S, None, 2) == 1.0
+    assert FxLMS.path_gain(S, 2 * S, 2) == 0.5
+    assert NLMS(step_size=10.0).normalized_step(S) == 40.0

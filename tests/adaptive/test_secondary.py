@@ -1,0 +1,107 @@
+"""activemount.adaptive.secondary: the secondary-path strategies of FxLMS (the model's, a
+measured one, online) and the preconditioner."""
+
+import numpy as np
+import pytest
+
+import activemount as am
+from activemount.adaptive import FxLMS, MeasuredPath, ModelPath, OnlinePath, run_adaptive
+from activemount.adaptive.secondary import model_paths, preconditioner, secondary_path
+from activemount.errors import ActivemountError
+from activemount.timedomain import signals
+from activemount.timedomain.settings import RunSettings
+
+SHORT = RunSettings(duration=0.1, window=(0.05, 0.1))
+
+
+@pytest.fixture(scope="module")
+def mb():
+    return am.Model("both-active")
+
+
+def test_model_path_is_the_closed_form_per_channel(mb):
+    sensors, acts, freqs = ("P1", "P4"), ("f_ac1", "f_ac2"), (380.0, 400.0)
+    S = ModelPath().estimate(mb, sensors, acts, freqs, 15000.0)
+    assert S.shape == (2, 2, 2)
+    for i, s in enumerate(sensors):
+        for j, a in enumerate(acts):
+            np.testing.assert_array_equal(S[i, j], secondary_path(mb, a, s, freqs, 15000.0))
+    np.testing.assert_array_equal(S, model_paths(mb, sensors, acts, freqs, 15000.0))
+    assert ModelPath().label is None and FxLMS().secondary_path == ModelPath()
+
+
+def test_fxlms_mistunes_any_estimate(mb):
+    sensors, acts, freqs = ("P1",), ("f_ac1",), (400.0,)
+    S = ModelPath().estimate(mb, sensors, acts, freqs, 15000.0)
+    got = FxLMS(secondary_path_gain=2.0, secondary_path_phase_deg=90.0).secondary_path_estimate(
+        mb, sensors, acts, freqs, 15000.0)
+    np.testing.assert_allclose(got, 2j * S, rtol=1e-15, atol=1e-15 * abs(S).max())
+    measured = MeasuredPath(lambda s, a, f, fs: np.full((1, 1, 1), 1e-6 + 0j))
+    got = FxLMS(secondary_path=measured, secondary_path_gain=3.0).secondary_path_estimate(
+        mb, sensors, acts, freqs, 15000.0)
+    np.testing.assert_allclose(got, 3e-6)
+
+
+def test_measured_path_label_and_checks():
+    class Source:
+        spec = "f_ac1=s.fir.csv"
+
+        def __call__(self, sensors, actuators, freq_hz, fs):
+            return np.ones((len(sensors), len(actuators), len(freq_hz)), complex)
+
+    p = MeasuredPath(Source())
+    assert p.kind == "measured" and p.label == "f_ac1=s.fir.csv"
+    assert p.describe() == "measured (f_ac1=s.fir.csv)"
+    assert MeasuredPath(lambda *a: None).label == "measured"
+    with pytest.raises(ActivemountError, match="^secondary_path: a measured path must be a "
+                                               "callable"):
+        MeasuredPath("s.csv")
+    bad = MeasuredPath(lambda s, a, f, fs: np.full((1, 1, 1), np.nan))
+    with pytest.raises(ActivemountError, match=r"finite: False\); S\^ must be finite"):
+        bad.estimate(None, ("P1",), ("f_ac1",), (400.0,), 15000.0)
+
+
+@pytest.mark.parametrize("kw,needle", [
+    ({"aux_noise": 0.0}, "^aux_noise: must be finite and > 0 N"),
+    ({"sp_length": 0}, r"^sp_length: must be an integer in \[1, 4096\]"),
+    ({"sp_mu": 2.0}, r"^sp_mu: the normalised step size must be in \(0, 2\)"),
+    ({"disturbance_mu": -0.1}, r"^disturbance_mu: must be in \[0, 2\)"),
+    ({"sp_warmup": -1.0}, "^sp_warmup: must be >= 0 s"),
+    ({"sp_track": 1.5}, r"^sp_track: must be in \[0, 1\]"),
+])
+def test_online_path_checks_its_settings(kw, needle):
+    with pytest.raises(ActivemountError, match=needle):
+        OnlinePath(**kw)
+
+
+def test_online_path_runs_through_run_adaptive(mb):
+    p = OnlinePath(sp_warmup=0.05)
+    assert p.label == "online" and p.describe() == (
+        "identified online (0.5 N auxiliary noise, 256 taps, 0.05 s before the control)")
+    with pytest.raises(ActivemountError, match=r"^sp_warmup: must be in \[0, duration - "
+                                               r"switch_on\) = \[0, 0.1\) s, got 1"):
+        run_adaptive(mb, signals.sine(), FxLMS(secondary_path=OnlinePath()), SHORT)
+    with pytest.raises(ActivemountError, match="^error_sensor: online secondary-path "
+                                               "identification takes one"):
+        run_adaptive(mb, signals.sine(), FxLMS(secondary_path=p),
+                     RunSettings(("P1", "P4"), ("f_ac1", "f_ac2"), duration=0.1,
+                                 window=(0.05, 0.1)))
+    r = run_adaptive(mb, signals.sine(), FxLMS(secondary_path=p), SHORT)
+    assert r.secondary_path_estimate.shape == (1, 1, 1)
+    assert r.to_dict()["settings"]["secondary_path"] == "online"
+    with pytest.raises(ActivemountError, match="^secondary_path: an online path is identified"):
+        p.estimate(mb, ("P1",), ("f_ac1",), (400.0,), 15000.0)
+
+
+def test_fxlms_takes_only_a_strategy():
+    with pytest.raises(ActivemountError, match="^secondary_path: must be ModelPath()"):
+        FxLMS(secondary_path="online")
+
+
+def test_preconditioner_inverts_the_paths():
+    rng = np.random.default_rng(5)
+    S = rng.normal(size=(3, 2, 2)) + 1j * rng.normal(size=(3, 2, 2))
+    for Sk, Qk in zip(S, preconditioner(S, 0.0), strict=True):
+        np.testing.assert_allclose(Qk.conj().T @ Sk, np.eye(2), atol=1e-12)
+    lam = np.linalg.eigvals(preconditioner(S[0], 1e-2).conj().T @ S[0])
+    assert np.all(lam.real > 0) and np.all(lam.real < 1)

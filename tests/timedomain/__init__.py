@@ -1,0 +1,1 @@
+"""Tests of activemount.timedomain, one module per module."""
