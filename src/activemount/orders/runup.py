@@ -40,8 +40,9 @@ def run_runup(model, excitation, controller: OrderController | str | None = None
         :data:`~activemount.orders.control.ALGORITHMS` runs it with its defaults; default
         :class:`~activemount.orders.control.OrderFxLMS` ().
     settings : RunSettings or None
-        Error sensor(s), actuator(s), fs (the sampling and control rate) and switch-on (within
-        the rpm profile); its duration and RMS window have no role.
+        Error sensor(s), actuator(s), fs (the sampling and control rate) and switch-on
+        (within the rpm profile; one at or after the settings' own 4.05 s needs a
+        ``duration`` as long there too); its duration and RMS window have no other role.
     skip_s : float
         Start-up excluded from every metric [s] (default: the first second).
 
