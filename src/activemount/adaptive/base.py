@@ -207,7 +207,13 @@ class AdaptiveAlgorithm:
         return tuple(validation.positive(f, "frequencies_hz", "Hz") for f in freqs)
 
     def check_channels(self, sensors: tuple, actuators: tuple) -> None:
-        """One sensor and one actuator unless the algorithm knows the secondary paths."""
+        """One sensor and one actuator unless the algorithm knows the secondary paths.
+
+        Parameters
+        ----------
+        sensors, actuators : tuple of str
+            The run's error sensors and actuators.
+        """
         if (len(sensors) > 1 or len(actuators) > 1) and not self.filtered_x:
             able = [n for n, c in ALGORITHMS.items() if c.filtered_x]
             raise ActivemountError(f"algorithm: several sensors or actuators need the "
@@ -215,17 +221,63 @@ class AdaptiveAlgorithm:
 
     def secondary_path_estimate(self, model, sensors: tuple, actuators: tuple, freqs: tuple,
                                 fs: float) -> np.ndarray:
-        """S^ (NE, NA, NC) [m/N] the update assumes: -1 (the path is ignored, Eq. 38/39)."""
+        """S^ (NE, NA, NC) [m/N] the update assumes: -1 (the path is ignored, Eq. 38/39).
+
+        Parameters
+        ----------
+        model : Model
+        sensors, actuators : tuple of str
+        freqs : tuple of float
+            Reference components [Hz].
+        fs : float
+            Sampling frequency [Hz].
+
+        Returns
+        -------
+        ndarray (NE, NA, NC) complex
+        """
         return -np.ones((len(sensors), len(actuators), len(freqs)), complex)
 
     def filtered_reference(self, refs: np.ndarray, S_hat: np.ndarray, t: np.ndarray,
                            freqs: tuple) -> np.ndarray:
-        """The references as the update sees them, (NT, NE, NA, NC): minus the references."""
+        """The references as the update sees them, (NT, NE, NA, NC): minus the references.
+
+        Parameters
+        ----------
+        refs : ndarray (NT, NC)
+            The reference components (:func:`reference_signals`).
+        S_hat : ndarray (NE, NA, NC)
+            The secondary-path estimate.
+        t : ndarray (NT,)
+            Sample times [s].
+        freqs : tuple of float
+            Reference components [Hz].
+
+        Returns
+        -------
+        ndarray (NT, NE, NA, NC)
+        """
         return np.broadcast_to(-refs[:, None, None, :], (t.size, *S_hat.shape))
 
     def kernel_arguments(self, model, sensors: tuple, actuators: tuple, freqs: tuple,
                          t: np.ndarray, fs: float) -> KernelArguments:
-        """Everything of the fused kernel's call that depends on the algorithm."""
+        """Everything of the fused kernel's call that depends on the algorithm.
+
+        Parameters
+        ----------
+        model : Model
+        sensors, actuators : tuple of str
+        freqs : tuple of float
+            Reference components [Hz].
+        t : ndarray (NT,)
+            Sample times [s].
+        fs : float
+            Sampling frequency [Hz].
+
+        Returns
+        -------
+        KernelArguments
+        """
         refs = reference_signals(freqs, t)
         S_hat = self.secondary_path_estimate(model, sensors, actuators, freqs, fs)
         xf = self.filtered_reference(refs, S_hat, t, freqs)
@@ -235,14 +287,38 @@ class AdaptiveAlgorithm:
 
     @classmethod
     def path_gain(cls, S: np.ndarray, S_hat: np.ndarray | None, length: int) -> float:
-        """Loop gain per unit step size on paths ``S`` (NE, NA, NC) [m/N] with estimate
-        ``S_hat``: the largest |S| over sensors, actuators and components (the path ignored:
-        NLMS; LMS overrides it)."""
+        """Loop gain per unit step size: the largest |S| over sensors, actuators and
+        components (the path ignored: NLMS; LMS and FxLMS override it).
+
+        Parameters
+        ----------
+        S : ndarray (NE, NA, NC)
+            The secondary paths [m/N].
+        S_hat : ndarray (NE, NA, NC) or None
+            The estimate the update uses.
+        length : int
+            Taps per component.
+
+        Returns
+        -------
+        float
+        """
         return float(np.abs(np.asarray(S)).max())
 
     def normalized_step(self, S: np.ndarray, S_hat: np.ndarray | None = None) -> float:
-        """The loop gain per sample of this step size on secondary paths ``S`` (NE, NA, NC)
-        [m/N] with estimate ``S_hat`` (the module docstring)."""
+        """The loop gain per sample of this step size (the module docstring).
+
+        Parameters
+        ----------
+        S : ndarray (NE, NA, NC)
+            The secondary paths [m/N].
+        S_hat : ndarray (NE, NA, NC) or None
+            The estimate the update uses.
+
+        Returns
+        -------
+        float
+        """
         return self.step_size * self.path_gain(S, S_hat, self.length)
 
 

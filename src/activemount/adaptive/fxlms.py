@@ -30,12 +30,15 @@ UPDATES = ("normalized", "preconditioned")
 class FxLMS(AdaptiveAlgorithm):
     """Filtered-x NLMS: the reference filtered through the estimate S^ before the update.
 
-    Converges for any path phase (S^ within +-90 deg of S).  Parameters as
-    :class:`~activemount.adaptive.base.AdaptiveAlgorithm` (``step_size`` default 2e-3,
-    dimensionless), and:
+    Converges for any path phase (S^ within +-90 deg of S).
 
     Parameters
     ----------
+    step_size : float
+        mu, dimensionless, > 0 (default 2e-3): the step is normalised by the
+        filtered-reference power.
+    length, leakage, offset, frequencies_hz, max_force
+        As :class:`~activemount.adaptive.base.AdaptiveAlgorithm`.
     secondary_path_gain : float
         Gain error of S^, > 0 (1 = exact).
     secondary_path_phase_deg : float
@@ -93,20 +96,65 @@ class FxLMS(AdaptiveAlgorithm):
         return isinstance(self.secondary_path, OnlinePath)
 
     def secondary_path_estimate(self, model, sensors, actuators, freqs, fs) -> np.ndarray:
-        """S^ (NE, NA, NC) [m/N]: the model's (or the measured) paths, mistuned by gain and
-        phase."""
+        """S^ (NE, NA, NC) [m/N]: the strategy's paths, mistuned by gain and phase.
+
+        Parameters
+        ----------
+        model : Model
+        sensors, actuators : tuple of str
+        freqs : tuple of float
+            Reference components [Hz].
+        fs : float
+            Sampling frequency [Hz].
+
+        Returns
+        -------
+        ndarray (NE, NA, NC) complex
+        """
         S = self.secondary_path.estimate(model, sensors, actuators, freqs, fs)
         return S * self.secondary_path_gain * np.exp(1j * math.radians(
             self.secondary_path_phase_deg))
 
     def filtered_reference(self, refs, S_hat, t, freqs) -> np.ndarray:
-        """Each tone sin(w t) through S^: Im(S^ e^{i w t}), (NT, NE, NA, NC)."""
+        """Each tone sin(w t) through S^: Im(S^ e^{i w t}), (NT, NE, NA, NC).
+
+        Parameters
+        ----------
+        refs : ndarray (NT, NC)
+            The reference components (not used: the phasors are recomputed).
+        S_hat : ndarray (NE, NA, NC)
+            The secondary-path estimate.
+        t : ndarray (NT,)
+            Sample times [s].
+        freqs : tuple of float
+            Reference components [Hz].
+
+        Returns
+        -------
+        ndarray (NT, NE, NA, NC)
+        """
         phasor = np.exp(2j * np.pi * np.outer(t, freqs))  # (NT, NC)
         return np.imag(S_hat[None, :, :, :] * phasor[:, None, None, :])
 
     def kernel_arguments(self, model, sensors, actuators, freqs, t, fs) -> KernelArguments:
         """As :meth:`AdaptiveAlgorithm.kernel_arguments`; ``preconditioned``: components
-        (cos, sin) per tone, one tap each, filtered by Q, the step not normalised."""
+        (cos, sin) per tone, one tap each, filtered by Q, the step not normalised.
+
+        Parameters
+        ----------
+        model : Model
+        sensors, actuators : tuple of str
+        freqs : tuple of float
+            Reference components [Hz].
+        t : ndarray (NT,)
+            Sample times [s].
+        fs : float
+            Sampling frequency [Hz].
+
+        Returns
+        -------
+        KernelArguments
+        """
         if self.update == "normalized":
             return super().kernel_arguments(model, sensors, actuators, freqs, t, fs)
         S_hat = self.secondary_path_estimate(model, sensors, actuators, freqs, fs)
@@ -125,7 +173,21 @@ class FxLMS(AdaptiveAlgorithm):
     @classmethod
     def path_gain(cls, S: np.ndarray, S_hat: np.ndarray | None, length: int) -> float:
         """``|S| / |S^|`` (1 without an estimate): the step is normalised by the
-        filtered-reference power already."""
+        filtered-reference power already.
+
+        Parameters
+        ----------
+        S : ndarray (NE, NA, NC)
+            The secondary paths [m/N].
+        S_hat : ndarray (NE, NA, NC) or None
+            The estimate the update uses.
+        length : int
+            Not used.
+
+        Returns
+        -------
+        float
+        """
         if S_hat is None:
             return 1.0
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -135,7 +197,15 @@ class FxLMS(AdaptiveAlgorithm):
 @dataclass(frozen=True)
 class MultiFxLMS(FxLMS):
     """FxLMS with one FIR per reference component: ``frequencies_hz``, by default the
-    excitation's tones."""
+    excitation's tones.
+
+    Parameters
+    ----------
+    step_size, length, leakage, offset, frequencies_hz, max_force
+        As :class:`FxLMS`.
+    secondary_path_gain, secondary_path_phase_deg, secondary_path, update, regularization
+        As :class:`FxLMS`.
+    """
 
     name: ClassVar[str] = "multi-fxlms"
     multi_component: ClassVar[bool] = True

@@ -14,8 +14,12 @@ from .base import AdaptiveAlgorithm
 class LMS(AdaptiveAlgorithm):
     """Eq. 38, unnormalised: ``w <- leakage w - mu e u`` (the secondary path ignored).
 
-    Parameters as :class:`~activemount.adaptive.base.AdaptiveAlgorithm`; ``step_size`` in
-    N/m per unit reference amplitude squared (default 1e4).
+    Parameters
+    ----------
+    step_size : float
+        mu [N/m per unit reference amplitude squared], > 0 (default 1e4).
+    length, leakage, offset, frequencies_hz, max_force
+        As :class:`~activemount.adaptive.base.AdaptiveAlgorithm`.
     """
 
     name: ClassVar[str] = "lms"
@@ -25,5 +29,19 @@ class LMS(AdaptiveAlgorithm):
 
     @classmethod
     def path_gain(cls, S: np.ndarray, S_hat: np.ndarray | None, length: int) -> float:
-        """|S| times ``length / 2``, the mean power of ``length`` taps of a unit tone."""
+        """|S| times ``length / 2``, the mean power of ``length`` taps of a unit tone.
+
+        Parameters
+        ----------
+        S : ndarray (NE, NA, NC)
+            The secondary paths [m/N].
+        S_hat : ndarray or None
+            Not used (the path is ignored).
+        length : int
+            Taps per component.
+
+        Returns
+        -------
+        float
+        """
         return float(np.abs(np.asarray(S)).max()) * (0.5 * length)

@@ -21,8 +21,14 @@ class NLMS(AdaptiveAlgorithm):
     The update ignores the secondary path (actuator -> error sensor), the same as assuming
     it is a pure sign inversion (S = -1): it converges only where the true path's phase is
     within +-90 deg of 180 deg at the reference frequency, and its speed scales with |S|.
-    One reference component by default: the carrier.  Parameters as
-    :class:`~activemount.adaptive.base.AdaptiveAlgorithm` (``step_size`` default 2e4 N/m).
+    One reference component by default: the carrier.
+
+    Parameters
+    ----------
+    step_size : float
+        mu [N/m], > 0 (default 2e4).
+    length, leakage, offset, frequencies_hz, max_force
+        As :class:`~activemount.adaptive.base.AdaptiveAlgorithm`.
     """
 
     name: ClassVar[str] = "nlms"
@@ -34,7 +40,13 @@ class NLMS(AdaptiveAlgorithm):
 class MultiNLMS(NLMS):
     """NLMS with one FIR per reference component (the paper's multi-spectral NLMS, Eq.
     42-44): ``frequencies_hz``, by default the excitation's tones (an AM or FM signal's
-    carrier and first sidebands)."""
+    carrier and first sidebands).
+
+    Parameters
+    ----------
+    step_size, length, leakage, offset, frequencies_hz, max_force
+        As :class:`NLMS`.
+    """
 
     name: ClassVar[str] = "multi-nlms"
     multi_component: ClassVar[bool] = True

@@ -31,20 +31,57 @@ class AdaptiveResult:
 
     Attributes
     ----------
+    topology : str
+    signal : str
+        The excitation's name (a file's path).
     algorithm : AdaptiveAlgorithm
         The algorithm run, with its reference components resolved.
     sensors, actuators : tuple of str
         Error sensors and driven actuators.
+    fs : float
+        Sampling (control) frequency [Hz].
     timepts : ndarray (NT,) [s]
+    outputs : tuple of str
+        Every named position.
     y_before, y_after : ndarray (NT, NOUT) [m]
         Positions without control and with the controller switched on at ``switch_on``.
     error : ndarray (NT,) [m]
         Measured error signal (sensor + noise) of the controlled run; with several sensors,
         their RMS across sensors, sqrt(mean_s e_s^2) (``errors`` holds each).
+    error_before : ndarray (NT,) [m]
+        The same without control.
     force : ndarray (NT,) [N]
         Force of the first actuator (``forces`` holds each, (NT, NA)).
     weights : ndarray (NA, NCOMP, LENGTH)
         Final filter weights.
+    switch_on : float
+        Controller start [s].
+    window : (float, float)
+        The RMS window [s].
+    n_done : int
+        Steps completed (NT unless the divergence guard stopped the run).
+    snr_db : float or None
+        The measurement noise's SNR [dB].
+    secondary_path_estimate : ndarray (NE, NA, NC) complex
+        The S^ the update used (-1 where the path is ignored; online: the identified FIR's
+        response).
+    errors, forces : ndarray (NT, NE), (NT, NA)
+        The measured error of each sensor [m] and the force of each actuator [N].
+    quadratic : tuple of bool or None
+        Whether each output is quadratic in the DOFs (no band RMS: its power is at 0 and 2f).
+    diagnostics : Diagnostics or None
+        What :meth:`diagnosis` measures with, computed on first use (see
+        :attr:`secondary_path`, :attr:`sensor_components`).
+    noise_rms : ndarray or None
+        The measurement noise RMS per sensor [m] (None without noise).
+    excitation_force : ndarray (NT,) or None
+        The excitation W(t) [N].
+    excitation : str
+        Its formula.
+    phase : {"sine", "cosine"} or None
+        Its carrier's phase name.
+    hold : str
+        The input hold of the closed loop (``zoh``: a controller drives a DAC).
     diverged_at : float or None
         Time [s] at which the divergence guard stopped the run (outputs after it are not
         computed and are left out of every metric), else None.
@@ -71,19 +108,12 @@ class AdaptiveResult:
     secondary_path_estimate: np.ndarray = field(default=None, repr=False)
     errors: np.ndarray = field(default=None, repr=False)
     forces: np.ndarray = field(default=None, repr=False)
-    #: whether each output is quadratic in the DOFs (no band RMS: its power is at 0 and 2f);
-    #: set by :func:`run_adaptive`
     quadratic: tuple | None = field(default=None, repr=False)
-    #: what :meth:`diagnosis` measures with, computed on first use (:class:`Diagnostics`;
-    #: set by :func:`run_adaptive`): see :attr:`secondary_path`, :attr:`sensor_components`
     diagnostics: Diagnostics | None = field(default=None, repr=False, compare=False)
-    #: the measurement noise RMS per sensor [m] (None without noise)
     noise_rms: np.ndarray | None = field(default=None, repr=False)
-    #: the excitation W(t) [N], its formula and the carrier phase name
     excitation_force: np.ndarray | None = field(default=None, repr=False)
     excitation: str = ""
     phase: str | None = None
-    #: the input hold of the closed loop (a controller drives a DAC)
     hold: str = "zoh"
 
     @property
@@ -108,7 +138,17 @@ class AdaptiveResult:
         return slice(i0, i1)
 
     def rms(self, t0=None, t1=None):
-        """RMS [m] before and after control over [t0, t1) (default: the window)."""
+        """RMS [m] of every position before and after control over [t0, t1).
+
+        Parameters
+        ----------
+        t0, t1 : float or None
+            The interval [s] (default: the RMS window).
+
+        Returns
+        -------
+        (ndarray (NOUT,), ndarray (NOUT,))
+        """
         t0, t1 = (self.window if t0 is None else (t0, t1))
         if self.diverged_at is not None:
             raise ActivemountError(f"the controller diverged at {self.diverged_at:.4g} s; "
@@ -118,8 +158,20 @@ class AdaptiveResult:
                 np.sqrt(np.mean(self.y_after[sl] ** 2, axis=0)))
 
     def band_rms(self, band=(350.0, 450.0), seconds: float = 1.0):
-        """FFT-based RMS [m] in ``band`` [Hz] of the last ``seconds`` before the window end,
-        before and after control (Hann window, Parseval-scaled; cf. Table 7)."""
+        """FFT-based RMS [m] in a band of the last seconds before the window end, before and
+        after control (Hann window, Parseval-scaled; cf. Table 7).
+
+        Parameters
+        ----------
+        band : (float, float)
+            The band [Hz].
+        seconds : float
+            How long before the window's end [s].
+
+        Returns
+        -------
+        (ndarray (NOUT,), ndarray (NOUT,))
+        """
         t1 = self.window[1]
         sl = self._slice(max(t1 - seconds, 0.0), t1)
         n = sl.stop - sl.start
@@ -137,8 +189,17 @@ class AdaptiveResult:
         return one(self.y_before), one(self.y_after)
 
     def envelope(self, period: float = 0.05):
-        """Moving RMS of the error signal over ``period`` [s] (default 50 ms, one AM/FM
-        modulation period): (times [s], before [m], after [m])."""
+        """Moving RMS of the error signal.
+
+        Parameters
+        ----------
+        period : float
+            Its window [s] (default 50 ms, one AM/FM modulation period).
+
+        Returns
+        -------
+        (times [s], before [m], after [m])
+        """
         n = max(1, int(round(period * self.fs)))
         n_ok = self.n_done
 
@@ -222,7 +283,17 @@ class AdaptiveResult:
         window and the band RMS over ``band`` [Hz] (last 1 s; displacements only) before and
         after [µm] with % changes, and the convergence of the error sensor;
         ``settings.secondary_path`` names a measured or online secondary path (the FxLMS
-        ``secondary_path``'s label)."""
+        ``secondary_path``'s label).
+
+        Parameters
+        ----------
+        band : (float, float)
+            The band of the band RMS [Hz].
+
+        Returns
+        -------
+        dict
+        """
         b, a = self.rms()
         bb, ba = self.band_rms(band)
         quad = self._quadratic()
@@ -304,7 +375,20 @@ class AdaptiveResult:
         """``kind="convergence"``: error signal and its moving RMS
         (:func:`activemount.plotting.time.error_convergence_plot`); ``"spectra"``: amplitude
         spectra per position with the topology's labels
-        (:func:`activemount.plotting.time.spectra_plot`)."""
+        (:func:`activemount.plotting.time.spectra_plot`).
+
+        Parameters
+        ----------
+        ax : Axes or array of Axes, optional
+            Where to draw (default: a new figure).
+        kind : {"convergence", "spectra"}
+        **kw
+            Options of the plot function.
+
+        Returns
+        -------
+        PlotResult
+        """
         if validation.choice(kind, "kind", ("convergence", "spectra")) == "convergence":
             return error_convergence_plot(self, ax=ax, **kw)
         kw.setdefault("labels", output_labels(self.topology))
@@ -322,6 +406,16 @@ def write_timeseries(result: AdaptiveResult, out) -> Path:
     ``time_s``, ``W_N`` (the excitation), ``error_<sensor>_m`` (measured, with the noise),
     ``force_<actuator>_N``, ``<position>_before_m`` and ``<position>_after_m``.  A run with
     non-finite values (a diverged one) is refused and nothing is written.
+
+    Parameters
+    ----------
+    result : AdaptiveResult
+    out : str or Path
+        ``.nc``, ``.csv`` or ``.npz``.
+
+    Returns
+    -------
+    Path
     """
     path = Path(out)
     if path.suffix.lower() not in TIMESERIES_SUFFIXES:

@@ -257,7 +257,15 @@ class OnlinePath(SecondaryPath):
                                "(activemount.adaptive.run.run_adaptive), not estimated before")
 
     def check_run(self, duration: float, switch_on: float) -> None:
-        """The warm-up must end before the run does."""
+        """The warm-up must end before the run does.
+
+        Parameters
+        ----------
+        duration : float
+            The run's length [s].
+        switch_on : float
+            The control's start [s].
+        """
         if not self.sp_warmup < duration - switch_on:
             raise validation.fail("sp_warmup", f"must be in [0, duration - switch_on) = [0, "
                                                f"{duration - switch_on:g}) s, got "

@@ -35,6 +35,16 @@ def default_window_revs(orders, min_revs: float = 4.0) -> float:
 
     The common period is the smallest R in 1..24 revolutions with o R an integer for every
     order (1 for integer orders, 2 for half orders); orders without one get ``min_revs``.
+
+    Parameters
+    ----------
+    orders : sequence of float
+    min_revs : float
+        The shortest window [revolutions].
+
+    Returns
+    -------
+    float
     """
     base = None
     for r in range(1, 25):
@@ -103,7 +113,23 @@ def _interp_cum(C, theta, x):
 def campbell(y, fs: float, rpm, nperseg: int | None = None, overlap: float = 0.75) -> dict:
     """STFT of ``y`` in dB re 1 um (amplitude of a tone) with the rpm at each frame.
 
-    Returns a dict of ``t`` (NS,) [s], ``f`` (NF,) [Hz], ``rpm`` (NS,), ``db`` (NF, NS).
+    Parameters
+    ----------
+    y : ndarray (NT,)
+        The signal [m].
+    fs : float
+        Its sampling frequency [Hz].
+    rpm : ndarray (NT,)
+        Engine speed at the samples [rev/min].
+    nperseg : int or None
+        Segment length [samples] (default: the power of two nearest 0.2 s).
+    overlap : float
+        Fraction of a segment the next one overlaps.
+
+    Returns
+    -------
+    dict
+        ``t`` (NS,) [s], ``f`` (NF,) [Hz], ``rpm`` (NS,), ``db`` (NF, NS).
     """
     from scipy.signal import stft
 

@@ -188,9 +188,19 @@ class OrderController:
             self.secondary_path_phase_deg))
 
     def estimate(self, S: np.ndarray) -> np.ndarray:
-        """The filter matrix of the narrowband update from model paths ``S`` (..., NE, NA):
-        the mistuned estimate S^ (``normalized``; the kernel divides by its power) or
-        ``Q = S^ (S^^H S^ + beta I)^-1`` (``preconditioned``, used as is)."""
+        """The filter matrix of the narrowband update: the mistuned estimate S^
+        (``normalized``; the kernel divides by its power) or ``Q = S^ (S^^H S^ + beta I)^-1``
+        (``preconditioned``, used as is).
+
+        Parameters
+        ----------
+        S : ndarray (..., NE, NA) complex
+            The model's secondary paths [m/N].
+
+        Returns
+        -------
+        ndarray (..., NE, NA) complex
+        """
         S_hat = S * self.rotation
         if self.update == "normalized":
             return S_hat
@@ -222,7 +232,15 @@ class OrderController:
 
 @dataclass(frozen=True)
 class NoControl(OrderController):
-    """No control: the attenuation is 0 dB by construction."""
+    """No control: the attenuation is 0 dB by construction.
+
+    Parameters
+    ----------
+    step_size, leakage, offset, taps, secondary_path_gain, secondary_path_phase_deg
+        As :class:`OrderController` (no role here).
+    force_limit, update, regularization
+        As :class:`OrderController` (no role here).
+    """
 
     name: ClassVar[str] = "none"
 
@@ -234,7 +252,19 @@ class NoControl(OrderController):
 @dataclass(frozen=True)
 class OrderFxLMS(OrderController):
     """Narrowband FxLMS per order, the reference tones from the crank angle (module
-    docstring); default step 0.001."""
+    docstring).
+
+    Parameters
+    ----------
+    step_size : float or None
+        mu, dimensionless (None: 0.001; time constant 2/mu samples).
+    leakage, offset, secondary_path_gain, secondary_path_phase_deg, force_limit
+        As :class:`OrderController`.
+    update, regularization
+        As :class:`OrderController`.
+    taps
+        As :class:`OrderController` (no role here).
+    """
 
     name: ClassVar[str] = "fxlms"
     adaptive: ClassVar[bool] = True
@@ -263,8 +293,18 @@ class OrderFxLMS(OrderController):
 class BroadbandFxLMS(OrderController):
     """Broadband FxLMS with a tapped-delay-line reference (``taps`` taps on the measured
     engine force W(t)), filtered through the exact discretised secondary paths, stepped by
-    the topology's generated ``adaptive_blocks_zoh`` kernel; default step 0.002
-    (dimensionless, normalised by the tapped-delay-line energy of the filtered reference)."""
+    the topology's generated ``adaptive_blocks_zoh`` kernel.
+
+    Parameters
+    ----------
+    step_size : float or None
+        mu, dimensionless, normalised by the tapped-delay-line energy of the filtered
+        reference (None: 0.002).
+    leakage, offset, taps, secondary_path_gain, secondary_path_phase_deg, force_limit
+        As :class:`OrderController`.
+    update, regularization
+        As :class:`OrderController` (no role here).
+    """
 
     name: ClassVar[str] = "broadband"
     adaptive: ClassVar[bool] = True
@@ -318,7 +358,17 @@ class BroadbandFxLMS(OrderController):
 @dataclass(frozen=True)
 class OptimalControl(OrderController):
     """The steady-state least-squares force per rpm and order applied as feedforward (the
-    bound the adaptive controllers are judged by)."""
+    bound the adaptive controllers are judged by).
+
+    Parameters
+    ----------
+    force_limit : float
+        As :class:`OrderController`: the feedforward force stops the run above it.
+    step_size, leakage, offset, taps, secondary_path_gain, secondary_path_phase_deg
+        As :class:`OrderController` (no role here).
+    update, regularization
+        As :class:`OrderController` (no role here).
+    """
 
     name: ClassVar[str] = "optimal"
 

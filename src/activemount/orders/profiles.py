@@ -78,14 +78,38 @@ class RpmProfile:
     # --- constructors -------------------------------------------------------------------
     @classmethod
     def constant(cls, rpm: float, duration: float) -> RpmProfile:
-        """``rpm`` from 0 to ``duration`` [s]."""
+        """A constant speed.
+
+        Parameters
+        ----------
+        rpm : float
+            Engine speed [rev/min].
+        duration : float
+            Length [s].
+
+        Returns
+        -------
+        RpmProfile
+        """
         rpm = _rpm_value(rpm, "rpm")
         duration = _duration(duration)
         return cls(np.array([0.0, duration]), np.array([rpm, rpm]), f"constant {rpm:g} rpm")
 
     @classmethod
     def linear(cls, start: float, stop: float, duration: float) -> RpmProfile:
-        """Linear run-up (or run-down) from ``start`` to ``stop`` rpm over ``duration`` [s]."""
+        """A linear run-up (or run-down).
+
+        Parameters
+        ----------
+        start, stop : float
+            Engine speed at the start and the end [rev/min].
+        duration : float
+            Length [s].
+
+        Returns
+        -------
+        RpmProfile
+        """
         start, stop = _rpm_value(start, "start"), _rpm_value(stop, "stop")
         duration = _duration(duration)
         kind = "run-up" if stop >= start else "run-down"
@@ -94,7 +118,19 @@ class RpmProfile:
 
     @classmethod
     def parse(cls, rpm: str, duration: float | None) -> RpmProfile:
-        """``"START:STOP"`` (linear over ``duration``) or ``"RPM"`` (constant)."""
+        """A profile from text: ``"START:STOP"`` (linear) or ``"RPM"`` (constant).
+
+        Parameters
+        ----------
+        rpm : str
+            ``START:STOP`` or ``RPM`` [rev/min].
+        duration : float
+            Length [s] (needed).
+
+        Returns
+        -------
+        RpmProfile
+        """
         text = rpm
         if duration is None:
             raise ActivemountError("duration: needed with `rpm`; give the run length in s")
@@ -116,8 +152,18 @@ class RpmProfile:
     def from_csv(cls, path, duration: float | None = None) -> RpmProfile:
         """Read a ``time,rpm`` CSV file (times [s] from 0, rpm > 0), optionally with a header.
 
-        ``duration`` (default: the file's last time) may shorten the profile, never extend it.
         Every problem is a one-line :class:`ActivemountError` naming the row and the fix.
+
+        Parameters
+        ----------
+        path : str or Path
+            The CSV file.
+        duration : float or None
+            May shorten the profile, never extend it (default: the file's last time) [s].
+
+        Returns
+        -------
+        RpmProfile
         """
         p = Path(path)
         name = p.name
@@ -163,19 +209,49 @@ class RpmProfile:
         return float(self.rpm.max())
 
     def truncated(self, duration: float) -> RpmProfile:
-        """The profile cut at ``duration`` [s] (<= :attr:`duration`)."""
+        """The profile cut short.
+
+        Parameters
+        ----------
+        duration : float
+            The new length [s] (at most :attr:`duration`).
+
+        Returns
+        -------
+        RpmProfile
+        """
         duration = min(_duration(duration), self.duration)
         keep = self.time_s < duration
         t = np.append(self.time_s[keep], duration)
         return RpmProfile(t, np.append(self.rpm[keep], self.rpm_at(duration)), self.source)
 
     def rpm_at(self, t) -> np.ndarray:
-        """Engine speed [rev/min] at times ``t`` [s] (held constant outside the knots)."""
+        """Engine speed [rev/min] (held constant outside the knots).
+
+        Parameters
+        ----------
+        t : float or ndarray
+            Times [s].
+
+        Returns
+        -------
+        ndarray
+        """
         return np.interp(np.asarray(t, dtype=float), self.time_s, self.rpm)
 
     def revolutions(self, t) -> np.ndarray:
         """Crank revolutions from t = 0: the exact integral of rpm / 60 (linear per segment;
-        the speed is held at its end values outside the knots)."""
+        the speed is held at its end values outside the knots).
+
+        Parameters
+        ----------
+        t : float or ndarray
+            Times [s].
+
+        Returns
+        -------
+        ndarray
+        """
         t = np.asarray(t, dtype=float)
         tk, rk = self.time_s, self.rpm
         i = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, tk.size - 2)
@@ -186,10 +262,21 @@ class RpmProfile:
         return rev + (np.minimum(t, 0.0) * rk[0] + np.maximum(t - tk[-1], 0.0) * rk[-1]) / 60.0
 
     def crank_angle(self, t) -> np.ndarray:
-        """Crank angle theta(t) = 2 pi x revolutions [rad]."""
+        """Crank angle theta(t) = 2 pi x revolutions [rad].
+
+        Parameters
+        ----------
+        t : float or ndarray
+            Times [s].
+
+        Returns
+        -------
+        ndarray
+        """
         return 2 * np.pi * self.revolutions(t)
 
     def describe(self) -> dict:
+        """The profile as JSON: source, duration, rpm range, knots."""
         return {"source": self.source, "duration_s": self.duration, "min_rpm": self.min_rpm,
                 "max_rpm": self.max_rpm, "knots": int(self.time_s.size)}
 
@@ -210,6 +297,8 @@ class OrderExcitation:
         ``rpm2``: A_o(rpm) = amplitude (rpm / ref_rpm)^2 (inertial forces).
     ref_rpm : float or None
         Reference speed of the ``rpm2`` law [rev/min].
+    name : str
+        A label of the excitation.
     phase : {"cosine", "sine"}
         Each order as cos(o theta) (default) or sin(o theta).
     """
@@ -267,7 +356,17 @@ class OrderExcitation:
         return self.profile.duration
 
     def order_amplitudes(self, rpm) -> np.ndarray:
-        """A_o(rpm) [N], shape (..., NORDER)."""
+        """The amplitude of every order, A_o(rpm) [N].
+
+        Parameters
+        ----------
+        rpm : float or ndarray
+            Engine speed [rev/min].
+
+        Returns
+        -------
+        ndarray (..., NORDER)
+        """
         a = np.asarray(self.amplitudes)
         rpm = np.asarray(rpm, dtype=float)[..., None]
         if self.force_law == "rpm2":
@@ -275,7 +374,17 @@ class OrderExcitation:
         return np.broadcast_to(a, rpm.shape[:-1] + a.shape).copy()
 
     def order_frequencies(self, rpm) -> np.ndarray:
-        """o rpm / 60 [Hz], shape (..., NORDER)."""
+        """The frequency of every order, o rpm / 60 [Hz].
+
+        Parameters
+        ----------
+        rpm : float or ndarray
+            Engine speed [rev/min].
+
+        Returns
+        -------
+        ndarray (..., NORDER)
+        """
         return np.asarray(rpm, dtype=float)[..., None] * np.asarray(self.orders) / 60.0
 
     @property
@@ -284,8 +393,17 @@ class OrderExcitation:
         return -0.5 * math.pi if self.phase == "sine" else 0.0
 
     def phasors(self, t) -> np.ndarray:
-        """A_o(rpm(t)) e^{i (o theta(t) + phase)}, shape (NT, NORDER): W(t) is the real part's
-        sum."""
+        """A_o(rpm(t)) e^{i (o theta(t) + phase)}: W(t) is the real part's sum.
+
+        Parameters
+        ----------
+        t : ndarray (NT,)
+            Times [s].
+
+        Returns
+        -------
+        ndarray (NT, NORDER) complex
+        """
         t = np.asarray(t, dtype=float)
         theta = self.profile.crank_angle(t)
         return self.order_amplitudes(self.profile.rpm_at(t)) * np.exp(
@@ -306,7 +424,17 @@ class OrderExcitation:
                 "rpm": self.profile.describe()}
 
     def track(self, t) -> OrderTrack:
-        """The excitation at the sample times ``t`` [s] (:class:`OrderTrack`)."""
+        """The excitation along a run.
+
+        Parameters
+        ----------
+        t : ndarray (NT,)
+            Sample times [s].
+
+        Returns
+        -------
+        OrderTrack
+        """
         t = np.asarray(t, dtype=float)
         return OrderTrack(self, t, self.profile.rpm_at(t), self.profile.crank_angle(t), self(t),
                           np.asarray(self.orders, dtype=float))
@@ -340,7 +468,16 @@ class OrderTrack:
 
 
 def order_label(order: float) -> str:
-    """JSON key of an order: ``2.0 -> "2"``, ``1.5 -> "1.5"``."""
+    """JSON key of an order: ``2.0 -> "2"``, ``1.5 -> "1.5"``.
+
+    Parameters
+    ----------
+    order : float
+
+    Returns
+    -------
+    str
+    """
     return f"{order:g}"
 
 

@@ -50,12 +50,20 @@ class RunupResult:
     n_done : int
         Steps completed (NT unless the divergence guard stopped the run).
     divergence_cause : str or None
-        The measured cause, as a one-line message naming the flag to change.
+        The measured cause, as a one-line message naming the argument to change.
     skip_s : float
         Start-up excluded from the metrics [s].
     weights : ndarray (NA, NO) complex or None
         Final narrowband weights z = wc - i ws [N] (force phasor of each order).
     weight_history : (times (NH,), ndarray (NH, NA, NO) complex) or None
+    model : Model
+        The model run (for the per-rpm optimum).
+    path_table : PathTable or None
+        The secondary-path table of the narrowband update.
+    switch_on : float
+        Controller start [s].
+    window_revs : float or None
+        Window of the tracked DFT [revolutions] (default :func:`default_window_revs`).
     """
 
     topology: str
@@ -127,8 +135,20 @@ class RunupResult:
 
     # --- order analysis -----------------------------------------------------------------
     def order_amplitudes(self, which: str = "after", order: float | None = None):
-        """Tracked-DFT complex amplitude [m] of every position, (NT, NOUT) (NaN where the
-        window does not fit), for ``order`` (default the first)."""
+        """Tracked-DFT complex amplitude [m] of every position (NaN where the window does not
+        fit).
+
+        Parameters
+        ----------
+        which : {"before", "after"}
+            The run without or with control.
+        order : float or None
+            The order (default the first).
+
+        Returns
+        -------
+        ndarray (NT, NOUT) complex
+        """
         order = self.orders[0] if order is None else float(order)
         key = ("y", which, order)
         if key not in self._cache:
@@ -141,7 +161,17 @@ class RunupResult:
         return self._cache[key]
 
     def force_amplitudes(self, order: float | None = None):
-        """Tracked-DFT complex amplitude [N] of each actuator's force, (NT, NA)."""
+        """Tracked-DFT complex amplitude [N] of each actuator's force.
+
+        Parameters
+        ----------
+        order : float or None
+            The order (default the first).
+
+        Returns
+        -------
+        ndarray (NT, NA) complex
+        """
         order = self.orders[0] if order is None else float(order)
         key = ("f", order)
         if key not in self._cache:
@@ -155,8 +185,21 @@ class RunupResult:
         return (self.timepts >= self.skip_s - 1e-12) & np.isfinite(A[:, 0])
 
     def order_rms(self, order: float, which: str = "after", positions=None) -> float:
-        """RMS [m] of one order over the metric samples, pooled over ``positions`` (default
-        the error sensors): sqrt(mean |A|^2 / 2)."""
+        """RMS [m] of one order over the metric samples, pooled over positions:
+        sqrt(mean |A|^2 / 2).
+
+        Parameters
+        ----------
+        order : float
+        which : {"before", "after"}
+            The run without or with control.
+        positions : sequence of str or None
+            Default the error sensors.
+
+        Returns
+        -------
+        float
+        """
         cols = [self._position(p) for p in (positions or self.sensors)]
         m = self.metric_mask()
         A = self.order_amplitudes(which, order)[m][:, cols]
@@ -166,7 +209,18 @@ class RunupResult:
         return float(np.sqrt(np.mean(np.abs(A) ** 2) / 2))
 
     def attenuation_db(self, order: float, positions=None) -> float:
-        """20 log10(order RMS before / after) [dB] at the error sensors (capped at 300)."""
+        """20 log10(order RMS before / after) [dB] (capped at 300).
+
+        Parameters
+        ----------
+        order : float
+        positions : sequence of str or None
+            Default the error sensors.
+
+        Returns
+        -------
+        float
+        """
         b = self.order_rms(order, "before", positions)
         a = self.order_rms(order, "after", positions)
         if a == b:
@@ -174,8 +228,18 @@ class RunupResult:
         return min(MAX_ATTENUATION_DB, 20 * math.log10(b / max(a, 1e-300)))
 
     def optimum(self, rpm=None):
-        """:func:`activemount.orders.steady.order_optimum` at ``rpm`` (default: the decimated
-        order-cut samples) for the error sensors and actuators of this run."""
+        """:func:`activemount.orders.steady.order_optimum` for the error sensors and
+        actuators of this run.
+
+        Parameters
+        ----------
+        rpm : sequence of float or None
+            Engine speeds [rev/min] (default: the decimated order-cut samples, cached).
+
+        Returns
+        -------
+        OrderOptimum
+        """
         if rpm is None:
             key = ("opt",)
             if key not in self._cache:
@@ -293,14 +357,39 @@ class RunupResult:
 
     def plot(self, ax=None, position: str | None = None, **kw):
         """Order cuts before/after at ``position`` (default the first error sensor) with the
-        per-rpm optimum (:func:`activemount.plotting.orders.order_cuts_plot`)."""
+        per-rpm optimum (:func:`activemount.plotting.orders.order_cuts_plot`).
+
+        Parameters
+        ----------
+        ax : Axes, optional
+            Where to draw (default: a new figure).
+        position : str or None
+            The position (default the first error sensor).
+        **kw
+            Options of :func:`~activemount.plotting.orders.order_cuts_plot`.
+
+        Returns
+        -------
+        PlotResult
+        """
         return order_cuts_plot(self, ax=ax, position=position, **kw)
 
 
 def write_netcdf(result: RunupResult, path) -> Path:
     """Write :meth:`RunupResult.to_xarray` atomically (:mod:`activemount.atomic`).
 
-    Refuses non-finite data (nothing is written)."""
+    Refuses non-finite data (nothing is written).
+
+    Parameters
+    ----------
+    result : RunupResult
+    path : str or Path
+        The netCDF file.
+
+    Returns
+    -------
+    Path
+    """
     ds = result.to_xarray()
     for name, var in ds.variables.items():
         if var.dtype.kind == "f" and not np.all(np.isfinite(var.values)):

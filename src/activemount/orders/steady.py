@@ -133,8 +133,21 @@ def order_optimum(model, excitation, sensors, actuators, rpm) -> OrderOptimum:
 
     Minimises ``sum_s |A_o g_exc,s + sum_a g_act,sa F_a|^2`` at ``f_o = o rpm / 60`` (the
     error sensors weighted 1): the complex LS of
-    :func:`activemount.control.least_squares.least_squares_control`, solved by a batched pseudo-inverse
-    (minimum-norm when the optimum is not unique).  One actuator and one sensor: Eq. 32.
+    :func:`activemount.control.least_squares.least_squares_control`, solved by a batched
+    pseudo-inverse (minimum-norm when the optimum is not unique).  One actuator and one
+    sensor: Eq. 32.
+
+    Parameters
+    ----------
+    model : Model
+    excitation : OrderExcitation
+    sensors, actuators : sequence of str
+    rpm : float or sequence of float
+        Engine speeds [rev/min].
+
+    Returns
+    -------
+    OrderOptimum
     """
     rpm = np.atleast_1d(np.asarray(rpm, dtype=float))
     fo, load = order_loads(excitation, rpm)  # (NR, NO)

@@ -49,12 +49,31 @@ class ScenarioResult:
 
     Attributes
     ----------
+    topology : str
+    signal : str
+        The excitation's name (a file's path).
+    control_name : str
+        The label of the control (``none``, ``case1``, ``zero P1``, ...).
+    control : ControlForce or None
+        The zeroing force (Eq. 32), None without control.
+    window : (float, float)
+        The RMS window [s].
+    before, after : SimulationResult
+        The runs without and with control (``after`` None without control).
     rms_before, rms_after : ndarray (NOUT,)
         Steady-state RMS [m] over ``window``.
+    switch_on : float
+        The control's start [s].
     settling_time : dict or None
         Position -> time [s] after control switch-on until the response stays within
         2 % (of the larger of the before/after steady-state amplitude) of its controlled
         steady state; sine excitation with a switch-on time only.
+    excitation : str
+        The excitation as a formula (e.g. "10 cos(2 pi 400 t) N").
+    phase : {"sine", "cosine"} or None
+        The carrier's phase name.
+    carrier_hz : float or None
+        The (carrier) frequency [Hz] the hold note speaks of (None for noise and files).
     """
 
     topology: str
@@ -68,10 +87,8 @@ class ScenarioResult:
     rms_after: np.ndarray | None
     switch_on: float = 0.0
     settling_time: dict | None = None
-    #: the excitation as a formula (e.g. "10 cos(2 pi 400 t) N") and its carrier phase name
     excitation: str = ""
     phase: str | None = None
-    #: the (carrier) frequency [Hz] the hold note speaks of (None for noise and files)
     carrier_hz: float | None = None
 
     @property
@@ -138,7 +155,19 @@ class ScenarioResult:
 
     def plot(self, ax=None, **kw):
         """Steady-state traces before/after control over the RMS window
-        with the topology's labels (:func:`activemount.plotting.time.time_plot`)."""
+        with the topology's labels (:func:`activemount.plotting.time.time_plot`).
+
+        Parameters
+        ----------
+        ax : Axes or array of Axes, optional
+            Where to draw (default: a new figure).
+        **kw
+            Options of :func:`~activemount.plotting.time.time_plot`.
+
+        Returns
+        -------
+        PlotResult
+        """
         kw.setdefault("labels", output_labels(self.topology))
         return time_plot(self, ax=ax, **kw)
 

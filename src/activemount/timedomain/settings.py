@@ -80,17 +80,45 @@ class RunSettings:
 
     def sensors(self, model) -> tuple:
         """The error sensor(s) of ``model``: :attr:`error_sensor` checked (linear, distinct),
-        or the topology's first linear position."""
+        or the topology's first linear position.
+
+        Parameters
+        ----------
+        model : Model
+
+        Returns
+        -------
+        tuple of str
+        """
         names = model.linear_outputs[:1] if self.error_sensor is None else self.error_sensor
         return validation.positions(model, names, "error_sensor", linear=True)
 
     def actuators(self, model) -> tuple:
-        """The actuator(s) of ``model``: :attr:`actuator` checked, or the topology's first."""
+        """The actuator(s) of ``model``: :attr:`actuator` checked, or the topology's first.
+
+        Parameters
+        ----------
+        model : Model
+
+        Returns
+        -------
+        tuple of str
+        """
         return validation.actuators(model, self.actuator, "actuator")
 
     def steps(self, duration: float | None = None) -> int:
-        """Samples of a run of ``duration`` (default :attr:`duration`) at :attr:`fs`, or a
-        one-line error when they would not fit in memory."""
+        """Samples of a run at :attr:`fs`, or a one-line error when they would not fit in
+        memory.
+
+        Parameters
+        ----------
+        duration : float or None
+            The run's length [s] (default :attr:`duration`).
+
+        Returns
+        -------
+        int
+        """
         return validation.check_steps(self.duration if duration is None else duration, self.fs)
 
 

@@ -53,7 +53,26 @@ def hold_note(hold: str, freq_hz: float, fs: float) -> str:
 
 @dataclass
 class Discretization:
-    """x_{k+1} = Phi x_k + sum_t G[t] u[stride k + t] at sampling frequency ``fs`` [Hz]."""
+    """x_{k+1} = Phi x_k + sum_t G[t] u[stride k + t] at sampling frequency ``fs`` [Hz].
+
+    Attributes
+    ----------
+    fs : float
+        Sampling frequency [Hz].
+    hold : {"zoh", "quadratic"}
+        The input hold the discretisation is exact for.
+    Phi : ndarray (NS, NS)
+        State transition over one step.
+    G : ndarray (NG, NS, NINPUT)
+        Input matrices of the input rows one step takes (one for ``zoh``, three for
+        ``quadratic``).
+    stride : int
+        Input rows per step (1 ``zoh``, 2 ``quadratic``: the mid-step sample).
+    blocks : (Ab, Gb, Vb, Winv) or None
+        The real modal 2x2 block form (None when ill-conditioned).
+    eig : (lam, V) or None
+        ``np.linalg.eig(Phi)``, for the complex modal form.
+    """
 
     fs: float
     hold: str
@@ -89,6 +108,19 @@ def discretize(ss: StateSpace, fs: float, hold: str = "quadratic") -> Discretiza
     quadratic inputs and accurate to O((omega dt)^3) for smooth ones, so the sampled response
     matches the continuous-time steady state (a ZOH staircase attenuates a sine by
     sinc(f/fs), about 1.2e-3 at 400 Hz and 15 kHz).
+
+    Parameters
+    ----------
+    ss : StateSpace
+        The continuous-time state space (:func:`activemount.model.statespace.state_space`).
+    fs : float
+        Sampling frequency [Hz].
+    hold : {"quadratic", "zoh"}
+        The input hold.
+
+    Returns
+    -------
+    Discretization
     """
     from scipy.linalg import expm  # first: one_blas_thread also sets SciPy's OpenBLAS
 
@@ -241,12 +273,23 @@ class SimulationResult:
 
     Attributes
     ----------
+    topology : str
     timepts : ndarray (NT,)
         Sample times [s].
+    outputs, inputs : tuple of str
+        The named positions and inputs.
     y : ndarray (NT, NOUT)
         Positions [m].
     u : ndarray (NT, NINPUT)
         Inputs at the sample times [N].
+    fs : float
+        Sampling frequency [Hz].
+    hold : {"zoh", "quadratic"}
+        The input hold.
+    method : {"blocks", "modal", "dense"}
+        How the states were stepped.
+    state_end : ndarray
+        The final state (x = [q, q_dot]; ``modal``: the modal coordinates).
     """
 
     topology: str
@@ -264,7 +307,19 @@ class SimulationResult:
         return self.y[:, self.outputs.index(name)]
 
     def window(self, t_start: float, t_stop: float | None = None) -> slice:
-        """Sample slice of [t_start, t_stop) [s]."""
+        """Sample slice of [t_start, t_stop) [s].
+
+        Parameters
+        ----------
+        t_start : float
+            Start [s].
+        t_stop : float or None
+            Stop [s]; None: the end of the run.
+
+        Returns
+        -------
+        slice
+        """
         end = float(self.timepts[-1])
         t_stop = end + 0.5 / self.fs if t_stop is None else t_stop
         t_start, t_stop = validation.window(t_start, t_stop, end, tol=1.0 / self.fs + 1e-12)
@@ -273,7 +328,19 @@ class SimulationResult:
         return slice(i0, i1)
 
     def rms(self, t_start: float, t_stop: float | None = None) -> np.ndarray:
-        """RMS [m] of every position over [t_start, t_stop)."""
+        """RMS [m] of every position over [t_start, t_stop).
+
+        Parameters
+        ----------
+        t_start : float
+            Start [s].
+        t_stop : float or None
+            Stop [s]; None: the end of the run.
+
+        Returns
+        -------
+        ndarray (NOUT,)
+        """
         sl = self.window(t_start, t_stop)
         return np.sqrt(np.mean(self.y[sl] ** 2, axis=0))
 
@@ -308,7 +375,19 @@ class SimulationResult:
 
     def plot(self, ax=None, **kw):
         """Time traces per position with the topology's labels
-        (:func:`activemount.plotting.time.time_plot`)."""
+        (:func:`activemount.plotting.time.time_plot`).
+
+        Parameters
+        ----------
+        ax : Axes or array of Axes, optional
+            Where to draw (default: a new figure).
+        **kw
+            Options of :func:`~activemount.plotting.time.time_plot`.
+
+        Returns
+        -------
+        PlotResult
+        """
         kw.setdefault("labels", output_labels(self.topology))
         return time_plot(self, ax=ax, **kw)
 
