@@ -42,8 +42,8 @@ derive: $(STAMP)       ## regenerate generated/ from derivation/topologies/*.tom
 check-derive: $(STAMP) ## exit 1 with a diff if generated/ is stale
 	$(PY) -m derivation --check
 
-test: $(STAMP)
-	$(PY) -m pytest -q
+test: $(STAMP)           ## the suite, one worker per core (pytest-xdist)
+	$(PY) -m pytest -q -n auto
 
 lint: $(STAMP)
 	$(PY) -m ruff check src derivation tests bench tools

@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from common import parser, write_results
+from _common import parser, write_results
 
 import activemount as am
 from activemount.adaptive import MultiNLMS, run_adaptive

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import write_results
+from _common import write_results
 from scipy.optimize import least_squares
 
 import activemount as am

@@ -29,7 +29,7 @@ import platform
 import time
 
 import numpy as np
-from common import best, parser, write_results
+from _common import best, parser, write_results
 
 import activemount as am
 

@@ -15,7 +15,7 @@ import time
 import timeit
 
 import numpy as np
-from common import parser, write_results
+from _common import parser, write_results
 
 import activemount as am
 from activemount.model.statespace import state_space

@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from common import write_results
+from _common import write_results
 
 COMMANDS = {
     "response": ["response"],

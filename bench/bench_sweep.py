@@ -39,7 +39,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from common import write_results
+from _common import write_results
 
 BIG = ["--vary", "k_m2z=1e5:2e6:1000", "--freq", "10:2000:10000", "--positions", "P1,P4",
        "--no-progress", "--json", "--table", "none"]

@@ -13,7 +13,7 @@ import time
 import warnings
 
 import numpy as np
-from common import best, parser, write_results
+from _common import best, parser, write_results
 
 import activemount as am
 from activemount.control.zeroing import zeroing_force

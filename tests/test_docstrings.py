@@ -12,9 +12,8 @@ from __future__ import annotations
 import importlib
 import inspect
 
+import numpydoc.docscrape as numpydoc
 import pytest
-
-numpydoc = pytest.importorskip("numpydoc.docscrape")
 
 PACKAGES = ("activemount", "activemount.topologies", "activemount.model", "activemount.control",
             "activemount.timedomain", "activemount.adaptive", "activemount.orders",
