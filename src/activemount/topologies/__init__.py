@@ -13,9 +13,14 @@ import importlib
 
 from .._kernels import KernelSet, kernel_set
 from ..errors import ActivemountError
-from ..generated import TOPOLOGIES
 from ..validation import suggest
 from .files import is_topology_file, load_file
+
+#: The generated package (``generated/``, rendered by ``make derive``): loaded by name, as
+#: every generated module is, since it lives beside the runtime's sources, not among them.
+GENERATED = f"{__package__.rpartition('.')[0]}.generated"
+#: shipped topology name -> its module in :data:`GENERATED`
+TOPOLOGIES: dict[str, str] = importlib.import_module(GENERATED).TOPOLOGIES
 
 #: The topology of ``Model()`` and of every CLI command that takes ``--topology``: the
 #: 5-coordinate model the paper's Sections 2.3 and 3 compute with (no zero-stiffness mode, so
@@ -95,8 +100,7 @@ def _shipped_module(topology: str):
     if topology not in TOPOLOGIES:
         raise ActivemountError(f"no generated kernels for topology {topology!r}; "
                                f"choose from {', '.join(TOPOLOGIES)}")
-    return importlib.import_module(f"{__package__.rpartition('.')[0]}.generated."
-                                   f"{TOPOLOGIES[topology]}")
+    return importlib.import_module(f"{GENERATED}.{TOPOLOGIES[topology]}")
 
 
 __all__ = ["DEFAULT_TOPOLOGY", "available_topologies", "check_topology", "is_topology_file",
