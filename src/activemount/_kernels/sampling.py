@@ -1,6 +1,6 @@
 """Sampling the inputs of a time simulation in one pass: plant-independent.
 
-:func:`sample_sines` evaluates every sine input (:class:`activemount.signals.Sine`) and the
+:func:`sample_sines` evaluates every sine input (:class:`activemount.timedomain.signals.Sine`) and the
 sample times in one pass over the rows, with two C-library ``cos``/``sin`` calls per block of
 :data:`BLOCK` rows instead of one per sample: row ``b BLOCK + n`` of a sine is the real part of
 its anchor phasor ``amp e^{i theta(b BLOCK)}`` times the rotation ``e^{i n omega dt}``

@@ -1,6 +1,6 @@
 """The dense state step, written once for the kernels that step x = [q, q_dot] with dense
 matrices: :func:`.timestep.simulate_dense` and the online-identification FxLMS loop
-(:mod:`activemount.online`).
+(:mod:`activemount.adaptive.online`).
 
 A caller compiled with ``cache=True`` inlines it, and Numba's on-disk cache watches only the
 caller's own file: a caller outside this package must carry this file's source in its cache

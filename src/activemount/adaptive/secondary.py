@@ -7,7 +7,7 @@ estimate S^ from one strategy, its ``secondary_path`` field:
 - :class:`ModelPath` (the default): the model's closed-form compliance H'_j3 times the
   zero-order hold's sinc(w T / 2) e^{-i w T / 2} (:func:`secondary_path`);
 - :class:`MeasuredPath`: a measured estimate, any callable ``f(sensors, actuators, freq_hz,
-  fs) -> (NE, NA, NC)`` such as :class:`activemount.measured.readers.MeasuredSecondaryPath`;
+  fs) -> (NE, NA, NC)`` such as :class:`activemount.measured.secondary.MeasuredSecondaryPath`;
 - :class:`OnlinePath`: no model at all, the path identified while the controller runs, with
   auxiliary noise (Eriksson's method, :mod:`activemount.adaptive.online`).
 
@@ -162,7 +162,7 @@ class MeasuredPath(SecondaryPath):
     ----------
     source : callable
         ``f(sensors, actuators, freq_hz, fs) -> (NE, NA, NC)`` complex S^ [m/N], e.g. a
-        :class:`activemount.measured.readers.MeasuredSecondaryPath` read from FRF or FIR
+        :class:`activemount.measured.secondary.MeasuredSecondaryPath` read from FRF or FIR
         files (its ``spec`` names it in reports).
     """
 

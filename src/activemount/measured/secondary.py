@@ -4,7 +4,8 @@ A rig measures the path from an actuator command to an error sensor either as an
 file :func:`~.frf.load_measurement` reads, with ``input`` the actuator; interpolated in
 log-magnitude and unwrapped phase at the reference frequencies, the zero-order hold applied)
 or as FIR taps at the controller's sampling rate (``*.fir.csv``, ``*.npy``; they include the
-hold).  :class:`MeasuredSecondaryPath` is what ``FxLMS(measured_path=...)`` takes.
+hold).  A :class:`MeasuredSecondaryPath` is the source of FxLMS's measured strategy:
+``FxLMS(secondary_path=MeasuredPath(path))`` (:class:`activemount.adaptive.secondary.MeasuredPath`).
 """
 
 from __future__ import annotations
@@ -209,7 +210,7 @@ def load_secondary_paths(secondary_path: str, model, actuators, sensors, **read_
 
 @dataclass(frozen=True, eq=False)
 class MeasuredSecondaryPath:
-    """A measured FxLMS secondary-path estimate: ``FxLMS(measured_path=...)``.
+    """A measured FxLMS secondary-path estimate: ``FxLMS(secondary_path=MeasuredPath(path))``.
 
     Called as ``(sensors, actuators, freq_hz, fs) -> S^ (NE, NA, NC)``
     (:func:`secondary_path_estimate` of ``sources``).

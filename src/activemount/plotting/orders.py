@@ -1,6 +1,6 @@
 """Plots of engine run-ups: order cuts over rpm, Campbell diagrams, actuator force per order.
 
-The run-up is duck-typed (:class:`activemount.orders.analysis.RunupResult`): ``orders``,
+The run-up is duck-typed (:class:`activemount.orders.results.RunupResult`): ``orders``,
 ``sensors``, ``actuators``, ``outputs``, ``rpm``, ``cut_index()``,
 ``order_amplitudes(which, order)``, ``force_amplitudes(order)``, ``optimum()``,
 ``campbell(position, which, nperseg)``, ``force_limit``, ``topology``, ``algorithm``.

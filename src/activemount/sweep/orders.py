@@ -13,8 +13,8 @@ angle), and
 - ``quantity="control-force"``: the complex least-squares force of every order with the
   chosen actuators against the chosen error sensors, and the residual at those sensors --
   the steady-state optimum of ``runup --algorithm optimal``
-  (:func:`activemount.orders.control.least_squares_forces`, the same solve as
-  :func:`~activemount.orders.control.order_optimum`).
+  (:func:`activemount.orders.steady.least_squares_forces`, the same solve as
+  :func:`~activemount.orders.steady.order_optimum`).
 
 The rpm axis takes the place of the sweep's frequency axis (the last lead dimension,
 ``rpm``); ``order`` (and ``actuator`` / ``error_sensor``) are trailing dimensions, and the

@@ -126,7 +126,7 @@ class ScenarioResult:
 
     @property
     def hold_note(self) -> str | None:
-        """What the input hold does to the carrier (:func:`activemount.timesim.hold_note`)."""
+        """What the input hold does to the carrier (:func:`activemount.timedomain.simulate.hold_note`)."""
         if self.carrier_hz is None:
             return None
         return hold_note(self.before.hold, self.carrier_hz, self.before.fs)

@@ -401,7 +401,7 @@ def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: st
     model : Model
     inputs : dict
         Input name (an excitation or actuator of the topology) -> callable f(t) [N] (see
-        :mod:`activemount.signals`) or an array of samples at the step times (``hold="zoh"``
+        :mod:`activemount.timedomain.signals`) or an array of samples at the step times (``hold="zoh"``
         only).
     duration : float
         [s]; the last sample is at ``floor(duration fs) / fs``.
@@ -481,8 +481,8 @@ def _sample_inputs(names, inputs: dict, fs: float, stride: int, nt: int, rows: i
     """The sample times (nt,) [s] and the input rows u (rows, NINPUT) [N] at ``stride fs``.
 
     Sines are sampled with the sample times in one compiled pass
-    (:func:`._kernels.sampling.sample_sines`, the same operations as
-    :class:`~activemount.signals.Sine`); any other callable on the row times, arrays as given
+    (:func:`activemount._kernels.sampling.sample_sines`, the same operations as
+    :class:`~activemount.timedomain.signals.Sine`); any other callable on the row times, arrays as given
     (zero-order hold only).
     """
     u = np.zeros((rows, len(names)))

@@ -2,8 +2,8 @@
 
 The paper's premise is a failed vertical actuator.  The ``both-active`` topology keeps it
 working (``f_ac2`` across mount 1); both scenarios minimise the same objective
-(:func:`activemount.optimize.least_squares_control`) and differ only in the authority of
-the vertical actuator (0 = off, the paper's damaged case).
+(:func:`activemount.control.least_squares.least_squares_control`) and differ only in the
+authority of the vertical actuator (0 = off, the paper's damaged case).
 """
 
 from __future__ import annotations
@@ -181,7 +181,8 @@ def failure_analysis(freq_hz: float = 400.0, force: float = 10.0,
     force : float
         Excitation amplitude W [N], > 0.
     positions, weights, force_limit
-        As :func:`activemount.optimize.least_squares_control` (default positions: P1, P2, P4, P5_vert).
+        As :func:`activemount.control.least_squares.least_squares_control` (default
+        positions: P1, P2, P4, P5_vert).
     authority_vertical : float
         Authority of ``f_ac2`` in the damaged scenario, in [0, 1].
     model : Model, optional
