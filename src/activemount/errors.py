@@ -17,6 +17,19 @@ class ActivemountError(ValueError):
     6 s"``).  ``arg`` is that argument (or file field) at fault, e.g. ``"freq_hz"``: given, or
     read from the message's leading ``identifier:``.  The command line maps argument names to
     its flags (``activemount.cli.flags``); library messages never name a flag.
+
+    Parameters
+    ----------
+    message : str
+        The one-line message: ``"name: what is wrong; the fix"``.
+    arg : str or None
+        The argument (or file field) at fault; default the message's leading
+        ``identifier:`` (the part before a ``/`` of ``"name/other:"``), None without one.
+
+    Attributes
+    ----------
+    arg : str or None
+        The argument at fault, as given or read from the message.
     """
 
     def __init__(self, message: str, arg: str | None = None):

@@ -64,7 +64,24 @@ def to_si(value, kind: str, field: str) -> float:
 def validate(name: str, kind: str, value: float, field: str | None = None) -> None:
     """Physical range of a parameter by its kind: masses and inertias > 0, stiffness and
     damping >= 0, z-x coupling terms of either sign (:func:`activemount.validation.
-    parameter_value`, the one rule); the message names ``field`` (default ``name``)."""
+    parameter_value`, the one rule); the message names ``field`` (default ``name``).
+
+    Parameters
+    ----------
+    name : str
+        The parameter symbol.
+    kind : str
+        Its kind (a key of :data:`KIND_UNITS`).
+    value : float
+        Its SI value.
+    field : str or None
+        What the error message names (default ``name``).
+
+    Raises
+    ------
+    ActivemountError
+        The value is outside its kind's physical range.
+    """
     parameter_value(name, kind, value, field)
 
 
@@ -80,6 +97,11 @@ class Parameters(Mapping):
         Parameter symbols (the paper's, e.g. ``k_m1z``) and their kinds (see KIND_UNITS).
     values : mapping
         SI value of every name.
+
+    Raises
+    ------
+    ActivemountError
+        A name without a value, or a value outside its kind's physical range.
     """
 
     def __init__(self, names, kinds, values: Mapping[str, float]):
@@ -111,6 +133,18 @@ class Parameters(Mapping):
         return np.array([self._values[n] for n in self.names], dtype=np.float64)
 
     def unit(self, name: str) -> str:
+        """The SI unit of a parameter, by its kind (e.g. ``"N/m"`` for a stiffness).
+
+        Parameters
+        ----------
+        name : str
+            A parameter symbol of :attr:`names`.
+
+        Returns
+        -------
+        str
+            The unit string of :data:`KIND_UNITS`.
+        """
         return KIND_UNITS[self.kinds[name]]
 
     def replace(self, overrides: Mapping | None = None, source: str | None = None,
@@ -119,6 +153,28 @@ class Parameters(Mapping):
 
         Errors name the parameter (``"k_m1z: stiffness must be >= 0 ..."``), after ``source``
         when given (where the values come from, e.g. a file name).
+
+        Parameters
+        ----------
+        overrides : mapping or None
+            Parameter symbol -> new value: a number in the kind's SI unit or a string with
+            units such as ``"5.46 kN/mm"``.
+        source : str or None
+            Where the values come from (e.g. a file name), put before the parameter name in
+            every error message.
+        **kw
+            More ``name=value`` overrides; they win over ``overrides``.
+
+        Returns
+        -------
+        Parameters
+            A new set; this one is unchanged.
+
+        Raises
+        ------
+        ActivemountError
+            An unknown name (the closest one suggested), a value that is not a number or of
+            the wrong dimension, or outside the kind's physical range.
         """
         new = dict(self._values)
         for name, value in {**(overrides or {}), **kw}.items():
@@ -134,12 +190,44 @@ class Parameters(Mapping):
 
     def with_file(self, parameter_file: str | Path) -> Parameters:
         """A copy updated from a TOML file of ``name = value`` lines (a ``[parameters]`` table
-        is also accepted)."""
+        is also accepted).
+
+        Parameters
+        ----------
+        parameter_file : str or Path
+            The TOML file; values are SI numbers or strings with units, as in :meth:`replace`.
+
+        Returns
+        -------
+        Parameters
+
+        Raises
+        ------
+        ActivemountError
+            The file is missing, a directory or not valid TOML, a value is a table or a
+            list, or a value is refused as in :meth:`replace` (the message names the file).
+        """
         return self.replace(read_parameter_file(parameter_file), source=str(parameter_file))
 
 
 def read_parameter_file(parameter_file: str | Path) -> dict:
-    """Raw ``name -> value`` pairs of a TOML parameter file."""
+    """Raw ``name -> value`` pairs of a TOML parameter file.
+
+    Parameters
+    ----------
+    parameter_file : str or Path
+        A TOML file of ``name = value`` lines, or with a ``[parameters]`` table of them.
+
+    Returns
+    -------
+    dict
+        Name -> value as written (a number or a string with units), not yet converted.
+
+    Raises
+    ------
+    ActivemountError
+        The file is missing, a directory or not valid TOML, or a value is a table or a list.
+    """
     path = Path(parameter_file)
     if path.is_dir():
         raise ActivemountError(f"parameter_file: {str(path)!r} is a directory; give a TOML "
@@ -165,8 +253,16 @@ def read_parameter_file(parameter_file: str | Path) -> dict:
 def default_parameters(kernels) -> Parameters:
     """The default parameters of a topology, in SI: the one place defaults come from.
 
-    ``kernels`` is a generated module (or any object with ``PARAM_NAMES``, ``PARAM_KINDS``
-    and ``PARAM_DEFAULTS``: SI values aligned with ``PARAM_NAMES``, nan = no default).
+    Parameters
+    ----------
+    kernels : module or KernelSet
+        A generated topology module (or any object with ``PARAM_NAMES``, ``PARAM_KINDS``
+        and ``PARAM_DEFAULTS``: SI values aligned with ``PARAM_NAMES``, nan = no default),
+        e.g. :func:`activemount.topologies.load` or :func:`activemount.topologies.kernels`.
+
+    Returns
+    -------
+    Parameters
 
     Raises
     ------

@@ -204,7 +204,20 @@ class LSControlResult:
                    "positions": ", ".join(self.positions)})
 
     def plot(self, ax=None, **kw):
-        """RMS before/after per position (:func:`activemount.plotting.time.rms_bars_plot`)."""
+        """RMS before/after per position (:func:`activemount.plotting.time.rms_bars_plot`).
+
+        Parameters
+        ----------
+        ax : Axes, optional
+            Where to draw (default: a new figure).
+        **kw
+            Options of :func:`~activemount.plotting.time.rms_bars_plot` (``title`` defaults
+            to the frequency and the actuators).
+
+        Returns
+        -------
+        PlotResult
+        """
         kw.setdefault("title", f"least-squares control at {self.freq_hz:g} Hz with "
                                f"{', '.join(self.actuators)}")
         return rms_bars_plot(self, ax=ax, **kw)
@@ -331,6 +344,32 @@ def evaluate_objective(model: Model, freq_hz: float, positions, weights=None,
 
     The objective of :func:`least_squares_control`, for comparing any control (e.g. the
     paper's single-target cases) on the same footing.
+
+    Parameters
+    ----------
+    model : Model
+    freq_hz : float
+        Excitation frequency [Hz], > 0.
+    positions : str or sequence of str
+        Linear positions in the objective, as :func:`least_squares_control`.
+    weights : None, sequence of float or dict, optional
+        ``w_j >= 0`` per position, as :func:`least_squares_control`; default all 1.
+    force : float
+        Excitation amplitude W [N], > 0.
+    controls : dict, optional
+        Actuator name -> complex force amplitude [N] reaching the structure (e.g.
+        :attr:`LSControlResult.delivered`); default none.
+
+    Returns
+    -------
+    float
+        ``J`` [m^2].
+
+    Raises
+    ------
+    ActivemountError
+        An unknown or quadratic position, a bad weight, an unknown input in ``controls``,
+        or ``freq_hz`` or ``force`` not > 0.
     """
     freq_hz = validation.positive(freq_hz, "freq_hz", "Hz")
     force = validation.positive(force, "force", "N")

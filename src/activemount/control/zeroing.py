@@ -26,8 +26,17 @@ class ControlForce:
 
     Attributes
     ----------
+    actuator : str
+        The actuator driven.
+    target : str
+        The (linear) position zeroed.
+    freq_hz : float
+        Excitation frequency [Hz].
     force : complex
         Complex amplitude [N] (Eq. 32 evaluated with complex H).
+    gain_excitation, gain_actuator : complex
+        Fundamental response of ``target`` per unit excitation and per unit force of
+        ``actuator`` [m/N] (the paper's H'_j1 + H'_j4 d and H'_j3).
     amplitude_n, phase_deg : float
         ``|force|`` [N] and ``angle(force)`` [deg] (our convention, amplitude >= 0).
     signed_amplitude_n, paper_phase_deg : float
@@ -44,18 +53,22 @@ class ControlForce:
 
     @property
     def amplitude_n(self) -> float:
+        """``|force|`` [N]."""
         return abs(self.force)
 
     @property
     def phase_deg(self) -> float:
+        """``angle(force)`` [deg]."""
         return phase_deg(self.force)
 
     @property
     def signed_amplitude_n(self) -> float:
+        """The paper's amplitude ``-|force|`` [N]."""
         return -abs(self.force)
 
     @property
     def paper_phase_deg(self) -> float:
+        """The paper's phase ``beta_mj - beta_mj.ac1`` [deg] (Eq. 30), wrapped to +-180 deg."""
         b = np.angle(self.gain_excitation) - np.angle(self.gain_actuator)
         return math.degrees(math.remainder(b, 2 * math.pi))
 
@@ -79,10 +92,23 @@ def _linear_index(model, target: str) -> int:
 def position_gains(model, freq_hz: float, actuator: str) -> tuple[np.ndarray, np.ndarray]:
     """Fundamental response of every position per unit excitation and per unit actuator force.
 
+    Parameters
+    ----------
+    model : Model
+    freq_hz : float
+        Frequency [Hz], finite and > 0.
+    actuator : str
+        An actuator of ``model``.
+
     Returns
     -------
     g_exc, g_act : ndarray (NOUT,) complex
         [m/N]: the paper's H'_j1 + H'_j4 d and H'_j3 for every named position j.
+
+    Raises
+    ------
+    ActivemountError
+        An unknown actuator or a frequency that is not finite and > 0.
     """
     x_exc, x_act = _dof_gains(model, freq_hz, actuator)
     L = model.L
@@ -103,10 +129,27 @@ def zeroing_force(model, target: str, freq_hz: float, force: float = 10.0,
 
     Eq. 32: f = -W (H'_j1 + H'_j4 d) / H'_j3, from the generated closed-form compliance.
 
+    Parameters
+    ----------
+    model : Model
+    target : str
+        A linear position of ``model`` (:attr:`Model.linear_outputs`).
+    freq_hz : float
+        Excitation frequency [Hz], finite and > 0.
+    force : float
+        Excitation amplitude W [N].
+    actuator : str, optional
+        The actuator to drive (default the topology's first).
+
+    Returns
+    -------
+    ControlForce
+
     Raises
     ------
     ActivemountError
-        If the target is not controllable from the actuator at this frequency:
+        An unknown or quadratic target, an unknown actuator, a frequency that is not finite
+        and > 0, or a target that is not controllable from the actuator at this frequency:
         ``|H'_j3| < CONTROLLABILITY_RTOL * max_j |H'_j3|``.
     """
     j = _linear_index(model, target)
@@ -133,13 +176,25 @@ class ZeroingSweep:
 
     Attributes
     ----------
+    topology : str
+        Model topology.
+    target : str
+        The position zeroed.
+    actuator : str
+        The actuator driven.
     freq_hz : ndarray (NF,)
         Frequencies [Hz].
+    excitation_n : float
+        Excitation amplitude W [N].
+    outputs : tuple of str
+        Every named position of the model (the columns of the RMS arrays).
     force : ndarray (NF,) complex
         Control force [N] (``Re(force e^{i omega t})`` for the excitation ``W cos(omega t)``);
         NaN where the target is not controllable from the actuator.
     rms_before, rms_after : ndarray (NF, NOUT)
         RMS [m] without and with the control (``rms_after`` NaN where not controllable).
+    derivation_hash : str
+        The generated kernels' derivation hash.
     """
 
     topology: str
@@ -198,7 +253,25 @@ class ZeroingSweep:
         """``kind="force"``: amplitude and phase of the force
         (:func:`activemount.plotting.sweep.control_force_sweep_plot`); ``"response"``: RMS
         before/after per position with the topology's labels
-        (:func:`activemount.plotting.sweep.controlled_response_sweep_plot`)."""
+        (:func:`activemount.plotting.sweep.controlled_response_sweep_plot`).
+
+        Parameters
+        ----------
+        ax : Axes or array of Axes, optional
+            Where to draw (default: a new figure).
+        kind : {"force", "response"}
+        **kw
+            Options of the plot function.
+
+        Returns
+        -------
+        PlotResult
+
+        Raises
+        ------
+        ActivemountError
+            An unknown ``kind``.
+        """
         if validation.choice(kind, "kind", ("force", "response")) == "force":
             return control_force_sweep_plot(self, ax=ax, **kw)
         kw.setdefault("labels", output_labels(self.topology))
@@ -211,6 +284,28 @@ def zeroing_sweep(model, target: str, freq_hz, force: float = 10.0,
 
     Frequencies at which the target is not controllable from the actuator (see
     :func:`zeroing_force`) get NaN force and RMS after control.
+
+    Parameters
+    ----------
+    model : Model
+    target : str
+        A linear position of ``model``.
+    freq_hz : array_like
+        Frequencies [Hz], finite and > 0.
+    force : float
+        Excitation amplitude W [N].
+    actuator : str, optional
+        The actuator to drive (default the topology's first).
+
+    Returns
+    -------
+    ZeroingSweep
+
+    Raises
+    ------
+    ActivemountError
+        An unknown or quadratic target, an unknown actuator, an empty grid or a frequency
+        that is not finite and > 0, or a non-finite ``force``.
     """
     _linear_index(model, target)
     actuator = validation.actuator(model, actuator, default_first=True)
@@ -232,7 +327,19 @@ def zeroing_sweep(model, target: str, freq_hz, force: float = 10.0,
 @dataclass(frozen=True)
 class ZeroingCase:
     """A zeroing case a topology file declares (``[[cases]]``): the force of ``actuator``
-    ('' for the run's actuator) that zeroes ``target``."""
+    ('' for the run's actuator) that zeroes ``target``.
+
+    Attributes
+    ----------
+    number : int
+        Case number, 1..N in file order.
+    target : str
+        The position to zero.
+    actuator : str
+        The actuator, or ``''`` for the run's actuator.
+    label : str
+        Display label, e.g. ``"source at the vertical mount"``.
+    """
 
     number: int
     target: str
@@ -242,13 +349,39 @@ class ZeroingCase:
 
 def declared_cases(model) -> dict[int, ZeroingCase]:
     """The topology's declared zeroing cases, number (1..N, file order) -> :class:`ZeroingCase`
-    (empty when it declares none)."""
+    (empty when it declares none).
+
+    Parameters
+    ----------
+    model : Model
+        Its generated ``CASES`` are read.
+
+    Returns
+    -------
+    dict of int to ZeroingCase
+    """
     return {i: ZeroingCase(i, *c) for i, c in enumerate(model.kernels.CASES, 1)}
 
 
 def case_of_control(model, control: str) -> ZeroingCase | None:
     """The declared case a control name ``caseN`` names (None for ``none``): a one-line error
-    naming ``control`` and the topology's cases otherwise."""
+    naming ``control`` and the topology's cases otherwise.
+
+    Parameters
+    ----------
+    model : Model
+    control : str
+        ``"none"`` or ``"caseN"`` with N a declared case number (:func:`declared_cases`).
+
+    Returns
+    -------
+    ZeroingCase or None
+
+    Raises
+    ------
+    ActivemountError
+        Any other name, or a ``caseN`` for a topology that declares no cases.
+    """
     cases = declared_cases(model)
     if control != "none" and not cases:
         raise validation.fail("control", f"{model.topology} declares no zeroing cases "

@@ -30,11 +30,23 @@ class Model:
     Parameters
     ----------
     topology : str or path
-        Name of a shipped topology (:func:`available_topologies`; default
-        ``DEFAULT_TOPOLOGY``) or the path of a topology ``.toml`` file, derived on first use
-        (:mod:`activemount.topology_files`).
+        Name of a shipped topology (:func:`activemount.topologies.available_topologies`;
+        default :data:`activemount.topologies.DEFAULT_TOPOLOGY`) or the path of a topology
+        ``.toml`` file, derived on first use (:mod:`activemount.topologies.files`).
     params : Parameters, optional
         Defaults to the topology's defaults (:func:`activemount.params.default_parameters`).
+
+    Raises
+    ------
+    ActivemountError
+        An unknown topology, ``params`` of another topology, a degenerate geometry (a
+        position formula dividing by zero), masses (or inertias) more than 1e12 apart, or a
+        parameter that overflows the equations of motion.
+
+    Warns
+    -----
+    RuntimeWarning
+        Masses, inertias or stiffnesses more than 1e6 apart (results lose accuracy).
 
     Examples
     --------
@@ -61,20 +73,24 @@ class Model:
     # --- metadata -------------------------------------------------------------------------
     @property
     def dofs(self) -> tuple:
+        """DOF names (CG coordinates), the order of every matrix and DOF phasor."""
         return self.kernels.DOF_NAMES
 
     @property
     def inputs(self) -> tuple:
+        """Input names (excitations and actuators), the columns of :attr:`B`."""
         return self.kernels.INPUT_NAMES
 
     @property
     def actuators(self) -> tuple:
+        """The inputs of kind ``"actuator"``, in order."""
         k = self.kernels
         return tuple(n for n, kind in zip(k.INPUT_NAMES, k.INPUT_KINDS, strict=True)
                      if kind == "actuator")
 
     @property
     def outputs(self) -> tuple:
+        """Named position names, the rows of :attr:`L` and :attr:`Q`."""
         return self.kernels.OUTPUT_NAMES
 
     @property
@@ -94,6 +110,7 @@ class Model:
 
     @property
     def mount_coordinates(self) -> tuple:
+        """Names of the mount coordinates q' = T q (the rows of :meth:`compliance`)."""
         return self.kernels.MOUNT_NAMES
 
     def to_dict(self) -> dict:
@@ -121,7 +138,27 @@ class Model:
         return default_parameters(self.kernels)
 
     def with_params(self, params: Parameters | None = None, **overrides) -> Model:
-        """A model of the same topology with other parameters (values SI or unit strings)."""
+        """A model of the same topology with other parameters (values SI or unit strings).
+
+        Parameters
+        ----------
+        params : Parameters, optional
+            The parameter set to start from (default this model's :attr:`params`).
+        **overrides
+            ``name=value`` replacements on top of it: SI numbers or strings with units such
+            as ``"5.46 kN/mm"`` (:meth:`activemount.params.Parameters.replace`).
+
+        Returns
+        -------
+        Model
+            A new model of :attr:`source` (the same topology name or file).
+
+        Raises
+        ------
+        ActivemountError
+            An unknown parameter or a refused value (as :meth:`Parameters.replace`), or a
+            model the new values make invalid (as :class:`Model`).
+        """
         p = params if params is not None else self.params
         return Model(self.source, p.replace(overrides) if overrides else p)
 
@@ -233,13 +270,41 @@ class Model:
         return self._block(self.kernels.OFF_PI, n, n)
 
     def dynamic_stiffness(self, omega: float) -> np.ndarray:
-        """kappa(omega) = -omega^2 M + i omega C + K (omega in rad/s)."""
+        """kappa(omega) = -omega^2 M + i omega C + K (omega in rad/s).
+
+        Parameters
+        ----------
+        omega : float
+            Angular frequency [rad/s] (not checked: 0 gives K).
+
+        Returns
+        -------
+        ndarray (NDOF, NDOF) complex
+            In CG coordinates, [N/m] on the translations.
+        """
         out = np.empty((self.kernels.NDOF, self.kernels.NDOF), dtype=np.complex128)
         self.kernels.dynamic_stiffness(float(omega), self.params.array(), out)
         return out
 
     def compliance(self, omega: float) -> np.ndarray:
-        """H' (NDOF x NCOLUMN): mount coordinate j, CG equation ``force_columns[k]`` (Eq. 22)."""
+        """H' (NDOF x NCOLUMN): mount coordinate j, CG equation ``force_columns[k]`` (Eq. 22).
+
+        Parameters
+        ----------
+        omega : float
+            Angular frequency [rad/s], finite and > 0.
+
+        Returns
+        -------
+        ndarray (NDOF, NCOLUMN) complex
+            ``H'_jk``: response of mount coordinate j per unit generalised force in CG
+            equation ``force_columns[k]`` (the columns of ``T kappa^-1``).
+
+        Raises
+        ------
+        ActivemountError
+            ``omega`` not finite and > 0.
+        """
         k = self.kernels
         out = np.empty((k.NDOF, k.NCOLUMN), dtype=np.complex128)
         k.compliance(_check_omega(omega), self.params.array(), out)
@@ -252,7 +317,26 @@ class Model:
 
     # --- responses ------------------------------------------------------------------------
     def input_vector(self, force: float = 10.0, controls: dict | None = None) -> np.ndarray:
-        """Complex input amplitudes: every excitation ``force`` [N], actuators from ``controls``."""
+        """Complex input amplitudes: every excitation ``force`` [N], actuators from ``controls``.
+
+        Parameters
+        ----------
+        force : float or complex
+            Amplitude [N] of every excitation input.
+        controls : dict, optional
+            Input name -> complex amplitude [N] (normally actuators; an excitation named
+            here takes this value instead of ``force``); inputs not named are 0.
+
+        Returns
+        -------
+        ndarray (NINPUT,) complex
+            In the order of :attr:`inputs`.
+
+        Raises
+        ------
+        ActivemountError
+            A name in ``controls`` that is not an input (the closest one suggested).
+        """
         k = self.kernels
         u = np.zeros(k.NINPUT, dtype=np.complex128)
         for i, kind in enumerate(k.INPUT_KINDS):
@@ -280,6 +364,24 @@ class Model:
             Excitation amplitude W [N].
         controls : dict, optional
             Actuator name -> complex force amplitude [N].
+
+        Returns
+        -------
+        FrequencyResponse
+            Every named position at every frequency.
+
+        Raises
+        ------
+        ActivemountError
+            Neither or both of ``freq`` and ``omega``, an empty grid or a frequency not
+            finite and > 0, a non-finite ``force``, an unknown input in ``controls``, or a response that
+            overflows.
+
+        Warns
+        -----
+        RuntimeWarning
+            At a frequency where the dynamic stiffness is near-singular (an undamped
+            resonance or a zero-stiffness mode), naming the mode and the remedy.
         """
         w = _omega_grid(freq, omega)
         k = self.kernels
@@ -301,7 +403,18 @@ class Model:
     def dynamic_stiffness_condition(self, omega) -> np.ndarray:
         """Condition number of ``Z = K - omega^2 M + i omega C`` per frequency [rad/s], with
         Z's rows and columns scaled to a unit diagonal (units and scale drop out): about
-        1e16 at an undamped resonance, where the response is round-off."""
+        1e16 at an undamped resonance, where the response is round-off.
+
+        Parameters
+        ----------
+        omega : float or array_like
+            Angular frequencies [rad/s].
+
+        Returns
+        -------
+        ndarray (NW,)
+            The 2-norm condition number per frequency (huge or inf where Z is singular).
+        """
         w = np.atleast_1d(np.asarray(omega, dtype=float))[:, None, None]
         Z = self.K[None] - w**2 * self.M[None] + 1j * w * self.C[None]
         d = np.sqrt(np.abs(np.einsum("fii->fi", Z)))
@@ -344,7 +457,28 @@ class Model:
                       f"not reliable; {fix}", RuntimeWarning, stacklevel=3)
 
     def dof_response(self, omega: float, force: float = 10.0, controls=None) -> np.ndarray:
-        """DOF phasors (CG coordinates) at one frequency [rad/s]."""
+        """DOF phasors (CG coordinates) at one frequency [rad/s].
+
+        Parameters
+        ----------
+        omega : float
+            Angular frequency [rad/s], finite and > 0.
+        force : float or complex
+            Amplitude [N] of every excitation input.
+        controls : dict, optional
+            Input name -> complex amplitude [N], as :meth:`input_vector`.
+
+        Returns
+        -------
+        ndarray (NDOF,) complex
+            ``x = kappa(omega)^-1 B u`` over :attr:`dofs` [m, rad].
+
+        Raises
+        ------
+        ActivemountError
+            ``omega`` not finite and > 0, an unknown input in ``controls``, or a response
+            that overflows.
+        """
         out = self.kernels.dof_phasors(_check_omega(omega), self.params.array(), self._coef,
                                        self.input_vector(force, controls))
         _check_finite(out)
@@ -364,6 +498,21 @@ class Model:
         zero-stiffness when no spring acts on its shape: its modal stiffness ``phi' K phi`` is
         below ``zero_tol`` times ``||K||_2 phi' phi`` (see :func:`_zero_stiffness`), whatever
         the masses (a 1e9 kg mass makes a mode slow, not stiffness-free).
+
+        Parameters
+        ----------
+        zero_tol : float
+            Relative modal stiffness below which a mode is zero-stiffness (dimensionless).
+
+        Returns
+        -------
+        ModalResult
+            The modes sorted by frequency, the damped poles [rad/s] and the remedies.
+
+        Raises
+        ------
+        ActivemountError
+            A mass matrix that is not positive definite (or non-finite matrices).
         """
         M, C, K = self.M, self.C, self.K
         lam, phi, zeros = _zero_stiffness(K, M, zero_tol)
@@ -412,8 +561,23 @@ class Model:
     def to_statespace(self, kind: str = "control"):
         """The state space x = [q, q_dot] with named signals: a python-control
         ``StateSpace`` (``kind="control"``) or a ``NamedStateSpace`` around a
-        ``scipy.signal.StateSpace`` (``kind="scipy"``); see :mod:`activemount.export`
-        (quadratic outputs warn: their C row is the linear part only)."""
+        ``scipy.signal.StateSpace`` (``kind="scipy"``); see :mod:`activemount.model.export`
+        (quadratic outputs warn: their C row is the linear part only).
+
+        Parameters
+        ----------
+        kind : {"control", "scipy"}
+            Which object (:func:`activemount.model.export.to_statespace`).
+
+        Returns
+        -------
+        control.StateSpace or NamedStateSpace
+
+        Raises
+        ------
+        ActivemountError
+            As :func:`~activemount.model.export.to_statespace`.
+        """
         return to_statespace(self, kind)
 
 

@@ -33,7 +33,17 @@ FORMATS = ("mat", "json")
 
 @dataclass
 class NamedStateSpace:
-    """A ``scipy.signal.StateSpace`` (``system``) and the names of its signals."""
+    """A ``scipy.signal.StateSpace`` (``system``) and the names of its signals.
+
+    Attributes
+    ----------
+    system : scipy.signal.StateSpace
+        The continuous system x' = A x + B u, y = C x + D u.
+    inputs, outputs, states : tuple of str
+        Names of its inputs, outputs and states, in the order of its matrices.
+    quadratic_outputs : tuple of str
+        The outputs whose C row is only their linear part (quadratic in the motion).
+    """
 
     system: object
     inputs: tuple
@@ -76,6 +86,16 @@ def to_statespace(model, kind: str = "control"):
         (needs python-control: ``pip install control``).  ``"scipy"``: a
         :class:`NamedStateSpace` around a ``scipy.signal.StateSpace``.
 
+    Returns
+    -------
+    control.StateSpace or NamedStateSpace
+
+    Raises
+    ------
+    ActivemountError
+        An unknown ``kind``, python-control missing for ``"control"``, or a non-finite
+        state-space matrix.
+
     Warns
     -----
     UserWarning
@@ -102,7 +122,25 @@ def to_statespace(model, kind: str = "control"):
 
 
 def model_document(model) -> dict:
-    """Everything :func:`export_model` writes, as numpy arrays and names."""
+    """Everything :func:`export_model` writes, as numpy arrays and names.
+
+    Parameters
+    ----------
+    model : Model
+
+    Returns
+    -------
+    dict
+        ``topology``, ``derivation_hash``, ``activemount_version``; the matrices ``A``,
+        ``B``, ``C``, ``D``, ``Q``; ``state_names``, ``input_names``, ``input_kinds``,
+        ``output_names``, ``output_is_quadratic``; ``parameter_names`` and
+        ``parameter_values_si``; a ``note`` on the equations.
+
+    Raises
+    ------
+    ActivemountError
+        A non-finite state-space matrix.
+    """
     ss = _state_space(model)
     k = model.kernels
     return {"topology": model.topology, "derivation_hash": k.DERIVATION_HASH,
@@ -122,6 +160,25 @@ def export_model(model, path, format: str | None = None) -> Path:
 
     ``format`` defaults to the suffix.  Non-finite matrices are refused.  Warns about the
     quadratic outputs as :func:`to_statespace`.
+
+    Parameters
+    ----------
+    model : Model
+    path : str or Path
+        The file to write, ending in ``.mat`` or ``.json``.
+    format : {"mat", "json"}, optional
+        MATLAB (``scipy.io.savemat``, compressed) or JSON; default the suffix of ``path``.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    ActivemountError
+        An unknown ``format``, a suffix that does not match it, or non-finite matrices
+        (nothing is written).
     """
     path = Path(path)
     suffix = path.suffix.lower().lstrip(".")

@@ -78,6 +78,8 @@ class FRF:
     modes : tuple of (int, float, float)
         (mode number as in ``activemount info``, undamped natural frequency [Hz], modal
         damping ratio) of the model, for marking on plots.
+    derivation_hash : str
+        The generated kernels' derivation hash.
     """
 
     topology: str
@@ -101,6 +103,7 @@ class FRF:
 
     @property
     def omega(self) -> np.ndarray:
+        """Frequencies [rad/s]."""
         return 2 * np.pi * self.freq_hz
 
     @property
@@ -173,13 +176,39 @@ class FRF:
         return nlms_phase_band(self.quantity) if self.input_kind == "actuator" else None
 
     def plot(self, ax=None, db: bool = False, **kwargs):
-        """A Bode plot (:func:`activemount.plotting.frequency.bode_plot`); returns a
-        :class:`~activemount.plotting.base.PlotResult`."""
+        """A Bode plot (:func:`activemount.plotting.frequency.bode_plot`).
+
+        Parameters
+        ----------
+        ax : None, a pair of Axes, or one Axes
+            None: a new figure with magnitude over phase; (ax_mag, ax_phase): draw there;
+            one Axes: the magnitude only.
+        db : bool
+            Magnitude in dB re 1 :attr:`unit` instead of a log axis.
+        **kwargs
+            Other options of :func:`~activemount.plotting.frequency.bode_plot` (``modes``,
+            ``nlms_band``, ``title``, ``save``).
+
+        Returns
+        -------
+        PlotResult
+        """
         return bode_plot(self, ax=ax, db=db, **kwargs)
 
     def save(self, path) -> None:
         """Write ``.csv`` (freq_hz, then magnitude and phase per output) or ``.nc`` (the
-        :meth:`to_xarray` dataset), atomically."""
+        :meth:`to_xarray` dataset), atomically.
+
+        Parameters
+        ----------
+        path : str or Path
+            The file; its suffix (``.csv`` or ``.nc``) chooses the format.
+
+        Raises
+        ------
+        ActivemountError
+            Any other suffix.
+        """
         path = Path(path)
         suffix = path.suffix.lower()
         if suffix not in (".csv", ".nc"):
@@ -227,6 +256,16 @@ def frequency_response_function(model, input: str | None = None, outputs=None, f
         Unknown input/output/quantity (with the closest name suggested), a quadratic output,
         a malformed grid, a reference missing or out of place, or a zero response that a
         dynamic stiffness or transmissibility would divide by.
+
+    Returns
+    -------
+    FRF
+
+    Warns
+    -----
+    UserWarning
+        A grid too coarse to unwrap the phase with confidence (a step above 90 deg between
+        neighbouring frequencies).
     """
     k = model.kernels
     validation.choice(quantity, "quantity", QUANTITIES)
@@ -348,8 +387,18 @@ def nlms_phase_band(quantity: str) -> list[tuple[float, float]] | None:
 
     Plain NLMS (Eq. 39 as printed) assumes the secondary path (actuator -> error sensor
     displacement) inverts the sign: it converges where the receptance's phase is within
-    +-90 deg of 180 deg (mod 360).  Returns ``[(offset_lo, offset_hi)]`` in degrees to add
-    to ``180 + 360 k``, or ``None`` for a transmissibility (not a secondary path).
+    +-90 deg of 180 deg (mod 360).
+
+    Parameters
+    ----------
+    quantity : str
+        One of :data:`QUANTITIES`.
+
+    Returns
+    -------
+    list of (float, float) or None
+        ``[(offset_lo, offset_hi)]`` in degrees to add to ``180 + 360 k``, or ``None`` for a
+        transmissibility (not a secondary path).
     """
     if quantity == "transmissibility":
         return None
@@ -359,7 +408,18 @@ def nlms_phase_band(quantity: str) -> list[tuple[float, float]] | None:
 
 def format_table(frf: FRF, db: bool = False) -> str:
     """The text table of ``activemount frf``: one row per frequency, magnitude and phase per
-    output, in columns that never run together."""
+    output, in columns that never run together.
+
+    Parameters
+    ----------
+    frf : FRF
+    db : bool
+        Magnitudes in dB re 1 unit instead of linear.
+
+    Returns
+    -------
+    str
+    """
     mag = frf.magnitude_db() if db else frf.magnitude
     ph = frf.phase_deg
     munit = f"dB re 1 {frf.unit}" if db else frf.unit

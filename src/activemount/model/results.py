@@ -17,7 +17,22 @@ from ..views import json_float, pandas, phase_deg, strings, xarray
 def rms_of_harmonics(y0, y1, y2) -> np.ndarray:
     """``sqrt(y0^2 + |y1|^2/2 + |y2|^2/2)``, also where the squares would under- or overflow
     (amplitudes below 1e-154 m or above 1e154 m): those entries are scaled by their largest
-    term first, so the RMS of a finite response is finite and never a spurious 0."""
+    term first, so the RMS of a finite response is finite and never a spurious 0.
+
+    Parameters
+    ----------
+    y0 : array_like
+        Mean [m].
+    y1 : array_like complex
+        Fundamental phasor [m].
+    y2 : array_like complex
+        Second-harmonic phasor [m].
+
+    Returns
+    -------
+    ndarray
+        Steady-state RMS [m], the broadcast shape of the three.
+    """
     a0, a1, a2 = np.abs(y0), np.abs(y1), np.abs(y2)
     with np.errstate(over="ignore", under="ignore"):
         out = np.sqrt(a0**2 + 0.5 * a1**2 + 0.5 * a2**2)
@@ -40,6 +55,8 @@ class FrequencyResponse:
 
     Attributes
     ----------
+    topology : str
+        Model topology.
     omega : ndarray (NW,)
         Frequencies [rad/s].
     outputs : tuple of str
@@ -52,6 +69,13 @@ class FrequencyResponse:
         Input name -> complex amplitude [N].
     quadratic : tuple of bool
         Whether each output is quadratic in the DOFs.
+    freq_hz : ndarray (NW,) or None
+        The frequencies [Hz] as requested (None when given as ``omega``): the JSON and
+        xarray coordinates show them exactly, not ``omega / 2 pi``.
+    force : complex, float or None
+        Excitation amplitude W [N] as given.
+    derivation_hash : str
+        The generated kernels' derivation hash.
     """
 
     topology: str
@@ -164,7 +188,27 @@ class FrequencyResponse:
         """``kind="frf"``: receptance magnitude and phase with the topology's position labels
         (:func:`activemount.plotting.frequency.frequency_response_plot`);
         ``"transmissibility"``: source -> receiver ratios, by default of the pairs the
-        topology declares (:func:`activemount.plotting.frequency.transmissibility_plot`)."""
+        topology declares (:func:`activemount.plotting.frequency.transmissibility_plot`).
+
+        Parameters
+        ----------
+        ax : Axes or array of Axes, optional
+            Where to draw (default: a new figure).
+        kind : {"frf", "transmissibility"}
+        **kw
+            Options of the plot function (``labels`` defaults to the topology's position
+            labels, ``pairs`` to its declared pairs).
+
+        Returns
+        -------
+        PlotResult
+
+        Raises
+        ------
+        ActivemountError
+            An unknown ``kind``, or a transmissibility without ``pairs`` for a topology that
+            declares none.
+        """
         if choice(kind, "kind", ("frf", "transmissibility")) == "frf":
             kw.setdefault("labels", output_labels(self.topology))
             return frequency_response_plot(self, ax=ax, **kw)
@@ -210,7 +254,20 @@ class Mode:
 
 @dataclass
 class ModalResult:
-    """Modes of a model, sorted by frequency, plus the exact damped poles."""
+    """Modes of a model, sorted by frequency, plus the exact damped poles.
+
+    Attributes
+    ----------
+    dofs : tuple of str
+        DOF names, the order of every mode shape.
+    modes : list of Mode
+        Sorted by undamped natural frequency.
+    poles : ndarray complex
+        Eigenvalues [rad/s] of the first-order system ``[q, q_dot]``, sorted by magnitude.
+    remedies : list of str
+        Zero-valued stiffness parameters whose non-zero value removes the zero-stiffness
+        mode(s) (empty without one).
+    """
 
     dofs: tuple
     modes: list
@@ -219,14 +276,17 @@ class ModalResult:
 
     @property
     def freq_hz(self) -> np.ndarray:
+        """Undamped natural frequency [Hz] per mode."""
         return np.array([m.freq_hz for m in self.modes])
 
     @property
     def damping_ratio(self) -> np.ndarray:
+        """Modal damping estimate per mode (nan for a zero-stiffness mode)."""
         return np.array([m.damping_ratio for m in self.modes])
 
     @property
     def zero_stiffness(self) -> list:
+        """The zero-stiffness modes (:class:`Mode`)."""
         return [m for m in self.modes if m.zero_stiffness]
 
     def to_dict(self) -> dict:
@@ -261,5 +321,17 @@ class ModalResult:
             attrs={"zero_stiffness_remedies": ", ".join(self.remedies)})
 
     def plot(self, ax=None, **kw):
-        """Mode shapes (:func:`activemount.plotting.modes.mode_shapes_plot`)."""
+        """Mode shapes (:func:`activemount.plotting.modes.mode_shapes_plot`).
+
+        Parameters
+        ----------
+        ax : Axes, optional
+            Where to draw (default: a new figure).
+        **kw
+            Options of :func:`~activemount.plotting.modes.mode_shapes_plot`.
+
+        Returns
+        -------
+        PlotResult
+        """
         return mode_shapes_plot(self, ax=ax, **kw)

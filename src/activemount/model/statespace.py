@@ -21,6 +21,23 @@ class StateSpace:
     horizontal trends, Eq. 15 and 17; ``quadratic[j]`` True) are not linear in the state:
     their full value is ``C[j] x + q^T Q[j] q`` with ``q = x[:NDOF]``, and their C row alone
     can be all zero (P5_horiz).  Inputs are the topology's excitations and actuators in order.
+
+    Attributes
+    ----------
+    A : ndarray (2 NDOF, 2 NDOF)
+        State matrix ``[[0, I], [-M^-1 K, -M^-1 C]]``.
+    B : ndarray (2 NDOF, NINPUT)
+        Input matrix ``[[0], [M^-1 B_f]]``, one column per input force [N].
+    C : ndarray (NOUT, 2 NDOF)
+        Output matrix ``[L, 0]``: the linear part of every output [m].
+    D : ndarray (NOUT, NINPUT)
+        Feedthrough, all zero.
+    Q : ndarray (NOUT, NDOF, NDOF)
+        Quadratic part of every output (symmetric; zero for the linear ones).
+    inputs, outputs, states : tuple of str
+        Names of the inputs, outputs (positions) and states (the DOFs, then ``DOF_dot``).
+    quadratic : tuple of bool
+        Per output: quadratic in the motion (its value adds ``q^T Q[j] q``).
     """
 
     A: np.ndarray
@@ -56,6 +73,15 @@ def state_space(model, quadratic: str | None = None) -> StateSpace:
         value; the time simulation does); ``"drop"``: only the linear outputs (C, D, Q and
         ``outputs`` without them); None (default): as ``"linear"`` with a ``UserWarning``
         naming them, so a zero C row is never taken silently for the output.
+
+    Returns
+    -------
+    StateSpace
+
+    Raises
+    ------
+    ActivemountError
+        An unknown ``quadratic``.
     """
     if quadratic is not None:
         validation.choice(quadratic, "quadratic", QUADRATIC_MODES)

@@ -34,7 +34,21 @@ def available_topologies() -> tuple[str, ...]:
 
 
 def check_topology(topology) -> None:
-    """Refuse a name that is neither a shipped topology nor a file path (one line)."""
+    """Refuse a name that is neither a shipped topology nor a file path (one line).
+
+    Only the name is checked: a file path is not opened here (:func:`load` reads it).
+
+    Parameters
+    ----------
+    topology : str or path
+        A shipped topology name (:func:`available_topologies`) or the path of a topology
+        ``.toml`` file (:func:`.files.is_topology_file`).
+
+    Raises
+    ------
+    ActivemountError
+        An unknown name: the closest shipped name is suggested and every one listed.
+    """
     names = available_topologies()
     if not is_topology_file(topology) and topology not in names:
         raise ActivemountError(f"topology: unknown topology {topology!r}"
@@ -44,7 +58,27 @@ def check_topology(topology) -> None:
 
 def load(topology):
     """The generated module of a shipped topology name or of a topology file (derived on
-    first use, :func:`.files.load_file`)."""
+    first use, :func:`.files.load_file`).
+
+    Parameters
+    ----------
+    topology : str or path
+        A shipped topology name (:func:`available_topologies`) or the path of a topology
+        ``.toml`` file.
+
+    Returns
+    -------
+    module
+        The generated module (``PARAM_NAMES``, ``OUTPUT_NAMES``, ``DERIVATION_HASH``, the
+        kernels, ...).
+
+    Raises
+    ------
+    ActivemountError
+        A name without generated kernels; for a file, a
+        :class:`~.files.TopologyFileError` (missing, unreadable, or refused by the
+        derivation).
+    """
     if is_topology_file(topology):
         return load_file(topology)
     return _shipped_module(topology)
@@ -52,7 +86,23 @@ def load(topology):
 
 def kernels(topology) -> KernelSet:
     """The :class:`~activemount._kernels.KernelSet` of a shipped topology or of a topology
-    file; one per process and generated module."""
+    file; one per process and generated module.
+
+    Parameters
+    ----------
+    topology : str or path
+        A shipped topology name or the path of a topology ``.toml`` file, as :func:`load`.
+
+    Returns
+    -------
+    KernelSet
+        The general numerics bound to the generated module of :func:`load`.
+
+    Raises
+    ------
+    ActivemountError
+        As :func:`load`.
+    """
     return kernel_set(load(topology))
 
 

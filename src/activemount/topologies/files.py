@@ -48,7 +48,19 @@ class TopologyFileError(ActivemountError):
 
 def is_topology_file(topology) -> bool:
     """Whether ``topology`` names a file (ends in .toml or contains a path separator)
-    rather than a shipped topology."""
+    rather than a shipped topology.
+
+    Only the text is looked at; the file need not exist.
+
+    Parameters
+    ----------
+    topology : str or path
+        A topology name or file path.
+
+    Returns
+    -------
+    bool
+    """
     text = os.fspath(topology)
     return text.lower().endswith(".toml") or "/" in text or os.sep in text
 
@@ -101,7 +113,28 @@ def _read(path: Path) -> bytes:
 
 
 def module_name(path, data: bytes | None = None, token: str | None = None) -> str:
-    """The derived module's name for a file: prefix, file stem, content and generator hashes."""
+    """The derived module's name for a file: prefix, file stem, content and generator hashes.
+
+    Parameters
+    ----------
+    path : str or path
+        The topology file.
+    data : bytes, optional
+        Its content (default: read from ``path``).
+    token : str, optional
+        The hash of the code generator (default: computed from the installed
+        ``derivation`` package; ``"none"`` is used in the name when it is not installed).
+
+    Returns
+    -------
+    str
+        ``activemount_topology_<stem>_<content hash>_<generator hash>``.
+
+    Raises
+    ------
+    TopologyFileError
+        ``data`` not given and the file missing or unreadable.
+    """
     path = Path(path)
     data = _read(path) if data is None else data
     token = _generator_token() if token is None else token
@@ -112,7 +145,26 @@ def module_name(path, data: bytes | None = None, token: str | None = None) -> st
 
 def render(path: Path, data: bytes) -> str:
     """Derive ``path`` and render its module text: ``python -m derivation render FILE`` in a
-    child process (the runtime never imports the symbolic side; needs the derive extra)."""
+    child process (the runtime never imports the symbolic side; needs the derive extra).
+
+    Parameters
+    ----------
+    path : Path
+        The topology file.
+    data : bytes
+        Its content as read before: the file must still hold it when the derivation ends.
+
+    Returns
+    -------
+    str
+        The generated module's source text.
+
+    Raises
+    ------
+    TopologyFileError
+        A bad topology file (the derivation's one line naming file and field), the derive
+        extra missing, any other failure of the child, or the file changed meanwhile.
+    """
     proc = subprocess.run([sys.executable, "-P", "-m", DERIVATION, "render", str(path)],
                           capture_output=True, text=True, encoding="utf-8", errors="replace",
                           check=False)
@@ -133,7 +185,25 @@ def render(path: Path, data: bytes) -> str:
 
 def derive_file(path, out_dir=None) -> Path:
     """Derive a topology file into ``out_dir`` (default: the cache) and return the module
-    path; an up-to-date module there is kept as it is."""
+    path; an up-to-date module there is kept as it is.
+
+    Parameters
+    ----------
+    path : str or path
+        The topology file.
+    out_dir : str or path, optional
+        Folder of the module (default ``topologies/`` in :func:`cache_dir`).
+
+    Returns
+    -------
+    Path
+        The module file, named by :func:`module_name`.
+
+    Raises
+    ------
+    TopologyFileError
+        As :func:`render`, or the folder is not writable.
+    """
     path = Path(path)
     data = _read(path)
     name = module_name(path, data)
@@ -153,7 +223,27 @@ def derive_file(path, out_dir=None) -> Path:
 
 def load_file(path):
     """The generated module of a topology file: derived on first use, then loaded by path
-    and registered in ``sys.modules`` (Numba's on-disk cache finds it there)."""
+    and registered in ``sys.modules`` (Numba's on-disk cache finds it there).
+
+    Without the code generator installed, the newest module derived from the same file
+    content is loaded.
+
+    Parameters
+    ----------
+    path : str or path
+        The topology ``.toml`` file.
+
+    Returns
+    -------
+    module
+        The generated module (cached per process).
+
+    Raises
+    ------
+    TopologyFileError
+        The file is missing or unreadable, its derivation fails (:func:`derive_file`), or
+        the cached module does not load (it is removed, so the next run derives it anew).
+    """
     path = Path(path)
     data = _read(path)
     name = module_name(path, data)
