@@ -10,10 +10,10 @@
 - ``add_square_upper``, ``add_sym_outer_upper``: the upper triangle of w w^T, or of
   u v^T + v u^T, added to one row of dc/dp: the derivative of K (or C) by an element's
   stiffness (damping) or by a position, as outer products of the elements' deflection maps
-  (``coefficient_jacobian_mck``, derivation/codegen.py).
+  (``coefficient_jacobian_mck``, derivation/emitters/coefficients.py).
 
 A generated module imports the helpers it calls; its derivation hash covers this file
-(derivation/codegen.py), so changing a helper makes ``make derive`` rewrite the modules that
+(derivation/render.py), so changing a helper makes ``make derive`` rewrite the modules that
 call it (and so invalidates Numba's cache of them).
 """
 
