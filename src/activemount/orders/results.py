@@ -152,8 +152,7 @@ class RunupResult:
         order = self.orders[0] if order is None else float(order)
         key = ("y", which, order)
         if key not in self._cache:
-            if which not in ("before", "after"):
-                raise ActivemountError(f"which: must be before or after, got {which!r}")
+            validation.choice(which, "which", ("before", "after"))
             if which == "after":
                 self._check()
             y = self.y_before if which == "before" else self.y_after
