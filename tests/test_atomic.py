@@ -62,3 +62,18 @@ def test_clean_stale_temps_removes_only_dead_writers(tmp_path):
     removed = atomic.clean_stale_temps(tmp_path, "out.nc")
     assert removed == [stale]
     assert mine.exists() and other.exists() and not stale.exists()
+
+
+def test_atomic_write_leaves_old_file_on_failure(tmp_path):
+    from activemount.atomic import write_bytes, write_with
+
+    p = tmp_path / "f.json"
+    write_bytes(p, b"old")
+
+    def boom(fh):
+        fh.write(b"half")
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(OSError):
+        write_with(p, boom)
+    assert p.read_bytes() == b"old" and [x.name for x in tmp_path.iterdir()] == ["f.json"]

@@ -9,19 +9,20 @@ executes (``import a.b.c`` runs ``a/__init__`` and ``a/b/__init__`` first).
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
+
+from derivation.render import GENERATED_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src" / "activemount"
 DERIVATION = ROOT / "derivation"
 OWN = ("activemount", "derivation")
-#: third-party packages that may be imported inside a function (heavy or optional)
-LAZY_OK = {"numba", "llvmlite", "scipy", "matplotlib", "mpl_toolkits", "xarray", "pandas",
-           "pint", "dask", "distributed", "sympy", "jinja2", "pyuff", "control", "h5py",
-           "h5netcdf", "zarr", "numcodecs", "pyarrow", "tqdm", "platformdirs", "yaml",
-           "xxhash", "pymoo"}
+
+
 #: the most lines a hand-written module may have, and the most parameters of a public function
 MAX_LINES = 800
 MAX_PARAMS = 8
@@ -206,3 +207,70 @@ def test_public_functions_take_at_most_8_parameters():
     """Settings dataclasses instead of loose arguments (Numba kernels excepted)."""
     wide = _wide_functions()
     assert not wide, "\n".join(wide)
+
+
+# --- the runtime does not need the symbolic side ----------------------------------------------
+
+def test_runtime_does_not_import_sympy(tmp_path):
+    """The runtime works with sympy and jinja2 made unimportable, and of derivation/ it
+    imports the dependency-free quantities module only.
+
+    (Blocking is the precise test: pint imports dask when it is installed, and dask's widgets
+    import jinja2 — a third-party optional path, not ours.)"""
+    code = ("import sys\n"
+            "for name in ('sympy', 'jinja2'):\n"
+            "    sys.modules[name] = None  # any import of them now raises ImportError\n"
+            "import activemount\n"
+            "from activemount import Model\n"
+            "from activemount.timedomain import signals, simulate\n"
+            "m = Model('paper-5dof')\n"
+            "m.frequency_response(freq=[400.0]); m.modes()\n"
+            "simulate.simulate(m, {'W': signals.sine()}, duration=0.01)\n"
+            "from activemount.studies.hong2024.cases import run_cases; run_cases(m)\n"
+            "bad = [k for k in sys.modules if sys.modules[k] is not None and (\n"
+            "       k.split('.')[0] == 'sympy' or k.split('.')[0] == 'derivation'\n"
+            "       and k not in ('derivation', 'derivation.quantities'))]\n"
+            "print(bad)\n"
+            "sys.exit(1 if bad else 0)\n")
+    assert Path(tmp_path).resolve() != ROOT
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+FORBIDDEN = ("sympy", "jinja2", "derivation")
+#: the one module of derivation/ the runtime imports (no SymPy)
+ALLOWED = "derivation.quantities"
+
+
+def _forbidden_imports(path: Path) -> list[str]:
+    """The modules of ``FORBIDDEN`` that ``path`` imports (statements or import_module calls),
+    ``ALLOWED`` left out."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            # ``from derivation import quantities`` imports derivation.quantities
+            found += [f"{node.module}.{a.name}" if node.module == "derivation" else node.module
+                      for a in node.names]
+        elif isinstance(node, ast.Call):
+            fn = node.func
+            fname = fn.attr if isinstance(fn, ast.Attribute) else getattr(fn, "id", "")
+            if fname in ("import_module", "__import__") and node.args:
+                arg = node.args[0]
+                if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+                    found.append(arg.value)
+    return sorted({name for name in found if name.split(".")[0] in FORBIDDEN
+                   and name != ALLOWED and not name.startswith(ALLOWED + ".")})
+
+
+def test_runtime_sources_have_no_symbolic_imports():
+    """Of the symbolic side the runtime (and generated/) imports derivation.quantities only:
+    a user topology file is derived by ``python -m derivation render`` in a child process
+    (tests/topologies/test_files.py checks a derived file then loads without sympy)."""
+    files = sorted((ROOT / "src" / "activemount").rglob("*.py")) + sorted(GENERATED_DIR.glob("*.py"))
+    assert len(files) >= 5
+    bad = {str(f.relative_to(ROOT)): b for f in files if (b := _forbidden_imports(f))}
+    assert bad == {}

@@ -1,10 +1,21 @@
 """Parameters: Table 1 in SI, unit strings, validation messages."""
 
+import math
+import types
+
+import numpy as np
 import pytest
 
 import activemount as am
 from activemount.errors import ActivemountError
-from activemount.params import to_si
+from activemount.params import default_parameters, to_si
+
+
+def test_unit_strings_still_convert(capsys):
+    p = am.params.to_si("1.8 g*m**2", "inertia", "I_1")
+    assert p == pytest.approx(1.8e-3, rel=1e-15)
+    assert am.params.to_si("5 kN/mm", "stiffness", "k") == 5e6
+    assert am.params.to_si("2*10**3 N/m", "stiffness", "k") == 2000.0
 
 
 def test_table1_in_si():
@@ -58,3 +69,21 @@ def test_replace_validates_and_suggests():
 def test_coupling_terms_may_be_negative():
     p = am.Model("paper").params.replace(k_m2zx="-0.2 kN/mm", c_m2zx=-50)
     assert p["k_m2zx"] == pytest.approx(-2e5) and p["c_m2zx"] == -50.0
+
+
+def _namespace(model, **extra):
+    k = model.kernels
+    return types.SimpleNamespace(TOPOLOGY=k.TOPOLOGY, PARAM_NAMES=k.PARAM_NAMES,
+                                 PARAM_KINDS=k.PARAM_KINDS, **extra)
+
+
+def test_generated_defaults_take_precedence():
+    m = am.Model("paper-5dof")
+    values = 1.5 * m.params.array() + 1e-3  # every value differs from Table 1
+    p = default_parameters(_namespace(m, PARAM_DEFAULTS=tuple(values)))
+    np.testing.assert_array_equal(p.array(), values)
+    gap = tuple(math.nan if n == "k_m2z" else v for n, v in zip(m.params.names, values,
+                                                                strict=True))
+    with pytest.raises(ActivemountError,
+                       match="paper-5dof has no default for 'k_m2z'.*`overrides` k_m2z=VALUE"):
+        default_parameters(_namespace(m, PARAM_DEFAULTS=gap))

@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from conftest import _RANGE
+from hypothesis import given, settings  # noqa: E402
 
 from activemount.errors import ActivemountError
 from activemount.ranges import parse_range
@@ -37,3 +39,19 @@ def test_refusals_name_the_argument(text, message):
 
 def test_n_optional_where_asked():
     assert parse_range("1:2", "rpm", need_n=False).n is None
+
+
+@given(_RANGE)
+@settings(max_examples=300, deadline=None)
+def test_parse_range_is_a_range_or_one_line_error(text):
+    try:
+        r = parse_range(text, "vary['k_m2z']", "stiffness")
+    except ActivemountError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith("vary['k_m2z']: ")
+        return
+    assert np.isfinite(r.start) and np.isfinite(r.stop)
+    assert r.n is None or r.n >= 1
+    if r.n and r.n > 1:
+        assert r.start < r.stop
+    if r.log:
+        assert r.start > 0

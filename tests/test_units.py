@@ -5,7 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from activemount.units import change_pct, db, db20, format_change
+from activemount.units import change_db, change_pct, db, db20, format_change
+
+
+def test_change_db_rules():
+    assert change_db(1.0, 10.0) == pytest.approx(20.0)
+    assert change_db(2.0, 0.0) == -math.inf
+    assert math.isnan(change_db(0.0, 1.0)) and math.isnan(change_db(1.0, -1.0))
+    assert np.allclose(change_db([1.0, 4.0], [2.0, 1.0]), [20 * math.log10(2), -20 * math.log10(4)])
 
 
 def test_db_and_db20():

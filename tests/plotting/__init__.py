@@ -1,0 +1,1 @@
+"""Tests of activemount.plotting, one module per module."""

@@ -1,21 +1,28 @@
-"""activemount.sweep.plan and .compute: the chunk grid, the jobs it hands out, the kernels and
-the checks of what comes back."""
-
-import dataclasses
+"""activemount.sweep.plan: the chunk grid, the jobs it hands out, the sampled parameter sets
+(seeded, LHS stratified) and the memory and disk guards."""
 
 import numpy as np
 import pytest
 
-import activemount as am
 from activemount.errors import ActivemountError
-from activemount.sweep import SweepSpec, compute_chunk, evaluate_chunk
+from activemount.sweep import ComputeOptions, SweepSpec, sweep
 from activemount.sweep import plan as sweep_plan
 from activemount.sweep.plan import make_plan
 
+QUIET = ComputeOptions(progress=False)
 
-@pytest.fixture(scope="module")
-def m5():
-    return am.Model("paper-5dof")
+
+def test_sampling_is_seeded_and_lhs_stratified(m5):
+    spec = SweepSpec({"k_m2z": "1e5:1e6", "d": "0.01:0.1"}, "400", sample="lhs", count=16,
+                     seed=5)
+    a = sweep(m5, spec, compute=QUIET)
+    b = sweep(m5, spec, compute=QUIET)
+    assert a.identical(b) and a["rms_m"].dims[0] == "sample"
+    u = (a.k_m2z.values - 1e5) / 9e5
+    assert sorted(np.floor(u * 16).astype(int)) == list(range(16))  # one per stratum
+    r = sweep(m5, SweepSpec({"k_m2z": "1e5:1e6:log"}, "400", sample="random", count=50,
+                            seed=1), compute=QUIET)
+    assert r.k_m2z.min() >= 1e5 and r.k_m2z.max() <= 1e6
 
 
 def _plan(model, chunk_points=10, **kw):
@@ -43,38 +50,10 @@ def test_jobs_cover_the_grid_once_in_order(m5):
     assert np.array_equal(P[:, fixed], np.tile(m5.params.array()[fixed], (14, 1)))
 
 
-def test_compute_chunk_is_evaluate_chunk_shaped_and_cast(m5):
-    plan = _plan(m5)
-    job = plan.job(3)
-    raw = evaluate_chunk(job)
-    assert raw["rms_m"].shape == (2, 3, len(m5.outputs)) and raw["rms_m"].dtype == np.float64
-    got = compute_chunk(job)
-    for name, a in raw.items():
-        assert got[name].shape == (1, 2, 3, len(m5.outputs))
-        assert np.array_equal(got[name].reshape(a.shape), a)
-    f32 = compute_chunk(dataclasses.replace(job, dtype="float32"))
-    assert all(a.dtype == np.float32 and a.flags.c_contiguous for a in f32.values())
-    plan.check(3, got)  # what the kernels give passes the chunk check
-
-
 def test_chunk_points_are_capped_by_memory(m5, monkeypatch):
     monkeypatch.setattr(sweep_plan, "CHUNK_BYTES", 2000)  # a few points per chunk at most
     plan = _plan(m5, chunk_points=10**6)
     assert np.prod(plan.layout.chunk_lead) < 14 * 3
-
-
-def test_a_malformed_or_non_finite_chunk_is_refused(m5):
-    plan = _plan(m5)
-    good = compute_chunk(plan.job(0))
-    with pytest.raises(ActivemountError, match=r"chunk 0 came back malformed \(variables"):
-        plan.check(0, {k: v for k, v in good.items() if k != "rms_m"})
-    with pytest.raises(ActivemountError, match="rms_m: float32 .* expected float64"):
-        plan.check(0, {**good, "rms_m": good["rms_m"].astype(np.float32)})
-    bad = {**good, "rms_m": good["rms_m"].copy()}
-    bad["rms_m"][0, 1, 2, 0] = np.nan
-    with pytest.raises(ActivemountError, match=r"rms_m is not finite at k_m2z=100000, m_1=2, "
-                                               r"freq=500 Hz"):
-        plan.check(0, bad)
 
 
 def test_invalid_parameter_sets_are_refused_before_the_kernels(m5):

@@ -1,5 +1,5 @@
 """activemount.timedomain.settings: RunSettings, validated on construction, shared by every
-time-domain run; and the excitations a run names (signals.build_signal)."""
+time-domain run."""
 
 import math
 
@@ -8,14 +8,7 @@ import pytest
 
 import activemount as am
 from activemount.errors import ActivemountError
-from activemount.timedomain import signals
 from activemount.timedomain.settings import RunSettings, check_snr, measurement_noise
-from activemount.timedomain.signals import build_signal
-
-
-@pytest.fixture(scope="module")
-def m5():
-    return am.Model("paper-5dof")
 
 
 def test_defaults_are_the_papers_run():
@@ -91,40 +84,3 @@ def test_measurement_noise_is_seeded_and_scaled():
     c, _ = measurement_noise(s, np.array([4.0, 1.0]), (20000, 2), seed_offset=1)
     assert not np.array_equal(a, c)
     assert check_snr(3000.0) == 3000.0
-
-
-# --- the excitations a run names ----------------------------------------------------------
-def test_build_signal_names_and_defaults():
-    s = RunSettings(duration=0.1, window=(0.05, 0.1), seed=2)
-    sine = build_signal("sine", s, force=3.0, freq_hz=250.0, phase="sine")
-    assert isinstance(sine, signals.Sine) and sine.name == "sine"
-    assert sine.amplitude == 3.0 and sine.phase == pytest.approx(-math.pi / 2)
-    am_ = build_signal("am", s)
-    assert am_.amplitude == 5.0 and am_.carrier_hz == 400.0  # Eq. 41: 5 N, peak 10 N
-    noise = build_signal("noise", s, force=2.0)
-    assert noise.name == "noise" and noise.values.size >= 0.1 * 15000
-    np.testing.assert_array_equal(noise.values, signals.noise(2.0, 0.1, 15000.0, 2).values)
-    with pytest.raises(ActivemountError, match="^signal_spec: 'square' is not one of"):
-        build_signal("square", s)
-    with pytest.raises(ActivemountError, match="^phase: applies to sine, am and fm"):
-        build_signal("noise", s, phase="sine")
-
-
-def test_build_signal_from_a_file_is_named_by_its_path(tmp_path):
-    f = tmp_path / "w.csv"
-    np.savetxt(f, 10 * np.cos(2 * np.pi * 400 * np.arange(1600) / 15000.0))
-    s = RunSettings(duration=0.1, window=(0.05, 0.1))
-    sig = build_signal(str(f), s)
-    assert sig.name == str(f) and sig.tones_hz is None
-    with pytest.raises(ActivemountError, match="^signal_spec: w.csv covers .* shorter than "
-                                               "`duration` 0.2 s"):
-        build_signal(str(f), RunSettings(duration=0.2, window=(0.1, 0.2)))
-
-
-def test_tonal_signals_know_their_tones():
-    assert signals.sine(1.0, 250.0).tones_hz == (250.0,)
-    assert signals.sine(1.0, 250.0).carrier_hz == 250.0
-    assert signals.am().tones_hz == (380.0, 400.0, 420.0)  # the paper's references
-    assert signals.fm(carrier_hz=300.0, mod_hz=30.0).tones_hz == (270.0, 300.0, 330.0)
-    assert signals.am(carrier_hz=10.0, mod_hz=20.0).tones_hz == (10.0, 30.0)  # only f > 0
-    assert signals.noise(duration=0.01).tones_hz is None

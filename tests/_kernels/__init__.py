@@ -1,0 +1,1 @@
+"""Tests of activemount._kernels, one module per module."""

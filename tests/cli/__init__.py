@@ -1,0 +1,1 @@
+"""Tests of activemount.cli, one module per module."""

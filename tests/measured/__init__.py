@@ -1,0 +1,1 @@
+"""Tests of activemount.measured, one module per module."""

@@ -1,0 +1,90 @@
+"""activemount.orders.results: RunupResult's plots, xarray and netCDF, the force per order; the
+order modules import no matplotlib or xarray."""
+
+import json
+
+import numpy as np
+import pytest
+
+from activemount.errors import ActivemountError
+from activemount.orders import (
+    OrderExcitation,
+    OrderFxLMS,
+    RpmProfile,
+    run_runup,
+)
+
+
+# --- result object: plots, xarray, netCDF ---------------------------------------------------
+@pytest.fixture(scope="module")
+def short_run():
+    import activemount as am
+    from activemount.orders import OrderFxLMS, run_runup
+
+    exc = OrderExcitation(RpmProfile.linear(2000, 4000, 2.0), (2, 4), (10, 2))
+    return run_runup(am.Model("paper-5dof"), exc, OrderFxLMS())
+
+
+def test_modules_import_without_matplotlib_or_xarray():
+    import subprocess
+    import sys
+
+    code = ("import sys, activemount.orders, activemount.adaptive, activemount.timedomain; "
+            "assert 'matplotlib' not in sys.modules and 'xarray' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_plots_draw_on_the_given_axes_and_return_artists(short_run):
+    from matplotlib.collections import QuadMesh
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    from activemount.plotting.orders import campbell_plot, force_orders_plot, order_cuts_plot
+
+    ax = Figure().subplots(2, 2)
+    arts = short_run.plot(ax=ax[0, 0]).artists
+    assert arts and all(isinstance(a, Line2D) and a.axes is ax[0, 0] for a in arts)
+    # before/after of each order, plus the (zero-residual) LS optimum legend entry
+    assert len(arts) == 6 and len(ax[0, 0].lines) == 6
+    res = campbell_plot(short_run, ax=ax[0, 1], position="P4", which="after")
+    mesh, lines = res.info["mesh"], res.info["order_lines"]
+    assert isinstance(mesh, QuadMesh) and len(lines) == 2 and mesh.axes is ax[0, 1]
+    arts = force_orders_plot(short_run, ax=ax[1, 0]).artists
+    assert arts[-1].get_ydata()[0] == short_run.force_limit  # the limit line
+    arts = order_cuts_plot(short_run, ax=ax[1, 1], position="P2", orders=[4]).artists
+    assert len(arts) == 2  # P2 is not an error sensor: no LS curve
+
+
+def test_to_xarray_matches_to_dict_and_netcdf_refuses_non_finite(short_run, tmp_path):
+    from activemount.orders.results import write_netcdf
+
+    ds = short_run.to_xarray()
+    doc = short_run.to_dict()
+    assert json.loads(ds.attrs["summary"]) == doc
+    cut = ds["order_amplitude_after"].sel(order="2", position="P1")
+    late = ds["cut_time"].values >= 1.0
+    assert float(cut[late].max()) * 1e6 <= doc["orders"]["2"]["max_residual_um"] * (1 + 1e-12)
+    assert np.array_equal(ds["y_before"].values, short_run.y_before)
+    bad = short_run.y_after.copy()
+    bad[-1, 2] = np.nan
+    import dataclasses
+
+    broken = dataclasses.replace(short_run, y_after=bad, _cache={})
+    out = tmp_path / "x.nc"
+    with pytest.raises(ActivemountError, match="non-finite"):
+        write_netcdf(broken, out)
+    assert list(tmp_path.iterdir()) == []
+
+
+# --- analysis consistency ---------------------------------------------------------------------
+def test_force_per_order_matches_the_weights(m5):
+    """The tracked DFT of the actuator force reads back the narrowband weights of each order
+    (constant speed, converged)."""
+    exc = OrderExcitation(RpmProfile.constant(3600, 3.0), (2.0, 4.0), (10.0, 3.0))
+    r = run_runup(m5, exc, OrderFxLMS())
+    th, W = r.weight_history
+    for k, o in enumerate(exc.orders):
+        A = r.force_amplitudes(o)[:, 0]
+        i = np.nonzero(np.isfinite(A))[0][-1]
+        assert A[i] == pytest.approx(complex(r.weights[0, k]), rel=1e-6)
+        assert W[-1, 0, k] == pytest.approx(complex(r.weights[0, k]), rel=1e-6)

@@ -1,0 +1,1 @@
+"""Regression tests organised by the issue that found them, one file per theme."""

@@ -1,0 +1,1 @@
+"""Tests of activemount.studies.hong2024, one module per module."""
