@@ -21,8 +21,11 @@ ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "src" / "activemount"
 DERIVATION = ROOT / "derivation"
 OWN = ("activemount", "derivation")
-
-
+#: third-party packages that may be imported inside a function (heavy or optional)
+LAZY_OK = {"numba", "llvmlite", "scipy", "matplotlib", "mpl_toolkits", "xarray", "pandas",
+           "pint", "dask", "distributed", "sympy", "jinja2", "pyuff", "control", "h5py",
+           "h5netcdf", "zarr", "numcodecs", "pyarrow", "tqdm", "platformdirs", "yaml",
+           "xxhash", "pymoo"}
 #: the most lines a hand-written module may have, and the most parameters of a public function
 MAX_LINES = 800
 MAX_PARAMS = 8
@@ -274,3 +277,77 @@ def test_runtime_sources_have_no_symbolic_imports():
     assert len(files) >= 5
     bad = {str(f.relative_to(ROOT)): b for f in files if (b := _forbidden_imports(f))}
     assert bad == {}
+
+
+# --- tests mirror modules -----------------------------------------------------------------------
+TESTS = ROOT / "tests"
+#: tests of a rule across the code, not of one module (they stay at tests/ top level)
+CROSS_CUTTING = ("test_layout.py", "test_docstrings.py", "test_errors.py", "test_paper_names.py",
+                 "test_packaging.py", "test_notebooks.py")
+#: issue-shaped regressions, one file per theme
+REGRESSIONS = TESTS / "regressions"
+
+
+def mirrored(path: Path, base: Path, tests: Path = TESTS) -> Path:
+    """The test module of the module ``path`` (below ``base``): ``test_<name>.py`` in the same
+    folders below ``tests`` (``src/activemount/sweep/store.py`` -> ``tests/sweep/
+    test_store.py``, a private module without its underscore: ``_version.py`` ->
+    ``test_version.py``); a package's ``__init__.py`` (its public API) -> ``test_package.py``."""
+    rel = path.relative_to(base)
+    name = "package" if path.name == "__init__.py" else path.stem.lstrip("_")
+    return tests.joinpath(*rel.parent.parts, f"test_{name}.py")
+
+
+def _runtime_modules() -> list[Path]:
+    """Every hand-written runtime module (``__init__`` and ``__main__`` are entry points; the
+    generated modules live in generated/)."""
+    return [p for p in sorted(SRC.rglob("*.py")) if p.name not in ("__init__.py", "__main__.py")]
+
+
+def test_the_mirror_of_a_module_is_its_test_module():
+    assert mirrored(SRC / "sweep" / "store.py", SRC) == TESTS / "sweep" / "test_store.py"
+    assert mirrored(SRC / "validation.py", SRC) == TESTS / "test_validation.py"
+    assert mirrored(SRC / "_kernels" / "binding.py", SRC) == TESTS / "_kernels" / "test_binding.py"
+    assert mirrored(SRC / "_version.py", SRC) == TESTS / "test_version.py"
+    assert mirrored(SRC / "cli" / "__init__.py", SRC) == TESTS / "cli" / "test_package.py"
+    assert mirrored(DERIVATION / "render.py", DERIVATION, TESTS / "derivation") == \
+        TESTS / "derivation" / "test_render.py"
+    assert len(_runtime_modules()) > 50 and SRC / "sweep" / "store.py" in _runtime_modules()
+
+
+def test_every_runtime_module_has_its_test_module():
+    """``src/activemount/<package>/<module>.py`` is tested in ``tests/<package>/
+    test_<module>.py`` (a flat module in ``tests/test_<module>.py``)."""
+    missing = [f"{p.relative_to(ROOT)}: write {mirrored(p, SRC).relative_to(ROOT)}"
+               for p in _runtime_modules() if not mirrored(p, SRC).is_file()]
+    assert not missing, "runtime modules without tests:\n" + "\n".join(missing)
+
+
+def test_every_test_module_mirrors_a_module():
+    """A test module is the mirror of a runtime or derivation module (or of a package's
+    ``__init__``), a regression under tests/regressions/, or one of the cross-cutting rule
+    tests at the top level: nothing organised another way."""
+    mirrors = {mirrored(p, SRC) for p in SRC.rglob("*.py")}
+    mirrors |= {mirrored(p, DERIVATION, TESTS / "derivation") for p in DERIVATION.rglob("*.py")}
+    stray = [str(p.relative_to(ROOT)) for p in sorted(TESTS.rglob("test_*.py"))
+             if p not in mirrors and REGRESSIONS not in p.parents
+             and p.relative_to(TESTS).as_posix() not in CROSS_CUTTING]
+    assert not stray, "test modules that mirror no module (move them, or name the module):\n" \
+        + "\n".join(stray)
+
+
+def test_no_test_package_takes_the_name_of_an_importable_module(tmp_path):
+    """tests/ is on sys.path while the suite runs (its conftest.py is a top-level module), so a
+    test folder with an ``__init__.py`` is importable by its name and would shadow a module
+    of that name: tests/derivation/ and tests/control/ stay plain folders (derivation,
+    python-control), and their test modules keep basenames unique among the plain folders."""
+    packages = sorted(d.relative_to(TESTS).parts[0] for d in TESTS.rglob("__init__.py"))
+    assert {"sweep", "plotting", "regressions"} <= set(packages)
+    code = ("import importlib.util, json, sys\n"
+            "print(json.dumps([n for n in sys.argv[1:] if importlib.util.find_spec(n)]))")
+    proc = subprocess.run([sys.executable, "-c", code, *sorted(set(packages))], cwd=tmp_path,
+                          capture_output=True, text=True, check=True)
+    assert proc.stdout.strip() == "[]", f"test packages named like a module: {proc.stdout}"
+    plain = [p for p in TESTS.rglob("test_*.py") if not (p.parent / "__init__.py").is_file()]
+    names = [p.name for p in plain]
+    assert len(names) == len(set(names)), sorted(n for n in names if names.count(n) > 1)
