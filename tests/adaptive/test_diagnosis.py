@@ -8,11 +8,7 @@ import pytest
 from conftest import _independent_path
 
 import activemount as am
-from activemount.adaptive import (
-    NLMS,
-    run_adaptive,
-    secondary_path,
-)
+from activemount.adaptive import NLMS, run_adaptive, secondary_path
 from activemount.adaptive.diagnosis import tones
 from activemount.timedomain import signals
 from activemount.timedomain.settings import RunSettings

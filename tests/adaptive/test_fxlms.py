@@ -11,12 +11,7 @@ import pytest
 from conftest import ACTS, MOUNTS, P3D, SENSORS
 
 import activemount as am
-from activemount.adaptive import (
-    NLMS,
-    FxLMS,
-    MultiFxLMS,
-    run_adaptive,
-)
+from activemount.adaptive import NLMS, FxLMS, MultiFxLMS, run_adaptive
 from activemount.adaptive.diagnosis import tones
 from activemount.errors import ActivemountError
 from activemount.timedomain.settings import RunSettings

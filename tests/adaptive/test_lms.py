@@ -1,9 +1,6 @@
 """activemount.adaptive.lms: the unnormalised update, a divergence reported not NaN."""
 
-from activemount.adaptive import (
-    LMS,
-    run_adaptive,
-)
+from activemount.adaptive import LMS, run_adaptive
 
 from .conftest import SINE
 

@@ -4,12 +4,7 @@ nlms_identify, an FIR identified from input and output."""
 import numpy as np
 import pytest
 
-from activemount.adaptive import (
-    NLMS,
-    MultiNLMS,
-    nlms_identify,
-    run_adaptive,
-)
+from activemount.adaptive import NLMS, MultiNLMS, nlms_identify, run_adaptive
 from activemount.errors import ActivemountError
 from activemount.studies.hong2024 import REFERENCE_COMPONENTS_HZ
 from activemount.timedomain import signals

@@ -11,10 +11,7 @@ import pytest
 from conftest import run
 
 import activemount as am
-from activemount.adaptive import (
-    MultiFxLMS,
-    run_adaptive,
-)
+from activemount.adaptive import MultiFxLMS, run_adaptive
 from activemount.cli import main
 from activemount.studies.hong2024 import REFERENCE_COMPONENTS_HZ
 from activemount.timedomain import signals

@@ -8,12 +8,7 @@ import pytest
 
 import activemount as am
 from activemount.model.statespace import state_space
-from activemount.orders import (
-    OrderExcitation,
-    OrderFxLMS,
-    RpmProfile,
-    run_runup,
-)
+from activemount.orders import OrderExcitation, OrderFxLMS, RpmProfile, run_runup
 from activemount.orders.kernel import order_fxlms_reference
 from activemount.orders.steady import path_tables
 from activemount.timedomain.settings import RunSettings

@@ -7,12 +7,7 @@ import numpy as np
 import pytest
 
 from activemount.errors import ActivemountError
-from activemount.orders import (
-    OrderExcitation,
-    OrderFxLMS,
-    RpmProfile,
-    run_runup,
-)
+from activemount.orders import OrderExcitation, OrderFxLMS, RpmProfile, run_runup
 
 
 # --- result object: plots, xarray, netCDF ---------------------------------------------------

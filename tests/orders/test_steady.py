@@ -7,10 +7,7 @@ import pytest
 from activemount.adaptive.secondary import secondary_path
 from activemount.control.least_squares import least_squares_control
 from activemount.model.statespace import state_space
-from activemount.orders import (
-    OrderExcitation,
-    RpmProfile,
-)
+from activemount.orders import OrderExcitation, RpmProfile
 from activemount.orders.steady import SP_TABLE_RTOL, order_optimum, path_table
 from activemount.timedomain.simulate import discretize
 

@@ -6,12 +6,7 @@ from conftest import _synthetic_sweep
 
 from activemount.errors import ActivemountError
 from activemount.plotting.sweep import ColorScale, is_log_grid, label_of, sweep_map_plot, sweep_plot
-from activemount.sweep import (
-    ComputeOptions,
-    OrderSweep,
-    SweepSpec,
-    sweep,
-)
+from activemount.sweep import ComputeOptions, OrderSweep, SweepSpec, sweep
 
 
 def test_sweep_map_labels_from_attributes_and_log_grid_of_ratio_20():

@@ -10,14 +10,7 @@ import activemount as am
 from activemount.errors import ActivemountError
 from activemount.orders.profiles import OrderExcitation, RpmProfile
 from activemount.orders.steady import order_optimum
-from activemount.sweep import (
-    ComputeOptions,
-    OrderSweep,
-    StoreOptions,
-    SweepSpec,
-    run_sweep,
-    sweep,
-)
+from activemount.sweep import ComputeOptions, OrderSweep, StoreOptions, SweepSpec, run_sweep, sweep
 
 RPM = "1200:6000:13"
 QUIET = ComputeOptions(progress=False)
