@@ -11,13 +11,6 @@ from activemount.errors import ActivemountError
 from activemount.params import default_parameters, to_si
 
 
-def test_unit_strings_still_convert(capsys):
-    p = am.params.to_si("1.8 g*m**2", "inertia", "I_1")
-    assert p == pytest.approx(1.8e-3, rel=1e-15)
-    assert am.params.to_si("5 kN/mm", "stiffness", "k") == 5e6
-    assert am.params.to_si("2*10**3 N/m", "stiffness", "k") == 2000.0
-
-
 def test_table1_in_si():
     p = am.Model("paper").params
     expected = {"m_1": 1.721, "m_ac1": 0.075, "I_1": 33.402e-3, "I_2": 18.070e-3,
@@ -69,6 +62,13 @@ def test_replace_validates_and_suggests():
 def test_coupling_terms_may_be_negative():
     p = am.Model("paper").params.replace(k_m2zx="-0.2 kN/mm", c_m2zx=-50)
     assert p["k_m2zx"] == pytest.approx(-2e5) and p["c_m2zx"] == -50.0
+
+
+def test_unit_strings_still_convert(capsys):
+    p = am.params.to_si("1.8 g*m**2", "inertia", "I_1")
+    assert p == pytest.approx(1.8e-3, rel=1e-15)
+    assert am.params.to_si("5 kN/mm", "stiffness", "k") == 5e6
+    assert am.params.to_si("2*10**3 N/m", "stiffness", "k") == 2000.0
 
 
 def _namespace(model, **extra):

@@ -8,13 +8,6 @@ import pytest
 from activemount.units import change_db, change_pct, db, db20, format_change
 
 
-def test_change_db_rules():
-    assert change_db(1.0, 10.0) == pytest.approx(20.0)
-    assert change_db(2.0, 0.0) == -math.inf
-    assert math.isnan(change_db(0.0, 1.0)) and math.isnan(change_db(1.0, -1.0))
-    assert np.allclose(change_db([1.0, 4.0], [2.0, 1.0]), [20 * math.log10(2), -20 * math.log10(4)])
-
-
 def test_db_and_db20():
     assert db(10.0) == pytest.approx(10.0, rel=1e-15) and db(100.0) == pytest.approx(20.0)
     assert db20(10.0) == pytest.approx(20.0, rel=1e-15) and db20(0.5) == pytest.approx(-6.0206,
@@ -51,3 +44,10 @@ def test_format_change():
     assert format_change(1.0, 10.0, digits=2) == "+900.00 % (+20.00 dB)"
     assert format_change(1.0, -1.0) == "-200.0 %"  # a sign change has no dB
     assert format_change(0.5709, 14.67) == "+2469.6 % (+28.2 dB)"  # the issue's +2469 %
+
+
+def test_change_db_rules():
+    assert change_db(1.0, 10.0) == pytest.approx(20.0)
+    assert change_db(2.0, 0.0) == -math.inf
+    assert math.isnan(change_db(0.0, 1.0)) and math.isnan(change_db(1.0, -1.0))
+    assert np.allclose(change_db([1.0, 4.0], [2.0, 1.0]), [20 * math.log10(2), -20 * math.log10(4)])

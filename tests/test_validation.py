@@ -9,15 +9,6 @@ from activemount import validation as v
 from activemount.errors import ActivemountError
 
 
-def test_step_count_overflow():
-    from activemount.validation import MAX_STEPS, check_steps
-
-    assert check_steps(4.05, 15000.0) == 60751 and check_steps(MAX_STEPS - 1, 1.0) == MAX_STEPS
-    for d, fs in ((MAX_STEPS, 1.0), (1e304, 1e10)):
-        with pytest.raises(ActivemountError, match="^fs/duration: .* exceed"):
-            check_steps(d, fs)
-
-
 @pytest.mark.parametrize("bad", [0.0, -1.0, math.inf, math.nan, "3", None, [1.0]])
 def test_positive_refuses_and_names_the_argument(bad):
     with pytest.raises(ActivemountError) as exc:
@@ -127,3 +118,12 @@ def test_snippet_is_the_one_bounded_printable_quotation():
     assert len(s) == 24 and s.endswith("...") and s.startswith("'xxx")
     bad = type("Bad", (), {"__repr__": lambda self: "a\u2028b"})()  # a repr that does not print
     assert v.snippet(bad) == "a?b"
+
+
+def test_step_count_overflow():
+    from activemount.validation import MAX_STEPS, check_steps
+
+    assert check_steps(4.05, 15000.0) == 60751 and check_steps(MAX_STEPS - 1, 1.0) == MAX_STEPS
+    for d, fs in ((MAX_STEPS, 1.0), (1e304, 1e10)):
+        with pytest.raises(ActivemountError, match="^fs/duration: .* exceed"):
+            check_steps(d, fs)

@@ -28,48 +28,6 @@ from activemount.timedomain.settings import RunSettings
 from .conftest import SINE
 
 
-@pytest.mark.parametrize("signal,needle", [
-    (signals.noise(duration=0.1), "^signal: noise has no tonal reference"),
-    (signals.Sampled("file", 7500.0, np.cos(2 * np.pi * 400.0 * np.arange(1500) / 15000.0)),
-     r"^frequencies_hz: the file excitation 'file' has no known tone; .* `frequencies_hz` 400$"),
-    (lambda t: np.sin(t), "^frequencies_hz: the excitation has no known tone"),
-])
-def test_the_references_come_from_the_excitation(m5, signal, needle):
-    """No ``frequencies_hz``: a sine's frequency, the carrier (nlms) or the carrier and first
-    sidebands (multi-) of AM and FM; an excitation without tones needs them given (a file's
-    strongest line is the example)."""
-    short = RunSettings(duration=0.1, window=(0.05, 0.1))
-    with pytest.raises(ActivemountError, match=needle):
-        run_adaptive(m5, signal, MultiNLMS(), short)
-    assert NLMS().reference_frequencies(signals.am(carrier_hz=300.0)) == (300.0,)
-    assert MultiFxLMS().reference_frequencies(signals.fm(carrier_hz=300.0, mod_hz=25.0)) == (
-        275.0, 300.0, 325.0)
-    assert MultiNLMS().reference_frequencies(SINE) == (400.0,)
-    assert MultiNLMS(frequencies_hz=(1.0, 2.0)).reference_frequencies(None) == (1.0, 2.0)
-
-
-# --- the algorithm classes ----------------------------------------------------------------------
-def test_registry():
-    assert tuple(ALGORITHMS) == ("lms", "nlms", "multi-nlms", "fxlms", "multi-fxlms")
-    for name, cls in ALGORITHMS.items():
-        assert issubclass(cls, AdaptiveAlgorithm) and cls.name == name
-        assert algorithm_class(name) is cls and algorithm_class(cls) is cls
-    assert [c.filtered_x for c in ALGORITHMS.values()] == [False, False, False, True, True]
-    assert [c.normalized for c in ALGORITHMS.values()] == [False, True, True, True, True]
-    assert [c.multi_component for c in ALGORITHMS.values()] == [False, False, True, False, True]
-    assert FxLMS.parameter_names() == NLMS.parameter_names() + (
-        "secondary_path_gain", "secondary_path_phase_deg", "secondary_path", "update",
-        "regularization")
-    with pytest.raises(ActivemountError, match="^algorithm: .* is not one of"):
-        algorithm_class(AdaptiveAlgorithm)
-    # parameters are normalised on construction and the instances are immutable
-    alg = NLMS(step_size=3, length=np.int64(4), frequencies_hz=400)
-    assert alg.parameters() == {"step_size": 3.0, "length": 4, "leakage": 1.0, "offset": 0.0,
-                                "frequencies_hz": (400.0,), "max_force": 1e4}
-    with pytest.raises(AttributeError):
-        alg.step_size = 1.0
-
-
 def test_registry_order_and_lookup():
     assert list(ALGORITHMS) == ["lms", "nlms", "multi-nlms", "fxlms", "multi-fxlms"]
     assert list(ALGORITHMS.values()) == [LMS, NLMS, MultiNLMS, FxLMS, MultiFxLMS]
@@ -158,3 +116,45 @@ def test_path_gain_per_family():
     assert FxLMS.path_gain(S, None, 2) == 1.0
     assert FxLMS.path_gain(S, 2 * S, 2) == 0.5
     assert NLMS(step_size=10.0).normalized_step(S) == 40.0
+
+
+@pytest.mark.parametrize("signal,needle", [
+    (signals.noise(duration=0.1), "^signal: noise has no tonal reference"),
+    (signals.Sampled("file", 7500.0, np.cos(2 * np.pi * 400.0 * np.arange(1500) / 15000.0)),
+     r"^frequencies_hz: the file excitation 'file' has no known tone; .* `frequencies_hz` 400$"),
+    (lambda t: np.sin(t), "^frequencies_hz: the excitation has no known tone"),
+])
+def test_the_references_come_from_the_excitation(m5, signal, needle):
+    """No ``frequencies_hz``: a sine's frequency, the carrier (nlms) or the carrier and first
+    sidebands (multi-) of AM and FM; an excitation without tones needs them given (a file's
+    strongest line is the example)."""
+    short = RunSettings(duration=0.1, window=(0.05, 0.1))
+    with pytest.raises(ActivemountError, match=needle):
+        run_adaptive(m5, signal, MultiNLMS(), short)
+    assert NLMS().reference_frequencies(signals.am(carrier_hz=300.0)) == (300.0,)
+    assert MultiFxLMS().reference_frequencies(signals.fm(carrier_hz=300.0, mod_hz=25.0)) == (
+        275.0, 300.0, 325.0)
+    assert MultiNLMS().reference_frequencies(SINE) == (400.0,)
+    assert MultiNLMS(frequencies_hz=(1.0, 2.0)).reference_frequencies(None) == (1.0, 2.0)
+
+
+# --- the algorithm classes ----------------------------------------------------------------------
+def test_registry():
+    assert tuple(ALGORITHMS) == ("lms", "nlms", "multi-nlms", "fxlms", "multi-fxlms")
+    for name, cls in ALGORITHMS.items():
+        assert issubclass(cls, AdaptiveAlgorithm) and cls.name == name
+        assert algorithm_class(name) is cls and algorithm_class(cls) is cls
+    assert [c.filtered_x for c in ALGORITHMS.values()] == [False, False, False, True, True]
+    assert [c.normalized for c in ALGORITHMS.values()] == [False, True, True, True, True]
+    assert [c.multi_component for c in ALGORITHMS.values()] == [False, False, True, False, True]
+    assert FxLMS.parameter_names() == NLMS.parameter_names() + (
+        "secondary_path_gain", "secondary_path_phase_deg", "secondary_path", "update",
+        "regularization")
+    with pytest.raises(ActivemountError, match="^algorithm: .* is not one of"):
+        algorithm_class(AdaptiveAlgorithm)
+    # parameters are normalised on construction and the instances are immutable
+    alg = NLMS(step_size=3, length=np.int64(4), frequencies_hz=400)
+    assert alg.parameters() == {"step_size": 3.0, "length": 4, "leakage": 1.0, "offset": 0.0,
+                                "frequencies_hz": (400.0,), "max_force": 1e4}
+    with pytest.raises(AttributeError):
+        alg.step_size = 1.0

@@ -23,43 +23,6 @@ from activemount.timedomain import signals
 from activemount.timedomain.settings import RunSettings
 from activemount.timedomain.simulate import discretize
 
-
-def test_secondary_path_estimate_matches_discrete_plant(m5):
-    """S^ = closed-form H'_j3 x ZOH factor vs the exact ZOH-discretised transfer function."""
-    fs = 15000.0
-    ss = state_space(m5, "linear")
-    disc = discretize(ss, fs, "zoh")
-    act = m5.inputs.index("f_ac1")
-    for sensor in ("P1", "P2", "P4"):
-        j = m5.outputs.index(sensor)
-        for f in (380.0, 400.0, 420.0):
-            z = np.exp(2j * np.pi * f / fs)
-            exact = ss.C[j] @ np.linalg.solve(z * np.eye(ss.A.shape[0]) - disc.Phi,
-                                              disc.G[0][:, act])
-            est = secondary_path(m5, "f_ac1", sensor, [f], fs)[0]
-            # the estimate neglects aliased images of the held tone (~(f/fs)^3 here)
-            assert abs(est - exact) < 1e-4 * abs(exact)
-
-
-FS = 15000.0
-
-
-def test_the_cause_mode_spread_and_its_removal(p3d):
-    """Per-actuator normalised: eigenvalues of D S^H S spread > 7x over 70..200 Hz;
-    preconditioned: Q^H S = I (beta = 0) and within [0.75, 1] with the default beta."""
-    f = np.linspace(70.0, 200.0, 9)
-    S = secondary_paths(p3d, f, SENSORS, ACTS, FS)
-    for Sk in S:
-        D = np.diag(1.0 / np.sum(np.abs(Sk) ** 2, axis=0))
-        lam = np.linalg.eigvals(D @ Sk.conj().T @ Sk).real
-        assert lam.max() / lam.min() > 7.0  # measured 18 (80 Hz) .. 8.1 (200 Hz)
-        Q0 = preconditioner(Sk, 0.0)
-        np.testing.assert_allclose(Q0.conj().T @ Sk, np.eye(2), atol=1e-9)
-        lam_p = np.linalg.eigvals(preconditioner(Sk, 1e-2).conj().T @ Sk)
-        assert np.all(np.abs(lam_p.imag) < 1e-9) and np.all((lam_p.real > 0.75)
-                                                             & (lam_p.real <= 1.0))
-
-
 SHORT = RunSettings(duration=0.1, window=(0.05, 0.1))
 
 
@@ -149,3 +112,39 @@ def test_preconditioner_inverts_the_paths():
         np.testing.assert_allclose(Qk.conj().T @ Sk, np.eye(2), atol=1e-12)
     lam = np.linalg.eigvals(preconditioner(S[0], 1e-2).conj().T @ S[0])
     assert np.all(lam.real > 0) and np.all(lam.real < 1)
+
+
+def test_secondary_path_estimate_matches_discrete_plant(m5):
+    """S^ = closed-form H'_j3 x ZOH factor vs the exact ZOH-discretised transfer function."""
+    fs = 15000.0
+    ss = state_space(m5, "linear")
+    disc = discretize(ss, fs, "zoh")
+    act = m5.inputs.index("f_ac1")
+    for sensor in ("P1", "P2", "P4"):
+        j = m5.outputs.index(sensor)
+        for f in (380.0, 400.0, 420.0):
+            z = np.exp(2j * np.pi * f / fs)
+            exact = ss.C[j] @ np.linalg.solve(z * np.eye(ss.A.shape[0]) - disc.Phi,
+                                              disc.G[0][:, act])
+            est = secondary_path(m5, "f_ac1", sensor, [f], fs)[0]
+            # the estimate neglects aliased images of the held tone (~(f/fs)^3 here)
+            assert abs(est - exact) < 1e-4 * abs(exact)
+
+
+FS = 15000.0
+
+
+def test_the_cause_mode_spread_and_its_removal(p3d):
+    """Per-actuator normalised: eigenvalues of D S^H S spread > 7x over 70..200 Hz;
+    preconditioned: Q^H S = I (beta = 0) and within [0.75, 1] with the default beta."""
+    f = np.linspace(70.0, 200.0, 9)
+    S = secondary_paths(p3d, f, SENSORS, ACTS, FS)
+    for Sk in S:
+        D = np.diag(1.0 / np.sum(np.abs(Sk) ** 2, axis=0))
+        lam = np.linalg.eigvals(D @ Sk.conj().T @ Sk).real
+        assert lam.max() / lam.min() > 7.0  # measured 18 (80 Hz) .. 8.1 (200 Hz)
+        Q0 = preconditioner(Sk, 0.0)
+        np.testing.assert_allclose(Q0.conj().T @ Sk, np.eye(2), atol=1e-9)
+        lam_p = np.linalg.eigvals(preconditioner(Sk, 1e-2).conj().T @ Sk)
+        assert np.all(np.abs(lam_p.imag) < 1e-9) and np.all((lam_p.real > 0.75)
+                                                             & (lam_p.real <= 1.0))

@@ -25,50 +25,6 @@ from activemount.orders.steady import order_optimum
 from activemount.timedomain.settings import RunSettings
 from activemount.timedomain.simulate import simulate
 
-FS = 15000.0
-
-
-# --- constant speed: the zeroing force of Eq. 32 ---------------------------------------------
-@pytest.mark.parametrize("rpm,phase_deg", [(3000, 0.0), (4500, 0.0), (3000, 60.0),
-                                           (3000, -60.0), (2400, 60.0), (4500, -60.0)])
-def test_constant_rpm_converges_to_the_zeroing_force(m5, rpm, phase_deg):
-    """Weights -> Eq. 32's force (amplitude and phase); the residual at P1 over the last
-    second -> that of the zeroing force applied in open loop (independent generated kernel).
-    A +-60 deg mistuned estimate still converges (at cos 60 deg = half the rate)."""
-    dur = 4.0
-    exc = OrderExcitation(RpmProfile.constant(rpm, dur), (2.0,), (10.0,))
-    r = run_runup(m5, exc, OrderFxLMS(secondary_path_phase_deg=phase_deg))
-    assert r.divergence_cause is None
-    zf = zeroing_force(m5, "P1", 2 * rpm / 60, 10.0, "f_ac1")
-    z = complex(r.weights[0, 0])
-    # convergence tolerance after 4 s: 1e-5 relative in amplitude, 1e-3 deg in phase, residual
-    # within 1e-4 of the uncontrolled RMS (-80 dB).  Measured: <= 2e-6, <= 7e-5 deg and
-    # <= 2e-5 (the slowest, +60 deg at 3000 rpm, is still converging); the zeroing force
-    # itself leaves 1e-8..1e-7 (it zeroes the continuous-time response, the controller the
-    # sampled one: they differ by the hold's aliased images).
-    assert abs(z) == pytest.approx(zf.amplitude_n, rel=1e-5)
-    assert math.degrees(abs(np.angle(z / zf.force))) < 1e-3
-    sim = simulate(m5, {"W": r.excitation_force,
-                        "f_ac1": (zf.force * np.exp(2j * r.theta)).real},
-                   dur, FS, hold="zoh")
-    last = r.timepts >= dur - 1.0
-    before = np.sqrt(np.mean(r.y_before[last, 0] ** 2))
-    after = np.sqrt(np.mean(r.y_after[last, 0] ** 2))
-    zero = np.sqrt(np.mean(sim.y[last, 0] ** 2))
-    assert abs(after - zero) < 1e-4 * before
-    assert after < 1e-4 * before
-
-
-def test_optimal_feedforward_is_eq32_at_constant_speed(m5):
-    """`optimal` at constant speed: the per-rpm LS force (Eq. 32 for one actuator and one
-    sensor) as feedforward cancels the order (only the start-up transient remains)."""
-    exc = OrderExcitation(RpmProfile.constant(3000, 3.0), (2.0,), (10.0,))
-    r = run_runup(m5, exc, OptimalControl())
-    opt = order_optimum(m5, exc, ("P1",), ("f_ac1",), [3000.0])
-    zf = zeroing_force(m5, "P1", 100.0, 10.0, "f_ac1")
-    assert complex(opt.forces[0, 0, 0]) == pytest.approx(zf.force, rel=1e-12)
-    assert r.attenuation_db(2.0) > 100
-
 
 def test_registry_maps_names_to_classes():
     assert list(ALGORITHMS) == ["fxlms", "broadband", "none", "optimal"]
@@ -121,3 +77,48 @@ def test_run_runup_takes_a_name_a_class_or_an_instance():
         run_runup(m, exc, 3, run)
     with pytest.raises(ActivemountError, match=r"^switch_on: must be in \[0, duration\)"):
         run_runup(m, exc, "none", RunSettings(fs=4000.0, switch_on=2.0))
+
+
+FS = 15000.0
+
+
+# --- constant speed: the zeroing force of Eq. 32 ---------------------------------------------
+@pytest.mark.parametrize("rpm,phase_deg", [(3000, 0.0), (4500, 0.0), (3000, 60.0),
+                                           (3000, -60.0), (2400, 60.0), (4500, -60.0)])
+def test_constant_rpm_converges_to_the_zeroing_force(m5, rpm, phase_deg):
+    """Weights -> Eq. 32's force (amplitude and phase); the residual at P1 over the last
+    second -> that of the zeroing force applied in open loop (independent generated kernel).
+    A +-60 deg mistuned estimate still converges (at cos 60 deg = half the rate)."""
+    dur = 4.0
+    exc = OrderExcitation(RpmProfile.constant(rpm, dur), (2.0,), (10.0,))
+    r = run_runup(m5, exc, OrderFxLMS(secondary_path_phase_deg=phase_deg))
+    assert r.divergence_cause is None
+    zf = zeroing_force(m5, "P1", 2 * rpm / 60, 10.0, "f_ac1")
+    z = complex(r.weights[0, 0])
+    # convergence tolerance after 4 s: 1e-5 relative in amplitude, 1e-3 deg in phase, residual
+    # within 1e-4 of the uncontrolled RMS (-80 dB).  Measured: <= 2e-6, <= 7e-5 deg and
+    # <= 2e-5 (the slowest, +60 deg at 3000 rpm, is still converging); the zeroing force
+    # itself leaves 1e-8..1e-7 (it zeroes the continuous-time response, the controller the
+    # sampled one: they differ by the hold's aliased images).
+    assert abs(z) == pytest.approx(zf.amplitude_n, rel=1e-5)
+    assert math.degrees(abs(np.angle(z / zf.force))) < 1e-3
+    sim = simulate(m5, {"W": r.excitation_force,
+                        "f_ac1": (zf.force * np.exp(2j * r.theta)).real},
+                   dur, FS, hold="zoh")
+    last = r.timepts >= dur - 1.0
+    before = np.sqrt(np.mean(r.y_before[last, 0] ** 2))
+    after = np.sqrt(np.mean(r.y_after[last, 0] ** 2))
+    zero = np.sqrt(np.mean(sim.y[last, 0] ** 2))
+    assert abs(after - zero) < 1e-4 * before
+    assert after < 1e-4 * before
+
+
+def test_optimal_feedforward_is_eq32_at_constant_speed(m5):
+    """`optimal` at constant speed: the per-rpm LS force (Eq. 32 for one actuator and one
+    sensor) as feedforward cancels the order (only the start-up transient remains)."""
+    exc = OrderExcitation(RpmProfile.constant(3000, 3.0), (2.0,), (10.0,))
+    r = run_runup(m5, exc, OptimalControl())
+    opt = order_optimum(m5, exc, ("P1",), ("f_ac1",), [3000.0])
+    zf = zeroing_force(m5, "P1", 100.0, 10.0, "f_ac1")
+    assert complex(opt.forces[0, 0, 0]) == pytest.approx(zf.force, rel=1e-12)
+    assert r.attenuation_db(2.0) > 100

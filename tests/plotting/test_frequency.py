@@ -17,37 +17,6 @@ from activemount.plotting.frequency import (
 )
 from activemount.topologies import output_labels
 
-GRID = np.geomspace(1.0, 2000.0, 300)
-
-
-def test_bode_plot_features():
-    m5 = am.Model("paper-5dof")
-    r = frequency_response_function(m5, "f_ac1", None, GRID)
-    bp = bode_plot(r)
-    ax_m, ax_p = bp.axes[:, 0]
-    assert ax_m.get_xscale() == "log" and ax_p.get_xscale() == "log"
-    assert ax_m.get_yscale() == "log"
-    in_range = [f for _, f, _ in r.modes if 1.0 <= f <= 2000.0]
-    assert len(bp.info["mode_lines"]) == 2 * len(in_range) == 10
-    labels = [t.get_text() for t in ax_m.texts]
-    assert labels[0] == f"1: {in_range[0]:.4g} Hz" and len(labels) == len(in_range)
-    assert bp.info["bands"]  # actuator input: the plain-NLMS band is shaded
-    for lo, hi in bp.info["bands"]:  # 180 + 360 k +- 90
-        assert (lo - 90) % 360 == 0 and hi - lo == 180
-    p_lo, p_hi = ax_p.get_ylim()  # every band that meets the drawn phases, none beyond
-    want = [(90 + 360 * k, 270 + 360 * k) for k in range(-5, 5)
-            if 270 + 360 * k > p_lo and 90 + 360 * k < p_hi]
-    assert sorted(bp.info["bands"]) == want and len(want) == 2  # 180 and -180 (P1: -630)
-    np.testing.assert_allclose(bp.info["output_lines"]["P1"][1].get_ydata(), r.phase_deg[:, 0])
-    bd = bode_plot(r, db=True)
-    assert "dB re 1 m/N" in bd.axes[0, 0].get_ylabel() and bd.axes[0, 0].get_yscale() == "linear"
-    np.testing.assert_allclose(bd.info["output_lines"]["P4"][0].get_ydata(),
-                               20 * np.log10(r.magnitude[:, 2]))
-    rw = frequency_response_function(m5, "W", "P1", GRID)
-    assert bode_plot(rw).info["bands"] == []  # an excitation is no secondary path
-    assert bode_plot(r, modes=False, nlms_band=False).info["mode_lines"] == []
-
-
 plt = pytest.importorskip("matplotlib.pyplot")
 
 
@@ -108,6 +77,37 @@ def test_transmissibility_needs_its_pairs(fr):
 def test_wrapped_phase_breaks_the_line_at_each_wrap():
     ph = wrapped_phase_deg(np.exp(1j * np.radians([170.0, 179.0, -179.0, -170.0])))
     assert np.isnan(ph[2]) and ph[1] == pytest.approx(179.0) and ph[3] == pytest.approx(-170.0)
+
+
+GRID = np.geomspace(1.0, 2000.0, 300)
+
+
+def test_bode_plot_features():
+    m5 = am.Model("paper-5dof")
+    r = frequency_response_function(m5, "f_ac1", None, GRID)
+    bp = bode_plot(r)
+    ax_m, ax_p = bp.axes[:, 0]
+    assert ax_m.get_xscale() == "log" and ax_p.get_xscale() == "log"
+    assert ax_m.get_yscale() == "log"
+    in_range = [f for _, f, _ in r.modes if 1.0 <= f <= 2000.0]
+    assert len(bp.info["mode_lines"]) == 2 * len(in_range) == 10
+    labels = [t.get_text() for t in ax_m.texts]
+    assert labels[0] == f"1: {in_range[0]:.4g} Hz" and len(labels) == len(in_range)
+    assert bp.info["bands"]  # actuator input: the plain-NLMS band is shaded
+    for lo, hi in bp.info["bands"]:  # 180 + 360 k +- 90
+        assert (lo - 90) % 360 == 0 and hi - lo == 180
+    p_lo, p_hi = ax_p.get_ylim()  # every band that meets the drawn phases, none beyond
+    want = [(90 + 360 * k, 270 + 360 * k) for k in range(-5, 5)
+            if 270 + 360 * k > p_lo and 90 + 360 * k < p_hi]
+    assert sorted(bp.info["bands"]) == want and len(want) == 2  # 180 and -180 (P1: -630)
+    np.testing.assert_allclose(bp.info["output_lines"]["P1"][1].get_ydata(), r.phase_deg[:, 0])
+    bd = bode_plot(r, db=True)
+    assert "dB re 1 m/N" in bd.axes[0, 0].get_ylabel() and bd.axes[0, 0].get_yscale() == "linear"
+    np.testing.assert_allclose(bd.info["output_lines"]["P4"][0].get_ydata(),
+                               20 * np.log10(r.magnitude[:, 2]))
+    rw = frequency_response_function(m5, "W", "P1", GRID)
+    assert bode_plot(rw).info["bands"] == []  # an excitation is no secondary path
+    assert bode_plot(r, modes=False, nlms_band=False).info["mode_lines"] == []
 
 
 pytest.importorskip("matplotlib")

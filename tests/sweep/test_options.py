@@ -10,22 +10,6 @@ from activemount.sweep import ComputeOptions, StoreOptions
 from activemount.sweep.options import CHUNK_POINTS, out_paths
 
 
-def test_workers_capped_to_the_cores_unless_forced():
-    cores = __import__("os").cpu_count()
-    def capped(scheduler, workers, forced):
-        return ComputeOptions(scheduler, workers, forced).capped_workers()
-
-    with pytest.warns(RuntimeWarning, match=f"capped to the {cores} cores"):
-        assert capped("local", cores + 5, False) == cores
-    assert capped("local", cores + 5, True) == cores + 5
-    assert capped(None, 1, False) == 1
-    threads = __import__("numba").config.NUMBA_NUM_THREADS
-    for forced in (False, True):  # in process: the kernel threads Numba has, forced or not
-        with pytest.warns(RuntimeWarning, match=f"capped to the {threads} kernel threads"):
-            assert capped(None, threads + 3, forced) == threads
-    assert capped("tcp://10.0.0.1:8786", cores + 5, False) == cores + 5  # remote: its own
-
-
 def test_store_defaults_and_paths(tmp_path):
     s = StoreOptions()
     assert (s.out, s.overwrite, s.table, s.chunk_points) == (None, False, "auto", CHUNK_POINTS)
@@ -87,3 +71,19 @@ def test_compute_accepts_local_and_addresses():
         assert ComputeOptions(scheduler, 2).scheduler == scheduler
     assert ComputeOptions().capped_workers() is None
     assert ComputeOptions(workers=1).capped_workers() == 1
+
+
+def test_workers_capped_to_the_cores_unless_forced():
+    cores = __import__("os").cpu_count()
+    def capped(scheduler, workers, forced):
+        return ComputeOptions(scheduler, workers, forced).capped_workers()
+
+    with pytest.warns(RuntimeWarning, match=f"capped to the {cores} cores"):
+        assert capped("local", cores + 5, False) == cores
+    assert capped("local", cores + 5, True) == cores + 5
+    assert capped(None, 1, False) == 1
+    threads = __import__("numba").config.NUMBA_NUM_THREADS
+    for forced in (False, True):  # in process: the kernel threads Numba has, forced or not
+        with pytest.warns(RuntimeWarning, match=f"capped to the {threads} kernel threads"):
+            assert capped(None, threads + 3, forced) == threads
+    assert capped("tcp://10.0.0.1:8786", cores + 5, False) == cores + 5  # remote: its own

@@ -9,21 +9,6 @@ from activemount.sweep import ComputeOptions, SweepSpec, sweep
 from activemount.sweep import plan as sweep_plan
 from activemount.sweep.plan import make_plan
 
-QUIET = ComputeOptions(progress=False)
-
-
-def test_sampling_is_seeded_and_lhs_stratified(m5):
-    spec = SweepSpec({"k_m2z": "1e5:1e6", "d": "0.01:0.1"}, "400", sample="lhs", count=16,
-                     seed=5)
-    a = sweep(m5, spec, compute=QUIET)
-    b = sweep(m5, spec, compute=QUIET)
-    assert a.identical(b) and a["rms_m"].dims[0] == "sample"
-    u = (a.k_m2z.values - 1e5) / 9e5
-    assert sorted(np.floor(u * 16).astype(int)) == list(range(16))  # one per stratum
-    r = sweep(m5, SweepSpec({"k_m2z": "1e5:1e6:log"}, "400", sample="random", count=50,
-                            seed=1), compute=QUIET)
-    assert r.k_m2z.min() >= 1e5 and r.k_m2z.max() <= 1e6
-
 
 def _plan(model, chunk_points=10, **kw):
     spec = SweepSpec(**{"vary": {"k_m2z": "1e5:2e6:7", "m_1": "1.5:2:2"}, "freq": "100:500:3",
@@ -75,3 +60,19 @@ def test_guards_refuse_an_axis_a_result_and_a_disk(m5, monkeypatch, tmp_path):
     monkeypatch.setattr(sweep_plan, "_free_disk", lambda path: 1000)
     with pytest.raises(ActivemountError, match="of disk .* are free at"):
         make_plan(m5, spec, 10, tmp_path / "big.zarr")
+
+
+QUIET = ComputeOptions(progress=False)
+
+
+def test_sampling_is_seeded_and_lhs_stratified(m5):
+    spec = SweepSpec({"k_m2z": "1e5:1e6", "d": "0.01:0.1"}, "400", sample="lhs", count=16,
+                     seed=5)
+    a = sweep(m5, spec, compute=QUIET)
+    b = sweep(m5, spec, compute=QUIET)
+    assert a.identical(b) and a["rms_m"].dims[0] == "sample"
+    u = (a.k_m2z.values - 1e5) / 9e5
+    assert sorted(np.floor(u * 16).astype(int)) == list(range(16))  # one per stratum
+    r = sweep(m5, SweepSpec({"k_m2z": "1e5:1e6:log"}, "400", sample="random", count=50,
+                            seed=1), compute=QUIET)
+    assert r.k_m2z.min() >= 1e5 and r.k_m2z.max() <= 1e6

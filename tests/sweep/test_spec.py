@@ -14,52 +14,6 @@ from activemount.studies.hong2024.cases import CASE_LABELS, CASES
 from activemount.sweep import ComputeOptions, OrderSweep, SweepSpec, sweep
 from activemount.sweep.spec import ResolvedSweep, variables
 
-QUIET = ComputeOptions(progress=False)
-
-
-@pytest.mark.parametrize("vary,freq,needle", [
-    ({"k_m2": "1:2:3"}, "400", "did you mean 'k_m2z'"),
-    ({"k_m2z": "2e6:1e5:3"}, "400", "reversed"),
-    ({"k_m2z": "1e5:1e5:3"}, "400", "reversed"),
-    ({"k_m2z": "1e5:2e6:0"}, "400", "N must be >= 1"),
-    ({"k_m2z": "0:2e6:3:log"}, "400", "log scale"),
-    ({"k_m2z": "1e5:2e6"}, "400", "START:STOP:N"),
-    ({"k_m2z": "1e5:2e6:x"}, "400", "integer"),
-    ({"m_1": "-1:2:3"}, "400", "must be > 0"),
-    ({"m_1": "1 parsec:2 kg:3"}, "400", "not a mass"),
-    ({"k_m2z": "1e5:2e6:3"}, "0:400:3", "> 0 Hz"),
-])
-def test_bad_ranges(m5, vary, freq, needle):
-    with pytest.raises(ActivemountError, match=needle) as exc:
-        sweep(m5, SweepSpec(vary, freq), compute=QUIET)
-    assert "\n" not in str(exc.value)
-
-
-def test_the_runtime_sweep_imports_no_study():
-    code = ("import importlib, pkgutil, sys, activemount.sweep as s; "
-            "[importlib.import_module(m.name) for m in pkgutil.iter_modules(s.__path__, "
-            "'activemount.sweep.')]; "
-            "print(sorted(m for m in sys.modules if m.startswith('activemount.studies')))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout.strip()
-    assert out == "[]"
-
-
-def test_cases_sweep_uses_the_declared_cases_and_labels():
-    ds = sweep(am.Model("paper-5dof"), SweepSpec(["k_m2z=1e5:2e6:2"], "400", quantity="cases"),
-               compute=ComputeOptions(progress=False))
-    assert list(ds["case"].values) == sorted(CASES)
-    assert list(ds["case_target"].values) == [CASES[c] for c in sorted(CASES)]
-    assert ds.attrs["case_labels"] == json.dumps(CASE_LABELS)
-    assert np.isfinite(ds["rms_after_m"].values).all()
-
-
-def test_a_topology_without_cases_is_a_one_line_error(cli):
-    code, out, err = cli("sweep", "-t", "powertrain-3d", "--quantity", "cases", "--vary",
-                         "k_em1z=1e5:2e6:2", "--freq", "400", "--no-progress")
-    assert code == 2 and out == ""
-    assert err.strip().count("\n") == 0 and "has none" in err and "Traceback" not in err
-
 
 def test_vary_and_positions_are_normalised_and_idempotent():
     a = SweepSpec({"k_m2z": "1e5:2e6:3", "m_1": 2.0}, positions="P1, P4")
@@ -157,3 +111,50 @@ def test_variables_per_quantity():
     assert variables("modes", "reim") == {"natural_frequency_hz": ("mode",),
                                           "damping_ratio": ("mode",)}
     assert variables("order-response", "reim")["response_re_m"] == ("order", "position")
+
+
+QUIET = ComputeOptions(progress=False)
+
+
+@pytest.mark.parametrize("vary,freq,needle", [
+    ({"k_m2": "1:2:3"}, "400", "did you mean 'k_m2z'"),
+    ({"k_m2z": "2e6:1e5:3"}, "400", "reversed"),
+    ({"k_m2z": "1e5:1e5:3"}, "400", "reversed"),
+    ({"k_m2z": "1e5:2e6:0"}, "400", "N must be >= 1"),
+    ({"k_m2z": "0:2e6:3:log"}, "400", "log scale"),
+    ({"k_m2z": "1e5:2e6"}, "400", "START:STOP:N"),
+    ({"k_m2z": "1e5:2e6:x"}, "400", "integer"),
+    ({"m_1": "-1:2:3"}, "400", "must be > 0"),
+    ({"m_1": "1 parsec:2 kg:3"}, "400", "not a mass"),
+    ({"k_m2z": "1e5:2e6:3"}, "0:400:3", "> 0 Hz"),
+])
+def test_bad_ranges(m5, vary, freq, needle):
+    with pytest.raises(ActivemountError, match=needle) as exc:
+        sweep(m5, SweepSpec(vary, freq), compute=QUIET)
+    assert "\n" not in str(exc.value)
+
+
+def test_the_runtime_sweep_imports_no_study():
+    code = ("import importlib, pkgutil, sys, activemount.sweep as s; "
+            "[importlib.import_module(m.name) for m in pkgutil.iter_modules(s.__path__, "
+            "'activemount.sweep.')]; "
+            "print(sorted(m for m in sys.modules if m.startswith('activemount.studies')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "[]"
+
+
+def test_cases_sweep_uses_the_declared_cases_and_labels():
+    ds = sweep(am.Model("paper-5dof"), SweepSpec(["k_m2z=1e5:2e6:2"], "400", quantity="cases"),
+               compute=ComputeOptions(progress=False))
+    assert list(ds["case"].values) == sorted(CASES)
+    assert list(ds["case_target"].values) == [CASES[c] for c in sorted(CASES)]
+    assert ds.attrs["case_labels"] == json.dumps(CASE_LABELS)
+    assert np.isfinite(ds["rms_after_m"].values).all()
+
+
+def test_a_topology_without_cases_is_a_one_line_error(cli):
+    code, out, err = cli("sweep", "-t", "powertrain-3d", "--quantity", "cases", "--vary",
+                         "k_em1z=1e5:2e6:2", "--freq", "400", "--no-progress")
+    assert code == 2 and out == ""
+    assert err.strip().count("\n") == 0 and "has none" in err and "Traceback" not in err
