@@ -100,7 +100,7 @@ def _outer_segments(model: SymbolicModel, layout: Layout, explicit) -> dict:
     stiffness is p (p entering no geometry), and sum k_x (w_x' w_x^T + w_x w_x'^T), with
     w_x' = dw_x/dp, for a position p (entering no k); the same for C with the dampings.
     That is the assembly itself, so the values are the derived ones (the same polynomials,
-    factored, summed in another order: tests/test_derivation.py compares them with the
+    factored, summed in another order: tests/derivation/ compares them with the
     lambdified derivatives); a segment is taken when the products fill exactly its non-zero
     upper-triangle entries (those not zero at a seeded random point), otherwise its entries
     stay explicit.

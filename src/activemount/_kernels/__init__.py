@@ -42,7 +42,7 @@ INTERPRETED_CALLS = 1000
 #: ``frequency_response`` (1.5-2 s; loading it from the cache takes 25 ms): 16384 frequencies
 PY_BLOCKS = 1024
 #: CPython's float-complex arithmetic is Numba's (the real operand made complex: x (a + bi) =
-#: (x a - 0 b) + (x b + 0 a) i, as tests/test_startup.py checks bit for bit); from 3.14 CPython
+#: (x a - 0 b) + (x b + 0 a) i, as tests/_kernels/ checks bit for bit); from 3.14 CPython
 #: computes x a + x b i, so kernels are not run as Python there
 PLAIN_IS_NUMBA = sys.version_info < (3, 14)
 _SOURCES = tuple(sorted(Path(__file__).parent.glob("*.py")))
@@ -178,7 +178,7 @@ class KernelSet:
     def coefficient_vector(self, p) -> np.ndarray:
         """``coefficients(p, c)``'s c (NCOEF,) for one parameter vector p.  The first
         :data:`INTERPRETED_CALLS` calls of a process, unless the kernel is compiled already,
-        run the generated code as plain Python (the same bits, tests/test_startup.py; 10-150 us
+        run the generated code as plain Python (the same bits, tests/_kernels/; 10-150 us
         a call); the rest, and whatever CPython refuses (a division by zero), the compiled
         kernel."""
         c = np.empty(self.NCOEF)

@@ -92,7 +92,7 @@ def interpreted(fn):
     For the generated straight-line code this is the same arithmetic as the compiled kernel
     when it is given Python floats, complexes, lists and dicts, or float64 arrays (CPython's
     complex product, quotient and ``z**2`` are the ones Numba lowers, no fastmath): bit-identical
-    results, checked in tests/test_startup.py.  A real base to a literal power (``x**2``,
+    results, checked in tests/_kernels/test_binding.py.  A real base to a literal power (``x**2``,
     ``x**(-2)``, ``x**2.0``, ``x**0.5``) is rewritten to what the kernel computes
     (:func:`numba_power`): CPython's ``pow(x, 2.0)`` differs from Numba's ``x*x`` in the last
     bit for about 1 in 1200 x.  CPython raises ``ArithmeticError`` (division by zero,

@@ -355,7 +355,7 @@ def report_markdown(doc, names) -> str:
               "cancels AM as completely as the sine; the paper's weaker AM result is not "
               "reproduced. FM (Eq. 45) has components beyond 380/400/420 Hz and stays partly "
               "uncancelled, as in the paper. With one NLMS filter at the carrier and the same "
-              "settings, sine is attenuated more than AM and FM (tests/test_adaptive.py).\n"]
+              "settings, sine is attenuated more than AM and FM (tests/adaptive/test_nlms.py).\n"]
     parts += [_nlms_md(e, names) for e in doc["nlms"]]
     parts += ["## Beyond the paper: healthy against damaged vertical actuator\n",
               "The paper's premise is a failed vertical actuator. `both-active` keeps it "
