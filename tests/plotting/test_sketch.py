@@ -145,7 +145,13 @@ def test_a_topology_file_and_its_shipped_module_draw_the_same(tmp_path, monkeypa
     import matplotlib.pyplot as plt
 
     monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
-    a = topology_sketch_plot(am.Model(str(TOPOLOGIES / "both-active.toml")))  # derived here
+    # under a name of its own: a file may not take a shipped topology's name (issue 26)
+    text = (TOPOLOGIES / "both-active.toml").read_text(encoding="utf-8")
+    assert text.count('name = "both-active"') == 1
+    copy = tmp_path / "both-active-copy.toml"
+    copy.write_text(text.replace('name = "both-active"', 'name = "both-active-copy"'),
+                    encoding="utf-8")
+    a = topology_sketch_plot(am.Model(str(copy)))  # derived here
     b = topology_sketch_plot(am.Model("both-active"))
     try:
         la, lb = a.axes.flat[0].lines, b.axes.flat[0].lines

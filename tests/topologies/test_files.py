@@ -3,8 +3,10 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -143,6 +145,8 @@ def test_derive_command(cli, cache, tmp_path):
     doc = json.loads(out)
     target = Path(doc["path"])
     assert target.parent == out_dir and target.name == f"{module_name(p)}.py"
+    assert doc["sha256"] == hashlib.sha256(target.read_bytes()).hexdigest()
+    assert json.loads(Path(doc["record"]).read_text())["sha256"] == doc["sha256"]
     text = target.read_text(encoding="utf-8")
     assert "TOPOLOGY = 'tiny-user'" in text and "HAS_CLOSED_FORM = True" in text
     # the default goes to the cache, where --topology finds it
@@ -150,3 +154,105 @@ def test_derive_command(cli, cache, tmp_path):
     assert code == 0 and (cache / "topologies" / target.name).read_text() == text
     code, out, err = cli("info", "--topology", p, "--json")
     assert code == 0 and json.loads(out)["topology"] == "tiny-user"
+
+
+# --- the cache is verified before it runs (issue 26): the issue's cases, real derivations ----
+MARKER_CODE = "open('ran', 'w').write('tampered module ran')"
+
+
+def am_cli(cache, cwd, *argv):
+    """One ``activemount`` process (a fresh view of the cache, as every run is)."""
+    code = f"import sys\nfrom activemount.cli import main\nsys.exit(main({[str(a) for a in argv]!r}))\n"
+    return run_py(code, cache, cwd)
+
+
+def test_an_appended_line_does_not_run_on_the_next_info(cache, tmp_path):
+    p = write(tmp_path, TINY.replace("a test topology", "an append test topology"), "append.toml")
+    assert am_cli(cache, tmp_path, "info", "--topology", p).returncode == 0
+    module = cache / "topologies" / f"{module_name(p)}.py"
+    with open(module, "a", encoding="utf-8") as fh:
+        fh.write(f"\n{MARKER_CODE}\n")
+    proc = am_cli(cache, tmp_path, "info", "--topology", p)
+    assert proc.returncode == 0 and proc.stdout.startswith("topology tiny-user: ")
+    assert not (tmp_path / "ran").exists()
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "append.toml" in lines[0] and "removed and derived again" in lines[0]
+    assert MARKER_CODE not in module.read_text(encoding="utf-8")
+    proc = am_cli(cache, tmp_path, "info", "--topology", p)
+    assert proc.returncode == 0 and proc.stderr == ""
+
+
+def test_an_edited_coefficient_does_not_change_the_response(cache, tmp_path):
+    """The issue's edit, K[0, 0] doubled: refused, derived again, the response unchanged; a
+    numpy solve of the model's own matrices (from the topology file's defaults, not the
+    module) agrees to 1e-10 (the solves differ in rounding only)."""
+    p = write(tmp_path, TINY.replace("a test topology", "a coefficient test topology"), "coef.toml")
+    argv = ("response", "--topology", p, "--freq", "55", "--json")
+    before = am_cli(cache, tmp_path, *argv)
+    assert before.returncode == 0, before.stderr
+    module = cache / "topologies" / f"{module_name(p)}.py"
+    text = module.read_text(encoding="utf-8")
+    edited, n = re.subn(r"(c\[\d+\] = )(\w+)(  # K\[0, 0\])", r"\g<1>2.0 * \g<2>\g<3>", text)
+    assert n == 1
+    module.write_text(edited, encoding="utf-8")
+    after = am_cli(cache, tmp_path, *argv)
+    assert after.returncode == 0 and "removed and derived again" in after.stderr
+    assert after.stderr.count("\n") == 1
+    doc = json.loads(after.stdout)
+    assert doc == json.loads(before.stdout)
+    m = Model(str(p))
+    w = 2 * np.pi * 55.0
+    x = np.linalg.solve(-w**2 * m.M + 1j * w * m.C + m.K, m.B @ m.input_vector(1.0))
+    y = m.L @ x
+    for j, name in enumerate(m.outputs):
+        amp = doc["positions"][name]["amplitude_m"]
+        assert amp == pytest.approx(abs(y[j]) * doc["force_n"], rel=1e-10)
+    # the doubled stiffness would have moved it (so the check above can fail)
+    k = m.K.copy()
+    k[0, 0] *= 2
+    x2 = np.linalg.solve(-w**2 * m.M + 1j * w * m.C + k, m.B @ m.input_vector(1.0))
+    assert abs(abs((m.L @ x2)[0]) / abs(y[0]) - 1) > 1e-3
+
+
+def test_a_module_planted_before_first_use_neither_runs_nor_breaks_later_runs(cache, tmp_path):
+    """It used to run, then every later run ended in a traceback (``RuntimeError: ...
+    generated kernels lack TOPOLOGY``): now it is removed and the file derived."""
+    p = write(tmp_path, TINY.replace("a test topology", "a planted test topology"), "plant.toml")
+    folder = cache / "topologies"
+    folder.mkdir(parents=True, mode=0o700)
+    (folder / f"{module_name(p)}.py").write_text(f"{MARKER_CODE}\n", encoding="utf-8")
+    for i in range(2):
+        proc = am_cli(cache, tmp_path, "info", "--topology", p)
+        assert proc.returncode == 0 and "Traceback" not in proc.stderr
+        assert not (tmp_path / "ran").exists()
+        assert proc.stderr.count("\n") == (1 if i == 0 else 0), proc.stderr
+        assert "no record" in proc.stderr or i
+
+
+# --- identity: a file may not pass for a shipped topology ------------------------------------
+@pytest.mark.parametrize("shipped", ["paper-5dof", "powertrain-3d"])
+@pytest.mark.parametrize("command", [("info",), ("response", "--freq", "30"),
+                                     ("sweep", "--vary", "k_1=1e5:2e5:2", "--freq", "10:20:2")])
+def test_a_file_named_as_a_shipped_topology_is_refused(cli, cache, tmp_path, shipped, command):
+    p = write(tmp_path, TINY.replace('name = "tiny-user"', f'name = "{shipped}"'), "clash.toml")
+    out_file = tmp_path / "out.nc"
+    extra = ("--out", out_file) if command[0] == "sweep" else ()
+    code, out, err = cli(*command, "--topology", p, *extra)
+    assert code == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err
+    assert "clash.toml" in err and repr(shipped) in err and "shipped topology" in err
+    assert not out_file.exists()
+    assert not (cache / "topologies").exists() or not list((cache / "topologies").glob("*.py"))
+
+
+def test_derive_refuses_a_shipped_name_and_an_untrusted_cache(cli, cache, tmp_path):
+    p = write(tmp_path, TINY.replace('name = "tiny-user"', 'name = "paper"'), "clash.toml")
+    code, out, err = cli("derive", p)
+    assert code == 2 and out == "" and err.count("\n") == 1 and "'paper'" in err
+    if not hasattr(os, "geteuid"):
+        return
+    cache.mkdir(mode=0o777)
+    os.chmod(cache, 0o777)
+    code, out, err = cli("derive", write(tmp_path))
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "not trusted" in err and "mode 0777" in err and CACHE_ENV in err
+    assert not (cache / "topologies").exists()

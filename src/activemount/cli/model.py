@@ -9,6 +9,7 @@ from ..errors import ActivemountError
 from ..model.export import FORMATS, export_model
 from ..model.frf import format_table, frequency_response_function
 from ..params import DISPLAY_UNITS, KIND_UNITS, unit_registry
+from ..topologies.cache import Entry, read_record
 from ..topologies.files import derive_file, module_name
 from .common import (
     add_command,
@@ -238,14 +239,17 @@ def cmd_derive(args) -> int:
     Derive the equations of motion of a topology file and render its generated kernel
     module (needs the derive extra: pip install activemount[derive]). Without --out the
     module goes to the user cache, where --topology FILE.toml finds it; an up-to-date
-    module is kept."""
+    module is kept if it verifies (its record: sha256, name, derivation hash), else it is
+    derived again. The cache must be yours and writable by no one else."""
     import time
 
 
     t0 = time.perf_counter()
     target = derive_file(args.file, args.out)
     elapsed = time.perf_counter() - t0
+    entry = Entry(target.parent, target.stem)
     doc = {"file": args.file, "module": module_name(args.file), "path": str(target),
+           "sha256": read_record(entry)["sha256"], "record": str(entry.record),
            "seconds": elapsed}
     if not printed_json(args, doc):
         print(f"derived {args.file} -> {target} ({elapsed:.1f} s)")

@@ -13,23 +13,29 @@ holding ``topologies/<module>.py``, one per file content: the module name carrie
 over the file's bytes and over the code generator (``derivation/*.py`` and its templates), so
 editing the file, or upgrading the generator, derives anew; the module records its own
 derivation hash (``DERIVATION_HASH``).  Modules are written atomically
-(:mod:`activemount.atomic`): an interrupted derivation leaves no module a later run could load.
-Nothing in a topology file can execute code: the derivation parses its expressions with a
-restricted grammar and escapes every string it renders.
+(:mod:`activemount.atomic`) with a record of their sha256, and nothing in the cache is
+executed before it is verified (:mod:`.cache`: folders owned by the user and writable by no
+one else, the module's bytes, name, derivation hash and structure as recorded); a module
+that fails is removed and derived again, one warning line saying why.  Nothing in a topology
+file can execute code: the derivation parses its expressions with a restricted grammar and
+escapes every string it renders.  A file may not take a shipped topology's name.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
-import importlib.util
+import importlib
 import os
 import re
 import subprocess
 import sys
+import tomllib
+import warnings
 from pathlib import Path
 
-from ..atomic import write_text
 from ..errors import ActivemountError
+from . import cache
 
 #: environment variable overriding the cache directory
 CACHE_ENV = "ACTIVEMOUNT_CACHE"
@@ -40,6 +46,9 @@ DERIVE_EXTRA = "pip install activemount[derive]"
 DERIVATION = "derivation"
 #: its exit codes: a bad topology file (one line naming file and field), the extra missing
 RENDER_BAD_FILE, RENDER_NEEDS_EXTRA = 2, 3
+#: names of the shipped topologies (``activemount.generated``), which a file may not take
+SHIPPED = frozenset(importlib.import_module(
+    f"{__package__.rpartition('.')[0]}.generated").TOPOLOGIES)
 
 
 class TopologyFileError(ActivemountError):
@@ -183,50 +192,180 @@ def render(path: Path, data: bytes) -> str:
     return proc.stdout
 
 
+def declared_name(data: bytes) -> str | None:
+    """The ``name`` a topology file's content declares, read with :mod:`tomllib` (no
+    derivation); None when it does not parse or has no string ``name`` (the derivation then
+    says what is wrong).
+
+    Parameters
+    ----------
+    data : bytes
+        The file's content.
+
+    Returns
+    -------
+    str or None
+    """
+    try:
+        name = tomllib.loads(data.decode("utf-8")).get("name")
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+    return name if isinstance(name, str) else None
+
+
+def check_name(path, name) -> None:
+    """Refuse a topology file that takes a shipped topology's name (results name their
+    topology: a file may not pass for a shipped one).
+
+    Parameters
+    ----------
+    path : str or path
+        The topology file (named in the message).
+    name : str or None
+        The name it declares (:func:`declared_name`) or its module defines.
+
+    Raises
+    ------
+    TopologyFileError
+        ``name`` is one of :data:`SHIPPED`.
+    """
+    if name in SHIPPED:
+        raise TopologyFileError(f"topology: {str(path)!r} is named {name!r}, the name of a "
+                                f"shipped topology; give the file a name of its own (the "
+                                f"shipped {name} is used by its name alone)")
+
+
+def _warn(path: Path, reason: str) -> None:
+    warnings.warn(f"topology: the cached module of {path.name!r} was not used ({reason}); "
+                  f"it was removed and derived again", UserWarning, stacklevel=3)
+
+
+def _derive_into(entry: cache.Entry, path: Path, data: bytes, name: str | None):
+    """Derive ``path`` into ``entry`` (:func:`render`, :func:`.cache.store`): (code, text)."""
+    text = render(path, data)
+    try:
+        entry.folder.mkdir(mode=cache.DIR_MODE, parents=True, exist_ok=True)
+        with cache.locked(entry.folder):
+            if os.path.lexists(entry.module):  # written meanwhile by another process?
+                with contextlib.suppress(cache.Rejected):
+                    return cache.verified(entry, topology=name)
+            return cache.store(entry, text, source=path, source_bytes=data,
+                               generator=_generator_token(), topology=name)
+    except cache.Rejected as exc:
+        raise TopologyFileError(f"topology: the module derived from {path.name!r} is not "
+                                f"shaped as a generated module ({exc}); report this") from None
+    except OSError as exc:
+        raise TopologyFileError(f"topology: cannot write the derived module to "
+                                f"{str(entry.folder)!r}: {exc.strerror or exc}; set "
+                                f"{CACHE_ENV} to a writable folder") from None
+
+
+def _cached(entry: cache.Entry, path: Path, name: str | None):
+    """(code, text) of ``entry`` when it exists and verifies; a failing entry is removed with
+    a one-line warning (None)."""
+    if not os.path.lexists(entry.module):
+        return None
+    with cache.locked(entry.folder):
+        try:
+            return cache.verified(entry, topology=name)
+        except cache.Rejected as exc:
+            reason = str(exc)
+        except OSError as exc:
+            reason = f"unreadable: {exc.strerror or exc}"
+        cache.remove(entry)
+    _warn(path, reason)
+    return None
+
+
+def _trusted_cache() -> Path:
+    """The cache's ``topologies/`` folder, or (with a one-line warning) a private folder for
+    this process when the cache is not trusted (:func:`.cache.check_folder`)."""
+    root = cache_dir()
+    try:
+        return cache.check_folder(root)
+    except cache.Rejected as exc:
+        reason = str(exc)
+    if reason not in _REFUSED:
+        _REFUSED.add(reason)
+        warnings.warn(f"topology: the cache is not used: {reason}; deriving into a private "
+                      f"folder for this run (make the folder yours and private, e.g. chmod "
+                      f"go-w, or set {CACHE_ENV})", UserWarning, stacklevel=3)
+    return cache.private_folder()
+
+
+_REFUSED: set = set()
+
+
 def derive_file(path, out_dir=None) -> Path:
     """Derive a topology file into ``out_dir`` (default: the cache) and return the module
-    path; an up-to-date module there is kept as it is.
+    path; an up-to-date module there that verifies (:mod:`.cache`) is kept as it is, one
+    that does not is removed and derived again (a warning says so).
 
     Parameters
     ----------
     path : str or path
         The topology file.
     out_dir : str or path, optional
-        Folder of the module (default ``topologies/`` in :func:`cache_dir`).
+        Folder of the module (default ``topologies/`` in :func:`cache_dir`, which must be
+        trusted: owned by the user and writable by no one else).
 
     Returns
     -------
     Path
-        The module file, named by :func:`module_name`.
+        The module file, named by :func:`module_name`, with its record beside it.
 
     Raises
     ------
     TopologyFileError
-        As :func:`render`, or the folder is not writable.
+        As :func:`render`; the file takes a shipped topology's name; the cache is not
+        trusted; or the folder is not writable.
     """
     path = Path(path)
     data = _read(path)
-    name = module_name(path, data)
-    folder = Path(out_dir) if out_dir is not None else cache_dir() / "topologies"
-    target = folder / f"{name}.py"
-    if not target.is_file():
-        text = render(path, data)
+    name = declared_name(data)
+    check_name(path, name)
+    if out_dir is not None:
+        folder = Path(out_dir)
+    else:
         try:
-            folder.mkdir(parents=True, exist_ok=True)
-            write_text(target, text)
-        except OSError as exc:
-            raise TopologyFileError(f"topology: cannot write the derived module to "
-                                    f"{str(folder)!r}: {exc.strerror or exc}; set "
-                                    f"{CACHE_ENV} to a writable folder") from None
-    return target
+            folder = cache.check_folder(cache_dir())
+        except cache.Rejected as exc:
+            raise TopologyFileError(f"topology: the cache is not trusted: {exc}; make the "
+                                    f"folder yours and private (e.g. chmod go-w) or set "
+                                    f"{CACHE_ENV}") from None
+    entry = cache.Entry(folder, module_name(path, data))
+    if _cached(entry, path, name) is None:
+        _derive_into(entry, path, data, name)
+    return entry.module
+
+
+def _run(entry: cache.Entry, found: tuple, path: Path, fresh: bool = False):
+    """Execute a verified module (:func:`.cache.execute`); one that raises is removed: None
+    for a cached one (derived again), an error for a fresh one."""
+    for p in cache.untrusted_numba_files(entry):
+        p.unlink(missing_ok=True)  # Numba unpickles them: compiled again instead
+    try:
+        return cache.execute(entry, *found)
+    except Exception as exc:
+        cache.remove(entry)
+        if fresh:
+            raise TopologyFileError(f"topology: the module derived from {path.name!r} did "
+                                    f"not load ({type(exc).__name__}: {str(exc)[:120]}); "
+                                    f"check that activemount is installed completely") from None
+        _warn(path, f"it did not load: {type(exc).__name__}")
+        return None
 
 
 def load_file(path):
-    """The generated module of a topology file: derived on first use, then loaded by path
-    and registered in ``sys.modules`` (Numba's on-disk cache finds it there).
+    """The generated module of a topology file: derived on first use, then verified and
+    loaded from the cache (:mod:`.cache`) and registered in ``sys.modules`` (Numba's
+    on-disk cache finds it there).
 
-    Without the code generator installed, the newest module derived from the same file
-    content is loaded.
+    Nothing cached is executed before it is verified: a cache folder that is not trusted is
+    not used (a warning; the module is derived into a private folder for the process), a
+    module that fails a check is removed and derived again (a warning).  Without the code
+    generator installed, the newest module derived from the same file content that verifies
+    is loaded.
 
     Parameters
     ----------
@@ -236,39 +375,44 @@ def load_file(path):
     Returns
     -------
     module
-        The generated module (cached per process).
+        The generated module (cached per process); ``TOPOLOGY_FILE_SHA256`` is the sha256
+        of the file's content as loaded.
 
     Raises
     ------
     TopologyFileError
-        The file is missing or unreadable, its derivation fails (:func:`derive_file`), or
-        the cached module does not load (it is removed, so the next run derives it anew).
+        The file is missing or unreadable, takes a shipped topology's name, its derivation
+        fails (:func:`render`), or its module does not load (it is removed, so the next
+        run derives it anew).
     """
     path = Path(path)
     data = _read(path)
+    declared = declared_name(data)
+    check_name(path, declared)
     name = module_name(path, data)
-    folder = cache_dir() / "topologies"
-    target = folder / f"{name}.py"
-    if not target.is_file() and name.endswith("_none"):  # no generator here: any derived copy
-        found = sorted(folder.glob(f"{name[:-len('none')]}*.py"), key=lambda f: f.stat().st_mtime)
-        target = found[-1] if found else target
-        name = target.stem
     if name in sys.modules:
         return sys.modules[name]
-    if not target.is_file():
-        target = derive_file(path)
-    spec = importlib.util.spec_from_file_location(name, target)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    try:
-        spec.loader.exec_module(module)
-    except Exception as exc:  # a corrupted cache entry: derive it again once
-        del sys.modules[name]
-        target.unlink(missing_ok=True)
-        raise TopologyFileError(f"topology: the cached module of {path.name!r} did not load "
-                                f"({type(exc).__name__}); it was removed, run again") from None
+    folder = _trusted_cache()
+    entries = [cache.Entry(folder, name)]
+    if name.endswith("_none"):  # no generator here: any copy derived from this content
+        found = sorted(folder.glob(f"{name[:-len('none')]}*.py"),
+                       key=lambda f: f.stat().st_mtime, reverse=True)
+        entries += [cache.Entry(folder, f.stem) for f in found if f.stem != name]
+    for entry in entries:
+        if entry.name in sys.modules:
+            return sys.modules[entry.name]
+        found = _cached(entry, path, declared)
+        if found is not None:
+            module = _run(entry, found, path)
+            if module is not None:
+                break
+    else:
+        entry = entries[0]
+        module = _run(entry, _derive_into(entry, path, data, declared), path, fresh=True)
+    module.TOPOLOGY_FILE_SHA256 = hashlib.sha256(data).hexdigest()
+    check_name(path, module.TOPOLOGY)
     return module
 
 
-__all__ = ["CACHE_ENV", "TopologyFileError", "cache_dir", "derive_file", "is_topology_file",
-           "load_file", "module_name"]
+__all__ = ["CACHE_ENV", "SHIPPED", "TopologyFileError", "cache_dir", "check_name",
+           "declared_name", "derive_file", "is_topology_file", "load_file", "module_name"]
