@@ -130,6 +130,7 @@ def finite_float(name: str, positive: bool = False):
 def load_model(args):
 
     model = Model(args.topology)
+    args.topology_identity = model.topology_file  # what printed_json adds for a file
     params = model.params
     if args.params:
         params = params.with_file(args.params)
@@ -177,8 +178,23 @@ def printed_json(args, doc) -> bool:
     prints it, and return True (the command prints nothing else); else False."""
     if not args.json:
         return False
-    print(json.dumps(doc, indent=2))
+    print(json.dumps(with_topology_file(args, doc), indent=2))
     return True
+
+
+def with_topology_file(args, doc):
+    """``doc`` with the topology file's path and content sha256 (``topology_file``,
+    ``topology_sha256``) after its ``topology`` when the model (:func:`load_model`) came from
+    a topology file and ``doc`` does not carry them yet; else ``doc`` as it is."""
+    identity = getattr(args, "topology_identity", None)
+    if not identity or not isinstance(doc, dict) or "topology" not in doc or "topology_file" in doc:
+        return doc
+    out = {}
+    for key, value in doc.items():
+        out[key] = value
+        if key == "topology":
+            out.update(identity)
+    return out
 
 
 def remove_files(paths) -> None:

@@ -149,7 +149,8 @@ def _import_dask_first() -> float:
 def _sweep_doc(model, args, run) -> dict:
     """The JSON document of ``sweep --json``."""
     sec = run.seconds
-    return {"topology": model.topology, "quantity": args.quantity, "points": run.points,
+    return {"topology": model.topology, **model.topology_file, "quantity": args.quantity,
+            "points": run.points,
             "points_computed": run.points_computed, "chunks": run.chunks,
             "chunks_verified": run.chunks_verified, "seconds": sec.get("total"),
             "timing_s": sec, "out": args.out, "stored_bytes": run.stored_bytes,

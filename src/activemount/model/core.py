@@ -18,7 +18,7 @@ from .. import validation
 from ..errors import ActivemountError
 from ..params import KIND_UNITS, Parameters, default_parameters
 from ..rigid_body import damped_modes, kinetic_energy_fractions, rigid_bodies
-from ..topologies import DEFAULT_TOPOLOGY, check_topology, kernels
+from ..topologies import DEFAULT_TOPOLOGY, check_topology, file_identity, kernels
 from ..validation import finite_result, frequency_grid, positive, suggest
 from .export import to_statespace
 from .results import FrequencyResponse, ModalResult, Mode
@@ -117,7 +117,7 @@ class Model:
         """The JSON document of ``activemount info``: DOFs, inputs, positions, mount
         coordinates, parameters (SI value, unit, kind) and the modes (:meth:`ModalResult.to_dict`)."""
         k, params = self.kernels, self.params
-        return {"topology": self.topology, "description": k.DESCRIPTION,
+        return {"topology": self.topology, **self.topology_file, "description": k.DESCRIPTION,
                 "derivation_hash": k.DERIVATION_HASH, "dofs": list(self.dofs),
                 "inputs": [{"name": n, "kind": kind}
                            for n, kind in zip(k.INPUT_NAMES, k.INPUT_KINDS, strict=True)],
@@ -127,6 +127,13 @@ class Model:
                                    "kind": params.kinds[n]} for n in params},
                 **self.modal.to_dict(),
                 "rigid_bodies": [b.to_dict() for b in self.rigid_bodies()]}
+
+    @property
+    def topology_file(self) -> dict:
+        """A topology file's absolute path and content sha256 (``topology_file``,
+        ``topology_sha256``: :func:`activemount.topologies.file_identity`), which its
+        results record besides the name; ``{}`` for a shipped topology."""
+        return file_identity(self.source, self.kernels)
 
     def rigid_bodies(self) -> list:
         """Bodies with all six DOFs: inertia tensor, torque axis, torque roll axis
@@ -398,7 +405,7 @@ class Model:
         return FrequencyResponse(self.topology, w, k.OUTPUT_NAMES, y1, y0, y2,
                                  dict(zip(k.INPUT_NAMES, u, strict=True)),
                                  k.OUTPUT_IS_QUADRATIC, _requested_hz(freq), force,
-                                 k.DERIVATION_HASH)
+                                 k.DERIVATION_HASH, self.topology_file)
 
     def dynamic_stiffness_condition(self, omega) -> np.ndarray:
         """Condition number of ``Z = K - omega^2 M + i omega C`` per frequency [rad/s], with

@@ -131,7 +131,8 @@ def model_document(model) -> dict:
     Returns
     -------
     dict
-        ``topology``, ``derivation_hash``, ``activemount_version``; the matrices ``A``,
+        ``topology`` (with ``topology_file`` and ``topology_sha256`` for a topology file:
+        :attr:`Model.topology_file`), ``derivation_hash``, ``activemount_version``; the matrices ``A``,
         ``B``, ``C``, ``D``, ``Q``; ``state_names``, ``input_names``, ``input_kinds``,
         ``output_names``, ``output_is_quadratic``; ``parameter_names`` and
         ``parameter_values_si``; a ``note`` on the equations.
@@ -143,8 +144,8 @@ def model_document(model) -> dict:
     """
     ss = _state_space(model)
     k = model.kernels
-    return {"topology": model.topology, "derivation_hash": k.DERIVATION_HASH,
-            "activemount_version": __version__,
+    return {"topology": model.topology, **model.topology_file,
+            "derivation_hash": k.DERIVATION_HASH, "activemount_version": __version__,
             "A": ss.A, "B": ss.B, "C": ss.C, "D": ss.D, "Q": ss.Q,
             "state_names": list(ss.states), "input_names": list(ss.inputs),
             "input_kinds": list(k.INPUT_KINDS), "output_names": list(ss.outputs),

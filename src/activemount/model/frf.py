@@ -80,6 +80,9 @@ class FRF:
         damping ratio) of the model, for marking on plots.
     derivation_hash : str
         The generated kernels' derivation hash.
+    topology_file : dict
+        For a topology file, its path and content sha256 (``topology_file``,
+        ``topology_sha256``; :attr:`activemount.Model.topology_file`); else empty.
     """
 
     topology: str
@@ -93,6 +96,7 @@ class FRF:
     reference: str | None = None
     modes: tuple = ()
     derivation_hash: str = ""
+    topology_file: dict = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         """The complex FRF of one output over frequency."""
@@ -135,7 +139,8 @@ class FRF:
         transmissibility.  Magnitudes are in ``unit`` (linear, never dB).
         """
         mag, ph = self.magnitude, self.phase_deg
-        doc = {"topology": self.topology, "input": self.input, "quantity": self.quantity,
+        doc = {"topology": self.topology, **self.topology_file, "input": self.input,
+               "quantity": self.quantity,
                "unit": self.unit, "freq_hz": self.freq_hz.tolist(),
                "responses": {n: {"magnitude": mag[:, j].tolist(), "phase_deg": ph[:, j].tolist()}
                              for j, n in enumerate(self.outputs)}}
@@ -163,7 +168,7 @@ class FRF:
             coords={"freq": ("freq", self.freq_hz, {"long_name": "frequency", "units": "Hz"}),
                     "output": ("output", list(self.outputs), {"long_name": "output position"})})
         ds.attrs.update({"title": f"activemount FRF of {self.topology}: {self.label}",
-                         "topology": self.topology, "input": self.input,
+                         "topology": self.topology, **self.topology_file, "input": self.input,
                          "input_kind": self.input_kind, "quantity": self.quantity,
                          "unit": self.unit, "reference": self.reference or "",
                          "derivation_hash": self.derivation_hash})
@@ -315,7 +320,8 @@ def frequency_response_function(model, input: str | None = None, outputs=None, f
                   for i, m in enumerate(modal.modes, 1))
     kind = k.INPUT_KINDS[k.INPUT_NAMES.index(input)]
     return FRF(model.topology, input, kind, quantity, UNITS[quantity], f, outputs,
-               np.ascontiguousarray(values), reference, modes, k.DERIVATION_HASH)
+               np.ascontiguousarray(values), reference, modes, k.DERIVATION_HASH,
+               model.topology_file)
 
 
 def _kinds(k) -> str:

@@ -76,6 +76,9 @@ class FrequencyResponse:
         Excitation amplitude W [N] as given.
     derivation_hash : str
         The generated kernels' derivation hash.
+    topology_file : dict
+        For a topology file, its path and content sha256 (``topology_file``,
+        ``topology_sha256``; :attr:`activemount.Model.topology_file`); else empty.
     """
 
     topology: str
@@ -92,6 +95,7 @@ class FrequencyResponse:
     #: excitation amplitude W [N] as given
     force: complex | float | None = None
     derivation_hash: str = field(default="", repr=False)
+    topology_file: dict = field(default_factory=dict, repr=False)
 
     @property
     def freq(self) -> np.ndarray:
@@ -149,7 +153,7 @@ class FrequencyResponse:
                                                                "im": float(force.imag)}
         elif force is not None:
             force = float(force)
-        return {"topology": self.topology,
+        return {"topology": self.topology, **self.topology_file,
                 "freq_hz": float(f[0]) if f.size == 1 else [float(v) for v in f],
                 "force_n": force, "derivation_hash": self.derivation_hash,
                 "positions": positions}
@@ -177,7 +181,8 @@ class FrequencyResponse:
                     "output": ("output", strings(self.outputs)),
                     "quadratic": ("output", np.array(self.quadratic, dtype=bool)),
                     "input": ("input", strings(self.inputs))},
-            attrs={"topology": self.topology, "derivation_hash": self.derivation_hash})
+            attrs={"topology": self.topology, **self.topology_file,
+                   "derivation_hash": self.derivation_hash})
 
     def to_pandas(self):
         """A ``pandas.DataFrame`` indexed by (freq_hz, output): y1, y0, y2, rms [m]."""

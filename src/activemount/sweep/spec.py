@@ -340,7 +340,8 @@ def dataset_attrs(model, spec: ResolvedSweep, command: str | None) -> dict:
         "Conventions": "CF-1.10",
         "source": f"activemount {__version__} generated kernels ({spec.topology}, derivation "
                   f"{model.kernels.DERIVATION_HASH[:12]})",
-        "topology": model.topology, "derivation_hash": model.kernels.DERIVATION_HASH,
+        "topology": model.topology, **model.topology_file,
+        "derivation_hash": model.kernels.DERIVATION_HASH,
         "activemount_version": __version__, "quantity": spec.quantity, "sample": spec.sample,
         "seed": spec.seed, "force_n": float(spec.force), "actuator": spec.actuator or "",
         "dtype": spec.dtype, "complex": spec.complex_as,

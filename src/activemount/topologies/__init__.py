@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import importlib
+import os
 
 from .._kernels import KernelSet, kernel_set
 from ..errors import ActivemountError
@@ -106,6 +107,30 @@ def kernels(topology) -> KernelSet:
     return kernel_set(load(topology))
 
 
+def file_identity(source, kernels) -> dict:
+    """What results and datasets of a topology file record besides its name: the file's
+    absolute path and the sha256 of its content as loaded; nothing for a shipped topology.
+
+    Parameters
+    ----------
+    source : str or path
+        What the model was made from (:attr:`activemount.Model.source`): a shipped name or
+        a topology file.
+    kernels : KernelSet or module
+        Its kernels (or generated module): a file's carry ``TOPOLOGY_FILE_SHA256``
+        (:func:`.files.load_file`).
+
+    Returns
+    -------
+    dict
+        ``{"topology_file": str, "topology_sha256": str}`` for a file, else ``{}``.
+    """
+    digest = getattr(kernels, "TOPOLOGY_FILE_SHA256", None)
+    if not is_topology_file(source) or digest is None:
+        return {}
+    return {"topology_file": os.path.abspath(os.fspath(source)), "topology_sha256": digest}
+
+
 def output_labels(topology) -> dict:
     """The display labels of a shipped topology's positions.
 
@@ -153,5 +178,6 @@ def _shipped_module(topology: str):
     return importlib.import_module(f"{GENERATED}.{TOPOLOGIES[topology]}")
 
 
-__all__ = ["DEFAULT_TOPOLOGY", "available_topologies", "check_topology", "is_topology_file",
-           "kernels", "load", "load_file", "output_labels", "transmissibility_pairs"]
+__all__ = ["DEFAULT_TOPOLOGY", "available_topologies", "check_topology", "file_identity",
+           "is_topology_file", "kernels", "load", "load_file", "output_labels",
+           "transmissibility_pairs"]
