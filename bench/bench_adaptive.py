@@ -26,7 +26,7 @@ def plant_arrays(model, fs, nt):
     ss = state_space(model, "linear")
     d = discretize(ss, fs, "zoh")
     t = np.arange(nt) / fs
-    w_exc = signals.am()(t)
+    w_exc = signals.am(carrier_hz=400.0)(t)
     return ss, d, t, w_exc
 
 
@@ -80,9 +80,9 @@ def main(argv=None):
     s = MultiNLMS(frequencies_hz=(380.0, 400.0, 420.0))
     mu = s.step_size
     run = RunSettings(duration=T, fs=fs, window=(T - 0.05, T))
-    run_adaptive(model, signals.am(), s, run)  # compile
+    run_adaptive(model, signals.am(carrier_hz=400.0), s, run)  # compile
     t0 = time.perf_counter()
-    r = run_adaptive(model, signals.am(), s, run)
+    r = run_adaptive(model, signals.am(carrier_hz=400.0), s, run)
     t_whole = time.perf_counter() - t0
 
     # the fused kernel alone (one closed-loop run), same inputs as the loops

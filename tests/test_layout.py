@@ -228,7 +228,7 @@ def test_runtime_does_not_import_sympy(tmp_path):
             "from activemount.timedomain import signals, simulate\n"
             "m = Model('paper-5dof')\n"
             "m.frequency_response(freq=[400.0]); m.modes()\n"
-            "simulate.simulate(m, {'W': signals.sine()}, duration=0.01)\n"
+            "simulate.simulate(m, {'W': signals.sine(10.0, 400.0)}, duration=0.01)\n"
             "from activemount.studies.hong2024.cases import run_cases; run_cases(m)\n"
             "bad = [k for k in sys.modules if sys.modules[k] is not None and (\n"
             "       k.split('.')[0] == 'sympy' or k.split('.')[0] == 'derivation'\n"

@@ -41,24 +41,24 @@ def test_registry_order_and_lookup():
 
 
 def test_auto_is_nlms_for_a_sine_and_multi_nlms_otherwise():
-    assert auto_algorithm(signals.sine()) == "nlms"
-    assert auto_algorithm(signals.am()) == "multi-nlms"
-    assert auto_algorithm(signals.fm()) == "multi-nlms"
-    assert isinstance(build_algorithm("auto", signals.sine()), NLMS)
-    alg = build_algorithm("auto", signals.am())
-    assert type(alg) is MultiNLMS and alg.reference_frequencies(signals.am()) == (
+    assert auto_algorithm(signals.sine(10.0, 400.0)) == "nlms"
+    assert auto_algorithm(signals.am(carrier_hz=400.0)) == "multi-nlms"
+    assert auto_algorithm(signals.fm(carrier_hz=400.0)) == "multi-nlms"
+    assert isinstance(build_algorithm("auto", signals.sine(10.0, 400.0)), NLMS)
+    alg = build_algorithm("auto", signals.am(carrier_hz=400.0))
+    assert type(alg) is MultiNLMS and alg.reference_frequencies(signals.am(carrier_hz=400.0)) == (
         380.0, 400.0, 420.0)
 
 
 def test_options_of_other_algorithms_are_left_out_and_none_is_the_default():
-    alg = build_algorithm("nlms", signals.sine(), step_size=None, length=3,
+    alg = build_algorithm("nlms", signals.sine(10.0, 400.0), step_size=None, length=3,
                           secondary_path_gain=1.5, update="normalized", regularization=0.1)
     assert alg == NLMS(length=3)
-    fx = build_algorithm(FxLMS, signals.sine(), secondary_path_gain=1.5, length=None)
+    fx = build_algorithm(FxLMS, signals.sine(10.0, 400.0), secondary_path_gain=1.5, length=None)
     assert fx == FxLMS(secondary_path_gain=1.5)
     with pytest.raises(ActivemountError, match="^stepsize: not a parameter of any adaptive "
                                                "algorithm"):
-        build_algorithm("nlms", signals.sine(), stepsize=1.0)
+        build_algorithm("nlms", signals.sine(10.0, 400.0), stepsize=1.0)
 
 
 @pytest.mark.parametrize("name,kw,message,printed", [
@@ -78,7 +78,7 @@ def test_options_of_other_algorithms_are_left_out_and_none_is_the_default():
 ])
 def test_the_rules_of_nlms_in_api_terms(name, kw, message, printed):
     with pytest.raises(ActivemountError) as exc:
-        build_algorithm(name, signals.sine(), **kw)
+        build_algorithm(name, signals.sine(10.0, 400.0), **kw)
     assert str(exc.value) == message
     assert to_flags(message, "nlms") == printed
 
@@ -90,19 +90,19 @@ def test_the_online_rule_holds_on_the_class_too():
 
 def test_step_size_normalized_is_step_size_for_the_runs_references(m5):
     run = RunSettings(error_sensor="P1")
-    for name, sig in (("nlms", signals.sine()), ("multi-nlms", signals.am()),
-                      ("lms", signals.sine()), ("fxlms", signals.sine())):
+    for name, sig in (("nlms", signals.sine(10.0, 400.0)), ("multi-nlms", signals.am(carrier_hz=400.0)),
+                      ("lms", signals.sine(10.0, 400.0)), ("fxlms", signals.sine(10.0, 400.0))):
         alg = build_algorithm(name, sig, model=m5, settings=run, step_size_normalized=0.003)
         want = step_size_for(name, 0.003, m5, run, alg.reference_frequencies(sig), alg.length)
         assert alg.step_size == want
-    assert build_algorithm("fxlms", signals.sine(), model=m5,
+    assert build_algorithm("fxlms", signals.sine(10.0, 400.0), model=m5,
                            step_size_normalized=0.003).step_size == 0.003
     with pytest.raises(ActivemountError, match="^step_size_normalized: give it or "
                                                "`step_size`, not both"):
-        build_algorithm("nlms", signals.sine(), model=m5, step_size=1.0,
+        build_algorithm("nlms", signals.sine(10.0, 400.0), model=m5, step_size=1.0,
                         step_size_normalized=0.003)
     with pytest.raises(ActivemountError, match="^step_size_normalized: needs the `model`"):
-        build_algorithm("nlms", signals.sine(), step_size_normalized=0.003)
+        build_algorithm("nlms", signals.sine(10.0, 400.0), step_size_normalized=0.003)
     with pytest.raises(ActivemountError, match=r"^step_size_normalized: must be in \(0, 2\)"):
         step_size_for("nlms", 2.0, m5)
 

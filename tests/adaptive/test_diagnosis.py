@@ -16,7 +16,7 @@ from activemount.timedomain.settings import RunSettings
 
 def test_diagnosis_numbers_against_an_independent_solve():
     m = am.Model()
-    r = run_adaptive(m, signals.sine(), NLMS(step_size=2000.0), RunSettings(error_sensor="P4"))
+    r = run_adaptive(m, signals.sine(10.0, 400.0), NLMS(step_size=2000.0), RunSettings(error_sensor="P4"))
     d = r.diagnosis()
     S = _independent_path(m, "f_ac1", "P4", 400.0)
     path = d.secondary_path["P4"]["f_ac1"]
@@ -30,7 +30,7 @@ def test_diagnosis_numbers_against_an_independent_solve():
     assert d.force_needed_n == pytest.approx(abs(zeroing_force(m, "P4", 400.0, 10.0).force),
                                              rel=1e-3)
     assert d.normalized_step == pytest.approx(2000.0 * abs(S), rel=1e-9)
-    good = run_adaptive(m, signals.sine(), NLMS(), RunSettings(duration=1.05, window=(1.0, 1.05)))
+    good = run_adaptive(m, signals.sine(10.0, 400.0), NLMS(), RunSettings(duration=1.05, window=(1.0, 1.05)))
     assert not good.worse and good.diagnosis().cause is None
 
 

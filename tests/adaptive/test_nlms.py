@@ -49,7 +49,7 @@ def test_sine_attenuated_more_than_am_and_fm(m5):
     """The paper's finding, with one NLMS filter at the carrier (same settings for all)."""
     s = NLMS()
     att = {name: _att_db(run_adaptive(m5, sig, s)) for name, sig in
-           (("sine", SINE), ("am", signals.am()), ("fm", signals.fm()))}
+           (("sine", SINE), ("am", signals.am(carrier_hz=400.0)), ("fm", signals.fm(carrier_hz=400.0)))}
     assert att["sine"] > att["am"] > 0 and att["sine"] > att["fm"] > 0
 
 
@@ -58,7 +58,7 @@ def test_multi_nlms_cancels_am_completely_unlike_the_paper(m5):
     The paper's weaker AM result (17.67 %) is not reproduced; FM (infinitely many
     components) stays partly uncancelled.  The tones come from the signal: the paper's."""
     s = MultiNLMS()
-    r = run_adaptive(m5, signals.am(), s)
+    r = run_adaptive(m5, signals.am(carrier_hz=400.0), s)
     assert r.algorithm.frequencies_hz == REFERENCE_COMPONENTS_HZ
     assert _att_db(r) > 40.0
-    assert 0 < _att_db(run_adaptive(m5, signals.fm(), s)) < 20.0
+    assert 0 < _att_db(run_adaptive(m5, signals.fm(carrier_hz=400.0), s)) < 20.0

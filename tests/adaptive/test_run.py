@@ -87,7 +87,7 @@ def test_multichannel_needs_fxlms(m5):
     # measured at 2.05 s: lms 17.6, nlms 91, fxlms 57, multi-nlms 78, multi-fxlms 58 dB; the
     # bounds leave >= 5 dB margin (LMS, unnormalised, converges slowly: 16 dB at 1 s, 21 at 4 s)
     ("lms", SINE, 12.0), ("nlms", SINE, 60.0), ("fxlms", SINE, 40.0),
-    ("multi-nlms", signals.am(), 60.0), ("multi-fxlms", signals.am(), 40.0),
+    ("multi-nlms", signals.am(carrier_hz=400.0), 60.0), ("multi-fxlms", signals.am(carrier_hz=400.0), 40.0),
 ])
 def test_every_algorithm_cancels_its_excitation(m5, name, signal, min_db):
     """Each registered algorithm, with its default step size (and the excitation's tones,

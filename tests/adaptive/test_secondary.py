@@ -87,13 +87,13 @@ def test_online_path_runs_through_run_adaptive(mb):
         "identified online (0.5 N auxiliary noise, 256 taps, 0.05 s before the control)")
     with pytest.raises(ActivemountError, match=r"^sp_warmup: must be in \[0, duration - "
                                                r"switch_on\) = \[0, 0.1\) s, got 1"):
-        run_adaptive(mb, signals.sine(), FxLMS(secondary_path=OnlinePath()), SHORT)
+        run_adaptive(mb, signals.sine(10.0, 400.0), FxLMS(secondary_path=OnlinePath()), SHORT)
     with pytest.raises(ActivemountError, match="^error_sensor: online secondary-path "
                                                "identification takes one"):
-        run_adaptive(mb, signals.sine(), FxLMS(secondary_path=p),
+        run_adaptive(mb, signals.sine(10.0, 400.0), FxLMS(secondary_path=p),
                      RunSettings(("P1", "P4"), ("f_ac1", "f_ac2"), duration=0.1,
                                  window=(0.05, 0.1)))
-    r = run_adaptive(mb, signals.sine(), FxLMS(secondary_path=p), SHORT)
+    r = run_adaptive(mb, signals.sine(10.0, 400.0), FxLMS(secondary_path=p), SHORT)
     assert r.secondary_path_estimate.shape == (1, 1, 1)
     assert r.to_dict()["settings"]["secondary_path"] == "online"
     with pytest.raises(ActivemountError, match="^secondary_path: an online path is identified"):

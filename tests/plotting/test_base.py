@@ -135,7 +135,7 @@ def results(m5):
         "fr": m5.frequency_response(freq=np.geomspace(50.0, 800.0, 30), force=10.0),
         "fr2": ba.frequency_response(freq=np.geomspace(50.0, 800.0, 30), force=10.0),
         "modal": m5.modes(),
-        "scenario": run_scenario(m5, "sine",
+        "scenario": run_scenario(m5, signals.sine(10.0, 400.0),
                                  RunSettings(duration=0.06, fs=15000.0, window=(0.05, 0.06)),
                                  target="P1", control_name="case1"),
         "adaptive": run_adaptive(m5, signals.sine(10.0, 400.0), adaptive_algorithm("nlms"),

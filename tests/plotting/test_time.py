@@ -58,7 +58,7 @@ def test_bars_of_any_result_with_outputs_and_rms():
 
 def test_diverged_plot_marks_the_divergence():
     m = am.Model()
-    r = run_adaptive(m, signals.sine(), NLMS(),
+    r = run_adaptive(m, signals.sine(10.0, 400.0), NLMS(),
                      RunSettings(error_sensor="P4", duration=3.0, window=(2.9, 3.0)))
     assert r.diverged_at is not None
     res = r.plot()
@@ -70,7 +70,7 @@ def test_diverged_plot_marks_the_divergence():
 
 # --- spectra in dB -----------------------------------------------------------------------------
 def test_spectra_in_db_with_window_scaling_markers_and_2f():
-    r = run_adaptive(am.Model(), signals.sine(), NLMS(),
+    r = run_adaptive(am.Model(), signals.sine(10.0, 400.0), NLMS(),
                      RunSettings(duration=2.05, window=(2.0, 2.05)))
     res = r.plot(kind="spectra")
     assert res.axes.shape == (6, 1)

@@ -91,11 +91,11 @@ def test_phase_sine_is_the_reports_table6_run(cli):
 
 def test_phase_of_am_and_fm_and_refused_for_noise(cli):
     t = np.linspace(0, 0.01, 9)
-    a = am.timedomain.signals.build_signal("am", phase="cosine")
+    a = am.timedomain.signals.build_signal("am", freq_hz=400.0, phase="cosine")
     assert np.allclose(a(t), 5 * np.cos(2 * np.pi * 400 * t) * (1 + np.cos(2 * np.pi * 20 * t)))
-    f = am.timedomain.signals.build_signal("fm", phase="sine")
+    f = am.timedomain.signals.build_signal("fm", freq_hz=400.0, phase="sine")
     assert np.allclose(f(t), 10 * np.sin(2 * np.pi * 400 * t + np.sin(2 * np.pi * 20 * t)))
-    assert signals.phase_name(am.timedomain.signals.build_signal("am")) == "sine"
+    assert signals.phase_name(am.timedomain.signals.build_signal("am", freq_hz=400.0)) == "sine"
     code, out, err = cli("simulate", "--signal", "noise", "--phase", "sine", *SHORT)
     assert code == 2 and out == "" and err.startswith("activemount: error: --phase:")
 
@@ -227,8 +227,10 @@ def test_noise_that_buries_the_residual_is_named(cli):
 def test_mu_normalized_maps_by_the_path_gain(cli):
     m = am.Model()
     S1 = abs(_independent_path(m, "f_ac1", "P1", 400.0))
-    assert step_size_for("nlms", 0.01, m) == pytest.approx(0.01 / S1, rel=1e-9)
-    assert step_size_for("lms", 0.01, m, length=4) == pytest.approx(0.01 / (S1 * 2), rel=1e-9)
+    assert step_size_for("nlms", 0.01, m, frequencies_hz=(400.0,)) == pytest.approx(0.01 / S1,
+                                                                                 rel=1e-9)
+    assert step_size_for("lms", 0.01, m, frequencies_hz=(400.0,), length=4) == pytest.approx(
+        0.01 / (S1 * 2), rel=1e-9)
     assert step_size_for("fxlms", 0.01, m, RunSettings(error_sensor="P4")) == 0.01
     S_multi = max(abs(_independent_path(m, "f_ac1", "P1", f)) for f in (380, 400, 420))
     assert step_size_for("multi-nlms", 0.01, m, frequencies_hz=(380, 400, 420)) == \
@@ -264,7 +266,7 @@ def test_nlms_out_writes_the_time_series(cli, tmp_path, suffix):
     out = tmp_path / f"ts{suffix}"
     code, text, err = cli("nlms", *SHORT, "--out", out)
     assert code == 0, err and f"wrote time series to {out}" in text
-    r = run_adaptive(am.Model(), signals.sine(), NLMS(),
+    r = run_adaptive(am.Model(), signals.sine(10.0, 400.0), NLMS(),
                      RunSettings(duration=1.05, window=(1.0, 1.05)))
     if suffix == ".nc":
         import xarray as xr
@@ -292,7 +294,7 @@ def test_nlms_out_refuses_a_diverged_run(cli, tmp_path):
     out = tmp_path / "ts.nc"
     code, _, err = cli("nlms", "--error-sensor", "P4", "--out", out)
     assert code == 2 and "diverged" in err and not out.exists()
-    r = run_adaptive(am.Model(), signals.sine(), NLMS(), RunSettings(error_sensor="P4"))
+    r = run_adaptive(am.Model(), signals.sine(10.0, 400.0), NLMS(), RunSettings(error_sensor="P4"))
     with pytest.raises(ActivemountError, match="^out: the run diverged"):
         write_timeseries(r, out)
     assert list(tmp_path.iterdir()) == []
@@ -316,8 +318,8 @@ def test_file_excitation_requires_ref_freqs(cli, tmp_path):
 # --- simulate --switch-on: the transient, marked -------------------------------------------------
 def test_switch_on_plot_shows_the_transient_and_marks_it(cli, tmp_path):
     sc = am.timedomain.scenarios.run_scenario(
-        am.Model(), "sine", RunSettings(duration=1.2, window=(1.1, 1.15), switch_on=0.5),
-        target="P1")
+        am.Model(), am.timedomain.signals.sine(10.0, 400.0),
+        RunSettings(duration=1.2, window=(1.1, 1.15), switch_on=0.5), target="P1")
     res = sc.plot()
     ax = res.axes[0, 0]
     lo, hi = ax.get_xlim()

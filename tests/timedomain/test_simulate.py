@@ -87,7 +87,7 @@ def test_quadratic_hold_exact_for_quadratic_input(m5):
 @pytest.mark.parametrize("hold", ["zoh", "quadratic"])
 def test_block_and_modal_equal_dense(topology, hold):
     model = am.Model(topology)
-    inp = {"W": signals.am(), model.actuators[0]: signals.sine(3.0, 410.0, 0.3)}
+    inp = {"W": signals.am(carrier_hz=400.0), model.actuators[0]: signals.sine(3.0, 410.0, 0.3)}
     ref = timesim.simulate(model, inp, duration=0.2, hold=hold, method="dense")
     for method in ("blocks", "modal"):
         res = timesim.simulate(model, inp, duration=0.2, hold=hold, method=method)
@@ -132,19 +132,19 @@ def test_time_domain_zeroing(m5, case):
 
 def test_zero_stiffness_mode_warns():
     with pytest.warns(RuntimeWarning, match="k_m3x"):
-        timesim.simulate(am.Model("paper"), {"W": signals.sine()}, duration=0.01)
+        timesim.simulate(am.Model("paper"), {"W": signals.sine(10.0, 400.0)}, duration=0.01)
 
 
 def test_bad_input(m5):
     with pytest.raises(ActivemountError, match="twice the highest"):
         timesim.simulate(m5, {"W": signals.sine(10, 400)}, duration=0.1, fs=700)
-    res = timesim.simulate(m5, {"W": signals.sine()}, duration=0.1)
+    res = timesim.simulate(m5, {"W": signals.sine(10.0, 400.0)}, duration=0.1)
     with pytest.raises(ActivemountError, match="^duration: .*shorter than the RMS window"):
         res.rms(4.0, 4.05)
     with pytest.raises(ActivemountError, match="unknown input"):
-        timesim.simulate(m5, {"X": signals.sine()}, duration=0.1)
+        timesim.simulate(m5, {"X": signals.sine(10.0, 400.0)}, duration=0.1)
     with pytest.raises(ActivemountError, match="^duration: "):
-        timesim.simulate(m5, {"W": signals.sine()}, duration=0)
+        timesim.simulate(m5, {"W": signals.sine(10.0, 400.0)}, duration=0)
 
 
 @pytest.mark.skipif(np.finfo(np.longdouble).eps > 1e-18, reason="needs 80-bit long double")

@@ -219,6 +219,21 @@ class AdaptiveAlgorithm:
             raise ActivemountError(f"algorithm: several sensors or actuators need the "
                                    f"secondary paths: use {' or '.join(able)}, not {self.name}")
 
+    def reference_phasors(self, freqs: tuple) -> tuple[tuple, tuple]:
+        """The frequency and phasor R of each reference column ``Re(R e^{i 2 pi f t})``
+        (:func:`reference_signals`: sin per component, R = -i).
+
+        Parameters
+        ----------
+        freqs : tuple of float
+            Reference components [Hz].
+
+        Returns
+        -------
+        (tuple of float, tuple of complex)
+        """
+        return tuple(freqs), (-1j,) * len(freqs)
+
     def secondary_path_estimate(self, model, sensors: tuple, actuators: tuple, freqs: tuple,
                                 fs: float) -> np.ndarray:
         """S^ (NE, NA, NC) [m/N] the update assumes: -1 (the path is ignored, Eq. 38/39).
@@ -373,7 +388,7 @@ def build_algorithm(name, signal=None, *, model=None, settings: RunSettings | No
     ``name`` ``auto`` (:func:`auto_algorithm`) picks by the excitation.  ``params`` are
     parameters of any algorithm: None means the default, and those of other algorithms are
     left out (a filtered-x option on plain NLMS) except where they would change the run:
-    ``update`` other than normalized and a ``secondary_path`` need a filtered-x algorithm
+    ``update`` preconditioned and a ``secondary_path`` need a filtered-x algorithm
     (``update`` preconditioned also needs a model or measured path).
 
     Parameters
@@ -405,8 +420,7 @@ def build_algorithm(name, signal=None, *, model=None, settings: RunSettings | No
         raise ActivemountError(f"{unknown[0]}: not a parameter of any adaptive algorithm; "
                                f"they take {', '.join(sorted(known))}")
     update, path = params.get("update"), params.get("secondary_path")
-    if update not in (None, "normalized") and (not cls.filtered_x
-                                               or isinstance(path, OnlinePath)):
+    if update == "preconditioned" and (not cls.filtered_x or isinstance(path, OnlinePath)):
         not_ = path.kind if isinstance(path, OnlinePath) else cls.name
         raise ActivemountError(f"update: {update} needs `algorithm` fxlms or multi-fxlms "
                                f"with a model or measured `secondary_path`, not {not_}")
@@ -426,7 +440,7 @@ def build_algorithm(name, signal=None, *, model=None, settings: RunSettings | No
 
 
 def step_size_for(name, step_size_normalized: float, model,
-                  settings: RunSettings | None = None, frequencies_hz=(400.0,),
+                  settings: RunSettings | None = None, frequencies_hz=None,
                   length: int = 2) -> float:
     """The ``step_size`` of an algorithm whose loop gain per sample is
     ``step_size_normalized`` (the mapping of the module docstring: FxLMS as is, NLMS over the
@@ -442,7 +456,7 @@ def step_size_for(name, step_size_normalized: float, model,
     settings : RunSettings or None
         Error sensor(s), actuator(s) and fs of the run.
     frequencies_hz : sequence of float
-        Reference components [Hz].
+        Reference components [Hz]; required for NLMS and LMS (their |S| is taken there).
     length : int
         Taps per component (LMS).
 
@@ -456,6 +470,9 @@ def step_size_for(name, step_size_normalized: float, model,
     if cls.filtered_x:
         return mu
     s = settings or RunSettings()
+    if frequencies_hz is None:
+        raise ActivemountError("frequencies_hz: give the reference components [Hz] the "
+                               "normalised step is taken at")
     freqs = [validation.positive(f, "frequencies_hz", "Hz") for f in np.atleast_1d(frequencies_hz)]
     S = model_paths(model, s.sensors(model), s.actuators(model), freqs, s.fs)
     gain = cls.path_gain(S, None, validation.integer(length, "length", minimum=1))

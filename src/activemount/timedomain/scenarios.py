@@ -172,7 +172,7 @@ class ScenarioResult:
         return time_plot(self, ax=ax, **kw)
 
 
-def run_scenario(model, signal: sg.Signal | str = "sine", settings: RunSettings | None = None,
+def run_scenario(model, signal: sg.Signal | str, settings: RunSettings | None = None,
                  *, target: str | None = None, control_name: str | None = None,
                  hold: str = "quadratic") -> ScenarioResult:
     """Simulate the excitation alone and, with a ``target``, with the force that zeroes it.
@@ -187,8 +187,9 @@ def run_scenario(model, signal: sg.Signal | str = "sine", settings: RunSettings 
     model : Model
     signal : Signal or str
         The excitation W(t) [N] on the topology's first input, or the name
-        :func:`activemount.timedomain.signals.build_signal` builds it from (with its default
-        force and frequency).
+        :func:`activemount.timedomain.signals.build_signal` builds it from (its default
+        force; a named tonal signal has no default frequency, so only ``noise`` or a file's
+        path: build a sine with ``signals.sine(amplitude, freq_hz)``).
     settings : RunSettings or None
         Duration, fs, RMS window, switch-on, seed (a noise excitation's) and the control's
         actuator; default :class:`RunSettings` ().

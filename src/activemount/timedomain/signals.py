@@ -85,11 +85,16 @@ class Signal:
 
 @dataclass(frozen=True)
 class Sine(Signal):
-    """``amplitude * cos(2 pi freq t + phase)`` — Eq. 40 up to the phase origin."""
+    """``amplitude * cos(2 pi freq t + phase)`` — Eq. 40 up to the phase origin.
+
+    ``freq_hz`` has no default: the run names its frequency (:func:`sine`)."""
 
     amplitude: float = 10.0
-    freq_hz: float = 400.0
+    freq_hz: float | None = None
     phase: float = 0.0  # rad
+
+    def __post_init__(self):
+        _required(self.freq_hz, "freq_hz")
 
     def __call__(self, t):
         t = np.asarray(t)
@@ -123,8 +128,11 @@ class _Modulated(Signal):
     """A carrier at ``carrier_hz`` modulated at ``mod_hz`` (AM and FM)."""
 
     amplitude: float = 1.0
-    carrier_hz: float = 400.0
+    carrier_hz: float | None = None
     mod_hz: float = 20.0
+
+    def __post_init__(self):
+        _required(self.carrier_hz, "carrier_hz")
 
     def _angles(self, t):
         """``2 pi fc t`` and ``2 pi fm t`` at the times ``t``."""
@@ -201,20 +209,78 @@ class Sampled(Signal):
         return f"of {self.values.size} samples at {self.fs:g} Hz"
 
 
-def sine(amplitude=10.0, freq_hz=400.0, phase=0.0) -> Sine:
-    positive(freq_hz, "freq_hz", "Hz")
+def _required(freq_hz, name: str) -> float:
+    """A signal's frequency [Hz]: given (no default frequency: it is the run's), > 0."""
+    if freq_hz is None:
+        raise fail(name, "give the frequency [Hz]; a signal has no default frequency")
+    return positive(freq_hz, name, "Hz")
+
+
+def sine(amplitude=10.0, freq_hz=None, phase=0.0) -> Sine:
+    """``amplitude cos(2 pi freq_hz t + phase)`` [N].
+
+    Parameters
+    ----------
+    amplitude : float
+        [N].
+    freq_hz : float
+        The frequency [Hz], > 0; required (no default frequency).
+    phase : float
+        [rad] (``-pi/2``: a sine, the paper's Eq. 40).
+
+    Returns
+    -------
+    Sine
+    """
+    freq_hz = _required(freq_hz, "freq_hz")
     return Sine("sine", float(freq_hz), float(amplitude), float(freq_hz), float(phase))
 
 
-def am(amplitude=5.0, carrier_hz=400.0, mod_hz=20.0, phase=0.0) -> AM:
-    positive(carrier_hz, "carrier_hz", "Hz")
+def am(amplitude=5.0, carrier_hz=None, mod_hz=20.0, phase=0.0) -> AM:
+    """Eq. 41's AM, ``amplitude sin(2 pi fc t + phase) (1 + cos(2 pi fm t))`` [N].
+
+    Parameters
+    ----------
+    amplitude : float
+        Carrier amplitude [N] (the peak is twice it).
+    carrier_hz : float
+        fc [Hz], > 0; required (no default frequency).
+    mod_hz : float
+        fm [Hz], > 0.
+    phase : float
+        Carrier phase [rad].
+
+    Returns
+    -------
+    AM
+    """
+    carrier_hz = _required(carrier_hz, "carrier_hz")
     positive(mod_hz, "mod_hz", "Hz")
     return AM("am", carrier_hz + mod_hz, float(amplitude), float(carrier_hz), float(mod_hz),
               float(phase))
 
 
-def fm(amplitude=10.0, carrier_hz=400.0, mod_hz=20.0, index=1.0, phase=0.0) -> FM:
-    positive(carrier_hz, "carrier_hz", "Hz")
+def fm(amplitude=10.0, carrier_hz=None, mod_hz=20.0, index=1.0, phase=0.0) -> FM:
+    """Eq. 45's FM, ``amplitude cos(2 pi fc t + index sin(2 pi fm t) + phase)`` [N].
+
+    Parameters
+    ----------
+    amplitude : float
+        [N].
+    carrier_hz : float
+        fc [Hz], > 0; required (no default frequency).
+    mod_hz : float
+        fm [Hz], > 0.
+    index : float
+        Modulation index beta.
+    phase : float
+        Carrier phase [rad].
+
+    Returns
+    -------
+    FM
+    """
+    carrier_hz = _required(carrier_hz, "carrier_hz")
     positive(mod_hz, "mod_hz", "Hz")
     # Carson's rule: 98 % of the power lies within fc +- (index + 1) fm
     return FM("fm", carrier_hz + (index + 1) * mod_hz, float(amplitude), float(carrier_hz),
@@ -241,7 +307,7 @@ def noise(rms=10.0, duration=4.05, fs=15000.0, seed=0, band_hz=None) -> Sampled:
 
 
 def build_signal(signal_spec: str, settings: RunSettings | None = None, *,
-                 force: float = 10.0, freq_hz: float = 400.0,
+                 force: float = 10.0, freq_hz: float | None = None,
                  phase: str | None = None) -> Signal:
     """The excitation W(t) [N] named by ``signal_spec``: sine, am, fm, noise, or a .csv/.npy
     file (its :attr:`Signal.name` is then the path).
@@ -256,8 +322,8 @@ def build_signal(signal_spec: str, settings: RunSettings | None = None, *,
     force : float
         The sine and FM amplitude, the AM carrier amplitude (Eq. 41 has 5 N with the
         1 + cos envelope, peak 10 N) and the noise RMS [N].
-    freq_hz : float
-        The (carrier) frequency [Hz].
+    freq_hz : float or None
+        The (carrier) frequency [Hz]; required by sine, am and fm (no default frequency).
     phase : {"sine", "cosine"} or None
         The carrier sin(wt) or cos(wt); None keeps each signal's definition (sine: cos(wt),
         the phasor convention of ``response`` and ``cases``; am: Eq. 41's sin; fm: Eq. 45's

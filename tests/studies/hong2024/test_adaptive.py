@@ -23,9 +23,9 @@ def test_the_multi_component_references_of_am_and_fm_are_the_papers_tones():
     assert REFERENCE_COMPONENTS_HZ == (380.0, 400.0, 420.0)
     for name in ("multi-nlms", "multi-fxlms"):
         alg = adaptive_algorithm(name)
-        assert alg.reference_frequencies(signals.am()) == REFERENCE_COMPONENTS_HZ
-        assert alg.reference_frequencies(signals.fm()) == REFERENCE_COMPONENTS_HZ
-    assert adaptive_algorithm("nlms").reference_frequencies(signals.am()) == (400.0,)
+        assert alg.reference_frequencies(signals.am(carrier_hz=400.0)) == REFERENCE_COMPONENTS_HZ
+        assert alg.reference_frequencies(signals.fm(carrier_hz=400.0)) == REFERENCE_COMPONENTS_HZ
+    assert adaptive_algorithm("nlms").reference_frequencies(signals.am(carrier_hz=400.0)) == (400.0,)
 
 
 def test_unknown_names_and_parameters_are_one_line_errors():

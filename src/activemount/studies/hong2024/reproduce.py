@@ -161,7 +161,8 @@ NLMS_SIGNALS = (("sine", "nlms"), ("am", "multi-nlms"), ("fm", "multi-nlms"))
 
 def _section_3_2(model, ref, names, out_dir, plots, echo) -> list:
     """Tables 6-9: the paper's adaptive runs with our default settings."""
-    sigs = {"sine": sg.sine(FORCE_N, FREQ_HZ, -math.pi / 2), "am": sg.am(), "fm": sg.fm()}
+    sigs = {"sine": sg.sine(FORCE_N, FREQ_HZ, -math.pi / 2), "am": sg.am(carrier_hz=FREQ_HZ),
+            "fm": sg.fm(carrier_hz=FREQ_HZ)}
     out = []
     for name, algorithm in NLMS_SIGNALS:
         echo(f"  Section 3.2: {algorithm} on {name} excitation, error sensor P1")
