@@ -48,7 +48,7 @@ def test_cli_runs_the_registered_class(capsys):
             "--duration", "0.55", "--window", "0.5:0.55", "--json"]
     assert main(argv) == 0
     doc = json.loads(capsys.readouterr().out)
-    r = run_adaptive(am.Model("paper-5dof"), signals.am(),
+    r = run_adaptive(am.Model("paper-5dof"), signals.am(carrier_hz=400.0),
                      MultiFxLMS(secondary_path_phase_deg=30.0),
                      RunSettings(duration=0.55, window=(0.5, 0.55)))
     b, a = r.rms()
@@ -171,11 +171,20 @@ def test_runup_json_is_exactly_the_issue_schema(capsys):
                          "--orders", "2,4", "--order-amplitudes", "10,2", "--json")
     assert code == 0, err
     doc = json.loads(out)
-    assert set(doc) == {"topology", "orders", "positions", "actuator_force_max_n"}
+    assert set(doc) == {"topology", "orders", "positions", "actuator_force_max_n", "settings",
+                        "conditioning", "slow_mode_time_constant_s"}
     assert doc["topology"] == "paper-5dof" and list(doc["orders"]) == ["2", "4"]
+    # one sensor, one actuator: condition number 1, the normalised update
+    assert doc["settings"]["update"] == "normalized"
+    assert doc["conditioning"]["condition_number_max"] == pytest.approx(1.0)
     for e in doc["orders"].values():
-        assert set(e) == {"attenuation_db", "max_residual_um", "rpm_at_max"}
+        assert set(e) == {"attenuation_db", "max_residual_um", "rpm_at_max",
+                          "optimum_attenuation_db", "time_at_max_s", "sensor_at_max",
+                          "max_in_startup", "max_residual_after_startup_um",
+                          "rpm_at_max_after_startup"}
         assert e["attenuation_db"] > 10 and 2000 <= e["rpm_at_max"] <= 3000
+        assert e["max_residual_um"] >= e["max_residual_after_startup_um"]
+        assert e["optimum_attenuation_db"] == 300.0  # one actuator zeroes one sensor
     assert list(doc["positions"]) == ["P1", "P2", "P3", "P4", "P5_vert", "P5_horiz"]
     for e in doc["positions"].values():
         assert set(e) == {"rms_before_um", "rms_after_um"}

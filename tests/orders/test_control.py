@@ -41,12 +41,12 @@ def test_defaults_and_validation():
     assert OrderFxLMS().step_size == 0.001 and BroadbandFxLMS().step_size == 0.002
     assert NoControl().step_size == 0.0 and OptimalControl().step_size == 0.0
     assert OrderFxLMS(step_size=3e-3).step_size == 3e-3
-    assert OrderFxLMS().details() == ["mu 0.001", "normalized update"]
+    assert OrderFxLMS().details() == ["mu 0.001", "auto update"]  # resolved by the run
     assert BroadbandFxLMS().details() == ["mu 0.002"] and OptimalControl().details() == []
     assert OrderFxLMS().parameters() == {
         "step_size": 0.001, "leakage": 1.0, "offset": 0.0, "taps": 32,
         "secondary_path_gain": 1.0, "secondary_path_phase_deg": 0.0, "force_limit": 200.0,
-        "update": "normalized", "regularization": 0.01}
+        "update": "auto", "regularization": 0.01}
     for kw, needle in (({"step_size": 0.0}, "^step_size:"), ({"leakage": 0.0}, "^leakage:"),
                        ({"taps": 0}, "^taps:"), ({"update": "newton"}, "^update: 'newton'"),
                        ({"force_limit": -1.0}, "^force_limit:"),
@@ -58,7 +58,8 @@ def test_defaults_and_validation():
 
 def test_estimate_is_the_mistuned_path_or_the_preconditioner():
     S = np.array([[1.0 + 1.0j, 0.5], [0.2j, 2.0]])
-    np.testing.assert_allclose(OrderFxLMS(secondary_path_phase_deg=90.0).estimate(S), 1j * S)
+    np.testing.assert_allclose(OrderFxLMS(secondary_path_phase_deg=90.0,
+                                          update="normalized").estimate(S), 1j * S)
     Q = OrderFxLMS(update="preconditioned", regularization=0.0).estimate(S)
     np.testing.assert_allclose(Q.conj().T @ S, np.eye(2), atol=1e-12)
 

@@ -57,6 +57,7 @@ def _random_model(name, seed):
 
 
 # --- the kernel against an independent numpy loop ------------------------------------------
+@pytest.mark.filterwarnings("ignore:update. the secondary paths have:RuntimeWarning")
 @pytest.mark.parametrize("seed", [1, 2])
 def test_kernel_matches_the_numpy_reference_loop(seed):
     """Seeded random masses/stiffnesses/dampings (x0.7-1.3), 2 orders, 2 actuators x 2
@@ -65,7 +66,7 @@ def test_kernel_matches_the_numpy_reference_loop(seed):
     the different rounding of block and dense stepping inside a closed loop."""
     m = _random_model("both-active", seed)
     exc = OrderExcitation(RpmProfile.linear(1500, 4000, 0.3), (2.0, 4.0), (10.0, 3.0))
-    c = OrderFxLMS(step_size=0.003, leakage=0.9999, offset=1e-14)
+    c = OrderFxLMS(step_size=0.003, leakage=0.9999, offset=1e-14, update="normalized")
     r = run_runup(m, exc, c, MIMO, skip_s=0.0)
     assert r.divergence_cause is None
     ss = state_space(m, "linear")

@@ -39,15 +39,24 @@ def test_plots_draw_on_the_given_axes_and_return_artists(short_run):
     ax = Figure().subplots(2, 2)
     arts = short_run.plot(ax=ax[0, 0]).artists
     assert arts and all(isinstance(a, Line2D) and a.axes is ax[0, 0] for a in arts)
-    # before/after of each order, plus the (zero-residual) LS optimum legend entry
-    assert len(arts) == 6 and len(ax[0, 0].lines) == 6
+    # per order: before, after (after the start-up), the start-up lighter, the largest
+    # residual's mark; the zero-residual LS optimum is a note, not a legend entry
+    assert len(arts) == 8 and len(ax[0, 0].lines) == 8
+    labels = [t.get_text() for t in ax[0, 0].get_legend().get_texts()]
+    assert not any("zero residual" in x for x in labels)
+    assert any("zero residual" in t.get_text() for t in ax[0, 0].texts)
+    for o in short_run.orders:
+        top = short_run.largest_residual(o)
+        mark = [a for a in arts if a.get_marker() == "x" and
+                a.get_label().startswith(f"order {o:g} largest")]
+        assert len(mark) == 1 and mark[0].get_xdata()[0] == top["rpm"]
     res = campbell_plot(short_run, ax=ax[0, 1], position="P4", which="after")
     mesh, lines = res.info["mesh"], res.info["order_lines"]
     assert isinstance(mesh, QuadMesh) and len(lines) == 2 and mesh.axes is ax[0, 1]
     arts = force_orders_plot(short_run, ax=ax[1, 0]).artists
     assert arts[-1].get_ydata()[0] == short_run.force_limit  # the limit line
     arts = order_cuts_plot(short_run, ax=ax[1, 1], position="P2", orders=[4]).artists
-    assert len(arts) == 2  # P2 is not an error sensor: no LS curve
+    assert len(arts) == 3  # before, after, the start-up; P2 is no error sensor: no LS, no mark
 
 
 def test_to_xarray_matches_to_dict_and_netcdf_refuses_non_finite(short_run, tmp_path):

@@ -161,4 +161,4 @@ def test_the_default_error_sensor_is_the_topologys_first_linear_output(m5, capsy
                      "--fs", "2000", "--algorithm", "optimal", "--json", *extra])
         assert code == 0
         docs.append(json.loads(capsys.readouterr().out))
-    assert docs[0] == docs[1] and docs[0]["orders"]["2"]["attenuation_db"] < -20
+    assert docs[0] == docs[1] and docs[0]["orders"]["2"]["attenuation_db"] > 40

@@ -6,8 +6,11 @@
 leaves the error sensor worse has a measured cause (:func:`diagnose`, in that order): the
 secondary-path phase (plain NLMS assumes 180 deg and converges only within +-90 deg of it;
 FxLMS needs its estimate within +-90 deg), the force that cancelling needs against the
-divergence guard, measurement noise (the controlled residual below the noise), else the step
-size.  What the diagnosis measures with is computed on first use (:class:`Diagnostics`).
+divergence guard, the weights' slowest mode outlasting the run (ill-conditioned secondary
+paths under the normalised update, or a tapped delay line at a low frequency per sample:
+:mod:`activemount.adaptive.convergence`), measurement noise (the controlled residual below
+the noise), else the step size.  What the diagnosis measures with is computed on first use
+(:class:`Diagnostics`).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from ..timedomain import signals as sg
 from ..timedomain.settings import RunSettings
 from ..views import json_float
 from .base import NOISE_HAS_NO_TONE, AdaptiveAlgorithm
+from .convergence import Conditioning
 from .secondary import model_paths
 
 
@@ -43,6 +47,12 @@ class ClosedLoop:
         Sample times [s].
     excitation_force : ndarray (NT,)
         W(t) at the samples [N].
+    conditioning : Conditioning or None
+        The secondary-path estimate's conditioning at the reference components (filtered-x
+        algorithms with a model or measured path; None otherwise).
+    update_reason : str
+        Why the filtered-x update is what it is (``auto: condition number ...``; empty for
+        an explicit choice or no filtered-x algorithm).
     """
 
     model: object
@@ -53,6 +63,8 @@ class ClosedLoop:
     actuators: tuple
     timepts: np.ndarray
     excitation_force: np.ndarray
+    conditioning: Conditioning | None = None
+    update_reason: str = ""
 
     @property
     def freqs(self) -> tuple:
@@ -93,8 +105,14 @@ def check_run(model, signal, algorithm, settings: RunSettings | None = None) -> 
     validation.sampling_rate(s.fs, max(getattr(signal, "max_freq_hz", 0.0), max(freqs)),
                              what="frequency")
     t = np.arange(s.steps()) / s.fs
-    return ClosedLoop(model, signal, replace(algorithm, frequencies_hz=freqs), s, sensors,
-                      acts, t, np.asarray(signal(t), dtype=float))
+    alg = replace(algorithm, frequencies_hz=freqs)
+    cond, why = None, ""
+    if alg.filtered_x:  # ``update`` auto resolved from the estimate's conditioning
+        S_hat = (None if alg.identifies_online else
+                 alg.secondary_path_estimate(model, sensors, acts, freqs, s.fs))
+        alg, cond, why = alg.resolved(S_hat)
+    return ClosedLoop(model, signal, alg, s, sensors, acts, t,
+                      np.asarray(signal(t), dtype=float), cond, why)
 
 
 def check_uncontrolled(y_before: np.ndarray, e_before: np.ndarray, sensors) -> None:
@@ -177,7 +195,8 @@ def diagnostic_fields(loop: ClosedLoop, y_sensors: np.ndarray, noise_rms) -> dic
     """What :func:`diagnose` measures with, as keyword arguments of the result: the secondary
     paths and the tones of the uncontrolled sensor signals, both computed when first asked
     (:class:`Diagnostics`), the noise RMS per sensor (None without noise), the excitation
-    and its formula and phase.
+    and its formula and phase, the conditioning of the secondary-path estimate and why the
+    update was chosen.
 
     Parameters
     ----------
@@ -195,7 +214,9 @@ def diagnostic_fields(loop: ClosedLoop, y_sensors: np.ndarray, noise_rms) -> dic
     return {"diagnostics": Diagnostics(loop, y_sensors),
             "noise_rms": None if noise_rms is None else np.atleast_1d(noise_rms),
             "excitation_force": np.ascontiguousarray(loop.excitation_force, dtype=float),
-            "excitation": getattr(signal, "formula", ""), "phase": sg.phase_name(signal)}
+            "excitation": getattr(signal, "formula", ""), "phase": sg.phase_name(signal),
+            "conditioning": loop.conditioning, "update_reason": loop.update_reason,
+            "excitation_tones_hz": tuple(getattr(signal, "tones_hz", None) or ())}
 
 
 @dataclass(frozen=True)
@@ -205,11 +226,13 @@ class Diagnosis:
     Attributes
     ----------
     cause : str or None
-        ``secondary_path_phase``, ``force_limit``, ``noise``, ``step_size``; None when the run
-        converged and the error sensor improved.
+        ``secondary_path_phase``, ``force_limit``, ``conditioning`` (the weights' slowest
+        mode outlasts the run: ill-conditioned paths with the normalised update, or a slow
+        tapped delay line), ``noise``, ``step_size``; None when the run converged and the
+        error sensor improved.
     argument : str or None
         The API argument to change (``algorithm``, ``secondary_path_phase_deg``,
-        ``error_sensor``, ``snr_db``, ``step_size``).
+        ``error_sensor``, ``update``, ``snr_db``, ``step_size``).
     explanation : str
         One sentence with the measured numbers (arguments in backticks).
     loop_phase_deg : float
@@ -258,6 +281,46 @@ def _loop_phase(S: np.ndarray, S_hat: np.ndarray) -> tuple[float, int]:
         if ang > worst:
             worst, at = ang, c
     return worst, at
+
+
+def slow_mode_text(result) -> tuple[str, str]:
+    """Why a run that ends far from its optimum is slow, when the update explains it: the
+    normalised filtered-x update with ill-conditioned secondary paths, or any update whose
+    slowest mode outlasts the run after switch-on (a third of the time after switch-on).
+
+    Parameters
+    ----------
+    result : AdaptiveResult
+
+    Returns
+    -------
+    (str, str)
+        The argument to change (``update``, ``step_size``) and one sentence, arguments in
+        backticks; two empty strings when the update does not explain it.
+    """
+    s, cond, modes = result.algorithm, result.conditioning, result.modes
+    tau = None if modes is None else modes.slow_time_constant_s
+    left = float(result.timepts[-1]) - result.switch_on
+    ill = cond is not None and cond.ill and getattr(s, "update", "") == "normalized"
+    if not ill and not (tau is not None and tau > left / 3):
+        return "", ""
+    fast = None if modes is None else modes.fast_time_constant_s
+    taus = ("" if tau is None else
+            f"the weights' slowest mode has the time constant {tau:.3g} s"
+            + ("" if fast is None else f" (the fastest {fast:.3g} s)")
+            + f" against {left:.3g} s of control")
+    if ill:
+        what = f"the secondary paths' {cond.describe()}"
+        return "update", (f"with the normalized update {what} spreads the weights' modes "
+                          f"apart" + (f": {taus}" if taus else "")
+                          + "; use `update` preconditioned (every mode in about 2 / "
+                            "`step_size` samples) or `update` auto")
+    if s.filtered_x and getattr(s, "update", "") == "normalized":
+        return "update", (f"{taus}, so the run ends before it converges; use `update` "
+                          f"preconditioned (cos/sin references, every mode in about 2 / "
+                          f"`step_size` samples) or a larger `step_size`")
+    return "step_size", (f"{taus}, so the run ends before it converges; use a larger "
+                         f"`step_size` or a longer `duration`")
 
 
 def diagnose(result) -> Diagnosis:
@@ -310,6 +373,9 @@ def diagnose(result) -> Diagnosis:
                 f"divergence guard {s.max_force:g} N; lower the excitation `force` or "
                 f"choose another `error_sensor`")
         return Diagnosis("force_limit", "error_sensor", text, **common)
+    arg, slow = slow_mode_text(result)
+    if slow and result.diverged_at is None:
+        return Diagnosis("conditioning", arg, slow, **common)
     if noise is not None:
         below = (result.diverged_at is None and result.sensor_rms()[1] < noise)
         if below or (result.diverged_at is not None and result.snr_db is not None

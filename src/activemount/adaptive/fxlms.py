@@ -12,7 +12,7 @@ update (Eq. 39) or the preconditioned one (the multi-channel remedy of
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
@@ -20,10 +20,8 @@ import numpy as np
 from .. import validation
 from ..errors import ActivemountError
 from .base import AdaptiveAlgorithm, KernelArguments
+from .convergence import UPDATES, Conditioning, choose_update, path_conditioning
 from .secondary import ModelPath, OnlinePath, SecondaryPath, preconditioner
-
-#: The weight updates of a filtered-x algorithm.
-UPDATES = ("normalized", "preconditioned")
 
 
 @dataclass(frozen=True)
@@ -48,8 +46,13 @@ class FxLMS(AdaptiveAlgorithm):
         with the hold), :class:`~.secondary.MeasuredPath` (a measured estimate, still times
         the mistuning) or :class:`~.secondary.OnlinePath` (identified during the run; the
         mistuning has no role there).
-    update : {"normalized", "preconditioned"}
-        ``normalized`` (default): ``length`` taps per component on sin(w t), the step divided
+    update : {"auto", "normalized", "preconditioned"}
+        ``auto`` (default): ``preconditioned`` when the secondary-path estimate's condition
+        number (columns normalised) exceeds
+        :data:`~activemount.adaptive.convergence.CONDITION_LIMIT` at a reference frequency
+        and the path is a model or measured one, else ``normalized``
+        (:meth:`resolved`; one sensor and one actuator: always ``normalized``).
+        ``normalized``: ``length`` taps per component on sin(w t), the step divided
         by the filtered-reference power of each actuator (Eq. 39).  ``preconditioned``: the
         multi-channel remedy (as :mod:`activemount.orders.control`): one weight on cos(w t)
         and one on sin(w t) per component (``length`` is not used), the references filtered
@@ -68,7 +71,7 @@ class FxLMS(AdaptiveAlgorithm):
     secondary_path_gain: float = 1.0
     secondary_path_phase_deg: float = 0.0
     secondary_path: SecondaryPath = ModelPath()
-    update: str = "normalized"
+    update: str = "auto"
     regularization: float = 1e-2
 
     def __post_init__(self):
@@ -94,6 +97,46 @@ class FxLMS(AdaptiveAlgorithm):
     def identifies_online(self) -> bool:
         """Whether the path is identified during the run (:class:`~.secondary.OnlinePath`)."""
         return isinstance(self.secondary_path, OnlinePath)
+
+    def resolved(self, S_hat: np.ndarray) -> tuple[FxLMS, Conditioning | None, str]:
+        """This algorithm with ``update`` ``auto`` resolved from the conditioning of its
+        secondary-path estimate (:func:`~activemount.adaptive.convergence.choose_update`).
+
+        Parameters
+        ----------
+        S_hat : ndarray (NE, NA, NC) complex or None
+            The estimate at the reference components ``frequencies_hz`` (None: a path
+            identified online, not known before the run).
+
+        Returns
+        -------
+        (FxLMS, Conditioning or None, str)
+            The algorithm with ``normalized`` or ``preconditioned``, the conditioning of
+            ``S_hat`` and why the update was chosen (empty for an explicit choice).
+        """
+        cond = None
+        if S_hat is not None:
+            cond = path_conditioning(np.moveaxis(S_hat, -1, 0), self.frequencies_hz)
+        update, why = choose_update(self.update, cond, not self.identifies_online)
+        return replace(self, update=update), cond, why
+
+    def reference_phasors(self, freqs: tuple) -> tuple[tuple, tuple]:
+        """The frequency and phasor of each reference column: sin per component
+        (``normalized``), or cos and sin per component (``preconditioned``).
+
+        Parameters
+        ----------
+        freqs : tuple of float
+            Reference components [Hz].
+
+        Returns
+        -------
+        (tuple of float, tuple of complex)
+        """
+        if self.update != "preconditioned":
+            return super().reference_phasors(freqs)
+        return (tuple(f for f in freqs for _ in (0, 1)),
+                tuple(p for _ in freqs for p in (1.0 + 0j, -1j)))
 
     def secondary_path_estimate(self, model, sensors, actuators, freqs, fs) -> np.ndarray:
         """S^ (NE, NA, NC) [m/N]: the strategy's paths, mistuned by gain and phase.
@@ -138,7 +181,8 @@ class FxLMS(AdaptiveAlgorithm):
 
     def kernel_arguments(self, model, sensors, actuators, freqs, t, fs) -> KernelArguments:
         """As :meth:`AdaptiveAlgorithm.kernel_arguments`; ``preconditioned``: components
-        (cos, sin) per tone, one tap each, filtered by Q, the step not normalised.
+        (cos, sin) per tone, one tap each, filtered by Q, the step not normalised; ``auto``:
+        resolved first (:meth:`resolved`).
 
         Parameters
         ----------
@@ -155,6 +199,11 @@ class FxLMS(AdaptiveAlgorithm):
         -------
         KernelArguments
         """
+        if self.update == "auto":
+            S_hat = (None if self.identifies_online else
+                     self.secondary_path_estimate(model, sensors, actuators, freqs, fs))
+            alg = replace(self, frequencies_hz=tuple(freqs)).resolved(S_hat)[0]
+            return alg.kernel_arguments(model, sensors, actuators, freqs, t, fs)
         if self.update == "normalized":
             return super().kernel_arguments(model, sensors, actuators, freqs, t, fs)
         S_hat = self.secondary_path_estimate(model, sensors, actuators, freqs, fs)

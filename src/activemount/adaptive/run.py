@@ -11,6 +11,8 @@ online runs its own kernel (:mod:`activemount.adaptive.online`).
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from ..errors import ActivemountError
@@ -18,10 +20,18 @@ from ..model.statespace import state_space
 from ..timedomain.settings import RunSettings, measurement_noise
 from ..timedomain.signals import Signal, build_signal
 from ..timedomain.simulate import discretize
-from .base import AdaptiveAlgorithm
+from .base import AdaptiveAlgorithm, KernelArguments
+from .convergence import (
+    MAX_MODE_WEIGHTS,
+    MODE_AVERAGE_S,
+    WeightModes,
+    sine_responses,
+    weight_modes,
+)
 from .diagnosis import ClosedLoop, check_run, check_uncontrolled
 from .online import run_online
 from .results import AdaptiveResult, LoopRun, adaptive_result
+from .secondary import model_paths
 
 
 def run_adaptive(model, signal: Signal | str, algorithm: AdaptiveAlgorithm,
@@ -32,9 +42,11 @@ def run_adaptive(model, signal: Signal | str, algorithm: AdaptiveAlgorithm,
     ----------
     model : Model
     signal : callable or str
-        Excitation W(t) [N] (see :mod:`activemount.timedomain.signals`) on the topology's
-        first input, or the name :func:`~activemount.timedomain.signals.build_signal`
-        builds it from.  Noise is refused: it has no tonal reference.
+        Excitation W(t) [N] (see :mod:`activemount.timedomain.signals`, e.g.
+        ``sine(10.0, 100.0)``) on the topology's first input, or a file's path
+        :func:`~activemount.timedomain.signals.build_signal` reads it from (a named tonal
+        signal needs its frequency: build it with ``build_signal(name, freq_hz=...)``).
+        Noise is refused: it has no tonal reference.
     algorithm : AdaptiveAlgorithm
         E.g. ``NLMS()``, ``FxLMS(step_size=1e-3)``, ``MultiNLMS()`` (one filter per tone of
         the excitation), ``FxLMS(secondary_path=OnlinePath())``.
@@ -47,6 +59,13 @@ def run_adaptive(model, signal: Signal | str, algorithm: AdaptiveAlgorithm,
     -------
     AdaptiveResult
         Its ``diverged_at`` says whether the divergence guard stopped the controlled run.
+
+    Warns
+    -----
+    RuntimeWarning
+        The normalised filtered-x update with ill-conditioned secondary paths (an explicit
+        ``update="normalized"``, or a path identified online): the condition number and the
+        slow mode's time constant.
     """
     s = settings or RunSettings()
     if isinstance(signal, str):
@@ -70,6 +89,8 @@ def _run_model_based(loop: ClosedLoop) -> AdaptiveResult:
     u0 = np.zeros((nt, k.NINPUT))
     u0[:, k.INPUT_NAMES.index(model.inputs[0])] = loop.excitation_force
     ka = alg.kernel_arguments(model, loop.sensors, loop.actuators, loop.freqs, t, s.fs)
+    modes = loop_modes(loop, ka)
+    warn_ill_conditioned(loop, modes)
     ne, na = len(loop.sensors), len(loop.actuators)
     errs = np.array([k.OUTPUT_NAMES.index(x) for x in loop.sensors], dtype=np.int64)
     act_idx = np.array([k.INPUT_NAMES.index(x) for x in loop.actuators], dtype=np.int64)
@@ -94,4 +115,50 @@ def _run_model_based(loop: ClosedLoop) -> AdaptiveResult:
     after = run(s.switch_on_step(), noise)
     if after.done < nt:
         after.y[after.done:] = np.nan  # never reported: every metric refuses a diverged run
-    return adaptive_result(loop, before, after, e_b, ka.secondary_path_estimate, noise_rms)
+    return adaptive_result(loop, before, after, e_b, ka.secondary_path_estimate, noise_rms,
+                           modes)
+
+
+def loop_modes(loop: ClosedLoop, ka: KernelArguments) -> WeightModes | None:
+    """The modes of the averaged weight update of a model-based run
+    (:func:`~activemount.adaptive.convergence.weight_modes`): the kernel's filtered
+    references against the model's secondary paths with the hold.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+    ka : KernelArguments
+
+    Returns
+    -------
+    WeightModes or None
+    """
+    s, alg = loop.settings, loop.algorithm
+    cols, phasors = alg.reference_phasors(loop.freqs)
+    if ka.refs.shape[1] * len(loop.actuators) * ka.length > MAX_MODE_WEIGHTS:
+        return None
+    n = min(loop.steps, ka.length + int(MODE_AVERAGE_S * s.fs))
+    S = model_paths(loop.model, loop.sensors, loop.actuators, cols, s.fs)
+    resp = sine_responses(S, loop.timepts[:n], cols, phasors)
+    return weight_modes(ka.xf[:n], resp, ka.length, ka.step_size,
+                        (ka.normalized, ka.offset, ka.leakage), s.fs)
+
+
+def warn_ill_conditioned(loop: ClosedLoop, modes: WeightModes | None) -> None:
+    """The warning of a normalised filtered-x update on ill-conditioned paths.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+    modes : WeightModes or None
+    """
+    cond, alg = loop.conditioning, loop.algorithm
+    if cond is None or not cond.ill or getattr(alg, "update", "") != "normalized":
+        return
+    tau = None if modes is None else modes.slow_time_constant_s
+    left = float(loop.timepts[-1]) - loop.settings.switch_on
+    slow = ("" if tau is None else f": the weights' slowest mode has the time constant "
+                                   f"{tau:.3g} s against {left:.3g} s of control")
+    warnings.warn(f"update: the secondary paths have {cond.describe()}; with the normalized "
+                  f"update the weights' modes are spread apart{slow}; use `update` "
+                  f"preconditioned or auto", RuntimeWarning, stacklevel=3)

@@ -295,10 +295,13 @@ def secondary_path_args(p: argparse.ArgumentParser, prefix: str = "FxLMS: ") -> 
 
 def update_args(p: argparse.ArgumentParser) -> None:
     """The narrowband FxLMS weight update: --update, --regularization."""
-    p.add_argument("--update", default="normalized", choices=("normalized", "preconditioned"),
+    p.add_argument("--update", default="auto", choices=("auto", "normalized", "preconditioned"),
                    help="FxLMS weight update: normalised by each actuator's filtered-reference "
-                        "power (default), or preconditioned by (S^H S + beta I)^-1 so that "
-                        "every mode of several channels converges in 2/mu samples")
+                        "power, or preconditioned by (S^H S + beta I)^-1 so that every mode "
+                        "of several channels converges in 2/mu samples; auto (default): "
+                        "preconditioned where the secondary paths' condition number "
+                        "(columns normalised) exceeds 2 at a reference frequency, else "
+                        "normalised")
     p.add_argument("--regularization", type=finite_float("--regularization"), default=1e-2,
                    metavar="BETA", help="preconditioned: beta relative to the mean eigenvalue "
                                         "of S^H S (default 0.01)")

@@ -88,7 +88,7 @@ COMMAND_FLAGS = {
             "nperseg": "--nperseg", "band": "--band"},
     "identify-mount": {"path": None, "mass": "--mass", "nperseg": "--nperseg",
                        "band": "--band", "coherence_min": "--coherence-min"},
-    "nlms": {"out": "--out", "secondary_path": "--secondary-path",
+    "nlms": {"out": "--out", "band": "--band", "secondary_path": "--secondary-path",
              "sources": "--secondary-path", "aux_noise": "--aux-noise",
              "sp_length": "--sp-length", "sp_mu": "--sp-mu", "sp_warmup": "--sp-warmup"},
 }

@@ -5,7 +5,7 @@ from __future__ import annotations
 import warnings
 
 from ..adaptive.base import ALGORITHMS, build_algorithm
-from ..adaptive.results import TIMESERIES_SUFFIXES
+from ..adaptive.results import TIMESERIES_SUFFIXES, bands_of, describe_bands, spectra_range
 from ..adaptive.results import write_timeseries as write_adaptive_timeseries
 from ..adaptive.run import run_adaptive
 from ..adaptive.secondary import MeasuredPath, OnlinePath
@@ -192,16 +192,20 @@ def _add_nlms(sub) -> None:
     p.add_argument("--sp-warmup", type=finite_float("--sp-warmup"), default=1.0,
                    metavar="S", help="online: identification time before the control starts "
                                      "[s] (1)")
-    p.add_argument("--band", default="350:450", metavar="LO:HI",
-                   help="band of the FFT-based RMS [Hz] over the last 1 s (default 350:450)")
+    p.add_argument("--band", default=None, metavar="LO:HI[,LO:HI...]",
+                   help="band of the FFT-based RMS [Hz] over the last 1 s (default: each "
+                        "reference frequency +-12.5 %%, their union with several; a band RMS "
+                        "before control below 1e-6 of the position's RMS is at the noise "
+                        "floor: no change reported)")
     run_args(p, "controller start [s] (default 0)")
     p.add_argument("--plot", metavar="FILE.png",
                    help="error signal and its moving RMS (also for a diverged run, the "
                         "divergence marked)")
     p.add_argument("--spectra", metavar="FILE.png",
                    help="amplitude spectra before/after per position in dB re 1 um (Hann "
-                        "window, last 1 s), the reference frequencies marked, the quadratic "
-                        "positions at 2f")
+                        "window, last 1 s) around the band (widened by half its width each "
+                        "side, every reference frequency inside), the reference frequencies "
+                        "marked, the quadratic positions at 2f")
     p.add_argument("--out", metavar="FILE.nc|.csv|.npz",
                    help="write the time series (excitation, error, forces, every position "
                         "before/after), atomically")
@@ -217,9 +221,7 @@ def cmd_nlms(args) -> int:
     check_output(args.spectra, (".png", ".pdf", ".svg"), "--spectra")
     check_output(args.out, TIMESERIES_SUFFIXES, "--out")
     model = load_model(args)
-    band = parse_window(args.band.replace("-", ":") if ":" not in args.band else args.band)
-    if not 0 <= band[0] < band[1]:
-        raise ActivemountError(f"--band: need 0 <= LO < HI [Hz], got {args.band!r}")
+    band = _parse_bands(args.band)
     settings = RunSettings(args.error_sensor, args.actuator or None, args.duration, args.fs,
                            parse_window(args.window), args.switch_on, args.snr_db, args.seed)
     signal = build_signal(args.signal, settings, force=args.force, freq_hz=args.freq,
@@ -228,6 +230,7 @@ def cmd_nlms(args) -> int:
                           step_size_normalized=args.mu_normalized,
                           **_algorithm_options(args, model))
     r = run_adaptive(model, signal, alg, settings)
+    band = bands_of(band, r.algorithm.frequencies_hz)
     title = (f"{model.topology}: {alg.name}, {args.signal} excitation, error sensor "
              f"{','.join(r.sensors)}")
     if r.diverged_at is not None:
@@ -239,17 +242,38 @@ def cmd_nlms(args) -> int:
     doc = finite_doc(r.to_dict(band))
     write_outputs((args.plot, lambda p: r.plot(title=title, save=p)),
                   (args.spectra, lambda p: r.plot(
-                      kind="spectra", band=(max(band[0] - 50, 0), band[1] + 50), save=p,
-                      title=f"{model.topology}: {alg.name}, {args.signal} excitation")),
+                      kind="spectra", band=spectra_range(band, r.algorithm.frequencies_hz),
+                      save=p, title=f"{model.topology}: {alg.name}, {args.signal} excitation")),
                   (args.out, lambda p: write_adaptive_timeseries(r, p)))
     code = 0
     if r.worse:  # exit 3: the controller made the error sensor worse
         warnings.warn(r.worse_message(), RuntimeWarning, stacklevel=1)
         code = 3
+    elif (msg := r.not_converged_message()) is not None:
+        warnings.warn(msg, RuntimeWarning, stacklevel=1)
     if printed_json(args, doc):
         return code
     _print_adaptive(args, r, doc, band)
     return code
+
+
+def _parse_bands(text):
+    """``--band LO:HI[,LO:HI...]`` as (lo, hi) pairs [Hz] (None: the run's default); the
+    library checks 0 <= LO < HI."""
+    if text is None:
+        return None
+    out = []
+    for part in text.split(","):
+        part = part.strip()
+        lo, sep, hi = (part if ":" in part else part.replace("-", ":", 1)).partition(":")
+        try:
+            out.append((float(lo), float(hi)))
+        except ValueError:
+            raise ActivemountError(f"--band: expected LO:HI[,LO:HI...] in Hz, got "
+                                   f"{text!r}") from None
+        if not sep:
+            raise ActivemountError(f"--band: expected LO:HI[,LO:HI...] in Hz, got {text!r}")
+    return out
 
 
 def _algorithm_options(args, model) -> dict:
@@ -271,7 +295,8 @@ def _algorithm_options(args, model) -> dict:
 
 
 def _print_adaptive(args, r, doc, band) -> None:
-    """The text report of ``nlms``: the run, the hold, RMS per position, convergence."""
+    """The text report of ``nlms``: the run, the hold, the update, RMS per position,
+    convergence against the least-squares optimum."""
     cv, st = doc["convergence"], doc["settings"]
     window = r.window
     print(f"topology {r.topology}: {r.algorithm.name} on {args.signal} excitation "
@@ -287,26 +312,62 @@ def _print_adaptive(args, r, doc, band) -> None:
     path = getattr(r.algorithm, "secondary_path", None)
     if path is not None and path.label:
         print(f"  secondary-path estimate: {path.describe()}")
+    if st["update"] is not None and (len(r.sensors) > 1 or len(r.actuators) > 1
+                                     or st["update"] != "normalized"):
+        print(f"  {st['update']} update"
+              + (f" ({to_flags(st['update_reason'], 'nlms')})" if st["update_reason"] else
+                 "" if r.conditioning is None else f" ({r.conditioning.describe()})"))
     phase_note = note(r.topology, "sine_phase")
     if args.signal == "sine" and r.phase == "cosine" and phase_note:
         print(f"  {to_flags(phase_note, 'nlms')}")
     print(f"  {r.hold_note}")
-    print(f"  RMS [um] over {window[0]:g}-{window[1]:g} s; band RMS {band[0]:g}-{band[1]:g} Hz "
-          f"over the last 1 s")
+    print(f"  RMS [um] over {window[0]:g}-{window[1]:g} s; band RMS {describe_bands(band)} "
+          f"over the last 1 s" + ("" if args.band else " (each reference +-12.5 %)"))
     rows = []
     for n, e in doc["positions"].items():
         bb, ba = e.get("band_rms_before_um"), e.get("band_rms_after_um")
+        band_change = ("noise floor" if e.get("band_at_noise_floor") else
+                       change_cell(bb, ba))
         rows.append([n, f"{e['rms_before_um']:.4g}", f"{e['rms_after_um']:.4g}",
                      change_cell(e["rms_before_um"], e["rms_after_um"]), num_cell(bb),
-                     num_cell(ba), change_cell(bb, ba)])
+                     num_cell(ba), band_change])
     print(text_table(["position", "before", "after", "change", "band before", "band after",
                       "band change"], rows))
+    if any(e.get("band_at_noise_floor") for e in doc["positions"].values()):
+        print("  noise floor: the band RMS before control is below 1e-6 of the position's "
+              "RMS (numerical noise and window leakage, not a signal in the band): no change reported")
+    _print_convergence(r, cv)
+    print_written(("plot", args.plot), ("spectra", args.spectra), ("time series", args.out))
+
+
+def _db_text(value, cap_note: str = " (the cap: zero residual)") -> str:
+    """An attenuation in dB, the 300 dB cap named."""
+    return "—" if value is None else f"{value:.1f} dB" + (cap_note if value >= 300.0 else "")
+
+
+def _print_convergence(r, cv) -> None:
+    """The convergence lines of ``nlms``: the final attenuation against the least-squares
+    optimum's, per sensor with several, the times, the slow mode."""
     t90 = cv["time_to_90pct_s"]
     att = cv["final_attenuation_db"]  # None: the run is shorter than the 50 ms envelope
-    print(f"  convergence: final attenuation {'—' if att is None else f'{att:.1f} dB'} at "
-          f"{','.join(r.sensors)}; 90 % reached "
+    print(f"  convergence: final attenuation {_db_text(att, '')} at {','.join(r.sensors)}; "
+          f"90 % of it reached "
           + ("never" if t90 is None else f"{t90:.3f} s after switch-on"))
-    print_written(("plot", args.plot), ("spectra", args.spectra), ("time series", args.out))
+    if cv["optimum_attenuation_db"] is None:
+        return
+    t90o = cv["time_to_90pct_of_optimum_s"]
+    print(f"  least-squares optimum at the reference components: "
+          f"{_db_text(cv['optimum_attenuation_db'])}; 90 % of the way to it "
+          + (f"from {t90o:.3f} s after switch-on: converged" if t90o is not None else
+             "not reached by the end: not converged"))
+    if len(r.sensors) > 1:
+        print("  per sensor, final (optimum) attenuation: " + "; ".join(
+            f"{x} {e['final_attenuation_db']:.1f} dB "
+            f"({_db_text(e['optimum_attenuation_db'], '')})" for x, e in cv["sensors"].items()))
+    slow, fast = cv["slow_mode_time_constant_s"], cv["fast_mode_time_constant_s"]
+    if slow is not None:
+        print(f"  averaged update: slowest mode time constant {slow:.3g} s, fastest "
+              f"{fast:.3g} s")
 
 
 def _add_runup(sub) -> None:
@@ -380,21 +441,24 @@ def cmd_runup(args) -> int:
 
 
 def _runup_figure(r, path) -> None:
-    """Order cuts, Campbell before and after (one colour scale) and force per order."""
+    """Order cuts at every error sensor, Campbell before and after at the first (one colour
+    scale) and force per order."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(9, 14), layout="constrained")
-    ax = fig.subplots(4, 1)
-    order_cuts_plot(r, ax=ax[0])
-    before = campbell_plot(r, ax=ax[1], which="before")
+    ne = len(r.sensors)
+    fig = Figure(figsize=(9, 3.5 * (ne + 3)), layout="constrained")
+    ax = fig.subplots(ne + 3, 1)
+    order_cuts_plot(r, ax=ax[:ne])
+    before = campbell_plot(r, ax=ax[ne], which="before")
     vmax = before.info["mesh"].get_clim()[1]
-    campbell_plot(r, ax=ax[2], which="after", options=CampbellOptions(vmax=vmax))
-    force_orders_plot(r, ax=ax[3])
+    campbell_plot(r, ax=ax[ne + 1], which="after", options=CampbellOptions(vmax=vmax))
+    force_orders_plot(r, ax=ax[ne + 2])
     savefig(fig, path)
 
 
 def _print_runup(r, doc) -> None:
-    """The text report of ``runup``: the run, attenuation per order, RMS per position."""
+    """The text report of ``runup``: the run, the update, attenuation per order against the
+    least-squares optimum, the largest residual, RMS per position."""
     exc, c = r.excitation, r.controller
     profile = exc.profile
     print(f"topology {r.topology}: {profile.source}, {profile.duration:g} s at {r.fs:g} "
@@ -402,11 +466,25 @@ def _print_runup(r, doc) -> None:
           f"({exc.force_law}, A {'sin' if exc.phase == 'sine' else 'cos'}(o theta)); "
           f"{c.name}, error sensor {','.join(r.sensors)}, actuator {','.join(r.actuators)}"
           + "".join(f", {d}" for d in c.details()))
+    if r.conditioning is not None and (len(r.sensors) > 1 or len(r.actuators) > 1):
+        why = to_flags(r.update_reason, "runup") if r.update_reason else \
+            r.conditioning.describe()
+        tau = doc["slow_mode_time_constant_s"]
+        print(f"  {c.update} update: {why}"
+              + ("" if tau is None else f"; slowest mode time constant {tau:.3g} s"))
     print(f"  order attenuation at the error sensor(s) after the first {r.skip_s:g} s "
-          f"(tracked DFT, {r.window_revs:g} rev)")
+          f"(tracked DFT, {r.window_revs:g} rev), and the per-rpm least-squares optimum's")
     for o, e in doc["orders"].items():
-        print(f"    order {o:<5} {e['attenuation_db']:7.1f} dB   largest residual "
-              f"{e['max_residual_um']:.4g} um at {e['rpm_at_max']:,.0f} rpm")
+        opt = e["optimum_attenuation_db"]
+        where = (f"at {e['rpm_at_max']:,.0f} rpm ({e['time_at_max_s']:.3g} s, "
+                 f"{e['sensor_at_max']}"
+                 + (f", in the first {r.skip_s:g} s: still converging)" if e["max_in_startup"]
+                    else ")"))
+        print(f"    order {o:<5} {e['attenuation_db']:7.1f} dB (optimum "
+              f"{'zero residual' if opt >= 300 else f'{opt:.1f} dB'})   largest residual "
+              f"{e['max_residual_um']:.4g} um {where}"
+              + (f"; after it {e['max_residual_after_startup_um']:.4g} um at "
+                 f"{e['rpm_at_max_after_startup']:,.0f} rpm" if e["max_in_startup"] else ""))
     print(f"  RMS [um] after the first {r.skip_s:g} s")
     print(text_table(["position", "before", "after", "change"],
                      [[n, f"{e['rms_before_um']:.4g}", f"{e['rms_after_um']:.4g}",

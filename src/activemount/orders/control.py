@@ -30,6 +30,10 @@ and takes a registered class as it is), each a frozen dataclass of the same para
   mounts, 70..200 Hz: lambda = 1.90 / 0.10 .. 1.78 / 0.22 with the subframe-side sensors,
   1.95 / 0.05 with the engine-side ones: one mode 8..40x slower than the other).  The fast
   mode sets the stable step, the slow one the convergence time.
+- ``update="auto"`` (the default): ``preconditioned`` when the paths' condition number
+  (columns normalised, :mod:`activemount.adaptive.convergence`) exceeds its limit (2)
+  anywhere in the run's order-frequency range, else ``normalized``
+  (:meth:`OrderController.resolved`).
 - ``update="preconditioned"`` (the multi-channel remedy, a Newton-like step): the filtered
   references use ``Q = S^ (S^^H S^ + beta I)^-1`` (NE, NA) instead of ``S^ / sum_s |S^|^2``,
   ``beta = regularization x trace(S^^H S^) / NA`` (scale-free), tabulated on the same grid::
@@ -61,20 +65,22 @@ least-squares force above the limit, or (otherwise) a step size too large.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import ClassVar
 
 import numpy as np
 
 from .. import validation
+from ..adaptive.convergence import UPDATES, Conditioning, choose_update, path_conditioning
 from ..adaptive.secondary import preconditioner
 from ..timedomain.simulate import simulate
 from .kernel import CAUSE_FORCE, CAUSE_NONE, CAUSE_NONFINITE, OrderPlant
 from .profiles import OrderTrack
-from .steady import order_optimum, path_tables
+from .steady import order_optimum, path_tables, secondary_paths
 
-#: Narrowband weight updates: per-actuator normalised FxLMS, or preconditioned (Newton-like).
-UPDATES = ("normalized", "preconditioned")
+#: Frequencies over the run's order-frequency range at which ``update="auto"`` measures the
+#: conditioning of the secondary paths.
+CONDITIONING_POINTS = 65
 #: Default ``regularization`` of the preconditioned update: beta / (mean eigenvalue of
 #: S^^H S^).  Small against the weakest direction of the paths it is meant for (powertrain-3d,
 #: 70..200 Hz: lambda_min / lambda_mean = 0.10..0.22 with the subframe-side sensors, 0.05 with
@@ -136,9 +142,10 @@ class OrderController:
         the phase through its Hilbert transform).
     force_limit : float
         |force| of any actuator above which the run stops [N].
-    update : {"normalized", "preconditioned"}
+    update : {"auto", "normalized", "preconditioned"}
         Narrowband (``fxlms``) weight update: per-actuator normalised by the filtered-
-        reference power, or preconditioned by ``(S^^H S^ + beta I)^-1`` (module docstring).
+        reference power, or preconditioned by ``(S^^H S^ + beta I)^-1``; ``auto`` (default)
+        chooses by the paths' conditioning over the run (module docstring).
     regularization : float
         beta of the preconditioned update relative to the mean eigenvalue of S^^H S^, >= 0.
     """
@@ -158,7 +165,7 @@ class OrderController:
     secondary_path_gain: float = 1.0
     secondary_path_phase_deg: float = 0.0
     force_limit: float = DEFAULT_FORCE_LIMIT
-    update: str = "normalized"
+    update: str = "auto"
     regularization: float = DEFAULT_REGULARIZATION
 
     def __post_init__(self):
@@ -209,6 +216,49 @@ class OrderController:
     def details(self) -> list:
         """What a report says of the controller's settings (e.g. ``["mu 0.001"]``)."""
         return []
+
+    def resolved(self, model, excitation, sensors, actuators,
+                 fs: float) -> tuple[OrderController, Conditioning | None, str]:
+        """This controller with ``update`` ``auto`` resolved from the conditioning of the
+        secondary paths over the run's order frequencies (narrowband adaptive controllers;
+        the others are returned as they are, with no conditioning).
+
+        Parameters
+        ----------
+        model : Model
+        excitation : OrderExcitation
+        sensors, actuators : sequence of str
+        fs : float
+            The control rate [Hz].
+
+        Returns
+        -------
+        (OrderController, Conditioning or None, str)
+            The controller, the conditioning on :data:`CONDITIONING_POINTS` frequencies from
+            the lowest to the highest order frequency, and why the update was chosen.
+        """
+        return self, None, ""
+
+    def slow_time_constant_s(self, model, excitation, sensors, actuators,
+                             fs: float) -> float | None:
+        """The slowest mode's time constant [s] of the narrowband update over the run's order
+        frequencies (None for other controllers): ``2 / (mu lambda_min fs)`` normalised
+        (lambda the squared singular values of S with unit columns), ``2 (1 + beta /
+        sigma_min^2) / (mu fs)`` preconditioned.
+
+        Parameters
+        ----------
+        model : Model
+        excitation : OrderExcitation
+        sensors, actuators : sequence of str
+        fs : float
+            The control rate [Hz].
+
+        Returns
+        -------
+        float or None
+        """
+        return None
 
     def control(self, plant: OrderPlant, track: OrderTrack, k_on: int,
                 before: np.ndarray) -> ControlRun:
@@ -279,7 +329,33 @@ class OrderFxLMS(OrderController):
     def details(self) -> list:
         return [f"mu {self.step_size:g}", f"{self.update} update"]
 
+    def _grid_paths(self, model, excitation, sensors, actuators, fs):
+        f = np.linspace(excitation.min_freq_hz, excitation.max_freq_hz, CONDITIONING_POINTS)
+        return f, secondary_paths(model, f, sensors, actuators, fs) * self.rotation
+
+    def resolved(self, model, excitation, sensors, actuators, fs):
+        f, S = self._grid_paths(model, excitation, sensors, actuators, fs)
+        cond = path_conditioning(S, f)
+        update, why = choose_update(self.update, cond)
+        return replace(self, update=update), cond, why
+
+    def slow_time_constant_s(self, model, excitation, sensors, actuators, fs):
+        f, S = self._grid_paths(model, excitation, sensors, actuators, fs)
+        if self.update == "normalized":
+            lam = path_conditioning(S, f).slow_lambda
+            return None if lam <= 0 else 2.0 / (self.step_size * lam * fs)
+        sv2 = np.linalg.svd(S, compute_uv=False) ** 2  # (NF, min(NE, NA))
+        na = S.shape[-1]
+        beta = self.regularization * np.sum(np.abs(S) ** 2, axis=(-2, -1)) / na
+        with np.errstate(divide="ignore"):
+            worst = float(np.max(1.0 + beta / sv2[:, -1]))
+        return 2.0 * worst / (self.step_size * fs) if math.isfinite(worst) else None
+
     def control(self, plant, track, k_on, before) -> ControlRun:
+        if self.update == "auto":
+            c = self.resolved(plant.model, track.excitation, plant.sensors, plant.actuators,
+                              plant.disc.fs)[0]
+            return c.control(plant, track, k_on, before)
         exc = track.excitation
         table, est = path_tables(plant.model, exc.min_freq_hz, exc.max_freq_hz, plant.sensors,
                                  plant.actuators, plant.disc.fs, transform=self.estimate)

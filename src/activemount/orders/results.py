@@ -11,9 +11,11 @@ from pathlib import Path
 import numpy as np
 
 from .. import validation
+from ..adaptive.convergence import Conditioning
 from ..atomic import atomic_path
 from ..errors import ActivemountError
 from ..plotting.orders import order_cuts_plot
+from ..views import json_float
 from .analysis import campbell, default_window_revs, tracked_dft
 from .control import OrderController
 from .profiles import OrderTrack, order_label
@@ -64,6 +66,14 @@ class RunupResult:
         Controller start [s].
     window_revs : float or None
         Window of the tracked DFT [revolutions] (default :func:`default_window_revs`).
+    conditioning : Conditioning or None
+        The secondary paths' conditioning over the order frequencies (narrowband adaptive
+        controllers).
+    update_reason : str
+        Why the narrowband update is what it is (``auto: ...``; empty for an explicit one).
+    slow_time_constant_s : float or None
+        The narrowband update's slowest mode [s]
+        (:meth:`~activemount.orders.control.OrderController.slow_time_constant_s`).
     """
 
     topology: str
@@ -89,6 +99,9 @@ class RunupResult:
     path_table: object = field(default=None, repr=False)
     switch_on: float = 0.0
     window_revs: float | None = None
+    conditioning: Conditioning | None = field(default=None, repr=False)
+    update_reason: str = ""
+    slow_time_constant_s: float | None = None
     _cache: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self):
@@ -256,26 +269,89 @@ class RunupResult:
         return valid
 
     # --- summaries ----------------------------------------------------------------------
+    def optimum_attenuation_db(self, order: float) -> float:
+        """What the per-rpm least-squares optimum reaches on one order at the error sensors
+        [dB]: 10 log10 of the uncontrolled over the optimum's residual power over the order
+        cuts after ``skip_s`` (:meth:`optimum`), capped at 300.
+
+        Parameters
+        ----------
+        order : float
+
+        Returns
+        -------
+        float
+        """
+        idx = self.cut_index()
+        late = self.timepts[idx] >= self.skip_s - 1e-12
+        opt = self.optimum()
+        k = self.orders.index(float(order))
+        b = float(np.sum(np.abs(opt.uncontrolled[late, k]) ** 2))
+        a = float(np.sum(np.abs(opt.residual[late, k]) ** 2))
+        if b == 0.0:
+            return 0.0
+        return min(MAX_ATTENUATION_DB, 10 * math.log10(b / max(a, 1e-300)))
+
+    def largest_residual(self, order: float, after_startup: bool = False) -> dict:
+        """The largest order amplitude at any error sensor after control, over every sample
+        whose tracked-DFT window fits (what :func:`order_cuts_plot` draws), or only after
+        ``skip_s`` (``after_startup``).
+
+        Parameters
+        ----------
+        order : float
+        after_startup : bool
+            Only the samples after the first ``skip_s`` (the metrics' stretch).
+
+        Returns
+        -------
+        dict
+            ``residual_um``, ``rpm``, ``time_s``, ``sensor``, and ``in_startup`` (the sample
+            lies in the first ``skip_s``, the controller still converging).
+        """
+        self._check()
+        cols = [self._position(p) for p in self.sensors]
+        A = np.abs(self.order_amplitudes("after", order)[:, cols])
+        ok = np.isfinite(A[:, 0])
+        if after_startup:
+            ok &= self.timepts >= self.skip_s - 1e-12
+        A = np.where(ok[:, None], A, -np.inf)
+        k, s = np.unravel_index(int(np.argmax(A)), A.shape)
+        return {"residual_um": float(A[k, s]) * 1e6, "rpm": float(self.rpm[k]),
+                "time_s": float(self.timepts[k]), "sensor": self.sensors[s],
+                "in_startup": bool(self.timepts[k] < self.skip_s - 1e-12)}
+
     def to_dict(self) -> dict:
         """The JSON of ``activemount runup --json``.
 
         ``orders[o]``: ``attenuation_db`` (order RMS at the error sensors before over after,
-        in dB, after ``skip_s``), ``max_residual_um`` (the largest order amplitude at any error
-        sensor after control, after ``skip_s``) and ``rpm_at_max``; ``positions[P]``: the RMS of
-        every position over t >= ``skip_s`` before and after; ``actuator_force_max_n``: the
-        largest |force| of any actuator over the whole run.
+        in dB, after ``skip_s``), ``optimum_attenuation_db`` (what the per-rpm least-squares
+        force reaches there), ``max_residual_um`` (the largest order amplitude at any error
+        sensor after control over every rpm the order cuts cover, the start-up included),
+        ``rpm_at_max``, ``time_at_max_s``, ``sensor_at_max``, ``max_in_startup`` (it lies in
+        the first ``skip_s``: the controller still converging) and
+        ``max_residual_after_startup_um`` with ``rpm_at_max_after_startup`` (the largest
+        after ``skip_s``); ``positions[P]``: the RMS of every position over t >= ``skip_s``
+        before and after; ``actuator_force_max_n``: the largest |force| of any actuator over
+        the whole run; ``settings``: the controller's (``update`` resolved,
+        ``update_reason`` why); ``conditioning``: the secondary paths' over the order
+        frequencies (null for a controller without a narrowband update);
+        ``slow_mode_time_constant_s``.
         """
         self._check()
-        m = self.metric_mask()
-        cols = [self._position(p) for p in self.sensors]
         orders = {}
         for o in self.orders:
-            A = np.abs(self.order_amplitudes("after", o)[:, cols])
-            A = np.where(m[:, None], A, -np.inf)
-            k, _ = np.unravel_index(int(np.argmax(A)), A.shape)
+            top = self.largest_residual(o)
+            late = self.largest_residual(o, after_startup=True)
             orders[order_label(o)] = {"attenuation_db": self.attenuation_db(o),
-                                      "max_residual_um": float(A.max()) * 1e6,
-                                      "rpm_at_max": float(self.rpm[k])}
+                                      "max_residual_um": top["residual_um"],
+                                      "rpm_at_max": top["rpm"],
+                                      "optimum_attenuation_db": self.optimum_attenuation_db(o),
+                                      "time_at_max_s": top["time_s"],
+                                      "sensor_at_max": top["sensor"],
+                                      "max_in_startup": top["in_startup"],
+                                      "max_residual_after_startup_um": late["residual_um"],
+                                      "rpm_at_max_after_startup": late["rpm"]}
         sl = self.timepts >= self.skip_s - 1e-12
         rb = np.sqrt(np.mean(self.y_before[sl] ** 2, axis=0))
         ra = np.sqrt(np.mean(self.y_after[sl] ** 2, axis=0))
@@ -283,7 +359,12 @@ class RunupResult:
                      for j, p in enumerate(self.outputs)}
         fmax = float(np.abs(self.forces).max()) if self.forces.size else 0.0
         return {"topology": self.topology, "orders": orders, "positions": positions,
-                "actuator_force_max_n": fmax}
+                "actuator_force_max_n": fmax,
+                "settings": {**self.settings_dict(), "update_reason": self.update_reason},
+                "conditioning": None if self.conditioning is None else
+                self.conditioning.to_dict(),
+                "slow_mode_time_constant_s": None if self.slow_time_constant_s is None else
+                json_float(self.slow_time_constant_s)}
 
     def to_xarray(self):
         """Time series, order cuts and the per-rpm optimum as an :class:`xarray.Dataset`."""
@@ -354,16 +435,16 @@ class RunupResult:
         y = (self.y_before if which == "before" else self.y_after)[:, j]
         return campbell(y, self.fs, self.rpm, nperseg)
 
-    def plot(self, ax=None, position: str | None = None, **kw):
-        """Order cuts before/after at ``position`` (default the first error sensor) with the
-        per-rpm optimum (:func:`activemount.plotting.orders.order_cuts_plot`).
+    def plot(self, ax=None, position=None, **kw):
+        """Order cuts before/after at ``position`` (default every error sensor, one panel
+        each) with the per-rpm optimum (:func:`activemount.plotting.orders.order_cuts_plot`).
 
         Parameters
         ----------
-        ax : Axes, optional
-            Where to draw (default: a new figure).
-        position : str or None
-            The position (default the first error sensor).
+        ax : Axes or array of Axes, optional
+            Where to draw (default: a new figure), one per position.
+        position : str, sequence of str or None
+            The position(s) (default every error sensor).
         **kw
             Options of :func:`~activemount.plotting.orders.order_cuts_plot`.
 

@@ -50,12 +50,28 @@ def run_runup(model, excitation, controller: OrderController | str | None = None
     -------
     RunupResult
         Its ``diverged_at`` / ``divergence_cause`` say whether (and why) the guard stopped the
-        controlled run; every metric refuses a diverged run.
+        controlled run; every metric refuses a diverged run.  Its ``controller`` has ``update``
+        ``auto`` resolved (``conditioning``, ``update_reason`` say from what).
+
+    Warns
+    -----
+    RuntimeWarning
+        The normalised narrowband update on ill-conditioned paths: the condition number and
+        the slow mode's time constant.
     """
     c = _controller(controller)
     s = settings or RunSettings()
     sensors, acts = s.sensors(model), s.actuators(model)
     fs = validation.sampling_rate(s.fs, excitation.max_freq_hz, what="order frequency")
+    c, cond, update_why = c.resolved(model, excitation, sensors, acts, fs)
+    tau = c.slow_time_constant_s(model, excitation, sensors, acts, fs)
+    if cond is not None and cond.ill and c.update == "normalized":
+        slow = "" if tau is None else (f": the weights' slowest mode has the time constant "
+                                       f"{tau:.3g} s against {excitation.duration:g} s of run")
+        warnings.warn(f"update: the secondary paths have {cond.describe()} over the order "
+                      f"frequencies; with the normalized update the weights' modes are spread "
+                      f"apart{slow}; use `update` preconditioned or auto", RuntimeWarning,
+                      stacklevel=2)
     duration = excitation.duration
     if not (math.isfinite(skip_s) and 0 <= skip_s < duration):
         raise ActivemountError(f"duration: {duration:g} s leaves nothing after the first "
@@ -87,7 +103,8 @@ def run_runup(model, excitation, controller: OrderController | str | None = None
                        track.theta, model.outputs, track.force, before, after, run.forces,
                        int(run.done), why, float(skip_s), weights=run.weights,
                        weight_history=w_hist, model=model, path_table=run.path_table,
-                       switch_on=float(switch_on))
+                       switch_on=float(switch_on), conditioning=cond, update_reason=update_why,
+                       slow_time_constant_s=tau)
 
 
 def _controller(controller) -> OrderController:

@@ -26,7 +26,9 @@ SP_TABLE_MAX_POINTS = 2**17
 def path_gains(model, freqs_hz, sensors, actuators):
     """Fundamental response of the sensors per unit excitation and per unit actuator force.
 
-    Vectorised over frequency (the topology's frequency-response kernel).
+    The excitation is the topology's first input, the one an order run drives (a topology
+    with several excitations: the others at 0).  Vectorised over frequency (the topology's
+    frequency-response kernel).
 
     Returns
     -------
@@ -35,7 +37,11 @@ def path_gains(model, freqs_hz, sensors, actuators):
     """
     f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
     rows = [model.outputs.index(s) for s in sensors]
-    g_exc = model.frequency_response(freq=f, force=1.0).y1[:, rows]
+    k = model.kernels
+    others = {n: 0.0 for n, kind in zip(k.INPUT_NAMES, k.INPUT_KINDS, strict=True)
+              if kind == "excitation" and n != model.inputs[0]}
+    g_exc = model.frequency_response(freq=f, force=0.0, controls={model.inputs[0]: 1.0,
+                                                                   **others}).y1[:, rows]
     g_act = np.empty((f.size, len(rows), len(actuators)), complex)
     for a, act in enumerate(actuators):
         g_act[:, :, a] = model.frequency_response(freq=f, force=0.0,

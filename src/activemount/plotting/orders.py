@@ -28,20 +28,28 @@ def _layout(ax) -> Layout:
     return Layout(ax, (1, 1), (7, 4), "one", layout="constrained")
 
 
-def order_cuts_plot(result, ax=None, position: str | None = None, orders=None,
-                    bound: bool = True, save=None):
-    """Amplitude of each order against rpm at ``position``, before and after control.
+def order_cuts_plot(result, ax=None, position=None, orders=None, bound: bool = True,
+                    save=None):
+    """Amplitude of each order against rpm before and after control, one panel per position
+    (default: every error sensor).
+
+    The first ``result.skip_s`` seconds (the start-up the metrics exclude, the controller
+    still converging) are drawn lighter; the largest residual after control that the run's
+    JSON reports (``result.largest_residual``, when the result has it) is marked.  A
+    least-squares optimum that zeroes the position (as many actuators as sensors) cannot
+    show on a log axis: a note in the panel says so instead of a legend entry.
 
     Parameters
     ----------
     result : RunupResult
-    ax : Axes, optional
-    position : str, optional
-        Default: the first error sensor.
+    ax : Axes or array of Axes, optional
+        One per position.
+    position : str or sequence of str, optional
+        Default: every error sensor.
     orders : sequence of float, optional
         Default: every order of the run.
     bound : bool
-        Also the steady-state least-squares residual per rpm (when ``position`` is an error
+        Also the steady-state least-squares residual per rpm (when the position is an error
         sensor and the run has its model).
     save : str or Path, optional
         Write the figure there; a figure created here is then closed.
@@ -51,35 +59,62 @@ def order_cuts_plot(result, ax=None, position: str | None = None, orders=None,
     PlotResult
         Its artists are the Line2D of each order (before, after[, optimum]).
     """
-    position = position or result.sensors[0]
-    j = validation.position(result, position)
-    lay = _layout(ax)
-    ax = lay.axes[0, 0]
+    if position is None:
+        positions = list(result.sensors)
+    elif isinstance(position, str):
+        positions = [position]
+    else:
+        positions = list(position)
+    cols = [validation.position(result, p) for p in positions]
+    lay = Layout(ax, (len(positions), 1), (7, 4 * len(positions)), "one per position",
+                 layout="constrained")
     idx = result.cut_index()
     rpm = result.rpm[idx]
-    for n, o in enumerate(orders or result.orders):
-        lab = _order(o)
-        b = np.abs(result.order_amplitudes("before", o)[idx, j]) * 1e6
-        a = np.abs(result.order_amplitudes("after", o)[idx, j]) * 1e6
-        ax.plot(rpm, b, "--", color=f"C{n}", label=f"order {lab} before")
-        ax.plot(rpm, a, "-", color=f"C{n}", label=f"order {lab} after ({result.algorithm})")
-        if bound and position in result.sensors and result.model is not None:
-            opt = result.optimum()
-            k = result.orders.index(float(o))
-            s = result.sensors.index(position)
-            r = np.abs(opt.residual[:, k, s]) * 1e6
-            # a square (or over-actuated) system zeroes the sensors: nothing to draw on a log axis
-            if r.max() > ZERO_RTOL * np.abs(opt.uncontrolled[:, k, s]).max() * 1e6:
-                ax.plot(rpm, r, ":", color=f"C{n}", label=f"order {lab} LS optimum")
-            else:
-                ax.plot([], [], ":", color=f"C{n}", label=f"order {lab} LS optimum: zero residual")
-    ax.set_yscale("log")
-    ax.set_xlabel("engine speed [rpm]")
-    ax.set_ylabel(f"order amplitude at {position} [um]")
-    ax.set_title(f"{result.topology}: order cuts at {position} (tracked DFT, "
-                 f"{result.window_revs:g} rev)")
-    ax.grid(True, which="both", alpha=0.3)
-    lay.legend(ax, fontsize=7)
+    skip = float(getattr(result, "skip_s", 0.0))
+    early = result.timepts[idx] < skip - 1e-12
+    opt = result.optimum() if bound and result.model is not None else None
+    for a, pos, j in zip(lay.axes[:, 0], positions, cols, strict=True):
+        zero = []
+        for n, o in enumerate(orders or result.orders):
+            lab = _order(o)
+            b = np.abs(result.order_amplitudes("before", o)[idx, j]) * 1e6
+            af = np.abs(result.order_amplitudes("after", o)[idx, j]) * 1e6
+            a.plot(rpm, b, "--", color=f"C{n}", label=f"order {lab} before")
+            late = np.where(early, np.nan, af)
+            a.plot(rpm, late, "-", color=f"C{n}", label=f"order {lab} after ({result.algorithm})")
+            if early.any():
+                a.plot(rpm, np.where(early | np.roll(early, 1), af, np.nan), "-",
+                       color=f"C{n}", alpha=0.35)
+            if opt is not None and pos in result.sensors:
+                k = result.orders.index(float(o))
+                s = result.sensors.index(pos)
+                r = np.abs(opt.residual[:, k, s]) * 1e6
+                if r.max() > ZERO_RTOL * np.abs(opt.uncontrolled[:, k, s]).max() * 1e6:
+                    a.plot(rpm, r, ":", color=f"C{n}", label=f"order {lab} LS optimum")
+                else:
+                    zero.append(lab)
+            if hasattr(result, "largest_residual") and pos in result.sensors:
+                top = result.largest_residual(o)
+                if top["sensor"] == pos:
+                    a.plot([top["rpm"]], [top["residual_um"]], "x", color=f"C{n}", ms=8,
+                           label=f"order {lab} largest residual, {top['residual_um']:.3g} um "
+                                 f"at {top['rpm']:,.0f} rpm")
+        notes = []
+        if early.any():
+            notes.append(f"lighter: the first {skip:g} s (start-up, not in the attenuation)")
+        if zero:
+            notes.append(f"LS optimum of order {', '.join(zero)}: zero residual at every rpm "
+                         f"(not drawn on a log axis)")
+        if notes:
+            a.text(0.01, 0.01, "\n".join(notes), transform=a.transAxes, fontsize=7,
+                   va="bottom", ha="left", color="0.3")
+        a.set_yscale("log")
+        a.set_xlabel("engine speed [rpm]")
+        a.set_ylabel(f"order amplitude at {pos} [um]")
+        a.set_title(f"{result.topology}: order cuts at {pos} (tracked DFT, "
+                    f"{result.window_revs:g} rev)")
+        a.grid(True, which="both", alpha=0.3)
+        lay.legend(a, fontsize=7)
     return lay.finish(save)
 
 
