@@ -7,6 +7,7 @@ import pytest
 
 from activemount import extensions
 from activemount.errors import ActivemountError
+from activemount.studies import hong2024 as study  # registers the paper's 400 Hz
 
 
 @pytest.fixture
@@ -42,3 +43,13 @@ def test_the_study_registers_its_commands_and_note_on_import():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "[] ['cases', 'failure', 'reproduce'] True False"
+
+
+def test_run_defaults_are_per_topology_and_the_studys(monkeypatch):
+    monkeypatch.setattr(extensions, "_RUN_DEFAULTS", dict(extensions._RUN_DEFAULTS))
+    extensions.register_run_default(("a",), "freq_hz", 123.0)
+    assert extensions.run_default("a", "freq_hz") == 123.0
+    assert extensions.run_default("b", "freq_hz") is None
+    for t in study.TOPOLOGIES:
+        assert extensions.run_default(t, "freq_hz") == study.EXCITATION_HZ == 400.0
+    assert extensions.run_default("powertrain-3d", "freq_hz") is None

@@ -6,7 +6,10 @@ runtime and, when it is imported, registers here
 - **notes**: what it says about a run on one of its topologies (``register_note``; e.g. that
   the paper's runs use the sine phase), shown by the command that makes such a run;
 - **commands**: its own CLI commands (``register_command``): a name, the module that builds
-  their parsers (``add_parsers(sub)``) and runs them (``COMMANDS``), and the ``--help`` line.
+  their parsers (``add_parsers(sub)``) and runs them (``COMMANDS``), and the ``--help`` line;
+- **run defaults**: a value a command takes on one of its topologies when the user gives none
+  (``register_run_default``; e.g. the paper's excitation frequency, 400 Hz): the runtime
+  itself has no such default, so on any other topology the command asks for it.
 
 Everything else a study needs of a topology (labels, defaults, zeroing cases,
 transmissibility pairs) its topology file declares, and the generated module carries.
@@ -30,6 +33,7 @@ class Command:
 
 _COMMANDS: dict[str, Command] = {}
 _NOTES: dict[tuple[str, str], str] = {}
+_RUN_DEFAULTS: dict[tuple[str, str], object] = {}
 
 
 def register_command(name: str, module: str, summary: str) -> Command:
@@ -59,4 +63,37 @@ def note(topology: str, key: str) -> str | None:
     return _NOTES.get((topology, key))
 
 
-__all__ = ["Command", "commands", "note", "register_command", "register_note"]
+def register_run_default(topologies, key: str, value) -> None:
+    """Register ``value`` as what a run of kind ``key`` (e.g. ``freq_hz``) takes on
+    ``topologies`` when the user gives none.
+
+    Parameters
+    ----------
+    topologies : sequence of str
+        Topology names.
+    key : str
+        What the value is (``freq_hz``: the excitation frequency [Hz]).
+    value : object
+        The default.
+    """
+    for topology in topologies:
+        _RUN_DEFAULTS[(topology, key)] = value
+
+
+def run_default(topology: str, key: str):
+    """The default a study registered for ``key`` on ``topology``, else None.
+
+    Parameters
+    ----------
+    topology : str
+    key : str
+
+    Returns
+    -------
+    object or None
+    """
+    return _RUN_DEFAULTS.get((topology, key))
+
+
+__all__ = ["Command", "commands", "note", "register_command", "register_note",
+           "register_run_default", "run_default"]

@@ -92,3 +92,40 @@ def test_force_per_order_matches_the_weights(m5):
         i = np.nonzero(np.isfinite(A))[0][-1]
         assert A[i] == pytest.approx(complex(r.weights[0, k]), rel=1e-6)
         assert W[-1, 0, k] == pytest.approx(complex(r.weights[0, k]), rel=1e-6)
+
+
+def test_largest_residual_is_the_true_maximum_of_the_cuts(short_run):
+    """The JSON's largest residual is the maximum of |after| over every rpm the order cuts
+    cover (numpy argmax of the same cuts), with its rpm, time and sensor; the one after the
+    start-up is the maximum over t >= skip_s; neither is the evaluated window's first sample
+    unless the maximum lies there."""
+    r = short_run
+    doc = r.to_dict()
+    cols = [r.outputs.index(s) for s in r.sensors]
+    for o in r.orders:
+        A = np.abs(r.order_amplitudes("after", o)[:, cols])
+        ok = np.isfinite(A[:, 0])
+        k = int(np.nanargmax(np.where(ok[:, None], A, np.nan)) // A.shape[1])
+        e = doc["orders"][f"{o:g}"]
+        assert e["max_residual_um"] == pytest.approx(float(np.nanmax(A[ok])) * 1e6, rel=1e-12)
+        assert e["rpm_at_max"] == r.rpm[k] and e["time_at_max_s"] == r.timepts[k]
+        assert e["max_in_startup"] == bool(r.timepts[k] < r.skip_s)
+        late = ok & (r.timepts >= r.skip_s)
+        assert e["max_residual_after_startup_um"] == pytest.approx(
+            float(np.max(A[late])) * 1e6, rel=1e-12)
+
+
+def test_order_cuts_at_every_error_sensor():
+    """A 2 x 2 run-up: one panel per error sensor, each with its own cuts."""
+    import activemount as am
+    from activemount.timedomain.settings import RunSettings
+
+    exc = OrderExcitation(RpmProfile.linear(1500, 3000, 0.6), (2.0,), (10.0,))
+    r = run_runup(am.Model("both-active"), exc, OrderFxLMS(),
+                  RunSettings(("P1", "P4"), ("f_ac1", "f_ac2")), skip_s=0.2)
+    res = r.plot()
+    assert res.axes.shape == (2, 1)
+    assert [a.get_ylabel() for a in res.axes[:, 0]] == ["order amplitude at P1 [um]",
+                                                       "order amplitude at P4 [um]"]
+    assert r.controller.update == "preconditioned" and r.conditioning.ill
+    assert r.to_dict()["settings"]["update_reason"].startswith("auto: condition number")

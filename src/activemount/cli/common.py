@@ -9,6 +9,7 @@ import math
 import sys
 
 from ..errors import ActivemountError
+from ..extensions import run_default
 from ..model.core import Model
 from ..topologies import DEFAULT_TOPOLOGY
 from ..units import format_change
@@ -60,10 +61,24 @@ def model_args(p: argparse.ArgumentParser, note: str = "") -> None:
 
 
 def excitation_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--freq", type=finite_float("--freq", positive=True), default=400.0,
-                   metavar="HZ", help="excitation frequency [Hz] (default: 400)")
+    p.add_argument("--freq", type=finite_float("--freq", positive=True), default=None,
+                   metavar="HZ", help="excitation frequency [Hz] (default: the one a study "
+                                      "registers for its topologies; required on any other)")
     p.add_argument("--force", type=finite_float("--force"), default=10.0, metavar="N",
                    help="excitation amplitude W [N] (default: 10)")
+
+
+def excitation_freq(args, model) -> float:
+    """``--freq``, else the default a study registered for ``model``'s topology
+    (:func:`activemount.extensions.run_default`); none: a one-line error asking for it."""
+    if args.freq is not None:
+        return args.freq
+    freq = run_default(model.topology, "freq_hz")
+    if freq is None:
+        raise ActivemountError(f"--freq: give the excitation frequency [Hz]; topology "
+                               f"{model.topology!r} has no default one")
+    args.freq = float(freq)
+    return args.freq
 
 
 def seed_int(text: str) -> int:

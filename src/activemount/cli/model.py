@@ -15,6 +15,7 @@ from .common import (
     add_command,
     check_output,
     excitation_args,
+    excitation_freq,
     load_model,
     model_args,
     print_written,
@@ -91,7 +92,8 @@ def cmd_response(args) -> int:
     Steady-state response of every named position to the topology's harmonic
     excitation F cos(omega t) (no control)."""
     model = load_model(args)
-    out = model.frequency_response(freq=[args.freq], force=args.force).to_dict()
+    out = model.frequency_response(freq=[excitation_freq(args, model)],
+                                   force=args.force).to_dict()
     if printed_json(args, out):
         return 0
     excitations = [n for n, kind in zip(model.inputs, model.kernels.INPUT_KINDS, strict=True)

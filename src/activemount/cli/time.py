@@ -33,6 +33,7 @@ from .common import (
     change_cell,
     check_output,
     excitation_args,
+    excitation_freq,
     finite_doc,
     finite_float,
     load_model,
@@ -92,7 +93,7 @@ def cmd_simulate(args) -> int:
     settings = RunSettings(actuator=args.actuator, duration=args.duration, fs=args.fs,
                            window=parse_window(args.window), switch_on=args.switch_on,
                            seed=args.seed)
-    signal = build_signal(args.signal, settings, force=args.force, freq_hz=args.freq,
+    signal = build_signal(args.signal, settings, force=args.force, freq_hz=_freq(args, model),
                           phase=args.phase)
     sc = run_scenario(model, signal, settings, target=None if case is None else case.target,
                       control_name=args.control, hold=args.hold)
@@ -224,7 +225,7 @@ def cmd_nlms(args) -> int:
     band = _parse_bands(args.band)
     settings = RunSettings(args.error_sensor, args.actuator or None, args.duration, args.fs,
                            parse_window(args.window), args.switch_on, args.snr_db, args.seed)
-    signal = build_signal(args.signal, settings, force=args.force, freq_hz=args.freq,
+    signal = build_signal(args.signal, settings, force=args.force, freq_hz=_freq(args, model),
                           phase=args.phase)
     alg = build_algorithm(args.algorithm, signal, model=model, settings=settings,
                           step_size_normalized=args.mu_normalized,
@@ -255,6 +256,12 @@ def cmd_nlms(args) -> int:
         return code
     _print_adaptive(args, r, doc, band)
     return code
+
+
+def _freq(args, model):
+    """The excitation frequency of a tonal signal (``--freq`` or the topology's registered
+    default, else a one-line error); a noise or file excitation has none."""
+    return excitation_freq(args, model) if args.signal in ("sine", "am", "fm") else args.freq
 
 
 def _parse_bands(text):

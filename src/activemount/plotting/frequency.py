@@ -250,7 +250,7 @@ def _drive(fr) -> complex:
     return complex(live[0][1])
 
 
-def frequency_response_plot(responses, ax=None, positions=None, modes=None, mark_hz=400.0,
+def frequency_response_plot(responses, ax=None, positions=None, modes=None, mark_hz=None,
                             labels=None, title="", save=None):
     """Magnitude [µm/N] and phase [deg] of the fundamental of named positions over frequency.
 
@@ -273,7 +273,8 @@ def frequency_response_plot(responses, ax=None, positions=None, modes=None, mark
         Undamped natural frequencies [Hz] to mark with dotted lines (per response label when
         a mapping; zero-stiffness modes at 0 Hz are left out of the log axis).
     mark_hz : float or None
-        A frequency [Hz] to mark with a dashed line (default 400 Hz).
+        A frequency [Hz] to mark with a dashed line (default None: no mark; a run's or a
+        study's excitation frequency is passed by the caller).
     labels : mapping of str to str, optional
         Display label of each position (e.g. ``Model.output_labels``); default the names.
     title : str, optional
@@ -337,7 +338,7 @@ def frequency_response_plot(responses, ax=None, positions=None, modes=None, mark
     return lay.finish(save)
 
 
-def transmissibility_plot(responses, ax=None, pairs=None, modes=None, mark_hz=400.0, title="",
+def transmissibility_plot(responses, ax=None, pairs=None, modes=None, mark_hz=None, title="",
                           save=None):
     """Source -> receiver transmissibility |y_receiver / y_source| [m/m] over frequency.
 

@@ -456,7 +456,7 @@ def _sweeps(sweeps) -> dict:
     return {f"zero {sweeps.target} with {sweeps.actuator}": sweeps}
 
 
-def control_force_sweep_plot(sweeps, ax=None, excitation=True, mark_hz=400.0, title="",
+def control_force_sweep_plot(sweeps, ax=None, excitation=True, mark_hz=None, title="",
                              save=None):
     """Amplitude [N] and phase [deg] of the zeroing control force vs frequency.
 
@@ -505,7 +505,7 @@ def control_force_sweep_plot(sweeps, ax=None, excitation=True, mark_hz=400.0, ti
     return lay.finish(save)
 
 
-def controlled_response_sweep_plot(sweeps, ax=None, positions=None, mark_hz=400.0, floor=1e-9,
+def controlled_response_sweep_plot(sweeps, ax=None, positions=None, mark_hz=None, floor=1e-9,
                                    labels=None, title="", save=None):
     """Steady-state RMS [µm] of every position before and after control, vs frequency.
 

@@ -34,7 +34,7 @@ from __future__ import annotations
 import tomllib
 from importlib import resources
 
-from ...extensions import register_command, register_note
+from ...extensions import register_command, register_note, register_run_default
 
 #: The 6-DOF model of Eq. 5-7 (with Table 1 it has a zero-stiffness mode, so it is
 #: reported in the frequency domain only).
@@ -52,6 +52,8 @@ REFERENCE_COMPONENTS_HZ = (380.0, 400.0, 420.0)
 SINE_PHASE_NOTE = ("the report's Table 6 drives the paper's sine (Eq. 40, `phase` sine): the "
                    "same steady state before control, another start-up transient, so another "
                    "convergence time and attenuation reached by the end of the run")
+#: The paper's excitation frequency (Eq. 40-45) [Hz]: the commands' default on its topologies.
+EXCITATION_HZ = 400.0
 #: The parameter table (Table 1 with units) of the study's topologies.
 TABLE1_FILE = "table1.toml"
 
@@ -71,6 +73,7 @@ def paper_tables() -> dict:
 
 
 register_note(TOPOLOGIES, "sine_phase", SINE_PHASE_NOTE)
+register_run_default(TOPOLOGIES, "freq_hz", EXCITATION_HZ)
 for _name, _summary in (
         ("cases", "the paper's Cases 1-4: control force zeroing one position"),
         ("failure", "healthy vs damaged vertical actuator (least squares)"),

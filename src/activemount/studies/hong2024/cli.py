@@ -10,6 +10,7 @@ from ...cli.common import (
     change_cell,
     check_output,
     excitation_args,
+    excitation_freq,
     finite_float,
     load_model,
     model_args,
@@ -47,7 +48,7 @@ def cmd_cases(args) -> int:
     steady-state RMS of every position before and after control (frequency domain)."""
 
     model = load_model(args)
-    out = run_cases(model, args.freq, args.force, args.actuator).to_dict()
+    out = run_cases(model, excitation_freq(args, model), args.force, args.actuator).to_dict()
     if printed_json(args, out):
         return 0
     print(f"topology {model.topology}: W = {args.force:g} N at {args.freq:g} Hz; steady-state "
@@ -92,6 +93,7 @@ def cmd_failure(args) -> int:
     RMS per position and the force each actuator needs."""
 
     model = load_model(args)  # a topology without both actuators is refused in one line
+    excitation_freq(args, model)
     positions = [p.strip() for p in args.positions.split(",") if p.strip()]
     weights = None if args.weights is None else list(number_list(args.weights, "weights"))
     rep = failure_analysis(args.freq, args.force, tuple(positions), weights, args.authority,
