@@ -172,7 +172,10 @@ def _section_3_2(model, ref, names, out_dir, plots, echo) -> list:
         entry = {"signal": name, "table": paper["table"], "algorithm": algorithm,
                  "step_size": d["settings"]["step_size"], "error_sensor": d["error_sensor"],
                  "reference_hz": d["settings"]["reference_hz"],
-                 "convergence": d["convergence"], "positions": {}}
+                 # the tables keep the paper's quantities (the optimum is in `nlms --json`)
+                 "convergence": {k: d["convergence"][k] for k in
+                                 ("final_attenuation_db", "time_to_90pct_s", "diverged_at_s")},
+                 "positions": {}}
         for i, n in enumerate(names):
             q = d["positions"][n]  # band RMS only for displacements (None for a trend)
             entry["positions"][n] = {
