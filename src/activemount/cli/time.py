@@ -485,7 +485,8 @@ def _print_runup(r, doc) -> None:
         opt = e["optimum_attenuation_db"]
         where = (f"at {e['rpm_at_max']:,.0f} rpm ({e['time_at_max_s']:.3g} s, "
                  f"{e['sensor_at_max']}"
-                 + (f", in the first {r.skip_s:g} s: still converging)" if e["max_in_startup"]
+                 + (f", in the first {r.skip_s:g} s, which the attenuation leaves out)"
+                    if e["max_in_startup"]
                     else ")"))
         print(f"    order {o:<5} {e['attenuation_db']:7.1f} dB (optimum "
               f"{'zero residual' if opt >= 300 else f'{opt:.1f} dB'})   largest residual "

@@ -307,7 +307,7 @@ class RunupResult:
         -------
         dict
             ``residual_um``, ``rpm``, ``time_s``, ``sensor``, and ``in_startup`` (the sample
-            lies in the first ``skip_s``, the controller still converging).
+            lies in the first ``skip_s``, the start-up the attenuation leaves out).
         """
         self._check()
         cols = [self._position(p) for p in self.sensors]
@@ -329,7 +329,7 @@ class RunupResult:
         force reaches there), ``max_residual_um`` (the largest order amplitude at any error
         sensor after control over every rpm the order cuts cover, the start-up included),
         ``rpm_at_max``, ``time_at_max_s``, ``sensor_at_max``, ``max_in_startup`` (it lies in
-        the first ``skip_s``: the controller still converging) and
+        the first ``skip_s``, the start-up the attenuation leaves out) and
         ``max_residual_after_startup_um`` with ``rpm_at_max_after_startup`` (the largest
         after ``skip_s``); ``positions[P]``: the RMS of every position over t >= ``skip_s``
         before and after; ``actuator_force_max_n``: the largest |force| of any actuator over
