@@ -234,6 +234,48 @@ def test_a_tampered_module_is_refused_removed_and_derived_again(setup, case):
     setup.check_pristine(module)
 
 
+def _owned_by_another(monkeypatch, target: Path, uid: int = 4242):
+    """``os.stat``/``os.lstat`` of ``target`` report owner ``uid`` (what a file of another
+    user looks like, without root's chown); every other path as it is."""
+    real_stat, real_lstat = os.stat, os.lstat
+
+    def fake(real):
+        def stat(path, *args, **kwargs):
+            st = real(path, *args, **kwargs)
+            if os.fspath(path) != os.fspath(target):
+                return st
+            fields = list(st[:10])
+            fields[4] = uid  # st_uid
+            return os.stat_result(fields)
+        return stat
+
+    monkeypatch.setattr(os, "stat", fake(real_stat))
+    monkeypatch.setattr(os, "lstat", fake(real_lstat))
+
+
+@pytest.mark.parametrize("what", ["module", "record", "folder", "root"])
+def test_a_file_or_folder_of_another_user_is_not_trusted(setup, monkeypatch, what):
+    """As a user who cannot chown: the owner another uid through os.stat; a module or record
+    of another user is refused and derived again, a folder of another user is not used."""
+    if not POSIX:
+        pytest.skip("no POSIX owners here")
+    setup.load()
+    setup.forge_record(setup.marked())  # what the other user left there
+    target = {"module": setup.entry.module, "record": setup.entry.record,
+              "folder": setup.folder, "root": setup.root}[what]
+    _owned_by_another(monkeypatch, target)
+    module, msgs = setup.load()
+    assert not setup.marker.exists()
+    if what in ("module", "record"):
+        one_line(msgs, "owned by uid 4242", "removed and derived again")
+        monkeypatch.undo()
+        setup.check_pristine(module)
+    else:
+        one_line(msgs, "the cache is not used", "owned by uid 4242", "private folder")
+        assert Path(module.__file__).parent == cache.private_folder()
+        assert setup.entry.module.read_text(encoding="utf-8") == setup.marked()  # left alone
+
+
 # --- a module planted under the expected name -------------------------------------------------
 def test_a_module_planted_before_first_use_does_not_run(setup):
     """The issue's case: it used to run, then every later run ended in a traceback."""
