@@ -53,7 +53,7 @@ def test_every_result_of_a_topology_file_records_its_path_and_sha256(cli, tmp_pa
     run_json("response", "--topology", rel, "--freq", "30")
     run_json("frf", "--topology", rel, "--freq", "5:50:4", "--out", "f.nc")
     run_json("export", "--topology", rel, "--out", "e.json")
-    run_json("simulate", "--topology", rel)
+    run_json("simulate", "--topology", rel, "--freq", "30")
     run_json("sweep", "--topology", rel, "--vary", "k_1=1e5:2e5:2", "--freq", "10:20:2",
              "--out", "s.zarr", "--table", "none")
     run_json("sweep", "--topology", rel, "--vary", "k_1=1e5:2e5:2", "--freq", "10:20:2",
