@@ -2,10 +2,12 @@
 checked before any work, and the text reports (an undeterminable value prints as a dash)."""
 
 import math
+import warnings
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import zarr
 
 from activemount.cli.measured import _fit_text, _mount_text, parse_band
 from activemount.errors import ActivemountError
@@ -81,3 +83,25 @@ def test_mount_report_with_and_without_the_mass():
     doc["half_power"] = None
     assert _mount_text(r, doc).splitlines()[2] == ("  half-power: needs --mass (the moving "
                                                    "mass) for a resonance")
+
+
+def test_fit_verifies_a_sweep_dataset_and_reads_it_only_with_no_verify(cli, tmp_path):
+    """`fit --measured` on a sweep store edited after it was written: one line naming the
+    variable and chunk (exit 2); --no-verify fits it, with a warning."""
+    p = tmp_path / "s.zarr"
+    code, _, err = cli("sweep", "-t", "paper-5dof", "--freq", "20:600:30:log", "--positions",
+                           "P1,P4", "--out", str(p), "--table", "none", "--no-progress")
+    assert code == 0, err
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        g = zarr.open_group(str(p), mode="r+", zarr_format=2, use_consolidated=False)
+        a = g["response_re_m"][:]
+        a[:3] *= 1.5
+        g["response_re_m"][:] = a
+    argv = ("fit", "-t", "paper-5dof", "--measured", str(p), "--vary", "k_m1z", "--json")
+    code, out, err = cli(*argv)
+    assert code == 2 and out == "" and err.count("\n") == 1, err
+    assert "s.zarr: response_re_m, chunk 0 (freq 0:30): checksum mismatch" in err
+    code, out, err = cli(*argv, "--no-verify")
+    assert code in (0, 3) and out, err
+    assert "read without verifying its checksums (--no-verify)" in err

@@ -36,10 +36,18 @@ def test_plot_command_on_a_real_sweep_file(cli, tmp_path):
     assert mpimg.imread(tmp_path / "l.png").shape[1] > 400
 
 
+def _real_sweep(cli, path, *extra):
+    code, _, err = cli("sweep", "-t", "paper-5dof", "--vary", "k_m2z=1e5:2e6:4:log", "--freq",
+                       "100:2000:6:log", "--positions", "P1,P4", "--out", str(path),
+                       "--no-progress", "--table", "none", "--chunk-points", "6", *extra)
+    assert code == 0, err
+
+
 @pytest.mark.parametrize("make, argv, message", [
     (None, ["missing.nc"], "FILE: 'missing.nc' does not exist"),
     (None, ["data.csv"], "FILE: 'data.csv' must end in .nc or .zarr"),
-    ("garbage", ["bad.nc"], "FILE: cannot read 'bad.nc' as netCDF"),
+    ("garbage", ["bad.nc"], "bad.nc: not a readable sweep dataset"),
+    ("synthetic", ["ok.nc"], "ok.nc: not an activemount sweep dataset (no sweep_key"),
     ("sweep", ["ok.nc", "--select", "position"], "--select: expected DIM=VALUE"),
     ("sweep", ["ok.nc", "--var", "rms"], "--var: 'rms' is not a variable"),
     ("sweep", ["ok.nc", "--out", "x.gif"], "--out: 'x.gif' must end in"),
@@ -48,8 +56,10 @@ def test_plot_bad_input_one_line_exit_2(cli, tmp_path, monkeypatch, make, argv, 
     monkeypatch.chdir(tmp_path)
     if make == "garbage":
         (tmp_path / "bad.nc").write_bytes(b"not a netcdf file\n")
+    elif make == "synthetic":  # not written by a sweep: no content hash to verify
+        _synthetic_sweep().to_netcdf(tmp_path / "ok.nc", engine="h5netcdf")
     elif make == "sweep":
-        _synthetic_sweep().to_netcdf(tmp_path / "ok.nc", engine="scipy")
+        _real_sweep(cli, tmp_path / "ok.nc")
     before = set(tmp_path.iterdir())
     code, out, err = cli("plot", *argv)
     assert code == 2 and out == ""
@@ -57,21 +67,65 @@ def test_plot_bad_input_one_line_exit_2(cli, tmp_path, monkeypatch, make, argv, 
     assert set(tmp_path.iterdir()) == before
 
 
-def test_plot_zarr(cli, tmp_path, monkeypatch):
+def test_plot_zarr(cli, tmp_path):
     path = tmp_path / "s.zarr"
-    try:
-        import zarr  # noqa: F401
-    except ImportError:
-        path.mkdir()
-        code, _, err = cli("plot", str(path))
-        assert code == 2 and "needs the zarr package" in err
-        pytest.skip("zarr not installed: only the one-line error is checked")
-    with warnings.catch_warnings():  # zarr's own notes on its v3 format, not ours
-        warnings.simplefilter("ignore")
-        _synthetic_sweep().to_zarr(path)
+    _real_sweep(cli, path)
     code, out, err = cli("plot", str(path), "--select", "position=P4")
     assert code == 0, err
     assert mpimg.imread(tmp_path / "s.png").shape[1] > 400
+
+
+def _tamper(path):
+    """The issue's edit in place of a finished store: ``rms_m[:, :2, :] *= 1000``."""
+    import zarr
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        g = zarr.open_group(str(path), mode="r+", zarr_format=2, use_consolidated=False)
+        a = g["rms_m"][:]
+        a[:, :2, :] *= 1000
+        g["rms_m"][:] = a
+
+
+def test_plot_refuses_a_damaged_dataset_and_draws_it_only_with_no_verify(cli, tmp_path,
+                                                                         monkeypatch):
+    import activemount.cli.sweep as cli_sweep
+
+    path = tmp_path / "s.zarr"
+    _real_sweep(cli, path)
+    _tamper(path)
+    png = tmp_path / "s.png"
+    code, out, err = cli("plot", str(path), "--select", "position=P1")
+    assert code == 2 and out == "" and err.count("\n") == 1, err
+    assert "s.zarr: rms_m, chunk 0 (k_m2z 0:1, freq 0:6): checksum mismatch" in err
+    assert "pass --no-verify to read it anyway" in err and not png.exists()
+    titles = []
+    real = cli_sweep.savefig
+    monkeypatch.setattr(cli_sweep, "savefig", lambda fig, p: (
+        titles.append(fig._suptitle.get_text().replace("\n", " ")), real(fig, p))[1])
+    code, out, err = cli("plot", str(path), "--select", "position=P1", "--no-verify", "--json")
+    assert code == 0 and png.exists()
+    assert "warning: s.zarr: read without verifying its checksums (--no-verify)" in err
+    assert titles and "[NOT VERIFIED: --no-verify]" in titles[0], titles
+
+
+def test_plot_of_a_nan_dataset_leaves_no_figure(cli, tmp_path):
+    """A NaN in a dataset errored after the PNG was written (the PNG stayed)."""
+    import zarr
+
+    path = tmp_path / "n.zarr"
+    _real_sweep(cli, path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        g = zarr.open_group(str(path), mode="r+", zarr_format=2, use_consolidated=False)
+        a = g["rms_m"][:]
+        a[0, 0, 0] = np.nan
+        g["rms_m"][:] = a
+    code, out, err = cli("plot", str(path), "--select", "position=P1")
+    assert code == 2 and out == "" and "rms_m, chunk 0" in err, err
+    code, out, err = cli("plot", str(path), "--select", "position=P1", "--no-verify")
+    assert code == 2 and out == "" and "rms_m holds 1 non-finite value(s)" in err, err
+    assert not (tmp_path / "n.png").exists()
 
 
 def test_sweep_cli(capsys, tmp_path):

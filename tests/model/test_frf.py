@@ -138,9 +138,12 @@ def test_views_open_the_files_they_write(cli, tmp_path):
         assert np.allclose(ds["phase_deg"].sel(output=o), r["phase_deg"], rtol=1e-15)
     code, _, err = cli(*args, "--out", str(csv))
     assert code == 0, err
-    head = csv.read_text().splitlines()[0].split(",")
+    lines = csv.read_text().splitlines()
+    assert lines[0].startswith("# activemount frf topology=paper-5dof input=f_ac1 "
+                               "quantity=receptance unit=m/N")
+    head = lines[1].split(",")
     assert head[:3] == ["freq_hz", "P1_magnitude [m/N]", "P1_phase_deg"]
-    table = np.loadtxt(csv, delimiter=",", skiprows=1)
+    table = np.loadtxt(csv, delimiter=",", skiprows=2)
     assert table.shape == (300, 1 + 2 * 4)
     assert np.array_equal(table[:, 1], doc["responses"]["P1"]["magnitude"])  # %.17g round trip
     assert not list(tmp_path.glob(".*tmp"))  # no temporary file left

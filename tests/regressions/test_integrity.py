@@ -340,7 +340,7 @@ def test_library_messages_about_files_are_bounded(capsys, tmp_path):
     f = tmp_path / "fake.nc"
     f.write_text(SECRET * 100 + "\n")
     code, out, err = run(capsys, "plot", str(f))
-    one_line_error(code, out, err, "FILE: cannot read 'fake.nc' as netCDF")
+    one_line_error(code, out, err, "fake.nc: not a readable sweep dataset")
     assert SECRET not in err and len(err) < 400
 
 

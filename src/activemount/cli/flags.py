@@ -63,6 +63,8 @@ FLAGS = {
     "quantity": "--quantity",
     "reference": "--reference",
     "format": "--format",
+    # datasets read back (plot, fit --measured)
+    "no_verify": "--no-verify",
     # engine orders
     "rpm": "--rpm",
     "orders": "--orders",
@@ -101,6 +103,7 @@ API_COMMANDS = {
     "`Model.modes()`": "`activemount info`",
     "`Model.frequency_response`": "`activemount response`",
     "`run_sweep`, same arguments": "the same `activemount sweep` command",
+    "`run_sweep`": "`activemount sweep --out`",
 }
 
 

@@ -6,7 +6,7 @@ import math
 
 from ..errors import ActivemountError
 from ..measured.fit import LOSSES, FitSettings, fit, parse_bounds
-from ..measured.frf import load_measurement
+from ..measured.frf import load_measurement, read_dataset
 from ..measured.identify import IdentifySettings, identify_mount
 from ..measured.measurement import QUANTITIES
 from .common import (
@@ -78,6 +78,8 @@ def _add_fit(sub) -> None:
                    help="write the fitted parameters as a --params file")
     p.add_argument("--plot", default=None, metavar="FILE.png",
                    help="measured and fitted Bode curves")
+    p.add_argument("--no-verify", action="store_true",
+                   help="read a sweep dataset (.nc/.zarr) whose checksums fail, with a warning")
 
 
 def cmd_fit(args) -> int:
@@ -93,7 +95,9 @@ def cmd_fit(args) -> int:
     model = load_model(args)
     band = parse_band(args.band)
     vary = [v.strip() for v in args.vary.split(",") if v.strip()]
-    meas = [load_measurement(f, model, input=args.input, quantity=args.quantity,
+    meas = [read_dataset(f, False, args.input, args.quantity).validate(model)
+            if args.no_verify and f.lower().endswith((".nc", ".zarr")) else
+            load_measurement(f, model, input=args.input, quantity=args.quantity,
                              mapping=args.mapping, fs=args.fs, channels=args.channels,
                              nperseg=args.nperseg) for f in args.measured]
     settings = FitSettings(bounds=parse_bounds(args.bounds, model.params), weights=args.weights,

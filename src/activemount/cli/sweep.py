@@ -10,17 +10,22 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import ActivemountError
+from ..plotting.base import pyplot, savefig
 from ..plotting.sweep import sweep_plot
 from ..sweep.dask import import_dask
 from ..sweep.options import CHUNK_POINTS, TABLES, ComputeOptions, StoreOptions
 from ..sweep.orders import OrderSweep
 from ..sweep.run import run_sweep
 from ..sweep.spec import COMPLEX, DTYPES, SAMPLES, SweepSpec
+from ..sweep.verify import open_dataset
 from ..validation import first_line
 from .common import (
     add_command,
     check_output,
+    finite_doc,
     finite_float,
     load_model,
     model_args,
@@ -223,6 +228,9 @@ def _add_plot(sub) -> None:
     p.add_argument("--out", default=None, metavar="FILE.png",
                    help="figure (default FILE.png beside the dataset)")
     p.add_argument("--json", action="store_true", help="print what was drawn as JSON")
+    p.add_argument("--no-verify", action="store_true",
+                   help="draw a dataset whose checksums fail (or that has none): a warning "
+                        "says so, on the figure's title line too")
 
 
 def cmd_plot(args) -> int:
@@ -231,7 +239,9 @@ def cmd_plot(args) -> int:
     Plot one variable of a sweep dataset written by `activemount sweep --out`: lines over
     one swept dimension, colour maps over two (one panel per position/case), a scatter for
     random/LHS samples; log axes on logarithmic grids; labels from the long_name/units
-    attributes."""
+    attributes. The dataset is verified first (every chunk against the manifest checksums
+    of a .zarr store, the content hash of a .nc file): damage is a one-line error naming
+    the variable and chunk; --no-verify draws it anyway with a warning."""
     src = Path(args.file)
     if src.suffix.lower() not in (".nc", ".zarr"):
         raise ActivemountError(f"FILE: {src.name!r} must end in .nc or .zarr (a sweep dataset)")
@@ -245,48 +255,64 @@ def cmd_plot(args) -> int:
         if not sep or not dim.strip():
             raise ActivemountError(f"--select: expected DIM=VALUE, got {item!r}")
         select[dim.strip()] = value.strip()
-    ds = _open_dataset(src)
-    drawn = sweep_plot(ds, var=args.var, x=args.x, select=select, db=args.db, save=out).info
-    doc = {"file": str(src), "out": str(out), **drawn}
-    if args.json:
-        print(json.dumps(doc, indent=2, default=str))
-        return 0
-    axes = [a for a in (drawn["x"], drawn["y"]) if a]
-    logs = [n for n, flag in ((drawn["x"], drawn["log_x"]), (drawn["y"], drawn["log_y"]))
-            if n and flag]
-    print(f"{drawn['kind']} of {drawn['variable']}" + (f" over {' x '.join(axes)}" if axes else "")
-          + f", {len(drawn['panels'])} curve(s)/panel(s)"
-          + (f", log axis: {', '.join(logs)}" if logs else "")
-          + (f", fixed {', '.join(f'{k}={v}' for k, v in drawn['selected'].items())}"
-             if drawn["selected"] else ""))
-    print(f"wrote plot to {out}")
+    ds = _open_dataset(src, verify=not args.no_verify)
+    if args.no_verify:  # on the figure's title line (the default title is the dataset's)
+        ds.attrs["title"] = f"{ds.attrs.get('title', 'sweep')} [NOT VERIFIED: --no-verify]"
+    _check_finite(ds, src)
+    result = sweep_plot(ds, var=args.var, x=args.x, select=select, db=args.db)
+    drawn = result.info
+    try:
+        doc = finite_doc({"file": str(src), "out": str(out), **drawn}, "plot")
+        text = _plot_text(drawn, out)
+        if NON_FINITE.search(text):  # a coordinate value: nothing is written
+            raise ActivemountError(f"FILE: {src.name!r} has a non-finite coordinate value; a "
+                                   f"sweep never writes one: give a dataset written by "
+                                   f"`activemount sweep --out`")
+        savefig(result.figure, out)  # last: a command that fails leaves no figure behind
+    finally:
+        pyplot().close(result.figure)
+    print(json.dumps(doc, indent=2, default=str) if args.json else text)
     return 0
 
 
-def _open_dataset(src):
-    """A sweep dataset from .nc (netCDF-3 via scipy, else any installed engine) or .zarr."""
-    import xarray as xr
+#: an inf or NaN as Python or NumPy print it
+NON_FINITE = re.compile(r"(?<![\w.])[-+]?(?:nan|inf)(?!\w)", re.IGNORECASE)
 
-    if src.suffix.lower() == ".zarr":
+
+def _check_finite(ds, src: Path) -> None:
+    """A dataset holding NaN or inf (which a sweep never writes) is refused, read with
+    --no-verify or not: nothing is drawn."""
+    for name, da in {**ds.coords, **ds.data_vars}.items():
+        if da.dtype.kind in "fc":
+            bad = int(np.count_nonzero(~np.isfinite(da.values)))
+            if bad:
+                raise ActivemountError(f"FILE: {src.name!r}: {name} holds {bad} non-finite "
+                                       f"value(s) (NaN/inf), which a sweep never writes; the "
+                                       f"dataset is damaged")
+
+
+def _plot_text(drawn: dict, out: Path) -> str:
+    """The text report of ``plot``."""
+    axes = [a for a in (drawn["x"], drawn["y"]) if a]
+    logs = [n for n, flag in ((drawn["x"], drawn["log_x"]), (drawn["y"], drawn["log_y"]))
+            if n and flag]
+    return (f"{drawn['kind']} of {drawn['variable']}" + (f" over {' x '.join(axes)}" if axes else "")
+            + f", {len(drawn['panels'])} curve(s)/panel(s)"
+            + (f", log axis: {', '.join(logs)}" if logs else "")
+            + (f", fixed {', '.join(f'{k}={v}' for k, v in drawn['selected'].items())}"
+               if drawn["selected"] else "")
+            + f"\nwrote plot to {out}")
+
+
+def _open_dataset(src, verify: bool = True):
+    """A finished sweep dataset (.nc or .zarr), verified (:func:`open_dataset`), loaded."""
+    ds = open_dataset(src, verify=verify)
+    with ds:
         try:
-            import zarr  # noqa: F401
-        except ImportError:
-            raise ActivemountError("FILE: reading .zarr needs the zarr package; `pip install "
-                                   "zarr`") from None
-        try:
-            return xr.open_zarr(src).load()
-        except Exception as exc:  # untrusted file: one line, never a traceback
-            raise ActivemountError(f"FILE: cannot read {src.name!r} as zarr: "
-                                   f"{first_line(exc) or type(exc).__name__}"
-                                   ) from None
-    errors = []
-    for engine in ("scipy", None):
-        try:
-            return xr.load_dataset(src, engine=engine)
-        except Exception as exc:  # untrusted file: one line, never a traceback
-            errors.append(first_line(exc) or type(exc).__name__)
-    raise ActivemountError(f"FILE: cannot read {src.name!r} as netCDF ({errors[0]}); give a "
-                           f"dataset written by `activemount sweep --out`")
+            return ds.load()
+        except Exception as exc:  # untrusted file (read unverified): one line
+            raise ActivemountError(f"FILE: cannot read {src.name!r}: "
+                                   f"{first_line(exc) or type(exc).__name__}") from None
 
 
 COMMANDS = {"sweep": cmd_sweep, "plot": cmd_plot}

@@ -31,11 +31,12 @@ import numpy as np
 
 from .. import validation as vd
 from ..errors import ActivemountError
-from ..sweep.store import open_dataset
+from ..sweep.verify import open_dataset
 from ..validation import snippet, suggest
 from .files import CELL, MAX_CHANNELS, check_file, check_finite, check_frequencies, fail, read_csv_columns
 from .measurement import QUANTITIES, Measurement, to_receptance
 from .records import time_record_frf
+from .written import is_written_csv, is_written_nc, read_written_csv, read_written_nc
 
 FRF_SUFFIXES = {"_re": "re", "_im": "im", "_mag": "mag", "_phase_deg": "phase", "_coh": "coh"}
 
@@ -282,7 +283,7 @@ def read_uff(path, mapping, quantity: str | None = None) -> Measurement:
 
 # --- activemount sweeps ---------------------------------------------------------------------
 
-def read_sweep(path, isel: dict | None = None) -> Measurement:
+def read_sweep(path, isel: dict | None = None, verify: bool = True) -> Measurement:
     """Receptances of one parameter set of an ``activemount sweep --quantity response`` dataset.
 
     The dataset is netCDF4 ``.nc`` or the zarr store ``.zarr``
@@ -296,6 +297,9 @@ def read_sweep(path, isel: dict | None = None) -> Measurement:
     path : str or Path
     isel : dict, optional
         Dimension -> index selecting one parameter set of a sweep that holds several.
+    verify : bool
+        Check the dataset's checksums first (:func:`activemount.sweep.open_dataset`);
+        False reads a damaged one anyway, with a warning.
 
     Returns
     -------
@@ -313,10 +317,7 @@ def read_sweep(path, isel: dict | None = None) -> Measurement:
                   "(`run_sweep`, same arguments) again to finish it")
     if path.is_dir() and _store_attrs(path).get("complete", 1) != 1:
         fail(path, unfinished)  # (an unfinished store has no consolidated metadata)
-    try:
-        ds = open_dataset(path)
-    except Exception as exc:  # untrusted file: one line, never a traceback
-        fail(path, f"not a readable sweep dataset ({type(exc).__name__}: {snippet(str(exc), 40)})")
+    ds = open_dataset(path, verify=verify)  # a damaged dataset: one line naming the chunk
     with ds:
         if ds.attrs.get("complete", 1) != 1:
             fail(path, unfinished)
@@ -353,6 +354,46 @@ def read_sweep(path, isel: dict | None = None) -> Measurement:
         check_finite(path, "response", H.ravel())
         outs = tuple(str(p) for p in ds["position"].values)
     return Measurement(f, H, outs, (None,) * len(outs), path.name)
+
+
+def read_dataset(path, verify: bool = True, input: str | None = None,
+                 quantity: str | None = None) -> Measurement:
+    """A ``.nc`` or ``.zarr`` measurement: the FRF file of ``activemount frf --out FILE.nc``
+    (:func:`activemount.measured.written.read_written_nc`) or a sweep dataset
+    (:func:`read_sweep`, verified unless ``verify`` is False).
+
+    Parameters
+    ----------
+    path : str or Path
+    verify : bool
+        Check a sweep dataset's checksums first.
+    input, quantity : str, optional
+        Checked against what an FRF file records.
+
+    Returns
+    -------
+    Measurement
+        Not yet validated against a model.
+    """
+    path = check_file(path)
+    if path.suffix.lower() == ".nc" and (ds := _written_nc(path)) is not None:
+        with ds:
+            return read_written_nc(path, ds, input, quantity)
+    return read_sweep(path, verify=verify)
+
+
+def _written_nc(path: Path):
+    """The dataset of an ``activemount frf --out FILE.nc`` file, else None (a sweep's)."""
+    import xarray as xr
+
+    try:
+        ds = xr.open_dataset(path, engine="scipy")
+    except Exception:  # not netCDF-3: a sweep's netCDF4 (verified by read_sweep) or foreign
+        return None
+    if is_written_nc(ds):
+        return ds
+    ds.close()
+    return None
 
 
 def _store_attrs(path: Path) -> dict:
@@ -412,7 +453,7 @@ def load_measurement(path, model=None, *, input: str | None = None,
         if input is not None:
             m = replace(m, inputs=tuple(input if i is None else i for i in m.inputs))
     elif suf in (".nc", ".zarr"):
-        m = read_sweep(path)
+        m = read_dataset(path, input=input, quantity=quantity)
     elif suf == ".npy":
         return time_record_frf(path, model, fs, channels, input, quantity, nperseg)
     elif suf == ".csv":
@@ -423,7 +464,9 @@ def load_measurement(path, model=None, *, input: str | None = None,
                     head = line
                     break
         names = [h.strip() for h in head.split(",")]
-        if "freq_hz" in names or any(n.endswith(suf) for n in names for suf in FRF_SUFFIXES):
+        if is_written_csv(names):  # `activemount frf --out FILE.csv`
+            m = read_written_csv(path, input, quantity)
+        elif "freq_hz" in names or any(n.endswith(suf) for n in names for suf in FRF_SUFFIXES):
             m = read_frf_csv(path, input, quantity)
         else:
             return time_record_frf(path, model, fs, channels, input, quantity, nperseg)

@@ -201,8 +201,10 @@ class FRF:
         return bode_plot(self, ax=ax, db=db, **kwargs)
 
     def save(self, path) -> None:
-        """Write ``.csv`` (freq_hz, then magnitude and phase per output) or ``.nc`` (the
-        :meth:`to_xarray` dataset), atomically.
+        """Write ``.csv`` (a ``# activemount frf`` line naming the topology, input, quantity
+        and unit; then freq_hz, magnitude and phase per output) or ``.nc`` (the
+        :meth:`to_xarray` dataset), atomically; ``fit --measured`` reads either back
+        (:mod:`activemount.measured.written`).
 
         Parameters
         ----------
@@ -229,6 +231,10 @@ class FRF:
                                      for c in (mag[:, j], ph[:, j])]
             table = np.column_stack(cols)
             with open(tmp, "w", encoding="utf-8", newline="") as fh:
+                # what `fit --measured` needs to read it back (activemount.measured.written)
+                fh.write(f"# activemount frf topology={self.topology} input={self.input} "
+                         f"quantity={self.quantity} unit={self.unit}"
+                         + (f" reference={self.reference}" if self.reference else "") + "\n")
                 fh.write(",".join(head) + "\n")
                 np.savetxt(fh, table, delimiter=",", fmt="%.17g")
 

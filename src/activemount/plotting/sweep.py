@@ -231,6 +231,10 @@ def sweep_plot(dataset, ax=None, var: str | None = None, x: str | None = None,
     log_x, log_y = False, log_v
     if "sample" in swept:
         kind = "scatter"
+        rest = [d for d in swept if d != "sample"]
+        if rest:  # a scatter draws one value per sample
+            raise ActivemountError(f"select: {var} is sampled over {', '.join(rest)} too; fix "
+                                   f"it with `select` {rest[0]}=VALUE")
         xname, log_x = _sampled(ds, da, x)
         lay = Layout(ax, (1, 1), (8, 4.5), "one")
         _curves(lay, da, combos, xname, np.asarray(da[xname].values, dtype=float), log_x,

@@ -12,8 +12,9 @@ Modules: ``spec`` (:class:`SweepSpec`, what to compute; the variables and their 
 disk guards), ``compute`` (chunk kernels), ``run`` (:func:`sweep`, :func:`run_sweep`,
 resume), ``layout`` (dimensions, chunk grid, digests), ``store`` (the zarr store and its
 manifest), ``files`` (the output lock, durable writes), ``netcdf`` (.nc export and
-verification), ``table`` (CSV/Parquet), ``dask`` (Dask tasks and sessions), ``orders`` (rpm
-as a sweep axis), ``pages`` (NumPy's huge-page setting while a sweep runs).
+verification), ``verify`` (:func:`open_dataset`: every reader's check of a finished
+dataset), ``table`` (CSV/Parquet), ``dask`` (Dask tasks and sessions), ``orders`` (rpm as a
+sweep axis), ``pages`` (NumPy's huge-page setting while a sweep runs).
 """
 
 from .compute import ChunkJob, compute_chunk, evaluate_chunk, modal_damping_ratios
@@ -24,9 +25,9 @@ from .orders import OrderSweep
 from .pages import small_pages
 from .run import SweepRun, run_sweep, sweep
 from .spec import ResolvedSweep, SweepSpec
-from .store import open_dataset
+from .verify import open_dataset, verify_dataset
 
 __all__ = ["ChunkJob", "ComputeOptions", "OrderSweep", "ResolvedSweep", "StoreOptions",
            "SweepRun", "SweepSpec", "compute_chunk", "evaluate_chunk", "export_netcdf",
            "import_dask", "modal_damping_ratios", "open_dataset", "run_sweep", "small_pages",
-           "sweep", "verify_netcdf"]
+           "sweep", "verify_dataset", "verify_netcdf"]

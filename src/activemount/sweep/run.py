@@ -28,8 +28,9 @@ from .options import ComputeOptions, StoreOptions, out_paths
 from .pages import small_pages
 from .plan import Plan, make_plan, validate_axis
 from .spec import SweepSpec, dataset_attrs
-from .store import ChunkStore, open_dataset
+from .store import ChunkStore
 from .table import TABLE_AUTO_ROWS, table_rows, write_table
+from .verify import open_unverified
 
 
 @dataclass
@@ -227,7 +228,7 @@ def _run_to_store(state: _RunState, key: str, attrs: dict, options: StoreOptions
                 shutil.rmtree(store_path, ignore_errors=True)
             run.finished_before = True
             run.chunks_verified = lay.n_chunks
-            run._opener = lambda: open_dataset(final)
+            run._opener = lambda: open_unverified(final)
             run.content_sha256 = why
             run.stored_bytes = final.stat().st_size
             _maybe_table(state, table, table_path, exists_ok=True)
@@ -277,7 +278,7 @@ def _run_to_store(state: _RunState, key: str, attrs: dict, options: StoreOptions
             run.stored_bytes = store.stored_bytes()
         except OSError as exc:
             raise write_error(exc, final) from None
-    run._opener = lambda: open_dataset(final)
+    run._opener = lambda: open_unverified(final)
     _maybe_table(state, table, table_path, exists_ok=False)
 
 

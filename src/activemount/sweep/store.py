@@ -52,10 +52,8 @@ from .layout import (
     chunk_record,
     content_hash,
 )
+from .verify import FORMAT, MANIFEST, MANIFEST_GROUP
 
-FORMAT = "activemount-sweep-store/2"  # /1 recorded sha256 per chunk: recomputed on resume
-MANIFEST_GROUP = "activemount"
-MANIFEST = "manifest.jsonl"
 CONVENTIONS = "CF-1.10"
 #: the manifest's appended chunk records are fsynced at most this often [s] (and at the end)
 MANIFEST_SYNC_S = 1.0
@@ -604,23 +602,3 @@ def _array_mismatch(root, name: str, want) -> str | None:
     except Exception as exc:
         return f"unreadable metadata ({type(exc).__name__})"
     return None
-
-
-def open_dataset(path: Path):
-    """The finished dataset at ``path`` (.zarr or .nc), lazily (data loads when touched).
-
-    Parameters
-    ----------
-    path : Path
-        A sweep's output (``FILE.zarr`` or ``FILE.nc``).
-
-    Returns
-    -------
-    xarray.Dataset
-    """
-    import xarray as xr
-
-    if path.suffix == ".nc":
-        return xr.open_dataset(path, engine="h5netcdf", chunks=None)
-    with _quiet():
-        return xr.open_dataset(path, engine="zarr", consolidated=True, chunks=None)

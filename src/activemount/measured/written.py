@@ -1,0 +1,203 @@
+"""Readers of the FRF files activemount itself writes (``activemount frf --out``), so every
+file it writes that ``fit --measured`` could take is accepted back.
+
+``FRF.save`` (:mod:`activemount.model.frf`) writes
+
+- ``.csv``: a ``# activemount frf`` comment line (topology, input, quantity, unit,
+  reference), then ``freq_hz`` and per output ``<out>_magnitude [<unit>]``,
+  ``<out>_phase_deg`` (the phase relative to the input's ``cos(omega t)``);
+- ``.nc``: the variables ``real``, ``imag`` (and ``magnitude``, ``phase_deg``) over
+  ``(freq, output)`` with the attributes ``input``, ``quantity``, ``unit``.
+
+Both are read as the complex FRF of the file's input, converted to receptance.  The quantity
+comes from the file (a ``quantity`` argument that contradicts it is refused); a dynamic
+stiffness (N/m) is inverted; a transmissibility (m/m, an FRF of a displacement, not of a
+force) is refused.  A CSV without the comment line records no input: ``input`` must be given.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ActivemountError
+from ..validation import snippet
+from .files import CELL, check_file, check_finite, check_frequencies, fail, read_csv_columns
+from .measurement import Measurement, to_receptance
+
+#: the first comment line of an FRF CSV written by ``activemount frf``
+CSV_TAG = "# activemount frf"
+#: ``<out>_magnitude [<unit>]``
+MAG_COLUMN = re.compile(r"^(?P<out>.+)_magnitude \[(?P<unit>[^\]]*)\]$")
+#: unit -> quantity of the FRFs ``activemount frf`` writes
+QUANTITY_OF_UNIT = {"m/N": "receptance", "m/s/N": "mobility", "m/s^2/N": "accelerance",
+                    "N/m": "dynamic-stiffness", "m/m": "transmissibility"}
+
+
+def is_written_csv(header: list[str]) -> bool:
+    """Whether a CSV header is that of ``activemount frf --out FILE.csv``.
+
+    Parameters
+    ----------
+    header : list of str
+        The column names.
+
+    Returns
+    -------
+    bool
+    """
+    return any(MAG_COLUMN.match(h) for h in header)
+
+
+def _meta(path: Path) -> dict:
+    """The ``key=value`` fields of the CSV's ``# activemount frf`` line ({} without)."""
+    with path.open(encoding="utf-8", errors="replace") as fh:
+        for line in fh:
+            s = line.strip()
+            if not s:
+                continue
+            if not s.startswith("#"):
+                return {}
+            if s.startswith(CSV_TAG):
+                return dict(f.split("=", 1) for f in s[len(CSV_TAG):].split() if "=" in f)
+    return {}
+
+
+def _receptance(path, frf: np.ndarray, f: np.ndarray, quantity: str, given: str | None):
+    if quantity == "transmissibility":
+        fail(path, "holds a transmissibility (m/m: output over a reference displacement), not "
+                   "an FRF of a force; write the receptance of the force instead")
+    if given not in (None, "receptance") and given != quantity:
+        raise ActivemountError(f"quantity: {Path(path).name} holds {quantity}, not {given}; "
+                               f"drop `quantity` (the file says what it holds)")
+    if quantity == "dynamic-stiffness":
+        if np.any(frf == 0):
+            fail(path, "a dynamic stiffness of 0 has no receptance; give the receptance")
+        return 1.0 / frf
+    return to_receptance(frf, f, quantity)
+
+
+def _inputs(path, recorded: str | None, input: str | None, n: int) -> tuple:
+    if recorded and input is not None and input != recorded:
+        raise ActivemountError(f"input: {Path(path).name} holds the FRF of "
+                               f"{snippet(recorded, CELL)}, not {snippet(input, CELL)}; drop "
+                               f"`input` or give {snippet(recorded, CELL)}")
+    chosen = recorded or input
+    if chosen is None:
+        fail(path, "an `activemount frf` CSV without its '# activemount frf' line records no "
+                   "input; give `input` (the input the FRF was computed for)")
+    return (chosen,) * n
+
+
+def read_written_csv(path, input: str | None = None, quantity: str | None = None
+                     ) -> Measurement:
+    """Read the CSV of ``activemount frf --out FILE.csv`` back as receptances.
+
+    Parameters
+    ----------
+    path : str or Path
+    input : str, optional
+        The input of the FRF: checked against the one the file records (needed if it
+        records none).
+    quantity : str, optional
+        Checked against the file's unit (``"receptance"``, the reader's default, is no
+        claim).
+
+    Returns
+    -------
+    Measurement
+        Not yet validated against a model (:meth:`Measurement.validate`).
+    """
+    path = check_file(path)
+    meta = _meta(path)
+    header, cols = read_csv_columns(path)
+    if not header or header[0] != "freq_hz":
+        fail(path, "the first column must be freq_hz")
+    f = cols["freq_hz"]
+    check_frequencies(path, f)
+    outs, units, values = [], set(), []
+    rest = header[1:]
+    if len(rest) % 2:
+        fail(path, "expected <out>_magnitude [unit], <out>_phase_deg pairs after freq_hz")
+    for mag_name, ph_name in zip(rest[::2], rest[1::2], strict=True):
+        m = MAG_COLUMN.match(mag_name)
+        if not m or ph_name != f"{m.group('out')}_phase_deg":
+            fail(path, f"column {snippet(mag_name, CELL)}/{snippet(ph_name, CELL)} is not an "
+                       f"<out>_magnitude [unit], <out>_phase_deg pair")
+        mag, ph = cols[mag_name], cols[ph_name]
+        check_finite(path, mag_name, mag)
+        check_finite(path, ph_name, ph)
+        if np.any(mag < 0):
+            fail(path, f"{snippet(mag_name, CELL)}: row {int(np.nonzero(mag < 0)[0][0]) + 1} "
+                       f"is negative; magnitudes are >= 0")
+        outs.append(m.group("out"))
+        units.add(m.group("unit"))
+        values.append(mag * np.exp(1j * np.radians(ph)))
+    if len(units) != 1 or next(iter(units)) not in QUANTITY_OF_UNIT:
+        fail(path, f"units {', '.join(sorted(units))}: expected one of "
+                   f"{', '.join(QUANTITY_OF_UNIT)} for every output")
+    kind = QUANTITY_OF_UNIT[units.pop()]
+    if meta.get("quantity") not in (None, kind):
+        fail(path, f"its comment line says {snippet(meta['quantity'], CELL)}, its columns "
+                   f"{kind}; the file was edited")
+    if len(set(outs)) != len(outs):
+        fail(path, "an output appears twice; remove the duplicate")
+    frf = _receptance(path, np.column_stack(values), f, kind, quantity)
+    return Measurement(f, frf, tuple(outs), _inputs(path, meta.get("input"), input, len(outs)),
+                       path.name)
+
+
+def is_written_nc(ds) -> bool:
+    """Whether an opened dataset is that of ``activemount frf --out FILE.nc``.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+
+    Returns
+    -------
+    bool
+    """
+    return {"real", "imag"} <= set(ds.data_vars) and "output" in ds.dims
+
+
+def read_written_nc(path, ds, input: str | None = None, quantity: str | None = None
+                    ) -> Measurement:
+    """Read the netCDF of ``activemount frf --out FILE.nc`` (already opened) as receptances.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file (for messages).
+    ds : xarray.Dataset
+        Its dataset.
+    input : str, optional
+        Checked against the file's ``input`` attribute.
+    quantity : str, optional
+        Checked against the file's ``quantity`` attribute.
+
+    Returns
+    -------
+    Measurement
+        Not yet validated against a model.
+    """
+    path = Path(path)
+    kind = str(ds.attrs.get("quantity", ""))
+    if QUANTITY_OF_UNIT.get(str(ds.attrs.get("unit", ""))) != kind:
+        fail(path, f"attributes quantity {snippet(kind, CELL)} and unit "
+                   f"{snippet(str(ds.attrs.get('unit', '')), CELL)} do not match an "
+                   f"`activemount frf` file")
+    for name in ("real", "imag"):
+        if ds[name].dims != ("freq", "output"):
+            fail(path, f"{name}: dimensions {ds[name].dims}, expected (freq, output)")
+    f = np.asarray(ds["freq"].values, dtype=float)
+    check_frequencies(path, f, "freq")
+    re_, im_ = (np.asarray(ds[n].values, dtype=float) for n in ("real", "imag"))
+    check_finite(path, "real", re_.ravel())
+    check_finite(path, "imag", im_.ravel())
+    outs = tuple(str(o) for o in ds["output"].values)
+    frf = _receptance(path, re_ + 1j * im_, f, kind, quantity)
+    recorded = str(ds.attrs.get("input", "")) or None
+    return Measurement(f, frf, outs, _inputs(path, recorded, input, len(outs)), path.name)
