@@ -263,3 +263,45 @@ def test_cli_fit_text_report(cli, tmp_path, rig):
     assert lines[1].split() == ["parameter", "initial", "fitted", "stderr", "stderr", "%", "unit"]
     assert lines[2].split()[0] == "k_m1z" and lines[3].split()[0] == "c_m1z"
     assert lines[4] == "  correlation" and lines[-1] == f"wrote parameters to {tmp_path / 'fit.toml'}"
+
+
+def test_a_parameter_at_a_bound_or_a_large_residual_is_suspect(recwarn):
+    """The issue's cases: a parameter pinned at its implicit bound (initial 1, fitted 0.01,
+    residual 148 %) or at `--bounds` (residual 104 %) came back with exit 0, no warning."""
+    m = am.Model("paper-5dof")
+    # a damping 1000x below the default p0/100: the fit matches the data (residual 0.02 %)
+    # and ends at the bound, which only the bound check reports
+    r = fit(m, synthetic(m, {"c_m1z": 22e-4}), ["c_m1z"], FitSettings(starts=1))
+    assert abs(r.values[0] / 0.22 - 1) < 1e-6 and r.residual_rms_rel < 0.01
+    assert r.suspect == ["fit: c_m1z ended at its lower bound 0.22 N*s/m (the default bound "
+                         "p0/100..100 p0): the data want a value outside the bounds, or the "
+                         "model cannot match them; not an estimate — widen `bounds` "
+                         "c_m1z=LO:HI or check the data"]
+    assert any("c_m1z ended at its lower bound" in str(w.message) for w in recwarn)
+    r = fit(m, synthetic(m, {"c_m1z": 17.6}), ["c_m1z"],
+            FitSettings(bounds={"c_m1z": (30.0, 100.0)}, starts=1))
+    assert r.suspect and "ended at its lower bound 30 N*s/m (`bounds`)" in r.suspect[0]
+    # the upper default bound, and a residual above 20 % on top
+    r = fit(m, synthetic(m, {"c_m1z": 22e3}), ["c_m1z"], FitSettings(starts=1))
+    assert "c_m1z ended at its upper bound 2200 N*s/m" in r.suspect[0]
+    assert "the residual 41.5 % relative RMS exceeds 20 %" in r.suspect[1], r.suspect
+    # inside its bounds, but the model cannot match (the mass is wrong): the residual says so
+    r = fit(m, synthetic(m, {"m_1": 1.721 * 3}), ["c_m1z"],
+            FitSettings(bounds={"c_m1z": (1.0, 1e5)}, starts=1))
+    assert r.residual_rms_rel > 0.2 and len(r.suspect) == 1, r.suspect
+    assert "exceeds 20 % (FitSettings.residual_warn)" in r.suspect[0]
+    assert fit(m, synthetic(m, TRUTH, noise=0.005), list(TRUTH)).suspect == []  # a good fit
+
+
+def test_cli_fit_exits_3_when_suspect(tmp_path):
+    m = am.Model("paper-5dof")
+    csv = synthetic(m, {"c_m1z": 17.6}).to_csv(tmp_path / "rig.csv")
+    out = _cli("fit", "-t", "paper-5dof", "--measured", str(csv), "--vary", "c_m1z",
+               "--bounds", "c_m1z=30:100", "--json")
+    assert out.returncode == 3, out.stderr
+    assert json.loads(out.stdout)["parameters"]["c_m1z"]["value"] == pytest.approx(30.0)
+    assert ("activemount: warning: fit: c_m1z ended at its lower bound 30 N*s/m (--bounds)"
+            in out.stderr), out.stderr
+    assert "widen --bounds c_m1z=LO:HI" in out.stderr
+    out = _cli("fit", "-t", "paper-5dof", "--measured", str(csv), "--vary", "c_m1z", "--json")
+    assert out.returncode == 0 and "warning" not in out.stderr, out.stderr

@@ -77,7 +77,35 @@ def test_cli_identify_mount_json_plot_npy(tmp_path):
     assert (tmp_path / "k.png").stat().st_size > 1000
     out = subprocess.run([sys.executable, "-m", "activemount", "identify-mount", str(p),
                           "--fs", str(FS), "--json"], capture_output=True, text=True)
-    assert out.returncode == 0 and json.loads(out.stdout)["half_power"] is None
+    assert out.returncode == 2 and out.stdout == "" and out.stderr.count("\n") == 1
+    assert "--mass: required: the moving mass on the mount [kg]" in out.stderr
+
+
+def test_an_impossible_estimate_is_refused_with_its_cause(tmp_path):
+    """The issue's case: without the moving mass (0) the record gave k = -1.16e6 N/m and a
+    negative loss factor with exit 0; with it k = 1e5 N/m."""
+    f, y = chirp_record()
+    p = tmp_path / "rig.npy"
+    np.save(p, np.column_stack([f, y]))
+    with pytest.raises(ActivemountError, match=r"k = -[\d.e+]+ N/m is not positive: no mount "
+                                               r"has a negative stiffness.*`mass` 0 kg"):
+        identify_mount(p, 0.0, FS)
+    with pytest.raises(ActivemountError, match="mass: required"):
+        identify_mount(p, fs=FS)
+    flipped = tmp_path / "flipped.npy"  # the response channel's sign wrong: y leads F
+    np.save(flipped, np.column_stack([f, -y]))
+    with pytest.raises(ActivemountError, match="not positive|loss factor is negative"):
+        identify_mount(flipped, M, FS)
+    r = identify_mount(p, M, FS)
+    assert r.direct["k"] > 0 and r.direct["c"] > 0 and r.to_dict()["loss_factor_mean"] > 0
+    # a mount that is damped in reverse (c < 0, k > 0): the loss factor names it
+    n = f.size
+    w = 2 * np.pi * np.fft.rfftfreq(n, 1 / FS)
+    H = 1 / (K - M * w**2 - 1j * w * C)
+    y2 = np.fft.irfft(H * np.fft.rfft(f), n)
+    np.save(tmp_path / "neg.npy", np.column_stack([f, y2]))
+    with pytest.raises(ActivemountError, match=r"loss factor is negative \(mean -"):
+        identify_mount(tmp_path / "neg.npy", M, FS)
 
 
 @pytest.mark.parametrize("text, needle", [

@@ -105,11 +105,12 @@ def cmd_fit(args) -> int:
                            seed=args.seed, band=band)
     r = fit(model, meas, vary, settings)
     write_outputs((args.plot, lambda p: r.plot(save=p)), (args.out, r.write_params))
+    code = 3 if r.suspect else 0  # exit 3: at a bound or not matching (as nlms for "worse")
     if printed_json(args, r.to_dict()):  # the document only when asked for
-        return 0
+        return code
     print(_fit_text(r))
     print_written(("parameters", args.out), ("plot", args.plot))
-    return 0
+    return code
 
 
 def _fit_text(r) -> str:
@@ -137,8 +138,9 @@ def _add_identify_mount(sub) -> None:
     p = add_command(sub, "identify-mount", cmd_identify_mount)
     p.add_argument("file", help="record: .csv (time_s, force, displacement|velocity|"
                                 "acceleration) or .npy (force, displacement columns)")
-    p.add_argument("--mass", type=finite_float("--mass"), default=0.0, metavar="KG",
-                   help="moving mass on the mount [kg] (needed for the half-power method)")
+    p.add_argument("--mass", type=finite_float("--mass"), default=None, metavar="KG",
+                   help="moving mass on the mount [kg], required (0 only for a massless "
+                        "fixture at the response sensor; > 0 for the half-power method)")
     p.add_argument("--fs", type=finite_float("--fs", positive=True), default=None,
                    metavar="HZ", help="sampling frequency when there is no time_s column")
     p.add_argument("--nperseg", type=int, default=None, help="Welch segment length")

@@ -38,6 +38,11 @@ CORRELATION_WARN = 0.99
 CONDITION_WARN = 1e8
 #: relative column norm below which a parameter "does not influence the data"
 INFLUENCE_RTOL = 1e-9
+#: a fitted value this close to a bound (a fraction of the bounds' range, in the fit's own
+#: coordinate: log for positive kinds) ended there: it is not an estimate
+AT_BOUND = 1e-4
+#: relative RMS residual above which the fitted model does not match the measurements
+RESIDUAL_WARN = 0.2
 
 
 @dataclass(frozen=True)
@@ -68,6 +73,8 @@ class FitSettings:
         Evaluations allowed per start.
     tol : float
         ``ftol``, ``xtol`` and ``gtol`` of ``least_squares``.
+    residual_warn : float
+        Relative RMS residual above which the result is suspect (default 0.2: 20 %).
     """
 
     bounds: dict = field(default_factory=dict)
@@ -79,6 +86,7 @@ class FitSettings:
     band: tuple | None = None
     max_nfev: int = 200
     tol: float = 1e-10
+    residual_warn: float = RESIDUAL_WARN
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -91,6 +99,7 @@ class FitSettings:
         set_(self, "band", None if self.band is None else band_hz(self.band))
         set_(self, "max_nfev", vd.integer(self.max_nfev, "max_nfev", 1))
         set_(self, "tol", vd.positive(self.tol, "tol"))
+        set_(self, "residual_warn", vd.positive(self.residual_warn, "residual_warn"))
         parse_weights(self.weights)
 
 
@@ -347,6 +356,10 @@ class FitResult:
         Identifiability warnings (also issued as RuntimeWarning).
     units : tuple of str
         The SI unit of each varied parameter.
+    suspect : list of str
+        Why the result is not an estimate (a parameter ended at a bound, the residual
+        exceeds :attr:`FitSettings.residual_warn`); also issued as RuntimeWarning, and
+        ``activemount fit`` exits 3.
     """
 
     topology: str
@@ -365,6 +378,7 @@ class FitResult:
     measurements: list = field(default_factory=list, repr=False)
     warnings: list = field(default_factory=list)
     units: tuple = ()
+    suspect: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         """The JSON document of ``activemount fit --json``.
@@ -538,10 +552,35 @@ def fit(model, measurements, vary, settings: FitSettings | None = None) -> FitRe
     for msg in notes:
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
     fitted = model.params.replace(dict(zip(vary, values, strict=True)), source="fit")
+    rms = prob.relative_rms(p_full)
+    suspect = _suspect(pars, theta, (lo, hi), s, rms)
+    for msg in suspect:
+        warnings.warn(msg, RuntimeWarning, stacklevel=2)
     return FitResult(model.topology, vary, values, np.array([p.initial for p in pars]),
-                     stderr, corr, prob.relative_rms(p_full), int(best.njev or best.nfev),
+                     stderr, corr, rms, int(best.njev or best.nfev),
                      cond, total, len(t_starts), float(best.cost), fitted, measurements,
-                     notes, tuple(KIND_UNITS[p.kind] for p in pars))
+                     notes, tuple(KIND_UNITS[p.kind] for p in pars), suspect)
+
+
+def _suspect(pars, theta, limits, s: FitSettings, rms: float) -> list[str]:
+    """Why a fit is not an estimate: a parameter at a bound, a residual above the limit."""
+    out = []
+    for par, t, lo, hi in zip(pars, theta, *limits, strict=True):
+        span = hi - lo if math.isfinite(hi - lo) else max(abs(t), 1.0)
+        for side, b, v in (("lower", lo, par.lo), ("upper", hi, par.hi)):
+            if math.isfinite(b) and abs(t - b) <= AT_BOUND * span:
+                given = ("`bounds`" if par.name in s.bounds else
+                         "the default bound p0/100..100 p0" if par.kind in POSITIVE_KINDS
+                         else "the default bound p0 +- 10 |p0|")
+                out.append(f"fit: {par.name} ended at its {side} bound {v:.6g} "
+                           f"{KIND_UNITS[par.kind]} ({given}): the data want a value outside "
+                           f"the bounds, or the model cannot match them; not an estimate — "
+                           f"widen `bounds` {par.name}=LO:HI or check the data")
+    if rms > s.residual_warn:
+        out.append(f"fit: the residual {100 * rms:.3g} % relative RMS exceeds "
+                   f"{100 * s.residual_warn:.3g} % (FitSettings.residual_warn): the fitted "
+                   f"model does not match the measurements")
+    return out
 
 
 def _check_influence(prob: _Problem, theta) -> None:

@@ -215,7 +215,16 @@ def half_power(freq_hz, receptance, mass: float) -> dict:
             "f2_hz": math.sqrt(u2) / (2 * math.pi)}
 
 
-def identify_mount(path, mass: float = 0.0, fs: float | None = None,
+#: the causes a physically impossible estimate names
+NEGATIVE_K = ("k = {k:.6g} N/m is not positive: no mount has a negative stiffness; the moving "
+              "mass's inertia (m omega^2 = {inertia:.3g} N/m at {f:.4g} Hz with `mass` "
+              "{m:g} kg) dominates 1/H: give the mass that moves with the response sensor")
+NEGATIVE_ETA = ("the loss factor is negative (mean {eta:.3g}, c = {c:.6g} N s/m): the response "
+                "leads the force, which no passive mount does; check the sign of the force or "
+                "of the response channel, and `mass`")
+
+
+def identify_mount(path, mass: float | None = None, fs: float | None = None,
                    settings: IdentifySettings | None = None) -> MountIdentification:
     """Identify one mount from a chirp record (CSV or NPY with ``time_s`` or ``fs``).
 
@@ -227,7 +236,8 @@ def identify_mount(path, mass: float = 0.0, fs: float | None = None,
     ----------
     path : str or Path
     mass : float
-        The moving mass on the mount [kg] (> 0 for the half-power estimate).
+        The moving mass on the mount [kg], required: k* = 1/H + m omega^2 (0 only when the
+        response sensor sits on a massless fixture; > 0 for the half-power estimate).
     fs : float, optional
         Sampling frequency [Hz] of a record without ``time_s``.
     settings : IdentifySettings, optional
@@ -236,7 +246,16 @@ def identify_mount(path, mass: float = 0.0, fs: float | None = None,
     Returns
     -------
     MountIdentification
+
+    Raises
+    ------
+    ActivemountError
+        Bad input, or an estimate no mount can have (a stiffness <= 0, a negative loss
+        factor), naming the cause.
     """
+    if mass is None:
+        raise vd.fail("mass", "required: the moving mass on the mount [kg] (k* = 1/H + m "
+                              "omega^2); 0 only for a massless fixture at the response sensor")
     mass = vd.nonnegative(mass, "mass", "kg")
     s = IdentifySettings() if settings is None else settings
     if not isinstance(s, IdentifySettings):
@@ -278,6 +297,13 @@ def identify_mount(path, mass: float = 0.0, fs: float | None = None,
     wt = np.abs(H[use] * ks) ** 2 * coh[use]
     k = float(np.sum(wt * ks.real) / np.sum(wt))
     c = float(np.sum(wt * w * ks.imag) / np.sum(wt * w * w))
+    if not k > 0:
+        fk = float(np.median(f[use]))
+        raise ActivemountError(NEGATIVE_K.format(k=k, inertia=mass * (2 * np.pi * fk) ** 2,
+                                                 f=fk, m=mass))
+    eta = float(np.mean(ks.imag / ks.real))
+    if c < 0 or eta < 0:
+        raise ActivemountError(NEGATIVE_ETA.format(eta=eta, c=c))
     direct = {"k": k, "c": c}
     hp = None
     if mass > 0:
