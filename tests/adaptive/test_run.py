@@ -2,6 +2,7 @@
 checked in API terms, its kernel arguments against a per-sample numpy loop; seeded."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from activemount.adaptive import (
     LMS,
     NLMS,
     FxLMS,
+    MeasuredPath,
     MultiNLMS,
     algorithm_class,
     run_adaptive,
@@ -149,3 +151,30 @@ def test_kernel_arguments_drive_the_update_of_a_numpy_loop(m5, alg):
     scale = np.abs(e_loop).max()
     assert np.abs(r.error - e_loop).max() < 1e-10 * scale
     assert np.abs(r.weights[0] - w).max() < 1e-10 * np.abs(w).max()
+
+
+def test_an_inert_controller_is_warned_about(m5):
+    """The issue's cases: `--offset 1e308` and FIR taps of 1e300 ran a controller that never
+    adapted (0.0 dB) without a word.  Before the run a loop gain below 1e-9 warns; after it,
+    a force that never left ~0 says so.  A working run is quiet."""
+    settings = RunSettings(duration=0.6, window=(0.5, 0.6))
+
+    def caught(alg):
+        with warnings.catch_warnings(record=True) as ws:
+            warnings.simplefilter("always")
+            r = run_adaptive(m5, SINE, alg, settings)
+        return r, [str(w.message) for w in ws if issubclass(w.category, RuntimeWarning)]
+
+    r, msgs = caught(NLMS(offset=1e308))
+    assert np.max(np.abs(r.forces)) < 1e-300
+    assert any(m.startswith("the controller never adapted: its force peaked at") and
+               "(weights unchanged, 0.0 dB)" in m for m in msgs), msgs
+    huge = MeasuredPath(lambda s, a, f, fs: np.full((len(s), len(a), len(f)), 1e300 + 0j))
+    r, msgs = caught(FxLMS(secondary_path=huge))
+    assert any(m.startswith("step_size: the loop gain per sample is") and "below 1e-09" in m
+               for m in msgs), msgs
+    assert any("never adapted" in m for m in msgs) and any("differs from the model's" in m
+                                                           for m in msgs)
+    r, msgs = caught(NLMS())
+    assert not [m for m in msgs if "never adapted" in m or "loop gain" in m], msgs
+    assert np.max(np.abs(r.forces)) > 0.1

@@ -3,6 +3,8 @@ measured one, online) and the preconditioner."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from conftest import ACTS, SENSORS
@@ -148,3 +150,27 @@ def test_the_cause_mode_spread_and_its_removal(p3d):
         lam_p = np.linalg.eigvals(preconditioner(Sk, 1e-2).conj().T @ Sk)
         assert np.all(np.abs(lam_p.imag) < 1e-9) and np.all((lam_p.real > 0.75)
                                                              & (lam_p.real <= 1.0))
+
+
+def test_a_measured_path_far_from_the_model_is_warned_about_before_the_run(p3d):
+    """The issue's case: FIR taps of 1e300 ran an inert controller without a word.  An
+    estimate within 40 dB of the model's is quiet; 41 dB off (either way) warns, naming the
+    channel and the frequency; both actuators of a non-paper topology."""
+    fs, freqs = 5000.0, (30.0, 55.0)
+    S = model_paths(p3d, SENSORS, ACTS, freqs, fs)
+    for factor, loud in ((10 ** (39 / 20), False), (10 ** (-39 / 20), False),
+                         (10 ** (41 / 20), True), (10 ** (-41 / 20), True)):
+        scaled = S.copy()
+        scaled[1, 0, 1] *= factor  # one channel, one component
+        p = MeasuredPath(lambda s, a, f, fs_, x=scaled: x)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            np.testing.assert_array_equal(p.estimate(p3d, SENSORS, ACTS, freqs, fs), scaled)
+        msgs = [str(w.message) for w in caught]
+        if not loud:
+            assert msgs == []
+        else:
+            assert len(msgs) == 1, msgs
+            sign = "+" if factor > 1 else "-"
+            assert (f"secondary_path: the measured path {ACTS[0]} -> {SENSORS[1]} differs from "
+                    f"the model's by {sign}41 dB at 55 Hz") in msgs[0]

@@ -2,6 +2,7 @@
 time-domain run."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -84,3 +85,13 @@ def test_measurement_noise_is_seeded_and_scaled():
     c, _ = measurement_noise(s, np.array([4.0, 1.0]), (20000, 2), seed_offset=1)
     assert not np.array_equal(a, c)
     assert check_snr(3000.0) == 3000.0
+
+
+def test_an_snr_beyond_float64_resolution_warns():
+    """`--snr-db 1e308` ran noise-free without a word: it still does (the same numbers as no
+    noise), and says so; 300 dB (noise 1e-15 of the signal, resolvable) is quiet."""
+    with pytest.warns(UserWarning, match=r"snr_db: 1e\+308 dB adds no noise .* noise-free"):
+        assert check_snr(1e308) == 1e308
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert check_snr(300.0) == 300.0

@@ -28,7 +28,7 @@ from .convergence import (
     sine_responses,
     weight_modes,
 )
-from .diagnosis import ClosedLoop, check_run, check_uncontrolled
+from .diagnosis import ClosedLoop, check_run, check_uncontrolled, diagnose
 from .online import run_online
 from .results import AdaptiveResult, LoopRun, adaptive_result
 from .secondary import model_paths
@@ -72,8 +72,43 @@ def run_adaptive(model, signal: Signal | str, algorithm: AdaptiveAlgorithm,
         signal = build_signal(signal, s)
     loop = check_run(model, signal, algorithm, s)
     if getattr(loop.algorithm, "identifies_online", False):
-        return run_online(loop)
-    return _run_model_based(loop)
+        result = run_online(loop)
+    else:
+        result = _run_model_based(loop)
+    if result.diverged_at is None:
+        _warn_if_inert(result)
+    return result
+
+
+#: loop gain per sample below which a controller cannot adapt within any run
+LOOP_GAIN_MIN = 1e-9
+#: a control force below this fraction of the force the cancellation needs: never adapted
+INERT_FORCE = 1e-9
+
+
+def _warn_loop_gain(loop: ClosedLoop, S_hat) -> None:
+    """Before the run: a loop gain per sample below :data:`LOOP_GAIN_MIN` cannot adapt."""
+    S = model_paths(loop.model, loop.sensors, loop.actuators, loop.freqs, loop.settings.fs)
+    with np.errstate(all="ignore"):
+        mu_n = loop.algorithm.normalized_step(S, S_hat)
+    if not mu_n >= LOOP_GAIN_MIN:
+        warnings.warn(f"step_size: the loop gain per sample is {mu_n:.3g}, below "
+                      f"{LOOP_GAIN_MIN:g}: the controller cannot adapt in this run; raise "
+                      f"`step_size` (or check `offset` and `secondary_path`: an estimate far "
+                      f"larger than the path scales the loop gain down)", RuntimeWarning,
+                      stacklevel=3)
+
+
+def _warn_if_inert(result) -> None:
+    """After the run: a controller whose force stayed ~0 never adapted (0.0 dB)."""
+    need = diagnose(result).force_needed_n
+    with np.errstate(all="ignore"):
+        peak = float(np.max(np.abs(result.forces))) if result.forces is not None else 0.0
+    if need > 0 and not peak > INERT_FORCE * need:
+        warnings.warn(f"the controller never adapted: its force peaked at {peak:.3g} N, "
+                      f"below {INERT_FORCE:g} of the {need:.3g} N the cancellation needs (weights "
+                      f"unchanged, 0.0 dB); raise `step_size`, or check `offset` and "
+                      f"`secondary_path`", RuntimeWarning, stacklevel=3)
 
 
 def _run_model_based(loop: ClosedLoop) -> AdaptiveResult:
@@ -91,6 +126,7 @@ def _run_model_based(loop: ClosedLoop) -> AdaptiveResult:
     ka = alg.kernel_arguments(model, loop.sensors, loop.actuators, loop.freqs, t, s.fs)
     modes = loop_modes(loop, ka)
     warn_ill_conditioned(loop, modes)
+    _warn_loop_gain(loop, ka.secondary_path_estimate)
     ne, na = len(loop.sensors), len(loop.actuators)
     errs = np.array([k.OUTPUT_NAMES.index(x) for x in loop.sensors], dtype=np.int64)
     act_idx = np.array([k.INPUT_NAMES.index(x) for x in loop.actuators], dtype=np.int64)

@@ -17,6 +17,7 @@ beta I)^-1`` of the preconditioned update (adaptive runs and order control).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -192,7 +193,32 @@ class MeasuredPath(SecondaryPath):
                                    f"values (finite: {bool(np.all(np.isfinite(S)))}); S^ "
                                    f"must be finite of shape (sensors, actuators, components) "
                                    f"= {shape}")
+        _compare_with_model(S, model_paths(model, sensors, actuators, freqs, fs), sensors,
+                            actuators, freqs)
         return S
+
+
+#: a measured secondary path this far [dB] from the model's is warned about before the run
+MEASURED_MISMATCH_DB = 40.0
+
+
+def _compare_with_model(S_hat, S, sensors, actuators, freqs) -> None:
+    """Warn when a measured estimate's magnitude is more than :data:`MEASURED_MISMATCH_DB`
+    from the model's at some component: wrong units, wrong channel, a broken file."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        db = 20 * np.log10(np.abs(S_hat) / np.abs(S))
+    bad = ~np.isfinite(db) | (np.abs(db) > MEASURED_MISMATCH_DB)
+    if not bad.any():
+        return
+    i, j, c = np.unravel_index(int(np.argmax(np.where(np.isfinite(db), np.abs(db), np.inf))),
+                               db.shape)
+    d = db[i, j, c]
+    how = f"{d:+.0f} dB" if np.isfinite(d) else "infinitely"
+    warnings.warn(f"secondary_path: the measured path {actuators[j]} -> {sensors[i]} differs "
+                  f"from the model's by {how} at {freqs[c]:g} Hz (|S^| {abs(S_hat[i, j, c]):.3g}"
+                  f", the model's {abs(S[i, j, c]):.3g} m/N; more than "
+                  f"{MEASURED_MISMATCH_DB:g} dB): check its units (m/N), its channel and its "
+                  f"file", RuntimeWarning, stacklevel=4)
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ profile too).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +21,8 @@ from .. import validation
 
 #: sensor-noise SNR range [dB]: below, noise buries the signal; above, it is below round-off
 MIN_SNR_DB, MAX_SNR_DB = -100.0, 3000.0
+#: above this SNR [dB] the noise is below float64 resolution of the signal (2^-52: ~313 dB)
+NOISELESS_SNR_DB = 320.0
 
 
 @dataclass(frozen=True)
@@ -138,6 +141,10 @@ def check_snr(snr_db) -> float:
     if snr_db < MIN_SNR_DB:
         raise validation.fail("snr_db", f"must be >= {MIN_SNR_DB:g} dB (noise at most 10^5 "
                                         f"times the signal RMS), got {snr_db:g}")
+    if snr_db > NOISELESS_SNR_DB:
+        warnings.warn(f"snr_db: {snr_db:g} dB adds no noise a float64 signal can hold (past "
+                      f"~{NOISELESS_SNR_DB:g} dB the noise is below its resolution): the run "
+                      f"is noise-free; leave `snr_db` out for that", UserWarning, stacklevel=3)
     return snr_db
 
 
