@@ -333,4 +333,5 @@ def test_fit(capsys, rig_csv, data, loss):
         opts[opt] = data.draw(hs.one_of(FIT_PLAUSIBLE[opt], anything), label=opt)
     argv = _argv(["fit", "-t", "paper-5dof", "--measured", rig_csv, "--vary", "k_m1z,c_m1z",
                   "--loss", loss], opts, data)
-    check_outcome(*run(capsys, *argv), argv)
+    # exit 3: a parameter at a bound or a residual above 20 % (a result, with a warning)
+    check_outcome(*run(capsys, *argv), argv, results=(0, 3))

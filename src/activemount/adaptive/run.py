@@ -28,7 +28,7 @@ from .convergence import (
     sine_responses,
     weight_modes,
 )
-from .diagnosis import ClosedLoop, check_run, check_uncontrolled, diagnose
+from .diagnosis import ClosedLoop, check_run, check_uncontrolled
 from .online import run_online
 from .results import AdaptiveResult, LoopRun, adaptive_result
 from .secondary import model_paths
@@ -82,7 +82,7 @@ def run_adaptive(model, signal: Signal | str, algorithm: AdaptiveAlgorithm,
 
 #: loop gain per sample below which a controller cannot adapt within any run
 LOOP_GAIN_MIN = 1e-9
-#: a control force below this fraction of the force the cancellation needs: never adapted
+#: a control force below this fraction of the excitation's peak: the controller never adapted
 INERT_FORCE = 1e-9
 
 
@@ -100,13 +100,15 @@ def _warn_loop_gain(loop: ClosedLoop, S_hat) -> None:
 
 
 def _warn_if_inert(result) -> None:
-    """After the run: a controller whose force stayed ~0 never adapted (0.0 dB)."""
-    need = diagnose(result).force_needed_n
+    """After the run: a controller whose force stayed ~0 (below :data:`INERT_FORCE` of the
+    excitation's peak) never adapted (0.0 dB).  The diagnosis stays lazy."""
     with np.errstate(all="ignore"):
         peak = float(np.max(np.abs(result.forces))) if result.forces is not None else 0.0
-    if need > 0 and not peak > INERT_FORCE * need:
+        exc = (float(np.max(np.abs(result.excitation_force)))
+               if result.excitation_force is not None else 0.0)
+    if exc > 0 and not peak > INERT_FORCE * exc:
         warnings.warn(f"the controller never adapted: its force peaked at {peak:.3g} N, "
-                      f"below {INERT_FORCE:g} of the {need:.3g} N the cancellation needs (weights "
+                      f"below {INERT_FORCE:g} of the excitation's {exc:.3g} N (weights "
                       f"unchanged, 0.0 dB); raise `step_size`, or check `offset` and "
                       f"`secondary_path`", RuntimeWarning, stacklevel=3)
 
