@@ -72,6 +72,7 @@ def _case(tally: Tally, cls: str, read, check, must_refuse: bool):
             warnings.simplefilter("ignore")
             got = read()
     except REFUSALS as exc:
+        assert not cls.endswith("none"), f"{tally.reader}: refused a valid file: {exc}"
         tally.refused(cls, exc)
         return
     assert not must_refuse, f"{tally.reader}/{cls}: accepted a damaged file"
@@ -177,8 +178,8 @@ def test_time_record_reader(tmp_path_factory):
     tally = Tally("time_record")
 
     @PROPS
-    @given(seed=hs.integers(0, 2**32 - 1), n=hs.integers(2, 60), nch=hs.integers(1, 3),
-           cls=hs.sampled_from(CSV_DAMAGE + ("nonuniform", "negative_start")))
+    @given(seed=hs.integers(0, 2**32 - 1), n=hs.integers(16, 80), nch=hs.integers(1, 3),
+           cls=hs.sampled_from(CSV_DAMAGE + ("nonuniform", "offset_start", "too_short")))
     def prop(seed, n, nch, cls):
         rng = np.random.default_rng(seed)
         fs = float(rng.choice([100.0, 1000.0, 2048.0, 15000.0]))
@@ -190,11 +191,15 @@ def test_time_record_reader(tmp_path_factory):
         if cls == "nonuniform":
             rows[n // 2, 0] += 0.3 / fs
             dcls = "none"
-        elif cls == "negative_start":
+        elif cls == "offset_start":
             rows[:, 0] -= 1.0
             dcls = "none"
+        elif cls == "too_short":  # a record needs 16 samples
+            rows = rows[:int(rng.integers(1, 16))]
+            dcls = "none"
         text, refuse = _damage_csv(header, rows, dcls, 0, rng)
-        refuse = refuse or cls in ("nonuniform", "negative_start")
+        # a record that starts at another time is the same record (only the spacing counts)
+        refuse = refuse or cls in ("nonuniform", "too_short")
         p = _fresh(tmp_path_factory, "r.csv")
         p.write_bytes(text.encode("latin-1"))
 
