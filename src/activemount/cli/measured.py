@@ -6,7 +6,7 @@ import math
 
 from ..errors import ActivemountError
 from ..measured.fit import LOSSES, FitSettings, fit, parse_bounds
-from ..measured.frf import load_measurement
+from ..measured.frf import load_measurement, read_dataset
 from ..measured.identify import IdentifySettings, identify_mount
 from ..measured.measurement import QUANTITIES
 from .common import (
@@ -78,6 +78,8 @@ def _add_fit(sub) -> None:
                    help="write the fitted parameters as a --params file")
     p.add_argument("--plot", default=None, metavar="FILE.png",
                    help="measured and fitted Bode curves")
+    p.add_argument("--no-verify", action="store_true",
+                   help="read a sweep dataset (.nc/.zarr) whose checksums fail, with a warning")
 
 
 def cmd_fit(args) -> int:
@@ -93,7 +95,9 @@ def cmd_fit(args) -> int:
     model = load_model(args)
     band = parse_band(args.band)
     vary = [v.strip() for v in args.vary.split(",") if v.strip()]
-    meas = [load_measurement(f, model, input=args.input, quantity=args.quantity,
+    meas = [read_dataset(f, False, args.input, args.quantity).validate(model)
+            if args.no_verify and f.lower().endswith((".nc", ".zarr")) else
+            load_measurement(f, model, input=args.input, quantity=args.quantity,
                              mapping=args.mapping, fs=args.fs, channels=args.channels,
                              nperseg=args.nperseg) for f in args.measured]
     settings = FitSettings(bounds=parse_bounds(args.bounds, model.params), weights=args.weights,
@@ -101,11 +105,12 @@ def cmd_fit(args) -> int:
                            seed=args.seed, band=band)
     r = fit(model, meas, vary, settings)
     write_outputs((args.plot, lambda p: r.plot(save=p)), (args.out, r.write_params))
+    code = 3 if r.suspect else 0  # exit 3: at a bound or not matching (as nlms for "worse")
     if printed_json(args, r.to_dict()):  # the document only when asked for
-        return 0
+        return code
     print(_fit_text(r))
     print_written(("parameters", args.out), ("plot", args.plot))
-    return 0
+    return code
 
 
 def _fit_text(r) -> str:
@@ -133,8 +138,9 @@ def _add_identify_mount(sub) -> None:
     p = add_command(sub, "identify-mount", cmd_identify_mount)
     p.add_argument("file", help="record: .csv (time_s, force, displacement|velocity|"
                                 "acceleration) or .npy (force, displacement columns)")
-    p.add_argument("--mass", type=finite_float("--mass"), default=0.0, metavar="KG",
-                   help="moving mass on the mount [kg] (needed for the half-power method)")
+    p.add_argument("--mass", type=finite_float("--mass"), default=None, metavar="KG",
+                   help="moving mass on the mount [kg], required (0 only for a massless "
+                        "fixture at the response sensor; > 0 for the half-power method)")
     p.add_argument("--fs", type=finite_float("--fs", positive=True), default=None,
                    metavar="HZ", help="sampling frequency when there is no time_s column")
     p.add_argument("--nperseg", type=int, default=None, help="Welch segment length")
