@@ -27,10 +27,10 @@ def test_plot_command_on_a_real_sweep_file(cli, tmp_path):
     doc = json.loads(out)
     png = tmp_path / "s.png"  # default: beside the dataset
     assert doc["out"] == str(png) and doc["kind"] == "map"
-    assert doc["log_x"] and doc["log_y"] and (doc["x"], doc["y"]) == ("freq", "k_m2z")
+    assert doc["log_x"] and doc["log_y"] and (doc["x"], doc["y"]) == ("freq_hz", "k_m2z")
     img = mpimg.imread(png)
     assert img.shape[0] > 300 and img.shape[1] > 400
-    code, out, err = cli("plot", str(nc), "--select", "freq=400", "--out",
+    code, out, err = cli("plot", str(nc), "--select", "freq_hz=400", "--out",
                          str(tmp_path / "l.png"))
     assert code == 0, err and "lines of rms_m over k_m2z" in out
     assert mpimg.imread(tmp_path / "l.png").shape[1] > 400
@@ -165,7 +165,7 @@ def test_valid_sweep_options_give_the_requested_dataset(capsys, vary, freq, samp
     names = set(doc["variables"])
     if quantity == "response":
         want = ({"response_amp_m", "response_phase_deg"} if complex_as == "magphase" else
-                {"response_re_m", "response_im_m"}) | {"rms_m"}
+                {"response_re_m", "response_im_m", "rms_m"})  # P1, P4: linear
         assert names == want
     elif quantity != "modes":
         pair = {"force_re_n", "force_im_n"} if complex_as == "reim" else \

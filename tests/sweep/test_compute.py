@@ -48,11 +48,11 @@ QUIET = ComputeOptions(progress=False)
 def test_response_equals_point_evaluations(m5):
     ds = sweep(m5, SweepSpec({"k_m2z": "1e5:2e6:4", "m_1": "1.5 kg:2 kg:3"}, "50:1500:7:log"),
                compute=QUIET)
-    assert ds["response_re_m"].dims == ("k_m2z", "m_1", "freq", "position")
+    assert ds["response_re_m"].dims == ("k_m2z", "m_1", "freq_hz", "position")
     for kv in ds.k_m2z.values[[0, 3]]:
         for mv in ds.m_1.values[[0, 2]]:
             fr = m5.with_params(k_m2z=float(kv), m_1=float(mv)).frequency_response(
-                freq=ds.freq.values, force=10.0)
+                freq=ds.freq_hz.values, force=10.0)
             sel = ds.sel(k_m2z=kv, m_1=mv)
             z = sel["response_re_m"].values + 1j * sel["response_im_m"].values
             assert np.all(np.abs(z - fr.y1) <= 1e-12 * np.abs(fr.y1).max(axis=1)[:, None])
@@ -63,7 +63,7 @@ def test_cases_equal_run_cases(m5):
     ds = sweep(m5, SweepSpec(["c_m1z=10:40:3"], "400", quantity="cases"), compute=QUIET)
     for cv in ds.c_m1z.values:
         ref = run_cases(m5.with_params(c_m1z=float(cv)), 400.0, 10.0)
-        sel = ds.sel(c_m1z=cv, freq=400.0)
+        sel = ds.sel(c_m1z=cv, freq_hz=400.0)
         for r in ref:
             row = sel.sel(case=r.case)
             assert row["force_amplitude_n"].item() == pytest.approx(r.control.amplitude_n,

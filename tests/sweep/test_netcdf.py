@@ -29,7 +29,7 @@ def test_metadata_round_trips(m5, tmp_path):
     assert back["response_re_m"].attrs["units"] == "m"
     assert back.attrs["Conventions"].startswith("CF-") and back["rms_m"].attrs["long_name"]
     assert np.array_equal(back["rms_m"].values, ds["rms_m"].values)
-    assert (tmp_path / "s.csv").read_text().splitlines()[0].startswith("k_m2z,freq,position")
+    assert (tmp_path / "s.csv").read_text().splitlines()[0].startswith("k_m2z,freq_hz,position")
 
 
 def test_finished_netcdf_is_trusted_only_by_its_content_hash(m5, ref, tmp_path):

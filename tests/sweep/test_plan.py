@@ -19,7 +19,7 @@ def _plan(model, chunk_points=10, **kw):
 def test_jobs_cover_the_grid_once_in_order(m5):
     plan = _plan(m5)
     lay = plan.layout
-    assert lay.lead_dims == ("k_m2z", "m_1", "freq") and lay.lead_shape == (7, 2, 3)
+    assert lay.lead_dims == ("k_m2z", "m_1", "freq_hz") and lay.lead_shape == (7, 2, 3)
     assert lay.chunk_lead == (1, 2, 3) and lay.n_chunks == 7  # (1, c, full) blocks
     rows = []
     for i in range(lay.n_chunks):

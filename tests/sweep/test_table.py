@@ -22,7 +22,7 @@ def test_table_none_and_foreign_table_are_left_alone(m5, tmp_path, capsys):
     assert (tmp_path / "y.csv").read_text() == "keep\n" and not (tmp_path / "y.zarr").exists()
     assert main(base + ["--overwrite"]) == 0
     assert "table: y.csv (18 rows)" in capsys.readouterr().out
-    assert (tmp_path / "y.csv").read_text().startswith("k_m2z,freq,position")
+    assert (tmp_path / "y.csv").read_text().startswith("k_m2z,freq_hz,position")
 
 
 def test_parquet_without_pyarrow_is_an_error_before_any_work(tmp_path, capsys):

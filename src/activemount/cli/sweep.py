@@ -76,7 +76,9 @@ def _add_sweep(sub) -> None:
                         "A[,B] driven (default the topology's first)")
     p.add_argument("--complex", dest="complex_as", default=None, choices=COMPLEX,
                    help="complex outputs as re/im or amplitude/phase [deg] (default: re/im "
-                        "for the response, amplitude/phase for the forces)")
+                        "for the response, amplitude/phase for the forces); the response's "
+                        "rms_m is stored with reim, and with magphase only where a position "
+                        "is quadratic (its mean and 2f part)")
     p.add_argument("--dtype", default="float64", choices=DTYPES,
                    help="stored precision (default float64)")
     p.add_argument("--out", default=None, metavar="FILE.zarr|FILE.nc",
@@ -211,14 +213,14 @@ def _add_plot(sub) -> None:
     p = add_command(sub, "plot", cmd_plot)
     p.add_argument("file", metavar="FILE.nc|.zarr", help="the dataset")
     p.add_argument("--var", default=None,
-                   help="variable to plot (default rms_m, rms_after_m, force_amplitude_n or "
-                        "natural_frequency_hz, the first present)")
+                   help="variable to plot (default rms_m, rms_after_m, force_amplitude_n, "
+                        "natural_frequency_hz or response_amp_m, the first present)")
     p.add_argument("--x", default=None, metavar="DIM",
                    help="dimension on the horizontal axis of a map, or the sampled parameter "
-                        "of a scatter (default freq, or the first)")
+                        "of a scatter (default freq_hz, or the first)")
     p.add_argument("--select", action="append", default=[], metavar="DIM=VALUE",
                    help="fix a dimension (nearest value for numbers), repeatable, e.g. "
-                        "--select position=POS --select freq=400")
+                        "--select position=POS --select freq_hz=400")
     p.add_argument("--db", action="store_true", help="values in dB re 1 unit")
     p.add_argument("--out", default=None, metavar="FILE.png",
                    help="figure (default FILE.png beside the dataset)")

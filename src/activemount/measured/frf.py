@@ -31,6 +31,7 @@ import numpy as np
 
 from .. import validation as vd
 from ..errors import ActivemountError
+from ..sweep.spec import FREQ_DIM, OLD_FREQ_DIM
 from ..sweep.store import open_dataset
 from ..validation import snippet, suggest
 from .files import CELL, MAX_CHANNELS, check_file, check_finite, check_frequencies, fail, read_csv_columns
@@ -326,8 +327,9 @@ def read_sweep(path, isel: dict | None = None) -> Measurement:
             fail(path, "no response_re_m/response_im_m (or response_amp_m/"
                        "response_phase_deg) variables; sweep the quantity "
                        "'response'")
-        if "freq" not in ds.coords or "position" not in ds.coords:
-            fail(path, "needs freq and position coordinates (an activemount sweep)")
+        fdim = next((d for d in (FREQ_DIM, OLD_FREQ_DIM) if d in ds.coords), None)
+        if fdim is None or "position" not in ds.coords:  # freq: a sweep of activemount 0.1.0
+            fail(path, f"needs {FREQ_DIM} and position coordinates (an activemount sweep)")
         try:
             force = float(ds.attrs.get("force_n", float("nan")))
         except (TypeError, ValueError):
@@ -337,16 +339,16 @@ def read_sweep(path, isel: dict | None = None) -> Measurement:
         a_, b_ = ds[pair[0]], ds[pair[1]]
         if isel:
             a_, b_ = a_.isel(isel), b_.isel(isel)
-        extra = {d: n for d, n in a_.sizes.items() if d not in ("freq", "position")}
+        extra = {d: n for d, n in a_.sizes.items() if d not in (fdim, "position")}
         many = {d: n for d, n in extra.items() if n > 1}
         if many:
             fail(path, f"holds {int(np.prod(list(many.values())))} parameter sets "
                        f"({', '.join(f'{d}: {n}' for d, n in many.items())}); select one "
                        f"(read_sweep(..., isel={{...}}))")
-        a_ = a_.squeeze(list(extra)).transpose("freq", "position")
-        b_ = b_.squeeze(list(extra)).transpose("freq", "position")
-        f = np.asarray(ds["freq"].values, dtype=float)
-        check_frequencies(path, f, "freq")
+        a_ = a_.squeeze(list(extra)).transpose(fdim, "position")
+        b_ = b_.squeeze(list(extra)).transpose(fdim, "position")
+        f = np.asarray(ds[fdim].values, dtype=float)
+        check_frequencies(path, f, fdim)
         x, y = np.asarray(a_.values, float), np.asarray(b_.values, float)
         Y = x + 1j * y if pair[0] == "response_re_m" else x * np.exp(1j * np.radians(y))
         H = Y / force

@@ -34,7 +34,8 @@ SWEEP_LONG_NAMES = {
     "rms_after_m": "RMS after control", "force_amplitude_n": "control force amplitude",
     "force_phase_deg": "control force phase", "response_amp_m": "fundamental, amplitude",
     "residual_amp_m": "residual amplitude", "natural_frequency_hz": "natural frequency",
-    "phase_deg": "phase", "freq": "frequency", "position": "position", "case": "case",
+    "phase_deg": "phase", "freq_hz": "frequency", "freq": "frequency", "position": "position",
+    "case": "case",
     "mode": "mode", "sample": "sample",
 }
 #: default variable of a sweep dataset, first present wins
@@ -44,6 +45,9 @@ DEFAULT_VARIABLES = ("rms_m", "rms_after_m", "force_amplitude_n", "natural_frequ
 PHASOR_PAIRS = (("response_re_m", "response_im_m", "response_amp_m"),
                 ("residual_re_m", "residual_im_m", "residual_amp_m"),
                 ("force_re_n", "force_im_n", "force_amplitude_n"))
+#: the frequency dimension of a sweep dataset (the first present), drawn across by default:
+#: ``freq_hz``, or ``freq`` in a dataset of activemount 0.1.0
+FREQ_DIMS = ("freq_hz", "freq")
 #: dimensions that label categories (one line or panel each), never an axis
 CATEGORY_DIMS = ("position", "case", "mode", "output", "order", "actuator", "error_sensor")
 MAX_PANELS = 12
@@ -252,7 +256,7 @@ def sweep_plot(dataset, ax=None, var: str | None = None, x: str | None = None,
                 legend_title=", ".join(cats))
     elif len(swept) == 2:
         kind = "map"
-        xname = x or ("freq" if "freq" in swept else swept[1])
+        xname = x or next((d for d in FREQ_DIMS if d in swept), swept[1])
         yname = next(d for d in swept if d != xname)
         log_x, log_y = _axis_log(ds, da, xname), _axis_log(ds, da, yname)
         n = len(combos)
@@ -407,8 +411,9 @@ def sweep_map_plot(da, ax=None, x: str | None = None, y: str | None = None, cont
         E.g. a variable of :func:`activemount.sweep.sweep`'s dataset.
     ax : Axes, optional
     x, y : str, optional
-        Dimension names for the horizontal and vertical axes (e.g. "freq", "k_m2z");
-        default ``freq`` (else the last dimension) across, the other one up.
+        Dimension names for the horizontal and vertical axes (e.g. "freq_hz", "k_m2z");
+        default the frequency (``freq_hz``; ``freq`` in datasets of activemount 0.1.0), else
+        the last dimension, across, the other one up.
     contour : float, optional
         Draw the iso-line of this value (e.g. the feasibility limit).
     color : ColorScale, optional
@@ -424,7 +429,7 @@ def sweep_map_plot(da, ax=None, x: str | None = None, y: str | None = None, cont
     from matplotlib.colors import LogNorm
 
     color = color or ColorScale()
-    x = x or ("freq" if "freq" in da.dims else da.dims[-1])
+    x = x or next((d for d in FREQ_DIMS if d in da.dims), da.dims[-1])
     y = y or next(d for d in da.dims if d != x)
     d = da.transpose(y, x)
     lay = Layout(ax, (1, 1), (7.5, 4.2), "one")
@@ -456,7 +461,7 @@ def _sweeps(sweeps) -> dict:
     return {f"zero {sweeps.target} with {sweeps.actuator}": sweeps}
 
 
-def control_force_sweep_plot(sweeps, ax=None, excitation=True, mark_hz=400.0, title="",
+def control_force_sweep_plot(sweeps, ax=None, excitation=True, mark_hz=None, title="",
                              save=None):
     """Amplitude [N] and phase [deg] of the zeroing control force vs frequency.
 
@@ -470,7 +475,7 @@ def control_force_sweep_plot(sweeps, ax=None, excitation=True, mark_hz=400.0, ti
     excitation : bool
         Draw the (first sweep's) excitation amplitude as a reference line.
     mark_hz : float or None
-        Frequency [Hz] marked with a dashed line.
+        Frequency [Hz] marked with a dashed line (default none).
     title : str, optional
     save : str or Path, optional
 
@@ -494,8 +499,10 @@ def control_force_sweep_plot(sweeps, ax=None, excitation=True, mark_hz=400.0, ti
     for a in (ax1, ax2):
         mark_frequencies(a, None, mark_hz)
         frequency_axis(a, (lo, hi))
-    ax1.set_ylabel("|f_ac| [N]")
-    ax2.set_ylabel("phase of f_ac [deg]")
+    acts = sorted({str(getattr(sw, "actuator", "")) for sw in series.values()} - {""})
+    act = acts[0] if len(acts) == 1 else "actuator force"
+    ax1.set_ylabel(f"|{act}| [N]")
+    ax2.set_ylabel(f"phase of {act} [deg]")
     ax2.set_yticks([-180, -90, 0, 90, 180])
     ax2.set_xlabel("frequency [Hz]")
     lay.legend(ax1, fontsize=7, loc="best")
@@ -505,7 +512,7 @@ def control_force_sweep_plot(sweeps, ax=None, excitation=True, mark_hz=400.0, ti
     return lay.finish(save)
 
 
-def controlled_response_sweep_plot(sweeps, ax=None, positions=None, mark_hz=400.0, floor=1e-9,
+def controlled_response_sweep_plot(sweeps, ax=None, positions=None, mark_hz=None, floor=1e-9,
                                    labels=None, title="", save=None):
     """Steady-state RMS [µm] of every position before and after control, vs frequency.
 
@@ -518,7 +525,7 @@ def controlled_response_sweep_plot(sweeps, ax=None, positions=None, mark_hz=400.
     positions : sequence of str, optional
         Panels to draw (default every output).
     mark_hz : float or None
-        Frequency [Hz] marked with a dashed line.
+        Frequency [Hz] marked with a dashed line (default none).
     floor : float
         Values below ``floor`` times the uncontrolled RMS (a zeroed target: round-off) are
         left out of the log axis.

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..model.core import Model
 from . import orders as order_sweep
-from .spec import case_table
+from .spec import case_table, stores_rms
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,10 +98,12 @@ def evaluate_chunk(job: ChunkJob) -> dict:
         shape = (ns, omega.size, pos_idx.size)
         re, im, rms = np.empty(shape), np.empty(shape), np.empty(shape)
         k.response_batch(omega, params, u, pos_idx, re, im, rms)
-        if complex_as == "magphase":
-            return {"response_amp_m": np.hypot(re, im),
-                    "response_phase_deg": np.degrees(np.arctan2(im, re)), "rms_m": rms}
-        return {"response_re_m": re, "response_im_m": im, "rms_m": rms}
+        out = ({"response_amp_m": np.hypot(re, im),
+                "response_phase_deg": np.degrees(np.arctan2(im, re))}
+               if complex_as == "magphase" else {"response_re_m": re, "response_im_m": im})
+        if stores_rms(complex_as, any(k.OUTPUT_IS_QUADRATIC[i] for i in pos_idx)):
+            out["rms_m"] = rms
+        return out
     act = job.actuator or model.actuators[0]
     ua = np.zeros(k.NINPUT, np.complex128)
     ua[k.INPUT_NAMES.index(act)] = 1.0

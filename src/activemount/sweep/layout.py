@@ -1,8 +1,8 @@
 """The layout of a sweep dataset and its digests: dimensions, chunk grid, variables, coordinates,
 the per-chunk checksums and the content hash.
 
-A chunk is a block of the leading dimensions (parameter axes or ``sample``, then ``freq`` or
-``rpm``); its record holds the xxh3-128 checksum, shape and dtype of each variable's bytes.
+A chunk is a block of the leading dimensions (parameter axes or ``sample``, then ``freq_hz``
+or ``rpm``); its record holds the xxh3-128 checksum, shape and dtype of each variable's bytes.
 The content hash of a finished dataset is the sha256 of its key, its coordinate digests and
 every chunk digest in order: it does not depend on how a file stores its bytes, so the same
 hash verifies a zarr store and a netCDF4 file exported from it.
@@ -51,7 +51,7 @@ class Var:
 class Layout:
     """Dimensions, chunk grid and variables of a sweep dataset.
 
-    The leading dimensions (parameter axes or ``sample``, then ``freq``) are chunked; the
+    The leading dimensions (parameter axes or ``sample``, then ``freq_hz``) are chunked; the
     trailing ones (``position``, ``case``, ``mode``) never are.  A chunk is a block
     ``(1, ..., 1, c, N_j+1, ..., N_n)`` of the leading dimensions, so its elements are one
     contiguous run of the C-ordered array and the chunks in order are the whole array.

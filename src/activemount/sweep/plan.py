@@ -24,7 +24,15 @@ from . import orders as order_sweep
 from .compute import ChunkJob
 from .layout import Coord, Layout, Var
 from .options import out_paths
-from .spec import VAR_COMMENTS, VAR_INFO, ResolvedSweep, case_table, cf_units, variables
+from .spec import (
+    FREQ_DIM,
+    VAR_COMMENTS,
+    VAR_INFO,
+    ResolvedSweep,
+    case_table,
+    cf_units,
+    variables,
+)
 
 #: at most this much working memory per chunk (kernel outputs + stored copies)
 CHUNK_BYTES = 256 * 2**20
@@ -181,7 +189,7 @@ class _Sizes:
 
     set_dims: tuple
     set_shape: tuple
-    axis: str  # freq, or rpm with engine orders
+    axis: str  # freq_hz, or rpm with engine orders
     nw: int
     lead_dims: tuple
     lead_shape: tuple
@@ -223,7 +231,7 @@ def _sizes(model, spec: ResolvedSweep, chunk_points: int) -> _Sizes:
         set_dims, set_shape = tuple(names), tuple(int(r.n) for r in spec.vary)
     else:
         set_dims, set_shape = ("sample",), (int(spec.count),)
-    axis = "freq" if spec.orders is None else "rpm"  # engine orders: rpm in place of freq
+    axis = FREQ_DIM if spec.orders is None else "rpm"  # engine orders: rpm in place of freq
     nw = 1 if quantity == "modes" else int(spec.freq.n)
     lead_dims = set_dims + (() if quantity == "modes" else (axis,))
     lead_shape = set_shape + (() if quantity == "modes" else (nw,))
@@ -231,7 +239,8 @@ def _sizes(model, spec: ResolvedSweep, chunk_points: int) -> _Sizes:
     trail = {"position": len(spec.positions), "case": len(cases), "mode": k.NDOF}
     if spec.orders is not None:
         trail.update(order_sweep.trail_sizes(spec.orders))
-    var_dims = variables(quantity, spec.complex_as)
+    quad = dict(zip(k.OUTPUT_NAMES, k.OUTPUT_IS_QUADRATIC, strict=True))
+    var_dims = variables(quantity, spec.complex_as, any(quad[p] for p in spec.positions))
     dsize = np.dtype(spec.dtype).itemsize
     trail_items = sum(math.prod(trail[d] for d in dims) for dims in var_dims.values())
     per_point = (_per_point_bytes(quantity, len(spec.positions), k, dsize, trail_items,
@@ -260,7 +269,7 @@ def _check_fits(spec: ResolvedSweep, s: _Sizes, out_path: Path | None) -> None:
     for name, n in list(zip(s.set_dims, s.set_shape, strict=True)) + [(s.axis, s.nw)]:
         if (spec.sample == "grid" or name == s.axis) and 8 * n > MEMORY_FRACTION * avail / 4:
             raise ActivemountError(
-                f"{'freq' if name == 'freq' else f'vary[{name!r}]'}: {n:,} values need "
+                f"{'freq' if name == FREQ_DIM else f'vary[{name!r}]'}: {n:,} values need "
                 f"{_gib(8 * n)} for the axis alone ({avail / 2**30:.1f} GiB of memory are "
                 f"available); give a smaller N")
     fixed_bytes = s.axis_bytes + s.lhs_bytes + (s.sample_bytes if out_path is None else 0)
@@ -398,7 +407,7 @@ def _coords(model, plan: Plan, s: _Sizes) -> list:
     if spec.orders is not None:
         coords += order_sweep.coords(spec.orders, Coord, freq_hz)
     elif freq_hz is not None:
-        coords.append(Coord("freq", "freq", s.nw, "<f8",
+        coords.append(Coord(FREQ_DIM, FREQ_DIM, s.nw, "<f8",
                             {"units": "Hz", "long_name": "excitation frequency"},
                             lambda a, b: freq_hz[a:b]))
     pos = list(spec.positions)

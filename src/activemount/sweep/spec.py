@@ -23,6 +23,11 @@ QUANTITIES = ("response", "control-force", "cases", "modes")
 SAMPLES = ("grid", "random", "lhs")
 DTYPES = ("float64", "float32")
 COMPLEX = ("reim", "magphase")
+#: the frequency dimension and coordinate of a sweep dataset [Hz] (``freq_hz``, as in every
+#: result); datasets written by activemount 0.1.0 named it ``freq``, which the readers still
+#: accept (:data:`OLD_FREQ_DIM`)
+FREQ_DIM = "freq_hz"
+OLD_FREQ_DIM = "freq"
 #: the excitation frequency [Hz] and amplitude [N] of a sweep that names none (not with orders)
 DEFAULT_FREQ = "400"
 DEFAULT_FORCE = 10.0
@@ -66,7 +71,9 @@ class SweepSpec:
         Stored precision.
     complex_as : {"reim", "magphase"}, optional
         Complex outputs as real/imaginary parts or amplitude/phase [deg] (default: re/im for
-        the response, amplitude/phase for the forces).
+        the response, amplitude/phase for the forces).  The response's ``rms_m`` is stored
+        with re/im, and with amplitude/phase only where a position is quadratic
+        (:func:`stores_rms`).
     orders : OrderSweep, tuple or str, optional
         Engine orders (:class:`activemount.sweep.orders.OrderSweep`, or the orders alone),
         with ``vary`` ``rpm=START:STOP:N[:log]`` as the last axis in place of ``freq``: each
@@ -307,8 +314,30 @@ def cf_units(u: str) -> str:
     return u.replace("**", "").replace("*", " ")
 
 
-def variables(quantity: str, complex_as: str) -> dict:
-    """(variable name -> trailing dims) of what is stored for the (internal) quantity."""
+def stores_rms(complex_as: str, quadratic: bool) -> bool:
+    """Whether a response sweep stores ``rms_m`` beside its phasors.
+
+    With ``reim`` always (the default form, and the default variable of its plots).  With
+    ``magphase`` only where a position is quadratic: a linear position's RMS is its
+    amplitude / sqrt(2), derived, not stored, while a quadratic one's holds its mean and second
+    harmonic, which the fundamental's amplitude and phase do not.
+
+    Parameters
+    ----------
+    complex_as : {"reim", "magphase"}
+    quadratic : bool
+        Whether any reported position is quadratic in the DOFs.
+
+    Returns
+    -------
+    bool
+    """
+    return complex_as == "reim" or bool(quadratic)
+
+
+def variables(quantity: str, complex_as: str, quadratic: bool = False) -> dict:
+    """(variable name -> trailing dims) of what is stored for the (internal) quantity;
+    ``quadratic``: whether a reported position is quadratic (:func:`stores_rms`)."""
     if quantity.startswith("order-"):
         return order_sweep.variables(quantity, complex_as)
     if quantity == "modes":
@@ -316,7 +345,10 @@ def variables(quantity: str, complex_as: str) -> dict:
     if quantity == "response":
         pair = ("response_re_m", "response_im_m") if complex_as == "reim" else \
             ("response_amp_m", "response_phase_deg")
-        return {pair[0]: ("position",), pair[1]: ("position",), "rms_m": ("position",)}
+        out = {pair[0]: ("position",), pair[1]: ("position",)}
+        if stores_rms(complex_as, quadratic):
+            out["rms_m"] = ("position",)
+        return out
     pair = ("force_amplitude_n", "force_phase_deg") if complex_as == "magphase" else \
         ("force_re_n", "force_im_n")
     out = {pair[0]: ("case",), pair[1]: ("case",)}
