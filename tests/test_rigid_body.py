@@ -72,7 +72,9 @@ def test_torque_roll_axis_decoupling_and_damped_poles():
     np.testing.assert_allclose(engine.torque_roll_axis, tra / np.linalg.norm(tra), rtol=1e-12)
     # the value the topology file quotes for the Jeong & Singh tensor
     np.testing.assert_allclose(engine.torque_roll_axis, [0.9921, 0.0348, -0.1204], atol=1e-4)
-    assert sub.torque_source == "x axis"
+    # no torque input acts on the subframe: no torque roll axis (not the x axis by default)
+    assert sub.torque_source is None and sub.torque_axis is None
+    assert sub.torque_roll_axis is None and sub.to_dict()["torque_roll_axis"] is None
     modal = m.modal
     ke = np.array([mo.kinetic_energy_fraction for mo in modal.modes])
     np.testing.assert_allclose(ke.sum(axis=1), 1.0, rtol=1e-12)

@@ -8,7 +8,7 @@
   parts, ``DYNAMICS_FUNCTIONS``);
 - :mod:`.frequency` — the closed-form solve, the output maps, the frequency-sweep lanes;
 - :mod:`.stepping` — the unrolled pieces of the modal block stepping;
-- :mod:`.geometry` — points, elements and loads for sketches;
+- :mod:`.geometry` — points, elements and loads for sketches, and the elements' own rates;
 - :mod:`.kernel` — ``kernel_spec``: all of them for one topology.
 """
 

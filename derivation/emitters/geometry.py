@@ -1,5 +1,6 @@
 """Geometry for sketches: the names of points, elements and loads as constants, their
-numbers (point offsets, element axes, load directions) as a kernel of p.
+numbers (point offsets, element axes, load directions) as a kernel of p; and every element's
+own stiffness and damping matrices as a kernel of p (its dynamic stiffness).
 """
 
 from __future__ import annotations
@@ -81,3 +82,37 @@ def geometry_kernel(model: SymbolicModel) -> tuple[Section, Function]:
         inputs=parameter_inputs(model, [x for _, x, _ in values]),
         outputs=(Line("g[:]", "0.0", "structural zeros"), *outs))
     return Section("geometry for sketches (plots.topology_sketch)", consts), fn
+
+
+def element_rates_kernel(model: SymbolicModel) -> Function:
+    """Every element's local stiffness and damping (its own axes) as a function of p: what
+    an element's dynamic stiffness k + i omega c is made of, which the assembled K and C
+    cannot give back (springs between the same two bodies share their matrices).
+
+    Parameters
+    ----------
+    model : SymbolicModel
+        The derived model.
+
+    Returns
+    -------
+    Function
+        ``element_rates(p, r)``: r (18 NELEMENT,) row-major, per element its stiffness
+        (3, 3) [N/m] then its damping (3, 3) [N s/m].
+    """
+    values = []  # (index in r, expression, label)
+    for i, e in enumerate(model.topology.elements):
+        for m, (mat, what) in enumerate(((e.k, "k"), (e.c, "c"))):
+            values += [(18 * i + 9 * m + 3 * r + j, sp.sympify(mat[r, j]),
+                        f"{e.name} {what}[{r}, {j}]") for r in range(3) for j in range(3)]
+    values = [v for v in values if v[1] != 0]  # r[:] = 0.0 has written the zeros
+    outs = [Line(f"r[{idx}]", code(x), label) for idx, x, label in values]
+    return Function(
+        "element_rates", ("p", "r"),
+        "Fill r with every element's stiffness and damping matrices in its own axes.",
+        (P_DOC,
+         ("r", "(18 len(ELEMENT_NAMES),) float64, filled: per element of ELEMENT_NAMES its "
+               "stiffness (3, 3) [N/m] then its damping (3, 3) [N s/m], rows and columns its "
+               "own x, y, z axes, row-major")),
+        inputs=parameter_inputs(model, [x for _, x, _ in values]),
+        outputs=(Line("r[:]", "0.0", "structural zeros"), *outs))

@@ -17,7 +17,7 @@ from ..topology import TopologyError
 from .coefficients import coefficient_functions, jacobian_functions
 from .constants import constant_sections, sweep_block_section
 from .frequency import closed_form_functions, output_functions, sweep_functions
-from .geometry import geometry_kernel
+from .geometry import element_rates_kernel, geometry_kernel
 from .layout import Layout, force_columns
 from .stepping import block_functions
 
@@ -81,7 +81,7 @@ def kernel_spec(model: SymbolicModel, base: KernelSpec | None = None) -> KernelS
     sens = coefficient_sensitivities(model, [(idx, e) for idx, e, _ in layout.entries])
     functions = (*coefficient_functions(model, layout), *jacobian_functions(model, layout, sens),
                  *closed, phasors, values, *sweep_functions(model, layout, columns),
-                 *block_functions(model), geo_fn)
+                 *block_functions(model), geo_fn, element_rates_kernel(model))
     spec = KernelSpec(
         topology=topo.name,
         topology_file=(str(topo.path.relative_to(ROOT)) if topo.path.is_relative_to(ROOT)

@@ -5,10 +5,10 @@ Powertrain engineers read three things off the modes of a body on mounts:
 - the **damped** natural frequency and damping ratio of every mode, from the eigenvalues
   lambda of the state matrix (zeta = -Re lambda / |lambda|), each paired with the undamped mode
   whose shape it resembles most (mass-weighted modal assurance, one-to-one);
-- for a body with all six DOFs, its **torque roll axis** (TRA): the direction J^-1 t / |J^-1 t|
-  in which the body rotates, free of its mounts, under a moment about the torque axis t (the
-  direction of the moment an excitation applies to the body, e.g. the engine torque; the
-  body's x axis if no excitation is a pure moment on it);
+- for a body with all six DOFs that a torque input drives (an excitation that is a pure
+  moment on it, e.g. the engine torque), its **torque roll axis** (TRA): the direction
+  J^-1 t / |J^-1 t| in which the body rotates, free of its mounts, under a moment about the
+  torque axis t, the direction of that moment; a body no torque acts on has none;
 - the **modal kinetic-energy fractions** per DOF, e_ri = phi_ri (M phi_r)_i / (phi_r^T M phi_r)
   (summing to 1 over the DOFs; a mode is decoupled when one DOF holds nearly all of it).
 
@@ -83,31 +83,51 @@ class RigidBody:
         Its DOFs in x, y, z, roll, pitch, yaw order.
     inertia : ndarray (3, 3)
         Inertia tensor about the centre of gravity [kg m^2] (from M).
-    torque_axis : ndarray (3,)
-        Unit direction of the torque.
-    torque_source : str
-        The excitation whose moment gave it, or ``"x axis"``.
-    torque_roll_axis : ndarray (3,)
-        J^-1 t / |J^-1 t|, signed so that it points along t (t . TRA > 0).
+    torque_axis : ndarray (3,) or None
+        Unit direction of the torque; None when no torque input drives the body.
+    torque_source : str or None
+        The excitation whose moment gave it (the first that is a pure moment on the body).
+    torque_roll_axis : ndarray (3,) or None
+        J^-1 t / |J^-1 t|, signed so that it points along t (t . TRA > 0); None without a
+        torque input.
     """
 
     body: str
     dofs: tuple
     inertia: np.ndarray
-    torque_axis: np.ndarray
-    torque_source: str
-    torque_roll_axis: np.ndarray
+    torque_axis: np.ndarray | None
+    torque_source: str | None
+    torque_roll_axis: np.ndarray | None
 
     def to_dict(self) -> dict:
+        """The body of ``activemount info --json`` (``rigid_bodies``): inertia [kg m^2] and
+        the torque axis, its source and the torque roll axis (null without a torque input)."""
+        def vec(v):
+            return None if v is None else v.tolist()
+
         return {"body": self.body, "dofs": list(self.dofs),
                 "inertia_kg_m2": self.inertia.tolist(),
-                "torque_axis": self.torque_axis.tolist(), "torque_source": self.torque_source,
-                "torque_roll_axis": self.torque_roll_axis.tolist()}
+                "torque_axis": vec(self.torque_axis), "torque_source": self.torque_source,
+                "torque_roll_axis": vec(self.torque_roll_axis)}
 
 
 def rigid_bodies(model) -> list[RigidBody]:
     """Every body of ``model`` with all six DOFs (topologies whose kernels name DOF_BODY and
-    DOF_AXIS), in DOF order."""
+    DOF_AXIS), in DOF order; the torque roll axis of those a torque input drives.
+
+    Parameters
+    ----------
+    model : Model
+        Duck-typed: ``kernels`` (``DOF_BODY``, ``DOF_AXIS``, ``INPUT_NAMES``,
+        ``INPUT_KINDS``), ``M`` and ``B``.
+
+    Returns
+    -------
+    list of RigidBody
+        A body is driven by a torque when an excitation's column of B loads its rotations
+        and none of its translations (a pure moment on it); the first such excitation gives
+        its torque axis.  Other bodies have ``torque_axis`` and ``torque_roll_axis`` None.
+    """
     k = model.kernels
     body_of, axis_of = getattr(k, "DOF_BODY", ()), getattr(k, "DOF_AXIS", ())
     if len(body_of) != k.NDOF:
@@ -121,21 +141,20 @@ def rigid_bodies(model) -> list[RigidBody]:
         rot = [idx[a] for a in ROTATIONS]
         tr = [idx[a] for a in TRANSLATIONS]
         J = M[np.ix_(rot, rot)]
-        t, source = np.array([1.0, 0.0, 0.0]), "x axis"
+        t = source = tra = None
         for j, (name, kind) in enumerate(zip(k.INPUT_NAMES, k.INPUT_KINDS, strict=True)):
             col = B[:, j]
             moment = col[rot]
             if kind == "excitation" and not col[tr].any() and np.linalg.norm(moment) > 0:
                 t, source = moment / np.linalg.norm(moment), name
                 break
-        tra = np.linalg.solve(J, t)
-        tra = tra / np.linalg.norm(tra)
-        tra = tra if tra @ t >= 0 else -tra
+        if t is not None:
+            tra = np.linalg.solve(J, t)
+            tra = tra / np.linalg.norm(tra)
+            tra = tra if tra @ t >= 0 else -tra
         out.append(RigidBody(body, tuple(k.DOF_NAMES[idx[a]] for a in TRANSLATIONS + ROTATIONS),
                              J, t, source, tra))
     return out
-
-
 
 
 # --- geometry of a topology, for drawing it ---------------------------------------------------
@@ -193,18 +212,21 @@ def dof_motion(model, offsets) -> dict:
 
 
 def element_matrices(model, offsets, axes) -> list:
-    """Per element, its local (3, 3) stiffness and damping at the model's parameters.
+    """Per element, its local (3, 3) stiffness and damping at the model's parameters, on the
+    axes the model deflects.
 
-    From the generated sensitivities: each stiffness (damping) parameter is attributed to the
-    element whose deflection map reproduces its dK/dp (dC/dp) by least squares (a parameter
-    several elements share: to all of them, fitted together).  A stiffness no DOF deflects
-    leaves K unchanged and so reads as 0 here.
+    From the generated ``element_rates`` kernel (the element's own matrices); entries on an
+    axis that no DOF deflects (a planar model's y) are left 0.  A module derived before that
+    kernel existed falls back to the generated sensitivities: each stiffness (damping)
+    parameter is attributed to the element whose deflection map reproduces its dK/dp (dC/dp)
+    by least squares (a parameter several elements share: to all of them, fitted together,
+    which cannot always tell springs between the same two bodies apart).
 
     Parameters
     ----------
     model : Model
-        Duck-typed: ``kernels`` (``jacobian_matrix``, ``ELEMENT_POINTS``, ``PARAM_KINDS``,
-        ``OFF_K``, ``OFF_C`` ...) and ``params.array()``.
+        Duck-typed: ``kernels`` (``element_rates`` or ``jacobian_matrix``,
+        ``ELEMENT_POINTS``, ``PARAM_KINDS``, ``OFF_K``, ``OFF_C`` ...) and ``params.array()``.
     offsets : mapping of str to ndarray (3,)
         Point offsets from their body's centre of gravity [m] (:func:`geometry_arrays`).
     axes : ndarray (NELEMENT, 3, 3)
@@ -218,15 +240,23 @@ def element_matrices(model, offsets, axes) -> list:
     k = model.kernels
     n = k.NDOF
     p = model.params.array()
-    dc = k.jacobian_matrix(p)
     motion = dof_motion(model, offsets)
     zero = np.zeros((3, n))
+    deflections = [axes[i] @ (motion.get(a, zero) - motion.get(b, zero))
+                   for i, (a, b) in enumerate(k.ELEMENT_POINTS)]  # local deflection per DOF
+    if hasattr(k, "element_rates"):
+        r = np.zeros(18 * len(k.ELEMENT_NAMES))
+        k.element_rates(p, r)
+        out = []
+        for G, rates in zip(deflections, r.reshape(-1, 2, 3, 3), strict=True):
+            moved = np.any(G != 0, axis=1).astype(float)
+            out.append(rates * np.outer(moved, moved)[None])
+        return out
+    dc = k.jacobian_matrix(p)
     pairs = [(r, s) for r in range(3) for s in range(r, 3)]
-    bases = []
-    for i, (a, b) in enumerate(k.ELEMENT_POINTS):
-        G = axes[i] @ (motion.get(a, zero) - motion.get(b, zero))  # local deflection per DOF
-        bases.append(np.column_stack([(np.outer(G[r], G[s]) + np.outer(G[s], G[r])).ravel()
-                                      / (1.0 if r != s else 2.0) for r, s in pairs]))
+    bases = [np.column_stack([(np.outer(G[r], G[s]) + np.outer(G[s], G[r])).ravel()
+                              / (1.0 if r != s else 2.0) for r, s in pairs])
+             for G in deflections]
     out = [np.zeros((2, 3, 3)) for _ in k.ELEMENT_NAMES]
     for which, off, kinds in ((0, k.OFF_K, ("stiffness", "coupling_stiffness")),
                               (1, k.OFF_C, ("damping", "coupling_damping"))):
@@ -247,6 +277,62 @@ def element_matrices(model, offsets, axes) -> list:
                     if r != s:
                         out[e][which, s, r] += p[j] * c
     return out
+
+
+#: relative residual of K (and C) reassembled from the element matrices above which they are
+#: not the model's (a generated module at odds with its own assembly)
+REASSEMBLY_RTOL = 1e-9
+
+
+def element_rates(model) -> tuple[list, np.ndarray, list]:
+    """Every element's own stiffness and damping (the generated ``element_rates`` kernel,
+    :func:`element_matrices`), checked against the model: K and C reassembled from them,
+    sum_e G_e^T K_e G_e with G_e the element's local deflection per DOF, must be the model's
+    own (relative residual <= :data:`REASSEMBLY_RTOL`).
+
+    Parameters
+    ----------
+    model : Model
+        Duck-typed as :func:`element_matrices`, with ``K``, ``C`` and ``topology``.
+
+    Returns
+    -------
+    rates : list of ndarray (2, 3, 3)
+        Per element (``ELEMENT_NAMES`` order): local stiffness [N/m] and damping [N s/m],
+        rows and columns the element's own x, y, z axes (0 on an axis no DOF deflects).
+    axes : ndarray (NELEMENT, 3, 3)
+        The element axes (rows x, y, z in topology coordinates).
+    deflection : list of ndarray (3, NDOF)
+        Per element, its local deflection u(a) - u(b) per unit DOF.
+
+    Raises
+    ------
+    ActivemountError
+        A generated module without the ``element_rates`` kernel (derived before it existed),
+        or element matrices that do not reassemble the model's K or C.
+    """
+    k = model.kernels
+    if not hasattr(k, "element_rates"):
+        raise ActivemountError(f"topology {model.topology}: its generated module has no "
+                               f"element rates; regenerate it (`make derive`, or delete the "
+                               f"cached module of a topology file)")
+    offsets, axes, _ = geometry_arrays(model)
+    rates = element_matrices(model, offsets, axes)
+    motion = dof_motion(model, offsets)
+    zero = np.zeros((3, k.NDOF))
+    G = [axes[i] @ (motion.get(a, zero) - motion.get(b, zero))
+         for i, (a, b) in enumerate(k.ELEMENT_POINTS)]
+    for which, full, what in ((0, model.K, "stiffness"), (1, model.C, "damping")):
+        again = sum((g.T @ r[which] @ g for g, r in zip(G, rates, strict=True)),
+                    np.zeros_like(full))
+        scale = max(np.abs(full).max(), 1e-300)
+        if np.abs(again - full).max() > REASSEMBLY_RTOL * scale:
+            raise ActivemountError(
+                f"topology {model.topology}: the elements' {what} matrices do not reassemble "
+                f"the model's {what} matrix (relative residual "
+                f"{np.abs(again - full).max() / scale:.1e}); regenerate its module "
+                f"(`make derive`, or delete the cached module of a topology file)")
+    return rates, axes, G
 
 
 def _fit(B, D):
@@ -396,5 +482,5 @@ def sketch_geometry(model) -> SketchGeometry:
 
 
 __all__ = ["RigidBody", "SketchGeometry", "body_parameters", "damped_modes", "dof_motion",
-           "element_matrices", "geometry_arrays", "is_rotation", "kinetic_energy_fractions",
+           "element_matrices", "element_rates", "geometry_arrays", "is_rotation", "kinetic_energy_fractions",
            "rigid_bodies", "sketch_geometry"]

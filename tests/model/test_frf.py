@@ -55,7 +55,8 @@ def test_frf_json_agrees_with_model_and_numpy(cli, topology):
                              "--json")
         assert code == 0, err
         doc = json.loads(out)
-        assert list(doc) == ["topology", "input", "quantity", "unit", "freq_hz", "responses"]
+        assert list(doc) == ["topology", "input", "input_kind", "quantity", "unit", "phase",
+                             "freq_hz", "responses"]
         assert (doc["topology"], doc["input"], doc["quantity"], doc["unit"]) == (
             topology, inp, "receptance", "m/N")
         assert np.allclose(doc["freq_hz"], GRID, rtol=1e-15)
@@ -90,21 +91,23 @@ def test_frf_seeded_random_parameters_against_numpy():
 def test_quantity_conversions(cli):
     base = {}
     for q in QUANTITIES:
+        if q == "dynamic-stiffness":  # an element's, not a path's (test_element_dynamic_...)
+            continue
         extra = ["--reference", "P1"] if q == "transmissibility" else []
         code, out, err = cli("frf", "-t", "paper-5dof", "--input", "f_ac1", "--outputs",
                              "P1,P2,P4,P5_vert", "--freq", FREQ, "--quantity", q, "--json", *extra)
         assert code == 0, err
         base[q] = json.loads(out)
-    units = {q: base[q]["unit"] for q in QUANTITIES}
+    units = {q: base[q]["unit"] for q in base}
     assert units == {"receptance": "m/N", "mobility": "m/s/N", "accelerance": "m/s^2/N",
-                     "dynamic-stiffness": "N/m", "transmissibility": "m/m"}
+                     "apparent-stiffness": "N/m", "transmissibility": "m/m"}
     assert base["transmissibility"]["reference"] == "P1"
     w = 2 * np.pi * GRID[:, None]
     H = from_json(base["receptance"])
     # the JSON holds magnitude and degrees: the round trip costs ~1e-15
     assert rel_err(from_json(base["mobility"]), 1j * w * H) < 1e-12
     assert rel_err(from_json(base["accelerance"]), -(w**2) * H) < 1e-12
-    assert rel_err(from_json(base["dynamic-stiffness"]), 1 / H) < 1e-12
+    assert rel_err(from_json(base["apparent-stiffness"]), 1 / H) < 1e-12
     assert rel_err(from_json(base["transmissibility"]), H / H[:, [0]]) < 1e-12
     t1 = base["transmissibility"]["responses"]["P1"]
     assert np.allclose(t1["magnitude"], 1.0, rtol=1e-14) and np.allclose(t1["phase_deg"], 0.0)
@@ -129,7 +132,7 @@ def test_views_open_the_files_they_write(cli, tmp_path):
     doc = json.loads(out)
     ds = xr.load_dataset(nc, engine="scipy")
     assert set(ds.data_vars) == {"magnitude", "phase_deg", "real", "imag"}
-    assert ds["magnitude"].dims == ("freq", "output")
+    assert ds["magnitude"].dims == ("freq_hz", "output")
     assert list(ds.output.values) == list(doc["responses"])
     assert ds.attrs["input"] == "f_ac1" and ds.attrs["quantity"] == "receptance"
     assert ds["magnitude"].attrs["units"] == "m/N" and "long_name" in ds["phase_deg"].attrs

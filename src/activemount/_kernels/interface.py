@@ -52,7 +52,7 @@ FUNCTIONS = ("coefficients", "closed_form_det_adj", "closed_form_solve", "output
              "blocks_taps_zoh", "blocks_step_zoh", "blocks_taps_quadratic",
              "blocks_step_quadratic")
 #: generated functions a module may define (the KernelSet exposes them when present)
-OPTIONAL_FUNCTIONS = ("coefficient_jacobian", "geometry")
+OPTIONAL_FUNCTIONS = ("coefficient_jacobian", "geometry", "element_rates")
 
 
 class UnboundKernelError(RuntimeError):
@@ -71,6 +71,11 @@ def coefficients(p, c):
 
 def geometry(p, g):
     """Fill g (NGEOMETRY,) with point offsets, element axes and load directions (sketches)."""
+    _unbound()
+
+
+def element_rates(p, r):
+    """Fill r (18 NELEMENT,) with every element's own stiffness (3, 3) then damping (3, 3)."""
     _unbound()
 
 

@@ -8,7 +8,7 @@ import sys
 
 from .._version import __version__
 from ..errors import ActivemountError
-from .common import Parser, fail
+from .common import Parser, PlotFailed, fail
 from .flags import to_flags
 from .registry import COMMANDS, module_of
 
@@ -64,6 +64,8 @@ def main(argv=None) -> int:
         warnings.simplefilter("always")
         try:
             code = _run_checked(args)
+        except PlotFailed as exc:  # the results stand (printed, their warnings shown below)
+            code = fail(to_flags(" ".join(str(exc).split()), args.command))
         except ActivemountError as exc:
             failed = True  # one line: warnings about a result never produced are dropped
             code = fail(to_flags(" ".join(str(exc).split()), args.command))
@@ -109,8 +111,12 @@ def _run_checked(args) -> int:
     if args.command in STREAMING:
         return handler(args.command)(args)
     buf = io.StringIO()
+    late = None  # a figure that failed after the results were printed: they are shown first
     with contextlib.redirect_stdout(buf):
-        code = handler(args.command)(args)
+        try:
+            code = handler(args.command)(args)
+        except PlotFailed as exc:
+            late, code = exc, 2
     text = buf.getvalue()
     m = NON_FINITE.search(text.replace(PERFECT_ZERO_DB, ""))
     if m:
@@ -119,6 +125,8 @@ def _run_checked(args) -> int:
                                f"realistic values (excitation, frequency, parameters)")
     sys.stdout.write(text)
     sys.stdout.flush()
+    if late is not None:
+        raise late
     return code
 
 

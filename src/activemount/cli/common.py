@@ -311,6 +311,39 @@ def print_written(*outputs) -> None:
             print(f"wrote {label} to {path}")
 
 
+class PlotFailed(ActivemountError):
+    """A figure could not be drawn after the command's results were printed and its other
+    files written: the results stand (printed, warnings shown), the command exits 2 with this
+    one line."""
+
+
+def plot_step(path, draw, option: str = "--plot") -> None:
+    """Draw a figure as a command's last step, after its results are printed and its other
+    files written (:func:`write_outputs`), so that a figure that cannot be drawn costs only the
+    figure: :class:`PlotFailed` (one line, exit 2), and no partial image (``savefig`` writes
+    atomically).
+
+    Parameters
+    ----------
+    path : str or Path or None
+        The figure's file (nothing to do when None).
+    draw : callable
+        ``draw(path)`` draws and saves it.
+    option : str
+        The flag that asked for it (named in the message of an unexpected failure).
+    """
+    if not path:
+        return
+    try:
+        draw(path)
+    except ActivemountError as exc:
+        raise PlotFailed(f"{option}: no figure written ({exc})") from None
+    except Exception as exc:  # matplotlib's own refusals: one line, never a traceback
+        what = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else ""
+        raise PlotFailed(f"{option}: no figure written ({type(exc).__name__}"
+                         f"{': ' + what if what else ''})") from None
+
+
 def write_outputs(*outputs) -> list:
     """Write every ``(path, writer)`` whose path is set, all or none: when one writer fails,
     the files already written are removed and the error propagates.  Returns the paths."""

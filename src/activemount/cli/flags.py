@@ -62,6 +62,7 @@ FLAGS = {
     "outputs": "--outputs",
     "quantity": "--quantity",
     "reference": "--reference",
+    "element": "--element",
     "format": "--format",
     # engine orders
     "rpm": "--rpm",
@@ -73,7 +74,7 @@ FLAGS = {
 
 #: Per command: where one API name means another flag there (None: print the name as is).
 COMMAND_FLAGS = {
-    "frf": {"path": "--out"},
+    "frf": {"path": "--out", "db": "--db"},
     "export": {"path": "--out"},
     "simulate": {"path": "--out", "target": "--control"},
     "runup": {"path": "--rpm-file", "start": "--rpm", "stop": "--rpm", "force": None},

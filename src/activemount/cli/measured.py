@@ -15,6 +15,7 @@ from .common import (
     finite_float,
     load_model,
     model_args,
+    plot_step,
     print_written,
     printed_json,
     seed_int,
@@ -100,11 +101,14 @@ def cmd_fit(args) -> int:
                            loss=args.loss, loss_scale=args.loss_scale, starts=args.starts,
                            seed=args.seed, band=band)
     r = fit(model, meas, vary, settings)
-    write_outputs((args.plot, lambda p: r.plot(save=p)), (args.out, r.write_params))
-    if printed_json(args, r.to_dict()):  # the document only when asked for
-        return 0
-    print(_fit_text(r))
-    print_written(("parameters", args.out), ("plot", args.plot))
+    # the results first (printed, --out written); the figure last, so that it costs only itself
+    write_outputs((args.out, r.write_params))
+    if not printed_json(args, r.to_dict()):  # the document only when asked for
+        print(_fit_text(r))
+        print_written(("parameters", args.out))
+    plot_step(args.plot, lambda p: r.plot(save=p))
+    if not args.json:
+        print_written(("plot", args.plot))
     return 0
 
 
@@ -158,13 +162,12 @@ def cmd_identify_mount(args) -> int:
     settings = IdentifySettings(band=parse_band(args.band), coherence_min=args.coherence_min,
                                 nperseg=args.nperseg)
     r = identify_mount(args.file, args.mass, args.fs, settings)
-    if args.plot:
-        r.plot(save=args.plot)
     doc = r.to_dict()
-    if printed_json(args, doc):
-        return 0
-    print(_mount_text(r, doc))
-    print_written(("plot", args.plot))
+    if not printed_json(args, doc):
+        print(_mount_text(r, doc))
+    plot_step(args.plot, lambda p: r.plot(save=p))
+    if not args.json:
+        print_written(("plot", args.plot))
     return 0
 
 

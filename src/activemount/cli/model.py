@@ -7,16 +7,18 @@ import math
 
 from ..errors import ActivemountError
 from ..model.export import FORMATS, export_model
-from ..model.frf import format_table, frequency_response_function
+from ..model.frf import PHASES, format_table, frequency_response_function
 from ..params import DISPLAY_UNITS, KIND_UNITS, unit_registry
 from ..topologies.cache import Entry, read_record
 from ..topologies.files import derive_file, module_name
+from ..units import db_reference, display_unit
 from .common import (
     add_command,
     check_output,
     excitation_args,
     load_model,
     model_args,
+    plot_step,
     print_written,
     printed_json,
     write_outputs,
@@ -99,7 +101,7 @@ def cmd_response(args) -> int:
     each = " each" if len(excitations) > 1 else ""
     print(f"topology {model.topology}: steady-state response to {', '.join(excitations)} = "
           f"{args.force:g} N{each} at {args.freq:g} Hz (phase relative to {excitations[0]})")
-    print(f"  {'position':<10}{'amplitude [m]':>15}{'phase [deg]':>13}{'RMS [um]':>13}")
+    print(f"  {'position':<10}{'amplitude [m]':>15}{'phase [deg]':>13}{'RMS [µm]':>13}")
     for name, e in out["positions"].items():
         note = ""
         if e.get("quadratic"):
@@ -122,13 +124,22 @@ def _add_frf(sub) -> None:
                    help="frequencies [Hz] (default 1:2000:500:log)")
     p.add_argument("--quantity", default="receptance",
                    metavar="QUANTITY",
-                   help="receptance [m/N] (default), mobility [m/s/N], accelerance [m/s^2/N], "
-                        "dynamic-stiffness [N/m] = 1/receptance, transmissibility [m/m] = "
-                        "output / --reference")
+                   help="receptance [m/N] (default), mobility [m/s/N], accelerance [m/s²/N], "
+                        "apparent-stiffness [N/m] = 1/receptance of a path, transmissibility "
+                        "[m/m] = output / --reference, or dynamic-stiffness [N/m] of an "
+                        "--element: the force across it over its deflection, k + iωc along "
+                        "its axes (blocked: its actuator at zero force)")
+    p.add_argument("--element", default=None, metavar="NAME",
+                   help="the element of --quantity dynamic-stiffness")
     p.add_argument("--reference", default=None, metavar="POS",
                    help="reference output of a transmissibility (required for it)")
-    p.add_argument("--db", action="store_true",
-                   help="table and plot magnitudes in dB re 1 unit (JSON/CSV/netCDF stay linear)")
+    p.add_argument("--phase", default="unwrapped", choices=PHASES,
+                   help="phase continuous along the grid (default) or wrapped to ±180°, in "
+                        "the table, the plot, JSON and --out")
+    p.add_argument("--db", nargs="?", const=True, default=None, metavar="REF",
+                   help="table and plot magnitudes in dB, re 1 unit of the quantity, or re "
+                        "REF: a value in that unit or with units, e.g. --db '1 um/N' "
+                        "(JSON/CSV/netCDF stay linear)")
     p.add_argument("--plot", metavar="FILE.png", help="write a Bode plot")
     p.add_argument("--out", metavar="FILE.csv|.nc", help="write magnitude and phase per output")
 
@@ -136,28 +147,56 @@ def _add_frf(sub) -> None:
 def cmd_frf(args) -> int:
     """frequency-response function of one input: table, Bode, dB, CSV/netCDF
 
-    Frequency-response function of one input (the excitation W or an actuator,
+    Frequency-response function of one input (an excitation or an actuator,
     1 N cos(omega t), every other input zero) to linear output positions: magnitude and
-    phase (unwrapped, relative to the input's cos(omega t)) over a frequency grid.
-    Quadratic positions (P3, P5_horiz) have no FRF and are refused. --plot draws a Bode
-    plot with the modes marked and, for an actuator, the phase band where plain NLMS
-    converges."""
+    phase (unwrapped or wrapped, relative to the input's cos(omega t)) over a frequency
+    grid; or the dynamic stiffness of one element (--element). Quadratic positions (P3,
+    P5_horiz) have no FRF and are refused. --plot draws a Bode plot with the modes marked
+    and, for an actuator, the phase band where plain NLMS converges."""
 
     check_output(args.out, (".csv", ".nc"), "--out")
     check_output(args.plot, (".png", ".pdf", ".svg"), "--plot")
     model = load_model(args)
-    r = frequency_response_function(model, args.input, args.outputs or None, args.freq,
+    if args.element is not None and args.quantity != "dynamic-stiffness":
+        raise ActivemountError("--element: only with --quantity dynamic-stiffness (an "
+                               "element's); drop it or add --quantity dynamic-stiffness")
+    if args.quantity == "dynamic-stiffness" and args.input is not None:
+        raise ActivemountError("--input: a dynamic stiffness is an element's; name it with "
+                               "--element (a path's 1/receptance is --quantity "
+                               "apparent-stiffness)")
+    driven = args.element if args.quantity == "dynamic-stiffness" else args.input
+    r = frequency_response_function(model, driven, args.outputs or None, args.freq,
                                     args.quantity, args.reference)
-    write_outputs((args.plot, lambda p: r.plot(db=args.db, save=p)), (args.out, r.save))
+    if args.db is not None:
+        db_reference(args.db, r.unit)  # a bad reference is refused before anything is written
+    # the results first (--out written, printed); the figure last, costing only itself
+    write_outputs((args.out, lambda p: r.save(p, phase=args.phase)))
     if args.json:
-        print(json.dumps(r.to_dict()))
-        return 0
-    ref = f" over {r.reference}" if r.reference else ""
-    print(f"topology {r.topology}: {r.quantity}{ref} [{r.unit}] of {r.input} ({r.input_kind}, "
-          f"1 N cos(wt)); phase [deg] unwrapped, relative to the input's cos(wt)")
-    print(format_table(r, db=args.db))
-    print_written(("plot", args.plot), ("FRF", args.out))
+        print(json.dumps(r.to_dict(phase=args.phase)))
+    else:
+        print(_frf_header(r, args.phase))
+        print(format_table(r, db=False if args.db is None else args.db, phase=args.phase))
+        print_written(("FRF", args.out))
+    plot_step(args.plot, lambda p: r.plot(db=False if args.db is None else args.db,
+                                          phase=args.phase, save=p))
+    if not args.json:
+        print_written(("plot", args.plot))
     return 0
+
+
+def _frf_header(r, phase: str) -> str:
+    """The first line of ``activemount frf``: what the table holds, in which unit and phase."""
+    unit = display_unit(r.unit)
+    how = "unwrapped" if phase == "unwrapped" else "wrapped to ±180°"
+    if r.input_kind == "element":
+        acts = "".join(f"; {n} acts across it along ({', '.join(f'{v:g}' for v in d)}) of its "
+                       f"axes: the blocked stiffness, {n} at zero force" for n, d in r.actuators)
+        return (f"topology {r.topology}: dynamic stiffness [{unit}] of element {r.input} "
+                f"(force across it / its deflection, k + iωc along its axes{acts}); phase "
+                f"[deg] {how}")
+    ref = f" over {r.reference}" if r.reference else ""
+    return (f"topology {r.topology}: {r.quantity}{ref} [{unit}] of {r.input} ({r.input_kind}, "
+            f"1 N cos(ωt)); phase [deg] {how}, relative to the input's cos(ωt)")
 
 
 def _add_export(sub) -> None:
@@ -211,10 +250,13 @@ def _print_rigid_bodies(model) -> None:
     """Torque roll axis and the kinetic-energy decoupling table of every 6-DOF body."""
     modal = model.modal
     for rb in model.rigid_bodies():
-        t = ", ".join(f"{v:.4f}" for v in rb.torque_axis)
-        tra = ", ".join(f"{v:.4f}" for v in rb.torque_roll_axis)
-        print(f"\nbody {rb.body}: torque axis ({t}) from {rb.torque_source}; torque roll axis "
-              f"J^-1 t / |J^-1 t| = ({tra})")
+        if rb.torque_roll_axis is None:  # no torque input acts on it: no torque roll axis
+            print(f"\nbody {rb.body}: no torque input acts on it (no torque roll axis)")
+        else:
+            t = ", ".join(f"{v:.4f}" for v in rb.torque_axis)
+            tra = ", ".join(f"{v:.4f}" for v in rb.torque_roll_axis)
+            print(f"\nbody {rb.body}: torque axis ({t}) from {rb.torque_source}; torque roll "
+                  f"axis J⁻¹t / |J⁻¹t| = ({tra})")
         cols = [model.dofs.index(d) for d in rb.dofs]
         print(f"  modal kinetic energy [%] in {rb.body}'s DOFs (rows: modes)")
         print("  mode   freq [Hz] " + "".join(f"{d:>10}" for d in rb.dofs) + "     total")

@@ -13,6 +13,7 @@ one-line error.  :class:`FitSettings` holds how to fit (bounds, weights, loss, s
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,6 +26,7 @@ from ..errors import ActivemountError
 from ..model.core import Model
 from ..params import KIND_UNITS, to_si
 from ..plotting.measured import fit_plot
+from ..topologies import is_topology_file
 from ..validation import snippet, suggest
 from .jacobian import model_frf
 from .measurement import Measurement, band_hz
@@ -347,6 +349,10 @@ class FitResult:
         Identifiability warnings (also issued as RuntimeWarning).
     units : tuple of str
         The SI unit of each varied parameter.
+    source : str
+        What the model was made from (``Model.source``): the shipped topology name or the
+        path of the topology file, which :meth:`model` (and so :meth:`fitted` and
+        :meth:`plot`) loads again; empty: :attr:`topology`.
     """
 
     topology: str
@@ -365,6 +371,7 @@ class FitResult:
     measurements: list = field(default_factory=list, repr=False)
     warnings: list = field(default_factory=list)
     units: tuple = ()
+    source: str = ""
 
     def to_dict(self) -> dict:
         """The JSON document of ``activemount fit --json``.
@@ -397,9 +404,10 @@ class FitResult:
         Returns
         -------
         Model
-            The topology with :attr:`params`.
+            The topology (:attr:`source`: its name, or its file loaded again) with
+            :attr:`params`.
         """
-        return Model(self.topology, self.params)
+        return Model(self.source or self.topology, self.params)
 
     def fitted(self) -> list[np.ndarray]:
         """The fitted model's receptances on the channels of each measurement.
@@ -541,7 +549,14 @@ def fit(model, measurements, vary, settings: FitSettings | None = None) -> FitRe
     return FitResult(model.topology, vary, values, np.array([p.initial for p in pars]),
                      stderr, corr, prob.relative_rms(p_full), int(best.njev or best.nfev),
                      cond, total, len(t_starts), float(best.cost), fitted, measurements,
-                     notes, tuple(KIND_UNITS[p.kind] for p in pars))
+                     notes, tuple(KIND_UNITS[p.kind] for p in pars), _source(model))
+
+
+def _source(model) -> str:
+    """``model.source`` as a result keeps it: a topology file by its absolute path (so the
+    result's views load it again from any working directory), a shipped name as it is."""
+    src = model.source
+    return os.fspath(Path(src).resolve()) if is_topology_file(src) else str(src)
 
 
 def _check_influence(prob: _Problem, theta) -> None:

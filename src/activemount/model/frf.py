@@ -9,13 +9,21 @@ quantity                      value                               unit
 ============================  ==================================  ==============
 ``receptance``                H = y / F                           m/N
 ``mobility``                  i omega H (velocity / force)        m/s/N
-``accelerance``               -omega^2 H (acceleration / force)   m/s^2/N
-``dynamic-stiffness``         1 / H (force / displacement)        N/m
+``accelerance``               -omega^2 H (acceleration / force)   m/s²/N
+``apparent-stiffness``        1 / H (force / displacement)        N/m
 ``transmissibility``          H_out / H_reference                 m/m (-)
 ============================  ==================================  ==============
 
 with its magnitude and its phase [deg] relative to the input's ``cos(omega t)``, unwrapped
-along frequency (continuous; it starts at the principal value of the first frequency).
+along frequency (continuous; it starts at the principal value of the first frequency) or
+wrapped to (-180, 180] (``phase="wrapped"`` of the views).  The apparent stiffness is the
+inverse receptance of a *path* (the input's force over the displacement of an output, a
+mass line across a structure), not a part's stiffness.
+
+``dynamic-stiffness`` is an *element's* (:func:`element_dynamic_stiffness`): the force across
+it over its deflection along its own axes, k*(omega) = K_e + i omega C_e [N/m] (for a
+Kelvin-Voigt element k + i omega c per axis); for a mount with an actuator its blocked
+stiffness (the actuator holding zero force).
 
 Quadratic outputs (the horizontal trends P3 and P5_horiz, Eq. 15 and 17) are *not* linear
 in the force: their mean and second harmonic grow with the square of the amplitude, so they
@@ -38,20 +46,33 @@ from ..atomic import atomic_path
 from ..errors import ActivemountError
 from ..plotting.frequency import bode_plot
 from ..ranges import parse_range
-from ..units import db20
+from ..rigid_body import element_rates, geometry_arrays
+from ..units import ascii_unit, db20, db_reference, display_unit
 from ..validation import suggest
 
-QUANTITIES = ("receptance", "mobility", "accelerance", "dynamic-stiffness", "transmissibility")
+QUANTITIES = ("receptance", "mobility", "accelerance", "apparent-stiffness",
+              "dynamic-stiffness", "transmissibility")
+#: the unit of each quantity as machine formats write it (ASCII: JSON, CSV, netCDF); text and
+#: figures print :func:`activemount.units.display_unit` of it (m/s²/N)
 UNITS = {"receptance": "m/N", "mobility": "m/s/N", "accelerance": "m/s^2/N",
+         "apparent-stiffness": "N/m",
          "dynamic-stiffness": "N/m", "transmissibility": "m/m"}
 LONG_NAMES = {"receptance": "receptance (displacement / force)",
               "mobility": "mobility (velocity / force)",
               "accelerance": "accelerance (acceleration / force)",
-              "dynamic-stiffness": "dynamic stiffness (force / displacement)",
+              "apparent-stiffness": "apparent stiffness (input force / output displacement "
+                                    "of a path, 1 / receptance)",
+              "dynamic-stiffness": "dynamic stiffness of an element (force across it / its "
+                                   "deflection)",
               "transmissibility": "transmissibility (output / reference displacement)"}
-#: the phase a quantity adds to the receptance's (dynamic stiffness negates it instead)
+#: the phase a quantity adds to the receptance's (the apparent stiffness negates it instead)
 PHASE_OFFSET_DEG = {"receptance": 0.0, "mobility": 90.0, "accelerance": 180.0,
+                    "apparent-stiffness": 0.0,
                     "dynamic-stiffness": 0.0, "transmissibility": 0.0}
+#: how an FRF's phase is shown (tables, JSON, files, plots)
+PHASES = ("unwrapped", "wrapped")
+#: the axis names of an element's local stiffness entries (rows, columns x, y, z)
+_AXIS_PAIRS = {(0, 0): "x", (1, 1): "y", (2, 2): "z", (0, 1): "xy", (1, 2): "yz", (0, 2): "zx"}
 #: largest frequency grid accepted (NW x NOUT complex values held in memory several times)
 MAX_POINTS = 1_000_000
 
@@ -63,9 +84,11 @@ class FRF:
     Attributes
     ----------
     topology, input : str
-        Model and the driven input (unit amplitude, every other input zero).
+        Model and the driven input (unit amplitude, every other input zero); for an
+        element's dynamic stiffness, the element.
     input_kind : str
-        ``"excitation"`` or ``"actuator"`` (an actuator's FRF is a secondary path).
+        ``"excitation"`` or ``"actuator"`` (an actuator's FRF is a secondary path), or
+        ``"element"`` (its dynamic stiffness).
     quantity, unit : str
         One of :data:`QUANTITIES` and its unit.
     freq_hz : ndarray (NW,)
@@ -83,6 +106,10 @@ class FRF:
     topology_file : dict
         For a topology file, its path and content sha256 (``topology_file``,
         ``topology_sha256``; :attr:`activemount.Model.topology_file`); else empty.
+    actuators : tuple of (str, tuple of float)
+        An element's dynamic stiffness: the actuators acting across it and their direction
+        in the element's axes (its stiffness is then the blocked one, the actuator holding
+        zero force); empty otherwise.
     """
 
     topology: str
@@ -97,6 +124,7 @@ class FRF:
     modes: tuple = ()
     derivation_hash: str = ""
     topology_file: dict = field(default_factory=dict)
+    actuators: tuple = ()
 
     def __getitem__(self, name: str) -> np.ndarray:
         """The complex FRF of one output over frequency."""
@@ -120,9 +148,42 @@ class FRF:
         """Phase [deg] relative to the input's cos(omega t), unwrapped along frequency."""
         return np.degrees(np.unwrap(np.angle(self.values), axis=0))
 
-    def magnitude_db(self) -> np.ndarray:
-        """20 log10(|FRF| / 1 unit) [dB re 1 :attr:`unit`]."""
-        return db20(self.magnitude)
+    @property
+    def wrapped_phase_deg(self) -> np.ndarray:
+        """Phase [deg] relative to the input's cos(omega t), in (-180, 180]."""
+        return np.degrees(np.angle(self.values))
+
+    def phase(self, kind: str = "unwrapped") -> np.ndarray:
+        """The phase [deg] as :data:`PHASES` name it.
+
+        Parameters
+        ----------
+        kind : {"unwrapped", "wrapped"}
+            Continuous along frequency (:attr:`phase_deg`), or in (-180, 180]
+            (:attr:`wrapped_phase_deg`).
+
+        Returns
+        -------
+        ndarray (NW, NOUT)
+        """
+        validation.choice(kind, "phase", PHASES)
+        return self.phase_deg if kind == "unwrapped" else self.wrapped_phase_deg
+
+    def magnitude_db(self, reference=True) -> np.ndarray:
+        """20 log10(|FRF| / reference) [dB].
+
+        Parameters
+        ----------
+        reference : True, float or str
+            The level's reference (:func:`activemount.units.db_reference`): True for 1
+            :attr:`unit`, a number in :attr:`unit`, or a quantity such as ``"1 um/N"``.
+
+        Returns
+        -------
+        ndarray (NW, NOUT)
+            [dB re the reference]; -inf where the FRF is 0.
+        """
+        return db20(self.magnitude / db_reference(reference, self.unit)[0])
 
     @property
     def label(self) -> str:
@@ -131,46 +192,71 @@ class FRF:
         ref = f", reference {self.reference}" if self.reference else ""
         return f"{self.quantity} of {self.input} ({self.input_kind}){ref}"
 
-    def to_dict(self) -> dict:
+    def to_dict(self, phase: str = "unwrapped") -> dict:
         """The JSON document of ``activemount frf --json``.
 
-        ``{"topology", "input", "quantity", "unit", "freq_hz": [...], "responses": {OUTPUT:
-        {"magnitude": [...], "phase_deg": [...]}}}`` plus ``"reference"`` for a
-        transmissibility.  Magnitudes are in ``unit`` (linear, never dB).
+        Parameters
+        ----------
+        phase : {"unwrapped", "wrapped"}
+            How ``phase_deg`` is given (:meth:`phase`).
+
+        Returns
+        -------
+        dict
+            ``{"topology", "input", "input_kind", "quantity", "unit", "phase", "freq_hz":
+            [...], "responses": {OUTPUT: {"magnitude": [...], "phase_deg": [...]}}}`` plus
+            ``"reference"`` for a transmissibility and ``"actuators"`` for an element with
+            one.  Magnitudes are in ``unit`` (linear, never dB; ASCII units).
         """
-        mag, ph = self.magnitude, self.phase_deg
+        mag, ph = self.magnitude, self.phase(phase)
         doc = {"topology": self.topology, **self.topology_file, "input": self.input,
-               "quantity": self.quantity,
-               "unit": self.unit, "freq_hz": self.freq_hz.tolist(),
+               "input_kind": self.input_kind, "quantity": self.quantity,
+               "unit": ascii_unit(self.unit), "phase": phase,
+               "freq_hz": self.freq_hz.tolist(),
                "responses": {n: {"magnitude": mag[:, j].tolist(), "phase_deg": ph[:, j].tolist()}
                              for j, n in enumerate(self.outputs)}}
         if self.reference is not None:
             doc["reference"] = self.reference
+        if self.actuators:
+            doc["actuators"] = [{"name": n, "direction": list(d)} for n, d in self.actuators]
         return doc
 
-    def to_xarray(self):
+    def to_xarray(self, phase: str = "unwrapped"):
         """An xarray Dataset: ``magnitude``, ``phase_deg``, ``real``, ``imag`` over
-        (``freq``, ``output``), with ``long_name``/``units`` attributes."""
+        (``freq_hz``, ``output``), with ``long_name``/``units`` attributes.
+
+        Parameters
+        ----------
+        phase : {"unwrapped", "wrapped"}
+            How ``phase_deg`` is stored (:meth:`phase`).
+
+        Returns
+        -------
+        xarray.Dataset
+        """
         import xarray as xr
 
-        dims = ("freq", "output")
+        dims = ("freq_hz", "output")
         long = LONG_NAMES[self.quantity]
+        unit = ascii_unit(self.unit)
+        how = "unwrapped" if phase == "unwrapped" else "wrapped to (-180, 180]"
         ds = xr.Dataset(
             {"magnitude": (dims, self.magnitude, {"long_name": f"{long}, magnitude",
-                                                  "units": self.unit}),
-             "phase_deg": (dims, self.phase_deg,
-                           {"long_name": f"{long}, phase (unwrapped, relative to the input's "
+                                                  "units": unit}),
+             "phase_deg": (dims, self.phase(phase),
+                           {"long_name": f"{long}, phase ({how}, relative to the input's "
                                          f"cos(wt))", "units": "deg"}),
              "real": (dims, self.values.real, {"long_name": f"{long}, real part",
-                                               "units": self.unit}),
+                                               "units": unit}),
              "imag": (dims, self.values.imag, {"long_name": f"{long}, imaginary part",
-                                               "units": self.unit})},
-            coords={"freq": ("freq", self.freq_hz, {"long_name": "frequency", "units": "Hz"}),
+                                               "units": unit})},
+            coords={"freq_hz": ("freq_hz", self.freq_hz, {"long_name": "frequency",
+                                                          "units": "Hz"}),
                     "output": ("output", list(self.outputs), {"long_name": "output position"})})
         ds.attrs.update({"title": f"activemount FRF of {self.topology}: {self.label}",
                          "topology": self.topology, **self.topology_file, "input": self.input,
                          "input_kind": self.input_kind, "quantity": self.quantity,
-                         "unit": self.unit, "reference": self.reference or "",
+                         "unit": unit, "phase": phase, "reference": self.reference or "",
                          "derivation_hash": self.derivation_hash})
         return ds
 
@@ -180,7 +266,7 @@ class FRF:
         actuator input (a secondary path); None for an excitation or a transmissibility."""
         return nlms_phase_band(self.quantity) if self.input_kind == "actuator" else None
 
-    def plot(self, ax=None, db: bool = False, **kwargs):
+    def plot(self, ax=None, db=False, **kwargs):
         """A Bode plot (:func:`activemount.plotting.frequency.bode_plot`).
 
         Parameters
@@ -188,11 +274,12 @@ class FRF:
         ax : None, a pair of Axes, or one Axes
             None: a new figure with magnitude over phase; (ax_mag, ax_phase): draw there;
             one Axes: the magnitude only.
-        db : bool
-            Magnitude in dB re 1 :attr:`unit` instead of a log axis.
+        db : bool, float or str
+            Magnitude in dB instead of a log axis: True re 1 :attr:`unit`, or re a given
+            reference (a number in :attr:`unit`, or a quantity such as ``"1 um/N"``).
         **kwargs
             Other options of :func:`~activemount.plotting.frequency.bode_plot` (``modes``,
-            ``nlms_band``, ``title``, ``save``).
+            ``nlms_band``, ``title``, ``save``, ``phase``).
 
         Returns
         -------
@@ -200,7 +287,7 @@ class FRF:
         """
         return bode_plot(self, ax=ax, db=db, **kwargs)
 
-    def save(self, path) -> None:
+    def save(self, path, phase: str = "unwrapped") -> None:
         """Write ``.csv`` (freq_hz, then magnitude and phase per output) or ``.nc`` (the
         :meth:`to_xarray` dataset), atomically.
 
@@ -208,6 +295,8 @@ class FRF:
         ----------
         path : str or Path
             The file; its suffix (``.csv`` or ``.nc``) chooses the format.
+        phase : {"unwrapped", "wrapped"}
+            How the phase is written (:meth:`phase`).
 
         Raises
         ------
@@ -218,13 +307,15 @@ class FRF:
         suffix = path.suffix.lower()
         if suffix not in (".csv", ".nc"):
             raise ActivemountError(f"path: {path.name!r} must end in .csv or .nc")
+        validation.choice(phase, "phase", PHASES)
         with atomic_path(path) as tmp:
             if suffix == ".nc":
-                self.to_xarray().to_netcdf(tmp, engine="scipy")
+                self.to_xarray(phase).to_netcdf(tmp, engine="scipy")
                 return
-            mag, ph = self.magnitude, self.phase_deg
+            mag, ph = self.magnitude, self.phase(phase)
+            unit = ascii_unit(self.unit)
             head = ["freq_hz"] + [c for n in self.outputs
-                                  for c in (f"{n}_magnitude [{self.unit}]", f"{n}_phase_deg")]
+                                  for c in (f"{n}_magnitude [{unit}]", f"{n}_phase_deg")]
             cols = [self.freq_hz] + [c for j in range(len(self.outputs))
                                      for c in (mag[:, j], ph[:, j])]
             table = np.column_stack(cols)
@@ -244,7 +335,8 @@ def frequency_response_function(model, input: str | None = None, outputs=None, f
     input : str, optional
         An input of ``model`` (``model.inputs``: an excitation or an actuator), driven with
         1 N cos(omega t), every other input zero.  Default: the topology's first input
-        (``model.inputs[0]``, its excitation).
+        (``model.inputs[0]``, its excitation).  With ``quantity="dynamic-stiffness"``: the
+        element (:func:`element_dynamic_stiffness`).
     outputs : sequence of str or str, optional
         Linear output positions (comma-separated string accepted).  Default: every linear
         output (for a transmissibility, every linear output but the reference).
@@ -274,6 +366,11 @@ def frequency_response_function(model, input: str | None = None, outputs=None, f
     """
     k = model.kernels
     validation.choice(quantity, "quantity", QUANTITIES)
+    if quantity == "dynamic-stiffness":  # an element's, not a path's
+        if outputs or reference is not None:
+            raise ActivemountError("outputs: an element's dynamic stiffness is along its own "
+                                   "axes; drop `outputs` (and `reference`), name the element")
+        return element_dynamic_stiffness(model, input, freq_hz)
     if input is None:
         input = k.INPUT_NAMES[0]
     if input not in k.INPUT_NAMES:
@@ -304,8 +401,8 @@ def frequency_response_function(model, input: str | None = None, outputs=None, f
         values = 1j * w * h
     elif quantity == "accelerance":
         values = -(w**2) * h
-    elif quantity == "dynamic-stiffness":
-        _nonzero(h, outputs, f, "quantity", "a dynamic stiffness")
+    elif quantity == "apparent-stiffness":
+        _nonzero(h, outputs, f, "quantity", "an apparent stiffness")
         values = 1.0 / h
     else:
         ref = fr.y1[:, fr.outputs.index(reference)]
@@ -322,6 +419,91 @@ def frequency_response_function(model, input: str | None = None, outputs=None, f
     return FRF(model.topology, input, kind, quantity, UNITS[quantity], f, outputs,
                np.ascontiguousarray(values), reference, modes, k.DERIVATION_HASH,
                model.topology_file)
+
+
+def element_dynamic_stiffness(model, element: str | None, freq_hz) -> FRF:
+    """The dynamic stiffness of one element: the force across it over its deflection.
+
+    k*(omega) = K_e + i omega C_e [N/m] along the element's own axes (entries x, y, z and
+    the couplings xy, yz, zx that are not zero), with K_e, C_e its local stiffness and
+    damping read off the model (:func:`activemount.rigid_body.element_rates`; for a
+    Kelvin-Voigt element k + i omega c per axis).  The force is the one the element carries
+    between its points a and b, F = k* delta with delta = u(a) - u(b) in its axes.
+
+    A mount with an actuator (``[[actuators]]`` with ``element``, or ``a``/``b`` at its
+    points): the actuator is a force f across the same points (+f on a, -f on b), so the
+    mount carries F = k* delta - f e (e its direction in the element's axes).  k* is then its
+    *blocked* dynamic stiffness: the stiffness with the actuator holding zero force (a stroke
+    actuator in series blocked at zero stroke), the one a test with the actuator off
+    measures.  Its *active* side needs no frequency response: the blocked force per unit
+    actuator force is -e (1 N per N along e at every frequency); a stroke d in series gives
+    f = k*_ee d, so the blocked force per unit stroke, the active stiffness, is k*_ee again.
+    The FRF names those actuators (:attr:`FRF.actuators`).
+
+    Parameters
+    ----------
+    model : Model
+    element : str
+        An element of the topology (``kernels.ELEMENT_NAMES``).
+    freq_hz : array_like or str
+        Frequencies [Hz] as :func:`frequency_response_function`.
+
+    Returns
+    -------
+    FRF
+        ``input`` the element, ``input_kind`` ``"element"``, outputs ``ELEMENT.AXIS``,
+        ``unit`` N/m; no modes are marked (a property of the element, not of the system).
+
+    Raises
+    ------
+    ActivemountError
+        No or an unknown element (the closest suggested), an element on no axis of which
+        the model has stiffness or damping, or element rates that cannot be read off the
+        model.
+    """
+    k = model.kernels
+    names = tuple(getattr(k, "ELEMENT_NAMES", ()))
+    if element is None or element not in names:
+        what = "name the element" if element is None else f"unknown element {element!r}"
+        raise ActivemountError(
+            f"element: {what}{suggest(element, names) if element else ''}; the dynamic "
+            f"stiffness is an element's, one of {', '.join(names) or 'none'} (the inverse "
+            f"receptance of a path is `quantity` apparent-stiffness)")
+    f = _freq_grid(freq_hz)
+    rates, axes, _ = element_rates(model)
+    i = names.index(element)
+    K_e, C_e = rates[i]
+    scale = max(np.abs(K_e).max(), np.abs(C_e).max() * 2 * np.pi * f[-1], 1e-300)
+    pairs = [(r, c) for (r, c) in _AXIS_PAIRS
+             if max(abs(K_e[r, c]), abs(C_e[r, c]) * 2 * np.pi * f[-1]) > 1e-9 * scale]
+    if not pairs:
+        raise ActivemountError(f"element: the model has no stiffness or damping of "
+                               f"{element} (no DOF deflects it); choose another element")
+    w = 2 * np.pi * f[:, None]
+    values = np.array([K_e[r, c] for r, c in pairs])[None, :] \
+        + 1j * w * np.array([C_e[r, c] for r, c in pairs])[None, :]
+    if not np.all(np.isfinite(values)):
+        raise ActivemountError("freq_hz: the dynamic stiffness is not finite (floating-point "
+                               "overflow); use a smaller frequency range")
+    return FRF(model.topology, element, "element", "dynamic-stiffness",
+               UNITS["dynamic-stiffness"], f, tuple(f"{element}.{_AXIS_PAIRS[rc]}" for rc in pairs),
+               np.ascontiguousarray(values), None, (), k.DERIVATION_HASH,
+               topology_file=model.topology_file,
+               actuators=_element_actuators(model, i, axes[i]))
+
+
+def _element_actuators(model, i: int, axes) -> tuple:
+    """(name, direction in the element's axes) of every actuator across element i's points."""
+    k = model.kernels
+    a, b = k.ELEMENT_POINTS[i]
+    _, _, dirs = geometry_arrays(model)
+    out = []
+    for j, (name, kind, at) in enumerate(zip(k.INPUT_NAMES, k.INPUT_KINDS, k.INPUT_AT,
+                                             strict=True)):
+        if kind == "actuator" and at[0] == "pair" and {at[1], at[2]} == {a, b}:
+            sign = 1.0 if at[1] == a else -1.0
+            out.append((name, tuple(float(v) + 0.0 for v in np.round(sign * axes @ dirs[j], 12))))
+    return tuple(out)
 
 
 def _kinds(k) -> str:
@@ -412,23 +594,27 @@ def nlms_phase_band(quantity: str) -> list[tuple[float, float]] | None:
     return [(off - 90.0, off + 90.0)]
 
 
-def format_table(frf: FRF, db: bool = False) -> str:
+def format_table(frf: FRF, db=False, phase: str = "unwrapped") -> str:
     """The text table of ``activemount frf``: one row per frequency, magnitude and phase per
     output, in columns that never run together.
 
     Parameters
     ----------
     frf : FRF
-    db : bool
-        Magnitudes in dB re 1 unit instead of linear.
+    db : bool, float or str
+        Magnitudes in dB instead of linear: True re 1 unit, or re a reference
+        (:func:`activemount.units.db_reference`), stated in every magnitude column.
+    phase : {"unwrapped", "wrapped"}
+        The phase columns (:meth:`FRF.phase`).
 
     Returns
     -------
     str
     """
-    mag = frf.magnitude_db() if db else frf.magnitude
-    ph = frf.phase_deg
-    munit = f"dB re 1 {frf.unit}" if db else frf.unit
+    mag = frf.magnitude_db(db) if db is not False else frf.magnitude
+    ph = frf.phase(phase)
+    munit = (f"dB {db_reference(db, frf.unit)[1]}" if db is not False
+             else display_unit(frf.unit))
     w = max(14, *(len(n) + 9 for n in frf.outputs))
     lines = [f"{'freq [Hz]':>12}" + "".join(f"  {n + ' |H|':>{w}}  {n + ' phase':>{w}}"
                                              for n in frf.outputs),

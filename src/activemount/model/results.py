@@ -98,6 +98,12 @@ class FrequencyResponse:
     topology_file: dict = field(default_factory=dict, repr=False)
 
     @property
+    def _views_source(self) -> str:
+        """Where :meth:`plot` reads labels and pairs: the topology file's path, else the
+        name."""
+        return self.topology_file.get("topology_file") or self.topology
+
+    @property
     def freq(self) -> np.ndarray:
         """Frequencies [Hz]."""
         return self.omega / (2 * np.pi)
@@ -215,9 +221,9 @@ class FrequencyResponse:
             declares none.
         """
         if choice(kind, "kind", ("frf", "transmissibility")) == "frf":
-            kw.setdefault("labels", output_labels(self.topology))
+            kw.setdefault("labels", output_labels(self._views_source))
             return frequency_response_plot(self, ax=ax, **kw)
-        kw["pairs"] = kw.get("pairs") or transmissibility_pairs(self.topology)
+        kw["pairs"] = kw.get("pairs") or transmissibility_pairs(self._views_source)
         if not kw["pairs"]:
             raise ActivemountError(f"pairs: topology {self.topology} has no default source -> "
                                    f"receiver pairs; give (source, receiver) positions")

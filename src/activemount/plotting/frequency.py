@@ -1,9 +1,10 @@
 """Plots over frequency: Bode plots of FRFs, receptances of frequency responses,
 transmissibility.
 
-- :func:`bode_plot` draws an FRF (``activemount frf``): magnitude (log, or dB) and unwrapped
-  phase over a log frequency axis, the model's modes marked and labelled, and for an actuator
-  input (a secondary path) the phase band where plain NLMS converges shaded.
+- :func:`bode_plot` draws an FRF (``activemount frf``): magnitude (log, or dB re a stated
+  reference) and phase (unwrapped or wrapped) over a log frequency axis, the model's modes
+  marked and labelled (:func:`mode_label_texts`: never overprinted), and for an actuator input
+  (a secondary path) the phase band where plain NLMS converges shaded.
 - :func:`frequency_response_plot` draws the receptance y/F of frequency responses (one, or
   several side by side).
 - :func:`transmissibility_plot` draws source -> receiver ratios |y_receiver / y_source|.
@@ -22,7 +23,8 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..errors import ActivemountError
-from ..units import db20
+from ..units import db20, db_reference, display_unit
+from ..validation import choice
 from .base import LINESTYLES, Layout, label
 
 
@@ -60,6 +62,7 @@ def wrapped_phase_deg(z):
     Parameters
     ----------
     z : array_like of complex
+        Over frequency along the first axis ((NW,) or (NW, NOUT)).
 
     Returns
     -------
@@ -67,7 +70,7 @@ def wrapped_phase_deg(z):
         Phase [deg].
     """
     ph = np.degrees(np.angle(z))
-    jump = np.abs(np.diff(ph)) > 180
+    jump = np.abs(np.diff(ph, axis=0)) > 180
     ph = ph.astype(float).copy()
     ph[1:][jump] = np.nan
     return ph
@@ -112,8 +115,8 @@ def _modes_of(frf, modes):
     return out
 
 
-def bode_plot(frf, ax=None, db: bool = False, modes=None, nlms_band: bool = True,
-              title: str | None = None, save=None):
+def bode_plot(frf, ax=None, db=False, modes=None, nlms_band: bool = True,
+              title: str | None = None, save=None, phase: str = "unwrapped"):
     """Bode plot of an FRF (:class:`activemount.model.frf.FRF`).
 
     Parameters
@@ -122,11 +125,15 @@ def bode_plot(frf, ax=None, db: bool = False, modes=None, nlms_band: bool = True
     ax : None, a pair of Axes, or one Axes
         None: a new figure with magnitude over phase.  (ax_mag, ax_phase): draw there.  One
         Axes: the magnitude only.
-    db : bool
-        Magnitude in dB re 1 unit (20 log10 |H|) instead of a log axis.
+    db : bool, float or str
+        Magnitude in dB instead of a log axis: True re 1 unit of the FRF (20 log10 |H|), a
+        number (that many units) or a quantity such as ``"1 um/N"``
+        (:func:`activemount.units.db_reference`); the reference is stated on the axis.
     modes : None, False or sequence
-        None: the model's undamped natural frequencies (dotted lines, labelled "n: f Hz").
-        A sequence of Hz (or (number, Hz) pairs) to mark instead; False or [] for none.
+        None: the model's undamped natural frequencies (dotted lines, labelled "n: f Hz";
+        labels of close modes are moved apart, never overprinted, and merged into one label
+        per group only where the axis cannot hold them side by side).  A sequence of Hz (or
+        (number, Hz) pairs) to mark instead; False or [] for none.
     nlms_band : bool
         Shade the FRF's ``nlms_phase_band`` (an actuator input: the phases where plain NLMS
         converges, the secondary path's receptance phase within +-90 deg of 180 deg mod 360,
@@ -135,16 +142,24 @@ def bode_plot(frf, ax=None, db: bool = False, modes=None, nlms_band: bool = True
         Default: topology, quantity and input.
     save : str or Path, optional
         Write the figure there; a figure created here is then closed.
+    phase : {"unwrapped", "wrapped"}
+        The phase continuous along frequency, or wrapped to (-180, 180] (a wrap is a gap,
+        not a vertical line).
 
     Returns
     -------
     PlotResult
         ``axes`` (magnitude[, phase]) in one column; ``info["output_lines"][name]`` =
         (magnitude Line2D, phase Line2D or None), ``info["mode_lines"]`` the mode markers,
-        ``info["bands"]`` the shaded bands as ``(lo_deg, hi_deg)``.
+        ``info["mode_labels"]`` their Text labels, ``info["bands"]`` the shaded bands as
+        ``(lo_deg, hi_deg)``, ``info["db_reference"]`` the reference of a dB axis (e.g.
+        ``"re 1 m/N"``, None on a log axis).
     """
     from matplotlib.ticker import FuncFormatter, NullFormatter
 
+    choice(phase, "phase", ("unwrapped", "wrapped"))
+    db_on = db is not None and db is not False
+    ref, ref_text = db_reference(db, frf.unit) if db_on else (1.0, None)
     n_axes = 1 if hasattr(ax, "get_figure") else 2
     lay = Layout(ax, (n_axes, 1), (9, 6.5), "magnitude, phase", sharex=True)
     ax_m = lay.axes[0, 0]
@@ -152,13 +167,13 @@ def bode_plot(frf, ax=None, db: bool = False, modes=None, nlms_band: bool = True
     axes = lay.axes[:, 0]
     f = frf.freq_hz
     mag = frf.magnitude
-    ph = frf.phase_deg
+    ph = frf.phase_deg if phase == "unwrapped" else wrapped_phase_deg(frf.values)
     marker = "o" if f.size == 1 else None
     lines = {}
     for j, name in enumerate(frf.outputs):
         m = mag[:, j]
-        y = db20(m) if db else np.where(m > 0, m, np.nan)
-        if db:
+        y = db20(m / ref) if db_on else np.where(m > 0, m, np.nan)
+        if db_on:
             y = np.where(np.isfinite(y), y, np.nan)
         (lm,) = ax_m.plot(f, y, lw=1.3, marker=marker, color=f"C{j}", label=name)
         lp = None
@@ -176,40 +191,134 @@ def bode_plot(frf, ax=None, db: bool = False, modes=None, nlms_band: bool = True
             a.xaxis.set_minor_formatter(NullFormatter())
         a.grid(alpha=0.3, which="major")
         a.grid(alpha=0.08, which="minor")
-    if not db:
+    if not db_on:
         ax_m.set_yscale("log")
-    ax_m.set_ylabel(f"|H| [dB re 1 {frf.unit}]" if db else f"|H| [{frf.unit}]")
-    mode_lines = []
-    for n, fm in _modes_of(frf, modes):
-        if fm > 0 and lo <= fm <= hi:
-            for a in axes:
-                mode_lines.append(a.axvline(fm, color="0.45", ls=":", lw=1.0))
-            ax_m.annotate(f"{n}: {fm:.4g} Hz", (fm, 1.0), xycoords=("data", "axes fraction"),
-                          xytext=(2, -3), textcoords="offset points", rotation=90,
-                          va="top", ha="left", fontsize=7, color="0.3")
+    unit = display_unit(frf.unit)
+    ax_m.set_ylabel(f"|H| [dB {ref_text}]" if db_on else f"|H| [{unit}]")
+    marked = [(n, fm) for n, fm in _modes_of(frf, modes) if fm > 0 and lo <= fm <= hi]
+    mode_lines = [a.axvline(fm, color="0.45", ls=":", lw=1.0) for _, fm in marked for a in axes]
+    mode_labels = mode_label_texts(ax_m, marked, (lo, hi))
     bands = []
     if ax_p is not None:
-        bands = _phase_axis(lay, ax_p, frf, ph, nlms_band)
+        bands = _phase_axis(lay, ax_p, frf, ph, nlms_band, phase)
     else:
         ax_m.set_xlabel("frequency [Hz]")
-    lay.legend(ax_m, fontsize=7, loc="best", title=(f"over {frf.reference}" if frf.reference
-                                                    else None), title_fontsize=7)
-    ref = f" over {frf.reference}" if frf.reference else ""
+    # many outputs: the legend beside the axes, clear of the curves and the mode labels
+    where = ({"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0.0}
+             if len(frf.outputs) > LEGEND_INSIDE_MAX else {"loc": "best"})
+    lay.legend(ax_m, fontsize=7, title=(f"over {frf.reference}" if frf.reference else None),
+               title_fontsize=7, **where)
+    ref_out = f" over {frf.reference}" if frf.reference else ""
     ax_m.set_title(title if title is not None else
-                   f"{frf.topology}: {frf.quantity}{ref}, input {frf.input} ({frf.input_kind})",
-                   fontsize=10)
-    return lay.finish(save, {"output_lines": lines, "mode_lines": mode_lines, "bands": bands})
+                   f"{frf.topology}: {frf.quantity}{ref_out}, input {frf.input} "
+                   f"({frf.input_kind})", fontsize=10)
+    return lay.finish(save, {"output_lines": lines, "mode_lines": mode_lines,
+                             "mode_labels": mode_labels, "bands": bands,
+                             "db_reference": ref_text})
 
 
-def _phase_axis(lay, ax_p, frf, ph, nlms_band: bool) -> list:
+#: font size [pt] of the mode labels and the clearance between two of them [pt]
+MODE_LABEL_FONTSIZE = 7
+MODE_LABEL_GAP_PT = 3.0
+#: a Bode plot of more outputs than this has its legend beside the axes, not on them
+LEGEND_INSIDE_MAX = 5
+
+
+def mode_label_texts(ax, marked, xlim) -> list:
+    """Labels "n: f Hz" of mode lines at the top of a log-frequency Axes, never overprinted.
+
+    Each label stands upright just right of its line.  Where lines are closer than a label is
+    wide, the labels are spread apart (least displacement, a short leader from each moved
+    label to its line); where the axis cannot hold them side by side, neighbouring modes
+    share one label ("7, 8: 74.08, 75.3 Hz").
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+        Log frequency axis, its limits set.
+    marked : sequence of (int, float)
+        (mode number, frequency [Hz]) pairs inside ``xlim``.
+    xlim : (float, float)
+        Frequency limits [Hz] of the axis.
+
+    Returns
+    -------
+    list of matplotlib.text.Text
+        One per label, left to right.
+    """
+    if not marked:
+        return []
+    lo, hi = xlim
+    span = math.log10(hi / lo) if hi > lo else 1.0
+    marked = sorted(marked, key=lambda m: m[1])
+    xs = [(math.log10(fm / lo) / span) for _, fm in marked]
+    fig = ax.figure
+    width_pt = max(ax.get_position().width * fig.get_figwidth() * 72.0, 1.0)
+    # an upright label is one line high across; a margin for the layout changing the width
+    step = 1.35 * (1.2 * MODE_LABEL_FONTSIZE + MODE_LABEL_GAP_PT) / width_pt
+    groups = [[i] for i in range(len(marked))]
+    while True:
+        anchors = [xs[g[0]] for g in groups]
+        placed = _spread(anchors, step)
+        if placed is not None:
+            break
+        # too many to stand side by side: merge the closest neighbouring groups
+        gaps = [xs[groups[k + 1][0]] - xs[groups[k][-1]] for k in range(len(groups) - 1)]
+        k = int(np.argmin(gaps))
+        groups[k:k + 2] = [groups[k] + groups[k + 1]]
+    out = []
+    for g, q in zip(groups, placed, strict=True):
+        nums = ", ".join(str(marked[i][0]) for i in g)
+        freqs = ", ".join(f"{marked[i][1]:.4g}" for i in g)
+        text = ax.annotate(f"{nums}: {freqs} Hz", (q, 0.985), xycoords="axes fraction",
+                           xytext=(1.5, 0), textcoords="offset points", rotation=90, va="top",
+                           ha="left", fontsize=MODE_LABEL_FONTSIZE, color="0.3",
+                           bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none",
+                                 "alpha": 0.75})
+        x0 = xs[g[0]]
+        if abs(q - x0) > 1e-9:  # moved: a leader from the label's foot to its line's top
+            ax.plot([x0, q], [1.0, 0.985], transform=ax.transAxes, color="0.55", lw=0.6,
+                    clip_on=False)
+        out.append(text)
+    return out
+
+
+def _spread(anchors, step):
+    """Positions in [0, 1 - step] as close as possible (least squares) to ``anchors`` (sorted,
+    axes fraction) with neighbours at least ``step`` apart, or None when they cannot fit."""
+    n = len(anchors)
+    if n == 0:
+        return []
+    top = 1.0 - step  # the last label's footprint stays inside the axis
+    if (n - 1) * step > top:
+        return None
+    # q_i = r_i + i step with r non-decreasing: isotonic regression (pool adjacent violators)
+    target = [a - i * step for i, a in enumerate(anchors)]
+    blocks = []  # [sum, count]
+    for t in target:
+        blocks.append([t, 1])
+        while len(blocks) > 1 and blocks[-2][0] / blocks[-2][1] > blocks[-1][0] / blocks[-1][1]:
+            s2, c2 = blocks.pop()
+            blocks[-1][0] += s2
+            blocks[-1][1] += c2
+    r = [s_ / c for s_, c in blocks for _ in range(c)]
+    hi_r = top - (n - 1) * step
+    r = [min(max(v, 0.0), hi_r) for v in r]  # clipping keeps r non-decreasing
+    return [v + i * step for i, v in enumerate(r)]
+
+
+def _phase_axis(lay, ax_p, frf, ph, nlms_band: bool, phase: str = "unwrapped") -> list:
     """Limits, ticks and labels of the phase Axes, the plain-NLMS bands shaded on it;
     returns the bands as (lo_deg, hi_deg)."""
     from matplotlib.ticker import MultipleLocator
 
     finite = ph[np.isfinite(ph)]
-    p_lo, p_hi = (float(finite.min()), float(finite.max())) if finite.size else (-180, 180)
-    pad = max(20.0, 0.05 * (p_hi - p_lo))
-    p_lo, p_hi = p_lo - pad, p_hi + pad
+    if phase == "wrapped":
+        p_lo, p_hi = -185.0, 185.0
+    else:
+        p_lo, p_hi = (float(finite.min()), float(finite.max())) if finite.size else (-180, 180)
+        pad = max(20.0, 0.05 * (p_hi - p_lo))
+        p_lo, p_hi = p_lo - pad, p_hi + pad
     band = frf.nlms_phase_band
     bands, patches = [], []
     if nlms_band and band:
@@ -226,8 +335,9 @@ def _phase_axis(lay, ax_p, frf, ph, nlms_band: bool) -> list:
     span = p_hi - p_lo
     ax_p.yaxis.set_major_locator(MultipleLocator(90 if span <= 900 else
                                                  180 if span <= 1800 else 360))
-    ax_p.set_ylabel("phase [deg], unwrapped,\n" + (f"re {frf.reference}" if frf.reference
-                                                     else "re the input's cos ωt"))
+    how = "unwrapped" if phase == "unwrapped" else "wrapped to ±180°"
+    ax_p.set_ylabel(f"phase [deg], {how},\n" + (f"re {frf.reference}" if frf.reference
+                                                  else "re the input's cos ωt"))
     ax_p.set_xlabel("frequency [Hz]")
     if patches:
         lay.legend(ax_p, handles=patches[:1], fontsize=7, loc="best")
@@ -250,7 +360,7 @@ def _drive(fr) -> complex:
     return complex(live[0][1])
 
 
-def frequency_response_plot(responses, ax=None, positions=None, modes=None, mark_hz=400.0,
+def frequency_response_plot(responses, ax=None, positions=None, modes=None, mark_hz=None,
                             labels=None, title="", save=None):
     """Magnitude [µm/N] and phase [deg] of the fundamental of named positions over frequency.
 
@@ -273,7 +383,7 @@ def frequency_response_plot(responses, ax=None, positions=None, modes=None, mark
         Undamped natural frequencies [Hz] to mark with dotted lines (per response label when
         a mapping; zero-stiffness modes at 0 Hz are left out of the log axis).
     mark_hz : float or None
-        A frequency [Hz] to mark with a dashed line (default 400 Hz).
+        A frequency [Hz] to mark with a dashed line (default none).
     labels : mapping of str to str, optional
         Display label of each position (e.g. ``Model.output_labels``); default the names.
     title : str, optional
@@ -337,7 +447,7 @@ def frequency_response_plot(responses, ax=None, positions=None, modes=None, mark
     return lay.finish(save)
 
 
-def transmissibility_plot(responses, ax=None, pairs=None, modes=None, mark_hz=400.0, title="",
+def transmissibility_plot(responses, ax=None, pairs=None, modes=None, mark_hz=None, title="",
                           save=None):
     """Source -> receiver transmissibility |y_receiver / y_source| [m/m] over frequency.
 
@@ -353,7 +463,7 @@ def transmissibility_plot(responses, ax=None, pairs=None, modes=None, mark_hz=40
     modes : sequence of float or mapping of str to sequence of float, optional
         Natural frequencies [Hz] to mark (as in :func:`frequency_response_plot`).
     mark_hz : float or None
-        Frequency [Hz] marked with a dashed line.
+        Frequency [Hz] marked with a dashed line (default none).
     title : str, optional
     save : str or Path, optional
 
@@ -386,4 +496,4 @@ def transmissibility_plot(responses, ax=None, pairs=None, modes=None, mark_hz=40
 
 
 __all__ = ["bode_plot", "frequency_axis", "frequency_response_plot", "mark_frequencies",
-           "transmissibility_plot", "wrapped_phase_deg"]
+           "mode_label_texts", "transmissibility_plot", "wrapped_phase_deg"]

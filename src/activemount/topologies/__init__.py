@@ -15,7 +15,7 @@ import os
 from .._kernels import KernelSet, kernel_set
 from ..errors import ActivemountError
 from ..validation import suggest
-from .files import is_topology_file, load_file
+from .files import is_topology_file, load_file, loaded_files
 
 #: The generated package (``generated/``, rendered by ``make derive``): loaded by name, as
 #: every generated module is, since it lives beside the runtime's sources, not among them.
@@ -131,43 +131,80 @@ def file_identity(source, kernels) -> dict:
     return {"topology_file": os.path.abspath(os.fspath(source)), "topology_sha256": digest}
 
 
-def output_labels(topology) -> dict:
-    """The display labels of a shipped topology's positions.
+def generated_module(topology):
+    """The generated module a result's views read (labels, pairs, geometry), or None.
+
+    A result carries its topology's name (``FrequencyResponse.topology``) and, where it was
+    made from a topology file, that file's path (``topology_file``); either resolves here.
 
     Parameters
     ----------
-    topology : str
-        A topology name (e.g. a result's ``topology``).
+    topology : str, path or module
+        A shipped topology name; the path of a topology ``.toml`` file (loaded, derived on
+        first use, as :func:`load`); a generated module or :class:`KernelSet` (returned as
+        it is); or the name of a topology file already loaded in this process, when exactly
+        one loaded file has that name.
+
+    Returns
+    -------
+    module or None
+        None for a name that is neither shipped nor the name of one loaded file.
+
+    Raises
+    ------
+    ActivemountError
+        A file path that cannot be loaded (:func:`load`).
+    """
+    if hasattr(topology, "OUTPUT_NAMES"):
+        return topology
+    if isinstance(topology, str) and topology in TOPOLOGIES:
+        return _shipped_module(topology)
+    if is_topology_file(topology):
+        return load(topology)
+    loaded = {m.DERIVATION_HASH: m for m in loaded_files() if m.TOPOLOGY == topology}
+    return next(iter(loaded.values())) if len(loaded) == 1 else None
+
+
+def output_labels(topology) -> dict:
+    """The display labels of a topology's positions.
+
+    Parameters
+    ----------
+    topology : str, path or module
+        A shipped name, a topology file's path, a generated module, or the name of a file
+        loaded in this process (:func:`generated_module`; e.g. a result's ``source`` or
+        ``topology``).
 
     Returns
     -------
     dict of str to str
         Position name -> label (the generated ``OUTPUT_LABELS``, from the file's
-        ``[labels]``); ``{}`` for a name that is not shipped (its plots show the names).
+        ``[labels]``); ``{}`` for a name that resolves to no module (its plots show the
+        names).
     """
-    if topology not in TOPOLOGIES:
+    module = generated_module(topology)
+    if module is None:
         return {}
-    module = _shipped_module(topology)
     labels = getattr(module, "OUTPUT_LABELS", None) or module.OUTPUT_NAMES
     return dict(zip(module.OUTPUT_NAMES, labels, strict=True))
 
 
 def transmissibility_pairs(topology) -> tuple:
-    """The source -> receiver pairs a shipped topology declares.
+    """The source -> receiver pairs a topology declares.
 
     Parameters
     ----------
-    topology : str
+    topology : str, path or module
+        As :func:`output_labels`.
 
     Returns
     -------
     tuple of (str, str)
         The generated ``TRANSMISSIBILITY_PAIRS`` (the file's ``[[transmissibility]]``);
-        ``()`` for a name that is not shipped.
+        ``()`` for a name that resolves to no module.
     """
-    if topology not in TOPOLOGIES:
-        return ()
-    return tuple(getattr(_shipped_module(topology), "TRANSMISSIBILITY_PAIRS", ()))
+    module = generated_module(topology)
+    return () if module is None else tuple(getattr(module, "TRANSMISSIBILITY_PAIRS", ()))
 
 
 @functools.cache
@@ -179,5 +216,6 @@ def _shipped_module(topology: str):
 
 
 __all__ = ["DEFAULT_TOPOLOGY", "available_topologies", "check_topology", "file_identity",
-           "is_topology_file", "kernels", "load", "load_file", "output_labels",
+           "generated_module", "is_topology_file", "kernels", "load", "load_file",
+           "loaded_files", "output_labels",
            "transmissibility_pairs"]

@@ -414,5 +414,18 @@ def load_file(path):
     return module
 
 
+def loaded_files() -> list:
+    """The generated modules of the topology files loaded in this process (:func:`load_file`).
+
+    Returns
+    -------
+    list of module
+        In load order.
+    """
+    return [m for n, m in list(sys.modules.items())
+            if n.startswith(MODULE_PREFIX) and m is not None and hasattr(m, "OUTPUT_NAMES")]
+
+
 __all__ = ["CACHE_ENV", "SHIPPED", "TopologyFileError", "cache_dir", "check_name",
-           "declared_name", "derive_file", "is_topology_file", "load_file", "module_name"]
+           "declared_name", "derive_file", "is_topology_file", "load_file", "loaded_files",
+           "module_name"]
