@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -82,6 +83,15 @@ def p3d():
 
 
 P3D = "powertrain-3d"
+#: a user's topology file (not shipped, not the paper): 12 DOF, a force and a torque input,
+#: four V mounts (two active), a roll restrictor, a cradle on four bushings
+TR4CYL = str(Path(__file__).parent / "data" / "tr4cyl.toml")
+
+
+@pytest.fixture(scope="module")
+def tr4cyl():
+    return am.Model(TR4CYL)
+
 SENSORS = ("em1_subframe_z", "em2_subframe_z")
 ACTS = ("f_em1", "f_em2")
 #: both active mounts of powertrain-3d, the subframe-side sensors

@@ -140,3 +140,20 @@ def test_element_matrices_rebuild_k_and_c(name):
     K, C = _element_sum(model)
     assert np.max(np.abs(K - model.K)) <= 1e-9 * np.max(np.abs(model.K))
     assert np.max(np.abs(C - model.C)) <= 1e-9 * np.max(np.abs(model.C))
+
+
+def test_torque_roll_axis_only_where_a_torque_input_acts(cli, tr4cyl):
+    """tr4cyl: T_roll is a moment about x on the powertrain; the cradle has no torque input,
+    so no torque roll axis (not a default (1, 0, 0))."""
+    from conftest import TR4CYL
+
+    pt, cradle = tr4cyl.rigid_bodies()
+    assert (pt.body, pt.torque_source, cradle.body) == ("powertrain", "T_roll", "cradle")
+    J = tr4cyl.M[3:6, 3:6]
+    tra = np.linalg.solve(J, [1.0, 0.0, 0.0])
+    np.testing.assert_allclose(pt.torque_roll_axis, tra / np.linalg.norm(tra), rtol=1e-12)
+    assert cradle.torque_roll_axis is None and cradle.torque_axis is None
+    code, out, err = cli("info", "-t", TR4CYL)
+    assert code == 0, err
+    assert "body cradle: no torque input acts on it (no torque roll axis)" in out
+    assert out.count("torque roll axis J⁻¹t") == 1

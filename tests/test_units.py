@@ -51,3 +51,23 @@ def test_change_db_rules():
     assert change_db(2.0, 0.0) == -math.inf
     assert math.isnan(change_db(0.0, 1.0)) and math.isnan(change_db(1.0, -1.0))
     assert np.allclose(change_db([1.0, 4.0], [2.0, 1.0]), [20 * math.log10(2), -20 * math.log10(4)])
+
+
+def test_display_and_ascii_units_and_db_references():
+    from activemount.errors import ActivemountError
+    from activemount.units import ascii_unit, db_reference, display_unit
+
+    assert display_unit("m/s^2/N") == "m/s²/N" and display_unit("um") == "µm"
+    assert display_unit("um/N") == "µm/N" and display_unit("N*m") == "N·m"
+    assert display_unit("mum/N") == "mum/N"  # "um" inside a word is not a prefix
+    assert ascii_unit("m/s²/N") == "m/s^2/N" and ascii_unit("µm") == "um"
+    assert ascii_unit(display_unit("m/s^2/N")) == "m/s^2/N"
+    assert db_reference(True, "m/N") == (1.0, "re 1 m/N")
+    assert db_reference(True, "m/s^2/N") == (1.0, "re 1 (m/s²)/N")
+    v, text = db_reference("1 um/N", "m/N")
+    assert v == pytest.approx(1e-6, rel=1e-15) and text == "re 1 µm/N"
+    assert db_reference(2.0, "N/m") == (2.0, "re 2 N/m")
+    assert db_reference("1 (mm/s^2)/N", "m/s^2/N")[0] == pytest.approx(1e-3, rel=1e-15)
+    for bad in ("1 m/s", "-1", "0", "nan", "bogus", False):
+        with pytest.raises(ActivemountError, match="^db: "):
+            db_reference(bad, "m/N")

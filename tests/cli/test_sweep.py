@@ -283,3 +283,26 @@ def test_cli_bad_input_is_one_line(tmp_path, capsys, extra, message):
     assert code == 2 and "\n" not in err and message in err, err
     assert "Traceback" not in err
     assert not out.exists() and not (tmp_path / "bad.csv").exists()
+
+
+def test_a_dataset_of_0_1_0_with_freq_is_still_read(cli, tmp_path):
+    """Sweeps name the frequency freq_hz; one written before (freq) is read by `plot` (its
+    --select freq_hz too) and by read_sweep, with the same numbers."""
+    import xarray as xr
+
+    from activemount.measured import read_sweep
+
+    new = tmp_path / "new.nc"
+    code, out, err = cli("sweep", "--freq", "100:500:5", "--out", str(new), "--no-progress",
+                         "--table", "none")
+    assert code == 0, err
+    ds = xr.load_dataset(new)
+    assert "freq_hz" in ds.dims and "freq" not in ds.dims
+    old = tmp_path / "old.nc"
+    ds.rename({"freq_hz": "freq"}).to_netcdf(old)
+    code, out, err = cli("plot", str(old), "--select", "position=P1", "--select",
+                         "freq_hz=300", "--out", str(tmp_path / "p.png"), "--json")
+    assert code == 0, err
+    assert json.loads(out)["selected"]["freq_hz"] == pytest.approx(300.0)
+    a, b = read_sweep(new), read_sweep(old)
+    assert np.array_equal(a.freq_hz, b.freq_hz) and np.array_equal(a.frf, b.frf) and a.outputs == b.outputs

@@ -263,3 +263,53 @@ def test_cli_fit_text_report(cli, tmp_path, rig):
     assert lines[1].split() == ["parameter", "initial", "fitted", "stderr", "stderr", "%", "unit"]
     assert lines[2].split()[0] == "k_m1z" and lines[3].split()[0] == "c_m1z"
     assert lines[4] == "  correlation" and lines[-1] == f"wrote parameters to {tmp_path / 'fit.toml'}"
+
+
+def test_fit_plot_on_a_topology_file(tmp_path, monkeypatch):
+    """`fit --plot` on a user's file (it failed "unknown topology 'tr4cyl'" after the fit);
+    FitResult.plot() loads the file again by its path, from any working directory."""
+    from conftest import TR4CYL
+
+    m = am.Model(TR4CYL)
+    truth = {"k_mu": m.params["k_mu"] * 1.1, "c_mu": m.params["c_mu"] * 0.9}
+    f = np.geomspace(3.0, 150.0, 60)
+    H = numpy_frf(m.with_params(**truth), f, (("m1_c_z", "F_2nd"), ("b1_z", "F_2nd")))
+    csv = Measurement(f, H, ("m1_c_z", "b1_z"), ("F_2nd", "F_2nd"), "synthetic").to_csv(
+        tmp_path / "rig.csv")
+    png, toml = tmp_path / "fit.png", tmp_path / "fit.toml"
+    out = _cli("fit", "-t", TR4CYL, "--measured", str(csv), "--vary", "k_mu,c_mu",
+               "--plot", str(png), "--out", str(toml))
+    assert out.returncode == 0, out.stderr
+    assert f"wrote plot to {png}" in out.stdout and png.stat().st_size > 1000
+    assert "k_mu = " in toml.read_text()
+    meas = Measurement(f, H, ("m1_c_z", "b1_z"), ("F_2nd", "F_2nd"), "synthetic")
+    r = fit(m, [meas], ["k_mu", "c_mu"])
+    assert r.source == TR4CYL and abs(r.params["k_mu"] / truth["k_mu"] - 1) < 1e-6
+    monkeypatch.chdir(tmp_path)  # the path is absolute: the views do not depend on the cwd
+    pr = r.plot()
+    assert len(pr.axes.ravel()) == 2
+    import matplotlib.pyplot as plt
+
+    plt.close(pr.figure)
+
+
+def test_fit_results_stand_when_the_figure_fails(cli, tmp_path, monkeypatch):
+    """The table is printed and --out written before the figure; a figure that cannot be
+    drawn costs only itself: one line, exit 2."""
+    from activemount.measured.fit import FitResult
+
+    m = am.Model("paper-5dof")
+    csv = synthetic(m, TRUTH).to_csv(tmp_path / "rig.csv")
+
+    def broken(self, **kw):
+        raise RuntimeError("no display\nsecond line")
+
+    monkeypatch.setattr(FitResult, "plot", broken)
+    toml = tmp_path / "fit.toml"
+    code, out, err = cli("fit", "--measured", str(csv), "--vary", "k_m1z,c_m1z", "--out",
+                         str(toml), "--plot", str(tmp_path / "fit.png"))
+    assert code == 2
+    assert "k_m1z" in out and f"wrote parameters to {toml}" in out and toml.is_file()
+    assert err.strip().splitlines() == ["activemount: error: --plot: no figure written "
+                                        "(RuntimeError: no display)"]
+    assert not (tmp_path / "fit.png").exists()

@@ -240,3 +240,103 @@ def test_the_default_input_is_the_topologys_excitation(cli):
     assert code == 0 and out_text.startswith(
         "topology powertrain-3d: steady-state response to F_unb, T_eng = 10 N each at 30 Hz "
         "(phase relative to F_unb)"), out_text.splitlines()[0]
+
+
+# --- an element's dynamic stiffness, on a user's topology file -------------------------------------
+#: tr4cyl's elements: the parameters of their (kx, ky, kz) and (cx, cy, cz), own axes
+TR4CYL_RATES = {"m1": (("k_mw", "k_mv", "k_mu"), ("c_mw", "c_mv", "c_mu")),
+                "m3": (("k_mw", "k_mv", "k_mu"), ("c_mw", "c_mv", "c_mu")),
+                "rr": (("k_rt", "k_ra", "k_rt"), ("c_rt", "c_ra", "c_rt")),
+                "bush2": (("k_bh", "k_bh", "k_bv"), ("c_bh", "c_bh", "c_bv"))}
+
+
+def test_element_dynamic_stiffness_is_k_plus_i_omega_c(tr4cyl):
+    """k*(w) = k + i w c per own axis, on 4 seeded random parameter sets (+-30 %) of a user
+    file with inclined (40 deg) mounts.  The values are the parameters themselves through the
+    generated element_rates kernel and one complex multiply-add: 1e-12 relative is round-off
+    with a wide margin; a wrong axis, element or sign is off by O(1)."""
+    rng = np.random.default_rng(2326)
+    f = np.geomspace(1.0, 500.0, 40)
+    w = 2 * np.pi * f
+    rates = [n for n in tr4cyl.params if n.startswith(("k_", "c_"))]
+    for _ in range(4):
+        m = tr4cyl.with_params(**{n: tr4cyl.params[n] * rng.uniform(0.7, 1.3) for n in rates})
+        for el, (ks, cs) in TR4CYL_RATES.items():
+            r = frequency_response_function(m, el, None, f, "dynamic-stiffness")
+            assert r.outputs == (f"{el}.x", f"{el}.y", f"{el}.z")  # diagonal: no couplings
+            assert (r.input, r.input_kind, r.unit, r.modes) == (el, "element", "N/m", ())
+            for o, kn, cn in zip(r.outputs, ks, cs, strict=True):
+                assert rel_err(r[o], m.params[kn] + 1j * w * m.params[cn]) < 1e-12
+    act = frequency_response_function(tr4cyl, "m1", None, f, "dynamic-stiffness")
+    assert act.actuators == (("f_m1", (0.0, 0.0, 1.0)),)  # along its own z: blocked stiffness
+    assert frequency_response_function(tr4cyl, "m3", None, f, "dynamic-stiffness").actuators == ()
+    # a path's 1/receptance is something else: a mass line at high frequency, not k + i w c
+    ap = frequency_response_function(tr4cyl, "F_2nd", "m1_p_z", f, "apparent-stiffness")
+    assert rel_err(ap["m1_p_z"], 1 / numpy_receptance(tr4cyl, "F_2nd", ["m1_p_z"], f)[:, 0]) < 1e-9
+
+
+def test_element_dynamic_stiffness_couplings_of_the_paper():
+    """The paper's inclined mount 2 couples its x and z (k_m2zx): the zx entry is there."""
+    m = am.Model("paper")
+    r = frequency_response_function(m, "mount_2", None, [10.0, 400.0], "dynamic-stiffness")
+    assert r.outputs == ("mount_2.x", "mount_2.z", "mount_2.zx")
+    w = 2 * np.pi * np.array([10.0, 400.0])
+    assert rel_err(r["mount_2.zx"], -(m.params["k_m2zx"] + 1j * w * m.params["c_m2zx"])) < 1e-12
+
+
+def test_cli_element_dynamic_stiffness_and_its_errors(cli, tmp_path):
+    from conftest import TR4CYL
+
+    code, out, err = cli("frf", "-t", TR4CYL, "--quantity", "dynamic-stiffness", "--element",
+                         "m2", "--freq", "10:100:3", "--json")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert (doc["input"], doc["input_kind"], doc["unit"]) == ("m2", "element", "N/m")
+    assert doc["actuators"] == [{"name": "f_m2", "direction": [0.0, 0.0, 1.0]}]
+    m = am.Model(TR4CYL)
+    want = m.params["k_mu"] + 2j * np.pi * np.array([10.0, 55.0, 100.0]) * m.params["c_mu"]
+    assert rel_err(from_json(doc)[:, 2], want) < 1e-12
+    code, out, err = cli("frf", "-t", TR4CYL, "--quantity", "dynamic-stiffness", "--element",
+                         "m2", "--freq", "10:100:3")
+    assert code == 0 and "dynamic stiffness [N/m] of element m2" in out and "f_m2" in out
+    for argv, needle in (
+            (["--quantity", "dynamic-stiffness", "--element", "m9"],
+             "--element: unknown element 'm9' (did you mean"),
+            (["--quantity", "dynamic-stiffness", "--input", "F_2nd"],
+             "--input: a dynamic stiffness is an element's"),
+            (["--element", "m1"], "--element: only with --quantity dynamic-stiffness"),
+            (["--quantity", "dynamic-stiffness"], "--element: name the element")):
+        code, out, err = cli("frf", "-t", TR4CYL, "--freq", "10:100:3", *argv)
+        assert code == 2 and out == "" and needle in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_wrapped_phase_and_db_reference_in_every_view(cli, tmp_path):
+    """--phase wrapped: (-180, 180] in the table, JSON and --out, equal to the unwrapped one
+    mod 360; --db REF: the table's levels re REF, stated in the header."""
+    from conftest import TR4CYL
+
+    base = ("frf", "-t", TR4CYL, "--input", "F_2nd", "--outputs", "m1_c_z,b1_z",
+            "--freq", "5:120:60:log")
+    un = json.loads(cli(*base, "--json")[1])
+    code, out, err = cli(*base, "--json", "--phase", "wrapped", "--out", str(tmp_path / "f.nc"))
+    assert code == 0, err
+    wr = json.loads(out)
+    assert un["phase"] == "unwrapped" and wr["phase"] == "wrapped"
+    ds = xr.load_dataset(tmp_path / "f.nc", engine="scipy")
+    assert ds.attrs["phase"] == "wrapped" and ds["magnitude"].dims == ("freq_hz", "output")
+    for o in ("m1_c_z", "b1_z"):
+        a, b = np.asarray(un["responses"][o]["phase_deg"]), np.asarray(wr["responses"][o]["phase_deg"])
+        assert np.all((b > -180) & (b <= 180)) and np.min(a) < -180  # the unwrapped one leaves it
+        d = (a - b) % 360
+        assert np.all(np.minimum(d, 360 - d) < 1e-9)
+        assert np.allclose(ds["phase_deg"].sel(output=o), b, rtol=0, atol=1e-12)
+    code, out, err = cli(*base, "--db", "1 um/N")
+    assert code == 0, err
+    assert "[dB re 1 µm/N]" in out.splitlines()[2]
+    row = out.splitlines()[3].split()
+    mag = un["responses"]["m1_c_z"]["magnitude"][0]
+    assert float(row[1]) == pytest.approx(20 * np.log10(mag / 1e-6), abs=5e-3)  # 3 decimals
+    code, out, err = cli(*base, "--quantity", "accelerance", "--db")
+    assert code == 0 and "[dB re 1 (m/s²)/N]" in out, out
+    code, out, err = cli(*base, "--db", "1 m/s")
+    assert code == 2 and out == "" and "--db: '1 m/s' is not a reference in m/N" in err

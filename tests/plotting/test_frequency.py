@@ -12,6 +12,7 @@ from activemount.model.frf import frequency_response_function
 from activemount.plotting.frequency import (
     bode_plot,
     frequency_response_plot,
+    mode_label_texts,
     transmissibility_plot,
     wrapped_phase_deg,
 )
@@ -128,3 +129,60 @@ def test_transmissibility_pairs_come_from_the_topology_file_or_the_caller():
     r = p3d.plot(kind="transmissibility", pairs=[("em1_engine_z", "em1_subframe_z")])
     assert [a.get_title() for a in r.axes.flat] == ["em1_subframe_z / em1_engine_z"]
     plt.close(r.figure)
+
+
+def _overlaps(texts, renderer) -> list:
+    boxes = [t.get_window_extent(renderer) for t in texts]
+    return [(i, j) for i in range(len(boxes)) for j in range(i + 1, len(boxes))
+            if boxes[i].overlaps(boxes[j])]
+
+
+def test_bode_of_a_topology_file_wrapped_db_re_and_labels_that_never_overprint(tr4cyl):
+    """tr4cyl has close modes (8.83 / 9.27 Hz, 67.2 / 69.1 / 74.5 Hz): every label stands
+    clear of every other; the dB axis states its reference; the wrapped phase stays in
+    (-180, 180]."""
+    f = np.geomspace(5.0, 120.0, 400)
+    r = frequency_response_function(tr4cyl, "T_roll", None, f)
+    bp = bode_plot(r, db="1 um/N", phase="wrapped")
+    ax_m, ax_p = bp.axes[:, 0]
+    assert bp.info["db_reference"] == "re 1 µm/N" and "dB re 1 µm/N" in ax_m.get_ylabel()
+    assert "wrapped" in ax_p.get_ylabel()
+    lm, lp = bp.info["output_lines"]["b1_z"]
+    j = r.outputs.index("b1_z")
+    np.testing.assert_allclose(lm.get_ydata(), 20 * np.log10(r.magnitude[:, j] / 1e-6),
+                               rtol=1e-12)
+    ph = np.asarray(lp.get_ydata(), float)
+    assert np.all((ph[np.isfinite(ph)] > -180) & (ph[np.isfinite(ph)] <= 180))
+    fig = ax_m.figure
+    fig.canvas.draw()
+    texts = bp.info["mode_labels"]
+    in_range = [n for n, fm, _ in r.modes if f[0] <= fm <= f[-1]]
+    shown = [int(n) for t in texts for n in t.get_text().split(":")[0].split(",")]
+    assert sorted(shown) == sorted(in_range)  # every mode labelled once
+    assert _overlaps(texts, fig.canvas.get_renderer()) == []
+    plt.close(fig)
+
+
+def test_mode_labels_merge_only_where_the_axis_cannot_hold_them():
+    fig, ax = plt.subplots(figsize=(3, 2))
+    ax.set_xscale("log")
+    ax.set_xlim(10, 1000)
+    marked = [(i + 1, 50.0 + 0.5 * i) for i in range(40)] + [(41, 700.0)]  # 40 in one cluster
+    texts = mode_label_texts(ax, marked, (10, 1000))
+    fig.canvas.draw()
+    assert _overlaps(texts, fig.canvas.get_renderer()) == []
+    assert len(texts) < len(marked)  # merged
+    shown = [int(n) for t in texts for n in t.get_text().split(":")[0].split(",")]
+    assert shown == list(range(1, 42))
+    assert texts[-1].get_text() == "41: 700 Hz"  # a lone mode keeps its own label
+    two = mode_label_texts(ax, [(1, 100.0), (2, 101.0)], (10, 1000))  # room to spread
+    assert [t.get_text() for t in two] == ["1: 100 Hz", "2: 101 Hz"]
+    plt.close(fig)
+
+
+def test_wrapped_phase_of_several_outputs_is_taken_along_frequency():
+    z = np.exp(1j * np.radians(np.column_stack([np.linspace(0, 700, 50),
+                                                np.linspace(0, -30, 50)])))
+    ph = wrapped_phase_deg(z)
+    assert ph.shape == (50, 2)
+    assert np.isnan(ph[:, 0]).sum() == 2 and not np.isnan(ph[:, 1]).any()  # two wraps, none

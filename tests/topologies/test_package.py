@@ -90,3 +90,27 @@ def test_a_shipped_topology_prints_what_it_printed(cli, argv):
     code, out, err = cli(*argv, "--topology", "paper-5dof", "--json")
     assert code == 0, err
     assert "topology_file" not in json.loads(out)
+def test_labels_and_pairs_of_a_topology_file_by_path_and_by_name(tr4cyl):
+    """output_labels / transmissibility_pairs resolve a user's file (they knew shipped names
+    only: a file's plots lost their labels and pairs)."""
+    from conftest import TR4CYL
+
+    from activemount.topologies import generated_module, output_labels, transmissibility_pairs
+
+    labels = output_labels(TR4CYL)
+    assert labels["m1_c_z"] == "cradle side of mount 1, vertical"
+    assert labels["m3_c_z"] == "m3_c_z"  # no label: its name
+    assert set(labels) == set(tr4cyl.outputs)
+    pairs = (("m1_p_z", "m1_c_z"), ("m2_p_z", "m2_c_z"))
+    assert transmissibility_pairs(TR4CYL) == pairs
+    # a result carries the name; the file loaded in this process answers to it
+    assert output_labels("tr4cyl") == labels and transmissibility_pairs("tr4cyl") == pairs
+    module = generated_module(TR4CYL)
+    assert module.TOPOLOGY == "tr4cyl" and generated_module(module) is module
+    assert output_labels("no-such-topology") == {} and transmissibility_pairs("nope") == ()
+    fr = tr4cyl.frequency_response(freq=[10.0, 20.0], force=1.0)
+    assert fr.topology_file["topology_file"] == TR4CYL
+    import matplotlib.pyplot as plt
+
+    tp = fr.plot(kind="transmissibility")
+    plt.close(tp.figure)

@@ -16,7 +16,7 @@ from ..sweep.dask import import_dask
 from ..sweep.options import CHUNK_POINTS, TABLES, ComputeOptions, StoreOptions
 from ..sweep.orders import OrderSweep
 from ..sweep.run import run_sweep
-from ..sweep.spec import COMPLEX, DTYPES, SAMPLES, SweepSpec
+from ..sweep.spec import COMPLEX, DTYPES, SAMPLES, SweepSpec, current_names
 from ..validation import first_line
 from .common import (
     add_command,
@@ -247,7 +247,7 @@ def cmd_plot(args) -> int:
         if not sep or not dim.strip():
             raise ActivemountError(f"--select: expected DIM=VALUE, got {item!r}")
         select[dim.strip()] = value.strip()
-    ds = _open_dataset(src)
+    ds = current_names(_open_dataset(src))  # a dataset of 0.1.0: freq is freq_hz
     drawn = sweep_plot(ds, var=args.var, x=args.x, select=select, db=args.db, save=out).info
     doc = {"file": str(src), "out": str(out), **drawn}
     if args.json:

@@ -314,6 +314,26 @@ def cf_units(u: str) -> str:
     return u.replace("**", "").replace("*", " ")
 
 
+def current_names(ds):
+    """A sweep dataset with today's names: the frequency dimension of a dataset written by
+    activemount 0.1.0 (``freq``, in Hz) renamed :data:`FREQ_DIM`, so that ``--select
+    freq_hz=...`` and the readers see one name; any other dataset as it is.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+
+    Returns
+    -------
+    xarray.Dataset
+    """
+    old = ds.coords.get(OLD_FREQ_DIM)
+    if (old is None or FREQ_DIM in ds.variables or OLD_FREQ_DIM not in ds.dims
+            or str(old.attrs.get("units", "")) != "Hz"):
+        return ds
+    return ds.rename({OLD_FREQ_DIM: FREQ_DIM})
+
+
 def stores_rms(complex_as: str, quadratic: bool) -> bool:
     """Whether a response sweep stores ``rms_m`` beside its phasors.
 
