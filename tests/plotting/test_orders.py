@@ -47,6 +47,6 @@ def test_campbell_plot_draws_the_runs_stft_with_the_options():
         ax = res.axes[0, 0]
         assert ax.get_ylim() == (0.0, 150.0)  # 1.5 x the highest order frequency
         assert ax.get_xlabel() == "engine speed [rpm]" and len(res.figure.axes) == 1
-        assert ax.get_title() == "duck: S after control, dB re 1 um"
+        assert ax.get_title() == "duck: S after control, dB re 1 µm"
     finally:
         plt.close(res.figure)

@@ -114,7 +114,7 @@ def _print_scenario(sc, doc) -> None:
     print(f"topology {sc.topology}: {sc.signal} excitation {sc.excitation}"
           + (f" (--phase {sc.phase})" if sc.phase else "")
           + f", {sc.before.timepts[-1]:g} s at {sc.before.fs:g} Hz ({sc.before.hold} hold, "
-          f"{sc.before.method} stepping); RMS [um] over {window[0]:g}-{window[1]:g} s")
+          f"{sc.before.method} stepping); RMS [µm] over {window[0]:g}-{window[1]:g} s")
     if sc.hold_note:
         print(f"  {sc.hold_note}")
     if sc.control is not None:
@@ -122,9 +122,9 @@ def _print_scenario(sc, doc) -> None:
         print(f"control {sc.control_name}: zero {c.target} with {c.actuator}, "
               f"{c.amplitude_n:.4f} N at {c.phase_deg:.2f} deg, {c.freq_hz:g} Hz"
               + (f", on from {sc.switch_on:g} s" if sc.switch_on > 0 else ""))
-    header, rows = ["position", "before [um]"], []
+    header, rows = ["position", "before [µm]"], []
     if sc.control is not None:
-        header += ["after [um]", "change"] + (["settle [s]"] if sc.settling_time else [])
+        header += ["after [µm]", "change"] + (["settle [s]"] if sc.settling_time else [])
     for n, b in doc["rms_before_um"].items():
         row = [n, f"{b:.4g}"]
         if sc.control is not None:
@@ -199,7 +199,7 @@ def _add_nlms(sub) -> None:
                    help="error signal and its moving RMS (also for a diverged run, the "
                         "divergence marked)")
     p.add_argument("--spectra", metavar="FILE.png",
-                   help="amplitude spectra before/after per position in dB re 1 um (Hann "
+                   help="amplitude spectra before/after per position in dB re 1 µm (Hann "
                         "window, last 1 s), the reference frequencies marked, the quadratic "
                         "positions at 2f")
     p.add_argument("--out", metavar="FILE.nc|.csv|.npz",
@@ -291,7 +291,7 @@ def _print_adaptive(args, r, doc, band) -> None:
     if args.signal == "sine" and r.phase == "cosine" and phase_note:
         print(f"  {to_flags(phase_note, 'nlms')}")
     print(f"  {r.hold_note}")
-    print(f"  RMS [um] over {window[0]:g}-{window[1]:g} s; band RMS {band[0]:g}-{band[1]:g} Hz "
+    print(f"  RMS [µm] over {window[0]:g}-{window[1]:g} s; band RMS {band[0]:g}-{band[1]:g} Hz "
           f"over the last 1 s")
     rows = []
     for n, e in doc["positions"].items():
@@ -406,8 +406,8 @@ def _print_runup(r, doc) -> None:
           f"(tracked DFT, {r.window_revs:g} rev)")
     for o, e in doc["orders"].items():
         print(f"    order {o:<5} {e['attenuation_db']:7.1f} dB   largest residual "
-              f"{e['max_residual_um']:.4g} um at {e['rpm_at_max']:,.0f} rpm")
-    print(f"  RMS [um] after the first {r.skip_s:g} s")
+              f"{e['max_residual_um']:.4g} µm at {e['rpm_at_max']:,.0f} rpm")
+    print(f"  RMS [µm] after the first {r.skip_s:g} s")
     print(text_table(["position", "before", "after", "change"],
                      [[n, f"{e['rms_before_um']:.4g}", f"{e['rms_after_um']:.4g}",
                        change_cell(e["rms_before_um"], e["rms_after_um"])]

@@ -75,7 +75,7 @@ def order_cuts_plot(result, ax=None, position: str | None = None, orders=None,
                 ax.plot([], [], ":", color=f"C{n}", label=f"order {lab} LS optimum: zero residual")
     ax.set_yscale("log")
     ax.set_xlabel("engine speed [rpm]")
-    ax.set_ylabel(f"order amplitude at {position} [um]")
+    ax.set_ylabel(f"order amplitude at {position} [µm]")
     ax.set_title(f"{result.topology}: order cuts at {position} (tracked DFT, "
                  f"{result.window_revs:g} rev)")
     ax.grid(True, which="both", alpha=0.3)
@@ -170,9 +170,9 @@ def campbell_plot(result, ax=None, position: str | None = None, which: str = "be
     ax.set_ylim(0, fmax)
     ax.set_xlabel("engine speed [rpm]" if by_rpm else "time [s]")
     ax.set_ylabel("frequency [Hz]")
-    ax.set_title(f"{result.topology}: {position} {which} control, dB re 1 um")
+    ax.set_title(f"{result.topology}: {position} {which} control, dB re 1 µm")
     if opts.colorbar:
-        ax.figure.colorbar(mesh, ax=ax, label="amplitude [dB re 1 um]")
+        ax.figure.colorbar(mesh, ax=ax, label="amplitude [dB re 1 µm]")
     return lay.finish(save, {"mesh": mesh, "order_lines": lines})
 
 
