@@ -101,7 +101,7 @@ def test_fit_verifies_a_sweep_dataset_and_reads_it_only_with_no_verify(cli, tmp_
     argv = ("fit", "-t", "paper-5dof", "--measured", str(p), "--vary", "k_m1z", "--json")
     code, out, err = cli(*argv)
     assert code == 2 and out == "" and err.count("\n") == 1, err
-    assert "s.zarr: response_re_m, chunk 0 (freq 0:30): checksum mismatch" in err
+    assert "s.zarr: response_re_m, chunk 0 (freq_hz 0:30): checksum mismatch" in err
     code, out, err = cli(*argv, "--no-verify")
     assert code in (0, 3) and out, err
     assert "read without verifying its checksums (--no-verify)" in err

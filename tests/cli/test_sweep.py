@@ -27,10 +27,10 @@ def test_plot_command_on_a_real_sweep_file(cli, tmp_path):
     doc = json.loads(out)
     png = tmp_path / "s.png"  # default: beside the dataset
     assert doc["out"] == str(png) and doc["kind"] == "map"
-    assert doc["log_x"] and doc["log_y"] and (doc["x"], doc["y"]) == ("freq", "k_m2z")
+    assert doc["log_x"] and doc["log_y"] and (doc["x"], doc["y"]) == ("freq_hz", "k_m2z")
     img = mpimg.imread(png)
     assert img.shape[0] > 300 and img.shape[1] > 400
-    code, out, err = cli("plot", str(nc), "--select", "freq=400", "--out",
+    code, out, err = cli("plot", str(nc), "--select", "freq_hz=400", "--out",
                          str(tmp_path / "l.png"))
     assert code == 0, err and "lines of rms_m over k_m2z" in out
     assert mpimg.imread(tmp_path / "l.png").shape[1] > 400
@@ -97,7 +97,7 @@ def test_plot_refuses_a_damaged_dataset_and_draws_it_only_with_no_verify(cli, tm
     png = tmp_path / "s.png"
     code, out, err = cli("plot", str(path), "--select", "position=P1")
     assert code == 2 and out == "" and err.count("\n") == 1, err
-    assert "s.zarr: rms_m, chunk 0 (k_m2z 0:1, freq 0:6): checksum mismatch" in err
+    assert "s.zarr: rms_m, chunk 0 (k_m2z 0:1, freq_hz 0:6): checksum mismatch" in err
     assert "pass --no-verify to read it anyway" in err and not png.exists()
     titles = []
     real = cli_sweep.savefig
@@ -219,7 +219,7 @@ def test_valid_sweep_options_give_the_requested_dataset(capsys, vary, freq, samp
     names = set(doc["variables"])
     if quantity == "response":
         want = ({"response_amp_m", "response_phase_deg"} if complex_as == "magphase" else
-                {"response_re_m", "response_im_m"}) | {"rms_m"}
+                {"response_re_m", "response_im_m", "rms_m"})  # P1, P4: linear
         assert names == want
     elif quantity != "modes":
         pair = {"force_re_n", "force_im_n"} if complex_as == "reim" else \
@@ -337,3 +337,30 @@ def test_cli_bad_input_is_one_line(tmp_path, capsys, extra, message):
     assert code == 2 and "\n" not in err and message in err, err
     assert "Traceback" not in err
     assert not out.exists() and not (tmp_path / "bad.csv").exists()
+
+
+def test_a_dataset_of_0_1_0_with_freq_is_still_read(cli, tmp_path):
+    """Sweeps name the frequency freq_hz; one written before (freq) is read by `plot` (its
+    --select freq_hz too) and by read_sweep, with the same numbers."""
+    import xarray as xr
+
+    from activemount.measured import read_sweep
+
+    new = tmp_path / "new.nc"
+    code, out, err = cli("sweep", "--freq", "100:500:5", "--out", str(new), "--no-progress",
+                         "--table", "none")
+    assert code == 0, err
+    ds = xr.load_dataset(new)
+    assert "freq_hz" in ds.dims and "freq" not in ds.dims
+    old = tmp_path / "old.nc"
+    ds.rename({"freq_hz": "freq"}).to_netcdf(old)
+    # the content hash covers the coordinates' names: a renamed copy no longer matches the
+    # hash it carries (a dataset written by 0.1.0 matches its own), so it is read unverified
+    code, out, err = cli("plot", str(old), "--select", "position=P1", "--select",
+                         "freq_hz=300", "--out", str(tmp_path / "p.png"), "--json",
+                         "--no-verify")
+    assert code == 0, err
+    assert json.loads(out)["selected"]["freq_hz"] == pytest.approx(300.0)
+    assert "content_sha256" in cli("plot", str(old), "--out", str(tmp_path / "q.png"))[2]
+    a, b = read_sweep(new), read_sweep(old, verify=False)
+    assert np.array_equal(a.freq_hz, b.freq_hz) and np.array_equal(a.frf, b.frf) and a.outputs == b.outputs

@@ -30,9 +30,9 @@ def _frf(capsys, top, inp, quantity, out, outputs):
     ("paper-5dof", "W", "P1,P4", "receptance"),
     ("paper-5dof", "f_ac1", "P2,P5_vert", "mobility"),
     ("paper-5dof", "W", "P4", "accelerance"),
-    ("paper-5dof", "f_ac1", "P1", "dynamic-stiffness"),
+    ("paper-5dof", "f_ac1", "P1", "apparent-stiffness"),
     (P3D, "f_em2", "em1_subframe_z,em2_engine_x,b3_subframe_y", "accelerance"),  # not the paper's
-    (P3D, "T_eng", "em3_engine_y", "dynamic-stiffness"),
+    (P3D, "T_eng", "em3_engine_y", "apparent-stiffness"),
 ])
 def test_frf_files_read_back_as_the_same_receptance(capsys, tmp_path, m5, p3d, suffix, top,
                                                     inp, outputs, quantity):

@@ -73,7 +73,7 @@ def test_a_store_edited_in_place_names_variable_and_chunk(store):
     a = g["rms_m"][:]
     a[:, :2, :] *= 1000  # the issue's `rms_m[:, :10, :] *= 1000`, through zarr itself
     g["rms_m"][:] = a
-    _refused(store, "rms_m, chunk 0 (k_m2z 0:2, freq 0:5): checksum mismatch")
+    _refused(store, "rms_m, chunk 0 (k_m2z 0:2, freq_hz 0:5): checksum mismatch")
 
 
 def test_a_flipped_compressed_byte_is_caught(store):
@@ -81,7 +81,7 @@ def test_a_flipped_compressed_byte_is_caught(store):
     raw = bytearray(chunk.read_bytes())
     raw[-5] ^= 0x40  # in the lz4 payload: decodes, into other numbers (or not at all)
     chunk.write_bytes(bytes(raw))
-    _refused(store, "response_re_m, chunk 3 (k_m2z 6:8, freq 0:5)")
+    _refused(store, "response_re_m, chunk 3 (k_m2z 6:8, freq_hz 0:5)")
 
 
 def test_swapped_and_deleted_chunk_files_are_caught(store):
@@ -94,7 +94,7 @@ def test_swapped_and_deleted_chunk_files_are_caught(store):
     b.write_bytes(tb)
     open_dataset(store).close()  # restored: verifies again
     (store / "response_im_m" / "5.0.0").unlink()  # reads as the fill value (NaN)
-    _refused(store, "response_im_m, chunk 5 (k_m2z 10:12, freq 0:5): checksum mismatch")
+    _refused(store, "response_im_m, chunk 5 (k_m2z 10:12, freq_hz 0:5): checksum mismatch")
 
 
 def test_a_decoding_attribute_added_to_the_metadata_is_caught(store):
@@ -117,10 +117,10 @@ def test_manifest_coordinates_and_hash_damage(store):
     _refused(store, "chunk 2 missing")
     man.write_text("\n".join(lines) + "\n")
     g = _group(store)
-    f = g["freq"][:]
+    f = g["freq_hz"][:]
     f[0] += 1.0
-    g["freq"][:] = f
-    _refused(store, "coordinate freq differs")
+    g["freq_hz"][:] = f
+    _refused(store, "coordinate freq_hz differs")
     man.unlink()
     _refused(store, "manifest (activemount/manifest.jsonl) is missing")
 

@@ -19,7 +19,7 @@ from ..sweep.dask import import_dask
 from ..sweep.options import CHUNK_POINTS, TABLES, ComputeOptions, StoreOptions
 from ..sweep.orders import OrderSweep
 from ..sweep.run import run_sweep
-from ..sweep.spec import COMPLEX, DTYPES, SAMPLES, SweepSpec
+from ..sweep.spec import COMPLEX, DTYPES, SAMPLES, SweepSpec, current_names
 from ..sweep.verify import open_dataset
 from ..validation import first_line
 from .common import (
@@ -81,7 +81,9 @@ def _add_sweep(sub) -> None:
                         "A[,B] driven (default the topology's first)")
     p.add_argument("--complex", dest="complex_as", default=None, choices=COMPLEX,
                    help="complex outputs as re/im or amplitude/phase [deg] (default: re/im "
-                        "for the response, amplitude/phase for the forces)")
+                        "for the response, amplitude/phase for the forces); the response's "
+                        "rms_m is stored with reim, and with magphase only where a position "
+                        "is quadratic (its mean and 2f part)")
     p.add_argument("--dtype", default="float64", choices=DTYPES,
                    help="stored precision (default float64)")
     p.add_argument("--out", default=None, metavar="FILE.zarr|FILE.nc",
@@ -216,14 +218,14 @@ def _add_plot(sub) -> None:
     p = add_command(sub, "plot", cmd_plot)
     p.add_argument("file", metavar="FILE.nc|.zarr", help="the dataset")
     p.add_argument("--var", default=None,
-                   help="variable to plot (default rms_m, rms_after_m, force_amplitude_n or "
-                        "natural_frequency_hz, the first present)")
+                   help="variable to plot (default rms_m, rms_after_m, force_amplitude_n, "
+                        "natural_frequency_hz or response_amp_m, the first present)")
     p.add_argument("--x", default=None, metavar="DIM",
                    help="dimension on the horizontal axis of a map, or the sampled parameter "
-                        "of a scatter (default freq, or the first)")
+                        "of a scatter (default freq_hz, or the first)")
     p.add_argument("--select", action="append", default=[], metavar="DIM=VALUE",
                    help="fix a dimension (nearest value for numbers), repeatable, e.g. "
-                        "--select position=POS --select freq=400")
+                        "--select position=POS --select freq_hz=400")
     p.add_argument("--db", action="store_true", help="values in dB re 1 unit")
     p.add_argument("--out", default=None, metavar="FILE.png",
                    help="figure (default FILE.png beside the dataset)")
@@ -255,7 +257,7 @@ def cmd_plot(args) -> int:
         if not sep or not dim.strip():
             raise ActivemountError(f"--select: expected DIM=VALUE, got {item!r}")
         select[dim.strip()] = value.strip()
-    ds = _open_dataset(src, verify=not args.no_verify)
+    ds = current_names(_open_dataset(src, verify=not args.no_verify))  # 0.1.0: freq is freq_hz
     if args.no_verify:  # on the figure's title line (the default title is the dataset's)
         ds.attrs["title"] = f"{ds.attrs.get('title', 'sweep')} [NOT VERIFIED: --no-verify]"
     _check_finite(ds, src)

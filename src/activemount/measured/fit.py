@@ -13,6 +13,7 @@ one-line error.  :class:`FitSettings` holds how to fit (bounds, weights, loss, s
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,6 +26,7 @@ from ..errors import ActivemountError
 from ..model.core import Model
 from ..params import KIND_UNITS, to_si
 from ..plotting.measured import fit_plot
+from ..topologies import is_topology_file
 from ..validation import snippet, suggest
 from .jacobian import model_frf
 from .measurement import Measurement, band_hz
@@ -360,6 +362,10 @@ class FitResult:
         Why the result is not an estimate (a parameter ended at a bound, the residual
         exceeds :attr:`FitSettings.residual_warn`); also issued as RuntimeWarning, and
         ``activemount fit`` exits 3.
+    source : str
+        What the model was made from (``Model.source``): the shipped topology name or the
+        path of the topology file, which :meth:`model` (and so :meth:`fitted` and
+        :meth:`plot`) loads again; empty: :attr:`topology`.
     """
 
     topology: str
@@ -379,6 +385,7 @@ class FitResult:
     warnings: list = field(default_factory=list)
     units: tuple = ()
     suspect: list = field(default_factory=list)
+    source: str = ""
 
     def to_dict(self) -> dict:
         """The JSON document of ``activemount fit --json``.
@@ -411,9 +418,10 @@ class FitResult:
         Returns
         -------
         Model
-            The topology with :attr:`params`.
+            The topology (:attr:`source`: its name, or its file loaded again) with
+            :attr:`params`.
         """
-        return Model(self.topology, self.params)
+        return Model(self.source or self.topology, self.params)
 
     def fitted(self) -> list[np.ndarray]:
         """The fitted model's receptances on the channels of each measurement.
@@ -559,7 +567,7 @@ def fit(model, measurements, vary, settings: FitSettings | None = None) -> FitRe
     return FitResult(model.topology, vary, values, np.array([p.initial for p in pars]),
                      stderr, corr, rms, int(best.njev or best.nfev),
                      cond, total, len(t_starts), float(best.cost), fitted, measurements,
-                     notes, tuple(KIND_UNITS[p.kind] for p in pars), suspect)
+                     notes, tuple(KIND_UNITS[p.kind] for p in pars), suspect, _source(model))
 
 
 def _suspect(pars, theta, limits, s: FitSettings, rms: float) -> list[str]:
@@ -581,6 +589,13 @@ def _suspect(pars, theta, limits, s: FitSettings, rms: float) -> list[str]:
                    f"{100 * s.residual_warn:.3g} % (FitSettings.residual_warn): the fitted "
                    f"model does not match the measurements")
     return out
+
+
+def _source(model) -> str:
+    """``model.source`` as a result keeps it: a topology file by its absolute path (so the
+    result's views load it again from any working directory), a shipped name as it is."""
+    src = model.source
+    return os.fspath(Path(src).resolve()) if is_topology_file(src) else str(src)
 
 
 def _check_influence(prob: _Problem, theta) -> None:

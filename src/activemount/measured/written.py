@@ -7,12 +7,12 @@ file it writes that ``fit --measured`` could take is accepted back.
   reference), then ``freq_hz`` and per output ``<out>_magnitude [<unit>]``,
   ``<out>_phase_deg`` (the phase relative to the input's ``cos(omega t)``);
 - ``.nc``: the variables ``real``, ``imag`` (and ``magnitude``, ``phase_deg``) over
-  ``(freq, output)`` with the attributes ``input``, ``quantity``, ``unit``.
+  ``(freq_hz, output)`` (``freq`` before 0.2) with the attributes ``input``, ``quantity``, ``unit``.
 
 Both are read as the complex FRF of the file's input, converted to receptance.  The quantity
-comes from the file (a ``quantity`` argument that contradicts it is refused); a dynamic
-stiffness (N/m) is inverted; a transmissibility (m/m, an FRF of a displacement, not of a
-force) is refused.  A CSV without the comment line records no input: ``input`` must be given.
+comes from the file (a ``quantity`` argument that contradicts it is refused); an apparent
+stiffness (N/m, 1/receptance) is inverted; a transmissibility (m/m, an FRF of a displacement, not of a
+force) and an element's dynamic stiffness are refused.  A CSV without the comment line records no input: ``input`` must be given.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ CSV_TAG = "# activemount frf"
 MAG_COLUMN = re.compile(r"^(?P<out>.+)_magnitude \[(?P<unit>[^\]]*)\]$")
 #: unit -> quantity of the FRFs ``activemount frf`` writes
 QUANTITY_OF_UNIT = {"m/N": "receptance", "m/s/N": "mobility", "m/s^2/N": "accelerance",
-                    "N/m": "dynamic-stiffness", "m/m": "transmissibility"}
+                    "N/m": "apparent-stiffness", "m/m": "transmissibility"}
 
 
 def is_written_csv(header: list[str]) -> bool:
@@ -72,9 +72,12 @@ def _receptance(path, frf: np.ndarray, f: np.ndarray, quantity: str, given: str 
     if given not in (None, "receptance") and given != quantity:
         raise ActivemountError(f"quantity: {Path(path).name} holds {quantity}, not {given}; "
                                f"drop `quantity` (the file says what it holds)")
-    if quantity == "dynamic-stiffness":
+    if quantity == "dynamic-stiffness":  # an element's k*, not an FRF of the system
+        fail(path, "holds an element's dynamic stiffness (force across it over its "
+                   "deflection), not an FRF of an input; write the receptance instead")
+    if quantity == "apparent-stiffness":
         if np.any(frf == 0):
-            fail(path, "a dynamic stiffness of 0 has no receptance; give the receptance")
+            fail(path, "an apparent stiffness of 0 has no receptance; give the receptance")
         return 1.0 / frf
     return to_receptance(frf, f, quantity)
 
@@ -189,11 +192,12 @@ def read_written_nc(path, ds, input: str | None = None, quantity: str | None = N
         fail(path, f"attributes quantity {snippet(kind, CELL)} and unit "
                    f"{snippet(str(ds.attrs.get('unit', '')), CELL)} do not match an "
                    f"`activemount frf` file")
+    fdim = "freq" if "freq" in ds["real"].dims else "freq_hz"  # frf files of 0.1.0: freq
     for name in ("real", "imag"):
-        if ds[name].dims != ("freq", "output"):
-            fail(path, f"{name}: dimensions {ds[name].dims}, expected (freq, output)")
-    f = np.asarray(ds["freq"].values, dtype=float)
-    check_frequencies(path, f, "freq")
+        if ds[name].dims != (fdim, "output"):
+            fail(path, f"{name}: dimensions {ds[name].dims}, expected (freq_hz, output)")
+    f = np.asarray(ds[fdim].values, dtype=float)
+    check_frequencies(path, f, fdim)
     re_, im_ = (np.asarray(ds[n].values, dtype=float) for n in ("real", "imag"))
     check_finite(path, "real", re_.ravel())
     check_finite(path, "imag", im_.ravel())

@@ -97,7 +97,7 @@ def order_cuts_plot(result, ax=None, position=None, orders=None, bound: bool = T
                 top = result.largest_residual(o)
                 if top["sensor"] == pos:
                     a.plot([top["rpm"]], [top["residual_um"]], "x", color=f"C{n}", ms=8,
-                           label=f"order {lab} largest residual, {top['residual_um']:.3g} um "
+                           label=f"order {lab} largest residual, {top['residual_um']:.3g} µm "
                                  f"at {top['rpm']:,.0f} rpm")
         notes = []
         if early.any():
@@ -110,7 +110,7 @@ def order_cuts_plot(result, ax=None, position=None, orders=None, bound: bool = T
                    va="bottom", ha="left", color="0.3")
         a.set_yscale("log")
         a.set_xlabel("engine speed [rpm]")
-        a.set_ylabel(f"order amplitude at {pos} [um]")
+        a.set_ylabel(f"order amplitude at {pos} [µm]")
         a.set_title(f"{result.topology}: order cuts at {pos} (tracked DFT, "
                     f"{result.window_revs:g} rev)")
         a.grid(True, which="both", alpha=0.3)
@@ -205,9 +205,9 @@ def campbell_plot(result, ax=None, position: str | None = None, which: str = "be
     ax.set_ylim(0, fmax)
     ax.set_xlabel("engine speed [rpm]" if by_rpm else "time [s]")
     ax.set_ylabel("frequency [Hz]")
-    ax.set_title(f"{result.topology}: {position} {which} control, dB re 1 um")
+    ax.set_title(f"{result.topology}: {position} {which} control, dB re 1 µm")
     if opts.colorbar:
-        ax.figure.colorbar(mesh, ax=ax, label="amplitude [dB re 1 um]")
+        ax.figure.colorbar(mesh, ax=ax, label="amplitude [dB re 1 µm]")
     return lay.finish(save, {"mesh": mesh, "order_lines": lines})
 
 
