@@ -23,6 +23,7 @@ KIND_UNITS = {
     "coupling_damping": "N*s/m",
     "length": "m",
     "force": "N",
+    "moment": "N*m",
     "frequency": "Hz",
     "angle": "rad",
 }
@@ -37,6 +38,7 @@ KIND_RULES = {
     "coupling_damping": "any",
     "inertia_product": "any",
     "force": "any",
+    "moment": "any",
     "frequency": "positive",
     "angle": "any",
     "dimensionless": "any",

@@ -206,6 +206,14 @@ class KernelSpec:
     shared: tuple[Function, ...] = ()
     #: names imported from RUNTIME_HELPERS (those ``functions`` call)
     helpers: tuple[str, ...] = ()
+    #: names imported from :mod:`math` besides ``nan`` (those ``functions`` call, e.g.
+    #: ``cos`` of an angle parameter)
+    math_names: tuple[str, ...] = ()
+
+    @property
+    def math_imports(self) -> str:
+        """What the module imports from :mod:`math`: ``nan`` and :attr:`math_names`, sorted."""
+        return ", ".join(sorted({"nan", *self.math_names}))
 
     @property
     def base_module(self) -> str:

@@ -10,6 +10,7 @@ from .. import lanes
 from ..model import CLOSED_FORM_MAX_DOF, SymbolicModel
 from ..spec import Constant, Section, comment_text, tuple_code
 from ..topology import TopologyError
+from ..topology.structure import INPUT_UNITS
 from .layout import BLOCK_ORDER, Layout
 
 
@@ -73,6 +74,15 @@ def constant_sections(model: SymbolicModel, layout: Layout, columns, nnz: int
             const("INPUT_NAMES", tuple(ld.name for ld in topo.inputs)),
             const("INPUT_KINDS", tuple(["excitation"] * len(topo.excitations)
                                        + ["actuator"] * len(topo.actuators))),
+            const("INPUT_QUANTITIES", tuple(ld.quantity for ld in topo.inputs),
+                  "force [N] or moment [N*m] (a torque, a generalised force on a rotation)"),
+            const("INPUT_UNITS", tuple(INPUT_UNITS[ld.quantity] for ld in topo.inputs)),
+            const("INPUT_AMPLITUDES", tuple(_declared(ld.amplitude) for ld in topo.inputs),
+                  "declared amplitude of an excitation (SI, its INPUT_UNITS), nan where none"),
+            const("INPUT_PHASES_DEG", tuple(float(ld.phase_deg) for ld in topo.inputs),
+                  "declared phase of an excitation [deg]"),
+            const("INPUT_FREQUENCIES_HZ", tuple(_declared(ld.frequency) for ld in topo.inputs),
+                  "declared frequency of an excitation [Hz], nan where none"),
             const("OUTPUT_NAMES", tuple(model.output_names)),
             const("OUTPUT_IS_QUADRATIC", quadratic),
             const("OUTPUT_LABELS", tuple(topo.labels.get(o, o) for o in model.output_names),
@@ -102,6 +112,11 @@ def constant_sections(model: SymbolicModel, layout: Layout, columns, nnz: int
                     "last: no other offset depends on NINPUT" if key == "B" else "")
               for key in BLOCK_ORDER), const("NCOEF", off["end"]))),
     )
+
+
+def _declared(value) -> float:
+    """A declared default as a float, nan where the file gives none."""
+    return math.nan if value is None else float(value)
 
 
 def sweep_block_section(model: SymbolicModel) -> Section:

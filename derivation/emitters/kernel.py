@@ -23,10 +23,15 @@ from .stepping import block_functions
 
 #: the helpers of the runtime module (``spec.RUNTIME_HELPERS``) generated code may call
 HELPER_NAMES = (*lanes.PAIR_HELPERS, "add_square_upper", "add_sym_outer_upper")
+#: the functions (and constants) of :mod:`math` generated code may call: what the SymPy
+#: printer writes for the expression grammar's functions (``derivation.expr.FUNCTIONS``) and
+#: for their derivatives; the module imports those its lines use
+MATH_NAMES = ("acos", "asin", "atan", "atan2", "cos", "cosh", "exp", "log", "pi", "sin", "sinh",
+              "sqrt", "tan", "tanh")
 #: names of generated code a topology's parameters and DOFs may not take
 RESERVED = {"p", "c", "u", "x", "adj", "omega", "w2", "det", "inv_det", "out", "np", "njit",
             "prange", "complex", "acc", "y0", "y1", "y2", "params", "s", "w", "i", "j", "k",
-            *HELPER_NAMES}
+            "nan", "math", *HELPER_NAMES, *MATH_NAMES}
 RESERVED_PATTERN = re.compile(r"^((kap|mnr|cse)_\d.*|b\d+|OFF_.*|N[A-Z]+)$")
 
 
@@ -95,7 +100,8 @@ def kernel_spec(model: SymbolicModel, base: KernelSpec | None = None) -> KernelS
         functions=functions)
     if base is not None:
         spec = spec.sharing(base)
-    return dataclasses.replace(spec, helpers=_helpers_called(spec.functions))
+    return dataclasses.replace(spec, helpers=_helpers_called(spec.functions),
+                               math_names=_math_called(spec.functions))
 
 
 def _helpers_called(functions) -> tuple[str, ...]:
@@ -103,3 +109,13 @@ def _helpers_called(functions) -> tuple[str, ...]:
     text = "\n".join(ln.expr for fn in functions
                      for ln in fn.inputs + fn.intermediates + fn.outputs)
     return tuple(sorted(h for h in HELPER_NAMES if re.search(rf"\b{h}\(", text)))
+
+
+def _math_called(functions) -> tuple[str, ...]:
+    """The :data:`MATH_NAMES` that the lines (and results) of ``functions`` use, sorted: an
+    angle parameter in an element's axes prints as ``cos(theta)``, which the module must
+    import from :mod:`math`."""
+    text = "\n".join([ln.expr for fn in functions
+                      for ln in fn.inputs + fn.intermediates + fn.outputs]
+                     + [fn.result for fn in functions])
+    return tuple(sorted(m for m in MATH_NAMES if re.search(rf"(?<![\w.]){m}\b", text)))

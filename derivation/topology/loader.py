@@ -6,6 +6,7 @@ one-line :class:`TopologyError` messages naming the file, the field and the fix.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import tomllib
 import unicodedata
@@ -18,9 +19,11 @@ from ..limits import MAX_DOFS, MAX_FILE_BYTES
 from .reader import FileReader, suggest
 from .sections import (
     check_inertia,
+    load_quantity,
     read_bodies,
     read_cases,
     read_elements,
+    read_excitation_defaults,
     read_labels,
     read_load,
     read_mount_coordinates,
@@ -105,10 +108,17 @@ def load_topology(path: str | Path) -> Topology:
     elements = read_elements(ld, raw, points, pset)
     element_map = {e.name: e for e in elements}
     loads = []
+    dof_axis = {dof: axis for b in bodies for axis, dof in b.dofs.items()}
     for section in ("excitations", "actuators"):
-        entries = ld.items(raw, section, list)
-        loads.append([read_load(ld, e, f"{section}[{i}]", points, dof_names, body_names,
-                                element_map, pset) for i, e in enumerate(entries)])
+        read = []
+        for i, e in enumerate(ld.items(raw, section, list)):
+            load = read_load(ld, e, f"{section}[{i}]", points, dof_names, body_names,
+                             element_map, pset)
+            load = dataclasses.replace(load, quantity=load_quantity(load, dof_axis))
+            if section == "excitations":
+                load = read_excitation_defaults(ld, e, f"{section}.{load.name}", load)
+            read.append(load)
+        loads.append(read)
     excitations, actuators = loads
     if not excitations:
         ld.fail("no [[excitations]]; add at least one")

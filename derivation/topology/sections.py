@@ -7,6 +7,7 @@ parameter kinds, defaults) and raises the file's one-line :class:`TopologyError`
 
 from __future__ import annotations
 
+import dataclasses
 import re
 
 import numpy as np
@@ -20,7 +21,9 @@ from .structure import (
     DAMPING_KEYS,
     DIRECTIONS,
     DOF_AXES,
+    EXCITATION_DEFAULT_KEYS,
     GROUND,
+    INPUT_UNITS,
     KINDS,
     ORTHO_TOL,
     ROTATIONS,
@@ -427,8 +430,9 @@ def read_load(ld: FileReader, entry, where: str, points, dof_names, body_names, 
     -------
     Load
     """
-    ld.check_keys(entry, {"name", "dof", "point", "a", "b", "body", "element", "direction"},
-                  where)
+    defaults = set(EXCITATION_DEFAULT_KEYS) if where.startswith("excitations") else set()
+    ld.check_keys(entry, {"name", "dof", "point", "a", "b", "body", "element", "direction",
+                          *defaults}, where)
     name = ld.name(ld.require(entry, "name", where), f"{where}.name")
     where = f"{where.split('[')[0]}.{name}"
     given = [k for k in ("dof", "point", "a", "body", "element") if k in entry]
@@ -480,6 +484,72 @@ def read_load(ld: FileReader, entry, where: str, points, dof_names, body_names, 
     if a == b:
         ld.fail(f"{where}: a and b are the same point, so the forces cancel; name two points")
     return Load(name=name, kind="pair" if b else "point", a=a, b=b, direction=label, vector=vec)
+
+
+def load_quantity(load: Load, dof_axis: dict) -> str:
+    """``"moment"`` for a moment on a body or a generalised force on a rotation DOF, else
+    ``"force"``.
+
+    Parameters
+    ----------
+    load : Load
+        An input read by :func:`read_load`.
+    dof_axis : dict
+        DOF name -> its body's axis (x, y, z, roll, pitch, yaw).
+
+    Returns
+    -------
+    str
+        A key of :data:`~derivation.topology.structure.INPUT_UNITS`.
+    """
+    if load.kind == "moment" or (load.kind == "dof" and dof_axis.get(load.dof) in ROTATIONS):
+        return "moment"
+    return "force"
+
+
+def read_excitation_defaults(ld: FileReader, entry: dict, where: str, load: Load) -> Load:
+    """The run defaults an excitation declares: ``amplitude`` (a value with units, in N for a
+    force and N m for a moment), ``phase_deg`` (a number) and ``frequency`` (in Hz).
+
+    Parameters
+    ----------
+    ld : FileReader
+        The file.
+    entry : dict
+        The ``[[excitations]]`` entry.
+    where : str
+        Its place, e.g. ``"excitations.W"``.
+    load : Load
+        The excitation read by :func:`read_load`, its :attr:`~Load.quantity` set.
+
+    Returns
+    -------
+    Load
+        ``load`` with its declared defaults.
+    """
+    out = {}
+    if "amplitude" in entry:
+        unit = INPUT_UNITS[load.quantity]
+        value = entry["amplitude"]
+        if isinstance(value, bool) or not isinstance(value, int | float | str):
+            ld.fail(f"{where}.amplitude: expected a number in {unit} or a string with units "
+                    f"such as '10 {unit}', got {snippet(value)}")
+        try:
+            out["amplitude"] = validate(f"{where}.amplitude", load.quantity,
+                                        to_si(value, load.quantity, f"{where}.amplitude"))
+        except QuantityError as exc:
+            raise TopologyError(f"{ld.file}: {exc}") from None
+    if "phase_deg" in entry:
+        value = entry["phase_deg"]
+        if (isinstance(value, bool) or not isinstance(value, int | float)
+                or not np.isfinite(value)):
+            ld.fail(f"{where}.phase_deg: expected a finite number of degrees, got "
+                    f"{snippet(value)}")
+        out["phase_deg"] = float(value)
+    if "frequency" in entry:
+        out["frequency"] = _default_si(ld, entry["frequency"], "frequency",
+                                       f"{where}.frequency")
+    return dataclasses.replace(load, **out)
 
 
 def read_outputs(ld: FileReader, raw, symbols, dof_symbols, points):

@@ -18,6 +18,10 @@ TRANSLATIONS = {"x": 0, "y": 1, "z": 2}
 ROTATIONS = {"roll": 0, "pitch": 1, "yaw": 2}
 DOF_AXES = tuple(TRANSLATIONS) + tuple(ROTATIONS)
 DIRECTIONS = ("x", "y", "z")
+#: the SI unit of an input by its quantity (a force, or a moment about an axis)
+INPUT_UNITS = {"force": "N", "moment": "N*m"}
+#: the keys an excitation may carry beyond its place: the defaults of a run that drives it
+EXCITATION_DEFAULT_KEYS = ("amplitude", "phase_deg", "frequency")
 GROUND = "ground"
 TENSOR_KEYS = ("xx", "yy", "zz", "xy", "yz", "zx")
 STIFFNESS_KEYS = ("kx", "ky", "kz", "kxy", "kyz", "kzx")
@@ -102,6 +106,10 @@ class Load:
     element: str | None = None
     direction: str = "z"
     vector: tuple | None = None
+    quantity: str = "force"
+    amplitude: float | None = None
+    phase_deg: float = 0.0
+    frequency: float | None = None
 
 
 @dataclass

@@ -55,7 +55,8 @@ def test_frf_json_agrees_with_model_and_numpy(cli, topology):
                              "--json")
         assert code == 0, err
         doc = json.loads(out)
-        assert list(doc) == ["topology", "input", "quantity", "unit", "freq_hz", "responses"]
+        assert list(doc) == ["topology", "input", "input_unit", "quantity", "unit", "freq_hz",
+                             "responses"]
         assert (doc["topology"], doc["input"], doc["quantity"], doc["unit"]) == (
             topology, inp, "receptance", "m/N")
         assert np.allclose(doc["freq_hz"], GRID, rtol=1e-15)
@@ -238,5 +239,5 @@ def test_the_default_input_is_the_topologys_excitation(cli):
     assert frequency_response_function(m5, freq_hz=[400.0]).input == "W"
     code, out_text, err = cli("response", "-t", "powertrain-3d", "--freq", "30")
     assert code == 0 and out_text.startswith(
-        "topology powertrain-3d: steady-state response to F_unb, T_eng = 10 N each at 30 Hz "
+        "topology powertrain-3d: steady-state response to F_unb = 10 N at 30 Hz "
         "(phase relative to F_unb)"), out_text.splitlines()[0]

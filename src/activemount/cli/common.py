@@ -11,6 +11,7 @@ import sys
 from ..errors import ActivemountError
 from ..extensions import run_default
 from ..model.core import Model
+from ..model.loads import Loads, resolve_loads, run_frequency
 from ..topologies import DEFAULT_TOPOLOGY
 from ..units import format_change
 from .flags import flag
@@ -60,12 +61,71 @@ def model_args(p: argparse.ArgumentParser, note: str = "") -> None:
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
 
-def excitation_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--freq", type=finite_float("--freq", positive=True), default=None,
-                   metavar="HZ", help="excitation frequency [Hz] (default: the one a study "
-                                      "registers for its topologies; required on any other)")
-    p.add_argument("--force", type=finite_float("--force"), default=10.0, metavar="N",
-                   help="excitation amplitude W [N] (default: 10)")
+#: what every --help says about the default loads (one rule: activemount.model.loads)
+DRIVE_HELP = ("drive an excitation at AMPLITUDE (a value with units, e.g. '50 N*m'; a number "
+              "is in the input's SI unit, N or N*m; NAME alone: its declared amplitude) and "
+              "PHASE_DEG relative to cos(wt); repeatable, every other excitation stays at "
+              "zero (default: the topology's first excitation alone, at its declared "
+              "amplitude)")
+
+
+def excitation_args(p: argparse.ArgumentParser, freq: bool = True) -> None:
+    """--freq (default the topology's declared frequency), --force, --drive."""
+    if freq:
+        p.add_argument("--freq", type=finite_float("--freq", positive=True), default=None,
+                       metavar="HZ", help="excitation frequency [Hz] (default: the one the "
+                                          "topology declares on the driven excitation; "
+                                          "required where it declares none)")
+    drive_args(p)
+
+
+def drive_args(p: argparse.ArgumentParser) -> None:
+    """--force (the default input's amplitude) and --drive NAME=AMPLITUDE[@PHASE_DEG]."""
+    p.add_argument("--force", type=finite_float("--force"), default=None, metavar="A",
+                   help="amplitude of the default input, the topology's first excitation, "
+                        "in its unit (default: its declared amplitude, 1 where it declares "
+                        "none); not with --drive")
+    p.add_argument("--drive", dest="drives", action="append", default=[],
+                   metavar="NAME=AMPLITUDE[@PHASE_DEG]", help=DRIVE_HELP)
+
+
+def run_loads(args, model) -> Loads:
+    """The loads of a run from --drive / --force (:func:`activemount.model.loads.resolve_loads`)."""
+    drives = getattr(args, "drives", None) or None
+    return resolve_loads(model, Loads.parse(drives) if drives else None,
+                         getattr(args, "force", None))
+
+
+def run_freq(args, model, loads: Loads) -> float:
+    """--freq, or the frequency the topology declares on the driven excitation (a one-line
+    error naming --freq where it declares none)."""
+    freq = getattr(args, "freq", None)
+    if freq is None and model.declared_frequency(loads) is None:
+        registered = run_default(model.topology, "freq_hz")  # a study's default
+        if registered is not None:
+            return float(registered)
+    return run_frequency(model, freq, loads)
+
+
+def signal_freq(args, model, loads: Loads) -> float | None:
+    """The (carrier) frequency of a time-domain run: :func:`run_freq` for a tonal signal
+    (sine, am, fm), else --freq or the declared one (noise and files have no carrier)."""
+    if getattr(args, "signal", "sine") in ("sine", "am", "fm"):
+        return run_freq(args, model, loads)
+    return args.freq if args.freq is not None else model.declared_frequency(loads)
+
+
+def phase_reference(loads: Loads) -> str:
+    """What the phases of a run are relative to: the one driven input (at phase 0), else
+    ``cos(wt)``."""
+    if len(loads) == 1 and not loads.drives[0].phase_deg:
+        return loads.inputs[0]
+    return "cos(wt)"
+
+
+def loads_line(loads: Loads) -> str:
+    """``"F_2nd = 10 N"``, ``"F_2nd = 10 N, T_roll = 50 N·m at 90°"``: what a run drives."""
+    return loads.text()
 
 
 def excitation_freq(args, model) -> float:

@@ -24,6 +24,8 @@ FLAGS = {
     "freq_hz": "--freq",
     "carrier_hz": "--freq",
     "force": "--force",
+    "loads": "--drive",
+    "targets": "--targets",
     # controls
     "actuator": "--actuator",
     "actuators": "--actuator",

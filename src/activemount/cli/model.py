@@ -8,6 +8,7 @@ import math
 from ..errors import ActivemountError
 from ..model.export import FORMATS, export_model
 from ..model.frf import format_table, frequency_response_function
+from ..model.loads import unit_text
 from ..params import DISPLAY_UNITS, KIND_UNITS, unit_registry
 from ..topologies.cache import Entry, read_record
 from ..topologies.files import derive_file, module_name
@@ -15,11 +16,14 @@ from .common import (
     add_command,
     check_output,
     excitation_args,
-    excitation_freq,
     load_model,
+    loads_line,
     model_args,
+    phase_reference,
     print_written,
     printed_json,
+    run_freq,
+    run_loads,
     write_outputs,
 )
 
@@ -51,9 +55,15 @@ def cmd_info(args) -> int:
     print(f"derivation hash {k.DERIVATION_HASH[:16]}")
     print(f"DOFs (q): {', '.join(model.dofs)}")
     print(f"mount coordinates (q'): {', '.join(model.mount_coordinates)}")
-    inputs = ", ".join(f"{n} ({kind})" for n, kind in zip(k.INPUT_NAMES, k.INPUT_KINDS,
-                                                          strict=True))
+    units = model.input_units
+    inputs = ", ".join(f"{n} ({kind}, {unit_text(units[n])})"
+                       for n, kind in zip(k.INPUT_NAMES, k.INPUT_KINDS, strict=True))
     print(f"inputs: {inputs}")
+    loads = model.default_loads()
+    freq = model.declared_frequency(loads)
+    print(f"default loads: {loads.text()}"
+          + (f" at {freq:g} Hz" if freq is not None else " (no declared frequency: commands "
+             "that excite it need --freq)"))
     print(f"positions: {', '.join(model.outputs)}")
     print("\nparameters")
     for n in params:
@@ -87,20 +97,20 @@ def _add_response(sub) -> None:
 
 
 def cmd_response(args) -> int:
-    """steady-state response of every position to a harmonic force
+    """steady-state response of every position to the harmonic loads
 
-    Steady-state response of every named position to the topology's harmonic
-    excitation F cos(omega t) (no control)."""
+    Steady-state response of every named position to the topology's harmonic excitation
+    F cos(omega t) (no control): by default its first excitation alone at its declared
+    amplitude and frequency; --drive chooses the excitations, their amplitudes (with units)
+    and phases."""
     model = load_model(args)
-    out = model.frequency_response(freq=[excitation_freq(args, model)],
-                                   force=args.force).to_dict()
+    loads = run_loads(args, model)
+    freq = run_freq(args, model, loads)
+    out = model.frequency_response(freq=[freq], force=None, loads=loads).to_dict()
     if printed_json(args, out):
         return 0
-    excitations = [n for n, kind in zip(model.inputs, model.kernels.INPUT_KINDS, strict=True)
-                   if kind == "excitation"]
-    each = " each" if len(excitations) > 1 else ""
-    print(f"topology {model.topology}: steady-state response to {', '.join(excitations)} = "
-          f"{args.force:g} N{each} at {args.freq:g} Hz (phase relative to {excitations[0]})")
+    print(f"topology {model.topology}: steady-state response to {loads_line(loads)} at "
+          f"{freq:g} Hz (phase relative to {phase_reference(loads)})")
     print(f"  {'position':<10}{'amplitude [m]':>15}{'phase [deg]':>13}{'RMS [um]':>13}")
     for name, e in out["positions"].items():
         note = ""
@@ -155,8 +165,9 @@ def cmd_frf(args) -> int:
         print(json.dumps(r.to_dict()))
         return 0
     ref = f" over {r.reference}" if r.reference else ""
-    print(f"topology {r.topology}: {r.quantity}{ref} [{r.unit}] of {r.input} ({r.input_kind}, "
-          f"1 N cos(wt)); phase [deg] unwrapped, relative to the input's cos(wt)")
+    print(f"topology {r.topology}: {r.quantity}{ref} [{unit_text(r.unit)}] of {r.input} "
+          f"({r.input_kind}, 1 {unit_text(r.input_unit)} cos(wt)); phase [deg] unwrapped, "
+          f"relative to the input's cos(wt)")
     print(format_table(r, db=args.db))
     print_written(("plot", args.plot), ("FRF", args.out))
     return 0

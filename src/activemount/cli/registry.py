@@ -17,8 +17,9 @@ from ..extensions import Command, commands
 
 _BUILTIN = (
     ("info", "model", "DOFs, inputs, positions, parameters with units, modes"),
-    ("response", "model", "steady-state response of every position to a harmonic force"),
+    ("response", "model", "steady-state response of every position to the harmonic loads"),
     ("frf", "model", "frequency-response function of one input: table, Bode, dB, CSV/netCDF"),
+    ("control", "control", "zeroing or least-squares control forces on any topology"),
     ("export", "model", "the state space (A, B, C, D, Q, names) as .mat or .json"),
     ("derive", "model", "derive a topology .toml into a generated kernel module"),
     ("simulate", "time", "state-space time simulation, optionally with a Case"),

@@ -26,7 +26,7 @@ from ..plotting.orders import (
 )
 from ..timedomain.scenarios import run_scenario, write_timeseries
 from ..timedomain.settings import RunSettings
-from ..timedomain.signals import SIGNALS, build_signal
+from ..timedomain.signals import SIGNALS, drive_signals
 from ..validation import number_list
 from .common import (
     add_command,
@@ -45,7 +45,9 @@ from .common import (
     print_written,
     printed_json,
     run_args,
+    run_loads,
     secondary_path_args,
+    signal_freq,
     text_table,
     update_args,
     write_outputs,
@@ -93,8 +95,9 @@ def cmd_simulate(args) -> int:
     settings = RunSettings(actuator=args.actuator, duration=args.duration, fs=args.fs,
                            window=parse_window(args.window), switch_on=args.switch_on,
                            seed=args.seed)
-    signal = build_signal(args.signal, settings, force=args.force, freq_hz=_freq(args, model),
-                          phase=args.phase)
+    loads = run_loads(args, model)
+    signal = drive_signals(args.signal, loads, settings,
+                           freq_hz=signal_freq(args, model, loads) or 1.0, phase=args.phase)
     sc = run_scenario(model, signal, settings, target=None if case is None else case.target,
                       control_name=args.control, hold=args.hold)
     doc = finite_doc(sc.to_dict())
@@ -225,8 +228,14 @@ def cmd_nlms(args) -> int:
     band = _parse_bands(args.band)
     settings = RunSettings(args.error_sensor, args.actuator or None, args.duration, args.fs,
                            parse_window(args.window), args.switch_on, args.snr_db, args.seed)
-    signal = build_signal(args.signal, settings, force=args.force, freq_hz=_freq(args, model),
-                          phase=args.phase)
+    loads = run_loads(args, model)
+    drives = drive_signals(args.signal, loads, settings,
+                           freq_hz=signal_freq(args, model, loads) or 1.0, phase=args.phase)
+    if list(drives) != [model.inputs[0]]:
+        raise ActivemountError(f"--drive: nlms drives the first excitation "
+                               f"{model.inputs[0]} only (several excitations: not yet); "
+                               f"give --drive {model.inputs[0]}=AMPLITUDE[@PHASE_DEG]")
+    signal = drives[model.inputs[0]]
     alg = build_algorithm(args.algorithm, signal, model=model, settings=settings,
                           step_size_normalized=args.mu_normalized,
                           **_algorithm_options(args, model))

@@ -36,10 +36,11 @@ import numpy as np
 from .. import validation
 from ..errors import ActivemountError
 from ..model.core import Model
+from ..model.loads import Loads, resolve_loads
 from ..plotting.time import rms_bars_plot
 from ..units import change_pct
 from ..views import json_float, phase_deg, strings, xarray
-from .zeroing import position_gains
+from .zeroing import actuator_gains, excitation_gains
 
 #: Relative duality gap at which the interior-point solver of the force-limited problem
 #: stops: ``J_found - J_optimal <= LIMIT_RTOL * J_found`` (before the active-set polish,
@@ -61,8 +62,8 @@ class LSControlResult:
         Model topology.
     freq_hz : float
         Frequency [Hz].
-    excitation_n : float
-        Excitation amplitude W [N].
+    excitation_n : float or None
+        Amplitude of the default input when it alone is driven (W [N]), else None.
     positions : tuple of str
         Positions in the objective.
     weights : dict
@@ -97,6 +98,8 @@ class LSControlResult:
     gap_bound : float
         Upper bound on ``objective_after`` minus the true constrained optimum [m^2] (0 when
         no limit binds and the closed form is used).
+    loads : Loads or None
+        The driven excitations.
     """
 
     topology: str
@@ -120,6 +123,7 @@ class LSControlResult:
     rms_after: np.ndarray = field(repr=False)
     active_constraints: tuple = ()
     gap_bound: float = 0.0
+    loads: Loads | None = None
 
     @property
     def change_pct(self) -> np.ndarray:
@@ -160,7 +164,9 @@ class LSControlResult:
         forces (:meth:`force_rows`)."""
         table = [{**r, "change_pct": json_float(r["change_pct"])} for r in self.to_table()]
         return {"topology": self.topology, "freq_hz": self.freq_hz,
-                "force_n": self.excitation_n, "positions": list(self.positions),
+                "force_n": self.excitation_n,
+                "loads": None if self.loads is None else self.loads.to_dict(),
+                "positions": list(self.positions),
                 "weights": dict(self.weights),
                 "objective_m2": {"uncontrolled": self.objective_before,
                                  "controlled": self.objective_after,
@@ -198,7 +204,7 @@ class LSControlResult:
              "at_limit": (a, np.array([x in self.active_constraints for x in acts]))},
             coords={o: (o, strings(self.outputs)), a: (a, strings(acts))},
             attrs={"topology": self.topology, "freq_hz": self.freq_hz,
-                   "force_n": self.excitation_n,
+                   **({} if self.excitation_n is None else {"force_n": self.excitation_n}),
                    "objective_before_m2": self.objective_before,
                    "objective_after_m2": self.objective_after,
                    "positions": ", ".join(self.positions)})
@@ -225,7 +231,7 @@ class LSControlResult:
 
 # --- the optimiser -------------------------------------------------------------------------------
 def least_squares_control(model: Model, freq_hz: float, positions, weights=None,
-                          force: float = 10.0, actuators=None, force_limit=None,
+                          force=None, actuators=None, force_limit=None,
                           authority=None) -> LSControlResult:
     """Actuator forces minimising the weighted squared fundamental response over positions.
 
@@ -260,8 +266,10 @@ def least_squares_control(model: Model, freq_hz: float, positions, weights=None,
     weights : None, sequence of float or dict, optional
         ``w_j >= 0`` per position (same order as ``positions``, or position -> weight with
         missing positions at 1); default all 1.
-    force : float
-        Excitation amplitude W [N], > 0.
+    force : float or Loads, optional
+        Amplitude of the default input (the first excitation, W [N]), > 0, instead of its
+        declared one; or the :class:`~activemount.model.loads.Loads` of the run (several
+        excitations, each at its amplitude and phase).
     actuators : sequence of str, optional
         Actuators to use (default every actuator of the model); the others stay off.
     force_limit : None, float or dict, optional
@@ -282,23 +290,20 @@ def least_squares_control(model: Model, freq_hz: float, positions, weights=None,
         force not > 0.
     """
     freq_hz = validation.positive(freq_hz, "freq_hz", "Hz")
-    force = validation.positive(force, "force", "N")
+    loads = _loads(model, force)
     acts = validation.actuators(model, actuators, "actuators", default_all=True)
     pos = validation.positions(model, positions, "positions", linear=True)
     w = _check_weights(weights, pos)
     auth = _check_authority(model, authority, acts)
-    lim = _check_limits(model, force_limit, acts, force)
+    lim = _check_limits(model, force_limit, acts, max(abs(d.phasor) for d in loads))
 
-    g_exc = None
-    cols = []
-    for a in acts:
-        g_exc, g_act = position_gains(model, freq_hz, a)
-        cols.append(g_act)
+    scale, g_exc = excitation_gains(model, freq_hz, loads)
+    cols = [actuator_gains(model, freq_hz, a) for a in acts]
     idx = [model.outputs.index(p) for p in pos]
     sw = np.sqrt(np.array([w[p] for p in pos]))
     alpha = np.array([auth[a] for a in acts])
     A = sw[:, None] * np.column_stack(cols)[idx] * alpha[None, :]
-    b = -sw * force * g_exc[idx]
+    b = -sw * scale * g_exc[idx]
 
     f_unc = np.linalg.lstsq(A, b, rcond=None)[0]
     f_unc[alpha == 0] = 0.0
@@ -316,8 +321,8 @@ def least_squares_control(model: Model, freq_hz: float, positions, weights=None,
 
     forces = {a: complex(v) for a, v in zip(acts, f, strict=True)}
     delivered = {a: complex(auth[a] * v) for a, v in zip(acts, f, strict=True)}
-    before = model.frequency_response(freq=[freq_hz], force=force)
-    after = model.frequency_response(freq=[freq_hz], force=force, controls=delivered)
+    before = model.frequency_response(freq=[freq_hz], loads=loads)
+    after = model.frequency_response(freq=[freq_hz], loads=loads, controls=delivered)
     wv = sw**2
 
     def objective(fr):
@@ -327,7 +332,8 @@ def least_squares_control(model: Model, freq_hz: float, positions, weights=None,
     validation.finite_result(f, f_unc, j_unc, objective(before), objective(after),
                              what="least-squares control")
     return LSControlResult(
-        topology=model.topology, freq_hz=freq_hz, excitation_n=force, positions=pos,
+        topology=model.topology, freq_hz=freq_hz, excitation_n=before.force_n(),
+        positions=pos,
         weights=dict(w), actuators=acts, authority=dict(auth), force_limit=dict(lim),
         forces=forces, delivered=delivered,
         unconstrained_forces={a: complex(v) for a, v in zip(acts, f_unc, strict=True)},
@@ -335,11 +341,26 @@ def least_squares_control(model: Model, freq_hz: float, positions, weights=None,
         objective_unconstrained=j_unc, outputs=tuple(before.outputs),
         amplitude_before=np.abs(before.y1[0]), amplitude_after=np.abs(after.y1[0]),
         rms_before=before.rms[0], rms_after=after.rms[0], active_constraints=active,
-        gap_bound=float(gap))
+        gap_bound=float(gap), loads=loads)
+
+
+def _loads(model: Model, force) -> Loads:
+    """The loads of a control problem: ``force`` a :class:`Loads`, or the default input's
+    amplitude (> 0), or None (the declared default); something must be driven."""
+    if isinstance(force, Loads):
+        loads = resolve_loads(model, force)
+    else:
+        if force is not None and not isinstance(force, complex):
+            force = validation.positive(force, "force", "N")
+        loads = resolve_loads(model, None, force)
+    if not loads.drives or not any(abs(d.phasor) > 0 for d in loads):
+        raise validation.fail("loads", "nothing is driven, so no control is needed; drive an "
+                                       "excitation at a non-zero amplitude")
+    return loads
 
 
 def evaluate_objective(model: Model, freq_hz: float, positions, weights=None,
-                       force: float = 10.0, controls: dict | None = None) -> float:
+                       force=None, controls: dict | None = None) -> float:
     """``J = sum_j w_j |y1_j|^2`` [m^2] for given actuator forces (as delivered) [N].
 
     The objective of :func:`least_squares_control`, for comparing any control (e.g. the
@@ -354,8 +375,9 @@ def evaluate_objective(model: Model, freq_hz: float, positions, weights=None,
         Linear positions in the objective, as :func:`least_squares_control`.
     weights : None, sequence of float or dict, optional
         ``w_j >= 0`` per position, as :func:`least_squares_control`; default all 1.
-    force : float
-        Excitation amplitude W [N], > 0.
+    force : float or Loads, optional
+        The default input's amplitude (W [N], > 0) or the run's loads, as
+        :func:`least_squares_control`.
     controls : dict, optional
         Actuator name -> complex force amplitude [N] reaching the structure (e.g.
         :attr:`LSControlResult.delivered`); default none.
@@ -372,10 +394,10 @@ def evaluate_objective(model: Model, freq_hz: float, positions, weights=None,
         or ``freq_hz`` or ``force`` not > 0.
     """
     freq_hz = validation.positive(freq_hz, "freq_hz", "Hz")
-    force = validation.positive(force, "force", "N")
+    loads = _loads(model, force)
     pos = validation.positions(model, positions, "positions", linear=True)
     w = _check_weights(weights, pos)
-    fr = model.frequency_response(freq=[freq_hz], force=force, controls=controls)
+    fr = model.frequency_response(freq=[freq_hz], loads=loads, controls=controls)
     return float(sum(w[p] * abs(fr[p][0]) ** 2 for p in pos))
 
 

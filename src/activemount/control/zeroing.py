@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -9,6 +10,7 @@ import numpy as np
 
 from .. import validation
 from ..errors import ActivemountError
+from ..model.loads import Loads, resolve_loads
 from ..plotting.sweep import control_force_sweep_plot, controlled_response_sweep_plot
 from ..topologies import output_labels
 from ..views import phase_deg, strings, xarray
@@ -22,7 +24,8 @@ CONTROLLABILITY_RTOL = 1e-8
 class ControlForce:
     """Complex actuator force zeroing one position at one frequency.
 
-    The force is ``Re(force * e^{i omega t})`` for the excitation ``W cos(omega t)``.
+    The force is ``Re(force * e^{i omega t})`` for the excitation ``W cos(omega t)`` (for
+    several driven excitations, each ``Re(u_i e^{i omega t})``).
 
     Attributes
     ----------
@@ -35,8 +38,9 @@ class ControlForce:
     force : complex
         Complex amplitude [N] (Eq. 32 evaluated with complex H).
     gain_excitation, gain_actuator : complex
-        Fundamental response of ``target`` per unit excitation and per unit force of
-        ``actuator`` [m/N] (the paper's H'_j1 + H'_j4 d and H'_j3).
+        Fundamental response of ``target`` per unit excitation (one driven excitation; with
+        several, the response to all of them [m]) and per unit force of ``actuator`` [m/N]
+        (the paper's H'_j1 + H'_j4 d and H'_j3).
     amplitude_n, phase_deg : float
         ``|force|`` [N] and ``angle(force)`` [deg] (our convention, amplitude >= 0).
     signed_amplitude_n, paper_phase_deg : float
@@ -90,7 +94,8 @@ def _linear_index(model, target: str) -> int:
 
 
 def position_gains(model, freq_hz: float, actuator: str) -> tuple[np.ndarray, np.ndarray]:
-    """Fundamental response of every position per unit excitation and per unit actuator force.
+    """Fundamental response of every position per unit of the first excitation and per unit
+    actuator force.
 
     Parameters
     ----------
@@ -110,24 +115,74 @@ def position_gains(model, freq_hz: float, actuator: str) -> tuple[np.ndarray, np
     ActivemountError
         An unknown actuator or a frequency that is not finite and > 0.
     """
-    x_exc, x_act = _dof_gains(model, freq_hz, actuator)
-    L = model.L
-    return L @ x_exc, L @ x_act
+    _, g_exc = excitation_gains(model, freq_hz, force=1.0)
+    return g_exc, actuator_gains(model, freq_hz, actuator)
 
 
-def _dof_gains(model, freq_hz: float, actuator: str) -> tuple[np.ndarray, np.ndarray]:
-    """DOF phasors per unit excitation and per unit force of ``actuator`` [m/N]."""
+def excitation_gains(model, freq_hz: float, loads=None, force=None
+                     ) -> tuple[complex, np.ndarray]:
+    """``(scale, g)``: the fundamental of every position under the loads is ``scale * g``.
+
+    One driven excitation: ``g`` per unit of it [m/N or m/(N m)], ``scale`` its phasor; several:
+    ``scale = 1`` and ``g`` the response to all of them [m] (superposed).
+
+    Parameters
+    ----------
+    model : Model
+    freq_hz : float
+        Frequency [Hz], finite and > 0.
+    loads : Loads, optional
+        The driven excitations (default the first alone, :func:`~activemount.model.loads.
+        resolve_loads`).
+    force : float or complex, optional
+        The default input's amplitude (not with ``loads``).
+
+    Returns
+    -------
+    scale : complex
+    g : ndarray (NOUT,) complex
+    """
+    omega = 2 * math.pi * validation.positive(freq_hz, "freq_hz", "Hz")
+    loads = resolve_loads(model, loads, force)
+    if len(loads) == 1:
+        d = loads.drives[0]
+        unit = Loads((dataclasses.replace(d, amplitude=1.0, phase_deg=0.0),))
+        return d.phasor, model.L @ model.dof_response(omega, loads=unit)
+    return 1.0 + 0j, model.L @ model.dof_response(omega, loads=loads)
+
+
+def actuator_gains(model, freq_hz: float, actuator: str) -> np.ndarray:
+    """Fundamental response of every position per unit force of ``actuator`` [m/N].
+
+    Parameters
+    ----------
+    model : Model
+    freq_hz : float
+        Frequency [Hz], finite and > 0.
+    actuator : str
+        An actuator of ``model``.
+
+    Returns
+    -------
+    ndarray (NOUT,) complex
+    """
+    return model.L @ _actuator_dofs(model, freq_hz, actuator)
+
+
+def _actuator_dofs(model, freq_hz: float, actuator: str) -> np.ndarray:
+    """DOF phasors per unit force of ``actuator`` [m/N]."""
     validation.actuator(model, actuator)
     omega = 2 * math.pi * validation.positive(freq_hz, "freq_hz", "Hz")
-    return (model.dof_response(omega, force=1.0),
-            model.dof_response(omega, force=0.0, controls={actuator: 1.0}))
+    return model.dof_response(omega, controls={actuator: 1.0}, loads=Loads())
 
 
-def zeroing_force(model, target: str, freq_hz: float, force: float = 10.0,
-                  actuator: str | None = None) -> ControlForce:
-    """Force of ``actuator`` that zeroes ``target`` under excitation ``force`` at ``freq_hz``.
+def zeroing_force(model, target: str, freq_hz: float, force=None,
+                  actuator: str | None = None, *, loads=None) -> ControlForce:
+    """Force of ``actuator`` that zeroes ``target`` under the loads at ``freq_hz``.
 
-    Eq. 32: f = -W (H'_j1 + H'_j4 d) / H'_j3, from the generated closed-form compliance.
+    Eq. 32 generalised to any loads: f = -H_w / H_a, ``H_w`` the target's response to the
+    driven excitations (the paper: W (H'_j1 + H'_j4 d)) and ``H_a`` its response per unit
+    actuator force (H'_j3).
 
     Parameters
     ----------
@@ -136,10 +191,13 @@ def zeroing_force(model, target: str, freq_hz: float, force: float = 10.0,
         A linear position of ``model`` (:attr:`Model.linear_outputs`).
     freq_hz : float
         Excitation frequency [Hz], finite and > 0.
-    force : float
-        Excitation amplitude W [N].
+    force : float or complex, optional
+        Amplitude of the default input (the first excitation) instead of its declared one;
+        not with ``loads``.
     actuator : str, optional
         The actuator to drive (default the topology's first).
+    loads : Loads, optional
+        The driven excitations (default the first alone).
 
     Returns
     -------
@@ -149,22 +207,23 @@ def zeroing_force(model, target: str, freq_hz: float, force: float = 10.0,
     ------
     ActivemountError
         An unknown or quadratic target, an unknown actuator, a frequency that is not finite
-        and > 0, or a target that is not controllable from the actuator at this frequency:
-        ``|H'_j3| < CONTROLLABILITY_RTOL * max_j |H'_j3|``.
+        and > 0, refused loads, or a target that is not controllable from the actuator at
+        this frequency: ``|H'_j3| < CONTROLLABILITY_RTOL * max_j |H'_j3|``.
     """
     j = _linear_index(model, target)
     actuator = validation.actuator(model, actuator, default_first=True)
-    x_exc, x_act = _dof_gains(model, freq_hz, actuator)
-    g_exc, g_act = model.L @ x_exc, model.L @ x_act
+    scale, g_exc = excitation_gains(model, freq_hz, loads, force)
+    x_act = _actuator_dofs(model, freq_hz, actuator)
+    g_act = model.L @ x_act
     lin = [i for i, q in enumerate(model.kernels.OUTPUT_IS_QUADRATIC) if not q]
     # what the actuator moves anywhere: named positions and mount coordinates (q' = T q)
-    scale = max(np.abs(g_act[lin]).max(), np.abs(model.T @ x_act).max())
-    if not (scale > 0 and abs(g_act[j]) >= CONTROLLABILITY_RTOL * scale):
+    scale_act = max(np.abs(g_act[lin]).max(), np.abs(model.T @ x_act).max())
+    if not (scale_act > 0 and abs(g_act[j]) >= CONTROLLABILITY_RTOL * scale_act):
         raise ActivemountError(
             f"target: {target} is not controllable from {actuator} at {freq_hz:g} Hz "
-            f"(|H| = {abs(g_act[j]):.3g} m/N < {CONTROLLABILITY_RTOL:g} x {scale:.3g} m/N); "
-            f"choose another target, actuator or frequency")
-    f = -force * g_exc[j] / g_act[j]
+            f"(|H| = {abs(g_act[j]):.3g} m/N < {CONTROLLABILITY_RTOL:g} x {scale_act:.3g} "
+            f"m/N); choose another target, actuator or frequency")
+    f = -scale * g_exc[j] / g_act[j]
     return ControlForce(actuator, target, float(freq_hz), complex(f), complex(g_exc[j]),
                         complex(g_act[j]))
 
@@ -184,8 +243,8 @@ class ZeroingSweep:
         The actuator driven.
     freq_hz : ndarray (NF,)
         Frequencies [Hz].
-    excitation_n : float
-        Excitation amplitude W [N].
+    excitation_n : float or None
+        Amplitude of the default input when it alone is driven (W [N]), else None.
     outputs : tuple of str
         Every named position of the model (the columns of the RMS arrays).
     force : ndarray (NF,) complex
@@ -201,7 +260,7 @@ class ZeroingSweep:
     target: str
     actuator: str
     freq_hz: np.ndarray
-    excitation_n: float
+    excitation_n: float | None
     outputs: tuple
     force: np.ndarray
     rms_before: np.ndarray
@@ -246,8 +305,8 @@ class ZeroingSweep:
             coords={"freq_hz": ("freq_hz", self.freq_hz, {"units": "Hz"}),
                     "output": ("output", strings(self.outputs))},
             attrs={"topology": self.topology, "target": self.target,
-                   "actuator": self.actuator, "force_n": self.excitation_n,
-                   "derivation_hash": self.derivation_hash})
+                   "actuator": self.actuator, "derivation_hash": self.derivation_hash,
+                   **({} if self.excitation_n is None else {"force_n": self.excitation_n})})
 
     def plot(self, ax=None, kind: str = "force", **kw):
         """``kind="force"``: amplitude and phase of the force
@@ -278,8 +337,8 @@ class ZeroingSweep:
         return controlled_response_sweep_plot(self, ax=ax, **kw)
 
 
-def zeroing_sweep(model, target: str, freq_hz, force: float = 10.0,
-                  actuator: str | None = None) -> ZeroingSweep:
+def zeroing_sweep(model, target: str, freq_hz, force=None,
+                  actuator: str | None = None, *, loads=None) -> ZeroingSweep:
     """:func:`zeroing_force` at every frequency of ``freq_hz`` [Hz] and the RMS before/after.
 
     Frequencies at which the target is not controllable from the actuator (see
@@ -292,10 +351,12 @@ def zeroing_sweep(model, target: str, freq_hz, force: float = 10.0,
         A linear position of ``model``.
     freq_hz : array_like
         Frequencies [Hz], finite and > 0.
-    force : float
-        Excitation amplitude W [N].
+    force : float, optional
+        Amplitude of the default input (the first excitation); not with ``loads``.
     actuator : str, optional
         The actuator to drive (default the topology's first).
+    loads : Loads, optional
+        The driven excitations (default the first alone).
 
     Returns
     -------
@@ -305,22 +366,24 @@ def zeroing_sweep(model, target: str, freq_hz, force: float = 10.0,
     ------
     ActivemountError
         An unknown or quadratic target, an unknown actuator, an empty grid or a frequency
-        that is not finite and > 0, or a non-finite ``force``.
+        that is not finite and > 0, a non-finite ``force``, or refused loads.
     """
     _linear_index(model, target)
     actuator = validation.actuator(model, actuator, default_first=True)
     freqs = validation.frequency_grid(freq_hz)
-    before = model.frequency_response(freq=freqs, force=force).rms
+    loads = resolve_loads(model, loads, force)
+    before = model.frequency_response(freq=freqs, loads=loads).rms
     F = np.full(freqs.size, np.nan, complex)
     after = np.full(before.shape, np.nan)
     for i, f in enumerate(freqs):
         try:
-            F[i] = zeroing_force(model, target, f, force, actuator).force
+            F[i] = zeroing_force(model, target, f, actuator=actuator, loads=loads).force
         except ActivemountError:  # not controllable at this frequency (arguments checked)
             continue
-        after[i] = model.frequency_response(freq=[f], force=force,
+        after[i] = model.frequency_response(freq=[f], loads=loads,
                                             controls={actuator: F[i]}).rms[0]
-    return ZeroingSweep(model.topology, target, actuator, freqs, force, model.outputs, F,
+    amp = loads.drives[0].amplitude if loads.default else None
+    return ZeroingSweep(model.topology, target, actuator, freqs, amp, model.outputs, F,
                         before, after, model.kernels.DERIVATION_HASH)
 
 

@@ -21,6 +21,14 @@ from ..rigid_body import damped_modes, kinetic_energy_fractions, rigid_bodies
 from ..topologies import DEFAULT_TOPOLOGY, check_topology, file_identity, kernels
 from ..validation import finite_result, frequency_grid, positive, suggest
 from .export import to_statespace
+from .loads import (
+    Loads,
+    declared_frequency,
+    excitations,
+    input_quantities,
+    input_units,
+    resolve_loads,
+)
 from .results import FrequencyResponse, ModalResult, Mode
 
 
@@ -51,7 +59,7 @@ class Model:
     Examples
     --------
     >>> m = Model()
-    >>> fr = m.frequency_response(freq=[400.0], force=10.0)
+    >>> fr = m.frequency_response(freq=[m.declared_frequency()])
     >>> bool(fr.rms[0, 0] > 0)
     True
     """
@@ -89,6 +97,37 @@ class Model:
                      if kind == "actuator")
 
     @property
+    def excitations(self) -> tuple:
+        """The inputs of kind ``"excitation"``, in order (the first is the default load)."""
+        return excitations(self)
+
+    @property
+    def input_units(self) -> dict:
+        """Input name -> its SI unit: ``N`` for a force, ``N*m`` for a moment (a torque, a
+        generalised force on a rotation DOF)."""
+        return input_units(self.kernels)
+
+    def default_loads(self) -> Loads:
+        """The loads of a run that names none: the first excitation alone at its declared
+        amplitude and phase (:func:`activemount.model.loads.resolve_loads`)."""
+        return resolve_loads(self)
+
+    def declared_frequency(self, loads: Loads | None = None) -> float | None:
+        """The frequency [Hz] the topology declares for the first driven excitation that
+        declares one, None where none does (then a harmonic run needs ``freq``).
+
+        Parameters
+        ----------
+        loads : Loads, optional
+            The run's loads (default :meth:`default_loads`).
+
+        Returns
+        -------
+        float or None
+        """
+        return declared_frequency(self, loads)
+
+    @property
     def outputs(self) -> tuple:
         """Named position names, the rows of :attr:`L` and :attr:`Q`."""
         return self.kernels.OUTPUT_NAMES
@@ -119,8 +158,7 @@ class Model:
         k, params = self.kernels, self.params
         return {"topology": self.topology, **self.topology_file, "description": k.DESCRIPTION,
                 "derivation_hash": k.DERIVATION_HASH, "dofs": list(self.dofs),
-                "inputs": [{"name": n, "kind": kind}
-                           for n, kind in zip(k.INPUT_NAMES, k.INPUT_KINDS, strict=True)],
+                "inputs": self._inputs_doc(),
                 "positions": list(self.outputs),
                 "mount_coordinates": list(self.mount_coordinates),
                 "parameters": {n: {"value": params[n], "unit": KIND_UNITS[params.kinds[n]],
@@ -134,6 +172,23 @@ class Model:
         ``topology_sha256``: :func:`activemount.topologies.file_identity`), which its
         results record besides the name; ``{}`` for a shipped topology."""
         return file_identity(self.source, self.kernels)
+
+    def _inputs_doc(self) -> list:
+        """Every input: name, kind, quantity (force/moment), SI unit and what it declares."""
+        k = self.kernels
+        units, quantities = self.input_units, input_quantities(k)
+        out = []
+        for i, (n, kind) in enumerate(zip(k.INPUT_NAMES, k.INPUT_KINDS, strict=True)):
+            entry = {"name": n, "kind": kind, "quantity": quantities[i], "unit": units[n]}
+            if kind == "excitation":
+                amp = getattr(k, "INPUT_AMPLITUDES", (math.nan,) * k.NINPUT)[i]
+                freq = getattr(k, "INPUT_FREQUENCIES_HZ", (math.nan,) * k.NINPUT)[i]
+                entry.update({"amplitude": None if math.isnan(amp) else float(amp),
+                              "phase_deg": float(getattr(k, "INPUT_PHASES_DEG",
+                                                         (0.0,) * k.NINPUT)[i]),
+                              "frequency_hz": None if math.isnan(freq) else float(freq)})
+            out.append(entry)
+        return out
 
     def rigid_bodies(self) -> list:
         """Bodies with all six DOFs: inertia tensor, torque axis, torque roll axis
@@ -323,16 +378,21 @@ class Model:
         return tuple(self.dofs[i] for i in self.kernels.FORCE_COLUMNS)
 
     # --- responses ------------------------------------------------------------------------
-    def input_vector(self, force: float = 10.0, controls: dict | None = None) -> np.ndarray:
-        """Complex input amplitudes: every excitation ``force`` [N], actuators from ``controls``.
+    def input_vector(self, force=None, controls: dict | None = None, *,
+                     loads=None) -> np.ndarray:
+        """Complex input amplitudes: the driven excitations, actuators from ``controls``.
 
         Parameters
         ----------
-        force : float or complex
-            Amplitude [N] of every excitation input.
+        force : float or complex, optional
+            Amplitude of the default input, the first excitation (its unit: N, or N m for a
+            moment), instead of its declared one; not with ``loads``.
         controls : dict, optional
-            Input name -> complex amplitude [N] (normally actuators; an excitation named
-            here takes this value instead of ``force``); inputs not named are 0.
+            Input name -> complex amplitude (normally actuators, [N]; an excitation named here
+            takes this value instead); inputs not named are 0.
+        loads : Loads, optional
+            The driven excitations (:mod:`activemount.model.loads`); default the first
+            excitation alone at its declared amplitude (or ``force``).
 
         Returns
         -------
@@ -342,13 +402,11 @@ class Model:
         Raises
         ------
         ActivemountError
-            A name in ``controls`` that is not an input (the closest one suggested).
+            A name in ``controls`` that is not an input (the closest one suggested), or
+            loads :func:`~activemount.model.loads.resolve_loads` refuses.
         """
         k = self.kernels
-        u = np.zeros(k.NINPUT, dtype=np.complex128)
-        for i, kind in enumerate(k.INPUT_KINDS):
-            if kind == "excitation":
-                u[i] = force
+        u = resolve_loads(self, loads, force).vector(self)
         for name, value in (controls or {}).items():
             if name not in k.INPUT_NAMES:
                 raise ActivemountError(f"controls: unknown input {name!r}"
@@ -357,8 +415,8 @@ class Model:
             u[k.INPUT_NAMES.index(name)] = value
         return u
 
-    def frequency_response(self, freq=None, *, omega=None, force: float = 10.0,
-                           controls: dict | None = None) -> FrequencyResponse:
+    def frequency_response(self, freq=None, *, omega=None, force=None,
+                           controls: dict | None = None, loads=None) -> FrequencyResponse:
         """Steady-state response of every named position.
 
         Parameters
@@ -367,10 +425,14 @@ class Model:
             Frequencies [Hz] (give this or ``omega``).
         omega : array_like, optional
             Frequencies [rad/s].
-        force : float
-            Excitation amplitude W [N].
+        force : float or complex, optional
+            Amplitude of the default input (the first excitation; N, or N m for a moment)
+            instead of its declared one; not with ``loads``.
         controls : dict, optional
             Actuator name -> complex force amplitude [N].
+        loads : Loads, optional
+            The driven excitations, each at its amplitude and phase (default the first
+            excitation alone; :func:`activemount.model.loads.resolve_loads`).
 
         Returns
         -------
@@ -381,8 +443,8 @@ class Model:
         ------
         ActivemountError
             Neither or both of ``freq`` and ``omega``, an empty grid or a frequency not
-            finite and > 0, a non-finite ``force``, an unknown input in ``controls``, or a response that
-            overflows.
+            finite and > 0, a non-finite ``force``, refused ``loads``, an unknown input in
+            ``controls``, or a response that overflows.
 
         Warns
         -----
@@ -392,10 +454,8 @@ class Model:
         """
         w = _omega_grid(freq, omega)
         k = self.kernels
-        if not np.isfinite(force):
-            raise ActivemountError(f"force: must be finite, got {force!r}; give the "
-                                   f"excitation amplitude in N")
-        u = self.input_vector(force, controls)
+        resolved = resolve_loads(self, loads, force)
+        u = self.input_vector(controls=controls, loads=resolved)
         y1 = np.empty((w.size, k.NOUTPUT), dtype=np.complex128)
         y0 = np.empty((w.size, k.NOUTPUT))
         y2 = np.empty((w.size, k.NOUTPUT), dtype=np.complex128)
@@ -405,7 +465,8 @@ class Model:
         return FrequencyResponse(self.topology, w, k.OUTPUT_NAMES, y1, y0, y2,
                                  dict(zip(k.INPUT_NAMES, u, strict=True)),
                                  k.OUTPUT_IS_QUADRATIC, _requested_hz(freq), force,
-                                 k.DERIVATION_HASH, self.topology_file)
+                                 k.DERIVATION_HASH, self.topology_file, resolved,
+                                 self.input_units)
 
     def dynamic_stiffness_condition(self, omega) -> np.ndarray:
         """Condition number of ``Z = K - omega^2 M + i omega C`` per frequency [rad/s], with
@@ -463,17 +524,20 @@ class Model:
                       f"near-singular (condition number {c}): {cause}, so the response is "
                       f"not reliable; {fix}", RuntimeWarning, stacklevel=3)
 
-    def dof_response(self, omega: float, force: float = 10.0, controls=None) -> np.ndarray:
+    def dof_response(self, omega: float, force=None, controls=None, *,
+                     loads=None) -> np.ndarray:
         """DOF phasors (CG coordinates) at one frequency [rad/s].
 
         Parameters
         ----------
         omega : float
             Angular frequency [rad/s], finite and > 0.
-        force : float or complex
-            Amplitude [N] of every excitation input.
+        force : float or complex, optional
+            Amplitude of the default input, as :meth:`input_vector`.
         controls : dict, optional
             Input name -> complex amplitude [N], as :meth:`input_vector`.
+        loads : Loads, optional
+            The driven excitations, as :meth:`input_vector`.
 
         Returns
         -------
@@ -487,7 +551,7 @@ class Model:
             that overflows.
         """
         out = self.kernels.dof_phasors(_check_omega(omega), self.params.array(), self._coef,
-                                       self.input_vector(force, controls))
+                                       self.input_vector(force, controls, loads=loads))
         _check_finite(out)
         return out
 

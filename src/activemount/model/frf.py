@@ -40,6 +40,7 @@ from ..plotting.frequency import bode_plot
 from ..ranges import parse_range
 from ..units import db20
 from ..validation import suggest
+from .loads import Loads, input_units, per_input, unit_text
 
 QUANTITIES = ("receptance", "mobility", "accelerance", "dynamic-stiffness", "transmissibility")
 UNITS = {"receptance": "m/N", "mobility": "m/s/N", "accelerance": "m/s^2/N",
@@ -49,6 +50,34 @@ LONG_NAMES = {"receptance": "receptance (displacement / force)",
               "accelerance": "accelerance (acceleration / force)",
               "dynamic-stiffness": "dynamic stiffness (force / displacement)",
               "transmissibility": "transmissibility (output / reference displacement)"}
+
+
+def quantity_unit(quantity: str, input_unit: str = "N") -> str:
+    """The unit of ``quantity`` for an input in ``input_unit``: ``m/N`` for a force,
+    ``m/(N*m)`` for a moment (``N*m/m`` for the dynamic stiffness, ``m/m`` for a
+    transmissibility).
+
+    Parameters
+    ----------
+    quantity : str
+        One of :data:`QUANTITIES`.
+    input_unit : str
+        The input's SI unit (``N`` or ``N*m``; the generated ``INPUT_UNITS``).
+
+    Returns
+    -------
+    str
+    """
+    unit = UNITS[quantity]
+    if input_unit == "N":
+        return unit
+    if unit.endswith("/N"):
+        return per_input(unit[:-2], input_unit)
+    if unit.startswith("N/"):
+        return input_unit + unit[1:]
+    return unit
+
+
 #: the phase a quantity adds to the receptance's (dynamic stiffness negates it instead)
 PHASE_OFFSET_DEG = {"receptance": 0.0, "mobility": 90.0, "accelerance": 180.0,
                     "dynamic-stiffness": 0.0, "transmissibility": 0.0}
@@ -80,6 +109,8 @@ class FRF:
         damping ratio) of the model, for marking on plots.
     derivation_hash : str
         The generated kernels' derivation hash.
+    input_unit : str
+        The input's SI unit: ``N`` (a force) or ``N*m`` (a moment).
     topology_file : dict
         For a topology file, its path and content sha256 (``topology_file``,
         ``topology_sha256``; :attr:`activemount.Model.topology_file`); else empty.
@@ -97,6 +128,7 @@ class FRF:
     modes: tuple = ()
     derivation_hash: str = ""
     topology_file: dict = field(default_factory=dict)
+    input_unit: str = "N"
 
     def __getitem__(self, name: str) -> np.ndarray:
         """The complex FRF of one output over frequency."""
@@ -140,8 +172,8 @@ class FRF:
         """
         mag, ph = self.magnitude, self.phase_deg
         doc = {"topology": self.topology, **self.topology_file, "input": self.input,
-               "quantity": self.quantity,
-               "unit": self.unit, "freq_hz": self.freq_hz.tolist(),
+               "input_unit": self.input_unit, "quantity": self.quantity, "unit": self.unit,
+               "freq_hz": self.freq_hz.tolist(),
                "responses": {n: {"magnitude": mag[:, j].tolist(), "phase_deg": ph[:, j].tolist()}
                              for j, n in enumerate(self.outputs)}}
         if self.reference is not None:
@@ -169,7 +201,8 @@ class FRF:
                     "output": ("output", list(self.outputs), {"long_name": "output position"})})
         ds.attrs.update({"title": f"activemount FRF of {self.topology}: {self.label}",
                          "topology": self.topology, **self.topology_file, "input": self.input,
-                         "input_kind": self.input_kind, "quantity": self.quantity,
+                         "input_kind": self.input_kind, "input_unit": self.input_unit,
+                         "quantity": self.quantity,
                          "unit": self.unit, "reference": self.reference or "",
                          "derivation_hash": self.derivation_hash})
         return ds
@@ -300,7 +333,7 @@ def frequency_response_function(model, input: str | None = None, outputs=None, f
         outputs = tuple(n for n in linear if n != reference)
     f = _freq_grid(freq_hz)
 
-    fr = model.frequency_response(freq=f, force=0.0, controls={input: 1.0})
+    fr = model.frequency_response(freq=f, controls={input: 1.0}, loads=Loads())
     cols = [fr.outputs.index(n) for n in outputs]
     h = fr.y1[:, cols]
     w = fr.omega[:, None]
@@ -325,9 +358,10 @@ def frequency_response_function(model, input: str | None = None, outputs=None, f
     modes = tuple((i, float(m.freq_hz), float(m.damping_ratio))
                   for i, m in enumerate(modal.modes, 1))
     kind = k.INPUT_KINDS[k.INPUT_NAMES.index(input)]
-    return FRF(model.topology, input, kind, quantity, UNITS[quantity], f, outputs,
+    iu = input_units(k)[input]
+    return FRF(model.topology, input, kind, quantity, quantity_unit(quantity, iu), f, outputs,
                np.ascontiguousarray(values), reference, modes, k.DERIVATION_HASH,
-               model.topology_file)
+               model.topology_file, iu)
 
 
 def _kinds(k) -> str:
@@ -434,7 +468,7 @@ def format_table(frf: FRF, db: bool = False) -> str:
     """
     mag = frf.magnitude_db() if db else frf.magnitude
     ph = frf.phase_deg
-    munit = f"dB re 1 {frf.unit}" if db else frf.unit
+    munit = unit_text(f"dB re 1 {frf.unit}" if db else frf.unit)
     w = max(14, *(len(n) + 9 for n in frf.outputs))
     lines = [f"{'freq [Hz]':>12}" + "".join(f"  {n + ' |H|':>{w}}  {n + ' phase':>{w}}"
                                              for n in frf.outputs),

@@ -12,6 +12,7 @@ from ..plotting.modes import mode_shapes_plot
 from ..topologies import output_labels, transmissibility_pairs
 from ..validation import choice, suggest
 from ..views import json_float, pandas, phase_deg, strings, xarray
+from .loads import Loads
 
 
 def rms_of_harmonics(y0, y1, y2) -> np.ndarray:
@@ -66,19 +67,23 @@ class FrequencyResponse:
     y0 : ndarray (NW, NOUT)
         Mean [m].
     inputs : dict
-        Input name -> complex amplitude [N].
+        Input name -> complex amplitude (its unit in ``input_units``).
     quadratic : tuple of bool
         Whether each output is quadratic in the DOFs.
     freq_hz : ndarray (NW,) or None
         The frequencies [Hz] as requested (None when given as ``omega``): the JSON and
         xarray coordinates show them exactly, not ``omega / 2 pi``.
     force : complex, float or None
-        Excitation amplitude W [N] as given.
+        The ``force`` argument as given (the default input's amplitude), or None.
     derivation_hash : str
         The generated kernels' derivation hash.
     topology_file : dict
         For a topology file, its path and content sha256 (``topology_file``,
         ``topology_sha256``; :attr:`activemount.Model.topology_file`); else empty.
+    loads : Loads or None
+        The driven excitations (:mod:`activemount.model.loads`).
+    input_units : dict
+        Input name -> its SI unit (``N``, ``N*m``).
     """
 
     topology: str
@@ -92,10 +97,14 @@ class FrequencyResponse:
     #: the frequencies [Hz] as requested (None when given as omega): the JSON and xarray
     #: coordinates show them exactly, not omega / 2 pi
     freq_hz: np.ndarray | None = field(default=None, repr=False)
-    #: excitation amplitude W [N] as given
+    #: the default input's amplitude as given (``force``), None when not given
     force: complex | float | None = None
     derivation_hash: str = field(default="", repr=False)
     topology_file: dict = field(default_factory=dict, repr=False)
+    #: the driven excitations
+    loads: Loads | None = None
+    #: input name -> SI unit
+    input_units: dict = field(default_factory=dict, repr=False)
 
     @property
     def freq(self) -> np.ndarray:
@@ -147,16 +156,27 @@ class FrequencyResponse:
             rows = [self._entry(i, j, rms) for i in range(f.size)]
             positions[name] = rows[0] if f.size == 1 else {k: [r[k] for r in rows]
                                                            for k in rows[0]}
+        doc = {"topology": self.topology, **self.topology_file,
+               "freq_hz": float(f[0]) if f.size == 1 else [float(v) for v in f],
+               "force_n": self.force_n(), "derivation_hash": self.derivation_hash}
+        if self.loads is not None:
+            doc["loads"] = self.loads.to_dict()
+        doc["positions"] = positions
+        return doc
+
+    def force_n(self):
+        """The amplitude [N] of the default input when it alone is driven and is a force (the
+        ``force_n`` of the JSON; a complex value as ``{"re", "im"}``), else None."""
         force = self.force
+        if self.loads is not None:
+            if not self.loads.default or self.loads.drives[0].unit != "N":
+                return None
+            if force is None:
+                return float(self.loads.drives[0].amplitude)
         if isinstance(force, complex | np.complexfloating):
-            force = float(force.real) if force.imag == 0 else {"re": float(force.real),
-                                                               "im": float(force.imag)}
-        elif force is not None:
-            force = float(force)
-        return {"topology": self.topology, **self.topology_file,
-                "freq_hz": float(f[0]) if f.size == 1 else [float(v) for v in f],
-                "force_n": force, "derivation_hash": self.derivation_hash,
-                "positions": positions}
+            return float(force.real) if force.imag == 0 else {"re": float(force.real),
+                                                              "im": float(force.imag)}
+        return None if force is None else float(force)
 
     def to_xarray(self):
         """An ``xarray.Dataset`` with dims ``freq_hz`` x ``output``.
@@ -175,12 +195,14 @@ class FrequencyResponse:
              "y2": (dims, self.y2, {**m, "long_name": "second-harmonic phasor"}),
              "rms": (dims, self.rms, {**m, "long_name": "steady-state RMS"}),
              "input_amplitude": ("input", np.array(list(self.inputs.values()), complex),
-                                 {"units": "N", "long_name": "complex input amplitude"})},
+                                 {"long_name": "complex input amplitude, in input_unit"})},
             coords={"freq_hz": ("freq_hz", np.asarray(self._hz(), float), {"units": "Hz"}),
                     "omega": ("freq_hz", self.omega, {"units": "rad/s"}),
                     "output": ("output", strings(self.outputs)),
                     "quadratic": ("output", np.array(self.quadratic, dtype=bool)),
-                    "input": ("input", strings(self.inputs))},
+                    "input": ("input", strings(self.inputs)),
+                    "input_unit": ("input", strings(self.input_units.get(n, "N")
+                                                    for n in self.inputs))},
             attrs={"topology": self.topology, **self.topology_file,
                    "derivation_hash": self.derivation_hash})
 

@@ -11,6 +11,7 @@ from .. import validation
 from ..atomic import write_columns
 from ..control.zeroing import FORCE_KEYS, ControlForce, zeroing_force
 from ..errors import ActivemountError
+from ..model.loads import Drive, Loads
 from ..model.statespace import state_space
 from ..plotting.time import time_plot
 from ..topologies import output_labels
@@ -185,8 +186,10 @@ def run_scenario(model, signal: sg.Signal | str, settings: RunSettings | None = 
     Parameters
     ----------
     model : Model
-    signal : Signal or str
-        The excitation W(t) [N] on the topology's first input, or the name
+    signal : Signal, dict or str
+        The excitation W(t) [N] on the topology's first input; or input name -> Signal for
+        several driven excitations (:func:`activemount.timedomain.signals.drive_signals`;
+        a zeroing control then cancels their superposed carriers); or the name
         :func:`activemount.timedomain.signals.build_signal` builds it from (its default
         force; a named tonal signal has no default frequency, so only ``noise`` or a file's
         path: build a sine with ``signals.sine(amplitude, freq_hz)``).
@@ -211,14 +214,18 @@ def run_scenario(model, signal: sg.Signal | str, settings: RunSettings | None = 
         raise validation.fail("switch_on", "switches on the control, so it needs `target`")
     if isinstance(signal, str):
         signal = sg.build_signal(signal, s)
-    validation.sampling_rate(s.fs, getattr(signal, "max_freq_hz", None))
+    drives = dict(signal) if isinstance(signal, dict) else {model.inputs[0]: signal}
+    if not drives:
+        raise validation.fail("signal", "drives no excitation; give at least one")
+    signal = next(iter(drives.values()))  # the first drive names the run and its carrier
+    validation.sampling_rate(s.fs, max((getattr(g, "max_freq_hz", None) or 0.0)
+                                       for g in drives.values()) or None)
     carrier = _carrier(signal)
-    meta = {"excitation": signal.formula, "phase": sg.phase_name(signal),
+    meta = {"excitation": _formula(drives, model), "phase": sg.phase_name(signal),
             "carrier_hz": None if carrier is None else carrier[0]}
-    exc = model.inputs[0]
     t0, t1 = s.window
     disc = discretize(state_space(model, "linear"), s.fs, hold)
-    before = simulate(model, {exc: signal}, s.duration, s.fs, hold, disc=disc)
+    before = simulate(model, drives, s.duration, s.fs, hold, disc=disc)
     rms_b = before.rms(t0, t1)
     if target is None:
         return ScenarioResult(model.topology, signal.name, control, None, (t0, t1), before,
@@ -227,7 +234,11 @@ def run_scenario(model, signal: sg.Signal | str, settings: RunSettings | None = 
         raise ActivemountError(f"target: {control} needs a harmonic excitation (sine, am, "
                                f"fm) to compute Eq. 32; got {signal.name}")
     f_c, amp = carrier
-    ctl = zeroing_force(model, target, f_c, amp, s.actuator)  # Eq. 32 with complex W
+    if list(drives) == [model.inputs[0]]:
+        ctl = zeroing_force(model, target, f_c, amp, s.actuator)  # Eq. 32 with complex W
+    else:  # several drives (or another excitation): their carriers superposed
+        ctl = zeroing_force(model, target, f_c, actuator=s.actuator,
+                            loads=_carrier_loads(drives, f_c))
     csig = sg.sine(abs(ctl.force), f_c, float(np.angle(ctl.force)))
     switch_on = s.switch_on
     if switch_on > 0:
@@ -238,14 +249,43 @@ def run_scenario(model, signal: sg.Signal | str, settings: RunSettings | None = 
             return np.where(t >= t_on, base(t), 0.0)
 
         csig.max_freq_hz = base.max_freq_hz
-    after = simulate(model, {exc: signal, ctl.actuator: csig}, s.duration, s.fs, hold,
+    after = simulate(model, {**drives, ctl.actuator: csig}, s.duration, s.fs, hold,
                      disc=disc)
     rms_a = after.rms(t0, t1)
     settle = None
-    if switch_on > 0 and isinstance(signal, sg.Sine):
+    if switch_on > 0 and list(drives) == [model.inputs[0]] and isinstance(signal, sg.Sine):
         settle = settling_times(model, after, signal, ctl, switch_on)
     return ScenarioResult(model.topology, signal.name, control, ctl, (t0, t1), before, after,
                           rms_b, rms_a, switch_on, settle, **meta)
+
+
+def _formula(drives: dict, model) -> str:
+    """The excitation as a formula: the first input's alone (``10 cos(2 pi 400 t) N``), or
+    ``NAME: formula`` of each drive with its unit."""
+    if list(drives) == [model.inputs[0]]:
+        return next(iter(drives.values())).formula
+    units = model.input_units
+    parts = []
+    for name, g in drives.items():
+        f = g.formula
+        if units.get(name, "N") != "N" and f.endswith(" N"):
+            f = f[:-2] + " N·m"
+        parts.append(f"{name}: {f}")
+    return "; ".join(parts)
+
+
+def _carrier_loads(drives: dict, freq_hz: float) -> Loads:
+    """The carrier phasors of the drives as :class:`Loads` (each drive's line at
+    ``freq_hz``), for the zeroing force of several excitations."""
+    out = []
+    for name, g in drives.items():
+        c = _carrier(g)
+        if c is None or abs(c[0] - freq_hz) > 1e-9 * freq_hz:
+            raise ActivemountError(f"target: zeroing needs every drive on one carrier at "
+                                   f"{freq_hz:g} Hz; {name} has none")
+        z = complex(c[1])
+        out.append(Drive(name, abs(z), float(np.degrees(np.angle(z)))))
+    return Loads(tuple(out))
 
 
 def settling_times(model, result, signal, ctl: ControlForce, t_on: float,

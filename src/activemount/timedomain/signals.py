@@ -357,6 +357,53 @@ def build_signal(signal_spec: str, settings: RunSettings | None = None, *,
                            f".csv/.npy file")
 
 
+def drive_signals(signal_spec: str, loads, settings: RunSettings | None = None, *,
+                  freq_hz: float, phase: str | None = None) -> dict:
+    """The excitation signal of every driven input: ``signal_spec`` built at each drive's
+    amplitude (:func:`build_signal`, ``force``), its carrier shifted by the drive's phase.
+
+    Parameters
+    ----------
+    signal_spec : str
+        As :func:`build_signal`.
+    loads : Loads
+        Resolved loads (:func:`activemount.model.loads.resolve_loads`): input, amplitude
+        (its SI unit) and phase [deg] of each driven excitation.
+    settings : RunSettings or None
+        As :func:`build_signal`.
+    freq_hz : float
+        The (carrier) frequency [Hz].
+    phase : {"sine", "cosine"} or None
+        The carrier, as :func:`build_signal`.
+
+    Returns
+    -------
+    dict
+        Input name -> :class:`Signal`, in the order of ``loads``.
+
+    Raises
+    ------
+    ActivemountError
+        A phase on a signal without a carrier (noise, a file), or a file driving more than
+        one excitation (its values are one force history).
+    """
+    out = {}
+    drives = tuple(loads)
+    for d in drives:
+        sig = build_signal(signal_spec, settings, force=float(d.amplitude), freq_hz=freq_hz,
+                           phase=phase)
+        if isinstance(sig, Sampled) and sig.name != "noise" and len(drives) > 1:
+            raise fail("loads", f"the file {sig.name} is one force history; drive one "
+                                f"excitation with it, or use a tonal signal for several")
+        if d.phase_deg:
+            if not isinstance(sig, Sine | AM | FM):
+                raise fail("loads", f"{d.input}: a phase needs a carrier (sine, am or fm), "
+                                    f"not {sig.name}; drop @{d.phase_deg:g}")
+            sig = replace(sig, phase=sig.phase + float(np.radians(d.phase_deg)))
+        out[d.input] = sig
+    return out
+
+
 def from_file(path, fs=15000.0, *, arg: str = "path") -> Sampled:
     """Load a force signal [N]: ``.npy`` (1-D) or ``.csv`` (one column, or time,value).
 

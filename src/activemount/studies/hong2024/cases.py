@@ -7,8 +7,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...control.zeroing import FORCE_KEYS, ControlForce, zeroing_force
+from ...control.problem import ControlSettings, control
+from ...control.zeroing import FORCE_KEYS, ControlForce
 from ...errors import ActivemountError
+from ...model.loads import Loads, resolve_loads
 from ...plotting.time import change_bars_plot, rms_bars_plot
 from ...topologies import load
 from ...units import change_pct
@@ -127,19 +129,33 @@ class CaseResults:
         return change_bars_plot(panels, ax=ax, **kw)
 
 
-def run_cases(model, freq_hz: float = 400.0, force: float = 10.0, actuator: str | None = None,
+def run_cases(model, freq_hz: float = 400.0, force=10.0, actuator: str | None = None,
               cases=None) -> CaseResults:
-    """The paper's Cases 1-4 (Section 3.1) at one frequency, in the frequency domain."""
+    """The paper's Cases 1-4 (Section 3.1) at one frequency, in the frequency domain: each
+    a zeroing control (:func:`activemount.control.problem.control`) of its target.
+
+    ``force`` is the amplitude W [N] of the default input, or the run's
+    :class:`~activemount.model.loads.Loads`.
+    """
     freq_hz = positive(freq_hz, "freq_hz", "Hz")
-    if force == 0:
+    loads = force if isinstance(force, Loads) else None
+    if loads is None and force == 0:
         raise ActivemountError("force: 0 N excites nothing, so every Case force is 0 N with no "
                                "phase; give a non-zero excitation amplitude")
-    before = model.frequency_response(freq=[freq_hz], force=force)
+    loads = resolve_loads(model, loads, None if loads is not None else force)
+    amplitude = loads.drives[0].amplitude if loads.default else None
+    missing = [CASES[c] for c in cases or CASES if CASES[c] not in model.outputs]
+    if missing:
+        raise ActivemountError(f"topology: {model.topology} has no position "
+                               f"{', '.join(missing)} of the paper's Cases; for its own "
+                               f"positions use the general control with `targets` of its own "
+                               f"(activemount.control.problem.control, the command "
+                               f"'control')")
     out = []
     for case in cases or CASES:
-        ctl = zeroing_force(model, CASES[case], freq_hz, force, actuator)
-        after = model.frequency_response(freq=[freq_hz], force=force,
-                                         controls={ctl.actuator: ctl.force})
-        out.append(CaseResult(case, ctl, before.outputs, before.rms[0], after.rms[0],
-                              CASE_LABELS[case], force))
-    return CaseResults(model.topology, freq_hz, force, out, model.kernels.DERIVATION_HASH)
+        r = control(model, freq_hz, ControlSettings((CASES[case],),
+                                                    None if actuator is None else (actuator,),
+                                                    loads=loads))
+        out.append(CaseResult(case, r.detail, r.outputs, r.rms_before, r.rms_after,
+                              CASE_LABELS[case], amplitude))
+    return CaseResults(model.topology, freq_hz, amplitude, out, model.kernels.DERIVATION_HASH)

@@ -13,8 +13,11 @@ from ...cli.common import (
     excitation_freq,
     finite_float,
     load_model,
+    loads_line,
     model_args,
     printed_json,
+    run_freq,
+    run_loads,
     text_table,
 )
 from ...errors import ActivemountError
@@ -48,16 +51,21 @@ def cmd_cases(args) -> int:
     steady-state RMS of every position before and after control (frequency domain)."""
 
     model = load_model(args)
-    out = run_cases(model, excitation_freq(args, model), args.force, args.actuator).to_dict()
+    loads = run_loads(args, model)
+    freq = run_freq(args, model, loads)
+    out = run_cases(model, freq, loads, args.actuator).to_dict()
     if printed_json(args, out):
         return 0
-    print(f"topology {model.topology}: W = {args.force:g} N at {args.freq:g} Hz; steady-state "
+    print(f"topology {model.topology}: {loads_line(loads)} at {freq:g} Hz; steady-state "
           f"RMS [um], frequency domain")
+    first = loads.inputs[0] if len(loads) == 1 else "W"
     for c in out["cases"]:
         f = c["control_force"]
-        ratio = f["amplitude_n"] / abs(args.force)  # run_cases refuses W = 0
+        ratio = f["amplitude_n"] / abs(loads.drives[0].amplitude) if len(loads) == 1 else None
         print(f"\nCase {c['case']}: zero {c['target']} ({c['label']}) with {c['actuator']}: "
-              f"{f['amplitude_n']:.4f} N ({ratio:.2f} x W) at {f['phase_deg']:.2f} deg "
+              f"{f['amplitude_n']:.4f} N"
+              + ("" if ratio is None else f" ({ratio:.2f} x {first})")
+              + f" at {f['phase_deg']:.2f} deg "
               f"(paper convention {f['signed_amplitude_n']:.4f} N, phase "
               f"{f['paper_phase_deg']:.2f} deg)")
         print(text_table(["position", "before [um]", "after [um]", "change"],
@@ -96,11 +104,16 @@ def cmd_failure(args) -> int:
     excitation_freq(args, model)
     positions = [p.strip() for p in args.positions.split(",") if p.strip()]
     weights = None if args.weights is None else list(number_list(args.weights, "weights"))
-    rep = failure_analysis(args.freq, args.force, tuple(positions), weights, args.authority,
+    loads = run_loads(args, model)
+    freq = run_freq(args, model, loads)
+    force = loads if not loads.default else loads.drives[0].amplitude
+    rep = failure_analysis(freq, force, tuple(positions), weights, args.authority,
                            args.force_limit, model=model)
     if args.json:
         h, d = rep.healthy, rep.damaged
-        doc = {"topology": model.topology, "freq_hz": args.freq, "force_n": args.force,
+        doc = {"topology": model.topology, "freq_hz": freq,
+               "force_n": None if not loads.default else loads.drives[0].amplitude,
+               "loads": loads.to_dict(),
                "positions": positions, "authority_vertical": args.authority,
                "force_limit_n": args.force_limit,
                "objective_m2": {"uncontrolled": h.objective_before, "healthy": h.objective_after,
