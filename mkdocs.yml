@@ -66,6 +66,7 @@ nav:
       - info: commands/info.md
       - response: commands/response.md
       - frf: commands/frf.md
+      - control: commands/control.md
       - export: commands/export.md
       - derive: commands/derive.md
       - simulate: commands/simulate.md
