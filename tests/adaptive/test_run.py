@@ -3,6 +3,7 @@ checked in API terms, its kernel arguments against a per-sample numpy loop; seed
 
 import math
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,7 +19,9 @@ from activemount.adaptive import (
     run_adaptive,
     secondary_path,
 )
+from activemount.adaptive.base import build_algorithm
 from activemount.errors import ActivemountError
+from activemount.model.loads import Loads, resolve_loads
 from activemount.model.statespace import state_space
 from activemount.studies.hong2024 import REFERENCE_COMPONENTS_HZ
 from activemount.timedomain import signals
@@ -178,3 +181,22 @@ def test_an_inert_controller_is_warned_about(m5):
     r, msgs = caught(NLMS())
     assert not [m for m in msgs if "never adapted" in m or "loop gain" in m], msgs
     assert np.max(np.abs(r.forces)) > 0.1
+
+
+def test_several_drives_superpose_in_the_adaptive_run():
+    """Two driven excitations (a force and a moment, a quarter period apart) on a user
+    topology: the uncontrolled run's steady RMS is the phasor response's to both (zoh hold:
+    the sinc(f/fs) factor, 7e-5 at 100 Hz / 15 kHz, plus the start-up transient left over
+    1.5-2 s; 1e-2 bounds both), and FxLMS on both sensors with both actuators cancels it."""
+    v4 = am.Model(str(Path(__file__).parents[1] / "data" / "v4_cradle.toml"))
+    loads = resolve_loads(v4, Loads.parse(["F_2nd=10", "T_roll=50 N*m@90"]))
+    s = RunSettings(("m1_z", "m2_z"), ("f_m1", "f_m2"), 2.0, 15000.0, (1.5, 2.0))
+    drives = signals.drive_signals("sine", loads, s, freq_hz=100.0)
+    alg = build_algorithm("fxlms", drives["F_2nd"], model=v4, settings=s,
+                          update="preconditioned")
+    r = run_adaptive(v4, drives, alg, s)
+    ref = v4.frequency_response(freq=[100.0], loads=loads).rms[0]
+    j = v4.outputs.index("m1_z")
+    before, after = r.rms()
+    assert abs(before[j] / ref[j] - 1) < 1e-2
+    assert after[j] < 0.1 * before[j]

@@ -15,7 +15,7 @@ the noise), else the step size.  What the diagnosis measures with is computed on
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -46,7 +46,10 @@ class ClosedLoop:
     timepts : ndarray (NT,)
         Sample times [s].
     excitation_force : ndarray (NT,)
-        W(t) at the samples [N].
+        W(t) at the samples [N] (the first driven excitation's).
+    excitations : dict
+        Input name -> its samples, for every driven excitation (empty: ``excitation_force``
+        on the topology's first input).
     conditioning : Conditioning or None
         The secondary-path estimate's conditioning at the reference components (filtered-x
         algorithms with a model or measured path; None otherwise).
@@ -65,6 +68,17 @@ class ClosedLoop:
     excitation_force: np.ndarray
     conditioning: Conditioning | None = None
     update_reason: str = ""
+    excitations: dict = field(default_factory=dict)
+
+    def input_matrix(self) -> np.ndarray:
+        """The excitation inputs of the run, (NT, NINPUT): every driven excitation's samples
+        in its column, the actuators' columns zero."""
+        k = self.model.kernels
+        u0 = np.zeros((self.steps, k.NINPUT))
+        for name, x in (self.excitations or {self.model.inputs[0]:
+                                             self.excitation_force}).items():
+            u0[:, k.INPUT_NAMES.index(name)] = x
+        return u0
 
     @property
     def freqs(self) -> tuple:

@@ -229,8 +229,7 @@ def run_online(loop: ClosedLoop) -> AdaptiveResult:
     Phi, G = np.ascontiguousarray(disc.Phi), np.ascontiguousarray(disc.G)
     Q = np.ascontiguousarray(ss.Q)
     Cy = np.ascontiguousarray(ss.C)
-    u0 = np.zeros((nt, k.NINPUT))
-    u0[:, k.INPUT_NAMES.index(model.inputs[0])] = loop.excitation_force
+    u0 = loop.input_matrix()
     refs = reference_signals(freqs, loop.timepts)
     err = k.OUTPUT_NAMES.index(loop.sensors[0])
     act = k.INPUT_NAMES.index(loop.actuators[0])

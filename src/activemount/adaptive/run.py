@@ -12,6 +12,7 @@ online runs its own kernel (:mod:`activemount.adaptive.online`).
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 
 import numpy as np
 
@@ -41,12 +42,12 @@ def run_adaptive(model, signal: Signal | str, algorithm: AdaptiveAlgorithm,
     Parameters
     ----------
     model : Model
-    signal : callable or str
-        Excitation W(t) [N] (see :mod:`activemount.timedomain.signals`, e.g.
-        ``sine(10.0, 100.0)``) on the topology's first input, or a file's path
-        :func:`~activemount.timedomain.signals.build_signal` reads it from (a named tonal
-        signal needs its frequency: build it with ``build_signal(name, freq_hz=...)``).
-        Noise is refused: it has no tonal reference.
+    signal : callable, dict or str
+        Excitation W(t) [N] (see :mod:`activemount.timedomain.signals`) on the topology's
+        first input; input name -> signal for several driven excitations
+        (:func:`~activemount.timedomain.signals.drive_signals`; the first gives the
+        reference tones); or the name :func:`~activemount.timedomain.signals.build_signal`
+        builds it from.  Noise is refused: it has no tonal reference.
     algorithm : AdaptiveAlgorithm
         E.g. ``NLMS()``, ``FxLMS(step_size=1e-3)``, ``MultiNLMS()`` (one filter per tone of
         the excitation), ``FxLMS(secondary_path=OnlinePath())``.
@@ -70,7 +71,15 @@ def run_adaptive(model, signal: Signal | str, algorithm: AdaptiveAlgorithm,
     s = settings or RunSettings()
     if isinstance(signal, str):
         signal = build_signal(signal, s)
+    drives = dict(signal) if isinstance(signal, dict) else None
+    if drives is not None:
+        if not drives:
+            raise ActivemountError("signal: drives no excitation; give at least one")
+        signal = next(iter(drives.values()))  # the first: the reference tones and W(t)
     loop = check_run(model, signal, algorithm, s)
+    if drives is not None:
+        loop = replace(loop, excitations={n: np.asarray(g(loop.timepts), dtype=float)
+                                          for n, g in drives.items()})
     if getattr(loop.algorithm, "identifies_online", False):
         result = run_online(loop)
     else:
@@ -123,8 +132,7 @@ def _run_model_based(loop: ClosedLoop) -> AdaptiveResult:
         raise ActivemountError(f"{model.topology}: the discretised plant is ill-conditioned "
                                f"for modal stepping")
     Ab, Gb, Vb, _ = disc.blocks
-    u0 = np.zeros((nt, k.NINPUT))
-    u0[:, k.INPUT_NAMES.index(model.inputs[0])] = loop.excitation_force
+    u0 = loop.input_matrix()
     ka = alg.kernel_arguments(model, loop.sensors, loop.actuators, loop.freqs, t, s.fs)
     modes = loop_modes(loop, ka)
     warn_ill_conditioned(loop, modes)

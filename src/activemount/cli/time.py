@@ -231,12 +231,9 @@ def cmd_nlms(args) -> int:
     loads = run_loads(args, model)
     drives = drive_signals(args.signal, loads, settings,
                            freq_hz=signal_freq(args, model, loads) or 1.0, phase=args.phase)
-    if list(drives) != [model.inputs[0]]:
-        raise ActivemountError(f"--drive: nlms drives the first excitation "
-                               f"{model.inputs[0]} only (several excitations: not yet); "
-                               f"give --drive {model.inputs[0]}=AMPLITUDE[@PHASE_DEG]")
-    signal = drives[model.inputs[0]]
-    alg = build_algorithm(args.algorithm, signal, model=model, settings=settings,
+    signal = drives[model.inputs[0]] if list(drives) == [model.inputs[0]] else drives
+    first = next(iter(drives.values()))  # the reference tones: the drives share the carrier
+    alg = build_algorithm(args.algorithm, first, model=model, settings=settings,
                           step_size_normalized=args.mu_normalized,
                           **_algorithm_options(args, model))
     r = run_adaptive(model, signal, alg, settings)
