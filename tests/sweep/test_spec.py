@@ -4,12 +4,14 @@ import dataclasses
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import activemount as am
 from activemount.errors import ActivemountError
+from activemount.model.loads import Loads
 from activemount.studies.hong2024.cases import CASE_LABELS, CASES
 from activemount.sweep import ComputeOptions, OrderSweep, SweepSpec, sweep
 from activemount.sweep.spec import ResolvedSweep, variables
@@ -158,3 +160,26 @@ def test_a_topology_without_cases_is_a_one_line_error(cli):
                          "k_em1z=1e5:2e6:2", "--freq", "400", "--no-progress")
     assert code == 2 and out == ""
     assert err.strip().count("\n") == 0 and "has none" in err and "Traceback" not in err
+
+
+def test_sweep_drives_the_loads_it_is_given():
+    """``loads`` on a user topology (a force and a moment, a quarter period apart): the
+    stored RMS is the model's response to both at every grid point (1e-12: the same
+    kernels, batched); the default (no loads, no freq) is the declared input and frequency,
+    and the key of a default sweep does not change (stores of earlier sweeps resume)."""
+    v4 = am.Model(str(Path(__file__).parents[1] / "data" / "v4_cradle.toml"))
+    drives = ["F_2nd=10", "T_roll=50 N*m@90"]
+    quiet = ComputeOptions(progress=False)
+    ds = sweep(v4, SweepSpec({"theta_f": "20 deg:60 deg:2"}, "80:120:2", loads=drives),
+               compute=quiet)
+    for i, v in enumerate(ds["theta_f"].values):
+        ref = v4.with_params(theta_f=float(v)).frequency_response(
+            freq=[80.0, 120.0], loads=Loads.parse(drives)).rms
+        assert np.allclose(ds["rms_m"].values[i], ref, rtol=1e-12, atol=0)
+    spec = SweepSpec({"theta_f": "20 deg:60 deg:2"}).resolve(v4)
+    assert spec.freq.start == 100.0 and spec.force == 10.0 and spec.loads == ()
+    m5 = am.Model()
+    assert SweepSpec({"k_m1z": "2e6:3e6:2"}).resolve(m5).key() == SweepSpec(
+        {"k_m1z": "2e6:3e6:2"}, "400", force=10.0).resolve(m5).key()
+    with pytest.raises(ActivemountError, match="force"):
+        SweepSpec({"theta_f": "20 deg:60 deg:2"}, force=3.0, loads=drives).resolve(v4)

@@ -23,6 +23,7 @@ from ..sweep.spec import COMPLEX, DTYPES, SAMPLES, SweepSpec
 from ..sweep.verify import open_dataset
 from ..validation import first_line
 from .common import (
+    DRIVE_HELP,
     add_command,
     check_output,
     finite_doc,
@@ -57,9 +58,13 @@ def _add_sweep(sub) -> None:
                         "rpm=START:STOP:N (rev/min) with --orders: the engine speed, in "
                         "place of --freq")
     p.add_argument("--freq", default=None, metavar="START:STOP:N[:log]",
-                   help="frequencies [Hz] (default 400; not with --orders)")
-    p.add_argument("--force", type=finite_float("--force"), default=None, metavar="N",
-                   help="excitation amplitude W [N] (default 10; not with --orders)")
+                   help="frequencies [Hz] (default: the frequency the topology declares on "
+                        "the driven excitation; not with --orders)")
+    p.add_argument("--force", type=finite_float("--force"), default=None, metavar="A",
+                   help="amplitude of the default input, the topology's first excitation "
+                        "(default: its declared amplitude; not with --orders or --drive)")
+    p.add_argument("--drive", dest="drives", action="append", default=None,
+                   metavar="NAME=AMPLITUDE[@PHASE_DEG]", help=DRIVE_HELP)
     order_args(p, None, "engine orders, with --vary rpm=...: each order's response at o rpm/60 "
                         "Hz, or with --quantity control-force its least-squares force and "
                         "residual (the optimum of runup --algorithm optimal)",
@@ -126,7 +131,7 @@ def cmd_sweep(args) -> int:
     orders = _orders(args)
     spec = SweepSpec(args.vary, args.freq, args.quantity, args.positions, args.sample,
                      args.count, args.seed, args.force, args.actuator, args.dtype,
-                     args.complex_as, orders)
+                     args.complex_as, orders, args.drives)
     try:
         run = run_sweep(model, spec, store, compute, " ".join(["activemount"] + sys.argv[1:]))
     except KeyboardInterrupt as exc:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model.core import Model
+from ..model.loads import Drive, Loads
 from . import orders as order_sweep
 from .spec import case_table
 
@@ -33,6 +34,9 @@ class ChunkJob:
         Positions reported.
     force : float
         Excitation amplitude W [N] (not used with ``orders``).
+    loads : tuple
+        ``(input, amplitude, phase_deg)`` of each driven excitation (empty: the default
+        input at ``force``).
     actuator : str or None
         Actuator of the zeroing cases (None: the topology's first).
     complex_as : {"reim", "magphase"} or None
@@ -59,6 +63,7 @@ class ChunkJob:
     dtype: str = "float64"
     orders: dict | None = None
     params: np.ndarray | None = None
+    loads: tuple = ()
     freq_hz: np.ndarray | None = None
     lead: tuple = ()
 
@@ -93,7 +98,8 @@ def evaluate_chunk(job: ChunkJob) -> dict:
         out = np.empty((ns, k.NDOF))
         k.natural_frequencies_batch(params, out)
         return {"natural_frequency_hz": out, "damping_ratio": modal_damping_ratios(k, params)}
-    u = model.input_vector(job.force)
+    u = model.input_vector(job.force) if not job.loads else Loads(
+        tuple(Drive(n, a, ph) for n, a, ph in job.loads)).vector(model)
     if job.quantity == "response":
         shape = (ns, omega.size, pos_idx.size)
         re, im, rms = np.empty(shape), np.empty(shape), np.empty(shape)

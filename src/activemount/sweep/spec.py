@@ -16,6 +16,7 @@ from .. import validation
 from .._version import __version__
 from ..control.zeroing import declared_cases
 from ..errors import ActivemountError
+from ..model.loads import Loads, resolve_loads
 from ..ranges import Range, parse_range
 from . import orders as order_sweep
 
@@ -72,6 +73,10 @@ class SweepSpec:
         with ``vary`` ``rpm=START:STOP:N[:log]`` as the last axis in place of ``freq``: each
         order's response (``quantity="response"``) or least-squares force and residual
         (``"control-force"``) at ``o rpm / 60`` Hz; see :mod:`activemount.sweep.orders`.
+    loads : Loads or sequence of str, optional
+        The driven excitations (``NAME=AMPLITUDE[@PHASE_DEG]``,
+        :mod:`activemount.model.loads`; not with ``force`` or ``orders``); default the
+        topology's first excitation at ``force`` (else its declared amplitude).
     """
 
     vary: Mapping | tuple = ()
@@ -86,10 +91,11 @@ class SweepSpec:
     dtype: str = "float64"
     complex_as: str | None = None
     orders: order_sweep.OrderSweep | tuple | str | None = None
+    loads: Loads | tuple | list | None = None
 
     def __post_init__(self):
         if self.orders is not None:
-            for name in ("freq", "force"):
+            for name in ("freq", "force", "loads"):
                 if getattr(self, name) is not None:
                     raise ActivemountError(
                         f"{name}: not used with `orders` (the order frequencies are o rpm/60 "
@@ -143,7 +149,18 @@ class SweepSpec:
             r = parse_range(text, f"vary[{name!r}]", model.params.kinds[name], need_n=grid)
             r.name = name
             ranges.append(r)
-        fr = parse_range(DEFAULT_FREQ if self.freq is None else self.freq, "freq") \
+        if quantity in ("control-force", "cases") and prep is None:
+            self._check_cases(model)  # before the frequency: its error says more
+        if self.freq is None and prep is None and quantity != "modes":
+            declared = model.declared_frequency(self._loads(model))
+            if declared is None:
+                raise validation.fail("freq", f"{model.topology} declares no frequency for "
+                                              f"its driven excitation; give `freq` "
+                                              f"START:STOP:N[:log]")
+            default_freq = f"{declared!r}"
+        else:
+            default_freq = DEFAULT_FREQ
+        fr = parse_range(default_freq if self.freq is None else self.freq, "freq") \
             if prep is None else prep.rpm
         if quantity != "modes" and fr.start <= 0:
             raise ActivemountError(f"freq: frequencies must be > 0 Hz, got {fr.start:g}")
@@ -155,7 +172,11 @@ class SweepSpec:
         if quantity in ("control-force", "cases") and prep is None:
             self._check_cases(model)
         fixed = {n: model.params[n] for n in k.PARAM_NAMES if n not in vary}
-        force = DEFAULT_FORCE if self.force is None else float(self.force)
+        loads = self._loads(model)
+        force = (float(loads.drives[0].amplitude) if loads.default else DEFAULT_FORCE) \
+            if self.force is None else float(self.force)
+        drives = () if loads.default else tuple((d.input, float(d.amplitude),
+                                                 float(d.phase_deg or 0.0)) for d in loads)
         complex_as = self.complex_as or ("reim" if quantity == "response" else "magphase")
         for r in ranges:  # validates the range ends with the parameter's own rules
             for end in (r.start, r.stop):
@@ -165,7 +186,17 @@ class SweepSpec:
             model.topology, ranges, fr, quantity if prep is None else prep.quantity,
             positions, self.sample, None if grid else int(self.count), self.seed, force,
             self.actuator if prep is None else None, fixed, k.DERIVATION_HASH, self.dtype,
-            complex_as, None if prep is None else prep.doc)
+            complex_as, None if prep is None else prep.doc, drives)
+
+    def _loads(self, model) -> Loads:
+        """The sweep's loads: ``loads`` (not with ``force``), else the default input."""
+        if self.loads is None:
+            return resolve_loads(model)
+        if self.force is not None:
+            raise validation.fail("force", "is the amplitude of the default input; with "
+                                           "`loads` give every amplitude there")
+        loads = self.loads if isinstance(self.loads, Loads) else Loads.parse(list(self.loads))
+        return resolve_loads(model, loads)
 
     def _positions(self, model, prep) -> tuple:
         outputs = model.kernels.OUTPUT_NAMES
@@ -240,6 +271,9 @@ class ResolvedSweep:
         Stored precision and complex form.
     orders : dict or None
         The engine orders' JSON definition (:func:`activemount.sweep.orders.prepare`).
+    loads : tuple
+        ``(input, amplitude, phase_deg)`` of each driven excitation; empty for the default
+        input at ``force``.
     """
 
     topology: str
@@ -257,6 +291,9 @@ class ResolvedSweep:
     dtype: str = "float64"
     complex_as: str = "reim"
     orders: dict | None = None  # engine orders (activemount.sweep.orders): freq is the rpm axis
+    #: (input, amplitude, phase_deg) of each driven excitation; () for the default input at
+    #: ``force``
+    loads: tuple = ()
 
     def key(self) -> str:
         """sha256 of the definition (the sweep's identity in its store and files).
@@ -275,6 +312,8 @@ class ResolvedSweep:
                "dtype": self.dtype, "complex": self.complex_as, "store": "zarr-v2/1"}
         if self.orders is not None:
             doc["orders"] = self.orders
+        if self.loads:  # absent for the default input: the stores of earlier sweeps resume
+            doc["loads"] = [list(d) for d in self.loads]
         return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
@@ -344,6 +383,7 @@ def dataset_attrs(model, spec: ResolvedSweep, command: str | None) -> dict:
         "derivation_hash": model.kernels.DERIVATION_HASH,
         "activemount_version": __version__, "quantity": spec.quantity, "sample": spec.sample,
         "seed": spec.seed, "force_n": float(spec.force), "actuator": spec.actuator or "",
+        **({"loads": json.dumps([list(d) for d in spec.loads])} if spec.loads else {}),
         "dtype": spec.dtype, "complex": spec.complex_as,
         "fixed_parameters_si": json.dumps(spec.fixed, sort_keys=True),
         "varied": json.dumps({r.name: [r.start, r.stop, r.n, r.log] for r in spec.vary}),
