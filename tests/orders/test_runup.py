@@ -161,4 +161,7 @@ def test_the_default_error_sensor_is_the_topologys_first_linear_output(m5, capsy
                      "--fs", "2000", "--algorithm", "optimal", "--json", *extra])
         assert code == 0
         docs.append(json.loads(capsys.readouterr().out))
+    # the optimal feedforward is solved for the driven load (F_unb alone, as the time domain
+    # drives it): the order is cancelled at the sensor (61 dB measured; before issue 23 the
+    # optimum also counted T_eng, which the run never drove, and amplified the order)
     assert docs[0] == docs[1] and docs[0]["orders"]["2"]["attenuation_db"] > 40

@@ -143,6 +143,9 @@ def run_cases(model, freq_hz: float = 400.0, force=10.0, actuator: str | None = 
         raise ActivemountError("force: 0 N excites nothing, so every Case force is 0 N with no "
                                "phase; give a non-zero excitation amplitude")
     loads = resolve_loads(model, loads, None if loads is not None else force)
+    if not any(abs(d.phasor) > 0 for d in loads):
+        raise ActivemountError("force: 0 N excites nothing, so every Case force is 0 N with no "
+                               "phase; give a non-zero excitation amplitude")
     amplitude = loads.drives[0].amplitude if loads.default else None
     missing = [CASES[c] for c in cases or CASES if CASES[c] not in model.outputs]
     if missing:
