@@ -338,6 +338,8 @@ class ControlSweep:
         """
         validation.choice(kind, "kind", ("force", "response"))
         kw.setdefault("mark_hz", None)
+        kw.setdefault("title", f"{self.topology}: {self.method} of {', '.join(self.targets)} "
+                               f"under {self.loads.text()}")
         amp = self.loads.drives[0].amplitude if len(self.loads) == 1 else None
         curves = {a: _Curve(self.freq_hz, self.force[:, i], amp, self.outputs,
                             self.rms_before, self.rms_after)
