@@ -11,8 +11,9 @@ file it writes that ``fit --measured`` could take is accepted back.
 
 Both are read as the complex FRF of the file's input, converted to receptance.  The quantity
 comes from the file (a ``quantity`` argument that contradicts it is refused); an apparent
-stiffness (N/m, 1/receptance) is inverted; a transmissibility (m/m, an FRF of a displacement, not of a
-force) and an element's dynamic stiffness are refused.  A CSV without the comment line records no input: ``input`` must be given.
+stiffness (N/m, 1/receptance) is inverted; a transmissibility (m/m, an FRF of a displacement,
+not of a force) and an element's dynamic stiffness are refused.  A moment input's FRF is per
+N*m (``m/(N*m)``).  A CSV without the comment line records no input: ``input`` must be given.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ActivemountError
+from ..model.frf import QUANTITIES, quantity_unit
 from ..validation import snippet
 from .files import CELL, check_file, check_finite, check_frequencies, fail, read_csv_columns
 from .measurement import Measurement, to_receptance
@@ -32,8 +34,8 @@ CSV_TAG = "# activemount frf"
 #: ``<out>_magnitude [<unit>]``
 MAG_COLUMN = re.compile(r"^(?P<out>.+)_magnitude \[(?P<unit>[^\]]*)\]$")
 #: unit -> quantity of the FRFs ``activemount frf`` writes
-QUANTITY_OF_UNIT = {"m/N": "receptance", "m/s/N": "mobility", "m/s^2/N": "accelerance",
-                    "N/m": "apparent-stiffness", "m/m": "transmissibility"}
+QUANTITY_OF_UNIT = {quantity_unit(q, iu): q for iu in ("N", "N*m") for q in QUANTITIES
+                    if q != "dynamic-stiffness"}  # N/m: an element's k* is refused by name
 
 
 def is_written_csv(header: list[str]) -> bool:
@@ -63,6 +65,12 @@ def _meta(path: Path) -> dict:
             if s.startswith(CSV_TAG):
                 return dict(f.split("=", 1) for f in s[len(CSV_TAG):].split() if "=" in f)
     return {}
+
+
+def _element_or(kind: str | None, recorded: str | None) -> str | None:
+    """An element's dynamic stiffness has an apparent stiffness's unit: the file says which."""
+    return "dynamic-stiffness" if kind == "apparent-stiffness" and \
+        recorded == "dynamic-stiffness" else kind
 
 
 def _receptance(path, frf: np.ndarray, f: np.ndarray, quantity: str, given: str | None):
@@ -141,7 +149,7 @@ def read_written_csv(path, input: str | None = None, quantity: str | None = None
     if len(units) != 1 or next(iter(units)) not in QUANTITY_OF_UNIT:
         fail(path, f"units {', '.join(sorted(units))}: expected one of "
                    f"{', '.join(QUANTITY_OF_UNIT)} for every output")
-    kind = QUANTITY_OF_UNIT[units.pop()]
+    kind = _element_or(QUANTITY_OF_UNIT[units.pop()], meta.get("quantity"))
     if meta.get("quantity") not in (None, kind):
         fail(path, f"its comment line says {snippet(meta['quantity'], CELL)}, its columns "
                    f"{kind}; the file was edited")
@@ -188,7 +196,7 @@ def read_written_nc(path, ds, input: str | None = None, quantity: str | None = N
     """
     path = Path(path)
     kind = str(ds.attrs.get("quantity", ""))
-    if QUANTITY_OF_UNIT.get(str(ds.attrs.get("unit", ""))) != kind:
+    if _element_or(QUANTITY_OF_UNIT.get(str(ds.attrs.get("unit", ""))), kind) != kind:
         fail(path, f"attributes quantity {snippet(kind, CELL)} and unit "
                    f"{snippet(str(ds.attrs.get('unit', '')), CELL)} do not match an "
                    f"`activemount frf` file")

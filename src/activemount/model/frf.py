@@ -49,6 +49,7 @@ from ..ranges import parse_range
 from ..rigid_body import element_rates, geometry_arrays
 from ..units import ascii_unit, db20, db_reference, display_unit
 from ..validation import suggest
+from .loads import Loads, input_units, per_input
 
 QUANTITIES = ("receptance", "mobility", "accelerance", "apparent-stiffness",
               "dynamic-stiffness", "transmissibility")
@@ -65,6 +66,34 @@ LONG_NAMES = {"receptance": "receptance (displacement / force)",
               "dynamic-stiffness": "dynamic stiffness of an element (force across it / its "
                                    "deflection)",
               "transmissibility": "transmissibility (output / reference displacement)"}
+
+
+def quantity_unit(quantity: str, input_unit: str = "N") -> str:
+    """The unit of ``quantity`` for an input in ``input_unit``: ``m/N`` for a force,
+    ``m/(N*m)`` for a moment (``N*m/m`` for the dynamic stiffness, ``m/m`` for a
+    transmissibility).
+
+    Parameters
+    ----------
+    quantity : str
+        One of :data:`QUANTITIES`.
+    input_unit : str
+        The input's SI unit (``N`` or ``N*m``; the generated ``INPUT_UNITS``).
+
+    Returns
+    -------
+    str
+    """
+    unit = UNITS[quantity]
+    if input_unit == "N":
+        return unit
+    if unit.endswith("/N"):
+        return per_input(unit[:-2], input_unit)
+    if unit.startswith("N/"):
+        return input_unit + unit[1:]
+    return unit
+
+
 #: the phase a quantity adds to the receptance's (the apparent stiffness negates it instead)
 PHASE_OFFSET_DEG = {"receptance": 0.0, "mobility": 90.0, "accelerance": 180.0,
                     "apparent-stiffness": 0.0,
@@ -103,6 +132,8 @@ class FRF:
         damping ratio) of the model, for marking on plots.
     derivation_hash : str
         The generated kernels' derivation hash.
+    input_unit : str
+        The input's SI unit: ``N`` (a force) or ``N*m`` (a moment).
     topology_file : dict
         For a topology file, its path and content sha256 (``topology_file``,
         ``topology_sha256``; :attr:`activemount.Model.topology_file`); else empty.
@@ -125,6 +156,7 @@ class FRF:
     derivation_hash: str = ""
     topology_file: dict = field(default_factory=dict)
     actuators: tuple = ()
+    input_unit: str = "N"
 
     def __getitem__(self, name: str) -> np.ndarray:
         """The complex FRF of one output over frequency."""
@@ -210,8 +242,8 @@ class FRF:
         """
         mag, ph = self.magnitude, self.phase(phase)
         doc = {"topology": self.topology, **self.topology_file, "input": self.input,
-               "input_kind": self.input_kind, "quantity": self.quantity,
-               "unit": ascii_unit(self.unit), "phase": phase,
+               "input_kind": self.input_kind, "input_unit": self.input_unit,
+               "quantity": self.quantity, "unit": ascii_unit(self.unit), "phase": phase,
                "freq_hz": self.freq_hz.tolist(),
                "responses": {n: {"magnitude": mag[:, j].tolist(), "phase_deg": ph[:, j].tolist()}
                              for j, n in enumerate(self.outputs)}}
@@ -255,7 +287,8 @@ class FRF:
                     "output": ("output", list(self.outputs), {"long_name": "output position"})})
         ds.attrs.update({"title": f"activemount FRF of {self.topology}: {self.label}",
                          "topology": self.topology, **self.topology_file, "input": self.input,
-                         "input_kind": self.input_kind, "quantity": self.quantity,
+                         "input_kind": self.input_kind, "input_unit": self.input_unit,
+                         "quantity": self.quantity,
                          "unit": unit, "phase": phase, "reference": self.reference or "",
                          "derivation_hash": self.derivation_hash})
         return ds
@@ -397,7 +430,7 @@ def frequency_response_function(model, input: str | None = None, outputs=None, f
         outputs = tuple(n for n in linear if n != reference)
     f = _freq_grid(freq_hz)
 
-    fr = model.frequency_response(freq=f, force=0.0, controls={input: 1.0})
+    fr = model.frequency_response(freq=f, controls={input: 1.0}, loads=Loads())
     cols = [fr.outputs.index(n) for n in outputs]
     h = fr.y1[:, cols]
     w = fr.omega[:, None]
@@ -422,9 +455,10 @@ def frequency_response_function(model, input: str | None = None, outputs=None, f
     modes = tuple((i, float(m.freq_hz), float(m.damping_ratio))
                   for i, m in enumerate(modal.modes, 1))
     kind = k.INPUT_KINDS[k.INPUT_NAMES.index(input)]
-    return FRF(model.topology, input, kind, quantity, UNITS[quantity], f, outputs,
+    iu = input_units(k)[input]
+    return FRF(model.topology, input, kind, quantity, quantity_unit(quantity, iu), f, outputs,
                np.ascontiguousarray(values), reference, modes, k.DERIVATION_HASH,
-               model.topology_file)
+               model.topology_file, input_unit=iu)
 
 
 def element_dynamic_stiffness(model, element: str | None, freq_hz) -> FRF:

@@ -266,6 +266,8 @@ def _cached(entry: cache.Entry, path: Path, name: str | None):
     if not os.path.lexists(entry.module):
         return None
     with cache.locked(entry.folder):
+        if not os.path.lexists(entry.module):  # removed meanwhile by another process's check
+            return None
         try:
             return cache.verified(entry, topology=name)
         except cache.Rejected as exc:
