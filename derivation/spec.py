@@ -206,6 +206,8 @@ class KernelSpec:
     shared: tuple[Function, ...] = ()
     #: names imported from RUNTIME_HELPERS (those ``functions`` call)
     helpers: tuple[str, ...] = ()
+    #: names imported from ``math`` (the grammar's functions that ``functions`` call)
+    math_functions: tuple[str, ...] = ()
 
     @property
     def base_module(self) -> str:

@@ -10,6 +10,7 @@ import sympy as sp
 
 from .. import lanes
 from ..closed_form import closed_form
+from ..expr import FUNCTIONS
 from ..model import SymbolicModel
 from ..sensitivity import coefficient_sensitivities
 from ..spec import KERNEL_TEMPLATE, ROOT, KernelSpec, docstring_text
@@ -95,7 +96,16 @@ def kernel_spec(model: SymbolicModel, base: KernelSpec | None = None) -> KernelS
         functions=functions)
     if base is not None:
         spec = spec.sharing(base)
-    return dataclasses.replace(spec, helpers=_helpers_called(spec.functions))
+    return dataclasses.replace(spec, helpers=_helpers_called(spec.functions),
+                               math_functions=_math_called(spec.functions))
+
+
+def _math_called(functions) -> tuple[str, ...]:
+    """The functions of the expression grammar (``math``'s) that the lines of ``functions``
+    call, sorted: an angle parameter in ``axes`` prints as ``sin(alpha)``."""
+    text = "\n".join(ln.expr for fn in functions
+                     for ln in fn.inputs + fn.intermediates + fn.outputs)
+    return tuple(sorted(f for f in FUNCTIONS if re.search(rf"\b{f}\(", text)))
 
 
 def _helpers_called(functions) -> tuple[str, ...]:
