@@ -1,0 +1,1 @@
+"""Tests of activemount.design, one module per module."""

@@ -1,0 +1,92 @@
+"""Objective and constraint terms: the registry, the grammar, values against the model's own
+modes and responses, margins."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from activemount.design.sensitivity import design_point
+from activemount.design.terms import TERMS, Term, parse_goal
+from activemount.errors import ActivemountError
+
+
+def _point(model, names=("k_em1z",)):
+    k = model.kernels
+    return design_point(k, model.params.array(), [k.PARAM_NAMES.index(n) for n in names])
+
+
+def test_registry_maps_names_to_classes():
+    assert set(TERMS) >= {"decoupling", "frequency", "band", "separation", "below", "above",
+                          "rms"}
+    assert all(issubclass(c, Term) and c.name == n for n, c in TERMS.items())
+
+
+def test_decoupling_and_frequency_are_the_info_table(powertrain):
+    pt = _point(powertrain)
+    modes = powertrain.modal.modes
+    ke = np.array([m.kinetic_energy_fraction for m in modes])
+    roll, z = powertrain.dofs.index("e_roll"), powertrain.dofs.index("e_z")
+    g = parse_goal("decoupling:e_roll+e_z", powertrain, "objective")
+    vals, jac = g.term.evaluate(pt)
+    np.testing.assert_allclose(vals, [ke[:, roll].max(), ke[:, z].max()], atol=1e-12)
+    assert jac.shape == (2, 1)
+    assert g.value(vals, jac) == pytest.approx(np.mean(np.abs(1 - vals)))
+    f = parse_goal("frequency:3", powertrain, "objective")
+    assert f.term.evaluate(pt)[0][0] == pytest.approx(modes[2].freq_hz, rel=1e-12)
+    fd = parse_goal("frequency:e_roll", powertrain, "objective")
+    assert fd.term.evaluate(pt)[0][0] == pytest.approx(
+        modes[int(np.argmax(ke[:, roll]))].freq_hz, rel=1e-12)
+
+
+def test_placement_margins(powertrain):
+    pt = _point(powertrain)
+    freq = np.array([m.freq_hz for m in powertrain.modal.modes])
+    band = parse_goal("band:6:18:1-6", powertrain, "constraint")
+    g, dg = band.margins(*band.term.evaluate(pt))
+    np.testing.assert_allclose(g, np.concatenate([freq[:6] - 6, 18 - freq[:6]]), rtol=1e-12)
+    sep = parse_goal("separation:1.5:1+2+3", powertrain, "constraint")
+    g, _ = sep.margins(*sep.term.evaluate(pt))
+    np.testing.assert_allclose(g, np.diff(freq[:3]) - 1.5, rtol=1e-10)
+    below = parse_goal("below:25:all", powertrain, "objective")
+    v = np.minimum(25 - freq, 0)
+    assert below.value(*below.term.evaluate(pt)) == pytest.approx(np.sum(v**2), rel=1e-12)
+    above = parse_goal("above:1", powertrain, "constraint")
+    assert np.all(above.margins(*above.term.evaluate(pt))[0] > 0)
+
+
+def test_rms_is_the_frequency_response_of_the_input(powertrain):
+    pt = _point(powertrain)
+    g = parse_goal("rms:em1_subframe_z+b1_subframe_z:5:50:7@T_eng", powertrain, "objective")
+    vals, _ = g.term.evaluate(pt)
+    fr = powertrain.frequency_response(freq=np.linspace(5, 50, 7), force=0.0,
+                                       controls={"T_eng": 1.0})
+    cols = [powertrain.outputs.index(o) for o in ("em1_subframe_z", "b1_subframe_z")]
+    assert vals[0] == pytest.approx(np.sqrt(np.mean(np.abs(fr.y1[:, cols]) ** 2)), rel=1e-10)
+
+
+def test_constraint_comparisons(powertrain):
+    pt = _point(powertrain)
+    ge = parse_goal("decoupling:e_roll>=0.9", powertrain, "constraint")
+    le = parse_goal("frequency:1<=7.5", powertrain, "constraint")
+    (v1, j1), (v2, j2) = ge.term.evaluate(pt), le.term.evaluate(pt)
+    assert ge.margins(v1, j1)[0][0] == pytest.approx(v1[0] - 0.9)
+    assert le.margins(v2, j2)[0][0] == pytest.approx(7.5 - v2[0])
+    assert ge.spec == "decoupling:e_roll>=0.9"
+
+
+@pytest.mark.parametrize("spec,role,match", [
+    ("nope:1", "objective", "unknown term 'nope'"),
+    ("decoupling", "objective", "expected decoupling:DOF"),
+    ("band:18:6", "constraint", "need 0 <= LO < HI"),
+    ("band:6:18>=1", "constraint", "a constraint by itself"),
+    ("band:x:18", "constraint", "must be a number"),
+    ("frequency:1+2", "objective", "takes one mode"),
+    ("frequency:99", "objective", "outside 1..12"),
+    ("rms:em1_subframe_z:5:50:7@nope", "objective", "unknown input"),
+    ("decoupling:e_roll>=x", "constraint", "must be a number"),
+])
+def test_bad_specs(powertrain, spec, role, match):
+    with pytest.raises(ActivemountError, match=match) as exc:
+        parse_goal(spec, powertrain, role)
+    assert str(exc.value).startswith(f"{role}:")
