@@ -28,6 +28,8 @@ _BUILTIN = (
     ("plot", "sweep", "plot a sweep dataset (.nc/.zarr): lines or maps"),
     ("fit", "measured", "identify parameters from measured FRFs (least squares)"),
     ("identify-mount", "measured", "one mount's k*, loss factor, half-power k, c"),
+    ("design", "design", "mount-system design: rates, positions, angles for decoupling and "
+                         "mode placement"),
 )
 
 #: Every command, in ``--help`` order: the built-in ones, then those of the studies.

@@ -352,7 +352,7 @@ def _result(model, prob, u0, u, iterations, pareto, scales, settings) -> DesignR
         side = "lower" if x <= AT_BOUND_TOL else "upper" if x >= 1 - AT_BOUND_TOL else None
         at_bound[v.name] = side
         if side:
-            warn.append(f"bounds[{v.name!r}]: {v.name} ends at its {side} bound "
+            warn.append(f"bounds[{v.name!r}]: ends at its {side} bound "
                         f"({v.value(x):.6g} {v.unit}); the optimum may lie beyond it, widen "
                         f"`bounds`")
     for w in warn:

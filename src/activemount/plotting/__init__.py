@@ -14,9 +14,11 @@ matplotlib is imported on first use.
 - :mod:`.sketch` — the topology sketch (planar, or three views).
 - :mod:`.modes` — mode shapes.
 - :mod:`.measured` — a fit's measured and fitted curves, a mount's dynamic stiffness.
+- :mod:`.design` — a design run's kinetic-energy tables, modes and Pareto front.
 """
 
 from .base import Layout, PlotResult, savefig
+from .design import design_plot
 from .frequency import bode_plot, frequency_response_plot, transmissibility_plot
 from .measured import dynamic_stiffness_plot, fit_plot
 from .modes import mode_shapes_plot
@@ -39,7 +41,8 @@ from .time import (
 
 __all__ = ["CampbellOptions", "ColorScale", "Layout", "PlotResult", "bode_plot",
            "campbell_plot", "change_bars_plot", "control_force_sweep_plot",
-           "controlled_response_sweep_plot", "dynamic_stiffness_plot", "error_convergence_plot",
+           "controlled_response_sweep_plot", "design_plot", "dynamic_stiffness_plot",
+           "error_convergence_plot",
            "fit_plot", "force_orders_plot",
            "frequency_response_plot", "mode_shapes_plot", "order_cuts_plot", "rms_bars_plot",
            "savefig", "spectra_plot", "sweep_map_plot", "sweep_plot", "time_plot",
