@@ -61,6 +61,7 @@ nav:
       - Engine orders: guide/orders.md
       - Measured data: guide/measured.md
       - Sweeps: guide/sweeps.md
+      - Design optimisation: guide/design.md
   - Commands:
       - commands/index.md
       - info: commands/info.md
@@ -75,6 +76,7 @@ nav:
       - plot: commands/plot.md
       - fit: commands/fit.md
       - identify-mount: commands/identify-mount.md
+      - design: commands/design.md
       - cases: commands/cases.md
       - failure: commands/failure.md
       - reproduce: commands/reproduce.md
@@ -93,6 +95,7 @@ nav:
       - Orders: api/orders.md
       - Sweep: api/sweep.md
       - Measured: api/measured.md
+      - Design: api/design.md
       - Studies: api/studies.md
       - CLI: api/cli.md
       - Derivation: api/derivation.md
