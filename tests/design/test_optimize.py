@@ -82,7 +82,8 @@ def test_unit_box_gradients_match_finite_differences(powertrain):
     names = ["k_em1z", "k_em2y", "c_em1z", "x_em1", "m_e"]
     variables = design_variables(powertrain.params, names, {"x_em1": (0.3, 0.45)}, 4.0)
     goals = [parse_goal("decoupling:e_roll+e_z", powertrain, "objective"),
-             parse_goal("rms:em1_subframe_z+b1_subframe_z:5:40:12", powertrain, "objective")]
+             parse_goal("rms:em1_subframe_z+b1_subframe_z:5:40:12", powertrain, "objective"),
+             parse_goal("order:b2_subframe_z:2:900:3000:7@T_eng", powertrain, "objective")]
     cons = [parse_goal("band:6:18:1-6", powertrain, "constraint"),
             parse_goal("separation:1:1-6", powertrain, "constraint")]
     prob = _Problem(powertrain, variables, goals, cons)
@@ -160,3 +161,24 @@ def test_pareto_without_pymoo_names_the_extra(block, monkeypatch):
     with pytest.raises(DesignExtraMissing, match=r"activemount\[design\]"):
         optimize(block, DesignSettings(vary="k_rp", objectives="decoupling:z_b,"
                                        "frequency:1"))
+
+
+def test_order_objective_lowers_the_response_and_is_rechecked(block):
+    """Lower the block's vertical receptance at order 2 over 600-1500 rpm (20-50 Hz) by its
+    axial rates with the bounce mode kept above 8 Hz; the re-check recomputes the RMS by
+    Model.frequency_response at the returned parameters."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a rate may end at a bound
+        r = optimize(block, DesignSettings(vary="k_fp,k_rp",
+                                           objectives="order:top_z+fr_z:2:600:1500:10@F_top",
+                                           constraints=("frequency:z_b>=8",), starts=2))
+    g = r.objectives[0]
+    assert g.after < g.before
+    m = block.with_params(**r.values)
+    fr = m.frequency_response(freq=2 * np.linspace(600, 1500, 10) / 60, force=0.0,
+                              controls={"F_top": 1.0})
+    cols = [m.outputs.index(o) for o in ("top_z", "fr_z")]
+    assert g.after == pytest.approx(np.sqrt(np.mean(np.abs(fr.y1[:, cols]) ** 2)), rel=1e-9)
+    z = m.dofs.index("z_b")
+    ke = np.array([x.kinetic_energy_fraction for x in m.modal.modes])
+    assert m.modal.modes[int(np.argmax(ke[:, z]))].freq_hz >= 8 - 1e-6

@@ -18,7 +18,7 @@ def _point(model, names=("k_em1z",)):
 
 def test_registry_maps_names_to_classes():
     assert set(TERMS) >= {"decoupling", "frequency", "band", "separation", "below", "above",
-                          "rms"}
+                          "rms", "order"}
     assert all(issubclass(c, Term) and c.name == n for n, c in TERMS.items())
 
 
@@ -65,6 +65,18 @@ def test_rms_is_the_frequency_response_of_the_input(powertrain):
     assert vals[0] == pytest.approx(np.sqrt(np.mean(np.abs(fr.y1[:, cols]) ** 2)), rel=1e-10)
 
 
+def test_order_is_the_rms_at_order_frequencies(powertrain):
+    pt = _point(powertrain)
+    order = parse_goal("order:b1_subframe_z:2:1000:6000:11@F_unb", powertrain, "objective")
+    rms = parse_goal("rms:b1_subframe_z:33.3333333333333333:200:11@F_unb", powertrain,
+                     "objective")
+    np.testing.assert_allclose(order.term.omega, 2 * np.pi * 2 * np.linspace(1000, 6000, 11)
+                               / 60, rtol=1e-15)
+    (a, ja), (b, jb) = order.term.evaluate(pt), rms.term.evaluate(pt)
+    np.testing.assert_allclose(a, b, rtol=1e-12)
+    np.testing.assert_allclose(ja, jb, rtol=1e-10)
+
+
 def test_constraint_comparisons(powertrain):
     pt = _point(powertrain)
     ge = parse_goal("decoupling:e_roll>=0.9", powertrain, "constraint")
@@ -85,6 +97,8 @@ def test_constraint_comparisons(powertrain):
     ("frequency:99", "objective", "outside 1..12"),
     ("rms:em1_subframe_z:5:50:7@nope", "objective", "unknown input"),
     ("decoupling:e_roll>=x", "constraint", "must be a number"),
+    ("order:b1_subframe_z:2:1000:6000", "objective", "expected order:"),
+    ("order:b1_subframe_z:-2:1000:6000:5", "objective", "ORDER must be > 0"),
 ])
 def test_bad_specs(powertrain, spec, role, match):
     with pytest.raises(ActivemountError, match=match) as exc:

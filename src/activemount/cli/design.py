@@ -39,7 +39,8 @@ def add_parsers(sub) -> None:
                    help="one objective (scipy), or two or three for a Pareto front (pymoo): "
                         "decoupling:DOF[+DOF], frequency:MODE, band:LO:HI[:MODES], "
                         "separation:DF[:MODES], below:F[:MODES], above:F[:MODES], "
-                        "rms:OUT[+OUT]:START:STOP:N[:log][@INPUT]; max:/min: prefix")
+                        "rms:OUT[+OUT]:START:STOP:N[:log][@INPUT], "
+                        "order:OUT[+OUT]:ORDER:RPM_LO:RPM_HI:N[@INPUT]; max:/min: prefix")
     p.add_argument("--constraint", action="append", default=[], metavar="SPEC",
                    help="a constraint (repeatable): SPEC>=V, SPEC<=V, or a placement term "
                         "as is (band:6:18:1-6)")

@@ -28,7 +28,7 @@ from ..model.core import Model
 from ..rigid_body import kinetic_energy_fractions
 from .results import DesignResult, GoalReport
 from .sensitivity import ModalSensitivity, design_point
-from .terms import Goal, parse_goal
+from .terms import Goal, ResponseRms, parse_goal
 from .variables import design_variables, expand_vary, parameter_vector
 
 METHODS = ("SLSQP", "trust-constr")
@@ -312,7 +312,7 @@ def _recheck(prob, point, out, model_after):
                                "the optimiser's (re-check failed); report this with the "
                                "command line")
     for g, (vals, _) in zip(prob.objectives + prob.constraints, out, strict=True):
-        if g.term.name != "rms":
+        if not isinstance(g.term, ResponseRms):
             continue
         fr = model_after.frequency_response(omega=g.term.omega, force=0.0,
                                             controls={g.term.input: 1.0})

@@ -21,6 +21,9 @@ are constraints by themselves, ``SPEC``):
 - ``rms:OUT[+OUT...]:START:STOP:N[:log][@INPUT]`` — the RMS over the frequency grid and the
   outputs of the receptance magnitude |H| of linear outputs to one input (default the first
   excitation) driven with unit amplitude [output unit per input unit].  Objective: minimise.
+- ``order:OUT[+OUT...]:ORDER:RPM_LO:RPM_HI:N[@INPUT]`` — the same RMS at engine order ORDER
+  over N speeds from RPM_LO to RPM_HI (frequencies ORDER rpm / 60, the input's amplitude the
+  same at every speed).  Objective: minimise.
 """
 
 from __future__ import annotations
@@ -308,6 +311,11 @@ class ResponseRms(Term):
 
     name = "rms"
     modal = False
+    usage: ClassVar[str] = "rms:OUT[+OUT...]:START:STOP:N[:log][@INPUT]"
+
+    def _grid(self, grid: str) -> np.ndarray:
+        """The frequencies [Hz] of the grid text."""
+        return parse_range(grid, self.role).values()
 
     def __init__(self, model, args, spec, role="objective"):
         super().__init__(model, args, spec, role)
@@ -315,8 +323,7 @@ class ResponseRms(Term):
         text, _, inp = text.partition("@")
         outs, _, grid = text.partition(":")
         if not outs or not grid:
-            raise ActivemountError(f"{self.role}: {snippet(spec)}: expected "
-                                   f"rms:OUT[+OUT...]:START:STOP:N[:log][@INPUT]")
+            raise ActivemountError(f"{self.role}: {snippet(spec)}: expected {self.usage}")
         k = model.kernels
         linear = model.linear_outputs
         self.outputs = []
@@ -327,7 +334,7 @@ class ResponseRms(Term):
                                        f"output {snippet(o)}{suggest(o, linear)}; linear "
                                        f"outputs: {', '.join(linear[:6])}, ...")
             self.outputs.append(k.OUTPUT_NAMES.index(o))
-        freq = parse_range(grid, self.role).values()
+        freq = self._grid(grid)
         if not (np.all(np.isfinite(freq)) and np.all(freq > 0)):
             raise ActivemountError(f"{self.role}: {snippet(spec)}: frequencies must be > 0 Hz")
         self.omega = 2 * np.pi * freq
@@ -346,6 +353,24 @@ class ResponseRms(Term):
         rms = math.sqrt(ms)
         dms = np.mean(2 * np.real(np.conj(H)[:, :, None] * J), axis=(0, 1))
         return np.array([rms]), (dms / (2 * rms))[None, :]
+
+
+class OrderRms(ResponseRms):
+    """``order:OUT[+OUT...]:ORDER:RPM_LO:RPM_HI:N[@INPUT]``: RMS receptance at an engine
+    order over a speed range."""
+
+    name = "order"
+    usage = "order:OUT[+OUT...]:ORDER:RPM_LO:RPM_HI:N[@INPUT]"
+
+    def _grid(self, grid: str) -> np.ndarray:
+        parts = grid.split(":")
+        if len(parts) != 4:
+            raise ActivemountError(f"{self.role}: {snippet(self.spec)}: expected {self.usage}")
+        order = _number(parts[0], "ORDER", self.spec, self.role)
+        if not order > 0:
+            raise ActivemountError(f"{self.role}: {snippet(self.spec)}: ORDER must be > 0")
+        rpm = parse_range(":".join(parts[1:]), self.role).values()
+        return order * rpm / 60.0
 
 
 @dataclass
@@ -478,5 +503,5 @@ def parse_goal(spec: str, model, role: str) -> Goal:
     return Goal(term, role, sense or term.sense, op, bound)
 
 
-__all__ = ["TERMS", "Above", "Band", "Below", "Decoupling", "Frequency", "Goal",
+__all__ = ["TERMS", "Above", "Band", "Below", "Decoupling", "Frequency", "Goal", "OrderRms",
            "ResponseRms", "Separation", "Term", "parse_goal"]
