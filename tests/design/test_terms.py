@@ -10,6 +10,8 @@ from activemount.design.sensitivity import design_point
 from activemount.design.terms import TERMS, Term, parse_goal
 from activemount.errors import ActivemountError
 
+from .conftest import central5
+
 
 def _point(model, names=("k_em1z",)):
     k = model.kernels
@@ -18,7 +20,7 @@ def _point(model, names=("k_em1z",)):
 
 def test_registry_maps_names_to_classes():
     assert set(TERMS) >= {"decoupling", "frequency", "band", "separation", "below", "above",
-                          "rms", "order"}
+                          "rms", "order", "tra"}
     assert all(issubclass(c, Term) and c.name == n for n, c in TERMS.items())
 
 
@@ -75,6 +77,33 @@ def test_order_is_the_rms_at_order_frequencies(powertrain):
     (a, ja), (b, jb) = order.term.evaluate(pt), rms.term.evaluate(pt)
     np.testing.assert_allclose(a, b, rtol=1e-12)
     np.testing.assert_allclose(ja, jb, rtol=1e-10)
+
+
+def test_torque_roll_axis_alignment(powertrain):
+    """|cos| between the roll mode's rotation and J^-1 t / |J^-1 t| (rigid_bodies), and its
+    derivative (inertias and a position) against five-point differences to 1e-6."""
+    names = ["J_exx", "J_ezx", "k_em1z", "x_em1"]
+    k = powertrain.kernels
+    idx = [k.PARAM_NAMES.index(n) for n in names]
+    g = parse_goal("tra:e_roll", powertrain, "objective")
+    p0 = powertrain.params.array()
+    vals, jac = g.term.evaluate(design_point(k, p0, idx))
+    rb = powertrain.rigid_bodies()[0]
+    ke = np.array([m.kinetic_energy_fraction for m in powertrain.modal.modes])
+    mode = powertrain.modal.modes[int(np.argmax(ke[:, powertrain.dofs.index("e_roll")]))]
+    th = mode.shape[[powertrain.dofs.index(d) for d in rb.dofs[3:]]]
+    assert vals[0] == pytest.approx(abs(th @ rb.torque_roll_axis) / np.linalg.norm(th),
+                                    rel=1e-12)
+    for a, j in enumerate(idx):
+        def f(x, j=j):
+            p = p0.copy()
+            p[j] = x
+            return g.term.evaluate(design_point(k, p, idx))[0][0]
+
+        fd = central5(f, p0[j], 1e-4 * abs(p0[j]))
+        assert abs(fd - jac[0, a]) <= 1e-6 * np.abs(jac).max(), names[a]
+    with pytest.raises(ActivemountError, match="not the roll DOF"):
+        parse_goal("tra:e_pitch", powertrain, "objective")
 
 
 def test_constraint_comparisons(powertrain):

@@ -37,7 +37,7 @@ def add_parsers(sub) -> None:
                         "lengths and angles")
     p.add_argument("--objective", required=True, metavar="OBJ[,OBJ]",
                    help="one objective (scipy), or two or three for a Pareto front (pymoo): "
-                        "decoupling:DOF[+DOF], frequency:MODE, band:LO:HI[:MODES], "
+                        "decoupling:DOF[+DOF], tra:DOF, frequency:MODE, band:LO:HI[:MODES], "
                         "separation:DF[:MODES], below:F[:MODES], above:F[:MODES], "
                         "rms:OUT[+OUT]:START:STOP:N[:log][@INPUT], "
                         "order:OUT[+OUT]:ORDER:RPM_LO:RPM_HI:N[@INPUT]; max:/min: prefix")

@@ -18,6 +18,11 @@ are constraints by themselves, ``SPEC``):
   every listed mode below (above) F Hz.  ``MODES``: ``all`` (default), numbers and ranges
   ``1-6``, ``1+3``, or DOF names ``e_roll+e_z``.  As an objective: the sum of squared
   violations [Hz^2], minimised.
+- ``tra:DOF`` — torque-roll-axis alignment of the mode dominated by a body's roll DOF:
+  |cos| of the angle between that mode's rotation (the body's roll, pitch, yaw entries) and
+  the body's torque roll axis J^-1 t / |J^-1 t| (:func:`activemount.rigid_body.rigid_bodies`;
+  the torque axis t of the model given), 1 when the roll mode turns about the TRA.
+  Objective: minimise 1 - |cos|.
 - ``rms:OUT[+OUT...]:START:STOP:N[:log][@INPUT]`` — the RMS over the frequency grid and the
   outputs of the receptance magnitude |H| of linear outputs to one input (default the first
   excitation) driven with unit amplitude [output unit per input unit].  Objective: minimise.
@@ -37,6 +42,7 @@ import numpy as np
 
 from ..errors import ActivemountError
 from ..ranges import parse_range
+from ..rigid_body import rigid_bodies
 from ..validation import snippet, suggest
 from .sensitivity import receptance_sensitivity
 
@@ -306,6 +312,47 @@ class Separation(_Placement):
         return values - self.num[0], jac
 
 
+class TorqueRollAxis(Term):
+    """``tra:DOF``: alignment of the roll mode's rotation with the torque roll axis."""
+
+    name = "tra"
+    unit = "1"
+
+    def __init__(self, model, args, spec, role="objective"):
+        super().__init__(model, args, spec, role)
+        if len(args) != 1 or not args[0]:
+            raise ActivemountError(f"{self.role}: {snippet(spec)}: expected tra:DOF (a "
+                                   f"body's roll DOF)")
+        dof = self._dof(args[0].strip())
+        for rb in rigid_bodies(model):
+            if self.dofs[dof] == rb.dofs[3]:
+                self.roll = dof
+                self.rot = [self.dofs.index(d) for d in rb.dofs[3:]]
+                self.t = np.asarray(rb.torque_axis, float)
+                return
+        raise ActivemountError(f"{self.role}: {snippet(spec)}: {args[0]} is not the roll DOF "
+                               f"of a body with six DOFs")
+
+    def evaluate(self, point):
+        ms = point.modes
+        r = int(np.argmax(ms.ke[:, self.roll]))
+        rot = np.ix_(self.rot, self.rot)
+        J, dJ = point.M[rot], point.dM[:, rot[0], rot[1]]
+        a = np.linalg.solve(J, self.t)
+        da = -np.linalg.solve(J, np.einsum("vij,j->iv", dJ, a)).T  # (NVAR, 3)
+        th, dth = ms.phi[self.rot, r], ms.dphi[:, self.rot, r]
+        nth, na = np.linalg.norm(th), np.linalg.norm(a)
+        c = th @ a / (nth * na)
+        dc = ((dth @ a + da @ th) / (nth * na)
+              - c * (dth @ th / nth**2 + da @ a / na**2))
+        s = 1.0 if c >= 0 else -1.0
+        return np.array([abs(c)]), (s * dc)[None, :]
+
+    def objective_value(self, values, jac):
+        """1 - |cos| and its gradient."""
+        return float(1.0 - values[0]), -jac[0]
+
+
 class ResponseRms(Term):
     """``rms:OUT[+OUT...]:START:STOP:N[:log][@INPUT]``: RMS receptance magnitude."""
 
@@ -504,4 +551,4 @@ def parse_goal(spec: str, model, role: str) -> Goal:
 
 
 __all__ = ["TERMS", "Above", "Band", "Below", "Decoupling", "Frequency", "Goal", "OrderRms",
-           "ResponseRms", "Separation", "Term", "parse_goal"]
+           "ResponseRms", "Separation", "Term", "TorqueRollAxis", "parse_goal"]
