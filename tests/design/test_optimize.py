@@ -182,3 +182,16 @@ def test_order_objective_lowers_the_response_and_is_rechecked(block):
     z = m.dofs.index("z_b")
     ke = np.array([x.kinetic_energy_fraction for x in m.modal.modes])
     assert m.modal.modes[int(np.argmax(ke[:, z]))].freq_hz >= 8 - 1e-6
+
+
+def test_trust_constr_finds_the_balanced_family(block):
+    """Both rear rates varied: every (k_rp, k_rq) with kzz_r a_r = kzz_f a_f decouples bounce;
+    trust-constr lands on that family with the constraints met."""
+    r = optimize(block, DesignSettings(vary="k_rp,k_rq", objectives="decoupling:z_b",
+                                       constraints=("band:3:40", "frequency:1>=4"),
+                                       method="trust-constr", starts=1))
+    p = block.params
+    s, c = math.sin(p["alpha"]), math.cos(p["alpha"])
+    kzz_r = r.values["k_rq"] * s * s + r.values["k_rp"] * c * c
+    assert kzz_r * p["a_r"] == pytest.approx(_pair_rates(p, p["alpha"]) * p["a_f"], rel=1e-6)
+    assert r.satisfied and not r.warnings
