@@ -252,6 +252,9 @@ class _Placement(Term):
     def evaluate(self, point):
         return self._freqs(point)
 
+    def labels(self, point):
+        return [f"mode {r + 1}" for r in _resolve(self.sel, point.modes.ke)]
+
 
 class Band(_Placement):
     """``band:LO:HI[:MODES]``: each listed mode within LO..HI Hz."""
@@ -310,6 +313,12 @@ class Separation(_Placement):
 
     def margins(self, values, jac):
         return values - self.num[0], jac
+
+    def labels(self, point):
+        ms = point.modes
+        r = np.array(_resolve(self.sel, ms.ke))
+        r = r[np.argsort(ms.freq_hz[r])]
+        return [f"modes {a + 1}-{b + 1}" for a, b in zip(r[:-1], r[1:], strict=True)]
 
 
 class TorqueRollAxis(Term):
