@@ -26,6 +26,7 @@ def test_json_document_and_files(capsys, tmp_path):
     assert {"topology", "parameters", "objectives", "constraints", "modes", "iterations",
             "evaluations"} <= set(d)
     assert set(d["parameters"]["k_rp"]) >= {"value", "initial", "unit"}
+    assert d["topology_file"] == str(Path(BLOCK).resolve()) and len(d["topology_sha256"]) == 64
     assert d["constraints"]["satisfied"] is True
     assert d["objectives"]["decoupling:z_b"]["values_after"]["decoupling:z_b"] > 0.999999
     m = Model(BLOCK)

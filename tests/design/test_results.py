@@ -21,6 +21,7 @@ def result(block):
 def test_document(result, block):
     d = json.loads(json.dumps(result.to_dict(), allow_nan=False))
     assert d["topology"] == "design-block"
+    assert d["topology_file"] == block.topology_file["topology_file"]
     assert set(d["parameters"]) == {"k_rp", "k_rq"}
     for name, e in d["parameters"].items():
         assert e["initial"] == block.params[name] and e["unit"] == "N/m"

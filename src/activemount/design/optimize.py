@@ -369,7 +369,7 @@ def _result(model, prob, u0, u, iterations, pareto, scales, settings) -> DesignR
     return DesignResult(model.topology, tuple(model.dofs), prob.variables, values,
                         params_after, reports, (f0, ke0), (f1, ke1), iterations,
                         prob.evaluations, settings.starts, at_bound, front, warn,
-                        dataclasses.asdict(_settings_record(settings)))
+                        dataclasses.asdict(_settings_record(settings)), model.topology_file)
 
 
 def _values_text(labels, values) -> str:

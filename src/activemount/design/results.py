@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -84,6 +84,9 @@ class DesignResult:
         Constraints not met, parameters at a bound.
     settings : dict
         The objectives, constraints, starts, seed and method used.
+    topology_file : dict
+        A topology file's path and content sha256 (``topology_file``, ``topology_sha256``;
+        :attr:`activemount.Model.topology_file`), else empty.
     """
 
     topology: str
@@ -101,6 +104,7 @@ class DesignResult:
     pareto: list | None
     warnings: list
     settings: dict
+    topology_file: dict = field(default_factory=dict)
 
     @property
     def satisfied(self) -> bool:
@@ -129,13 +133,14 @@ class DesignResult:
         Returns
         -------
         dict
-            ``topology``, ``parameters`` (per varied name: ``value``, ``initial``, ``unit``,
+            ``topology`` (and ``topology_file``, ``topology_sha256`` for a file),
+            ``parameters`` (per varied name: ``value``, ``initial``, ``unit``,
             ``lower``, ``upper``, ``log_space``, ``at_bound``), ``objectives`` and
             ``constraints`` (per spec; ``constraints.satisfied`` for all of them),
             ``modes`` and ``modes_before`` (``freq_hz``, ``kinetic_energy`` per DOF),
             ``iterations``, ``evaluations``, ``starts``, ``pareto`` (or None), ``warnings``.
         """
-        return {"topology": self.topology,
+        return {"topology": self.topology, **self.topology_file,
                 "parameters": {v.name: {"value": self.values[v.name], "initial": v.initial,
                                         "unit": v.unit, "lower": v.lo, "upper": v.hi,
                                         "log_space": v.log, "at_bound": self.at_bound[v.name]}
