@@ -10,7 +10,8 @@ node types; SymPy objects are built directly from the nodes, so no text is ever 
     name     := [A-Za-z][A-Za-z0-9_]*  (a declared parameter, a DOF in outputs, or pi)
     exponent := an expression of numbers only, |exponent| <= MAX_EXPONENT
     func     := sqrt | sin | cos | tan | exp | atan2
-    point_fn := ux | uy | uz  (outputs only; the argument is a point name)
+    point_fn := ux | uy | uz | vx | vy | vz | ax | ay | az  (outputs only; a point name)
+              | fx | fy | fz | Fx | Fy | Fz | dx | dy | dz  (outputs only; an element name)
 
 Anything else -- attribute access, subscripts, strings, f-strings, lambdas, comprehensions,
 comparisons, boolean or bitwise operators, keyword or starred arguments, calls to any other
@@ -46,8 +47,19 @@ FUNCTIONS: dict[str, tuple[int, Callable]] = {
 }
 CONSTANTS = {"pi": sp.pi}
 POINT_FUNCTIONS = {"ux": 0, "uy": 1, "uz": 2}
+#: Output functions beyond the displacements: name -> (kind, axis 0/1/2, what the argument
+#: names).  Velocity and acceleration of a point; an element's force on its ``b`` side along
+#: its own axes (f) or topology axes (F); its deflection (b relative to a) along its own axes.
+OUTPUT_FUNCTIONS = {
+    **{f"v{a}": ("velocity", i, "point") for i, a in enumerate("xyz")},
+    **{f"a{a}": ("acceleration", i, "point") for i, a in enumerate("xyz")},
+    **{f"f{a}": ("force", i, "element") for i, a in enumerate("xyz")},
+    **{f"F{a}": ("force_global", i, "element") for i, a in enumerate("xyz")},
+    **{f"d{a}": ("deflection", i, "element") for i, a in enumerate("xyz")},
+}
 #: Names a topology may not use for a parameter, DOF, point or output.
-RESERVED_NAMES = frozenset(FUNCTIONS) | frozenset(CONSTANTS) | frozenset(POINT_FUNCTIONS)
+RESERVED_NAMES = (frozenset(FUNCTIONS) | frozenset(CONSTANTS) | frozenset(POINT_FUNCTIONS)
+                  | frozenset(OUTPUT_FUNCTIONS))
 
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
 _BAD_BINOPS = {ast.BitXor: "'^' (write ** for a power)", ast.Mod: "'%'", ast.FloorDiv: "'//'",
@@ -96,7 +108,8 @@ def parse_expression(value, names: Mapping[str, sp.Expr], point_fn: PointFn | No
     point_fn : callable, optional
         ``point_fn(axis, point)`` -> displacement of ``point`` along axis 0/1/2; enables
         ``ux(p)``, ``uy(p)``, ``uz(p)``.  It raises :class:`ExpressionError` for an unknown
-        point.
+        point.  The functions of :data:`OUTPUT_FUNCTIONS` call it as ``point_fn(name, arg)``
+        (``"fz"``, an element name; ``"vx"``, a point name).
 
     Raises
     ------
@@ -204,7 +217,7 @@ class _Walker:
             self.fail(f"the name {snippet(ident, 20)} (a leading underscore)")
         if ident in CONSTANTS:
             return CONSTANTS[ident], 0
-        if ident in FUNCTIONS or ident in POINT_FUNCTIONS:
+        if ident in FUNCTIONS or ident in POINT_FUNCTIONS or ident in OUTPUT_FUNCTIONS:
             self.fail(f"{ident} without a call")
         if ident not in self.names:
             raise ExpressionError(f"{ident} not declared; add it to [parameters]")
@@ -263,16 +276,19 @@ class _Walker:
             self.fail("keyword arguments")
         if any(isinstance(a, ast.Starred) for a in node.args):
             self.fail("starred arguments")
-        if fname in POINT_FUNCTIONS:
+        if fname in POINT_FUNCTIONS or fname in OUTPUT_FUNCTIONS:
+            what = "point" if fname in POINT_FUNCTIONS else OUTPUT_FUNCTIONS[fname][2]
             if self.point_fn is None:
-                raise ExpressionError(f"{fname}(point) is only allowed in [outputs]")
+                raise ExpressionError(f"{fname}({what}) is only allowed in [outputs]")
             if len(node.args) != 1 or not isinstance(node.args[0], ast.Name):
-                raise ExpressionError(f"{snippet(self.text)}: {fname} takes one point name, "
-                                      f"e.g. {fname}(p1)")
+                raise ExpressionError(f"{snippet(self.text)}: {fname} takes one {what} name, "
+                                      f"e.g. {fname}({'p1' if what == 'point' else 'e1'})")
             point = node.args[0].id
             if not NAME_RE.match(point):
-                self.fail(f"the point name {snippet(point, 20)}")
-            return self.point_fn(POINT_FUNCTIONS[fname], point), 2
+                self.fail(f"the {what} name {snippet(point, 20)}")
+            if fname in POINT_FUNCTIONS:
+                return self.point_fn(POINT_FUNCTIONS[fname], point), 2
+            return self.point_fn(fname, point), 2
         if fname not in FUNCTIONS:
             raise ExpressionError(f"{snippet(self.text)}: function {snippet(fname, 20)} is not "
                                   f"allowed; allowed: {', '.join(FUNCTIONS)}")

@@ -15,11 +15,15 @@ from dataclasses import dataclass, field
 import sympy as sp
 from sympy.polys.rings import sring
 
+from .expr import OUTPUT_FUNCTIONS
 from .topology import GROUND, ROTATIONS, TRANSLATIONS, Topology, TopologyError
 
 #: Closed-form (Laplace-expansion) compliance entries are feasible up to this many DOFs; the
 #: generated kernels should eliminate numerically above it (see closed_form_feasible).
 CLOSED_FORM_MAX_DOF = 8
+#: SI unit of every output kind (:data:`derivation.expr.OUTPUT_FUNCTIONS`).
+OUTPUT_UNITS = {"displacement": "m", "velocity": "m/s", "acceleration": "m/s^2",
+                "force": "N", "deflection": "m"}
 
 
 @dataclass(frozen=True)
@@ -91,6 +95,15 @@ class SymbolicModel:
     dof_axis: list[str] = field(default_factory=list)
     inertia_tensors: dict = field(default_factory=dict)
     element_terms: list = field(default_factory=list)
+    #: Velocity, acceleration and input (feedthrough) parts of every output:
+    #: y = L q + Lv q_dot + La q_ddot + Du u (+ q^T Q q); zero for displacement outputs.
+    Lv: sp.Matrix | None = None
+    La: sp.Matrix | None = None
+    Du: sp.Matrix | None = None
+    #: Kind of every output (a key of OUTPUT_UNITS).
+    output_kinds: list = field(default_factory=list)
+    #: Per element, the force of every input on its b side in topology axes (3 x NINPUT).
+    element_loads: list = field(default_factory=list)
 
     @property
     def n(self) -> int:
@@ -270,11 +283,21 @@ def derive(topo: Topology) -> SymbolicModel:
         cols_b.append([_tidy(x.as_expr()) for x in col])
     B = sp.Matrix(n, len(cols_b), lambda i, j: cols_b[j][i])
 
-    # Outputs: polynomials of degree <= 2 in q with no constant term.
+    # Outputs: polynomials of degree <= 2 in q with no constant term; outputs that read a
+    # velocity, an acceleration or an element force are linear in q, q_dot, q_ddot and u.
     out_names = list(topo.outputs)
     disp_cache = {}
     L_rows, Qs = [], []
-    zero = {qi: 0 for qi in q}
+    qzero = {qi: 0 for qi in q}
+    qdd = [sp.Dummy(d + "_ddot", real=True) for d in topo.dofs]
+    us = [sp.Dummy(ld.name, real=True) for ld in topo.inputs]
+    rates = qd + qdd + us
+    elements = {e.name: e for e in topo.elements}
+    terms_by_name = {t.name: t for t in terms}
+    element_loads = [_element_loads(e, topo.inputs) for e in topo.elements]
+    loads_by_name = dict(zip((e.name for e in topo.elements), element_loads, strict=True))
+    n_in = len(topo.inputs)
+    Lv_rows, La_rows, Du_rows, kinds = [], [], [], []
     for name, raw in topo.outputs.items():
         where = f"outputs.{name}"
         rep = {}
@@ -283,7 +306,39 @@ def derive(topo: Topology) -> SymbolicModel:
                 if point not in disp_cache:
                     disp_cache[point] = disp(point)
                 rep[sym] = disp_cache[point][axis]
+        used = {OUTPUT_FUNCTIONS[fn][0] for sym, (fn, _) in topo.output_terms.items()
+                if sym in raw.free_symbols}
+        if rep or any(s in raw.free_symbols for s in q):
+            used.add("displacement")
+        kind_set = {"force" if k == "force_global" else k for k in used}
+        if len(kind_set) > 1:
+            raise TopologyError(f"{topo.path.name}: {where}: mixes {' and '.join(sorted(kind_set))}"
+                                f"; one kind per output (write separate outputs)")
+        kinds.append(kind_set.pop() if kind_set else "displacement")
+        rated = used - {"displacement"}
+        for sym, (fn, arg) in topo.output_terms.items():
+            if sym in raw.free_symbols:
+                if arg not in disp_cache and fn[0] in "va":
+                    disp_cache[arg] = disp(arg)
+                rep[sym] = _output_term(fn, arg, disp_cache, elements, terms_by_name,
+                                        loads_by_name, q, qd, qdd, us)
         expr = sp.expand(raw.xreplace(rep))
+        if rated:
+            if not expr.is_polynomial(*q, *rates) or sp.Poly(expr, *q, *rates).total_degree() > 1:
+                raise TopologyError(f"{topo.path.name}: {where}: a velocity, acceleration, force "
+                                    f"or deflection output must be linear in them; write a "
+                                    f"sum of terms times constants")
+            const = sp.expand(expr.subs({s: 0 for s in (*q, *rates)}))
+            if const != 0 and sp.simplify(const) != 0:
+                raise TopologyError(f"{topo.path.name}: {where}: has a constant term; outputs "
+                                    f"must vanish at rest")
+            allzero = {s: 0 for s in (*q, *rates)}
+            L_rows.append([sp.expand(sp.diff(expr, qi).subs(allzero)) for qi in q])
+            Qs.append(sp.zeros(n, n))
+            Lv_rows.append([sp.expand(sp.diff(expr, s).subs(allzero)) for s in qd])
+            La_rows.append([sp.expand(sp.diff(expr, s).subs(allzero)) for s in qdd])
+            Du_rows.append([sp.expand(sp.diff(expr, s).subs(allzero)) for s in us])
+            continue
         if not expr.is_polynomial(*q):
             raise TopologyError(f"{topo.path.name}: {where}: not a polynomial in the DOFs; "
                                 f"outputs may be at most quadratic in them")
@@ -291,14 +346,21 @@ def derive(topo: Topology) -> SymbolicModel:
         if poly.total_degree() > 2:
             raise TopologyError(f"{topo.path.name}: {where}: degree {poly.total_degree()} in the "
                                 f"DOFs; outputs may be at most quadratic")
-        const = sp.expand(expr.subs(zero))
+        const = sp.expand(expr.subs(qzero))
         if const != 0 and sp.simplify(const) != 0:
             raise TopologyError(f"{topo.path.name}: {where}: has a constant term; outputs are "
                                 f"displacements and must vanish at rest")
-        L_rows.append([sp.expand(sp.diff(expr, qi).subs(zero)) for qi in q])
+        L_rows.append([sp.expand(sp.diff(expr, qi).subs(qzero)) for qi in q])
         Qs.append(sp.Matrix(n, n, [sp.expand(sp.diff(expr, q[i], q[j]) / 2)
                                    for i in range(n) for j in range(n)]))
+        Lv_rows.append([sp.S.Zero] * n)
+        La_rows.append([sp.S.Zero] * n)
+        Du_rows.append([sp.S.Zero] * n_in)
     L = sp.Matrix(L_rows)
+    n_out = len(out_names)
+    Lv = sp.Matrix(n_out, n, lambda i, j: Lv_rows[i][j])
+    La = sp.Matrix(n_out, n, lambda i, j: La_rows[i][j])
+    Du = sp.Matrix(n_out, n_in, lambda i, j: Du_rows[i][j])
 
     T = Pi = None
     mount = list(topo.mount_coordinates)
@@ -307,9 +369,10 @@ def derive(topo: Topology) -> SymbolicModel:
         for m in mount:
             if m in topo.outputs:
                 i = out_names.index(m)
-                if any(x != 0 for x in Qs[i]):
+                if any(x != 0 for x in Qs[i]) or kinds[i] != "displacement":
                     raise TopologyError(f"{topo.path.name}: mount_coordinates.names: {m!r} is "
-                                        f"quadratic; mount coordinates must be linear outputs")
+                                        f"quadratic or not a displacement; mount coordinates must be linear "
+                                        f"displacement outputs")
                 rows.append(list(L.row(i)))
             else:
                 rows.append([sp.S.One if d == m else sp.S.Zero for d in topo.dofs])
@@ -327,4 +390,48 @@ def derive(topo: Topology) -> SymbolicModel:
     tensors = {b.name: b.inertia for b in topo.bodies if b.inertia is not None}
     return SymbolicModel(topo, q, qd, [topo.symbols[p] for p in topo.parameters], M, C, K, B,
                          [ld.name for ld in topo.inputs], out_names, L, Qs, mount, T, Pi,
-                         dof_body, dof_axis, tensors, terms)
+                         dof_body, dof_axis, tensors, terms, Lv, La, Du, kinds, element_loads)
+
+
+def _element_loads(e, inputs) -> list:
+    """The force of every input on the b side of element ``e``, topology axes: 3 rows.
+
+    An input declared on the element (``element = ...``) pushes a by +v and b by -v; one whose
+    a end is ground was stored with a and b swapped and v negated (sections.read_load).
+    """
+    cols = []
+    for load in inputs:
+        if load.element != e.name:
+            cols.append([sp.S.Zero] * 3)
+            continue
+        sign = -1 if load.a == e.a else 1
+        cols.append([sign * v for v in load.vector])
+    return [[cols[j][i] for j in range(len(inputs))] for i in range(3)]
+
+
+def _output_term(fn, arg, disp_cache, elements, terms, loads, q, qd, qdd, us) -> sp.Expr:
+    """The expression of one output function (OUTPUT_FUNCTIONS) in q, q_dot, q_ddot, u.
+
+    Force ``f`` (own axes) and ``F`` (topology axes): the element's force on its b side,
+    k R d + c R d_dot with d = u(a) - u(b), plus the force of the inputs declared on the
+    element.  Deflection ``d``: R (u(b) - u(a)), b relative to a, own axes.
+    """
+    kind, axis, _ = OUTPUT_FUNCTIONS[fn]
+    if kind in ("velocity", "acceleration"):
+        u = disp_cache[arg]
+        target = qd if kind == "velocity" else qdd
+        return u[axis].xreplace(dict(zip(q, target, strict=True)))
+    t = terms[arg]
+    e = elements[arg]
+    R = e.R if e.R is not None else sp.eye(3)
+    qs = sp.Matrix([q[j] for j in t.cols])
+    vs = sp.Matrix([qd[j] for j in t.cols])
+    d, dd = (t.D * qs if t.cols else sp.zeros(3, 1)), (t.D * vs if t.cols else sp.zeros(3, 1))
+    if kind == "deflection":
+        return sp.expand(-(R * d)[axis])
+    f_local = e.k * (R * d) + e.c * (R * dd)
+    f_topo = sp.Matrix(3, 1, lambda i, _: sum((loads[arg][i][j] * us[j]
+                                               for j in range(len(us))), sp.S.Zero))
+    if kind == "force":
+        return sp.expand((f_local + R * f_topo)[axis])
+    return sp.expand((R.T * f_local + f_topo)[axis])

@@ -19,6 +19,7 @@ from .constants import constant_sections, sweep_block_section
 from .frequency import closed_form_functions, output_functions, sweep_functions
 from .geometry import geometry_kernel
 from .layout import Layout, force_columns
+from .outputs import output_kernels
 from .stepping import block_functions
 
 #: the helpers of the runtime module (``spec.RUNTIME_HELPERS``) generated code may call
@@ -78,10 +79,11 @@ def kernel_spec(model: SymbolicModel, base: KernelSpec | None = None) -> KernelS
         closed = closed_form_functions(model, layout, cf)
     phasors, values = output_functions(model, layout)
     geo_section, geo_fn = geometry_kernel(model)
+    out_section, *out_fns = output_kernels(model)
     sens = coefficient_sensitivities(model, [(idx, e) for idx, e, _ in layout.entries])
     functions = (*coefficient_functions(model, layout), *jacobian_functions(model, layout, sens),
                  *closed, phasors, values, *sweep_functions(model, layout, columns),
-                 *block_functions(model), geo_fn)
+                 *block_functions(model), geo_fn, *out_fns)
     spec = KernelSpec(
         topology=topo.name,
         topology_file=(str(topo.path.relative_to(ROOT)) if topo.path.is_relative_to(ROOT)
@@ -91,7 +93,7 @@ def kernel_spec(model: SymbolicModel, base: KernelSpec | None = None) -> KernelS
                                  f"{topo.description}."),
         sympy_version=sp.__version__, derivation_hash="",
         sections=(*constant_sections(model, layout, columns, len(sens)),
-                  sweep_block_section(model), geo_section),
+                  sweep_block_section(model), geo_section, out_section),
         functions=functions)
     if base is not None:
         spec = spec.sharing(base)

@@ -116,7 +116,8 @@ def load_topology(path: str | Path) -> Topology:
     if len(set(input_names)) != len(input_names):
         ld.fail("two excitations/actuators share a name; rename one")
 
-    outputs, output_points, output_text = read_outputs(ld, raw, symbols, dof_symbols, points)
+    outputs, output_points, output_text, output_terms = read_outputs(
+        ld, raw, symbols, dof_symbols, points, [e.name for e in elements])
     for o in outputs:
         if o in dof_names:
             ld.fail(f"outputs.{o}: output name is also a DOF; rename it")
@@ -126,7 +127,8 @@ def load_topology(path: str | Path) -> Topology:
     pairs = read_transmissibility(ld, raw, list(outputs))
     topo = Topology(name, description, path, text, params, bodies, points, elements,
                     excitations, actuators, outputs, mount, dof_names, defaults, labels,
-                    free, symbols, dof_symbols, output_points, output_text, base, cases, pairs)
+                    free, symbols, dof_symbols, output_points, output_text, base, cases, pairs,
+                    output_terms=output_terms)
     if not free:
         _check_connected(topo)
     return topo

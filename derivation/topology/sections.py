@@ -12,7 +12,7 @@ import re
 import numpy as np
 import sympy as sp
 
-from ..expr import ExpressionError, snippet
+from ..expr import OUTPUT_FUNCTIONS, ExpressionError, snippet
 from ..limits import MAX_ITEMS
 from ..quantities import KIND_UNITS, QuantityError, to_si, validate
 from .reader import FileReader, suggest
@@ -482,8 +482,8 @@ def read_load(ld: FileReader, entry, where: str, points, dof_names, body_names, 
     return Load(name=name, kind="pair" if b else "point", a=a, b=b, direction=label, vector=vec)
 
 
-def read_outputs(ld: FileReader, raw, symbols, dof_symbols, points):
-    """The ``[outputs]``: named expressions of the DOFs and point displacements.
+def read_outputs(ld: FileReader, raw, symbols, dof_symbols, points, elements=()):
+    """The ``[outputs]``: named expressions of the DOFs, point motions and element forces.
 
     Parameters
     ----------
@@ -495,15 +495,20 @@ def read_outputs(ld: FileReader, raw, symbols, dof_symbols, points):
         Parameter and DOF name -> symbol.
     points : dict
         The points read (``uz(p1)`` reads point ``p1``).
+    elements : iterable of str
+        The element names (``fz(e1)`` reads element ``e1``).
 
     Returns
     -------
     outputs : dict
         Name -> expression, point displacements as placeholder symbols.
     output_points : dict
-        Placeholder symbol -> (axis 0/1/2, point name).
+        Placeholder symbol -> (axis 0/1/2, point name) of ``ux``, ``uy``, ``uz``.
     output_text : dict
         Name -> the expression's text.
+    output_terms : dict
+        Placeholder symbol -> (function, point or element name) of the other output
+        functions (:data:`derivation.expr.OUTPUT_FUNCTIONS`: ``vz(p1)``, ``fz(e1)``, ...).
     """
     table = ld.require(raw, "outputs", "<top>", dict)
     if not table:
@@ -512,14 +517,21 @@ def read_outputs(ld: FileReader, raw, symbols, dof_symbols, points):
         ld.fail(f"outputs has {len(table)} entries (limit {MAX_ITEMS})")
     names = dict(symbols)
     names.update(dof_symbols)
+    element_names = list(elements)
     placeholders: dict = {}
 
-    def point_fn(axis: int, point: str):
-        if point not in points:
+    def point_fn(axis, point: str):
+        if isinstance(axis, str):  # an OUTPUT_FUNCTIONS entry
+            what = OUTPUT_FUNCTIONS[axis][2]
+            known = points if what == "point" else element_names
+            if point not in known:
+                raise ExpressionError(f"unknown {what} {point!r}{suggest(point, known)}")
+        elif point not in points:
             raise ExpressionError(f"unknown point {point!r}{suggest(point, points)}")
         key = (axis, point)
         if key not in placeholders:
-            placeholders[key] = sp.Dummy(f"u{'xyz'[axis]}_{point}")
+            tag = axis if isinstance(axis, str) else f"u{'xyz'[axis]}"
+            placeholders[key] = sp.Dummy(f"{tag}_{point}")
         return placeholders[key]
 
     outputs, text = {}, {}
@@ -527,7 +539,8 @@ def read_outputs(ld: FileReader, raw, symbols, dof_symbols, points):
         ld.name(oname, f"outputs.{snippet(oname, 30)}", "output name")
         outputs[oname] = ld.expr(value, names, f"outputs.{oname}", point_fn)
         text[oname] = value if isinstance(value, str) else repr(value)
-    return outputs, {s: key for key, s in placeholders.items()}, text
+    return (outputs, {s: key for key, s in placeholders.items() if isinstance(key[0], int)},
+            text, {s: key for key, s in placeholders.items() if isinstance(key[0], str)})
 
 
 def read_labels(ld: FileReader, raw, outputs: list[str], inputs: list[str]) -> dict[str, str]:

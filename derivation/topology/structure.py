@@ -144,6 +144,9 @@ class Topology:
     cases: list[tuple[str, str, str]] = field(default_factory=list)
     #: ``[[transmissibility]]``: (source, receiver) output pairs a transmissibility plot shows.
     transmissibility: list[tuple[str, str]] = field(default_factory=list)
+    #: Placeholder symbol in ``outputs`` -> (function, point or element name) of the output
+    #: functions beyond ux/uy/uz (velocities, accelerations, element forces, deflections).
+    output_terms: dict = field(default_factory=dict)
 
     @property
     def inputs(self) -> list[Load]:

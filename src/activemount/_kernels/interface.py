@@ -52,7 +52,7 @@ FUNCTIONS = ("coefficients", "closed_form_det_adj", "closed_form_solve", "output
              "blocks_taps_zoh", "blocks_step_zoh", "blocks_taps_quadratic",
              "blocks_step_quadratic")
 #: generated functions a module may define (the KernelSet exposes them when present)
-OPTIONAL_FUNCTIONS = ("coefficient_jacobian", "geometry")
+OPTIONAL_FUNCTIONS = ("coefficient_jacobian", "geometry", "output_rates", "element_maps")
 
 
 class UnboundKernelError(RuntimeError):

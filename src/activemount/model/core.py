@@ -21,6 +21,7 @@ from ..rigid_body import damped_modes, kinetic_energy_fractions, rigid_bodies
 from ..topologies import DEFAULT_TOPOLOGY, check_topology, file_identity, kernels
 from ..validation import finite_result, frequency_grid, positive, suggest
 from .export import to_statespace
+from .outputs import RateMaps, frequency_part, output_kinds, output_units, rate_maps
 from .results import FrequencyResponse, ModalResult, Mode
 
 
@@ -92,6 +93,22 @@ class Model:
     def outputs(self) -> tuple:
         """Named position names, the rows of :attr:`L` and :attr:`Q`."""
         return self.kernels.OUTPUT_NAMES
+
+    @property
+    def output_kinds(self) -> tuple:
+        """Kind of every output: displacement, velocity, acceleration, force or deflection."""
+        return output_kinds(self.kernels)
+
+    @property
+    def output_units(self) -> tuple:
+        """SI unit of every output (m, m/s, m/s^2, N)."""
+        return output_units(self.kernels)
+
+    @cached_property
+    def rate_maps(self) -> RateMaps:
+        """Velocity, acceleration and input parts Lv, La, Du of the outputs
+        (:mod:`activemount.model.outputs`; zero for displacement outputs)."""
+        return rate_maps(self.kernels, self.params.array())
 
     @property
     def linear_outputs(self) -> tuple:
@@ -400,6 +417,8 @@ class Model:
         y0 = np.empty((w.size, k.NOUTPUT))
         y2 = np.empty((w.size, k.NOUTPUT), dtype=np.complex128)
         k.response_grid(w, self.params.array(), self._coef, u, y1, y0, y2)
+        if self.rate_maps.rows:  # velocities, accelerations, damping and actuator forces
+            y1 += frequency_part(self, w, u)
         _check_finite(y1, y0, y2)
         self._warn_near_singular(w)
         return FrequencyResponse(self.topology, w, k.OUTPUT_NAMES, y1, y0, y2,

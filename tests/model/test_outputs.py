@@ -1,0 +1,172 @@
+"""Output kinds beyond displacements (activemount.model.outputs): element forces, velocities,
+accelerations and deflections, checked against independent numpy computations on a non-paper
+topology with several inputs (tests/data/cab_on_frame.toml) at seeded random parameters."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from activemount import Model
+from activemount.model.outputs import DB_REFERENCES, db_reference, output_kinds, state_maps
+from derivation.model import derive
+from derivation.topology import TopologyError, load_topology
+
+CAB = Path(__file__).resolve().parents[1] / "data" / "cab_on_frame.toml"
+FREQ = np.array([0.7, 3.0, 9.5, 21.0, 60.0])
+
+
+def _random_model(seed: int) -> Model:
+    base = Model(CAB)
+    rng = np.random.default_rng(seed)
+    p = base.params
+    over = {n: p[n] * rng.uniform(0.6, 1.6) for n in base.kernels.PARAM_NAMES}
+    return base.with_params(**over)
+
+
+def _response(model):
+    u = {"F_front": 3.0 - 1.0j, "M_frame": 0.5 + 2.0j, "f_act": -4.0 + 0.3j}
+    fr = model.frequency_response(freq=FREQ, force=0.0, controls=u)
+    w = 2 * np.pi * FREQ
+    uv = model.input_vector(0.0, u)
+    Z = model.K[None] - w[:, None, None] ** 2 * model.M[None] + 1j * w[:, None, None] * model.C[None]
+    x = np.linalg.solve(Z, np.broadcast_to(model.B @ uv, (w.size, model.kernels.NDOF))[..., None])[..., 0]
+    return fr, x, w, uv
+
+
+def _y(fr, name):
+    return fr.y1[:, fr.outputs.index(name)]
+
+
+def _geometry(model):
+    p = model.params
+    tilt = np.deg2rad(15.0)
+    a, b, h, L_f = p["a"], p["b"], p["h"], p["L_f"]
+    # DOFs c_x, c_z, c_th, f_z, f_th; u = eps + theta x r, planar: u_x = x + th z, u_z = z - th x
+    def G(body, rx, rz):
+        g = np.zeros((3, 5))
+        if body == "cab":
+            g[0, 0], g[0, 2] = 1.0, rz
+            g[2, 1], g[2, 2] = 1.0, -rx
+        elif body == "frame":
+            g[2, 3], g[2, 4] = 1.0, -rx
+            g[0, 4] = rz
+        return g
+    Rf = np.array([[np.cos(tilt), 0, -np.sin(tilt)], [0, 1, 0], [np.sin(tilt), 0, np.cos(tilt)]])
+    Rr = np.array([[np.cos(tilt), 0, np.sin(tilt)], [0, 1, 0], [-np.sin(tilt), 0, np.cos(tilt)]])
+    ends = {"mf": (G("frame", a, 0), G("cab", a, -h), Rf),
+            "mr": (G("frame", -b, 0), G("cab", -b, -h), Rr),
+            "sf": (G("frame", L_f, 0), np.zeros((3, 5)), np.eye(3)),
+            "sr": (np.zeros((3, 5)), G("frame", -L_f, 0), np.eye(3))}
+    k = {"mf": np.diag([p["k_mx"], 0, p["k_mz"]]), "mr": np.diag([p["k_mx"], 0, p["k_mz"]]),
+         "sf": np.diag([0, 0, p["k_s"]]), "sr": np.diag([0, 0, p["k_s"]])}
+    c = {"mf": np.diag([p["c_mx"], 0, p["c_mz"]]), "mr": np.diag([p["c_mx"], 0, p["c_mz"]]),
+         "sf": np.diag([0, 0, p["c_s"]]), "sr": np.diag([0, 0, p["c_s"]])}
+    return ends, k, c, G
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_forces_are_k_delta_plus_c_delta_dot(seed):
+    """fx/fz(e) = -(k delta + c delta_dot) + actuator, delta = R (u_b - u_a), from numpy;
+    the relative tolerance 1e-10 covers the two solvers' round-off (the kernel's symmetric
+    elimination, numpy's LU) on condition numbers below 1e4."""
+    model = _random_model(seed)
+    fr, x, w, u = _response(model)
+    ends, k, c, _ = _geometry(model)
+    for e in ("mf", "mr"):
+        Ga, Gb, R = ends[e]
+        delta = (R @ (Gb - Ga) @ x.T).T  # b relative to a, own axes
+        f = -(delta @ k[e].T) - 1j * w[:, None] * (delta @ c[e].T)
+        if e == "mr":
+            f[:, 2] += -u[2]  # the actuator pushes a by +f, b by -f along the mount's z
+        for j, ax in ((0, "x"), (2, "z")):
+            got = _y(fr, f"f_{e}_{ax}")
+            np.testing.assert_allclose(got, f[:, j], rtol=1e-10, atol=1e-10 * np.abs(f).max())
+        F = f @ R  # R^T f: topology axes
+        for j, ax in ((0, "x"), (2, "z")):
+            np.testing.assert_allclose(_y(fr, f"F_{e}_{ax}"), F[:, j], rtol=1e-10,
+                                       atol=1e-10 * np.abs(F).max())
+        np.testing.assert_allclose(_y(fr, f"d_{e}_z"), delta[:, 2], rtol=1e-10,
+                                   atol=1e-10 * np.abs(delta).max())
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_newton_per_body(seed):
+    """Sum of element forces and applied loads on each free body = its mass times its
+    centre-of-gravity acceleration, per translational DOF.  This is the translational row of
+    M q_ddot + C q_dot + K q = B u, so only round-off remains: 1e-9 of the largest force."""
+    model = _random_model(seed)
+    fr, x, w, u = _response(model)
+    p = model.params
+    # cab: b side of mf and mr (+F), excitation F_front along z at the cab
+    for ax, acc in (("x", "cab_ax"), ("z", "cab_az")):
+        total = _y(fr, f"F_mf_{ax}") + _y(fr, f"F_mr_{ax}")
+        if ax == "z":
+            total = total + u[0]
+        inertia = p["m_c"] * _y(fr, acc)
+        scale = np.abs(total).max()
+        np.testing.assert_allclose(total, inertia, rtol=0, atol=1e-9 * scale)
+    # frame: a side of mf, mr, sf (-F: the element pushes a by -F_b), b side of sr (+F)
+    total = -_y(fr, "F_mf_z") - _y(fr, "F_mr_z") - _y(fr, "F_sf_z") + _y(fr, "F_sr_z")
+    np.testing.assert_allclose(total, p["m_f"] * _y(fr, "frame_az"), rtol=0,
+                               atol=1e-9 * np.abs(total).max())
+    np.testing.assert_allclose(_y(fr, "ground_force"), _y(fr, "F_sf_z") - _y(fr, "F_sr_z"),
+                               rtol=1e-12, atol=1e-12 * np.abs(_y(fr, "F_sf_z")).max())
+
+
+def test_velocity_and_acceleration_are_iw_and_minus_w2_displacement():
+    model = _random_model(7)
+    fr, x, w, u = _response(model)
+    a, h = model.params["a"], model.params["h"]
+    uz_front = x[:, 1] - a * x[:, 2]
+    np.testing.assert_allclose(_y(fr, "front_z"), uz_front, rtol=1e-10)
+    np.testing.assert_allclose(_y(fr, "front_az"), -w**2 * uz_front, rtol=1e-10)
+    np.testing.assert_allclose(_y(fr, "cab_vx"), 1j * w * x[:, 0], rtol=1e-10)
+    np.testing.assert_allclose(_y(fr, "cab_vz"), 1j * w * x[:, 1], rtol=1e-10)
+    np.testing.assert_allclose(_y(fr, "cab_ax"), -w**2 * x[:, 0], rtol=1e-10)
+    assert h > 0
+
+
+def test_kinds_and_units():
+    model = Model(CAB)
+    kinds = dict(zip(model.outputs, model.output_kinds, strict=True))
+    units = dict(zip(model.outputs, model.output_units, strict=True))
+    assert kinds["front_z"] == "displacement" and units["front_z"] == "m"
+    assert kinds["f_mf_z"] == "force" and units["f_mf_z"] == "N"
+    assert kinds["cab_vx"] == "velocity" and units["cab_vx"] == "m/s"
+    assert kinds["cab_az"] == "acceleration" and units["cab_az"] == "m/s^2"
+    assert kinds["d_mr_z"] == "deflection" and units["d_mr_z"] == "m"
+    assert db_reference("acceleration") == (1e-6, "1 um/s^2")
+    assert set(DB_REFERENCES) == set(model.output_kinds) | {"deflection"}
+    paper = Model("paper")
+    assert set(output_kinds(paper.kernels)) == {"displacement"}
+    assert not paper.rate_maps.rows
+
+
+def test_state_maps_reproduce_phasors():
+    """The time-domain maps (from q, q_dot and u) give the phasors at steady state:
+    y = Cq x + Cv i w x + D u, exact by the equations of motion (round-off only)."""
+    model = _random_model(8)
+    fr, x, w, u = _response(model)
+    rows, Cq, Cv, D = state_maps(model)
+    y = x @ Cq.T + 1j * w[:, None] * (x @ Cv.T) + (D @ u)[None]
+    for o in rows:
+        np.testing.assert_allclose(y[:, o], fr.y1[:, o], rtol=1e-9,
+                                   atol=1e-9 * np.abs(fr.y1[:, o]).max())
+
+
+@pytest.mark.parametrize("bad,msg", [
+    ('x = "fz(nope)"', "unknown element 'nope'"),
+    ('x = "fz(mf) + uz(cab_front)"', "mixes displacement and force"),
+    ('x = "fz(mf) * fz(mr)"', "must be linear"),
+    ('x = "vz(mf)"', "unknown point 'mf'"),
+])
+def test_bad_outputs_one_line(tmp_path, bad, msg):
+    text = CAB.read_text().replace('front_z = "uz(cab_front)"', bad)
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(TopologyError, match=msg.replace("(", r"\(").replace(")", r"\)")) as err:
+        derive(load_topology(path))
+    assert "\n" not in str(err.value)
