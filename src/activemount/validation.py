@@ -197,6 +197,21 @@ def positions(model, names, arg: str = "positions", linear: bool = False,
     return items
 
 
+def displacement_outputs(model, names, arg: str, why: str) -> tuple:
+    """Refuse the outputs among ``names`` with a velocity, acceleration or input part
+    (``model.rate_maps``): a computation that reads the displacement map L alone (``why``
+    says which) cannot use them."""
+    rows = set(getattr(getattr(model, "rate_maps", None), "rows", ()))
+    bad = [n for n in names if model.outputs.index(n) in rows]
+    if bad:
+        ok = [o for j, o in enumerate(model.outputs) if j not in rows]
+        raise fail(arg, f"{', '.join(bad)} {'is a' if len(bad) == 1 else 'are'} velocity, "
+                        f"acceleration or force output{'s' if len(bad) > 1 else ''}; {why} "
+                        f"reads displacement outputs only ({', '.join(ok[:6])}"
+                        f"{', ...' if len(ok) > 6 else ''})")
+    return tuple(names)
+
+
 def _index(model, name, arg: str, noun: str, linear: bool) -> int:
     outs = tuple(model.outputs)
     if name not in outs:

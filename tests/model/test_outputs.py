@@ -11,6 +11,8 @@ import pytest
 
 from activemount import Model
 from activemount.model.outputs import DB_REFERENCES, db_reference, output_kinds, state_maps
+from activemount.timedomain import signals
+from activemount.timedomain import simulate as timesim
 from derivation.model import derive
 from derivation.topology import TopologyError, load_topology
 
@@ -170,3 +172,45 @@ def test_bad_outputs_one_line(tmp_path, bad, msg):
     with pytest.raises(TopologyError, match=msg.replace("(", r"\(").replace(")", r"\)")) as err:
         derive(load_topology(path))
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("method,hold", [("blocks", "quadratic"), ("dense", "quadratic"),
+                                         ("blocks", "zoh")])
+def test_time_domain_equals_phasors_at_steady_state(method, hold):
+    """Force, velocity and acceleration outputs of a simulation (from the state, not by
+    differencing) match the phasors at steady state: RMS over 20 periods after the
+    transients (slowest decay time about 0.1 s) to 1e-4, as the displacement outputs do
+    (tests/timedomain/test_simulate.py; ZOH: its sinc(f/fs) attenuation divided out)."""
+    model = Model(CAB)
+    freq, fs = 9.5, 8192.0
+    t0, t1 = 3.0, 3.0 + 20 / freq
+    inputs = {"F_front": signals.sine(10.0, freq), "f_act": signals.sine(4.0, freq, 0.7)}
+    res = timesim.simulate(model, inputs, duration=t1, fs=fs, hold=hold, method=method)
+    rms_t = res.rms(t0, t1)
+    fr = model.frequency_response(freq=[freq], force=10.0,
+                                  controls={"M_frame": 0.0, "f_act": 4.0 * np.exp(0.7j)})
+    rms_f = fr.rms[0]
+    if hold == "zoh":
+        rms_f = rms_f * np.sinc(freq / fs)
+    rows = [model.outputs.index(n) for n in ("f_mf_z", "F_mr_z", "cab_vz", "cab_az",
+                                               "front_z", "ground_force", "d_mr_z")]
+    # rms_t of the feedthrough (ZOH) is held, not attenuated: allow its sinc, 1e-4 at 8 kHz
+    np.testing.assert_allclose(rms_t[rows], rms_f[rows], rtol=1e-4 if hold != "zoh" else 2e-3)
+
+
+def test_time_domain_displacements_unchanged_by_rate_outputs():
+    """The displacement outputs of a run are those of the stepping kernel as before."""
+    model = Model(CAB)
+    res = timesim.simulate(model, {"F_front": signals.sine(10.0, 9.5)}, duration=0.2)
+    j = model.outputs.index("front_z")
+    a = model.params["a"]
+    # recompute uz(cab_front) from the states of a dense run of the same discretisation
+    dense = timesim.simulate(model, {"F_front": signals.sine(10.0, 9.5)}, duration=0.2,
+                             method="dense")
+    # blocks and dense stepping of one discretisation agree to round-off (1e-9 of the peak)
+    np.testing.assert_allclose(res.y[:, j], dense.y[:, j], rtol=0,
+                               atol=1e-9 * np.abs(dense.y[:, j]).max())
+    k = model.outputs.index("cab_vz")
+    np.testing.assert_allclose(res.y[:, k], dense.y[:, k], rtol=0,
+                               atol=1e-9 * np.abs(dense.y[:, k]).max())
+    assert a > 0

@@ -10,6 +10,7 @@ every ``_kernels/*.py``).
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 
@@ -31,3 +32,24 @@ def dense_step(Phi, G, u, row, x, xn, ns, nin):
         xn[i] = acc
     for i in range(ns):
         x[i] = xn[i]
+
+
+@njit(cache=True)
+def dense_states(Phi, G, stride, u, x0, X):
+    """Step x = [q, q_dot] with dense matrices from x0, the state at every step into X.
+
+    Phi : (ns, ns); G : (NTAP, ns, nin); stride : rows of u per step; u : (rows, nin) [N];
+    x0 : (ns,); X : (NT, ns), row k the state at step k (before the input of step k acts).
+    Plain njit (the sizes come from the arguments): the state trajectory the output maps
+    with a velocity or input part read (:func:`activemount.timedomain.simulate.rate_outputs`).
+    """
+    ns, nin = Phi.shape[0], u.shape[1]
+    x = x0.copy()
+    xn = np.empty(ns)
+    nt = X.shape[0]
+    for k in range(nt):
+        for i in range(ns):
+            X[k, i] = x[i]
+        if k == nt - 1:
+            break
+        dense_step(Phi, G, u, stride * k, x, xn, ns, nin)

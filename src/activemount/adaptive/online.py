@@ -43,7 +43,7 @@ from .._kernels.stepping import dense_step
 from ..errors import ActivemountError
 from ..model.statespace import state_space
 from ..timedomain.settings import measurement_noise
-from ..timedomain.simulate import discretize
+from ..timedomain.simulate import discretize, rate_outputs
 from .base import reference_signals
 from .diagnosis import ClosedLoop, check_uncontrolled
 from .results import AdaptiveResult, LoopRun, adaptive_result
@@ -248,11 +248,14 @@ def run_online(loop: ClosedLoop) -> AdaptiveResult:
         sh = np.zeros(sp.sp_length)
         a = aux.copy()
         a[:min(phases["k_id"], nt)] = 0.0
-        done = online_fxlms_kernel(Phi, G, Cy, Q, u0.copy(), act, err, refs, a, a_.length,
+        u = u0.copy()
+        done = online_fxlms_kernel(Phi, G, Cy, Q, u, act, err, refs, a, a_.length,
                                    a_.step_size, a_.offset, a_.leakage, sp.sp_length,
                                    sp.sp_mu, sp.sp_track * sp.sp_mu, sp.disturbance_mu,
                                    phases["dist_fast"], phases["k_id"], k_on,
                                    phases["k_ctrl"], noise, a_.max_force, y, f, e, w, sh)
+        if model.rate_maps.rows:  # the feedthrough D u of force outputs, from the state
+            rate_outputs(model, disc, u[:max(int(done), 1)], y[:max(int(done), 1)])
         return LoopRun(y, f[:, None], e[:, None], w[None], int(done)), sh
 
     before, _ = run(nt, np.zeros(nt))

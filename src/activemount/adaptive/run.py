@@ -19,7 +19,7 @@ from ..errors import ActivemountError
 from ..model.statespace import state_space
 from ..timedomain.settings import RunSettings, measurement_noise
 from ..timedomain.signals import Signal, build_signal
-from ..timedomain.simulate import discretize
+from ..timedomain.simulate import discretize, rate_outputs
 from .base import AdaptiveAlgorithm, KernelArguments
 from .convergence import (
     MAX_MODE_WEIGHTS,
@@ -140,10 +140,13 @@ def _run_model_based(loop: ClosedLoop) -> AdaptiveResult:
         e = np.zeros((nt, ne))
         w = np.zeros((na, ka.refs.shape[1], ka.length))
         st = np.empty(2 * k.NDOF)
-        done = k.adaptive_blocks_zoh(Ab, Gb, Vb, c, u0.copy(), act_idx, errs, ka.refs, ka.xf,
+        u = u0.copy()
+        done = k.adaptive_blocks_zoh(Ab, Gb, Vb, c, u, act_idx, errs, ka.refs, ka.xf,
                                      ka.length, ka.step_size, ka.offset, ka.leakage,
                                      ka.normalized, k_on, noise, ka.max_force, y, f, e, w,
                                      np.zeros(2 * k.NDOF), st)
+        if model.rate_maps.rows:  # force, velocity, acceleration outputs from the state
+            rate_outputs(model, disc, u[:max(int(done), 1)], y[:max(int(done), 1)])
         return LoopRun(y, f, e, w, int(done))
 
     before = run(nt, np.zeros((nt, ne)))

@@ -75,6 +75,7 @@ FLAGS = {
 
 #: Per command: where one API name means another flag there (None: print the name as is).
 COMMAND_FLAGS = {
+    "static": {"drives": "--drive", "direction": "--gravity-direction", "topology": "--topology"},
     "frf": {"path": "--out"},
     "export": {"path": "--out"},
     "simulate": {"path": "--out", "target": "--control"},

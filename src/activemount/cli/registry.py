@@ -21,6 +21,7 @@ _BUILTIN = (
     ("frf", "model", "frequency-response function of one input: table, Bode, dB, CSV/netCDF"),
     ("export", "model", "the state space (A, B, C, D, Q, names) as .mat or .json"),
     ("derive", "model", "derive a topology .toml into a generated kernel module"),
+    ("static", "static", "static deflection under gravity and constant loads (K u = f)"),
     ("simulate", "time", "state-space time simulation, optionally with a Case"),
     ("nlms", "time", "adaptive control: LMS, NLMS, multi-NLMS, FxLMS"),
     ("runup", "time", "engine orders: rpm run-up, order-tracking control"),

@@ -86,7 +86,9 @@ FORCE_KEYS = ("amplitude_n", "phase_deg", "signed_amplitude_n", "paper_phase_deg
 
 
 def _linear_index(model, target: str) -> int:
-    return validation.position(model, target, "target", linear=True)
+    j = validation.position(model, target, "target", linear=True)
+    validation.displacement_outputs(model, (target,), "target", "zeroing (the output map L)")
+    return j
 
 
 def position_gains(model, freq_hz: float, actuator: str) -> tuple[np.ndarray, np.ndarray]:

@@ -8,11 +8,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import validation
+from .outputs import state_maps
 
 
 @dataclass
 class StateSpace:
-    """Continuous state space x' = A x + B u, y = C x + D u (D = 0) with x = [q, q_dot].
+    """Continuous state space x' = A x + B u, y = C x + D u with x = [q, q_dot].
 
     Public as ``activemount.state_space(model)`` (and ``activemount.StateSpace``); for
     python-control or ``scipy.signal`` objects see :meth:`activemount.Model.to_statespace`.
@@ -29,9 +30,12 @@ class StateSpace:
     B : ndarray (2 NDOF, NINPUT)
         Input matrix ``[[0], [M^-1 B_f]]``, one column per input force [N].
     C : ndarray (NOUT, 2 NDOF)
-        Output matrix ``[L, 0]``: the linear part of every output [m].
+        Output matrix ``[L, 0]`` for displacement outputs [m]; for an output with a
+        velocity, acceleration or input part (a force, :mod:`activemount.model.outputs`)
+        ``[L - La M^-1 K, Lv - La M^-1 C]``.
     D : ndarray (NOUT, NINPUT)
-        Feedthrough, all zero.
+        Feedthrough: zero for displacement outputs, ``Du + La M^-1 B`` for the others (an
+        actuator's own force in its element's force output, an acceleration).
     Q : ndarray (NOUT, NDOF, NDOF)
         Quadratic part of every output (symmetric; zero for the linear ones).
     inputs, outputs, states : tuple of str
@@ -92,6 +96,11 @@ def state_space(model, quadratic: str | None = None) -> StateSpace:
     C = np.empty((k.NOUTPUT, ns))
     k.state_space(model.params.array(), A, B, C)
     D = np.zeros((k.NOUTPUT, k.NINPUT))
+    if model.rate_maps.rows:
+        rows, Cq, Cv, Dr = state_maps(model)
+        rows = list(rows)
+        C[rows] = np.hstack([Cq, Cv])[rows]
+        D[rows] = Dr[rows]
     states = tuple(model.dofs) + tuple(f"{d}_dot" for d in model.dofs)
     quad = tuple(bool(q) for q in k.OUTPUT_IS_QUADRATIC)
     ss = StateSpace(A, B, C, D, model.Q, model.inputs, model.outputs, states, quad)

@@ -73,7 +73,7 @@ import numpy as np
 from .. import validation
 from ..adaptive.convergence import UPDATES, Conditioning, choose_update, path_conditioning
 from ..adaptive.secondary import preconditioner
-from ..timedomain.simulate import simulate
+from ..timedomain.simulate import rate_outputs, simulate
 from .kernel import CAUSE_FORCE, CAUSE_NONE, CAUSE_NONFINITE, OrderPlant
 from .profiles import OrderTrack
 from .steady import order_optimum, path_tables, secondary_paths
@@ -424,6 +424,8 @@ class BroadbandFxLMS(OrderController):
                                      self.offset, self.leakage, True, k_on, np.zeros((nt, ne)),
                                      self.force_limit, y, f, e, w, np.zeros(2 * k.NDOF),
                                      np.empty(2 * k.NDOF))
+        if model.rate_maps.rows:  # force, velocity, acceleration outputs from the state
+            rate_outputs(model, disc, u[:max(int(done), 1)], y[:max(int(done), 1)])
         cause = CAUSE_NONE
         if done < nt:
             cause = CAUSE_FORCE if np.all(np.isfinite(f[done])) else CAUSE_NONFINITE

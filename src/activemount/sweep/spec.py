@@ -169,7 +169,8 @@ class SweepSpec:
 
     def _positions(self, model, prep) -> tuple:
         outputs = model.kernels.OUTPUT_NAMES
-        positions = self.positions or tuple(outputs)
+        rated = set(model.rate_maps.rows)  # velocity, acceleration, force: not in the lanes
+        positions = self.positions or tuple(o for j, o in enumerate(outputs) if j not in rated)
         if self.quantity == "modes" or prep is not None and prep.quantity == "order-control":
             return ()  # modes (and the order forces) have no position dimension
         for p in positions:
@@ -179,7 +180,8 @@ class SweepSpec:
         if len(set(positions)) != len(positions):
             raise ActivemountError("positions: a position is given twice; give distinct "
                                    "positions")
-        return positions
+        return validation.displacement_outputs(model, positions, "positions",
+                                               "the sweep's compiled lane kernels")
 
     def _check_cases(self, model) -> None:
         if not model.actuators:

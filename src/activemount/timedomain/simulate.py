@@ -12,7 +12,9 @@ import numpy as np
 
 from .. import validation
 from .._kernels.sampling import sample_sines
+from .._kernels.stepping import dense_states
 from ..errors import ActivemountError
+from ..model.outputs import state_maps
 from ..model.statespace import StateSpace, state_space
 from ..plotting.time import time_plot
 from ..topologies import output_labels
@@ -470,11 +472,43 @@ def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: st
         x_end = np.empty(2 * k.NDOF)
         k.simulate_dense(disc.Phi, disc.G, disc.stride, c, u, np.zeros(2 * k.NDOF), y, x_end)
         state = x_end
+    if model.rate_maps.rows:
+        rate_outputs(model, disc, u, y)
     if not (np.isfinite(y.sum()) or np.all(np.isfinite(y))):  # the sum: one cheap pass
         raise ActivemountError("simulation diverged (non-finite response); check the model's "
                                "modes with `Model.modes()`")
     return SimulationResult(model.topology, timepts, k.OUTPUT_NAMES, k.INPUT_NAMES, y,
                             u[::disc.stride][:nt], fs, hold, method, state)
+
+
+def rate_outputs(model, disc, u: np.ndarray, y: np.ndarray) -> None:
+    """Overwrite the velocity, acceleration and force outputs in ``y`` from the state.
+
+    The stepping kernels evaluate the displacement map L q at every sample; an output with a
+    velocity, acceleration or input part (:func:`activemount.model.outputs.state_maps`) is
+    ``Cq q + Cv q_dot + D u`` at the sample: the state x = [q, q_dot] of every step from one
+    dense run of the same discretisation, the input at the sample (the held row).  Exact at
+    the samples, no differencing; the displacement outputs are left as they were.
+
+    Parameters
+    ----------
+    model : Model
+        The model simulated.
+    disc : Discretization
+        Its discretisation (dense ``Phi``, ``G``, ``stride``).
+    u : ndarray (rows, NINPUT)
+        The input rows the run stepped with (a controller's forces included).
+    y : ndarray (NT, NOUTPUT)
+        The run's outputs, updated in place on the rate outputs' columns.
+    """
+    n, nt = model.kernels.NDOF, y.shape[0]
+    rows, Cq, Cv, D = state_maps(model)
+    rows = list(rows)
+    X = np.empty((nt, 2 * n))
+    dense_states(np.ascontiguousarray(disc.Phi), np.ascontiguousarray(disc.G), disc.stride,
+                 np.ascontiguousarray(u), np.zeros(2 * n), X)
+    held = u[::disc.stride][:nt]
+    y[:, rows] = X[:, :n] @ Cq[rows].T + X[:, n:] @ Cv[rows].T + held @ D[rows].T
 
 
 def _sample_inputs(names, inputs: dict, fs: float, stride: int, nt: int, rows: int):
