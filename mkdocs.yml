@@ -68,6 +68,7 @@ nav:
       - frf: commands/frf.md
       - export: commands/export.md
       - derive: commands/derive.md
+      - static: commands/static.md
       - simulate: commands/simulate.md
       - nlms: commands/nlms.md
       - runup: commands/runup.md

@@ -10,7 +10,12 @@ import numpy as np
 import pytest
 
 from activemount import Model
+from activemount.control.zeroing import zeroing_force
+from activemount.errors import ActivemountError
+from activemount.model.frf import frequency_response_function
 from activemount.model.outputs import DB_REFERENCES, db_reference, output_kinds, state_maps
+from activemount.model.statespace import state_space
+from activemount.sweep.spec import SweepSpec
 from activemount.timedomain import signals
 from activemount.timedomain import simulate as timesim
 from derivation.model import derive
@@ -214,3 +219,41 @@ def test_time_domain_displacements_unchanged_by_rate_outputs():
     np.testing.assert_allclose(res.y[:, k], dense.y[:, k], rtol=0,
                                atol=1e-9 * np.abs(dense.y[:, k]).max())
     assert a > 0
+
+
+def test_frf_response_and_dataset_carry_kinds_and_units():
+    model = Model(CAB)
+    frf = frequency_response_function(model, "F_front", ["f_mf_z", "ground_force"],
+                                      freq_hz=[2.0, 10.0])
+    assert frf.unit == "N/N"
+    fr = model.frequency_response(freq=[2.0, 10.0], force=0.0, controls={"F_front": 1.0})
+    np.testing.assert_array_equal(frf["ground_force"], _y(fr, "ground_force"))
+    default = frequency_response_function(model, "F_front", freq_hz=[2.0, 10.0])
+    assert default.outputs == ("front_z",) and default.unit == "m/N"
+    with pytest.raises(ActivemountError, match="^outputs: .* mix displacement and force"):
+        frequency_response_function(model, "F_front", ["f_mf_z", "front_z"], freq_hz=[2.0])
+    with pytest.raises(ActivemountError, match="^quantity: a mobility converts"):
+        frequency_response_function(model, "F_front", ["f_mf_z"], quantity="mobility",
+                                    freq_hz=[2.0])
+    doc = model.frequency_response(freq=[10.0], force=1.0).to_dict()["positions"]
+    assert doc["cab_az"]["unit"] == "m/s^2" and doc["cab_az"]["db_re"] == "1 um/s^2"
+    assert doc["cab_az"]["rms_db"] == pytest.approx(
+        20 * np.log10(doc["cab_az"]["rms"] / 1e-6))
+    assert "amplitude_m" in doc["front_z"] and "unit" not in doc["front_z"]
+    ds = model.frequency_response(freq=[10.0], force=1.0).to_xarray()
+    assert ds["unit"].sel(output="f_mf_z").item() == "N"
+    assert ds["kind"].sel(output="cab_vx").item() == "velocity"
+
+
+def test_state_space_c_d_and_refusals():
+    model = Model(CAB)
+    ss = state_space(model, "linear")
+    rows, Cq, Cv, D = state_maps(model)
+    j = model.outputs.index("f_mr_z")
+    np.testing.assert_array_equal(ss.C[j], np.r_[Cq[j], Cv[j]])
+    assert ss.D[j, model.inputs.index("f_act")] == -1.0  # the actuator's own force on b
+    assert not ss.D[model.outputs.index("front_z")].any()
+    with pytest.raises(ActivemountError, match="^target: f_mf_z is a velocity, acceleration"):
+        zeroing_force(model, "f_mf_z", 10.0, 1.0, actuator="f_act")
+    assert "f_mf_z" not in SweepSpec(vary=("k_s=1e5:2e5:2",), freq="5:10:2").resolve(
+        model).positions

@@ -103,6 +103,11 @@ def cmd_response(args) -> int:
           f"{args.force:g} N{each} at {args.freq:g} Hz (phase relative to {excitations[0]})")
     print(f"  {'position':<10}{'amplitude [m]':>15}{'phase [deg]':>13}{'RMS [um]':>13}")
     for name, e in out["positions"].items():
+        if "kind" in e:  # a velocity, acceleration, force or deflection: its own unit
+            db = "" if e["rms_db"] is None else f"   {e['rms_db']:.2f} dB re {e['db_re']} (RMS)"
+            print(f"  {name:<10}{e['amplitude']:>15.4e}{e['phase_deg']:>13.2f}"
+                  f"{'':>13}   {e['kind']} [{e['unit']}], RMS {e['rms']:.4e}{db}")
+            continue
         note = ""
         if e.get("quadratic"):
             note = (f"   quadratic: mean {e['mean_m']:.3e} m, "

@@ -424,7 +424,7 @@ class Model:
         return FrequencyResponse(self.topology, w, k.OUTPUT_NAMES, y1, y0, y2,
                                  dict(zip(k.INPUT_NAMES, u, strict=True)),
                                  k.OUTPUT_IS_QUADRATIC, _requested_hz(freq), force,
-                                 k.DERIVATION_HASH, self.topology_file)
+                                 k.DERIVATION_HASH, self.topology_file, self.output_kinds)
 
     def dynamic_stiffness_condition(self, omega) -> np.ndarray:
         """Condition number of ``Z = K - omega^2 M + i omega C`` per frequency [rad/s], with

@@ -39,6 +39,7 @@ from ..errors import ActivemountError
 from ..plotting.frequency import bode_plot
 from ..ranges import parse_range
 from ..units import db20
+from .outputs import KIND_UNITS
 from ..validation import suggest
 
 QUANTITIES = ("receptance", "mobility", "accelerance", "dynamic-stiffness", "transmissibility")
@@ -296,8 +297,10 @@ def frequency_response_function(model, input: str | None = None, outputs=None, f
                                f"not a {quantity}; drop `reference` or use `quantity` "
                                f"transmissibility")
     outputs = _check_outputs(model, outputs, "outputs", allow_empty=True)
-    if not outputs:
-        outputs = tuple(n for n in linear if n != reference)
+    kinds = dict(zip(model.outputs, model.output_kinds, strict=True))
+    if not outputs:  # the displacements: one unit for the FRF
+        outputs = tuple(n for n in linear if n != reference and kinds[n] == "displacement")
+    unit = _output_unit(model, outputs, reference, quantity, kinds)
     f = _freq_grid(freq_hz)
 
     fr = model.frequency_response(freq=f, force=0.0, controls={input: 1.0})
@@ -325,9 +328,29 @@ def frequency_response_function(model, input: str | None = None, outputs=None, f
     modes = tuple((i, float(m.freq_hz), float(m.damping_ratio))
                   for i, m in enumerate(modal.modes, 1))
     kind = k.INPUT_KINDS[k.INPUT_NAMES.index(input)]
-    return FRF(model.topology, input, kind, quantity, UNITS[quantity], f, outputs,
+    return FRF(model.topology, input, kind, quantity, unit, f, outputs,
                np.ascontiguousarray(values), reference, modes, k.DERIVATION_HASH,
                model.topology_file)
+
+
+def _output_unit(model, outputs, reference, quantity: str, kinds: dict) -> str:
+    """The FRF's unit: UNITS[quantity] for displacements; an FRF of another output kind (a
+    transmitted force, an acceleration) is its output per unit input, ``receptance`` only,
+    every output of one kind."""
+    other = sorted({kinds[n] for n in (*outputs, *([reference] if reference else ()))}
+                   - {"displacement"})
+    if not other:
+        return UNITS[quantity]
+    if len({kinds[n] for n in outputs}) > 1 or reference is not None:
+        raise ActivemountError(f"outputs: {', '.join(outputs)} mix "
+                               f"{' and '.join(sorted({kinds[n] for n in outputs}))} outputs; "
+                               f"an FRF has one unit, give outputs of one kind")
+    if quantity != "receptance":
+        raise ActivemountError(f"quantity: a {quantity} converts a displacement; "
+                               f"{', '.join(outputs)} {'is' if len(outputs) == 1 else 'are'} "
+                               f"{other[0]} output(s), whose FRF is the output per unit input "
+                               f"(the default `quantity` receptance)")
+    return f"{KIND_UNITS[other[0]]}/N"
 
 
 def _kinds(k) -> str:

@@ -10,8 +10,10 @@ from ..errors import ActivemountError
 from ..plotting.frequency import frequency_response_plot, transmissibility_plot
 from ..plotting.modes import mode_shapes_plot
 from ..topologies import output_labels, transmissibility_pairs
+from ..units import db20
 from ..validation import choice, suggest
 from ..views import json_float, pandas, phase_deg, strings, xarray
+from .outputs import DB_REFERENCES, KIND_UNITS
 
 
 def rms_of_harmonics(y0, y1, y2) -> np.ndarray:
@@ -96,11 +98,24 @@ class FrequencyResponse:
     force: complex | float | None = None
     derivation_hash: str = field(default="", repr=False)
     topology_file: dict = field(default_factory=dict, repr=False)
+    #: kind of every output (displacement, velocity, acceleration, force, deflection); empty:
+    #: all displacements
+    kinds: tuple = ()
 
     @property
     def freq(self) -> np.ndarray:
         """Frequencies [Hz]."""
         return self.omega / (2 * np.pi)
+
+    @property
+    def output_kinds(self) -> tuple:
+        """Kind of every output (``displacement`` when the topology gives none)."""
+        return tuple(self.kinds) or ("displacement",) * len(self.outputs)
+
+    @property
+    def output_units(self) -> tuple:
+        """SI unit of every output (m, m/s, m/s^2, N)."""
+        return tuple(KIND_UNITS[k] for k in self.output_kinds)
 
     @property
     def rms(self) -> np.ndarray:
@@ -124,6 +139,14 @@ class FrequencyResponse:
 
     def _entry(self, i: int, j: int, rms: np.ndarray) -> dict:
         y1 = complex(self.y1[i, j])
+        kind = self.output_kinds[j]
+        if kind != "displacement":  # the keys of a displacement name their unit (m, um)
+            ref, ref_label = DB_REFERENCES[kind]
+            r = float(rms[i, j])
+            return {"kind": kind, "unit": KIND_UNITS[kind], "amplitude": abs(y1),
+                    "phase_deg": phase_deg(y1), "rms": r,
+                    "rms_db": float(db20(r / ref)) if r > 0 else None,
+                    "db_re": ref_label}
         entry = {"amplitude_m": abs(y1), "phase_deg": phase_deg(y1),
                  "rms_um": float(rms[i, j]) * 1e6}
         if self.quadratic[j]:
@@ -137,7 +160,10 @@ class FrequencyResponse:
 
         Per position: amplitude [m] and phase [deg] of the fundamental (relative to the
         excitation) and the steady-state RMS [µm]; quadratic positions add their mean [m]
-        and second harmonic (amplitude [m], phase [deg]).  With one frequency every value is
+        and second harmonic (amplitude [m], phase [deg]).  An output of another kind
+        (velocity, acceleration, force, deflection) gives ``kind``, ``unit``, ``amplitude``
+        and ``rms`` in that unit, ``rms_db`` and its reference ``db_re``
+        (:data:`activemount.model.outputs.DB_REFERENCES`).  With one frequency every value is
         a number; with several, each becomes a list over frequency.
         """
         f = self._hz()
@@ -167,7 +193,8 @@ class FrequencyResponse:
         """
         xr = xarray()
         dims = ("freq_hz", "output")
-        m = {"units": "m"}
+        units = set(self.output_units)
+        m = {"units": units.pop() if len(units) == 1 else "see the unit coordinate"}
         return xr.Dataset(
             {"y1": (dims, self.y1, {**m, "long_name": "fundamental phasor, phase relative "
                                                       "to the excitation"}),
@@ -180,6 +207,8 @@ class FrequencyResponse:
                     "omega": ("freq_hz", self.omega, {"units": "rad/s"}),
                     "output": ("output", strings(self.outputs)),
                     "quadratic": ("output", np.array(self.quadratic, dtype=bool)),
+                    "unit": ("output", strings(self.output_units)),
+                    "kind": ("output", strings(self.output_kinds)),
                     "input": ("input", strings(self.inputs))},
             attrs={"topology": self.topology, **self.topology_file,
                    "derivation_hash": self.derivation_hash})
