@@ -39,8 +39,8 @@ from ..errors import ActivemountError
 from ..plotting.frequency import bode_plot
 from ..ranges import parse_range
 from ..units import db20
-from .outputs import KIND_UNITS
 from ..validation import suggest
+from .outputs import KIND_UNITS
 
 QUANTITIES = ("receptance", "mobility", "accelerance", "dynamic-stiffness", "transmissibility")
 UNITS = {"receptance": "m/N", "mobility": "m/s/N", "accelerance": "m/s^2/N",

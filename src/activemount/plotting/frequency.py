@@ -287,9 +287,20 @@ def frequency_response_plot(responses, ax=None, positions=None, modes=None, mark
     """
     series = _as_series(responses)
     first = next(iter(series.values()))
-    if positions is None:
-        positions = [p for p in first.outputs if np.any(np.abs(first[p]) > 0)]
+    kinds = dict(zip(first.outputs, getattr(first, "output_kinds", ()) or
+                     ("displacement",) * len(first.outputs), strict=True))
+    if positions is None:  # the displacements (one unit on the axis)
+        positions = [p for p in first.outputs if np.any(np.abs(first[p]) > 0)
+                     and kinds[p] == "displacement"]
     positions = list(positions)
+    shown = {kinds[p] for p in positions}
+    if len(shown) > 1:
+        raise ActivemountError(f"positions: {', '.join(positions)} mix "
+                               f"{' and '.join(sorted(shown))} outputs; one axis has one unit, "
+                               f"plot one kind at a time")
+    kind = shown.pop() if shown else "displacement"
+    scale, axis_unit = (1e6, "µm/N") if kind == "displacement" else \
+        (1.0, f"{dict(zip(first.outputs, first.output_units, strict=True))[positions[0]]}/N")
     multi = len(series) > 1
     mode_map = modes if isinstance(modes, dict) else {lab: modes for lab in series}
     colors = {lab: f"C{i}" for i, lab in enumerate(series)}
@@ -312,7 +323,7 @@ def frequency_response_plot(responses, ax=None, positions=None, modes=None, mark
                 color = colors[lab] if multi else f"C{k}"
                 text = lab if multi else label(labels, name)
                 ls = styles[lab] if multi else "-"
-                ax_m.loglog(f, np.abs(h) * 1e6, color=color, ls=ls, lw=1.2, label=text)
+                ax_m.loglog(f, np.abs(h) * scale, color=color, ls=ls, lw=1.2, label=text)
                 ax_p.semilogx(f, wrapped_phase_deg(h), color=color, ls=ls, lw=1.0, label=text)
         xlim = (first.freq.min(), first.freq.max())
         for a in (ax_m, ax_p):
@@ -322,7 +333,7 @@ def frequency_response_plot(responses, ax=None, positions=None, modes=None, mark
                                  text=f"natural frequencies ({lab})" if multi
                                  else "natural frequencies", xlim=xlim)
             frequency_axis(a, xlim)
-        ax_m.set_ylabel("|y / F| [µm/N]")
+        ax_m.set_ylabel(f"|y / F| [{axis_unit}]")
         ax_p.set_ylabel("phase [deg]")
         ax_p.set_yticks([-180, -90, 0, 90, 180])
         if multi:

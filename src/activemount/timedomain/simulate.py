@@ -304,9 +304,16 @@ class SimulationResult:
     hold: str
     method: str
     state_end: np.ndarray = field(repr=False)
+    #: SI unit of every output (empty: all m)
+    units: tuple = ()
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.y[:, self.outputs.index(name)]
+
+    @property
+    def output_units(self) -> tuple:
+        """SI unit of every output (m, m/s, m/s^2, N)."""
+        return tuple(self.units) or ("m",) * len(self.outputs)
 
     def window(self, t_start: float, t_stop: float | None = None) -> slice:
         """Sample slice of [t_start, t_stop) [s].
@@ -350,21 +357,31 @@ class SimulationResult:
     def to_dict(self) -> dict:
         """The run as JSON: settings, sample times [s], every position [m] and input [N] as
         lists over time (large: 15 kHz x 4 s is 60 751 samples per series)."""
-        return {"topology": self.topology, "fs_hz": self.fs,
-                "duration_s": float(self.timepts[-1]), "hold": self.hold,
-                "method": self.method, "time_s": self.timepts.tolist(),
-                "positions_m": {n: self.y[:, j].tolist() for j, n in enumerate(self.outputs)},
-                "inputs_n": {n: self.u[:, i].tolist() for i, n in enumerate(self.inputs)}}
+        units = self.output_units
+        doc = {"topology": self.topology, "fs_hz": self.fs,
+               "duration_s": float(self.timepts[-1]), "hold": self.hold,
+               "method": self.method, "time_s": self.timepts.tolist(),
+               "positions_m": {n: self.y[:, j].tolist() for j, n in enumerate(self.outputs)
+                               if units[j] == "m"},
+               "inputs_n": {n: self.u[:, i].tolist() for i, n in enumerate(self.inputs)}}
+        other = {n: {"unit": units[j], "values": self.y[:, j].tolist()}
+                 for j, n in enumerate(self.outputs) if units[j] != "m"}
+        if other:  # forces, velocities, accelerations: each with its unit
+            doc["outputs"] = other
+        return doc
 
     def to_xarray(self):
         """An ``xarray.Dataset``: ``y`` [m] over dims ``time`` x ``output`` and ``u`` [N] over
         ``time`` x ``input``; coordinate ``time`` [s]."""
         xr = xarray()
         return xr.Dataset(
-            {"y": (("time", "output"), self.y, {"units": "m"}),
+            {"y": (("time", "output"), self.y,
+                   {"units": "m" if set(self.output_units) == {"m"} else
+                    "see the unit coordinate"}),
              "u": (("time", "input"), self.u, {"units": "N"})},
             coords={"time": ("time", self.timepts, {"units": "s"}),
                     "output": ("output", strings(self.outputs)),
+                    "unit": ("output", strings(self.output_units)),
                     "input": ("input", strings(self.inputs))},
             attrs={"topology": self.topology, "fs_hz": self.fs, "hold": self.hold,
                    "method": self.method})
@@ -478,7 +495,7 @@ def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: st
         raise ActivemountError("simulation diverged (non-finite response); check the model's "
                                "modes with `Model.modes()`")
     return SimulationResult(model.topology, timepts, k.OUTPUT_NAMES, k.INPUT_NAMES, y,
-                            u[::disc.stride][:nt], fs, hold, method, state)
+                            u[::disc.stride][:nt], fs, hold, method, state, model.output_units)
 
 
 def rate_outputs(model, disc, u: np.ndarray, y: np.ndarray) -> None:
