@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from activemount import Model
+from activemount.adaptive import FxLMS, run_adaptive
 from activemount.control.zeroing import zeroing_force
 from activemount.errors import ActivemountError
 from activemount.model.frf import frequency_response_function
@@ -18,6 +19,7 @@ from activemount.model.statespace import state_space
 from activemount.sweep.spec import SweepSpec
 from activemount.timedomain import signals
 from activemount.timedomain import simulate as timesim
+from activemount.timedomain.settings import RunSettings
 from derivation.model import derive
 from derivation.topology import TopologyError, load_topology
 
@@ -257,3 +259,25 @@ def test_state_space_c_d_and_refusals():
         zeroing_force(model, "f_mf_z", 10.0, 1.0, actuator="f_act")
     assert "f_mf_z" not in SweepSpec(vary=("k_s=1e5:2e5:2",), freq="5:10:2").resolve(
         model).positions
+
+
+def test_force_error_sensor_in_the_adaptive_loop():
+    """FxLMS with the transmitted force into the ground as its error sensor (no feedthrough:
+    no input acts on sf or sr): the errors the compiled loop measured (through the sensor's
+    full state map) equal the force recomputed from the state afterwards (round-off:
+    1e-9 of the peak).  (Attenuation is the algorithm's business: FxLMS with its default
+    step converges slowly on this plant, 13 dB on a displacement sensor in 2 s.)"""
+    model = Model(CAB)
+    s = RunSettings(error_sensor="ground_force", actuator="f_act", duration=2.05,
+                    window=(2.0, 2.05), fs=4000.0)
+    r = run_adaptive(model, signals.sine(10.0, 40.0), FxLMS(), s)
+    assert r.diverged_at is None
+    j = model.outputs.index("ground_force")
+    for y, e in ((r.y_after, r.errors), (r.y_before, r.error_before)):
+        e = np.asarray(e).reshape(len(y), -1)[:, 0]
+        np.testing.assert_allclose(e, y[:, j], rtol=0, atol=1e-9 * np.abs(y[:, j]).max())
+    assert not np.array_equal(r.y_after[:, j], r.y_before[:, j])  # the controller acted
+    with pytest.raises(ActivemountError, match="^error_sensor: f_mr_z includes the force"):
+        run_adaptive(model, signals.sine(10.0, 40.0), FxLMS(),
+                     RunSettings(error_sensor="f_mr_z", actuator="f_act", duration=0.5,
+                                 window=(0.4, 0.5), fs=4000.0))

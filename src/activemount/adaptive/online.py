@@ -41,6 +41,7 @@ from .._kernels import stepping
 from .._kernels.binding import njit_keyed
 from .._kernels.stepping import dense_step
 from ..errors import ActivemountError
+from ..model.outputs import state_maps
 from ..model.statespace import state_space
 from ..timedomain.settings import measurement_noise
 from ..timedomain.simulate import discretize, rate_outputs
@@ -233,6 +234,11 @@ def run_online(loop: ClosedLoop) -> AdaptiveResult:
     u0[:, k.INPUT_NAMES.index(model.inputs[0])] = loop.excitation_force
     refs = reference_signals(freqs, loop.timepts)
     err = k.OUTPUT_NAMES.index(loop.sensors[0])
+    if np.any(state_maps(model)[3][err] != 0):
+        raise ActivemountError(f"error_sensor: {loop.sensors[0]} includes the force of an input "
+                               f"declared on its element (a feedthrough), which the adaptive "
+                               f"loop cannot measure before it acts; use the force of a "
+                               f"passive element or a displacement")
     act = k.INPUT_NAMES.index(loop.actuators[0])
     aux = auxiliary_noise(nt, fs, sp.aux_noise, sp.aux_band_hz or _default_band(freqs, fs),
                           s.seed)

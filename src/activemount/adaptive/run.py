@@ -19,7 +19,7 @@ from ..errors import ActivemountError
 from ..model.statespace import state_space
 from ..timedomain.settings import RunSettings, measurement_noise
 from ..timedomain.signals import Signal, build_signal
-from ..timedomain.simulate import discretize, rate_outputs
+from ..timedomain.simulate import discretize, rate_outputs, sensor_maps
 from .base import AdaptiveAlgorithm, KernelArguments
 from .convergence import (
     MAX_MODE_WEIGHTS,
@@ -133,6 +133,8 @@ def _run_model_based(loop: ClosedLoop) -> AdaptiveResult:
     errs = np.array([k.OUTPUT_NAMES.index(x) for x in loop.sensors], dtype=np.int64)
     act_idx = np.array([k.INPUT_NAMES.index(x) for x in loop.actuators], dtype=np.int64)
     c = model.coefficients
+    sensed = sensor_maps(model, disc, errs)  # force sensors: exact errors in the kernel
+    c_run, Vb_run = (c, Vb) if sensed is None else sensed
 
     def run(k_on, noise) -> LoopRun:
         y = np.empty((nt, k.NOUTPUT))
@@ -141,12 +143,13 @@ def _run_model_based(loop: ClosedLoop) -> AdaptiveResult:
         w = np.zeros((na, ka.refs.shape[1], ka.length))
         st = np.empty(2 * k.NDOF)
         u = u0.copy()
-        done = k.adaptive_blocks_zoh(Ab, Gb, Vb, c, u, act_idx, errs, ka.refs, ka.xf,
+        done = k.adaptive_blocks_zoh(Ab, Gb, Vb_run, c_run, u, act_idx, errs, ka.refs, ka.xf,
                                      ka.length, ka.step_size, ka.offset, ka.leakage,
                                      ka.normalized, k_on, noise, ka.max_force, y, f, e, w,
                                      np.zeros(2 * k.NDOF), st)
         if model.rate_maps.rows:  # force, velocity, acceleration outputs from the state
-            rate_outputs(model, disc, u[:max(int(done), 1)], y[:max(int(done), 1)])
+            d = max(int(done), 1)
+            rate_outputs(model, disc, u[:d], y[:d], every=sensed is not None)
         return LoopRun(y, f, e, w, int(done))
 
     before = run(nt, np.zeros((nt, ne)))

@@ -114,7 +114,15 @@ def position_gains(model, freq_hz: float, actuator: str) -> tuple[np.ndarray, np
     """
     x_exc, x_act = _dof_gains(model, freq_hz, actuator)
     L = model.L
-    return L @ x_exc, L @ x_act
+    maps = model.rate_maps
+    if not maps.rows:
+        return L @ x_exc, L @ x_act
+    # force, velocity, acceleration outputs: (L + i w Lv - w^2 La) x + Du u
+    w = 2 * math.pi * freq_hz
+    Lw = L + 1j * w * maps.Lv - w * w * maps.La
+    u_exc = model.input_vector(1.0)
+    u_act = model.input_vector(0.0, {actuator: 1.0})
+    return Lw @ x_exc + maps.Du @ u_exc, Lw @ x_act + maps.Du @ u_act
 
 
 def _dof_gains(model, freq_hz: float, actuator: str) -> tuple[np.ndarray, np.ndarray]:

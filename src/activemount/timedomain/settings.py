@@ -94,9 +94,7 @@ class RunSettings:
         tuple of str
         """
         names = model.linear_outputs[:1] if self.error_sensor is None else self.error_sensor
-        names = validation.positions(model, names, "error_sensor", linear=True)
-        return validation.displacement_outputs(model, names, "error_sensor",
-                                               "the adaptive loop (in the compiled step)")
+        return validation.positions(model, names, "error_sensor", linear=True)
 
     def actuators(self, model) -> tuple:
         """The actuator(s) of ``model``: :attr:`actuator` checked, or the topology's first.

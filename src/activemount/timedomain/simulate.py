@@ -498,14 +498,15 @@ def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: st
                             u[::disc.stride][:nt], fs, hold, method, state, model.output_units)
 
 
-def rate_outputs(model, disc, u: np.ndarray, y: np.ndarray) -> None:
+def rate_outputs(model, disc, u: np.ndarray, y: np.ndarray, every: bool = False) -> None:
     """Overwrite the velocity, acceleration and force outputs in ``y`` from the state.
 
     The stepping kernels evaluate the displacement map L q at every sample; an output with a
     velocity, acceleration or input part (:func:`activemount.model.outputs.state_maps`) is
     ``Cq q + Cv q_dot + D u`` at the sample: the state x = [q, q_dot] of every step from one
     dense run of the same discretisation, the input at the sample (the held row).  Exact at
-    the samples, no differencing; the displacement outputs are left as they were.
+    the samples, no differencing; the displacement outputs are left as they were unless
+    ``every``.
 
     Parameters
     ----------
@@ -517,6 +518,9 @@ def rate_outputs(model, disc, u: np.ndarray, y: np.ndarray) -> None:
         The input rows the run stepped with (a controller's forces included).
     y : ndarray (NT, NOUTPUT)
         The run's outputs, updated in place on the rate outputs' columns.
+    every : bool
+        Recompute every output (L q + q^T Q q for the displacements), for a run whose kernel
+        evaluated modified output maps (:func:`sensor_maps`).
     """
     n, nt = model.kernels.NDOF, y.shape[0]
     rows, Cq, Cv, D = state_maps(model)
@@ -525,7 +529,69 @@ def rate_outputs(model, disc, u: np.ndarray, y: np.ndarray) -> None:
     dense_states(np.ascontiguousarray(disc.Phi), np.ascontiguousarray(disc.G), disc.stride,
                  np.ascontiguousarray(u), np.zeros(2 * n), X)
     held = u[::disc.stride][:nt]
-    y[:, rows] = X[:, :n] @ Cq[rows].T + X[:, n:] @ Cv[rows].T + held @ D[rows].T
+    if every:
+        q = X[:, :n]
+        y[:, :] = q @ model.L.T + np.einsum("ti,oij,tj->to", q, model.Q, q)
+    if rows:
+        y[:, rows] = X[:, :n] @ Cq[rows].T + X[:, n:] @ Cv[rows].T + held @ D[rows].T
+
+
+def sensor_maps(model, disc, errs) -> tuple | None:
+    """Output maps for a fused adaptive kernel whose error sensors include a force, velocity
+    or acceleration output, or None when all are displacements.
+
+    The kernel reads its errors as ``L' q'`` with ``q' = Vb' s`` (s the modal state); with
+    ``Vb'`` row i the sensor's full state map ``(Cq W[:n] + Cv W[n:])`` and ``L'`` picking
+    row i for that sensor (at an entry the generated map reads), every error is exact.  The
+    other outputs of such a run are recomputed from the state afterwards
+    (:func:`rate_outputs` with ``every``).  A sensor with feedthrough from the inputs (an
+    element's force including its own actuator) cannot be measured so and is refused.
+
+    Parameters
+    ----------
+    model : Model
+        The plant.
+    disc : Discretization
+        Its zero-order-hold discretisation (``blocks``).
+    errs : sequence of int
+        The error sensors' output indices.
+
+    Returns
+    -------
+    tuple of (ndarray, ndarray) or None
+        The coefficient vector and ``Vb'`` to pass to the kernel.
+
+    Raises
+    ------
+    ActivemountError
+        A sensor with feedthrough, or more sensors than DOFs.
+    """
+    rows, Cq, Cv, D = state_maps(model)
+    if not set(rows) & set(int(e) for e in errs):
+        return None
+    k = model.kernels
+    n = k.NDOF
+    W = np.linalg.inv(disc.blocks[3])
+    L = model.L
+    Lp, Vp, used = np.zeros((k.NOUTPUT, n)), np.zeros((n, 2 * n)), set()
+    for e in (int(e) for e in errs):
+        name = k.OUTPUT_NAMES[e]
+        if np.any(D[e] != 0):
+            raise ActivemountError(f"error_sensor: {name} includes the force of an input "
+                                   f"declared on its element (a feedthrough), which the "
+                                   f"adaptive loop cannot measure before it acts; use the "
+                                   f"force of a passive element or a displacement")
+        free = [i for i in np.flatnonzero(L[e]) if i not in used]
+        if not free:
+            raise ActivemountError(f"error_sensor: too many error sensors for {name}'s "
+                                   f"output map; give fewer sensors")
+        used.add(free[0])
+        Lp[e, free[0]] = 1.0
+        Vp[free[0]] = Cq[e] @ W[:n] + Cv[e] @ W[n:]
+    c = model.coefficients
+    c[k.OFF_L:k.OFF_L + k.NOUTPUT * n] = Lp.ravel()
+    c[k.OFF_Q:k.OFF_Q + k.NOUTPUT * n * n] = 0.0
+    return c, np.ascontiguousarray(Vp)
 
 
 def _sample_inputs(names, inputs: dict, fs: float, stride: int, nt: int, rows: int):
