@@ -81,6 +81,9 @@ class FrequencyResponse:
     topology_file : dict
         For a topology file, its path and content sha256 (``topology_file``,
         ``topology_sha256``; :attr:`activemount.Model.topology_file`); else empty.
+    kinds : tuple of str
+        Kind of every output (displacement, velocity, acceleration, force, deflection); empty
+        for all displacements.
     """
 
     topology: str

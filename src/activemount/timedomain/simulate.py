@@ -292,6 +292,8 @@ class SimulationResult:
         How the states were stepped.
     state_end : ndarray
         The final state (x = [q, q_dot]; ``modal``: the modal coordinates).
+    units : tuple of str
+        SI unit of every output (m, m/s, m/s^2, N); empty for all m.
     """
 
     topology: str
