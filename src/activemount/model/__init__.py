@@ -5,6 +5,10 @@
 - :mod:`.statespace` — :class:`StateSpace` and :func:`state_space` (Eq. 33-36).
 - :mod:`.export` — python-control / scipy objects, ``.mat`` and ``.json`` files.
 - :mod:`.frf` — :class:`FRF`: the FRF of one input as an engineer reads it.
+- :mod:`.outputs` — output kinds and units, the velocity/acceleration/input parts of the
+  output map (frequency and time domain).
+- :mod:`.static` — :func:`~activemount.model.static.static_analysis`: K u = f under gravity
+  and constant loads.
 """
 
 from .core import Model
