@@ -70,6 +70,7 @@ nav:
       - control: commands/control.md
       - export: commands/export.md
       - derive: commands/derive.md
+      - static: commands/static.md
       - simulate: commands/simulate.md
       - nlms: commands/nlms.md
       - runup: commands/runup.md

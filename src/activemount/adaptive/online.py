@@ -41,9 +41,10 @@ from .._kernels import stepping
 from .._kernels.binding import njit_keyed
 from .._kernels.stepping import dense_step
 from ..errors import ActivemountError
+from ..model.outputs import state_maps
 from ..model.statespace import state_space
 from ..timedomain.settings import measurement_noise
-from ..timedomain.simulate import discretize
+from ..timedomain.simulate import discretize, rate_outputs
 from .base import reference_signals
 from .diagnosis import ClosedLoop, check_uncontrolled
 from .results import AdaptiveResult, LoopRun, adaptive_result
@@ -232,6 +233,11 @@ def run_online(loop: ClosedLoop) -> AdaptiveResult:
     u0 = loop.input_matrix()
     refs = reference_signals(freqs, loop.timepts)
     err = k.OUTPUT_NAMES.index(loop.sensors[0])
+    if np.any(state_maps(model)[3][err] != 0):
+        raise ActivemountError(f"error_sensor: {loop.sensors[0]} includes the force of an input "
+                               f"declared on its element (a feedthrough), which the adaptive "
+                               f"loop cannot measure before it acts; use the force of a "
+                               f"passive element or a displacement")
     act = k.INPUT_NAMES.index(loop.actuators[0])
     aux = auxiliary_noise(nt, fs, sp.aux_noise, sp.aux_band_hz or _default_band(freqs, fs),
                           s.seed)
@@ -247,11 +253,14 @@ def run_online(loop: ClosedLoop) -> AdaptiveResult:
         sh = np.zeros(sp.sp_length)
         a = aux.copy()
         a[:min(phases["k_id"], nt)] = 0.0
-        done = online_fxlms_kernel(Phi, G, Cy, Q, u0.copy(), act, err, refs, a, a_.length,
+        u = u0.copy()
+        done = online_fxlms_kernel(Phi, G, Cy, Q, u, act, err, refs, a, a_.length,
                                    a_.step_size, a_.offset, a_.leakage, sp.sp_length,
                                    sp.sp_mu, sp.sp_track * sp.sp_mu, sp.disturbance_mu,
                                    phases["dist_fast"], phases["k_id"], k_on,
                                    phases["k_ctrl"], noise, a_.max_force, y, f, e, w, sh)
+        if model.rate_maps.rows:  # the feedthrough D u of force outputs, from the state
+            rate_outputs(model, disc, u[:max(int(done), 1)], y[:max(int(done), 1)])
         return LoopRun(y, f[:, None], e[:, None], w[None], int(done)), sh
 
     before, _ = run(nt, np.zeros(nt))

@@ -78,6 +78,7 @@ FLAGS = {
 
 #: Per command: where one API name means another flag there (None: print the name as is).
 COMMAND_FLAGS = {
+    "static": {"drives": "--drive", "direction": "--gravity-direction", "topology": "--topology"},
     "frf": {"path": "--out", "db": "--db"},
     "export": {"path": "--out"},
     "simulate": {"path": "--out", "target": "--control"},

@@ -90,7 +90,9 @@ FORCE_KEYS = ("amplitude_n", "phase_deg", "signed_amplitude_n", "paper_phase_deg
 
 
 def _linear_index(model, target: str) -> int:
-    return validation.position(model, target, "target", linear=True)
+    j = validation.position(model, target, "target", linear=True)
+    validation.displacement_outputs(model, (target,), "target", "zeroing (the output map L)")
+    return j
 
 
 def position_gains(model, freq_hz: float, actuator: str) -> tuple[np.ndarray, np.ndarray]:
@@ -147,8 +149,20 @@ def excitation_gains(model, freq_hz: float, loads=None, force=None
     if len(loads) == 1:
         d = loads.drives[0]
         unit = Loads((dataclasses.replace(d, amplitude=1.0, phase_deg=0.0),))
-        return d.phasor, model.L @ model.dof_response(omega, loads=unit)
-    return 1.0 + 0j, model.L @ model.dof_response(omega, loads=loads)
+        return d.phasor, _outputs_of(model, omega, model.dof_response(omega, loads=unit),
+                                     model.input_vector(loads=unit))
+    return 1.0 + 0j, _outputs_of(model, omega, model.dof_response(omega, loads=loads),
+                                 model.input_vector(loads=loads))
+
+
+def _outputs_of(model, omega: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Every output's phasor from the DOF phasors x and the inputs u: L x, and for force,
+    velocity and acceleration outputs (i w Lv - w^2 La) x + Du u."""
+    y = model.L @ x
+    maps = model.rate_maps
+    if maps.rows:
+        y = y + (1j * omega * maps.Lv - omega * omega * maps.La) @ x + maps.Du @ u
+    return y
 
 
 def actuator_gains(model, freq_hz: float, actuator: str) -> np.ndarray:
@@ -166,7 +180,9 @@ def actuator_gains(model, freq_hz: float, actuator: str) -> np.ndarray:
     -------
     ndarray (NOUT,) complex
     """
-    return model.L @ _actuator_dofs(model, freq_hz, actuator)
+    omega = 2 * math.pi * validation.positive(freq_hz, "freq_hz", "Hz")
+    return _outputs_of(model, omega, _actuator_dofs(model, freq_hz, actuator),
+                       model.input_vector(controls={actuator: 1.0}, loads=Loads()))
 
 
 def _actuator_dofs(model, freq_hz: float, actuator: str) -> np.ndarray:
@@ -215,8 +231,11 @@ def zeroing_force(model, target: str, freq_hz: float, force=None,
     scale, g_exc = excitation_gains(model, freq_hz, loads, force)
     x_act = _actuator_dofs(model, freq_hz, actuator)
     g_act = model.L @ x_act
-    lin = [i for i, q in enumerate(model.kernels.OUTPUT_IS_QUADRATIC) if not q]
-    # what the actuator moves anywhere: named positions and mount coordinates (q' = T q)
+    # what the actuator moves anywhere [m/N]: named positions (displacements; a force or
+    # acceleration output has another unit) and mount coordinates (q' = T q)
+    lin = [i for i, (q, kind) in enumerate(zip(model.kernels.OUTPUT_IS_QUADRATIC,
+                                               model.output_kinds, strict=True))
+           if not q and kind in ("displacement", "deflection")]
     scale_act = max(np.abs(g_act[lin]).max(), np.abs(model.T @ x_act).max())
     if not (scale_act > 0 and abs(g_act[j]) >= CONTROLLABILITY_RTOL * scale_act):
         raise ActivemountError(

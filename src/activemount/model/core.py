@@ -29,6 +29,7 @@ from .loads import (
     input_units,
     resolve_loads,
 )
+from .outputs import RateMaps, frequency_part, output_kinds, output_units, rate_maps
 from .results import FrequencyResponse, ModalResult, Mode
 
 
@@ -131,6 +132,22 @@ class Model:
     def outputs(self) -> tuple:
         """Named position names, the rows of :attr:`L` and :attr:`Q`."""
         return self.kernels.OUTPUT_NAMES
+
+    @property
+    def output_kinds(self) -> tuple:
+        """Kind of every output: displacement, velocity, acceleration, force or deflection."""
+        return output_kinds(self.kernels)
+
+    @property
+    def output_units(self) -> tuple:
+        """SI unit of every output (m, m/s, m/s^2, N)."""
+        return output_units(self.kernels)
+
+    @cached_property
+    def rate_maps(self) -> RateMaps:
+        """Velocity, acceleration and input parts Lv, La, Du of the outputs
+        (:mod:`activemount.model.outputs`; zero for displacement outputs)."""
+        return rate_maps(self.kernels, self.params.array())
 
     @property
     def linear_outputs(self) -> tuple:
@@ -460,13 +477,15 @@ class Model:
         y0 = np.empty((w.size, k.NOUTPUT))
         y2 = np.empty((w.size, k.NOUTPUT), dtype=np.complex128)
         k.response_grid(w, self.params.array(), self._coef, u, y1, y0, y2)
+        if self.rate_maps.rows:  # velocities, accelerations, damping and actuator forces
+            y1 += frequency_part(self, w, u)
         _check_finite(y1, y0, y2)
         self._warn_near_singular(w)
         return FrequencyResponse(self.topology, w, k.OUTPUT_NAMES, y1, y0, y2,
                                  dict(zip(k.INPUT_NAMES, u, strict=True)),
                                  k.OUTPUT_IS_QUADRATIC, _requested_hz(freq), force,
-                                 k.DERIVATION_HASH, self.topology_file, resolved,
-                                 self.input_units)
+                                 k.DERIVATION_HASH, self.topology_file, loads=resolved,
+                                 input_units=self.input_units, kinds=self.output_kinds)
 
     def dynamic_stiffness_condition(self, omega) -> np.ndarray:
         """Condition number of ``Z = K - omega^2 M + i omega C`` per frequency [rad/s], with

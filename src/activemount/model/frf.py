@@ -50,6 +50,7 @@ from ..rigid_body import element_rates, geometry_arrays
 from ..units import ascii_unit, db20, db_reference, display_unit
 from ..validation import suggest
 from .loads import Loads, input_units, per_input
+from .outputs import KIND_UNITS
 
 QUANTITIES = ("receptance", "mobility", "accelerance", "apparent-stiffness",
               "dynamic-stiffness", "transmissibility")
@@ -426,8 +427,11 @@ def frequency_response_function(model, input: str | None = None, outputs=None, f
                                f"not a {quantity}; drop `reference` or use `quantity` "
                                f"transmissibility")
     outputs = _check_outputs(model, outputs, "outputs", allow_empty=True)
-    if not outputs:
-        outputs = tuple(n for n in linear if n != reference)
+    kinds = dict(zip(model.outputs, model.output_kinds, strict=True))
+    if not outputs:  # the displacements: one unit for the FRF
+        outputs = tuple(n for n in linear if n != reference and kinds[n] == "displacement")
+    iu = input_units(k)[input]
+    unit = _output_unit(outputs, reference, quantity, kinds, iu)
     f = _freq_grid(freq_hz)
 
     fr = model.frequency_response(freq=f, controls={input: 1.0}, loads=Loads())
@@ -455,8 +459,7 @@ def frequency_response_function(model, input: str | None = None, outputs=None, f
     modes = tuple((i, float(m.freq_hz), float(m.damping_ratio))
                   for i, m in enumerate(modal.modes, 1))
     kind = k.INPUT_KINDS[k.INPUT_NAMES.index(input)]
-    iu = input_units(k)[input]
-    return FRF(model.topology, input, kind, quantity, quantity_unit(quantity, iu), f, outputs,
+    return FRF(model.topology, input, kind, quantity, unit, f, outputs,
                np.ascontiguousarray(values), reference, modes, k.DERIVATION_HASH,
                model.topology_file, input_unit=iu)
 
@@ -544,6 +547,26 @@ def _element_actuators(model, i: int, axes) -> tuple:
             sign = 1.0 if at[1] == a else -1.0
             out.append((name, tuple(float(v) + 0.0 for v in np.round(sign * axes @ dirs[j], 12))))
     return tuple(out)
+
+
+def _output_unit(outputs, reference, quantity: str, kinds: dict, input_unit: str) -> str:
+    """The FRF's unit: :func:`quantity_unit` for displacements; an FRF of another output kind
+    (a transmitted force, an acceleration) is its output per unit input (N or N*m),
+    ``receptance`` only, every output of one kind."""
+    other = sorted({kinds[n] for n in (*outputs, *([reference] if reference else ()))}
+                   - {"displacement"})
+    if not other:
+        return quantity_unit(quantity, input_unit)
+    if len({kinds[n] for n in outputs}) > 1 or reference is not None:
+        raise ActivemountError(f"outputs: {', '.join(outputs)} mix "
+                               f"{' and '.join(sorted({kinds[n] for n in outputs}))} outputs; "
+                               f"an FRF has one unit, give outputs of one kind")
+    if quantity != "receptance":
+        raise ActivemountError(f"quantity: a {quantity} converts a displacement; "
+                               f"{', '.join(outputs)} {'is' if len(outputs) == 1 else 'are'} "
+                               f"{other[0]} output(s), whose FRF is the output per unit input "
+                               f"(the default `quantity` receptance)")
+    return per_input(KIND_UNITS[other[0]], input_unit)
 
 
 def _kinds(k) -> str:

@@ -12,7 +12,9 @@ import numpy as np
 
 from .. import validation
 from .._kernels.sampling import sample_sines
+from .._kernels.stepping import dense_states
 from ..errors import ActivemountError
+from ..model.outputs import state_maps
 from ..model.statespace import StateSpace, state_space
 from ..plotting.time import time_plot
 from ..topologies import output_labels
@@ -290,6 +292,8 @@ class SimulationResult:
         How the states were stepped.
     state_end : ndarray
         The final state (x = [q, q_dot]; ``modal``: the modal coordinates).
+    units : tuple of str
+        SI unit of every output (m, m/s, m/s^2, N); empty for all m.
     """
 
     topology: str
@@ -302,9 +306,16 @@ class SimulationResult:
     hold: str
     method: str
     state_end: np.ndarray = field(repr=False)
+    #: SI unit of every output (empty: all m)
+    units: tuple = ()
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.y[:, self.outputs.index(name)]
+
+    @property
+    def output_units(self) -> tuple:
+        """SI unit of every output (m, m/s, m/s^2, N)."""
+        return tuple(self.units) or ("m",) * len(self.outputs)
 
     def window(self, t_start: float, t_stop: float | None = None) -> slice:
         """Sample slice of [t_start, t_stop) [s].
@@ -348,21 +359,31 @@ class SimulationResult:
     def to_dict(self) -> dict:
         """The run as JSON: settings, sample times [s], every position [m] and input [N] as
         lists over time (large: 15 kHz x 4 s is 60 751 samples per series)."""
-        return {"topology": self.topology, "fs_hz": self.fs,
-                "duration_s": float(self.timepts[-1]), "hold": self.hold,
-                "method": self.method, "time_s": self.timepts.tolist(),
-                "positions_m": {n: self.y[:, j].tolist() for j, n in enumerate(self.outputs)},
-                "inputs_n": {n: self.u[:, i].tolist() for i, n in enumerate(self.inputs)}}
+        units = self.output_units
+        doc = {"topology": self.topology, "fs_hz": self.fs,
+               "duration_s": float(self.timepts[-1]), "hold": self.hold,
+               "method": self.method, "time_s": self.timepts.tolist(),
+               "positions_m": {n: self.y[:, j].tolist() for j, n in enumerate(self.outputs)
+                               if units[j] == "m"},
+               "inputs_n": {n: self.u[:, i].tolist() for i, n in enumerate(self.inputs)}}
+        other = {n: {"unit": units[j], "values": self.y[:, j].tolist()}
+                 for j, n in enumerate(self.outputs) if units[j] != "m"}
+        if other:  # forces, velocities, accelerations: each with its unit
+            doc["outputs"] = other
+        return doc
 
     def to_xarray(self):
         """An ``xarray.Dataset``: ``y`` [m] over dims ``time`` x ``output`` and ``u`` [N] over
         ``time`` x ``input``; coordinate ``time`` [s]."""
         xr = xarray()
         return xr.Dataset(
-            {"y": (("time", "output"), self.y, {"units": "m"}),
+            {"y": (("time", "output"), self.y,
+                   {"units": "m" if set(self.output_units) == {"m"} else
+                    "see the unit coordinate"}),
              "u": (("time", "input"), self.u, {"units": "N"})},
             coords={"time": ("time", self.timepts, {"units": "s"}),
                     "output": ("output", strings(self.outputs)),
+                    "unit": ("output", strings(self.output_units)),
                     "input": ("input", strings(self.inputs))},
             attrs={"topology": self.topology, "fs_hz": self.fs, "hold": self.hold,
                    "method": self.method})
@@ -470,11 +491,109 @@ def simulate(model, inputs: dict, duration: float, fs: float = 15000.0, hold: st
         x_end = np.empty(2 * k.NDOF)
         k.simulate_dense(disc.Phi, disc.G, disc.stride, c, u, np.zeros(2 * k.NDOF), y, x_end)
         state = x_end
+    if model.rate_maps.rows:
+        rate_outputs(model, disc, u, y)
     if not (np.isfinite(y.sum()) or np.all(np.isfinite(y))):  # the sum: one cheap pass
         raise ActivemountError("simulation diverged (non-finite response); check the model's "
                                "modes with `Model.modes()`")
     return SimulationResult(model.topology, timepts, k.OUTPUT_NAMES, k.INPUT_NAMES, y,
-                            u[::disc.stride][:nt], fs, hold, method, state)
+                            u[::disc.stride][:nt], fs, hold, method, state, model.output_units)
+
+
+def rate_outputs(model, disc, u: np.ndarray, y: np.ndarray, every: bool = False) -> None:
+    """Overwrite the velocity, acceleration and force outputs in ``y`` from the state.
+
+    The stepping kernels evaluate the displacement map L q at every sample; an output with a
+    velocity, acceleration or input part (:func:`activemount.model.outputs.state_maps`) is
+    ``Cq q + Cv q_dot + D u`` at the sample: the state x = [q, q_dot] of every step from one
+    dense run of the same discretisation, the input at the sample (the held row).  Exact at
+    the samples, no differencing; the displacement outputs are left as they were unless
+    ``every``.
+
+    Parameters
+    ----------
+    model : Model
+        The model simulated.
+    disc : Discretization
+        Its discretisation (dense ``Phi``, ``G``, ``stride``).
+    u : ndarray (rows, NINPUT)
+        The input rows the run stepped with (a controller's forces included).
+    y : ndarray (NT, NOUTPUT)
+        The run's outputs, updated in place on the rate outputs' columns.
+    every : bool
+        Recompute every output (L q + q^T Q q for the displacements), for a run whose kernel
+        evaluated modified output maps (:func:`sensor_maps`).
+    """
+    n, nt = model.kernels.NDOF, y.shape[0]
+    rows, Cq, Cv, D = state_maps(model)
+    rows = list(rows)
+    X = np.empty((nt, 2 * n))
+    dense_states(np.ascontiguousarray(disc.Phi), np.ascontiguousarray(disc.G), disc.stride,
+                 np.ascontiguousarray(u), np.zeros(2 * n), X)
+    held = u[::disc.stride][:nt]
+    if every:
+        q = X[:, :n]
+        y[:, :] = q @ model.L.T + np.einsum("ti,oij,tj->to", q, model.Q, q)
+    if rows:
+        y[:, rows] = X[:, :n] @ Cq[rows].T + X[:, n:] @ Cv[rows].T + held @ D[rows].T
+
+
+def sensor_maps(model, disc, errs) -> tuple | None:
+    """Output maps for a fused adaptive kernel whose error sensors include a force, velocity
+    or acceleration output, or None when all are displacements.
+
+    The kernel reads its errors as ``L' q'`` with ``q' = Vb' s`` (s the modal state); with
+    ``Vb'`` row i the sensor's full state map ``(Cq W[:n] + Cv W[n:])`` and ``L'`` picking
+    row i for that sensor (at an entry the generated map reads), every error is exact.  The
+    other outputs of such a run are recomputed from the state afterwards
+    (:func:`rate_outputs` with ``every``).  A sensor with feedthrough from the inputs (an
+    element's force including its own actuator) cannot be measured so and is refused.
+
+    Parameters
+    ----------
+    model : Model
+        The plant.
+    disc : Discretization
+        Its zero-order-hold discretisation (``blocks``).
+    errs : sequence of int
+        The error sensors' output indices.
+
+    Returns
+    -------
+    tuple of (ndarray, ndarray) or None
+        The coefficient vector and ``Vb'`` to pass to the kernel.
+
+    Raises
+    ------
+    ActivemountError
+        A sensor with feedthrough, or more sensors than DOFs.
+    """
+    rows, Cq, Cv, D = state_maps(model)
+    if not set(rows) & set(int(e) for e in errs):
+        return None
+    k = model.kernels
+    n = k.NDOF
+    W = np.linalg.inv(disc.blocks[3])
+    L = model.L
+    Lp, Vp, used = np.zeros((k.NOUTPUT, n)), np.zeros((n, 2 * n)), set()
+    for e in (int(e) for e in errs):
+        name = k.OUTPUT_NAMES[e]
+        if np.any(D[e] != 0):
+            raise ActivemountError(f"error_sensor: {name} includes the force of an input "
+                                   f"declared on its element (a feedthrough), which the "
+                                   f"adaptive loop cannot measure before it acts; use the "
+                                   f"force of a passive element or a displacement")
+        free = [i for i in np.flatnonzero(L[e]) if i not in used]
+        if not free:
+            raise ActivemountError(f"error_sensor: too many error sensors for {name}'s "
+                                   f"output map; give fewer sensors")
+        used.add(free[0])
+        Lp[e, free[0]] = 1.0
+        Vp[free[0]] = Cq[e] @ W[:n] + Cv[e] @ W[n:]
+    c = model.coefficients
+    c[k.OFF_L:k.OFF_L + k.NOUTPUT * n] = Lp.ravel()
+    c[k.OFF_Q:k.OFF_Q + k.NOUTPUT * n * n] = 0.0
+    return c, np.ascontiguousarray(Vp)
 
 
 def _sample_inputs(names, inputs: dict, fs: float, stride: int, nt: int, rows: int):
