@@ -97,7 +97,10 @@ def test_geometry_kernel_agrees_with_the_output_rows(p3d):
     geo = sketch_geometry(p3d)
     k = p3d.kernels
     L = p3d.L
-    for j, (name, pts) in enumerate(zip(k.OUTPUT_NAMES, k.OUTPUT_POINTS, strict=True)):
+    for j, (name, pts, kind) in enumerate(zip(k.OUTPUT_NAMES, k.OUTPUT_POINTS, k.OUTPUT_KINDS,
+                                              strict=True)):
+        if kind != "displacement":  # a transmitted force names elements, not points
+            continue
         (pt,) = pts
         body = geo.point_body[pt]
         r = geo.points[pt] - geo.origin[body]

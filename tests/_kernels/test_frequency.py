@@ -15,6 +15,7 @@ from conftest import P3D, random_input, random_models, rel_err
 
 import activemount
 from activemount import Model
+from activemount.model.outputs import frequency_part
 
 from .conftest import dense_outputs, dense_system
 
@@ -49,6 +50,9 @@ def test_frequency_response_vs_outputs(top):
         for iw, w in enumerate(fr.omega):
             x = np.linalg.solve(K - w**2 * M + 1j * w * C, B @ u)
             y1 = L @ x
+            maps = m.rate_maps  # force, velocity, acceleration outputs: their rate part
+            if maps.rows:
+                y1 = y1 + (1j * w * maps.Lv - w**2 * maps.La) @ x + maps.Du @ u
             y0 = np.array([0.5 * np.real(x.conj() @ Q[o] @ x) for o in range(len(m.outputs))])
             y2 = np.array([0.5 * (x @ Q[o] @ x) for o in range(len(m.outputs))])
             assert rel_err(fr.y1[iw], y1) < 1e-9, (top, w)
@@ -134,7 +138,9 @@ def test_frequency_response_batch(top):
     for s, m in enumerate(models):
         fr = m.frequency_response(omega=omega, force=u[0].real, controls=controls)
         np.testing.assert_array_equal(fr.inputs[m.inputs[0]], u[0])
-        assert rel_err(y1[s], fr.y1) < 1e-12
+        # the sweep kernel gives L x; the rate part of force/velocity outputs is added by
+        # Model.frequency_response (model.outputs.frequency_part), so compare the two sums
+        assert rel_err(y1[s] + frequency_part(m, omega, u), fr.y1) < 1e-12
         assert np.abs(y0[s] - fr.y0).max() <= 1e-12 * max(np.abs(fr.y0).max(), 1e-300)
         assert rel_err(y2[s], fr.y2) < 1e-12 or np.abs(fr.y2).max() == 0
 

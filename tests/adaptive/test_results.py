@@ -100,6 +100,6 @@ def test_the_cli_band_and_frequency_come_from_the_run(capsys):
     assert code == 0 and "band RMS 87.5-112.5 Hz over the last 1 s (each reference +-12.5 %)" in out
     code = am.cli.main(["nlms", "-t", "powertrain-3d", "--algorithm", "fxlms"])
     err = capsys.readouterr().err
-    assert code == 2 and err.strip() == ("activemount: error: --freq: give the excitation "
-                                         "frequency [Hz]; topology 'powertrain-3d' has no "
-                                         "default one")
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert err.startswith("activemount: error: --freq: powertrain-3d declares no frequency "
+                          "for F_unb; give --freq"), err

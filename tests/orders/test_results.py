@@ -125,7 +125,7 @@ def test_order_cuts_at_every_error_sensor():
                   RunSettings(("P1", "P4"), ("f_ac1", "f_ac2")), skip_s=0.2)
     res = r.plot()
     assert res.axes.shape == (2, 1)
-    assert [a.get_ylabel() for a in res.axes[:, 0]] == ["order amplitude at P1 [um]",
-                                                       "order amplitude at P4 [um]"]
+    assert [a.get_ylabel() for a in res.axes[:, 0]] == ["order amplitude at P1 [µm]",
+                                                       "order amplitude at P4 [µm]"]
     assert r.controller.update == "preconditioned" and r.conditioning.ill
     assert r.to_dict()["settings"]["update_reason"].startswith("auto: condition number")

@@ -143,9 +143,9 @@ def test_bode_of_a_topology_file_wrapped_db_re_and_labels_that_never_overprint(t
     (-180, 180]."""
     f = np.geomspace(5.0, 120.0, 400)
     r = frequency_response_function(tr4cyl, "T_roll", None, f)
-    bp = bode_plot(r, db="1 um/N", phase="wrapped")
+    bp = bode_plot(r, db="1 um/(N*m)", phase="wrapped")  # T_roll is a moment
     ax_m, ax_p = bp.axes[:, 0]
-    assert bp.info["db_reference"] == "re 1 µm/N" and "dB re 1 µm/N" in ax_m.get_ylabel()
+    assert bp.info["db_reference"] == "re 1 µm/(N·m)" and "dB re 1 µm/(N·m)" in ax_m.get_ylabel()
     assert "wrapped" in ax_p.get_ylabel()
     lm, lp = bp.info["output_lines"]["b1_z"]
     j = r.outputs.index("b1_z")

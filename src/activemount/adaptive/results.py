@@ -204,6 +204,10 @@ class AdaptiveResult:
     excitation_tones_hz : tuple of float
         The excitation's known tones [Hz] (a sine's frequency, AM/FM's carrier and first
         sidebands; empty for a file).
+    topology_file : dict
+        For a topology file, its path and content sha256 (``topology_file``,
+        ``topology_sha256``; :attr:`activemount.Model.topology_file`), also in the netCDF
+        attributes; else empty.
     diverged_at : float or None
         Time [s] at which the divergence guard stopped the run (outputs after it are not
         computed and are left out of every metric), else None.
@@ -241,6 +245,7 @@ class AdaptiveResult:
     update_reason: str = ""
     modes: WeightModes | None = field(default=None, repr=False)
     excitation_tones_hz: tuple = ()
+    topology_file: dict = field(default_factory=dict, repr=False)
 
     @property
     def secondary_path(self) -> np.ndarray | None:
@@ -628,7 +633,8 @@ class AdaptiveResult:
                    "algorithm": s.name, "step_size": s.step_size, "fs_hz": self.fs,
                    "switch_on_s": self.switch_on, "window_s": list(self.window),
                    "samples_done": self.n_done, "hold": self.hold,
-                   "phase": self.phase or "", "excitation": self.excitation})
+                   "phase": self.phase or "", "excitation": self.excitation,
+                   **self.topology_file})
 
     def plot(self, ax=None, kind: str = "convergence", **kw):
         """``kind="convergence"``: error signal and its moving RMS
@@ -768,4 +774,5 @@ def adaptive_result(loop: ClosedLoop, before: LoopRun, after: LoopRun, error_bef
         window=s.window, n_done=int(after.done), snr_db=s.snr_db,
         secondary_path_estimate=secondary_path_estimate, errors=after.errors,
         forces=after.forces, quadratic=k.OUTPUT_IS_QUADRATIC, modes=modes,
+        topology_file=loop.model.topology_file,
         **diagnostic_fields(loop, before.y[:, errs], noise_rms))

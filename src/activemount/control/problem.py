@@ -100,6 +100,10 @@ class ControlResult:
     detail : object
         The :class:`~activemount.control.zeroing.ControlForce` (zeroing) or
         :class:`~activemount.control.least_squares.LSControlResult`.
+    topology_file : dict
+        For a topology file, its path and content sha256 (``topology_file``,
+        ``topology_sha256``; :attr:`activemount.Model.topology_file`), also in the netCDF
+        attributes; else empty.
     """
 
     topology: str
@@ -118,6 +122,7 @@ class ControlResult:
     residual_after: float = 0.0
     weights: tuple = ()
     detail: object = field(default=None, repr=False)
+    topology_file: dict = field(default_factory=dict, repr=False)
 
     @property
     def change_pct(self) -> np.ndarray:
@@ -161,7 +166,8 @@ class ControlResult:
              "rms_after": ("output", self.rms_after, {"units": "m"})},
             coords={"actuator": ("actuator", strings(self.forces)),
                     "output": ("output", strings(self.outputs))},
-            attrs={"topology": self.topology, "freq_hz": self.freq_hz, "method": self.method,
+            attrs={"topology": self.topology, **self.topology_file, "freq_hz": self.freq_hz,
+                   "method": self.method,
                    "targets": ", ".join(self.targets), "loads": self.loads.text()})
 
     def write(self, path):
@@ -243,6 +249,10 @@ class ControlSweep:
         Steady-state RMS [m].
     residual_before, residual_after : ndarray (NF,)
         Weighted residual over the targets [m].
+    topology_file : dict
+        For a topology file, its path and content sha256 (``topology_file``,
+        ``topology_sha256``; :attr:`activemount.Model.topology_file`), also in the netCDF
+        attributes; else empty.
     """
 
     topology: str
@@ -257,6 +267,7 @@ class ControlSweep:
     rms_after: np.ndarray = field(default=None, repr=False)
     residual_before: np.ndarray = field(default=None, repr=False)
     residual_after: np.ndarray = field(default=None, repr=False)
+    topology_file: dict = field(default_factory=dict, repr=False)
 
     def to_dict(self) -> dict:
         """JSON curves: ``freq_hz``, per actuator amplitude and phase, residual and every
@@ -289,7 +300,7 @@ class ControlSweep:
             coords={"freq_hz": ("freq_hz", np.asarray(self.freq_hz, float), {"units": "Hz"}),
                     "actuator": ("actuator", strings(self.actuators)),
                     "output": ("output", strings(self.outputs))},
-            attrs={"topology": self.topology, "method": self.method,
+            attrs={"topology": self.topology, **self.topology_file, "method": self.method,
                    "targets": ", ".join(self.targets), "loads": self.loads.text()})
 
     def write(self, path):
@@ -395,7 +406,7 @@ def control(model, freq_hz, settings: ControlSettings):
         rb[i], ra[i] = r.rms_before, r.rms_after
         jb[i], ja[i] = r.residual_before, r.residual_after
     return ControlSweep(model.topology, method, targets, acts, loads, freqs, F, model.outputs,
-                        rb, ra, jb, ja)
+                        rb, ra, jb, ja, topology_file=model.topology_file)
 
 
 def _solve(model, f: float, s: ControlSettings, loads: Loads, method: str, targets: tuple,
@@ -425,4 +436,5 @@ def _solve(model, f: float, s: ControlSettings, loads: Loads, method: str, targe
                              what="control")
     return ControlResult(model.topology, f, method, targets, acts, loads, forces,
                          tuple(model.outputs), amp_b, amp_a, before.rms[0], after.rms[0],
-                         residual(before), residual(after), weights, detail)
+                         residual(before), residual(after), weights, detail,
+                         topology_file=model.topology_file)

@@ -29,7 +29,8 @@ COMPLEX = ("reim", "magphase")
 #: accept (:data:`OLD_FREQ_DIM`)
 FREQ_DIM = "freq_hz"
 OLD_FREQ_DIM = "freq"
-#: the excitation frequency [Hz] and amplitude [N] of a sweep that names none (not with orders)
+#: a placeholder parsed where no excitation frequency is used (``quantity="modes"``, orders);
+#: a sweep that computes at a frequency takes the one given or the topology's declared one
 DEFAULT_FREQ = "400"
 DEFAULT_FORCE = 10.0
 
@@ -47,7 +48,8 @@ class SweepSpec:
         any parameter of the topology, each at most once (kept as ``"NAME=..."`` strings).
         ``rpm=START:STOP:N[:log]`` with ``orders``: the engine speed, in place of ``freq``.
     freq : str, optional
-        ``START:STOP:N[:log]`` in Hz, or one value (default 400; ignored for
+        ``START:STOP:N[:log]`` in Hz, or one value (default: the frequency the topology
+        declares on its driven excitation, else an error naming ``freq``; ignored for
         ``quantity="modes"``; not with ``orders``).
     quantity : {"response", "control-force", "cases", "modes"}
         Fundamental phasor (``response_re_m`` + i ``response_im_m``, phase relative to the
