@@ -102,3 +102,34 @@ def test_a_written_csv_says_what_it_holds(tmp_path, capsys, m5):
     assert code == 0, err
     with pytest.raises(ActivemountError, match="holds a transmissibility"):
         load_measurement(t, m5)
+
+
+def test_an_frf_netcdf_is_verified_before_it_is_read(capsys, tmp_path):
+    """Issue 26: `frf --out F.nc` records a content sha256; a file edited afterwards, or one
+    that records none, is refused in one line (exit 2) unless --no-verify."""
+    import xarray as xr
+
+    from activemount.measured.frf import read_dataset
+    from activemount.model.frf import frf_dataset_sha256
+
+    nc = tmp_path / "f.nc"
+    _frf(capsys, "paper-5dof", "W", "receptance", nc, "P1,P4")
+    ds = xr.load_dataset(nc)
+    assert ds.attrs["content_sha256"] == frf_dataset_sha256(ds)
+    good = read_dataset(nc)
+    edited = ds.copy(deep=True)
+    edited["real"][3, 0] = edited["real"][3, 0] * 1.001
+    bad = tmp_path / "edited.nc"
+    edited.to_netcdf(bad, engine="scipy")
+    with pytest.raises(ActivemountError, match="do not hash to its content_sha256"):
+        read_dataset(bad)
+    m = read_dataset(bad, verify=False)  # read anyway: the edited number comes through
+    assert m.frf[3, 0] != good.frf[3, 0] and np.array_equal(m.frf[4:], good.frf[4:])
+    bare = ds.copy()
+    del bare.attrs["content_sha256"]
+    old = tmp_path / "old.nc"
+    bare.to_netcdf(old, engine="scipy")
+    with pytest.raises(ActivemountError, match="records no content_sha256"):
+        read_dataset(old)
+    code, _, err = run(capsys, "fit", "--measured", str(bad), "--vary", "k_m1z")
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "--no-verify" in err

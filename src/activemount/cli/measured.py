@@ -80,7 +80,8 @@ def _add_fit(sub) -> None:
     p.add_argument("--plot", default=None, metavar="FILE.png",
                    help="measured and fitted Bode curves")
     p.add_argument("--no-verify", action="store_true",
-                   help="read a sweep dataset (.nc/.zarr) whose checksums fail, with a warning")
+                   help="read a dataset (sweep .nc/.zarr, frf .nc) whose checksums or content "
+                        "hash fail, with a warning")
 
 
 def cmd_fit(args) -> int:

@@ -368,7 +368,7 @@ def read_dataset(path, verify: bool = True, input: str | None = None,
     ----------
     path : str or Path
     verify : bool
-        Check a sweep dataset's checksums first.
+        Check a sweep dataset's checksums, or an FRF file's content hash, first.
     input, quantity : str, optional
         Checked against what an FRF file records.
 
@@ -380,7 +380,7 @@ def read_dataset(path, verify: bool = True, input: str | None = None,
     path = check_file(path)
     if path.suffix.lower() == ".nc" and (ds := _written_nc(path)) is not None:
         with ds:
-            return read_written_nc(path, ds, input, quantity)
+            return read_written_nc(path, ds, input, quantity, verify=verify)
     return read_sweep(path, verify=verify)
 
 

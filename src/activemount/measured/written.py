@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ActivemountError
-from ..model.frf import QUANTITIES, quantity_unit
+from ..model.frf import QUANTITIES, frf_dataset_sha256, quantity_unit
 from ..validation import snippet
 from .files import CELL, check_file, check_finite, check_frequencies, fail, read_csv_columns
 from .measurement import Measurement, to_receptance
@@ -65,6 +65,23 @@ def _meta(path: Path) -> dict:
             if s.startswith(CSV_TAG):
                 return dict(f.split("=", 1) for f in s[len(CSV_TAG):].split() if "=" in f)
     return {}
+
+
+def _verify_nc(path: Path, ds) -> None:
+    """Refuse an FRF netCDF whose content does not hash to the ``content_sha256`` it records."""
+    want = str(ds.attrs.get("content_sha256", ""))
+    if not want:
+        fail(path, "records no content_sha256 (not written by this version of `activemount "
+                   "frf --out`); write it again, or pass --no-verify to read it anyway")
+    try:
+        got = frf_dataset_sha256(ds)
+    except (KeyError, IndexError, ValueError, TypeError):
+        fail(path, "not shaped as an `activemount frf` netCDF (real, imag over frequency and "
+                   "output); write it again with `activemount frf --out`")
+    if got != want:
+        fail(path, "its data do not hash to its content_sha256: the file changed after "
+                   "`activemount frf` wrote it; write it again, or pass --no-verify to read it "
+                   "anyway")
 
 
 def _element_or(kind: str | None, recorded: str | None) -> str | None:
@@ -174,8 +191,8 @@ def is_written_nc(ds) -> bool:
     return {"real", "imag"} <= set(ds.data_vars) and "output" in ds.dims
 
 
-def read_written_nc(path, ds, input: str | None = None, quantity: str | None = None
-                    ) -> Measurement:
+def read_written_nc(path, ds, input: str | None = None, quantity: str | None = None,
+                    verify: bool = True) -> Measurement:
     """Read the netCDF of ``activemount frf --out FILE.nc`` (already opened) as receptances.
 
     Parameters
@@ -184,6 +201,9 @@ def read_written_nc(path, ds, input: str | None = None, quantity: str | None = N
         The file (for messages).
     ds : xarray.Dataset
         Its dataset.
+    verify : bool
+        Check the file's ``content_sha256`` (:func:`~activemount.model.frf.frf_dataset_sha256`)
+        first; a file without one, or whose content does not hash to it, is refused.
     input : str, optional
         Checked against the file's ``input`` attribute.
     quantity : str, optional
@@ -195,6 +215,8 @@ def read_written_nc(path, ds, input: str | None = None, quantity: str | None = N
         Not yet validated against a model.
     """
     path = Path(path)
+    if verify:
+        _verify_nc(path, ds)
     kind = str(ds.attrs.get("quantity", ""))
     if _element_or(QUANTITY_OF_UNIT.get(str(ds.attrs.get("unit", ""))), kind) != kind:
         fail(path, f"attributes quantity {snippet(kind, CELL)} and unit "

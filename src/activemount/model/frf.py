@@ -35,6 +35,7 @@ their mean and 2f content).  The values come from the model's generated
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -346,7 +347,9 @@ class FRF:
         validation.choice(phase, "phase", PHASES)
         with atomic_path(path) as tmp:
             if suffix == ".nc":
-                self.to_xarray(phase).to_netcdf(tmp, engine="scipy")
+                ds = self.to_xarray(phase)
+                ds.attrs["content_sha256"] = frf_dataset_sha256(ds)  # checked when read back
+                ds.to_netcdf(tmp, engine="scipy")
                 return
             mag, ph = self.magnitude, self.phase(phase)
             unit = ascii_unit(self.unit)
@@ -362,6 +365,36 @@ class FRF:
                          + (f" reference={self.reference}" if self.reference else "") + "\n")
                 fh.write(",".join(head) + "\n")
                 np.savetxt(fh, table, delimiter=",", fmt="%.17g")
+
+
+#: what the content hash of an FRF netCDF covers: its attributes, coordinates and values
+HASHED_ATTRS = ("topology", "input", "quantity", "unit", "reference")
+
+
+def frf_dataset_sha256(ds) -> str:
+    """The content sha256 of an FRF dataset (:meth:`FRF.to_xarray`): the attributes of
+    :data:`HASHED_ATTRS`, the frequencies, the output names and the real and imaginary parts
+    (little-endian float64); ``FRF.save`` records it, the reader checks it
+    (:mod:`activemount.measured.written`).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Variables ``real``, ``imag`` over (frequency, ``output``).
+
+    Returns
+    -------
+    str
+        64 hexadecimal digits.
+    """
+    h = hashlib.sha256(b"activemount frf 1\0")
+    for key in HASHED_ATTRS:
+        h.update(f"{key}={ds.attrs.get(key, '')}\0".encode())
+    h.update("\0".join(str(o) for o in ds["output"].values).encode() + b"\0")
+    fdim = ds["real"].dims[0]
+    for values in (ds[fdim].values, ds["real"].values, ds["imag"].values):
+        h.update(np.ascontiguousarray(values, dtype="<f8").tobytes())
+    return h.hexdigest()
 
 
 def frequency_response_function(model, input: str | None = None, outputs=None, freq_hz=None,
