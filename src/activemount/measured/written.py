@@ -71,16 +71,17 @@ def _verify_nc(path: Path, ds) -> None:
     """Refuse an FRF netCDF whose content does not hash to the ``content_sha256`` it records."""
     want = str(ds.attrs.get("content_sha256", ""))
     if not want:
-        fail(path, "records no content_sha256 (not written by this version of `activemount "
-                   "frf --out`); write it again, or pass --no-verify to read it anyway")
+        fail(path, "records no content_sha256 (not written by this version's `FRF.save`, "
+                   "i.e. `activemount frf`); write it again, or pass `no_verify` to read it "
+                   "anyway")
     try:
         got = frf_dataset_sha256(ds)
     except (KeyError, IndexError, ValueError, TypeError):
         fail(path, "not shaped as an `activemount frf` netCDF (real, imag over frequency and "
-                   "output); write it again with `activemount frf --out`")
+                   "output); write it again with `FRF.save`")
     if got != want:
         fail(path, "its data do not hash to its content_sha256: the file changed after "
-                   "`activemount frf` wrote it; write it again, or pass --no-verify to read it "
+                   "`activemount frf` wrote it; write it again, or pass `no_verify` to read it "
                    "anyway")
 
 
