@@ -247,3 +247,28 @@ def test_cli_reports_the_cause_in_one_line(capsys):
     out, err = capsys.readouterr()
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and err.startswith("activemount: error: --sp-phase-deg:")
+
+
+@pytest.mark.parametrize("argv, target", [
+    (("simulate", "--duration", "0.3", "--window", "0.25:0.3"),
+     "activemount.timedomain.scenarios.ScenarioResult.plot"),
+    (("nlms", "--duration", "1.05", "--window", "1.0:1.05"),
+     "activemount.adaptive.results.AdaptiveResult.plot"),
+    (("runup", "--rpm", "1500:2400", "--duration", "1.5"),
+     "activemount.cli.time._runup_figure"),
+])
+def test_time_results_stand_when_the_figure_fails(cli, tmp_path, monkeypatch, argv, target):
+    """Issue 23: simulate, nlms and runup print their results and write --out before the
+    figure; a figure that cannot be drawn costs only itself (one line, exit 2, no file)."""
+    def broken(*args, **kwargs):
+        raise RuntimeError("no display\nsecond line")
+
+    monkeypatch.setattr(target, broken)
+    out = tmp_path / "r.nc" if argv[0] == "runup" else tmp_path / "r.csv"
+    png = tmp_path / "r.png"
+    code, stdout, err = cli(*argv, "--out", str(out), "--plot", str(png))
+    assert code == 2, err
+    assert err.strip().splitlines() == ["activemount: error: --plot: no figure written "
+                                        "(RuntimeError: no display)"]
+    assert "RMS" in stdout and f"wrote time series to {out}" in stdout
+    assert out.is_file() and not png.exists()

@@ -42,6 +42,7 @@ from .common import (
     order_args,
     parse_window,
     phase_args,
+    plot_step,
     print_written,
     printed_json,
     run_args,
@@ -103,12 +104,14 @@ def cmd_simulate(args) -> int:
     doc = finite_doc(sc.to_dict())
     title = (f"{sc.topology}: {sc.signal} excitation"
              + (f", {sc.control_name} control" if sc.control else ""))
-    write_outputs((args.plot, lambda p: sc.plot(title=title, save=p)),
-                  (args.out, lambda p: write_timeseries(sc, p)))
-    if printed_json(args, doc):
-        return 0
-    _print_scenario(sc, doc)
-    print_written(("time series", args.out), ("plot", args.plot))
+    # the results first (printed, --out written); the figure last, so that it costs only itself
+    write_outputs((args.out, lambda p: write_timeseries(sc, p)))
+    if not printed_json(args, doc):
+        _print_scenario(sc, doc)
+        print_written(("time series", args.out))
+    plot_step(args.plot, lambda p: sc.plot(title=title, save=p))
+    if not args.json:
+        print_written(("plot", args.plot))
     return 0
 
 
@@ -247,20 +250,21 @@ def cmd_nlms(args) -> int:
             msg += f"; wrote the convergence plot (divergence marked) to {args.plot}"
         raise ActivemountError(msg)
     doc = finite_doc(r.to_dict(band))
-    write_outputs((args.plot, lambda p: r.plot(title=title, save=p)),
-                  (args.spectra, lambda p: r.plot(
-                      kind="spectra", band=spectra_range(band, r.algorithm.frequencies_hz),
-                      save=p, title=f"{model.topology}: {alg.name}, {args.signal} excitation")),
-                  (args.out, lambda p: write_adaptive_timeseries(r, p)))
+    write_outputs((args.out, lambda p: write_adaptive_timeseries(r, p)))  # figures last
     code = 0
     if r.worse:  # exit 3: the controller made the error sensor worse
         warnings.warn(r.worse_message(), RuntimeWarning, stacklevel=1)
         code = 3
     elif (msg := r.not_converged_message()) is not None:
         warnings.warn(msg, RuntimeWarning, stacklevel=1)
-    if printed_json(args, doc):
-        return code
-    _print_adaptive(args, r, doc, band)
+    if not printed_json(args, doc):
+        _print_adaptive(args, r, doc, band)
+    plot_step(args.plot, lambda p: r.plot(title=title, save=p))
+    plot_step(args.spectra, lambda p: r.plot(
+        kind="spectra", band=spectra_range(band, r.algorithm.frequencies_hz), save=p,
+        title=f"{model.topology}: {alg.name}, {args.signal} excitation"), "--spectra")
+    if not args.json:
+        print_written(("plot", args.plot), ("spectra", args.spectra))
     return code
 
 
@@ -350,7 +354,7 @@ def _print_adaptive(args, r, doc, band) -> None:
         print("  noise floor: the band RMS before control is below 1e-6 of the position's "
               "RMS (numerical noise and window leakage, not a signal in the band): no change reported")
     _print_convergence(r, cv)
-    print_written(("plot", args.plot), ("spectra", args.spectra), ("time series", args.out))
+    print_written(("time series", args.out))
 
 
 def _db_text(value, cap_note: str = " (the cap: zero residual)") -> str:
@@ -444,12 +448,13 @@ def cmd_runup(args) -> int:
         raise ActivemountError(r.divergence_cause)
     doc = finite_doc(r.to_dict())  # refuses a run too short for the metrics, or not finite,
     # before any file is written
-    write_outputs((args.plot, lambda p: _runup_figure(r, p)),
-                  (args.out, lambda p: write_netcdf(r, p)))
-    if printed_json(args, doc):
-        return 0
-    _print_runup(r, doc)
-    print_written(("plot", args.plot), ("time series", args.out))
+    write_outputs((args.out, lambda p: write_netcdf(r, p)))  # the figure last
+    if not printed_json(args, doc):
+        _print_runup(r, doc)
+        print_written(("time series", args.out))
+    plot_step(args.plot, lambda p: _runup_figure(r, p))
+    if not args.json:
+        print_written(("plot", args.plot))
     return 0
 
 
