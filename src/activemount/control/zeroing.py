@@ -11,6 +11,7 @@ import numpy as np
 from .. import validation
 from ..errors import ActivemountError
 from ..model.loads import Loads, resolve_loads
+from ..model.outputs import rate_part
 from ..plotting.sweep import control_force_sweep_plot, controlled_response_sweep_plot
 from ..topologies import output_labels
 from ..views import phase_deg, strings, xarray
@@ -159,10 +160,7 @@ def _outputs_of(model, omega: float, x: np.ndarray, u: np.ndarray) -> np.ndarray
     """Every output's phasor from the DOF phasors x and the inputs u: L x, and for force,
     velocity and acceleration outputs (i w Lv - w^2 La) x + Du u."""
     y = model.L @ x
-    maps = model.rate_maps
-    if maps.rows:
-        y = y + (1j * omega * maps.Lv - omega * omega * maps.La) @ x + maps.Du @ u
-    return y
+    return y + rate_part(model, omega, x, u) if model.rate_maps.rows else y
 
 
 def actuator_gains(model, freq_hz: float, actuator: str) -> np.ndarray:

@@ -145,10 +145,31 @@ def frequency_part(model, omega: np.ndarray, u: np.ndarray) -> np.ndarray:
     w = np.asarray(omega, dtype=float)
     Z = model.K[None] - w[:, None, None] ** 2 * model.M[None] + 1j * w[:, None, None] * model.C[None]
     x = np.linalg.solve(Z, np.broadcast_to(model.B @ u, (w.size, model.kernels.NDOF))[..., None])
-    x = x[..., 0]
-    out += 1j * w[:, None] * (x @ maps.Lv.T) - (w**2)[:, None] * (x @ maps.La.T)
-    out += (maps.Du @ u)[None, :]
-    return out
+    return out + rate_part(model, w, x[..., 0], u)
+
+
+def rate_part(model, omega, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``(i w Lv - w^2 La) x + Du u``: the part of every output that the displacement map L
+    does not give (velocities, accelerations, damping and actuator forces), from DOF phasors.
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+    omega : float or ndarray (NW,)
+        Angular frequency [rad/s] of ``x``.
+    x : ndarray (NDOF,) or (NW, NDOF) complex
+        DOF phasors at ``omega``.
+    u : ndarray (NINPUT,) complex
+        Input amplitudes.
+
+    Returns
+    -------
+    ndarray (NOUTPUT,) or (NW, NOUTPUT) complex
+    """
+    maps = model.rate_maps
+    w = np.asarray(omega, dtype=float)[..., None]
+    return 1j * w * (x @ maps.Lv.T) - w**2 * (x @ maps.La.T) + maps.Du @ u
 
 
 def state_maps(model) -> tuple:
