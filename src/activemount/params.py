@@ -30,6 +30,7 @@ DISPLAY_UNITS = {
     "coupling_stiffness": "kN/mm",
     "coupling_damping": "N*s/m",
     "length": "mm",
+    "angle": "deg",
 }
 
 

@@ -14,7 +14,7 @@ from activemount import Model
 from activemount.control.zeroing import zeroing_force
 from activemount.errors import ActivemountError
 from activemount.model.frf import frequency_response_function
-from activemount.model.loads import Drive, Loads, resolve_loads
+from activemount.model.loads import Drive, Loads, constant_inputs, resolve_loads
 from activemount.timedomain.scenarios import run_scenario
 from activemount.timedomain.settings import RunSettings
 from activemount.timedomain.signals import drive_signals
@@ -132,3 +132,27 @@ def test_simulate_drives_superpose(v4):
     ctl = zeroing_force(v4, "m1_z", 100.0, loads=loads)
     assert abs(sc.control.force - ctl.force) < 1e-12 * abs(ctl.force)
     assert sc.rms_after[v4.outputs.index("m1_z")] < 2e-2 * ref[v4.outputs.index("m1_z")]
+
+
+@pytest.mark.parametrize("drives,expected", [
+    (["T_roll=150"], {"T_roll": 150.0}),
+    (["T_roll = -0.15 kN*m", "F_2nd=2 kN"], {"T_roll": -150.0, "F_2nd": 2000.0}),
+    ({"F_2nd": "30 N"}, {"F_2nd": 30.0}),
+])
+def test_constant_inputs(v4, drives, expected):
+    assert constant_inputs(v4, drives) == pytest.approx(expected)
+
+
+@pytest.mark.parametrize("text,msg", [
+    ("T_roll", "^drives: expected NAME=VALUE"),
+    ("=3", "^loads: expected NAME=AMPLITUDE"),
+    ("T_roll=2 kN", r"^drives\['T_roll'\]: '2 kN' is not a moment"),
+    ("F_2nd=3 N*m", r"^drives\['F_2nd'\]: '3 N\*m' is not a force"),
+    ("T_roll=nan", "not finite"),
+    ("T_roll=3@90", "a constant load has no phase"),
+    ("Q=3", "^drives: unknown input 'Q'"),
+])
+def test_constant_inputs_refuses(v4, text, msg):
+    with pytest.raises(ActivemountError, match=msg) as err:
+        constant_inputs(v4, [text])
+    assert "\n" not in str(err.value)

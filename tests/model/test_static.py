@@ -10,7 +10,7 @@ import pytest
 
 from activemount import Model
 from activemount.errors import ActivemountError
-from activemount.model.static import STANDARD_GRAVITY, StaticLoads, parse_drive, static_analysis
+from activemount.model.static import STANDARD_GRAVITY, StaticLoads, static_analysis
 
 CAB = Path(__file__).resolve().parents[1] / "data" / "cab_on_frame.toml"
 
@@ -94,16 +94,3 @@ def test_singular_stiffness_names_the_dof():
                                                r"\w+ \(\w+ \w+\) is unconstrained") as err:
         static_analysis(Model("paper"), StaticLoads(gravity=True))
     assert "\n" not in str(err.value)
-
-
-@pytest.mark.parametrize("text,value", [("T_eng=150", 150.0), ("T_eng = 0.15 kN*m", 150.0),
-                                        ("F=2 kN", 2000.0)])
-def test_parse_drive(text, value):
-    name, v = parse_drive(text)
-    assert v == pytest.approx(value) and name in ("T_eng", "F")
-
-
-@pytest.mark.parametrize("text", ["T_eng", "=3", "T_eng=3 m", "T_eng=nan", "T_eng=abc"])
-def test_parse_drive_refuses(text):
-    with pytest.raises(ActivemountError, match="^drives: "):
-        parse_drive(text)

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from ..model.static import GRAVITY_DIRECTIONS, StaticLoads, parse_drive, static_analysis
+from ..model.loads import constant_inputs
+from ..model.static import GRAVITY_DIRECTIONS, StaticLoads, static_analysis
 from .common import add_command, load_model, model_args, printed_json
 
 
@@ -27,7 +28,7 @@ def cmd_static(args) -> int:
     under the bodies' weight (--gravity) and constant inputs (--drive NAME=VALUE, e.g. an
     engine torque).  A body no element holds is a one-line error naming the DOF."""
     model = load_model(args)
-    drives = dict(parse_drive(d) for d in args.drives)
+    drives = constant_inputs(model, args.drives)
     result = static_analysis(model, StaticLoads(gravity=args.gravity, direction=args.direction,
                                                 drives=drives))
     if printed_json(args, result.to_dict()):

@@ -416,6 +416,62 @@ def _resolve(model, d: Drive) -> Drive:
     return Drive(d.input, float(amp), phase, unit)
 
 
+def constant_inputs(model, drives) -> dict:
+    """Constant (static) input values from ``NAME=VALUE`` drives: the one parser of loads
+    (:meth:`Drive.parse`) with the static rules — a signed value in the input's quantity
+    (N for a force, N m for a moment; ``"150 N*m"``, ``"-2 kN"``), any input (an excitation
+    or an actuator's constant force), no phase.
+
+    Parameters
+    ----------
+    model : Model
+    drives : Loads, sequence of Drive or str, or dict
+        ``NAME=VALUE`` texts, drives, or a mapping input -> value (SI or with units).
+
+    Returns
+    -------
+    dict
+        Input name -> value in its SI unit, in the order given.
+
+    Raises
+    ------
+    ActivemountError
+        Not ``NAME=VALUE``, a name that is no input (the closest suggested), a phase, or a
+        value that is not a finite value of the input's quantity (``"3 m"``; ``"50 N"`` for
+        a moment).
+    """
+    k = model.kernels
+    if isinstance(drives, dict):
+        drives = [Drive(str(n), v) for n, v in drives.items()]
+    elif isinstance(drives, str):
+        drives = [drives]
+    parsed = Loads(tuple(drives)).drives
+    quantities = input_quantities(k)
+    values = {}
+    for d in parsed:
+        if d.input not in k.INPUT_NAMES:
+            raise validation.fail("drives", f"unknown input {d.input!r}"
+                                            f"{suggest(d.input, k.INPUT_NAMES)}; inputs: "
+                                            f"{', '.join(k.INPUT_NAMES)}")
+        if d.amplitude is None:
+            raise validation.fail("drives", f"expected NAME=VALUE, got {d.input!r} without a "
+                                            f"value; e.g. {d.input}=150")
+        if d.phase_deg is not None:
+            raise validation.fail("drives", f"{d.input}: a constant load has no phase; give a "
+                                            f"signed value, e.g. {d.input}=-150")
+        q = quantities[k.INPUT_NAMES.index(d.input)]
+        amp = d.amplitude
+        if isinstance(amp, str):
+            try:
+                amp = float(amp)
+            except ValueError:
+                pass
+        value = to_si(amp, q, f"drives[{d.input!r}]")
+        validation.finite(value, f"drives[{d.input!r}]", QUANTITY_UNITS.get(q, ""))
+        values[d.input] = float(value)
+    return values
+
+
 def run_frequency(model, freq_hz=None, loads: Loads | None = None) -> float:
     """The frequency [Hz] of a harmonic run: ``freq_hz`` when given, else the one the
     topology declares for the first driven excitation that declares one.

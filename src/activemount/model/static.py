@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import validation
 from ..errors import ActivemountError
-from ..params import unit_registry
+from .loads import constant_inputs
 
 #: standard gravity [m/s^2]
 STANDARD_GRAVITY = 9.80665
@@ -153,58 +153,6 @@ class StaticResult:
                                  _table(erows), "", _table(orows)])
 
 
-def parse_drive(text: str) -> tuple:
-    """``NAME=VALUE`` of a constant input: VALUE a number (SI: N or N m) or a quantity with
-    units of a force or a moment (``"150 N*m"``, ``"2 kN"``).
-
-    A parser for static loads only (the dynamic ``NAME=AMPLITUDE[@PHASE]`` of the other
-    commands is not this one's business).
-
-    Parameters
-    ----------
-    text : str
-        The item.
-
-    Returns
-    -------
-    tuple of (str, float)
-        The input name and its SI value.
-
-    Raises
-    ------
-    ActivemountError
-        Not ``NAME=VALUE``, or a value that is not a finite force or moment.
-    """
-    name, sep, value = str(text).partition("=")
-    name, value = name.strip(), value.strip()
-    if not sep or not name or not value:
-        raise ActivemountError(f"drives: expected NAME=VALUE (e.g. T_eng='150 N*m'), got "
-                               f"{text!r}")
-    try:
-        number = float(value)
-    except ValueError:
-        number = None
-    if number is None:
-        ureg = unit_registry()
-        try:
-            q = ureg.Quantity(value)
-        except Exception:  # pint raises several types for text it cannot read
-            q = None
-        number = None
-        for unit in ("N", "N*m"):
-            try:
-                number = float(q.to(unit).magnitude) if q is not None else None
-            except Exception:  # a DimensionalityError: try the other unit
-                continue
-            break
-        if number is None:
-            raise ActivemountError(f"drives: {name} = {value!r} is neither a number nor a "
-                                   f"force (N) or a moment (N*m); e.g. {name}='150 N*m'")
-    if not math.isfinite(number):
-        raise ActivemountError(f"drives: {name} = {value!r} is not finite")
-    return name, number
-
-
 def _table(rows) -> str:
     widths = [max(len(str(r[c])) for r in rows) for c in range(len(rows[0]))]
     return "\n".join("  " + "  ".join(str(v).ljust(w) for v, w in zip(r, widths, strict=True))
@@ -240,11 +188,7 @@ def static_load(model, loads: StaticLoads) -> tuple:
             if axis in _TRANSLATIONS:
                 f[i] += M[i, i] * gvec[_TRANSLATIONS[axis]]  # m I block: the body's mass
     u = np.zeros(k.NINPUT)
-    for name, value in loads.drives.items():
-        if name not in k.INPUT_NAMES:
-            raise ActivemountError(f"drives: unknown input {name!r}"
-                                   f"{validation.suggest(name, k.INPUT_NAMES)}; inputs: "
-                                   f"{', '.join(k.INPUT_NAMES)}")
+    for name, value in constant_inputs(model, loads.drives).items():
         u[k.INPUT_NAMES.index(name)] = value
     return f + model.B @ u, u
 
