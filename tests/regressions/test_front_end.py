@@ -77,11 +77,11 @@ def test_phase_sine_is_the_reports_table6_run(cli):
     code, out, _ = cli("nlms", "--phase", "sine", "--json")
     doc = json.loads(out)
     assert code == 0 and doc["settings"]["phase"] == "sine"
-    assert doc["excitation"] == "10 sin(2 pi 400 t) N"
+    assert doc["excitation"] == "W: 10 sin(2 pi 400 t) N"
     assert doc["convergence"] == json.loads(json.dumps(r.convergence()))
     code, out, _ = cli("nlms", "--json")
     cos = json.loads(out)
-    assert cos["settings"]["phase"] == "cosine" and cos["excitation"] == "10 cos(2 pi 400 t) N"
+    assert cos["settings"]["phase"] == "cosine" and cos["excitation"] == "W: 10 cos(2 pi 400 t) N"
     # the same steady state before control, another transient and convergence
     for n, e in cos["positions"].items():
         assert e["rms_before_um"] == pytest.approx(doc["positions"][n]["rms_before_um"],

@@ -19,7 +19,7 @@ import numpy as np
 from ..errors import ActivemountError
 from ..model.statespace import state_space
 from ..timedomain.settings import RunSettings, measurement_noise
-from ..timedomain.signals import Signal, build_signal
+from ..timedomain.signals import Signal, build_signal, drives_formula
 from ..timedomain.simulate import discretize, rate_outputs, sensor_maps
 from .base import AdaptiveAlgorithm, KernelArguments
 from .convergence import (
@@ -84,6 +84,7 @@ def run_adaptive(model, signal: Signal | str, algorithm: AdaptiveAlgorithm,
         result = run_online(loop)
     else:
         result = _run_model_based(loop)
+    result.excitation = drives_formula(drives or {model.inputs[0]: signal}, model.input_units)
     if result.diverged_at is None:
         _warn_if_inert(result)
     return result

@@ -221,7 +221,7 @@ def run_scenario(model, signal: sg.Signal | str, settings: RunSettings | None = 
     validation.sampling_rate(s.fs, max((getattr(g, "max_freq_hz", None) or 0.0)
                                        for g in drives.values()) or None)
     carrier = _carrier(signal)
-    meta = {"excitation": _formula(drives, model), "phase": sg.phase_name(signal),
+    meta = {"excitation": sg.drives_formula(drives, model.input_units), "phase": sg.phase_name(signal),
             "carrier_hz": None if carrier is None else carrier[0]}
     t0, t1 = s.window
     disc = discretize(state_space(model, "linear"), s.fs, hold)
@@ -257,21 +257,6 @@ def run_scenario(model, signal: sg.Signal | str, settings: RunSettings | None = 
         settle = settling_times(model, after, signal, ctl, switch_on)
     return ScenarioResult(model.topology, signal.name, control, ctl, (t0, t1), before, after,
                           rms_b, rms_a, switch_on, settle, **meta)
-
-
-def _formula(drives: dict, model) -> str:
-    """The excitation as a formula: the first input's alone (``10 cos(2 pi 400 t) N``), or
-    ``NAME: formula`` of each drive with its unit."""
-    if list(drives) == [model.inputs[0]]:
-        return next(iter(drives.values())).formula
-    units = model.input_units
-    parts = []
-    for name, g in drives.items():
-        f = g.formula
-        if units.get(name, "N") != "N" and f.endswith(" N"):
-            f = f[:-2] + " N·m"
-        parts.append(f"{name}: {f}")
-    return "; ".join(parts)
 
 
 def _carrier_loads(drives: dict, freq_hz: float) -> Loads:

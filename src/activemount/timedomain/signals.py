@@ -506,3 +506,28 @@ def _first_bad_cell(path: Path, has_header: bool) -> str:
     except OSError as exc:
         return exc.strerror or type(exc).__name__
     return "not a table of numbers"
+
+
+def drives_formula(drives: dict, input_units: dict) -> str:
+    """The driven inputs as formulas, each named and in its own unit:
+    ``"W: 10 cos(2 pi 400 t) N"``, ``"F_2nd: 5 cos(...) N; T_roll: 2 cos(...) N·m"``.
+
+    Parameters
+    ----------
+    drives : dict
+        Input name -> signal (anything with a ``formula`` in N; a signal without one is
+        named by its ``name``).
+    input_units : dict
+        Input name -> SI unit (``"N"`` or ``"N*m"``), as ``Model.input_units``.
+
+    Returns
+    -------
+    str
+    """
+    parts = []
+    for name, g in drives.items():
+        f = getattr(g, "formula", None) or getattr(g, "name", "signal")
+        if input_units.get(name, "N") != "N" and f.endswith(" N"):
+            f = f[:-2] + " N·m"
+        parts.append(f"{name}: {f}")
+    return "; ".join(parts)
