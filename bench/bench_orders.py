@@ -42,7 +42,8 @@ def main(argv=None):
     t = np.arange(nt) / fs
     rps = exc.profile.rpm_at(t) / 60
     theta = exc.profile.crank_angle(t)
-    w_exc = exc(t)
+    cols, weights, w_exc = exc.track(t).input_columns(model)
+    g_exc = np.ascontiguousarray(plant.Gb0[:, cols] @ weights)
     orders = np.array(exc.orders)
     table = path_table(model, exc.min_freq_hz, exc.max_freq_hz, SENSORS, ACTUATORS, fs)
     S_re, S_im = np.ascontiguousarray(table.S.real), np.ascontiguousarray(table.S.imag)
@@ -56,7 +57,7 @@ def main(argv=None):
     def kernel():
         buf["s"][:] = 0.0
         buf["w"][:] = 0.0
-        return order_fxlms_zoh(plant.Ab, plant.g_exc, plant.G_act, plant.Ce, w_exc, theta, rps,
+        return order_fxlms_zoh(plant.Ab, g_exc, plant.G_act, plant.Ce, w_exc, theta, rps,
                                orders, S_re, S_im, table.f0, 1 / table.df, s.step_size, 0.0,
                                1.0, True, 0, f_ff, s.force_limit, buf["s"], buf["s_out"], buf["e"],
                                buf["f"], buf["w"], w_hist, 8)
@@ -73,7 +74,7 @@ def main(argv=None):
     acts = [model.inputs.index(a) for a in ACTUATORS]
     t0 = time.perf_counter()
     part = exc.track(t[:n_np])
-    e_np, f_np, _ = order_fxlms_reference(disc.Phi, disc.G[0], C, (0, acts), part, table, s)
+    e_np, f_np, _ = order_fxlms_reference(disc.Phi, disc.G[0], C, (model, acts), part, table, s)
     t_np_part = time.perf_counter() - t0
     t_np = t_np_part * (nt / n_np)
     err_e = float(np.abs(e_np - e_kernel[:n_np]).max() / np.abs(e_kernel[:n_np]).max())

@@ -38,7 +38,7 @@ def test_preconditioned_kernel_matches_the_numpy_reference_loop(seed):
     disc = discretize(ss, FS, "zoh")
     C = ss.C[[m.outputs.index("P1"), m.outputs.index("P4")]]
     acts = [m.inputs.index(a) for a in r.actuators]
-    e_ref, f_ref, w_ref = order_fxlms_reference(disc.Phi, disc.G[0], C, (0, acts), r.track,
+    e_ref, f_ref, w_ref = order_fxlms_reference(disc.Phi, disc.G[0], C, (m, acts), r.track,
                                                 est, c)
     assert np.abs(r.forces - f_ref).max() < 1e-10 * np.abs(f_ref).max()
     w = np.stack([r.weights.real, -r.weights.imag], -1)
@@ -73,7 +73,7 @@ def test_kernel_matches_the_numpy_reference_loop(seed):
     disc = discretize(ss, FS, "zoh")
     C = ss.C[[m.outputs.index("P1"), m.outputs.index("P4")]]
     acts = [m.inputs.index(a) for a in MIMO.actuator]
-    e_ref, f_ref, w_ref = order_fxlms_reference(disc.Phi, disc.G[0], C, (0, acts), r.track,
+    e_ref, f_ref, w_ref = order_fxlms_reference(disc.Phi, disc.G[0], C, (m, acts), r.track,
                                                 r.path_table, c)
     assert np.abs(r.forces - f_ref).max() < 1e-10 * np.abs(f_ref).max()
     e = r.y_after[:, [0, 3]]

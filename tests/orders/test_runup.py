@@ -14,7 +14,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import ACTS, MOUNTS, P3D, SENSORS
+from conftest import ACTS, MOUNTS, P3D, SENSORS, TR4CYL
 
 import activemount as am
 from activemount.cli import main
@@ -24,9 +24,11 @@ from activemount.orders import (
     OrderExcitation,
     OrderFxLMS,
     RpmProfile,
+    order_optimum,
     run_runup,
 )
 from activemount.timedomain.settings import RunSettings
+from activemount.timedomain.simulate import simulate
 
 
 def test_runup_both_active_mounts_of_powertrain_3d(cli, p3d):
@@ -165,3 +167,78 @@ def test_the_default_error_sensor_is_the_topologys_first_linear_output(m5, capsy
     # drives it): the order is cancelled at the sensor (61 dB measured; before issue 23 the
     # optimum also counted T_eng, which the run never drove, and amplified the order)
     assert docs[0] == docs[1] and docs[0]["orders"]["2"]["attenuation_db"] > 40
+
+
+# --- drives: which excitations the orders excite (a user file with a force and a moment) -----
+TR_DRIVES = ("F_2nd=20", "T_roll=0.5 N*m@90")
+TR_SETTINGS = RunSettings(("m1_c_z", "m2_c_z"), ("f_m1", "f_m2"))
+
+
+def _tr_runup(tr4cyl, drives, controller=None, rpm=(1500, 3000), duration=0.6):
+    exc = OrderExcitation(RpmProfile.linear(*rpm, duration), (2.0, 4.0), (1.0, 0.4),
+                          drives=drives)
+    return run_runup(tr4cyl, exc, controller or NoControl(), TR_SETTINGS, skip_s=0.0)
+
+
+def test_drives_superpose_and_match_a_state_space_simulation(tr4cyl):
+    """Two drives (a force and a moment at +90 deg) = the sum of each alone (linearity,
+    phases respected), and the order kernel's uncontrolled run = `simulate` of the same input
+    signals (dense discretisation, an independent stepping path).  Measured 5e-15 and 5e-15
+    relative; 1e-10 allows for the block vs dense rounding."""
+    both = _tr_runup(tr4cyl, TR_DRIVES)
+    f = _tr_runup(tr4cyl, TR_DRIVES[:1])
+    t = _tr_runup(tr4cyl, TR_DRIVES[1:])
+    scale = np.abs(both.y_before).max()
+    assert np.abs(both.y_before - (f.y_before + t.y_before)).max() < 1e-10 * scale
+    u = both.input_signals()
+    assert set(u) == {"F_2nd", "T_roll"}
+    # T_roll = 0.5 Re(e^{i pi/2} sum_o w_o e^{i o theta}) = -0.5 sum_o w_o sin(o theta)
+    w = np.array([1.0, 0.4])
+    expect = -0.5 * np.sum(w * np.sin(both.theta[:, None] * np.array([2.0, 4.0])), axis=1)
+    assert np.abs(u["T_roll"] - expect).max() < 1e-12
+    sim = simulate(tr4cyl, u, both.timepts[-1], both.fs, hold="zoh")
+    assert np.abs(sim.y - both.y_before).max() < 1e-10 * scale
+    d = both.to_dict()["settings"]["loads"]
+    assert [(x["input"], x["unit"], x["amplitude"], x["phase_deg"]) for x in d] == [
+        ("F_2nd", "N", 20.0, 0.0), ("T_roll", "N*m", 0.5, 90.0)]
+
+
+def test_drives_optimum_is_the_least_squares_of_the_summed_loads(tr4cyl):
+    """The per-rpm optimum with two drives against an independent least squares: the
+    uncontrolled sensor phasors sum_i g_i H_i(f_o) A_o and the 2x2 actuator paths from
+    `frequency_response`, F = -G^+ d (numpy lstsq).  Measured 2e-16 and 4e-16; 1e-10
+    relative."""
+    exc = OrderExcitation(RpmProfile.constant(2400, 0.5), (2.0,), (1.0,), drives=TR_DRIVES)
+    opt = order_optimum(tr4cyl, exc, TR_SETTINGS.error_sensor, TR_SETTINGS.actuator, [2400])
+    f = 2 * 2400 / 60
+    rows = [tr4cyl.outputs.index(s) for s in TR_SETTINGS.error_sensor]
+    d = (20 * tr4cyl.frequency_response(freq=f, force=0.0, controls={"F_2nd": 1.0,
+                                                                      "T_roll": 0.0}).y1[0]
+         + 0.5j * tr4cyl.frequency_response(freq=f, force=0.0,
+                                            controls={"F_2nd": 0.0, "T_roll": 1.0}).y1[0])
+    G = np.stack([tr4cyl.frequency_response(freq=f, force=0.0, controls={a: 1.0}).y1[0][rows]
+                  for a in TR_SETTINGS.actuator], axis=1)
+    F = np.linalg.lstsq(G, -d[rows], rcond=None)[0]
+    assert np.abs(opt.uncontrolled[0, 0] - d[rows]).max() < 1e-10 * np.abs(d[rows]).max()
+    assert np.abs(opt.forces[0, 0] - F).max() < 1e-10 * np.abs(F).max()
+
+
+def test_runup_cli_drive_names_the_loads(cli):
+    code, out, err = cli("runup", "-t", TR4CYL, "--rpm", "1500:3000", "--duration", "1.3",
+                         "--algorithm", "none", "--drive", "T_roll=2 N*m@90")
+    assert code == 0, err
+    assert out.splitlines()[0].count("driving T_roll x 2 N·m at 90°") == 1
+    code, out, err = cli("runup", "-t", TR4CYL, "--rpm", "1500:3000", "--duration", "1.3",
+                         "--algorithm", "none")
+    assert code == 0 and "driving F_2nd [N]" in out.splitlines()[0]
+
+
+@pytest.mark.parametrize("drive,msg", [
+    ("T_roll=3 N", "--drive: 'T_roll' '3 N' is not a moment"),
+    ("f_m1", "--drive: f_m1 is an actuator"),
+    ("Q", "--drive: 'Q' is not an excitation"),
+])
+def test_runup_cli_drive_errors(cli, drive, msg):
+    code, out, err = cli("runup", "-t", TR4CYL, "--rpm", "1500:3000", "--duration", "1.3",
+                         "--drive", drive)
+    assert code == 2 and out == "" and msg in err and len(err.strip().splitlines()) == 1

@@ -5,8 +5,11 @@ import json
 
 import numpy as np
 import pytest
+import xarray as xr
+from conftest import TR4CYL
 
 import activemount as am
+from activemount.cli import main
 from activemount.errors import ActivemountError
 from activemount.orders.profiles import OrderExcitation, RpmProfile
 from activemount.orders.steady import order_optimum
@@ -167,3 +170,21 @@ def test_api_orders_alone_and_bad_orders(m5):
     for name, value in (("freq", "400"), ("force", 3.0)):  # the order amplitudes instead
         with pytest.raises(ActivemountError, match=f"^{name}: not used with `orders`"):
             SweepSpec({"rpm": "1200:6000:3"}, orders=(2,), **{name: value})
+
+
+def test_order_sweep_drives_a_moment_with_its_phase(tmp_path):
+    """`--drive T_roll='2 N*m@90'` with --orders: each order's response is 2 e^{i 90 deg}
+    times the order amplitude (1 with a drive) times the moment's FRF, against
+    `frequency_response` (measured <= 2.3e-16; 1e-12 relative)."""
+    out = tmp_path / "o.zarr"
+    code = main(["sweep", "-t", TR4CYL, "--vary", "rpm=1500:3000:4", "--orders", "2",
+                 "--quantity", "response", "--positions", "m1_c_z", "--drive",
+                 "T_roll=2 N*m@90", "--out", str(out), "--no-progress"])
+    assert code == 0
+    ds = xr.open_zarr(out)
+    m = am.Model(TR4CYL)
+    z = (ds["response_re_m"].values + 1j * ds["response_im_m"].values).ravel()
+    for rpm, v in zip(ds["rpm"].values, z, strict=True):
+        h = m.frequency_response(freq=2 * rpm / 60, force=0.0,
+                                 controls={"F_2nd": 0.0, "T_roll": 1.0}).y1[0]
+        assert abs(v / (2j * h[m.outputs.index("m1_c_z")]) - 1) < 1e-12

@@ -340,7 +340,9 @@ def phase_args(p: argparse.ArgumentParser) -> None:
 def order_args(p: argparse.ArgumentParser, orders_default: str | None = "2",
                orders_help: str = "engine orders (default 2: the inline four's second order)",
                phase_help: str = "another start-up, the same order levels",
-               defaults: bool = True) -> None:
+               defaults: bool = True, amplitudes_default: str | None = "10",
+               amplitudes_help: str = "amplitude of each order [N] (one value: every order; "
+                                      "default 10)") -> None:
     """The engine orders of an excitation (``runup``; ``sweep --vary rpm=...``): --orders,
     --order-amplitudes, --force-law, --ref-rpm, --phase.  ``defaults=False``: every flag but
     --orders defaults to None (not given), its documented default applied by the caller."""
@@ -348,8 +350,8 @@ def order_args(p: argparse.ArgumentParser, orders_default: str | None = "2",
         return value if defaults else None
 
     p.add_argument("--orders", default=orders_default, metavar="O1,O2,...", help=orders_help)
-    p.add_argument("--order-amplitudes", default=default("10"), metavar="A1,A2,...",
-                   help="amplitude of each order [N] (one value: every order; default 10)")
+    p.add_argument("--order-amplitudes", default=default(amplitudes_default),
+                   metavar="A1,A2,...", help=amplitudes_help)
     p.add_argument("--force-law", default=default("constant"), choices=("constant", "rpm2"),
                    help="order amplitude constant or growing with rpm^2 from --ref-rpm")
     p.add_argument("--ref-rpm", type=finite_float("--ref-rpm", positive=True), default=None,

@@ -64,11 +64,17 @@ def _add_sweep(sub) -> None:
                    help="amplitude of the default input, the topology's first excitation "
                         "(default: its declared amplitude; not with --orders or --drive)")
     p.add_argument("--drive", dest="drives", action="append", default=None,
-                   metavar="NAME=AMPLITUDE[@PHASE_DEG]", help=DRIVE_HELP)
+                   metavar="NAME=AMPLITUDE[@PHASE_DEG]",
+                   help=DRIVE_HELP + "; with --orders as runup's: the excitation the orders "
+                                     "drive, AMPLITUDE (default 1) times each order's")
     order_args(p, None, "engine orders, with --vary rpm=...: each order's response at o rpm/60 "
                         "Hz, or with --quantity control-force its least-squares force and "
                         "residual (the optimum of runup --algorithm optimal)",
-               "the reference of the phasors", defaults=False)
+               "the reference of the phasors", defaults=False,
+               amplitudes_help="amplitude of each order in the driven input's unit (one "
+                               "value: every order; default 10); with --drive the relative "
+                               "weight of each order (default 1), the drive giving the "
+                               "amplitude as runup's")
     p.add_argument("--error-sensor", default=None, metavar="POS[,POS,...]",
                    help="with --orders and --quantity control-force: the position(s) "
                         "minimised (default the first linear position)")
@@ -216,6 +222,8 @@ def _orders(args):
             raise ActivemountError(f"{to_flags(name + ':', 'sweep')} only with --orders (and "
                                    f"--vary rpm=START:STOP:N); add --orders or drop it")
         return None
+    if args.drives and "amplitudes" not in given:  # runup's rule: the drive is the amplitude
+        given["amplitudes"] = "1"
     return OrderSweep(args.orders, actuator=args.actuator, **given)
 
 

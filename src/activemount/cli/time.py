@@ -396,7 +396,16 @@ def _add_runup(sub) -> None:
                    help="engine speed from a CSV of time [s] (from 0), rpm (optional header)")
     p.add_argument("--duration", type=finite_float("--duration", positive=True), default=None,
                    metavar="S", help="run length [s] (needed with --rpm; default the file's)")
-    order_args(p)
+    order_args(p, amplitudes_default=None,
+               amplitudes_help="amplitude of each order in the driven input's unit (one value: "
+                               "every order; default 10); with --drive the relative weight "
+                               "of each order (default 1), the drive giving the amplitude")
+    p.add_argument("--drive", dest="drives", action="append", default=[],
+                   metavar="NAME[=AMPLITUDE][@PHASE_DEG]",
+                   help="an excitation the orders drive (default: the topology's first), "
+                        "at AMPLITUDE times each order's weight (in its unit, e.g. "
+                        "T_eng='50 N*m@90'; default 1), every order shifted by PHASE_DEG; "
+                        "repeatable")
     p.add_argument("--algorithm", default="fxlms", metavar="fxlms|broadband|none|optimal",
                    help="controller (default fxlms, narrowband per order)")
     p.add_argument("--error-sensor", default=None, metavar="POS[,POS,...]",
@@ -435,9 +444,11 @@ def cmd_runup(args) -> int:
     model = load_model(args)
     profile = (RpmProfile.parse(args.rpm, args.duration) if args.rpm is not None
                else RpmProfile.from_csv(args.rpm_file, args.duration))
+    amps = args.order_amplitudes or ("1" if args.drives else "10")
     exc = OrderExcitation(profile, number_list(args.orders, "orders"),
-                          number_list(args.order_amplitudes, "amplitudes"),
-                          args.force_law, args.ref_rpm, phase=args.phase)
+                          number_list(amps, "amplitudes"), args.force_law, args.ref_rpm,
+                          phase=args.phase, drives=tuple(args.drives))
+    exc.input_gains(model)  # the drives checked against the model before the run
     controller = controller_class(args.algorithm)(
         args.mu, taps=args.taps, secondary_path_gain=args.sp_gain,
         secondary_path_phase_deg=args.sp_phase_deg, force_limit=args.force_limit,
@@ -481,7 +492,8 @@ def _print_runup(r, doc) -> None:
     profile = exc.profile
     print(f"topology {r.topology}: {profile.source}, {profile.duration:g} s at {r.fs:g} "
           f"Hz; orders {', '.join(order_label(o) for o in exc.orders)} "
-          f"({exc.force_law}, A {'sin' if exc.phase == 'sine' else 'cos'}(o theta)); "
+          f"({exc.force_law}, A {'sin' if exc.phase == 'sine' else 'cos'}(o theta)) "
+          f"{exc.loads_text(r.model)}; "
           f"{c.name}, error sensor {','.join(r.sensors)}, actuator {','.join(r.actuators)}"
           + "".join(f", {d}" for d in c.details()))
     if r.conditioning is not None and (len(r.sensors) > 1 or len(r.actuators) > 1):

@@ -410,7 +410,8 @@ class BroadbandFxLMS(OrderController):
                 y = np.cos(ph) * y - np.sin(ph) * np.imag(hilbert(y, axis=0))
             xf[:, :, a, 0] = self.secondary_path_gain * y
         u = np.zeros((nt, k.NINPUT))
-        u[:, k.INPUT_NAMES.index(model.inputs[0])] = w_exc
+        cols, weights, w_sig = track.input_columns(model)
+        u[:, cols] = w_sig @ weights.T
         y = np.empty((nt, k.NOUTPUT))
         f = np.zeros((nt, na))
         e = np.zeros((nt, ne))

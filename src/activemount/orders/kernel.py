@@ -27,7 +27,9 @@ def order_fxlms_zoh(Ab, g_exc, G_act, Ce, w_exc, theta, rps, orders, S_re, S_im,
                     w_hist, hist_stride):
     """Narrowband FxLMS per engine order stepped with the plant in real modal block form.
 
-    Plant (ZOH, s = W^-1 x): ``s_{k+1} = blockdiag(Ab) s_k + g_exc w_exc[k] + G_act f_k``;
+    Plant (ZOH, s = W^-1 x): ``s_{k+1} = blockdiag(Ab) s_k + g_exc w_exc[k] + G_act f_k``
+    (``g_exc`` (NS, NW), ``w_exc`` (NT, NW): the excitation's signals, e.g. the order
+    pattern and its quadrature, and their input directions);
     errors ``e_k = Ce s_k`` (NE linear sensors).  Orders ``orders`` (NO,), crank angle
     ``theta`` (NT,) [rad], speed ``rps`` (NT,) [rev/s]; the secondary-path table
     ``S_re + i S_im`` (NF, NE, NA) on f0 + j / inv_df [Hz], interpolated linearly at
@@ -43,6 +45,7 @@ def order_fxlms_zoh(Ab, g_exc, G_act, Ce, w_exc, theta, rps, orders, S_re, S_im,
     non-finite force, cause 2, or |f_a| > f_max, cause 1) and the cause (0: none).
     """
     nt = w_exc.shape[0]
+    nw = w_exc.shape[1]
     ns = s.shape[0]
     nb = Ab.shape[0]
     na = G_act.shape[1]
@@ -103,14 +106,16 @@ def order_fxlms_zoh(Ab, g_exc, G_act, Ce, w_exc, theta, rps, orders, S_re, S_im,
                 return k, (CAUSE_FORCE if math.isfinite(f[a]) else CAUSE_NONFINITE)
         if k == nt - 1:
             break
-        u = w_exc[k]
         for b in range(nb):
             r0 = 2 * b
             r1 = r0 + 1
             s0 = s[r0]
             s1 = s[r1]
-            n0 = Ab[b, 0, 0] * s0 + Ab[b, 0, 1] * s1 + g_exc[r0] * u
-            n1 = Ab[b, 1, 0] * s0 + Ab[b, 1, 1] * s1 + g_exc[r1] * u
+            n0 = Ab[b, 0, 0] * s0 + Ab[b, 0, 1] * s1
+            n1 = Ab[b, 1, 0] * s0 + Ab[b, 1, 1] * s1
+            for j in range(nw):
+                n0 += g_exc[r0, j] * w_exc[k, j]
+                n1 += g_exc[r1, j] * w_exc[k, j]
             for a in range(na):
                 n0 += G_act[r0, a] * f[a]
                 n1 += G_act[r1, a] * f[a]
@@ -135,8 +140,9 @@ def order_fxlms_reference(Phi, G, C_err, inputs, track, table, controller, f_ff=
         The dense ZOH discretisation (NS, NS) and (NS, NINPUT).
     C_err : ndarray (NE, NS)
         The error sensors' rows of C.
-    inputs : (int, sequence of int)
-        The excitation's input column and the actuators' columns.
+    inputs : (Model, sequence of int)
+        The model (the excitation's input columns, ``OrderTrack.input_columns``) and the
+        actuators' columns.
     track : OrderTrack
         The excitation along the run (:meth:`activemount.orders.profiles.OrderExcitation.track`).
     table : PathTable
@@ -151,8 +157,10 @@ def order_fxlms_reference(Phi, G, C_err, inputs, track, table, controller, f_ff=
     -------
     (e (NT, NE), f (NT, NA), w (NA, NO, 2))
     """
-    exc_col, act_cols = inputs
-    w_exc, theta, rps, orders = track.force, track.theta, track.rpm / 60, track.orders
+    model, act_cols = inputs
+    exc_cols, weights, w_sig = track.input_columns(model)
+    w_exc = w_sig @ weights.T  # (NT, NIN_D): each driven input's signal
+    theta, rps, orders = track.theta, track.rpm / 60, track.orders
     mu, delta, leak = controller.step_size, controller.offset, controller.leakage
     normalized = controller.update == "normalized"
     nt = w_exc.shape[0]
@@ -182,7 +190,7 @@ def order_fxlms_reference(Phi, G, C_err, inputs, track, table, controller, f_ff=
             f += w[:, o, 0] * ref.real + w[:, o, 1] * ref.imag
         f_out[k] = f
         u[:] = 0.0
-        u[exc_col] = w_exc[k]
+        u[exc_cols] = w_exc[k]
         u[act_cols] = f
         x = Phi @ x + G @ u
     return e_out, f_out, w
@@ -232,7 +240,7 @@ class OrderPlant:
         Ab, Gb, Vb, _ = disc.blocks
         self.model, self.disc = model, disc
         self.Ab = Ab
-        self.g_exc = np.ascontiguousarray(Gb[0][:, k.INPUT_NAMES.index(model.inputs[0])])
+        self.Gb0 = Gb[0]
         self.act_cols = [k.INPUT_NAMES.index(a) for a in actuators]
         self.G_act = np.ascontiguousarray(Gb[0][:, self.act_cols])
         self.Vb = Vb
@@ -257,8 +265,10 @@ class OrderPlant:
         narrowband weights adapting from ``k_on`` on ``table`` (the update's filter matrix;
         None: no adaptation) by ``controller``'s step, offset, leakage, update and force
         limit, plus the feedforward force ``f_ff`` (NT, NA)."""
-        w_exc, orders = track.force, track.orders
-        nt = w_exc.size
+        cols, weights, w_exc = track.input_columns(self.model)
+        g_exc = np.ascontiguousarray(self.Gb0[:, cols] @ weights)
+        orders = track.orders
+        nt = w_exc.shape[0]
         na, no, ne = self.na, orders.size, self.ne
         self.hist_stride = max(1, -(-nt // 20000))
         nh = -(-nt // self.hist_stride)
@@ -277,7 +287,7 @@ class OrderPlant:
         f_out = np.zeros((nt, na))
         w = np.zeros((na, no, 2))
         w_hist = np.zeros((nh, na, no, 2))
-        done, cause = order_fxlms_zoh(self.Ab, self.g_exc, self.G_act, self.Ce, w_exc,
+        done, cause = order_fxlms_zoh(self.Ab, g_exc, self.G_act, self.Ce, w_exc,
                                       track.theta, track.rpm / 60.0, orders,
                                       np.ascontiguousarray(S.real),
                                       np.ascontiguousarray(S.imag), f0, inv_df, mu,

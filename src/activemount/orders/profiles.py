@@ -19,16 +19,18 @@ and below :data:`MAX_RPM`); a bad file is a one-line error naming the row and th
 
 from __future__ import annotations
 
+import cmath
 import csv
 import io
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from .. import validation
 from ..errors import ActivemountError
+from ..model.loads import Loads, excitations, resolve_loads, unit_text
 
 #: Largest rpm accepted anywhere (a sanity bound, far above any piston engine).
 MAX_RPM = 100_000.0
@@ -301,6 +303,13 @@ class OrderExcitation:
         A label of the excitation.
     phase : {"cosine", "sine"}
         Each order as cos(o theta) (default) or sin(o theta).
+    drives : tuple of Drive or str
+        The excitations the orders drive, ``NAME[=AMPLITUDE][@PHASE_DEG]``
+        (:meth:`activemount.model.loads.Drive.parse`): input ``i`` gets
+        ``Re(a_i e^{i phi_i} sum_o A_o e^{i (o theta + phase)})`` with ``a_i`` in the input's
+        unit (N or N m; default 1) and the ``amplitudes`` as relative weights of the orders.
+        Empty (default): the topology's first excitation with ``a = 1``, so ``amplitudes``
+        are in its unit.
     """
 
     profile: RpmProfile
@@ -310,6 +319,7 @@ class OrderExcitation:
     ref_rpm: float | None = None
     name: str = "orders"
     phase: str = "cosine"
+    drives: tuple = ()
 
     def __post_init__(self):
         orders = tuple(float(o) for o in self.orders)
@@ -341,6 +351,82 @@ class OrderExcitation:
         object.__setattr__(self, "orders", orders)
         object.__setattr__(self, "amplitudes", amps)
         object.__setattr__(self, "ref_rpm", ref)
+        object.__setattr__(self, "drives", Loads(tuple(self.drives)).drives)
+
+    def input_gains(self, model) -> tuple:
+        """The driven excitations and their complex gains ``a_i e^{i phi_i}``, checked
+        against ``model`` (names, units; see ``drives``).
+
+        Parameters
+        ----------
+        model : Model
+
+        Returns
+        -------
+        tuple of (str, complex)
+
+        Raises
+        ------
+        ActivemountError
+            A drive that names no excitation of the model, or an amplitude not of the
+            input's quantity.
+        """
+        if not self.drives:
+            return ((excitations(model)[0], 1.0 + 0.0j),)
+        ds = tuple(replace(d, amplitude=1.0) if d.amplitude is None else d for d in self.drives)
+        return tuple((d.input, d.phasor) for d in resolve_loads(model, Loads(ds)).drives)
+
+    def loads_dict(self, model) -> list:
+        """The driven excitations as JSON: ``{"input", "amplitude", "unit", "phase_deg"}``
+        each, the amplitude multiplying every order's ``amplitudes`` entry.
+
+        Parameters
+        ----------
+        model : Model
+
+        Returns
+        -------
+        list of dict
+        """
+        units = model.input_units
+        return [{"input": n, "amplitude": abs(g), "unit": units[n],
+                 "phase_deg": math.degrees(cmath.phase(g)) if g else 0.0}
+                for n, g in self.input_gains(model)]
+
+    def loads_text(self, model) -> str:
+        """``"driving F_2nd"`` (one input at 1) or ``"driving F_2nd x 1 N, T_roll x 50 N·m at
+        90°"``: what the orders excite, for the first line of a report.
+
+        Parameters
+        ----------
+        model : Model
+
+        Returns
+        -------
+        str
+        """
+        doc = self.loads_dict(model)
+        if len(doc) == 1 and doc[0]["amplitude"] == 1.0 and not doc[0]["phase_deg"]:
+            return f"driving {doc[0]['input']} [{unit_text(doc[0]['unit'])}]"
+        parts = [f"{d['input']} x {d['amplitude']:g} {unit_text(d['unit'])}"
+                 + (f" at {d['phase_deg']:g}°" if d["phase_deg"] else "") for d in doc]
+        return "driving " + ", ".join(parts)
+
+    def input_signals(self, model, t) -> dict:
+        """Input name -> its signal (NT,) along ``t`` [N or N m] (``input_gains``).
+
+        Parameters
+        ----------
+        model : Model
+        t : ndarray (NT,)
+            Times [s].
+
+        Returns
+        -------
+        dict
+        """
+        z = np.sum(self.phasors(t), axis=1)
+        return {n: np.real(g * z) for n, g in self.input_gains(model)}
 
     @property
     def max_freq_hz(self) -> float:
@@ -418,10 +504,13 @@ class OrderExcitation:
                       axis=1)
 
     def describe(self) -> dict:
-        """The excitation as JSON: orders, amplitudes, law, phase and the rpm profile."""
+        """The excitation as JSON: orders, amplitudes, law, phase, the rpm profile and the
+        driven inputs (``drives``: as given; empty: the first excitation)."""
         return {"orders": list(self.orders), "amplitudes_n": list(self.amplitudes),
                 "force_law": self.force_law, "ref_rpm": self.ref_rpm, "phase": self.phase,
-                "rpm": self.profile.describe()}
+                "rpm": self.profile.describe(),
+                "drives": [{"input": d.input, "amplitude": d.amplitude,
+                            "phase_deg": d.phase_deg} for d in self.drives]}
 
     def track(self, t) -> OrderTrack:
         """The excitation along a run.
@@ -436,8 +525,10 @@ class OrderExcitation:
         OrderTrack
         """
         t = np.asarray(t, dtype=float)
-        return OrderTrack(self, t, self.profile.rpm_at(t), self.profile.crank_angle(t), self(t),
-                          np.asarray(self.orders, dtype=float))
+        z = np.sum(self.phasors(t), axis=1)
+        return OrderTrack(self, t, self.profile.rpm_at(t), self.profile.crank_angle(t),
+                          np.ascontiguousarray(z.real), np.asarray(self.orders, dtype=float),
+                          np.ascontiguousarray(z.imag))
 
 
 @dataclass(frozen=True, eq=False)
@@ -454,9 +545,14 @@ class OrderTrack:
     theta : ndarray (NT,)
         Crank angle [rad].
     force : ndarray (NT,)
-        The excitation W(t) [N].
+        The order pattern W(t) = Re sum_o A_o e^{i (o theta + phase)} (the first
+        excitation's force [N] without ``drives``).
     orders : ndarray (NO,)
         The engine orders.
+    quadrature : ndarray (NT,) or None
+        Its quadrature Im sum_o A_o e^{i (o theta + phase)}: input ``i`` is
+        ``Re(g_i) force - Im(g_i) quadrature`` (``OrderExcitation.input_gains``); None:
+        computed from the excitation when asked.
     """
 
     excitation: OrderExcitation
@@ -465,6 +561,33 @@ class OrderTrack:
     theta: np.ndarray
     force: np.ndarray
     orders: np.ndarray
+    quadrature: np.ndarray | None = None
+
+    def input_columns(self, model) -> tuple:
+        """The input columns and the (NT, 2) signals ``[force, quadrature]`` with the (NIN_D,
+        2) real weights that make each driven input's signal: ``u_i = W @ c_i``.
+
+        Parameters
+        ----------
+        model : Model
+
+        Returns
+        -------
+        cols : list of int
+            Columns (``INPUT_NAMES``) of the driven excitations.
+        weights : ndarray (NIN_D, 2)
+            ``(Re g_i, -Im g_i)``.
+        signals : ndarray (NT, 2)
+            ``[force, quadrature]``.
+        """
+        q = self.quadrature
+        if q is None:
+            q = np.imag(np.sum(self.excitation.phasors(self.timepts), axis=1))
+        names = model.kernels.INPUT_NAMES
+        gains = self.excitation.input_gains(model)
+        cols = [names.index(n) for n, _ in gains]
+        weights = np.array([[g.real, -g.imag] for _, g in gains], dtype=float)
+        return cols, weights, np.ascontiguousarray(np.stack([self.force, q], axis=1))
 
 
 def order_label(order: float) -> str:

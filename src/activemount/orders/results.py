@@ -45,7 +45,9 @@ class RunupResult:
         Sample times [s], engine speed [rev/min], crank angle [rad].
     outputs : tuple of str
         Every named position.
-    excitation_force : ndarray (NT,) [N]
+    excitation_force : ndarray (NT,)
+        The order pattern W(t) (the first excitation's force [N] without ``drives``;
+        :meth:`input_signals` gives each driven input's signal).
     y_before, y_after : ndarray (NT, NOUT) [m]
     forces : ndarray (NT, NA) [N]
         Actuator forces of the controlled run.
@@ -129,10 +131,20 @@ class RunupResult:
         return OrderTrack(self.excitation, self.timepts, self.rpm, self.theta,
                           self.excitation_force, np.asarray(self.orders, dtype=float))
 
+    def input_signals(self) -> dict:
+        """Driven excitation -> its signal along the run (NT,) [N or N m].
+
+        Returns
+        -------
+        dict
+        """
+        return self.excitation.input_signals(self.model, self.timepts)
+
     def settings_dict(self) -> dict:
         """The controller's settings with the error sensors and actuators (JSON)."""
         return {"algorithm": self.algorithm, "error_sensor": list(self.sensors),
-                "actuator": list(self.actuators), **self.controller.parameters()}
+                "actuator": list(self.actuators), "loads": self.excitation.loads_dict(self.model),
+                **self.controller.parameters()}
 
     @property
     def diverged_at(self) -> float | None:
@@ -377,10 +389,14 @@ class RunupResult:
         cut_b = np.stack([np.abs(self.order_amplitudes("before", o)[idx]) for o in self.orders])
         cut_a = np.stack([np.abs(self.order_amplitudes("after", o)[idx]) for o in self.orders])
         cut_f = np.stack([np.abs(self.force_amplitudes(o)[idx]) for o in self.orders])
+        signals = self.input_signals()
+        units = self.model.input_units
         ds = xr.Dataset(
             {"rpm": (("time",), self.rpm, {"units": "rev/min"}),
              "crank_angle": (("time",), self.theta, {"units": "rad"}),
-             "excitation": (("time",), self.excitation_force, {"units": "N"}),
+             "excitation": (("time", "input"), np.stack(list(signals.values()), axis=1),
+                            {"units": ", ".join(units[n] for n in signals),
+                             "long_name": "driven excitations (units per input, in order)"}),
              "y_before": (("time", "position"), self.y_before, {"units": "m"}),
              "y_after": (("time", "position"), self.y_after, {"units": "m"}),
              "force": (("time", "actuator"), self.forces, {"units": "N"}),
@@ -400,7 +416,7 @@ class RunupResult:
                                      {"units": "m"})},
             coords={"time": ("time", self.timepts, {"units": "s"}),
                     "position": list(self.outputs), "actuator": list(self.actuators),
-                    "sensor": list(self.sensors), "order": ol},
+                    "sensor": list(self.sensors), "order": ol, "input": list(signals)},
             attrs={"topology": self.topology, **getattr(self.model, "topology_file", {}),
                    "algorithm": self.algorithm, "fs_hz": self.fs,
                    "skip_s": self.skip_s, "window_revs": self.window_revs,

@@ -23,12 +23,23 @@ SP_TABLE_RTOL = 1e-4
 SP_TABLE_MAX_POINTS = 2**17
 
 
-def path_gains(model, freqs_hz, sensors, actuators):
+def path_gains(model, freqs_hz, sensors, actuators, gains=None):
     """Fundamental response of the sensors per unit excitation and per unit actuator force.
 
-    The excitation is the topology's first input, the one an order run drives (a topology
-    with several excitations: the others at 0).  Vectorised over frequency (the topology's
+    The excitation is the topology's first input, the one an order run drives without
+    ``drives`` (a topology with several excitations: the others at 0), or the driven inputs
+    with their complex ``gains``.  Vectorised over frequency (the topology's
     frequency-response kernel).
+
+    Parameters
+    ----------
+    model : Model
+    freqs_hz : array_like
+        Frequencies [Hz].
+    sensors, actuators : sequence of str
+    gains : sequence of (str, complex), optional
+        Driven excitation -> gain (``OrderExcitation.input_gains``); default the first
+        excitation at 1.
 
     Returns
     -------
@@ -38,9 +49,10 @@ def path_gains(model, freqs_hz, sensors, actuators):
     f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
     rows = [model.outputs.index(s) for s in sensors]
     k = model.kernels
+    gains = dict(gains) if gains is not None else {model.inputs[0]: 1.0}
     others = {n: 0.0 for n, kind in zip(k.INPUT_NAMES, k.INPUT_KINDS, strict=True)
-              if kind == "excitation" and n != model.inputs[0]}
-    g_exc = model.frequency_response(freq=f, force=0.0, controls={model.inputs[0]: 1.0,
+              if kind == "excitation" and n not in gains}
+    g_exc = model.frequency_response(freq=f, force=0.0, controls={**gains,
                                                                    **others}).y1[:, rows]
     g_act = np.empty((f.size, len(rows), len(actuators)), complex)
     for a, act in enumerate(actuators):
@@ -158,7 +170,8 @@ def order_optimum(model, excitation, sensors, actuators, rpm) -> OrderOptimum:
     rpm = np.atleast_1d(np.asarray(rpm, dtype=float))
     fo, load = order_loads(excitation, rpm)  # (NR, NO)
     uniq, inv = np.unique(fo.ravel(), return_inverse=True)
-    g_exc, g_act = path_gains(model, uniq, sensors, actuators)
+    g_exc, g_act = path_gains(model, uniq, sensors, actuators,
+                              excitation.input_gains(model))
     shape = fo.shape
     G = g_act[inv].reshape(shape + g_act.shape[1:])  # (NR, NO, NE, NA)
     d = load[..., None] * g_exc[inv].reshape(shape + g_exc.shape[1:])  # (NR, NO, NE)

@@ -84,6 +84,11 @@ class OrderSweep:
     error_sensor, actuator : str, tuple or None
         ``quantity="control-force"`` only: the sensors minimised (default the first linear output) and the
         actuators driven (default the topology's first), as ``runup``.
+    drives : tuple of str or Drive
+        The excitations the orders drive, ``NAME[=AMPLITUDE][@PHASE_DEG]`` as ``runup``'s
+        (:class:`~activemount.orders.OrderExcitation`): each at AMPLITUDE (its unit, default
+        1) times the order ``amplitudes``, every order shifted by PHASE_DEG; empty: the
+        topology's first excitation.
     """
 
     orders: tuple | str
@@ -93,6 +98,7 @@ class OrderSweep:
     phase: str = "cosine"
     error_sensor: str | tuple | None = None
     actuator: str | tuple | None = None
+    drives: tuple = ()
 
 
 @dataclass
@@ -150,9 +156,11 @@ def prepare(model, vary: dict, quantity: str, orders, actuator=None) -> Prepared
     profile = (RpmProfile.constant(rng.start, 1.0) if rng.n == 1
                else RpmProfile.linear(rng.start, rng.stop, 1.0))
     exc = OrderExcitation(profile, nums["orders"], nums["amplitudes"], orders.force_law,
-                          orders.ref_rpm, phase=orders.phase)
+                          orders.ref_rpm, phase=orders.phase, drives=tuple(orders.drives))
     doc = {"orders": list(exc.orders), "amplitudes_n": list(exc.amplitudes),
-           "force_law": exc.force_law, "ref_rpm": exc.ref_rpm, "phase": exc.phase}
+           "force_law": exc.force_law, "ref_rpm": exc.ref_rpm, "phase": exc.phase,
+           "loads": exc.loads_dict(model),
+           "input_gains": [[n, g.real, g.imag] for n, g in exc.input_gains(model)]}
     if quantity == "control-force":
         s = RunSettings(orders.error_sensor,
                         orders.actuator if orders.actuator is not None else actuator)
@@ -266,17 +274,28 @@ def evaluate_chunk(topology: str, params: np.ndarray, rpm: np.ndarray, quantity:
         return (re + 1j * im).reshape((ns,) + fo.shape + (idx.size,))
 
     out = {FREQ_VAR: np.broadcast_to(fo, (ns,) + fo.shape).copy()}
+    u_exc = _excitation_vector(model, doc)
     if quantity == "order-response":
-        out.update(_complex("response", load[..., None] * gains(model.input_vector(1.0),
-                                                                 positions), complex_as))
+        out.update(_complex("response", load[..., None] * gains(u_exc, positions), complex_as))
         return out
     sensors, acts = doc["error_sensor"], doc["actuator"]
-    d = load[..., None] * gains(model.input_vector(1.0), sensors)  # (NS, NR, NO, NE)
+    d = load[..., None] * gains(u_exc, sensors)  # (NS, NR, NO, NE)
     G = np.stack([gains(model.input_vector(0.0, {a: 1.0}), sensors) for a in acts], axis=-1)
     F, res = least_squares_forces(d, G)
     out.update(_complex("force", F, complex_as))
     out.update(_complex("residual", res, complex_as))
     return out
+
+
+def _excitation_vector(model, doc: dict) -> np.ndarray:
+    """The input vector of the orders' excitation: each driven input at its gain (a store
+    written before ``input_gains`` existed: the first excitation at 1)."""
+    gains = doc.get("input_gains")
+    if not gains:
+        return model.input_vector(1.0)
+    others = {n: 0.0 for n in model.excitations}
+    return model.input_vector(0.0, {**others, **{str(n): complex(re, im)
+                                                   for n, re, im in gains}})
 
 
 def _complex(what: str, z: np.ndarray, complex_as: str) -> dict:

@@ -10,7 +10,7 @@ import json
 import math
 import sys
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from .. import validation
 from .._version import __version__
@@ -104,11 +104,22 @@ class SweepSpec:
 
     def __post_init__(self):
         if self.orders is not None:
-            for name in ("freq", "force", "loads"):
+            for name in ("freq", "force"):
                 if getattr(self, name) is not None:
                     raise ActivemountError(
                         f"{name}: not used with `orders` (the order frequencies are o rpm/60 "
                         f"of `vary` rpm=..., the amplitudes `amplitudes`); drop `{name}`")
+            if self.loads is not None:  # the orders' drives (runup's rule), not phasors
+                orders = self.orders if isinstance(self.orders, order_sweep.OrderSweep) \
+                    else order_sweep.OrderSweep(self.orders)
+                if orders.drives:
+                    raise validation.fail("loads", "give the drives once: in `loads` or in "
+                                                   "`orders.drives`")
+                drives = (self.loads.drives if isinstance(self.loads, Loads)
+                          else tuple([self.loads] if isinstance(self.loads, str)
+                                     else self.loads))
+                object.__setattr__(self, "orders", replace(orders, drives=drives))
+                object.__setattr__(self, "loads", None)
         object.__setattr__(self, "vary", tuple(f"{name}={text}" for name, text in
                                                _parse_vary(self.vary).items()))
         validation.choice(self.quantity, "quantity", QUANTITIES)
