@@ -34,7 +34,7 @@ def main(argv=None):
     model = am.Model("both-active")
     fs, T = args.fs, args.duration
     exc = OrderExcitation(RpmProfile.linear(1200, 6000, T), (2.0, 4.0), (10.0, 2.0))
-    s = OrderFxLMS()
+    s = OrderFxLMS(update="normalized")  # the kernel call below is the normalised update
     ss = state_space(model, "linear")
     disc = discretize(ss, fs, "zoh")
     plant = OrderPlant(model, disc, SENSORS, ACTUATORS)
