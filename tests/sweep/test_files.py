@@ -64,10 +64,11 @@ FULL_DISK = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("limit,where", [(3000, "s.nc.parts.zarr"), (60_000, "s.nc")])
-def test_full_disk_names_the_file_and_leaves_no_temporary(tmp_path, limit, where):
-    # 24 sets x 40 frequencies x 6 positions: zarr chunks of ~3-8 kB, a .nc of ~140 kB
-    out = tmp_path / "s.nc"
+@pytest.mark.parametrize("name,limit", [("s.zarr", 3000), ("s.nc", 3000), ("s.nc", 60_000)])
+def test_full_disk_names_the_file_and_leaves_no_temporary(tmp_path, name, limit):
+    # 24 sets x 40 frequencies x 6 positions: zarr chunks of ~3-8 kB, a .nc of ~140 kB (its
+    # space reserved before the first chunk computes, so a .nc fails on itself first)
+    out, where = tmp_path / name, name
     proc = subprocess.run(
         [sys.executable, "-c", FULL_DISK, str(limit), "sweep", "--vary", "k_m2z=1e5:2e6:24",
          "--freq", "100:900:40", "--chunk-points", "160", "--out", str(out), "--no-progress"],

@@ -99,8 +99,8 @@ def _add_sweep(sub) -> None:
                    help="stored precision (default float64)")
     p.add_argument("--out", default=None, metavar="FILE.zarr|FILE.nc",
                    help="FILE.zarr: the chunked store itself; FILE.nc: netCDF4 for MATLAB's "
-                        "ncread, exported at the end from FILE.nc.parts.zarr (kept until then "
-                        "for resume)")
+                        "ncread, written chunk by chunk as the sweep computes beside the store "
+                        "FILE.nc.parts.zarr (kept until the end for resume)")
     p.add_argument("--table", default="auto", choices=TABLES,
                    help="flat table next to --out (auto: CSV up to 10^6 rows; none: no table)")
     p.add_argument("--overwrite", action="store_true",
@@ -127,8 +127,8 @@ def cmd_sweep(args) -> int:
     (parallel over parameter sets). With --out, every chunk is checked (finite, shape, dtype)
     and written at once to a chunked, compressed zarr store with its checksum, so memory
     stays bounded and re-running the same command resumes from the chunks that verify;
-    FILE.nc (netCDF4) is exported from the verified store at the end. Also writes a flat
-    CSV/Parquet table."""
+    FILE.nc (netCDF4) is written chunk by chunk as the sweep computes and published when
+    the store is complete. Also writes a flat CSV/Parquet table."""
 
     store = StoreOptions(args.out, args.overwrite, args.table,
                          args.chunk_points or CHUNK_POINTS)

@@ -4,8 +4,8 @@ A sweep is cut into chunks (blocks of the parameter x frequency grid); each chun
 batched generated kernels (parallel over parameter sets), in process or on a Dask cluster, is
 checked (shape, dtype, every value finite) and, with an output, written at once to a chunked,
 compressed zarr store with its checksum.  Memory stays bounded by a chunk, an interrupted sweep
-resumes from the chunks the store can vouch for, and a ``.nc`` output is exported from the
-verified store at the end.
+resumes from the chunks the store can vouch for, and a ``.nc`` output is written chunk by
+chunk beside the store and published when the store is complete.
 
 Modules: ``spec`` (:class:`SweepSpec`, what to compute; the variables and their metadata),
 ``options`` (:class:`StoreOptions`, :class:`ComputeOptions`), ``plan`` (chunks, memory and
@@ -19,7 +19,7 @@ sweep axis), ``pages`` (NumPy's huge-page setting while a sweep runs).
 
 from .compute import ChunkJob, compute_chunk, evaluate_chunk, modal_damping_ratios
 from .dask import import_dask
-from .netcdf import export_netcdf, verify_netcdf
+from .netcdf import NetcdfStream, export_netcdf, verify_netcdf
 from .options import ComputeOptions, StoreOptions
 from .orders import OrderSweep
 from .pages import small_pages
@@ -28,6 +28,6 @@ from .spec import ResolvedSweep, SweepSpec
 from .verify import open_dataset, verify_dataset
 
 __all__ = ["ChunkJob", "ComputeOptions", "OrderSweep", "ResolvedSweep", "StoreOptions",
-           "SweepRun", "SweepSpec", "compute_chunk", "evaluate_chunk", "export_netcdf",
+           "NetcdfStream", "SweepRun", "SweepSpec", "compute_chunk", "evaluate_chunk", "export_netcdf",
            "import_dask", "modal_damping_ratios", "open_dataset", "run_sweep", "small_pages",
            "sweep", "verify_dataset", "verify_netcdf"]

@@ -6,6 +6,7 @@ at the end; :class:`SweepRun` reports what was done.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import shutil
@@ -23,7 +24,7 @@ from . import orders as order_sweep
 from .compute import compute_chunk
 from .dask import run_dask
 from .files import OutputLock, remove_stale_temps, write_error
-from .netcdf import export_netcdf, verify_netcdf
+from .netcdf import NetcdfStream, verify_netcdf
 from .options import ComputeOptions, StoreOptions, out_paths
 from .pages import small_pages
 from .plan import Plan, make_plan, validate_axis
@@ -253,26 +254,32 @@ def _run_to_store(state: _RunState, key: str, attrs: dict, options: StoreOptions
     run.chunks_verified = len(store.records)
     run.finished_before = store.complete
     todo = [i for i in range(lay.n_chunks) if not store.has(i)]
-    try:
-        _compute(state, todo, store)
-    except ActivemountError:
-        if fresh and not store.records:
-            store.remove()  # nothing of this run is worth keeping
-        raise
-    t0 = time.perf_counter()
-    content = store.content_sha256() if store.complete else store.finish()
-    run.content_sha256 = content
-    run.seconds["finish"] = time.perf_counter() - t0
-    if final.suffix == ".nc":
-        t0 = time.perf_counter()
-        bar = _progress(state.compute.progress, run.points, 0, f"write {final.name}")
+    with contextlib.ExitStack() as stack:
+        # a .nc output is streamed: each chunk written as it is stored (netcdf.NetcdfStream)
+        nc = stack.enter_context(NetcdfStream(final, lay)) if final.suffix == ".nc" else None
         try:
-            export_netcdf(store, final, bar)
-        finally:
-            bar.close()
+            _compute(state, todo, store, nc)
+        except ActivemountError:
+            if fresh and not store.records:
+                store.remove()  # nothing of this run is worth keeping
+            raise
+        t0 = time.perf_counter()
+        content = store.content_sha256() if store.complete else store.finish()
+        run.content_sha256 = content
+        run.seconds["finish"] = time.perf_counter() - t0
+        if nc is not None:
+            t0 = time.perf_counter()
+            copied = run.points - run.points_computed  # chunks a resumed run finds stored
+            bar = _progress(state.compute.progress and copied > 0, copied, 0,
+                            f"write {final.name}")
+            try:
+                nc.finish(store, bar)
+            finally:
+                bar.close()
+            run.seconds["export"] = time.perf_counter() - t0
+    if final.suffix == ".nc":
         run.stored_bytes = final.stat().st_size
         store.remove()
-        run.seconds["export"] = time.perf_counter() - t0
     else:
         try:
             run.stored_bytes = store.stored_bytes()
@@ -330,13 +337,14 @@ def _progress(enabled: bool, total: int, done: int, desc: str):
 
 
 # --- the chunks -----------------------------------------------------------------------------
-def _compute(state: _RunState, todo: list, store: ChunkStore | None) -> dict:
-    """Evaluate the chunks ``todo``; each result is checked, then stored (or kept)."""
+def _compute(state: _RunState, todo: list, store: ChunkStore | None, nc=None) -> dict:
+    """Evaluate the chunks ``todo``; each result is checked, then stored (or kept), and
+    written to the streamed ``.nc`` ``nc`` when there is one."""
     with small_pages():
-        return _compute_chunks(state, todo, store)
+        return _compute_chunks(state, todo, store, nc)
 
 
-def _compute_chunks(state: _RunState, todo: list, store: ChunkStore | None) -> dict:
+def _compute_chunks(state: _RunState, todo: list, store: ChunkStore | None, nc=None) -> dict:
     plan, run = state.plan, state.run
     lay = plan.layout
     scheduler, nworkers = state.compute.scheduler, state.nworkers
@@ -361,6 +369,8 @@ def _compute_chunks(state: _RunState, todo: list, store: ChunkStore | None) -> d
                 kept[name][region] = a
         else:  # written while the next chunks compute; recorded once its files are in place
             store.submit(i, arrays)
+            if nc is not None:  # the .nc's copy of the same checked arrays
+                nc.write(i, arrays)
         run.points_computed += lay.region_points(i)
         bar.update(lay.region_points(i))
         split["check_write"] += time.perf_counter() - t
