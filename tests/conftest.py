@@ -92,6 +92,41 @@ TR4CYL = str(Path(__file__).parent / "data" / "tr4cyl.toml")
 def tr4cyl():
     return am.Model(TR4CYL)
 
+#: a test file (not the paper): an engine on a passive and an active mount on a subframe,
+#: one excitation and one actuator; load cells under the mounts (the active one's reads the
+#: actuator's force: a feedthrough); gravity declared along -z
+LOAD_CELL = str(Path(__file__).parent / "data" / "load_cell.toml")
+
+
+def load_cell_model(seed: int | None = None) -> Model:
+    """The load-cell file's model, at seeded random parameters (x 0.6..1.6 of the defaults)
+    unless ``seed`` is None."""
+    model = Model(LOAD_CELL)
+    if seed is None:
+        return model
+    rng = np.random.default_rng(seed)
+    return model.with_params(**{n: model.params[n] * rng.uniform(0.6, 1.6)
+                                for n in model.kernels.PARAM_NAMES})
+
+
+def load_cell_outputs(model, omega: float, u: np.ndarray) -> dict:
+    """The load-cell file's outputs at ``omega`` [rad/s] under the inputs ``u`` (F_eng, f_act)
+    [N], from the physics written here: x = (K - w^2 M + i w C)^-1 B u (numpy), the mount
+    deflections delta = uz(b) - uz(a) with uz = z - pitch x, the force on a mount's b side
+    -(k + i w c) delta (the active mount's minus the actuator's force), the acceleration
+    -w^2 x."""
+    p = model.params
+    Z = model.K - omega**2 * model.M + 1j * omega * model.C
+    ez, eth, sz = np.linalg.solve(Z, model.B @ u)
+    d_front = ez - eth * p["a"] - sz
+    d_rear = ez + eth * p["b"] - sz
+    f_front = -(p["k_f"] + 1j * omega * p["c_f"]) * d_front
+    f_rear = -(p["k_r"] + 1j * omega * p["c_r"]) * d_rear - u[1]
+    return {"lc_front": f_front, "lc_rear": f_rear, "lc_total": f_front + f_rear,
+            "sub_z": sz, "d_rear": d_rear, "eng_az": -omega**2 * ez,
+            "eng_front_z": ez - eth * p["a"]}
+
+
 SENSORS = ("em1_subframe_z", "em2_subframe_z")
 ACTS = ("f_em1", "f_em2")
 #: both active mounts of powertrain-3d, the subframe-side sensors

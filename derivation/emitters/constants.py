@@ -93,6 +93,8 @@ def constant_sections(model: SymbolicModel, layout: Layout, columns, nnz: int
                   "[[cases]]: (target, actuator or '' for the run's, label), case 1..N"),
             const("TRANSMISSIBILITY_PAIRS", tuple(topo.transmissibility),
                   "[[transmissibility]]: (source, receiver) outputs"),
+            const("GRAVITY_DIRECTION", topo.gravity,
+                  "gravity = ...: the direction gravity acts in topology axes ('' undeclared)"),
             const("MOUNT_NAMES", tuple(model.mount_names) if model.mount_names
                   else tuple(topo.dofs)),
             const("DOF_BODY", tuple(model.dof_body), "body of every DOF"),

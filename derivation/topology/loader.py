@@ -32,7 +32,7 @@ from .sections import (
     read_points,
     read_transmissibility,
 )
-from .structure import GROUND, Topology, TopologyError
+from .structure import GRAVITY_DIRECTIONS, GROUND, Topology, TopologyError
 
 _TOPOLOGY_NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}\Z")
 
@@ -74,7 +74,8 @@ def load_topology(path: str | Path) -> Topology:
         ld.fail(f"not valid TOML ({str(exc).splitlines()[0][:120]})")
     ld.check_keys(raw, {"name", "description", "dof_order", "parameters", "bodies", "points",
                         "elements", "excitations", "actuators", "outputs", "labels",
-                        "mount_coordinates", "free", "base", "cases", "transmissibility"},
+                        "mount_coordinates", "free", "base", "cases", "transmissibility",
+                        "gravity"},
                   "<top>")
     name = ld.require(raw, "name", "<top>")
     if not _TOPOLOGY_NAME_RE.match(name) or name == GROUND:
@@ -89,6 +90,10 @@ def load_topology(path: str | Path) -> Topology:
     free = raw.get("free", False)
     if not isinstance(free, bool):
         ld.fail(f"free must be true or false, got {snippet(free)}")
+    gravity = raw.get("gravity", "")
+    if gravity != "" and gravity not in GRAVITY_DIRECTIONS:
+        ld.fail(f"gravity {snippet(gravity)} must name the direction gravity acts in topology "
+                f"axes, one of {', '.join(GRAVITY_DIRECTIONS)} (e.g. gravity = \"-z\" for z up)")
 
     pset = read_parameters(ld, ld.require(raw, "parameters", "<top>", dict))
     params, defaults, symbols = pset.kinds, pset.defaults, pset.symbols
@@ -138,7 +143,7 @@ def load_topology(path: str | Path) -> Topology:
     topo = Topology(name, description, path, text, params, bodies, points, elements,
                     excitations, actuators, outputs, mount, dof_names, defaults, labels,
                     free, symbols, dof_symbols, output_points, output_text, base, cases, pairs,
-                    output_terms=output_terms)
+                    output_terms=output_terms, gravity=gravity)
     if not free:
         _check_connected(topo)
     return topo

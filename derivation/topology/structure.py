@@ -23,6 +23,8 @@ INPUT_UNITS = {"force": "N", "moment": "N*m"}
 #: the keys an excitation may carry beyond its place: the defaults of a run that drives it
 EXCITATION_DEFAULT_KEYS = ("amplitude", "phase_deg", "frequency")
 GROUND = "ground"
+#: directions a topology's ``gravity`` key may name (gravity acts along it, topology axes)
+GRAVITY_DIRECTIONS = ("-z", "+z", "-y", "+y", "-x", "+x")
 TENSOR_KEYS = ("xx", "yy", "zz", "xy", "yz", "zx")
 STIFFNESS_KEYS = ("kx", "ky", "kz", "kxy", "kyz", "kzx")
 DAMPING_KEYS = ("cx", "cy", "cz", "cxy", "cyz", "czx")
@@ -155,6 +157,9 @@ class Topology:
     #: Placeholder symbol in ``outputs`` -> (function, point or element name) of the output
     #: functions beyond ux/uy/uz (velocities, accelerations, element forces, deflections).
     output_terms: dict = field(default_factory=dict)
+    #: ``gravity = "-z"``: the direction gravity acts in topology axes (one of
+    #: :data:`GRAVITY_DIRECTIONS`), "" when the file declares none.
+    gravity: str = ""
 
     @property
     def inputs(self) -> list[Load]:

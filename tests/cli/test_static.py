@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from conftest import LOAD_CELL
 
 from activemount import Model
 from activemount.model.static import STANDARD_GRAVITY
@@ -38,3 +39,15 @@ def test_static_errors(cli, argv, msg):
     code, out, err = cli("static", "-t", "paper", *argv)
     assert code == 2 and out == ""
     assert msg in err and len(err.strip().splitlines()) == 1
+
+
+def test_static_uses_the_declared_gravity(cli):
+    """A topology file's ``gravity`` key is --gravity's direction, said in the output;
+    --gravity-direction overrides it."""
+    code, out, _ = cli("static", "-t", LOAD_CELL, "--gravity")
+    assert code == 0 and "along -z (topology axes; declared by the topology file)" in out
+    code, out, _ = cli("static", "-t", LOAD_CELL, "--gravity", "--gravity-direction", "+z",
+                       "--json")
+    assert code == 0
+    assert json.loads(out)["gravity"] | {"vector": None} == {
+        "direction": "+z", "vector": None, "g_m_s2": STANDARD_GRAVITY, "source": "given"}

@@ -13,6 +13,7 @@ from activemount.errors import ActivemountError
 from activemount.model.static import STANDARD_GRAVITY, StaticLoads, parse_drive, static_analysis
 
 CAB = Path(__file__).resolve().parents[1] / "data" / "cab_on_frame.toml"
+DATA = CAB.parent
 
 
 def _K_numpy(model):
@@ -107,3 +108,33 @@ def test_parse_drive(text, value):
 def test_parse_drive_refuses(text):
     with pytest.raises(ActivemountError, match="^drives: "):
         parse_drive(text)
+
+
+def test_declared_gravity_direction(tmp_path):
+    """The topology file's ``gravity`` key sets the direction of the weight (its static
+    deflection is the mirror image of the default's under ``gravity = "+z"``: K u = f is
+    linear, round-off); the caller's direction overrides it; undeclared the default -z is
+    used and said so; a direction outside the six axes is a one-line error naming the key."""
+    text = (DATA / "load_cell.toml").read_text()
+    assert 'gravity = "-z"' in text
+    up = tmp_path / "load_cell_up.toml"
+    up.write_text(text.replace('gravity = "-z"', 'gravity = "+z"'))
+    none = tmp_path / "load_cell_none.toml"
+    none.write_text(text.replace('gravity = "-z"\n', ""))
+    down, flipped, default = (static_analysis(Model(p), StaticLoads(gravity=True))
+                              for p in (DATA / "load_cell.toml", up, none))
+    assert (down.loads.direction, down.gravity_source) == ("-z", "declared")
+    assert (flipped.loads.direction, flipped.gravity_source) == ("+z", "declared")
+    assert (default.loads.direction, default.gravity_source) == ("-z", "default")
+    np.testing.assert_allclose(flipped.displacement, -down.displacement, rtol=1e-12)
+    np.testing.assert_allclose(default.displacement, down.displacement, rtol=1e-12)
+    assert down.displacement[0] < 0  # the engine sinks under its weight along -z
+    assert "declared by the topology file" in down.table()
+    assert "the default; the topology file declares no gravity" in default.table()
+    given = static_analysis(Model(up), StaticLoads(gravity=True, direction="-z"))
+    assert given.gravity_source == "given"
+    np.testing.assert_allclose(given.displacement, down.displacement, rtol=1e-12)
+    bad = tmp_path / "load_cell_bad.toml"
+    bad.write_text(text.replace('gravity = "-z"', 'gravity = "down"'))
+    with pytest.raises(Exception, match="gravity 'down' must name the direction gravity acts"):
+        Model(bad)

@@ -11,9 +11,10 @@ def add_parsers(sub) -> None:
     model_args(p)
     p.add_argument("--gravity", action="store_true",
                    help="add every body's weight (g = 9.80665 m/s^2 along --gravity-direction)")
-    p.add_argument("--gravity-direction", dest="direction", default="-z",
+    p.add_argument("--gravity-direction", dest="direction", default=None,
                    choices=tuple(GRAVITY_DIRECTIONS),
-                   help="direction of gravity in topology axes (default -z: z up)")
+                   help="direction of gravity in topology axes (default: the topology file's "
+                        "gravity key, else -z: z up)")
     p.add_argument("--drive", dest="drives", metavar="NAME=VALUE", action="append", default=[],
                    help="a constant input: NAME=VALUE in N or N*m, e.g. --drive T_eng='150 N*m'; "
                         "repeatable")

@@ -10,6 +10,7 @@ named outputs that have a static value (displacements, deflections, forces).  A 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -27,6 +28,38 @@ GRAVITY_DIRECTIONS = {"-z": (0.0, 0.0, -1.0), "+z": (0.0, 0.0, 1.0), "-y": (0.0,
 #: a scaled stiffness matrix with a pivot below this (relative to its largest) is singular
 SINGULAR_RTOL = 1e-12
 _TRANSLATIONS = {"x": 0, "y": 1, "z": 2}
+#: gravity's direction when neither the caller nor the topology file (``gravity = ...``)
+#: names one: -z, the topology's z axis up
+DEFAULT_GRAVITY = "-z"
+#: where a resolved gravity direction came from, as the table states it
+GRAVITY_SOURCES = {"given": "given", "declared": "declared by the topology file",
+                   "default": "the default; the topology file declares no gravity"}
+
+
+def gravity_direction(model, direction: str | None = None) -> tuple:
+    """Gravity's direction for ``model``: ``direction`` when given, else the topology file's
+    ``gravity`` key (the generated ``GRAVITY_DIRECTION``), else :data:`DEFAULT_GRAVITY`.
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+    direction : str, optional
+        A caller's direction (one of :data:`GRAVITY_DIRECTIONS`), which overrides.
+
+    Returns
+    -------
+    name : str
+        The direction (a key of :data:`GRAVITY_DIRECTIONS`).
+    source : str
+        ``"given"``, ``"declared"`` or ``"default"`` (a key of :data:`GRAVITY_SOURCES`).
+    """
+    if direction is not None:
+        return validation.choice(direction, "direction", tuple(GRAVITY_DIRECTIONS)), "given"
+    declared = getattr(model.kernels, "GRAVITY_DIRECTION", "") or ""
+    if declared:
+        return declared, "declared"
+    return DEFAULT_GRAVITY, "default"
 
 
 @dataclass(frozen=True)
@@ -37,9 +70,10 @@ class StaticLoads:
     ----------
     gravity : bool
         Add every body's weight.
-    direction : str
-        Direction of gravity in topology axes, one of :data:`GRAVITY_DIRECTIONS` (default
-        ``"-z"``: the topology's z axis up).
+    direction : str or None
+        Direction of gravity in topology axes, one of :data:`GRAVITY_DIRECTIONS`; None (the
+        default): the topology's declared ``gravity`` key, else :data:`DEFAULT_GRAVITY`
+        (``"-z"``: the topology's z axis up), see :func:`gravity_direction`.
     g : float
         Gravitational acceleration [m/s^2], finite and > 0.
     drives : dict
@@ -47,12 +81,13 @@ class StaticLoads:
     """
 
     gravity: bool = False
-    direction: str = "-z"
+    direction: str | None = None
     g: float = STANDARD_GRAVITY
     drives: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        validation.choice(self.direction, "direction", tuple(GRAVITY_DIRECTIONS))
+        if self.direction is not None:
+            validation.choice(self.direction, "direction", tuple(GRAVITY_DIRECTIONS))
         validation.positive(self.g, "g", "m/s^2")
         for name, value in self.drives.items():
             if not isinstance(value, int | float) or isinstance(value, bool) \
@@ -82,6 +117,9 @@ class StaticResult:
         Output name -> (value, unit) of the outputs with a static value (not velocities or
         accelerations).
     loads : StaticLoads
+        The loads, with gravity's direction resolved (:func:`gravity_direction`).
+    gravity_source : str
+        Where that direction came from (a key of :data:`GRAVITY_SOURCES`).
     """
 
     topology: str
@@ -93,6 +131,7 @@ class StaticResult:
     elements: dict
     outputs: dict
     loads: StaticLoads
+    gravity_source: str = "given"
 
     def to_dict(self) -> dict:
         """The result as JSON-ready data.
@@ -112,8 +151,9 @@ class StaticResult:
         ld = self.loads
         return {
             "topology": self.topology,
-            "gravity": ({"direction": ld.direction, "vector": list(GRAVITY_DIRECTIONS[ld.direction]),
-                         "g_m_s2": ld.g} if ld.gravity else None),
+            "gravity": ({"direction": ld.direction,
+                         "vector": list(GRAVITY_DIRECTIONS[ld.direction]), "g_m_s2": ld.g,
+                         "source": self.gravity_source} if ld.gravity else None),
             "drives": {n: float(v) for n, v in ld.drives.items()},
             "dofs": {d: dof(i) for i, d in enumerate(self.dofs)},
             "elements": {n: {"deflection_m": [float(x) for x in e["deflection_m"]],
@@ -134,7 +174,7 @@ class StaticResult:
         grav = d["gravity"]
         head = [f"topology {self.topology}: static deflection, K u = f",
                 "gravity: " + (f"{grav['g_m_s2']:g} m/s^2 along {grav['direction']} (topology "
-                               f"axes)" if grav else "off"),
+                               f"axes; {GRAVITY_SOURCES[grav['source']]})" if grav else "off"),
                 "drives: " + (", ".join(f"{n} = {v:g}" for n, v in d["drives"].items())
                               or "none")]
         rows = [["DOF", "body", "axis", "value", "unit", "load"]]
@@ -234,7 +274,8 @@ def static_load(model, loads: StaticLoads) -> tuple:
     k = model.kernels
     f = np.zeros(k.NDOF)
     if loads.gravity:
-        gvec = np.asarray(GRAVITY_DIRECTIONS[loads.direction]) * loads.g
+        gvec = np.asarray(GRAVITY_DIRECTIONS[gravity_direction(model, loads.direction)[0]]) \
+            * loads.g
         M = model.M
         for i, axis in enumerate(k.DOF_AXIS):
             if axis in _TRANSLATIONS:
@@ -288,7 +329,8 @@ def static_analysis(model, loads: StaticLoads | None = None) -> StaticResult:
         A singular stiffness matrix (naming the unconstrained DOF) or a drive that names no
         input.
     """
-    loads = loads or StaticLoads()
+    direction, source = gravity_direction(model, (loads or StaticLoads()).direction)
+    loads = dataclasses.replace(loads or StaticLoads(), direction=direction)
     k = model.kernels
     f, u_in = static_load(model, loads)
     x = _solve(model, f)
@@ -315,4 +357,4 @@ def static_analysis(model, loads: StaticLoads | None = None) -> StaticResult:
     outputs = {o: (float(y[j]), units[j]) for j, o in enumerate(model.outputs)
                if kinds[j] not in ("velocity", "acceleration")}
     return StaticResult(model.topology, tuple(k.DOF_NAMES), tuple(k.DOF_AXIS),
-                        tuple(k.DOF_BODY), x, f, elements, outputs, loads)
+                        tuple(k.DOF_BODY), x, f, elements, outputs, loads, source)
