@@ -212,6 +212,17 @@ def displacement_outputs(model, names, arg: str, why: str) -> tuple:
     return tuple(names)
 
 
+def same_unit(model, names, arg: str, why: str) -> str:
+    """The one SI unit of the outputs ``names`` (``why`` says what adds them up, e.g. a
+    least-squares objective); outputs of different units are refused by name."""
+    units = {n: model.output_units[model.outputs.index(n)] for n in names}
+    if len(set(units.values())) > 1:
+        listed = ", ".join(f"{n} [{u}]" for n, u in units.items())
+        raise fail(arg, f"{listed} have different units, which {why} cannot add; give "
+                        f"{arg} of one kind (forces, or displacements, ...)")
+    return next(iter(units.values()), "m")
+
+
 def _index(model, name, arg: str, noun: str, linear: bool) -> int:
     outs = tuple(model.outputs)
     if name not in outs:

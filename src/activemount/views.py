@@ -24,6 +24,35 @@ def per_position_um(names, values_m) -> dict:
     return {n: float(v) * 1e6 for n, v in zip(names, values_m, strict=True)}
 
 
+def rms_entry(unit: str, before, after) -> dict:
+    """The RMS before/after of one output as JSON: ``rms_before_um``, ``rms_after_um`` [µm]
+    for a length in m (the keys name their unit), else ``unit`` with ``rms_before``,
+    ``rms_after`` in it (N, m/s, m/s^2).  ``before``/``after`` are numbers or sequences
+    (lists out; non-finite values as None).
+
+    Parameters
+    ----------
+    unit : str
+        The output's SI unit.
+    before, after : float or sequence of float
+        [unit].
+
+    Returns
+    -------
+    dict
+    """
+    scale = 1e6 if unit == "m" else 1.0
+
+    def conv(v):
+        if np.ndim(v) == 0:
+            return json_float(float(v) * scale)
+        return [json_float(float(x) * scale) for x in v]
+
+    if unit == "m":
+        return {"rms_before_um": conv(before), "rms_after_um": conv(after)}
+    return {"unit": unit, "rms_before": conv(before), "rms_after": conv(after)}
+
+
 def per_position_pct(names, values) -> dict:
     """Position -> % (None where not finite)."""
     return {n: json_float(float(v)) for n, v in zip(names, values, strict=True)}

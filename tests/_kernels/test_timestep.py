@@ -59,8 +59,9 @@ def test_dense_stepping_kernels_vs_numpy_loop(dense, hold):
 
 
 def _reference_adaptive(disc, s, u, acts, errs, refs, xf, length, mu, delta, leak, normalized,
-                        k_on, noise, f_max):
-    """The multi-channel (Fx)(N)LMS loop of adaptive_blocks, written plainly in numpy."""
+                        k_on, noise, f_max, feed):
+    """The multi-channel (Fx)(N)LMS loop of adaptive_blocks, written plainly in numpy (the
+    errors' feedthrough ``feed`` from the inputs held over the previous step)."""
     n = s["M"].shape[0]
     nt, na, nc = u.shape[0], acts.size, refs.shape[1]
     u = u.copy()
@@ -71,7 +72,7 @@ def _reference_adaptive(disc, s, u, acts, errs, refs, xf, length, mu, delta, lea
     for step in range(nt):
         q = x[:n]
         y[step] = s["L"] @ q + np.einsum("i,oij,j->o", q, s["Q"], q)
-        e = y[step, errs] + noise[step]
+        e = y[step, errs] + noise[step] + (feed @ u[step - 1] if step else 0.0)
         lags = [lag for lag in range(length) if step - lag >= 0]
         for a in range(na):
             if step >= k_on:
@@ -93,8 +94,9 @@ def _reference_adaptive(disc, s, u, acts, errs, refs, xf, length, mu, delta, lea
 @pytest.mark.parametrize("normalized", [True, False])
 def test_dense_adaptive_loop_vs_numpy(dense, normalized):
     """adaptive_blocks_zoh (2 actuators, 2 error sensors, 2 reference components of 3 taps,
-    measurement noise, switch-on at step 50) against the plain numpy loop: 1e-9 of the
-    largest output and force; then the force limit stops both at the same step."""
+    measurement noise, a feedthrough of the inputs into the errors, switch-on at step 50)
+    against the plain numpy loop: 1e-9 of the largest output and force; then the force limit
+    stops both at the same step."""
     k = dense
     rng = np.random.default_rng(77)
     p, s = dense_system(k, rng)
@@ -111,6 +113,7 @@ def test_dense_adaptive_loop_vs_numpy(dense, normalized):
     u0 = np.zeros((nt, k.NINPUT))
     u0[:, 0] = np.sin(0.05 * wmax * t)
     mu = 0.05 if normalized else 0.5
+    feed = 1e-3 * rng.normal(size=(2, k.NINPUT))  # a load cell's share of every input
 
     def run(f_max):
         y = np.empty((nt, k.NOUTPUT))
@@ -118,9 +121,9 @@ def test_dense_adaptive_loop_vs_numpy(dense, normalized):
         w = np.zeros((2, 2, 3))
         done = k.adaptive_blocks_zoh(Ab, Gb, Vb, p, u0.copy(), acts, errs, refs, xf, 3, mu,
                                      1e-9, 0.999, normalized, 50, noise, f_max, y, f, e, w,
-                                     np.zeros(k.NSTATE), np.empty(k.NSTATE))
+                                     np.zeros(k.NSTATE), np.empty(k.NSTATE), feed)
         ref = _reference_adaptive(disc, s, u0, acts, errs, refs, xf, 3, mu, 1e-9, 0.999,
-                                  normalized, 50, noise, f_max)
+                                  normalized, 50, noise, f_max, feed)
         return (y, f, done), ref
 
     (y, f, done), (y_ref, f_ref, done_ref) = run(1e30)

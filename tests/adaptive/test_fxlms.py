@@ -8,14 +8,15 @@ import json
 
 import numpy as np
 import pytest
-from conftest import ACTS, MOUNTS, P3D, SENSORS
+from conftest import ACTS, MOUNTS, P3D, SENSORS, load_cell_model
 
 import activemount as am
 from activemount.adaptive import NLMS, FxLMS, MultiFxLMS, run_adaptive
 from activemount.adaptive.diagnosis import tones
+from activemount.control.least_squares import least_squares_control
 from activemount.errors import ActivemountError
 from activemount.timedomain.settings import RunSettings
-from activemount.timedomain.signals import build_signal
+from activemount.timedomain.signals import build_signal, sine
 
 from .conftest import SINE, _att_db
 
@@ -81,3 +82,29 @@ def test_multi_fxlms_steady_sine_on_powertrain_3d(cli, p3d):
     doc = json.loads(out)
     for p in SENSORS:
         assert doc["positions"][p]["rms_after_um"] < 0.05 * doc["positions"][p]["rms_before_um"]
+
+
+@pytest.mark.parametrize("sensor", ["lc_rear", "lc_front"])
+def test_fxlms_with_a_load_cell_error_sensor(sensor):
+    """FxLMS on the load-cell file (one excitation, one actuator) with a force error sensor:
+    the load cell under the active mount (its reading includes the actuator's own force, a
+    feedthrough the loop reads from the force held up to the sample) and the one under the
+    passive mount.  With the weights on cos/sin (``update="preconditioned"``: every mode
+    converges with 2 / mu samples, 0.13 s here) the sensor falls by > 20 dB within 3 s, and
+    the force the loop settles on (its 40 Hz phasor over the last 0.5 s) is the least-squares
+    optimum of the frequency domain to within omega T (the hold's delay on the feedthrough,
+    2 pi 40 / 16000 = 1.6 %; the passive sensor's agrees far closer)."""
+    model = load_cell_model(None)
+    fs, T, f0 = 16000.0, 3.0, 40.0
+    s = RunSettings(error_sensor=sensor, actuator="f_act", duration=T, window=(T - 0.5, T),
+                    fs=fs)
+    r = run_adaptive(model, sine(25.0, f0), FxLMS(step_size=1e-3, update="preconditioned"), s)
+    assert r.diverged_at is None
+    assert r.sensor_attenuation_db()[0] > 20.0
+    t = r.timepts
+    sl = t > T - 0.5
+    force = np.asarray(r.force).reshape(t.size, -1)[sl, 0]
+    X = np.column_stack([np.cos(2 * np.pi * f0 * t[sl]), -np.sin(2 * np.pi * f0 * t[sl])])
+    c = np.linalg.lstsq(X, force, rcond=None)[0]
+    optimum = least_squares_control(model, f0, [sensor], force=25.0).forces["f_act"]
+    assert abs((c[0] + 1j * c[1]) / optimum - 1) < 2 * np.pi * f0 / fs

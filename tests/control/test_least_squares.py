@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import P3D, as_json, finite
+from conftest import P3D, as_json, finite, load_cell_model, load_cell_outputs
 
 import activemount as am
 from activemount import Model
@@ -204,3 +204,30 @@ def test_zeroing_and_least_squares_on_the_active_mounts():
     # two actuators, two targets: the least-squares optimum zeroes both
     for p in ("em1_engine_z", "em2_engine_z"):
         assert abs(after[p][0]) < 1e-8 * abs(before[p][0])
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_least_squares_over_transmitted_forces(seed):
+    """Least squares over two load cells (weights 1 and 3) on the load-cell file at seeded
+    random parameters: the force equals numpy's lstsq on the gains of the outputs written
+    from the physics (conftest.load_cell_outputs; round-off, 1e-9), J is in N^2, and a
+    target list mixing forces and displacements is refused by name."""
+    model = load_cell_model(seed)
+    freq, pos, wts = 52.0, ["lc_front", "lc_rear"], np.array([1.0, 3.0])
+    w = 2 * np.pi * freq
+    g_exc = load_cell_outputs(model, w, np.array([25.0, 0.0]))
+    g_act = load_cell_outputs(model, w, np.array([0.0, 1.0]))
+    A = np.sqrt(wts)[:, None] * np.array([[g_act[p]] for p in pos])
+    b = -np.sqrt(wts) * np.array([g_exc[p] for p in pos])
+    f_ref = np.linalg.lstsq(A, b, rcond=None)[0][0]
+    r = least_squares_control(model, freq, pos, weights=list(wts), force=25.0)
+    assert abs(r.forces["f_act"] / f_ref - 1) < 1e-9
+    j_ref = float(np.sum(np.abs(A[:, 0] * f_ref - b) ** 2))
+    assert abs(r.objective_after / j_ref - 1) < 1e-9
+    doc = as_json(r.to_dict())
+    assert doc["objective_unit"] == "N^2"
+    row = next(t for t in doc["table"] if t["position"] == "lc_front")
+    assert row["unit"] == "N" and "rms_before_um" not in row
+    with pytest.raises(ActivemountError, match=r"^positions: lc_front \[N\], sub_z \[m\] have "
+                                               r"different units"):
+        least_squares_control(model, freq, ["lc_front", "sub_z"], force=25.0)

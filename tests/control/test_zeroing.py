@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import as_json
+from conftest import as_json, load_cell_model, load_cell_outputs
 
 import activemount as am
 from activemount.control.zeroing import case_of_control, zeroing_force, zeroing_sweep
@@ -84,3 +84,21 @@ def test_zeroing_sweep_marks_uncontrollable_frequencies(m5):
         zeroing_sweep(m5, "P3", [400.0])  # quadratic: refused before any work
     with pytest.raises(ActivemountError, match="actuator"):
         zeroing_sweep(m5, "P1", [400.0], actuator="f_ac9")
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("target", ["lc_total", "lc_rear", "eng_az"])
+def test_zeroing_a_transmitted_force_or_acceleration(seed, target):
+    """Force and acceleration targets (the rate parts (i w Lv - w^2 La) x + Du u, and the
+    actuator's own force in lc_rear): the zeroing force equals -y_exc / y_act of the outputs
+    written from the physics in numpy (conftest.load_cell_outputs; round-off, 1e-9), and
+    that force cancels the target there to 1e-9 of its uncontrolled value."""
+    model = load_cell_model(seed)
+    freq = 37.0
+    w = 2 * math.pi * freq
+    y_exc = load_cell_outputs(model, w, np.array([25.0, 0.0]))[target]
+    y_act = load_cell_outputs(model, w, np.array([0.0, 1.0]))[target]
+    f = zeroing_force(model, target, freq, 25.0, actuator="f_act").force
+    assert abs(f / (-y_exc / y_act) - 1) < 1e-9
+    after = load_cell_outputs(model, w, np.array([25.0, f]))[target]
+    assert abs(after) < 1e-9 * abs(y_exc)

@@ -4,6 +4,7 @@ topology with several inputs (tests/data/cab_on_frame.toml) at seeded random par
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -255,10 +256,14 @@ def test_state_space_c_d_and_refusals():
     np.testing.assert_array_equal(ss.C[j], np.r_[Cq[j], Cv[j]])
     assert ss.D[j, model.inputs.index("f_act")] == -1.0  # the actuator's own force on b
     assert not ss.D[model.outputs.index("front_z")].any()
-    with pytest.raises(ActivemountError, match="^target: f_mf_z is a velocity, acceleration"):
-        zeroing_force(model, "f_mf_z", 10.0, 1.0, actuator="f_act")
-    assert "f_mf_z" not in SweepSpec(vary=("k_s=1e5:2e5:2",), freq="5:10:2").resolve(
-        model).positions
+    # force outputs are targets and sweep positions when named (tests/control/test_zeroing.py,
+    # tests/sweep/test_compute.py check their values); a sweep's default positions are the
+    # displacement outputs, as before
+    assert zeroing_force(model, "f_mf_z", 10.0, 1.0, actuator="f_act").amplitude_n > 0
+    spec = SweepSpec(vary=("k_s=1e5:2e5:2",), freq="5:10:2")
+    assert "f_mf_z" not in spec.resolve(model).positions
+    assert dataclasses.replace(spec, positions=("f_mf_z",)).resolve(model).positions == \
+        ("f_mf_z",)
 
 
 def test_force_error_sensor_in_the_adaptive_loop():
@@ -277,7 +282,8 @@ def test_force_error_sensor_in_the_adaptive_loop():
         e = np.asarray(e).reshape(len(y), -1)[:, 0]
         np.testing.assert_allclose(e, y[:, j], rtol=0, atol=1e-9 * np.abs(y[:, j]).max())
     assert not np.array_equal(r.y_after[:, j], r.y_before[:, j])  # the controller acted
-    with pytest.raises(ActivemountError, match="^error_sensor: f_mr_z includes the force"):
+    with pytest.raises(ActivemountError, match="^error_sensor: cab_az has no displacement "
+                                               "part"):
         run_adaptive(model, signals.sine(10.0, 40.0), FxLMS(),
-                     RunSettings(error_sensor="f_mr_z", actuator="f_act", duration=0.5,
+                     RunSettings(error_sensor="cab_az", actuator="f_act", duration=0.5,
                                  window=(0.4, 0.5), fs=4000.0))

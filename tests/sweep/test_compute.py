@@ -5,6 +5,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import load_cell_model, load_cell_outputs
 
 import activemount as am
 from activemount.errors import ActivemountError
@@ -114,3 +115,29 @@ def test_a_malformed_or_non_finite_chunk_is_refused(m5):
     with pytest.raises(ActivemountError, match=r"rms_m is not finite at k_m2z=100000, m_1=2, "
                                                r"freq=500 Hz"):
         plan.check(0, bad)
+
+
+def test_sweep_of_force_velocity_acceleration_positions():
+    """A response sweep over load cells, an acceleration and a displacement of the load-cell
+    file (a random sample of three parameters): every phasor equals the outputs written from
+    the physics in numpy at that sample (conftest.load_cell_outputs: round-off, 1e-9 of the
+    value), the RMS is |y| / sqrt 2, and the store says each position's
+    unit and kind (the variable's units point to the coordinate since they differ)."""
+    m = load_cell_model(None)
+    pos = ("lc_rear", "lc_total", "eng_az", "sub_z")
+    ds = sweep(m, SweepSpec({"k_r": "1e5:4e5:3", "c_f": "100:900:3", "m_e": "80:160:3"},
+                            "5:90:6", positions=pos, sample="random", count=5, seed=11),
+               compute=ComputeOptions(progress=False))
+    assert list(ds["position_unit"].values) == ["N", "N", "m/s^2", "m"]
+    assert list(ds["position_kind"].values) == ["force", "force", "acceleration",
+                                                 "displacement"]
+    assert ds["response_re_m"].attrs["units"] == "see position_unit"
+    y = ds["response_re_m"].values + 1j * ds["response_im_m"].values
+    u = np.array([25.0, 0.0])  # the file's declared amplitude of F_eng, the sweep's default
+    for s in range(5):
+        ms = m.with_params(**{n: float(ds[n].values[s]) for n in ("k_r", "c_f", "m_e")})
+        for i, f in enumerate(ds["freq_hz"].values):
+            ref = load_cell_outputs(ms, 2 * np.pi * f, u)
+            for j, p in enumerate(pos):
+                assert abs(y[s, i, j] - ref[p]) <= 1e-9 * abs(ref[p])
+    np.testing.assert_allclose(ds["rms_m"].values, np.abs(y) / np.sqrt(2), rtol=1e-12)

@@ -161,12 +161,16 @@ def simulate_blocks(Ab, Gb, Vb, c, u, state0, y, state_end):
 
 @kernel()  # no fastmath: it would fold the divergence guard
 def adaptive_blocks(Ab, Gb, Vb, c, u, acts, errs, refs, xf, length, mu, delta, leak,
-                    normalized, k_on, noise, f_max, y, f_out, e_out, w, state0, state_end):
+                    normalized, k_on, noise, f_max, y, f_out, e_out, w, state0, state_end,
+                    feed):
     """Closed-loop multi-channel (Fx)(N)LMS stepped with the plant in real modal block form.
 
     NA actuators (input columns ``acts``), NE error sensors (output indices ``errs``), NC
     reference components ``refs`` (NT, NC) with ``length`` taps each.  At step k the errors
-    e_k[s] = y[k, errs[s]] + noise[k, s] are measured; from k >= k_on every weight vector
+    e_k[s] = y[k, errs[s]] + sum_i feed[s, i] u[k - 1, i] + noise[k, s] are measured (``feed``
+    (NE, NINPUT): a sensor's feedthrough from the inputs, read at t_k- where the input held
+    over [t_k-1, t_k) still acts, before the controller computes f_k; zeros for sensors
+    without one); from k >= k_on every weight vector
     (actuator a, component cc) is updated,
     ``w[a, cc] <- leak w[a, cc] - mu_k sum_s e_k[s] xf_taps[s, a, cc]`` with
     ``mu_k = mu / (delta + sum_s |xf_taps[s, a, cc]|^2)`` (NLMS) or ``mu`` (LMS), where
@@ -192,6 +196,9 @@ def adaptive_blocks(Ab, Gb, Vb, c, u, acts, errs, refs, xf, length, mu, delta, l
         output_values(c, blocks_positions(v, s), y, k)
         for se in range(ne):
             ek[se] = y[k, errs[se]] + noise[k, se]
+            if k > 0:
+                for i in range(feed.shape[1]):
+                    ek[se] += feed[se, i] * u[k - 1, i]
             e_out[k, se] = ek[se]
         stop = False
         for act in range(na):

@@ -20,7 +20,7 @@ from ..errors import ActivemountError
 from ..model.statespace import state_space
 from ..timedomain.settings import RunSettings, measurement_noise
 from ..timedomain.signals import Signal, build_signal
-from ..timedomain.simulate import discretize, rate_outputs, sensor_maps
+from ..timedomain.simulate import discretize, no_feedthrough, rate_outputs, sensor_maps
 from .base import AdaptiveAlgorithm, KernelArguments
 from .convergence import (
     MAX_MODE_WEIGHTS,
@@ -141,8 +141,9 @@ def _run_model_based(loop: ClosedLoop) -> AdaptiveResult:
     errs = np.array([k.OUTPUT_NAMES.index(x) for x in loop.sensors], dtype=np.int64)
     act_idx = np.array([k.INPUT_NAMES.index(x) for x in loop.actuators], dtype=np.int64)
     c = model.coefficients
-    sensed = sensor_maps(model, disc, errs)  # force sensors: exact errors in the kernel
-    c_run, Vb_run = (c, Vb) if sensed is None else sensed
+    # force sensors: exact errors in the kernel, a load cell's feedthrough included
+    sensed = sensor_maps(model, disc, errs, feedthrough=True)
+    c_run, Vb_run, feed = (c, Vb, no_feedthrough(model, ne)) if sensed is None else sensed
 
     def run(k_on, noise) -> LoopRun:
         y = np.empty((nt, k.NOUTPUT))
@@ -154,7 +155,7 @@ def _run_model_based(loop: ClosedLoop) -> AdaptiveResult:
         done = k.adaptive_blocks_zoh(Ab, Gb, Vb_run, c_run, u, act_idx, errs, ka.refs, ka.xf,
                                      ka.length, ka.step_size, ka.offset, ka.leakage,
                                      ka.normalized, k_on, noise, ka.max_force, y, f, e, w,
-                                     np.zeros(2 * k.NDOF), st)
+                                     np.zeros(2 * k.NDOF), st, feed)
         if model.rate_maps.rows:  # force, velocity, acceleration outputs from the state
             d = max(int(done), 1)
             rate_outputs(model, disc, u[:d], y[:d], every=sensed is not None)

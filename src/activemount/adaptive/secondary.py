@@ -26,13 +26,18 @@ import numpy as np
 from .. import validation
 from ..control.zeroing import position_gains
 from ..errors import ActivemountError
+from ..model.outputs import state_maps
 
 
 def secondary_path(model, actuator: str, sensor: str, freq_hz, fs: float) -> np.ndarray:
     """Model secondary path actuator -> sensor seen by a ZOH controller at ``fs`` [m/N].
 
     H'_j3(omega) from the generated kernels (closed form or numeric elimination) times the
-    hold's sinc(omega T/2) e^{-i omega T/2}.
+    hold's sinc(omega T/2) e^{-i omega T/2}.  A sensor with a feedthrough ``D`` from the
+    actuator (a load cell under the active mount: the actuator's own force; an acceleration
+    of the body it pushes) reads it from the force held over the step before the sample
+    (:func:`activemount.timedomain.simulate.sensor_maps`): that part is ``D e^{-i omega T}``,
+    the rest ``(H'_j3 - D)`` has the hold's factor.
 
     Parameters
     ----------
@@ -49,11 +54,13 @@ def secondary_path(model, actuator: str, sensor: str, freq_hz, fs: float) -> np.
     ndarray (NF,) complex
     """
     j = model.outputs.index(sensor)
+    d = state_maps(model)[3][j, model.inputs.index(actuator)] if model.rate_maps.rows else 0.0
     out = []
     for f in np.atleast_1d(freq_hz):
         _, g_act = position_gains(model, float(f), actuator)
         wt = 2 * np.pi * f / fs
-        out.append(g_act[j] * np.sinc(wt / (2 * np.pi)) * np.exp(-0.5j * wt))
+        out.append((g_act[j] - d) * np.sinc(wt / (2 * np.pi)) * np.exp(-0.5j * wt)
+                   + d * np.exp(-1j * wt))
     return np.array(out)
 
 

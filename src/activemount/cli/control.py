@@ -96,13 +96,15 @@ def _print_one(r, doc) -> None:
     print(text_table(["actuator", "amplitude [N]", "phase [deg]"],
                      [[a, f"{e['amplitude_n']:.6g}", f"{e['phase_deg']:.2f}"]
                       for a, e in doc["actuators"].items()]))
-    res = doc["residual_m"]
-    print(f"  residual over the targets: {res['before']:.4g} m -> {res['after']:.4g} m "
-          f"({change_cell(res['before'], res['after'])})")
-    print(text_table(["position", "RMS before [µm]", "RMS after [µm]", "change"],
-                     [[n, f"{e['rms_before_um']:.4g}", f"{e['rms_after_um']:.4g}",
-                       change_cell(e["rms_before_um"], e["rms_after_um"])]
-                      for n, e in doc["positions"].items()]))
+    res, unit = doc["residual_m"], doc["residual_unit"]
+    print(f"  residual over the targets: {res['before']:.4g} {unit} -> {res['after']:.4g} "
+          f"{unit} ({change_cell(res['before'], res['after'])})")
+    rows = []
+    for n, e in doc["positions"].items():
+        b, a = (e["rms_before_um"], e["rms_after_um"]) if "rms_before_um" in e else \
+            (e["rms_before"], e["rms_after"])
+        rows.append([n, e.get("unit", "µm"), f"{b:.4g}", f"{a:.4g}", change_cell(b, a)])
+    print(text_table(["position", "unit", "RMS before", "RMS after", "change"], rows))
 
 
 def _print_sweep(r, doc) -> None:
@@ -110,7 +112,8 @@ def _print_sweep(r, doc) -> None:
           f"{', '.join(r.actuators)} over {r.freq_hz.size} frequencies "
           f"{r.freq_hz[0]:g}-{r.freq_hz[-1]:g} Hz; loads {loads_line(r.loads)}")
     header = ["freq [Hz]"] + [f"|{a}| [N]" for a in r.actuators] \
-        + [f"{a} phase" for a in r.actuators] + ["residual before [m]", "after [m]"]
+        + [f"{a} phase" for a in r.actuators] \
+        + [f"residual before [{doc['residual_unit']}]", f"after [{doc['residual_unit']}]"]
     rows = []
     for i, f in enumerate(r.freq_hz):
         amps = [doc["actuators"][a]["amplitude_n"][i] for a in r.actuators]

@@ -39,7 +39,7 @@ from ..model.core import Model
 from ..model.loads import Loads, resolve_loads
 from ..plotting.time import rms_bars_plot
 from ..units import change_pct
-from ..views import json_float, phase_deg, strings, xarray
+from ..views import json_float, phase_deg, rms_entry, strings, xarray
 from .zeroing import actuator_gains, excitation_gains
 
 #: Relative duality gap at which the interior-point solver of the force-limited problem
@@ -100,6 +100,11 @@ class LSControlResult:
         no limit binds and the closed form is used).
     loads : Loads or None
         The driven excitations.
+    objective_unit : str
+        The unit of J: the square of the positions' one unit (``m^2``; ``N^2`` for
+        transmitted forces), the JSON's ``objective_m2`` values are in it.
+    output_units : tuple of str
+        SI unit of every output (empty: all m).
     """
 
     topology: str
@@ -124,6 +129,8 @@ class LSControlResult:
     active_constraints: tuple = ()
     gap_bound: float = 0.0
     loads: Loads | None = None
+    objective_unit: str = "m^2"
+    output_units: tuple = ()
 
     @property
     def change_pct(self) -> np.ndarray:
@@ -149,12 +156,13 @@ class LSControlResult:
         return rows
 
     def to_table(self) -> list[dict]:
-        """One row per position: RMS before/after [um] and % change."""
+        """One row per position: RMS before/after [um] (an output of another unit in it,
+        :func:`activemount.views.rms_entry`) and % change."""
         ch = self.change_pct
+        units = self.output_units or ("m",) * len(self.outputs)
         return [{"position": p, "in_objective": p in self.positions,
                  "weight": self.weights.get(p, 0.0),
-                 "rms_before_um": 1e6 * float(self.rms_before[i]),
-                 "rms_after_um": 1e6 * float(self.rms_after[i]),
+                 **rms_entry(units[i], self.rms_before[i], self.rms_after[i]),
                  "change_pct": float(ch[i])}
                 for i, p in enumerate(self.outputs)]
 
@@ -171,6 +179,7 @@ class LSControlResult:
                 "objective_m2": {"uncontrolled": self.objective_before,
                                  "controlled": self.objective_after,
                                  "unconstrained": self.objective_unconstrained},
+                "objective_unit": self.objective_unit,
                 "gap_bound_m2": self.gap_bound,
                 "active_constraints": list(self.active_constraints),
                 "table": table, "forces": self.force_rows()}
@@ -293,7 +302,7 @@ def least_squares_control(model: Model, freq_hz: float, positions, weights=None,
     loads = _loads(model, force)
     acts = validation.actuators(model, actuators, "actuators", default_all=True)
     pos = validation.positions(model, positions, "positions", linear=True)
-    validation.displacement_outputs(model, pos, "positions", "the least-squares control")
+    unit = validation.same_unit(model, pos, "positions", "the least-squares objective")
     w = _check_weights(weights, pos)
     auth = _check_authority(model, authority, acts)
     lim = _check_limits(model, force_limit, acts, max(abs(d.phasor) for d in loads))
@@ -342,7 +351,8 @@ def least_squares_control(model: Model, freq_hz: float, positions, weights=None,
         objective_unconstrained=j_unc, outputs=tuple(before.outputs),
         amplitude_before=np.abs(before.y1[0]), amplitude_after=np.abs(after.y1[0]),
         rms_before=before.rms[0], rms_after=after.rms[0], active_constraints=active,
-        gap_bound=float(gap), loads=loads)
+        gap_bound=float(gap), loads=loads, objective_unit=_squared(unit),
+        output_units=tuple(model.output_units))
 
 
 def _loads(model: Model, force) -> Loads:
@@ -397,7 +407,7 @@ def evaluate_objective(model: Model, freq_hz: float, positions, weights=None,
     freq_hz = validation.positive(freq_hz, "freq_hz", "Hz")
     loads = _loads(model, force)
     pos = validation.positions(model, positions, "positions", linear=True)
-    validation.displacement_outputs(model, pos, "positions", "the least-squares control")
+    validation.same_unit(model, pos, "positions", "the least-squares objective")
     w = _check_weights(weights, pos)
     fr = model.frequency_response(freq=[freq_hz], loads=loads, controls=controls)
     return float(sum(w[p] * abs(fr[p][0]) ** 2 for p in pos))
@@ -616,6 +626,11 @@ def _check_limits(model: Model, force_limit, acts: tuple, force: float = 1.0) ->
                                   f"x W = {floor:g} N, where the actuator cannot change the "
                                   f"response measurably; give a larger limit")
     return out
+
+
+def _squared(unit: str) -> str:
+    """The unit of a sum of squares of values in ``unit`` (``m^2``, ``N^2``, ``(m/s^2)^2``)."""
+    return f"{unit}^2" if unit.isalpha() else f"({unit})^2"
 
 
 def _phase_deg(z: complex) -> float:

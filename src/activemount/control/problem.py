@@ -23,7 +23,7 @@ from ..model.loads import Loads, resolve_loads
 from ..plotting.sweep import control_force_sweep_plot, controlled_response_sweep_plot
 from ..plotting.time import rms_bars_plot
 from ..units import change_pct
-from ..views import json_float, phase_deg, strings, xarray
+from ..views import json_float, phase_deg, rms_entry, strings, xarray
 from .least_squares import least_squares_control
 from .zeroing import zeroing_force
 
@@ -104,6 +104,9 @@ class ControlResult:
         For a topology file, its path and content sha256 (``topology_file``,
         ``topology_sha256``; :attr:`activemount.Model.topology_file`), also in the netCDF
         attributes; else empty.
+    output_units : tuple of str
+        SI unit of every output (m, N, m/s, m/s^2; default all m): the RMS columns and the
+        residual are in them.
     """
 
     topology: str
@@ -123,6 +126,11 @@ class ControlResult:
     weights: tuple = ()
     detail: object = field(default=None, repr=False)
     topology_file: dict = field(default_factory=dict, repr=False)
+    output_units: tuple = ()
+
+    def __post_init__(self):
+        if not self.output_units:  # results made without units: lengths
+            self.output_units = ("m",) * len(self.outputs)
 
     @property
     def change_pct(self) -> np.ndarray:
@@ -149,11 +157,17 @@ class ControlResult:
             "residual_m": {"before": self.residual_before, "after": self.residual_after,
                            "change_db": json_float(_ratio_db(self.residual_before,
                                                              self.residual_after))},
-            "positions": {n: {"rms_before_um": self.rms_before[j] * 1e6,
-                              "rms_after_um": self.rms_after[j] * 1e6,
+            "residual_unit": self._target_unit(),
+            "positions": {n: {**rms_entry(self.output_units[j], self.rms_before[j],
+                                          self.rms_after[j]),
                               "change_pct": json_float(pct[j]),
                               "change_db": json_float(db[j])}
                           for j, n in enumerate(self.outputs)}}
+
+    def _target_unit(self) -> str:
+        """The targets' unit (the residual's; ``m`` for results without units)."""
+        units = dict(zip(self.outputs, self.output_units, strict=True))
+        return units.get(self.targets[0], "m") if self.targets else "m"
 
     def to_xarray(self):
         """An ``xarray.Dataset``: ``force`` (actuator, complex [N]), ``rms_before`` and
@@ -162,10 +176,11 @@ class ControlResult:
         return xr.Dataset(
             {"force": ("actuator", np.array(list(self.forces.values()), complex),
                        {"units": "N", "long_name": "complex actuator force amplitude"}),
-             "rms_before": ("output", self.rms_before, {"units": "m"}),
-             "rms_after": ("output", self.rms_after, {"units": "m"})},
+             "rms_before": ("output", self.rms_before, {"units": _units_attr(self)}),
+             "rms_after": ("output", self.rms_after, {"units": _units_attr(self)})},
             coords={"actuator": ("actuator", strings(self.forces)),
-                    "output": ("output", strings(self.outputs))},
+                    "output": ("output", strings(self.outputs)),
+                    "unit": ("output", strings(self.output_units))},
             attrs={"topology": self.topology, **self.topology_file, "freq_hz": self.freq_hz,
                    "method": self.method,
                    "targets": ", ".join(self.targets), "loads": self.loads.text()})
@@ -253,6 +268,9 @@ class ControlSweep:
         For a topology file, its path and content sha256 (``topology_file``,
         ``topology_sha256``; :attr:`activemount.Model.topology_file`), also in the netCDF
         attributes; else empty.
+    output_units : tuple of str
+        SI unit of every output (m, N, m/s, m/s^2; default all m): the RMS columns and the
+        residual are in them.
     """
 
     topology: str
@@ -268,6 +286,11 @@ class ControlSweep:
     residual_before: np.ndarray = field(default=None, repr=False)
     residual_after: np.ndarray = field(default=None, repr=False)
     topology_file: dict = field(default_factory=dict, repr=False)
+    output_units: tuple = ()
+
+    def __post_init__(self):
+        if not self.output_units:  # results made without units: lengths
+            self.output_units = ("m",) * len(self.outputs)
 
     def to_dict(self) -> dict:
         """JSON curves: ``freq_hz``, per actuator amplitude and phase, residual and every
@@ -283,8 +306,9 @@ class ControlSweep:
                               for i, a in enumerate(self.actuators)},
                 "residual_m": {"before": lst(self.residual_before),
                                "after": lst(self.residual_after)},
-                "positions": {n: {"rms_before_um": lst(self.rms_before[:, j], 1e6),
-                                  "rms_after_um": lst(self.rms_after[:, j], 1e6)}
+                "residual_unit": ControlResult._target_unit(self),
+                "positions": {n: rms_entry(self.output_units[j], self.rms_before[:, j],
+                                           self.rms_after[:, j])
                               for j, n in enumerate(self.outputs)}}
 
     def to_xarray(self):
@@ -293,13 +317,17 @@ class ControlSweep:
         return xr.Dataset(
             {"force_re": (("freq_hz", "actuator"), self.force.real, {"units": "N"}),
              "force_im": (("freq_hz", "actuator"), self.force.imag, {"units": "N"}),
-             "rms_before": (("freq_hz", "output"), self.rms_before, {"units": "m"}),
-             "rms_after": (("freq_hz", "output"), self.rms_after, {"units": "m"}),
-             "residual_before": ("freq_hz", self.residual_before, {"units": "m"}),
-             "residual_after": ("freq_hz", self.residual_after, {"units": "m"})},
+             "rms_before": (("freq_hz", "output"), self.rms_before,
+                            {"units": _units_attr(self)}),
+             "rms_after": (("freq_hz", "output"), self.rms_after, {"units": _units_attr(self)}),
+             "residual_before": ("freq_hz", self.residual_before,
+                                 {"units": ControlResult._target_unit(self)}),
+             "residual_after": ("freq_hz", self.residual_after,
+                                {"units": ControlResult._target_unit(self)})},
             coords={"freq_hz": ("freq_hz", np.asarray(self.freq_hz, float), {"units": "Hz"}),
                     "actuator": ("actuator", strings(self.actuators)),
-                    "output": ("output", strings(self.outputs))},
+                    "output": ("output", strings(self.outputs)),
+                    "unit": ("output", strings(self.output_units))},
             attrs={"topology": self.topology, **self.topology_file, "method": self.method,
                    "targets": ", ".join(self.targets), "loads": self.loads.text()})
 
@@ -363,6 +391,13 @@ class ControlSweep:
                                                curves[first]}, ax=ax, **kw)
 
 
+def _units_attr(result) -> str:
+    """The units attribute of a per-output variable: the outputs' one unit, or a pointer to
+    the ``unit`` coordinate."""
+    units = set(result.output_units)
+    return units.pop() if len(units) == 1 else "see the unit coordinate"
+
+
 def control(model, freq_hz, settings: ControlSettings):
     """Actuator forces that cancel ``settings.targets`` under the loads.
 
@@ -406,7 +441,8 @@ def control(model, freq_hz, settings: ControlSettings):
         rb[i], ra[i] = r.rms_before, r.rms_after
         jb[i], ja[i] = r.residual_before, r.residual_after
     return ControlSweep(model.topology, method, targets, acts, loads, freqs, F, model.outputs,
-                        rb, ra, jb, ja, topology_file=model.topology_file)
+                        rb, ra, jb, ja, topology_file=model.topology_file,
+                        output_units=tuple(model.output_units))
 
 
 def _solve(model, f: float, s: ControlSettings, loads: Loads, method: str, targets: tuple,
@@ -437,4 +473,5 @@ def _solve(model, f: float, s: ControlSettings, loads: Loads, method: str, targe
     return ControlResult(model.topology, f, method, targets, acts, loads, forces,
                          tuple(model.outputs), amp_b, amp_a, before.rms[0], after.rms[0],
                          residual(before), residual(after), weights, detail,
-                         topology_file=model.topology_file)
+                         topology_file=model.topology_file,
+                         output_units=tuple(model.output_units))

@@ -91,9 +91,7 @@ FORCE_KEYS = ("amplitude_n", "phase_deg", "signed_amplitude_n", "paper_phase_deg
 
 
 def _linear_index(model, target: str) -> int:
-    j = validation.position(model, target, "target", linear=True)
-    validation.displacement_outputs(model, (target,), "target", "zeroing (the output map L)")
-    return j
+    return validation.position(model, target, "target", linear=True)
 
 
 def position_gains(model, freq_hz: float, actuator: str) -> tuple[np.ndarray, np.ndarray]:
@@ -228,18 +226,20 @@ def zeroing_force(model, target: str, freq_hz: float, force=None,
     actuator = validation.actuator(model, actuator, default_first=True)
     scale, g_exc = excitation_gains(model, freq_hz, loads, force)
     x_act = _actuator_dofs(model, freq_hz, actuator)
-    g_act = model.L @ x_act
-    # what the actuator moves anywhere [m/N]: named positions (displacements; a force or
-    # acceleration output has another unit) and mount coordinates (q' = T q)
-    lin = [i for i, (q, kind) in enumerate(zip(model.kernels.OUTPUT_IS_QUADRATIC,
-                                               model.output_kinds, strict=True))
-           if not q and kind in ("displacement", "deflection")]
-    scale_act = max(np.abs(g_act[lin]).max(), np.abs(model.T @ x_act).max())
+    g_act = actuator_gains(model, freq_hz, actuator)  # rate parts of force targets included
+    # what the actuator moves anywhere, in the target's unit per N: the named linear outputs
+    # of the target's unit and, for lengths, the mount coordinates (q' = T q)
+    units = model.output_units
+    lin = [i for i, (q, unit) in enumerate(zip(model.kernels.OUTPUT_IS_QUADRATIC, units,
+                                               strict=True)) if not q and unit == units[j]]
+    scale_act = max(np.abs(g_act[lin]).max(),
+                    np.abs(model.T @ x_act).max() if units[j] == "m" else 0.0)
     if not (scale_act > 0 and abs(g_act[j]) >= CONTROLLABILITY_RTOL * scale_act):
+        per = f"{units[j]}/N"
         raise ActivemountError(
             f"target: {target} is not controllable from {actuator} at {freq_hz:g} Hz "
-            f"(|H| = {abs(g_act[j]):.3g} m/N < {CONTROLLABILITY_RTOL:g} x {scale_act:.3g} "
-            f"m/N); choose another target, actuator or frequency")
+            f"(|H| = {abs(g_act[j]):.3g} {per} < {CONTROLLABILITY_RTOL:g} x {scale_act:.3g} "
+            f"{per}); choose another target, actuator or frequency")
     f = -scale * g_exc[j] / g_act[j]
     return ControlForce(actuator, target, float(freq_hz), complex(f), complex(g_exc[j]),
                         complex(g_act[j]))
@@ -271,6 +271,8 @@ class ZeroingSweep:
         RMS [m] without and with the control (``rms_after`` NaN where not controllable).
     derivation_hash : str
         The generated kernels' derivation hash.
+    output_units : tuple of str
+        SI unit of every output (default all m).
     """
 
     topology: str
@@ -283,6 +285,7 @@ class ZeroingSweep:
     rms_before: np.ndarray
     rms_after: np.ndarray
     derivation_hash: str = field(default="", repr=False)
+    output_units: tuple = field(default=(), repr=False)
 
     @property
     def controllable(self) -> np.ndarray:
@@ -291,22 +294,31 @@ class ZeroingSweep:
 
     def to_dict(self) -> dict:
         """Lists over frequency: force amplitude [N] and phase [deg] (None where not
-        controllable) and, per position, the RMS before/after [µm]."""
+        controllable) and, per position, the RMS before/after [µm] (an output in another
+        unit, a force or an acceleration, in that unit, which ``units`` names)."""
         ok = self.controllable
 
         def col(v, keep=ok):
             return [float(x) if k else None for x, k in zip(v, keep, strict=True)]
 
         force = [complex(f) for f in self.force]  # as ControlForce.amplitude_n / phase_deg
+        scale = [1e6 if u == "m" else 1.0 for u in self._units()]
         return {"topology": self.topology, "target": self.target, "actuator": self.actuator,
                 "force_n": self.excitation_n, "derivation_hash": self.derivation_hash,
                 "freq_hz": [float(f) for f in self.freq_hz],
                 "control_force": {"amplitude_n": col([abs(f) for f in force]),
                                   "phase_deg": col([phase_deg(f) for f in force])},
-                "rms_before_um": {n: [float(v) * 1e6 for v in self.rms_before[:, j]]
-                                  for j, n in enumerate(self.outputs)},
-                "rms_after_um": {n: col(self.rms_after[:, j] * 1e6)
-                                 for j, n in enumerate(self.outputs)}}
+                "units": {n: u for n, u in zip(self.outputs, self._units(), strict=True)
+                          if u != "m"},
+                "rms_before_um": {n: [float(v) * s for v in self.rms_before[:, j]]
+                                  for j, (n, s) in enumerate(zip(self.outputs, scale,
+                                                                 strict=True))},
+                "rms_after_um": {n: col(self.rms_after[:, j] * s)
+                                 for j, (n, s) in enumerate(zip(self.outputs, scale,
+                                                                strict=True))}}
+
+    def _units(self) -> tuple:
+        return self.output_units or ("m",) * len(self.outputs)
 
     def to_xarray(self):
         """An ``xarray.Dataset`` over dims ``freq_hz`` (x ``output``): ``force`` [N] (complex),
@@ -401,7 +413,8 @@ def zeroing_sweep(model, target: str, freq_hz, force=None,
                                             controls={actuator: F[i]}).rms[0]
     amp = loads.drives[0].amplitude if loads.default else None
     return ZeroingSweep(model.topology, target, actuator, freqs, amp, model.outputs, F,
-                        before, after, model.kernels.DERIVATION_HASH)
+                        before, after, model.kernels.DERIVATION_HASH,
+                        tuple(model.output_units))
 
 
 @dataclass(frozen=True)

@@ -73,7 +73,7 @@ import numpy as np
 from .. import validation
 from ..adaptive.convergence import UPDATES, Conditioning, choose_update, path_conditioning
 from ..adaptive.secondary import preconditioner
-from ..timedomain.simulate import rate_outputs, sensor_maps, simulate
+from ..timedomain.simulate import no_feedthrough, rate_outputs, sensor_maps, simulate
 from .kernel import CAUSE_FORCE, CAUSE_NONE, CAUSE_NONFINITE, OrderPlant
 from .profiles import OrderTrack
 from .steady import order_optimum, path_tables, secondary_paths
@@ -420,12 +420,13 @@ class BroadbandFxLMS(OrderController):
         acts = np.array(plant.act_cols, dtype=np.int64)
         refs = np.ascontiguousarray(w_exc[:, None])
         sensed = sensor_maps(model, disc, errs)  # force sensors: exact errors in the kernel
-        c_run, Vb_run = (model._coef, Vb) if sensed is None else sensed
+        c_run, Vb_run, feed = (model._coef, Vb, no_feedthrough(model, ne)) if sensed is None \
+            else sensed
         done = k.adaptive_blocks_zoh(Ab, Gb, Vb_run, c_run, u, acts, errs, refs,
                                      np.ascontiguousarray(xf), self.taps, self.step_size,
                                      self.offset, self.leakage, True, k_on, np.zeros((nt, ne)),
                                      self.force_limit, y, f, e, w, np.zeros(2 * k.NDOF),
-                                     np.empty(2 * k.NDOF))
+                                     np.empty(2 * k.NDOF), feed)
         if model.rate_maps.rows:  # force, velocity, acceleration outputs from the state
             d = max(int(done), 1)
             rate_outputs(model, disc, u[:d], y[:d], every=sensed is not None)

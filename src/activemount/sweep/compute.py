@@ -14,6 +14,7 @@ import numpy as np
 
 from ..model.core import Model
 from ..model.loads import Drive, Loads
+from ..model.outputs import rate_maps
 from . import orders as order_sweep
 from .spec import case_table, stores_rms
 
@@ -104,6 +105,12 @@ def evaluate_chunk(job: ChunkJob) -> dict:
         shape = (ns, omega.size, pos_idx.size)
         re, im, rms = np.empty(shape), np.empty(shape), np.empty(shape)
         k.response_batch(omega, params, u, pos_idx, re, im, rms)
+        rated = [i for i, j in enumerate(pos_idx) if j in set(model.rate_maps.rows)]
+        if rated:  # force, velocity, acceleration positions: + (i w Lv - w^2 La) x + Du u
+            y = re[..., rated] + 1j * im[..., rated] + rate_parts(k, params, omega, u,
+                                                                  pos_idx[rated])
+            re[..., rated], im[..., rated], rms[..., rated] = y.real, y.imag, \
+                np.abs(y) / np.sqrt(2.0)  # linear outputs: RMS = |y1| / sqrt 2
         out = ({"response_amp_m": np.hypot(re, im),
                 "response_phase_deg": np.degrees(np.arctan2(im, re))}
                if complex_as == "magphase" else {"response_re_m": re, "response_im_m": im})
@@ -127,6 +134,48 @@ def evaluate_chunk(job: ChunkJob) -> dict:
     if job.quantity == "cases":
         out["rms_before_m"] = rb[..., pos_idx]
         out["rms_after_m"] = ra[..., pos_idx]
+    return out
+
+
+def rate_parts(k, params: np.ndarray, omega: np.ndarray, u: np.ndarray, rows) -> np.ndarray:
+    """``(i w Lv - w^2 La) x + Du u`` of outputs ``rows`` per parameter set and frequency:
+    the part of force, velocity and acceleration outputs beyond the displacement map L
+    that the compiled response lanes evaluate (:func:`activemount.model.outputs.rate_part`,
+    the same formula, on each set's own Lv, La, Du).
+
+    x = (K - w^2 M + i w C)^-1 B u by numpy (LAPACK, partial pivoting), batched over the
+    sets and frequencies of the chunk.
+
+    Parameters
+    ----------
+    k : KernelSet
+        The topology's kernels.
+    params : ndarray (NS, NPARAM)
+        Parameter sets, SI.
+    omega : ndarray (NW,)
+        Angular frequencies [rad/s].
+    u : ndarray (NINPUT,) complex
+        Input amplitudes.
+    rows : sequence of int
+        Output indices.
+
+    Returns
+    -------
+    ndarray (NS, NW, len(rows)) complex
+    """
+    ns, n, ni = params.shape[0], k.NDOF, k.NINPUT
+    rows = np.asarray(rows, np.int64)
+    out = np.empty((ns, omega.size, rows.size), np.complex128)
+    w = omega[:, None, None]
+    for s in range(ns):
+        c = k.coefficient_vector(params[s])
+        M, C, K = (c[o:o + n * n].reshape(n, n) for o in (k.OFF_M, k.OFF_C, k.OFF_K))
+        B = c[k.OFF_B:k.OFF_B + n * ni].reshape(n, ni)
+        maps = rate_maps(k, params[s])
+        x = np.linalg.solve(K[None] - w**2 * M[None] + 1j * w * C[None],
+                            np.broadcast_to(B @ u, (omega.size, n))[..., None])[..., 0]
+        out[s] = (1j * omega[:, None] * (x @ maps.Lv[rows].T) - omega[:, None] ** 2
+                  * (x @ maps.La[rows].T) + (maps.Du[rows] @ u)[None])
     return out
 
 

@@ -371,6 +371,8 @@ def make_plan(model, spec: ResolvedSweep, chunk_points: int, out_path: Path | No
     vars_ = []
     for name, dims in s.variables.items():
         units, long_name = (VAR_INFO if spec.orders is None else order_sweep.VAR_INFO)[name]
+        if units == "m" and "position" in dims:  # a force, velocity, acceleration position
+            units = _position_units(model, spec.positions)
         attrs = {"units": units, "long_name": long_name}
         if name in VAR_COMMENTS:
             attrs["comment"] = VAR_COMMENTS[name]
@@ -380,6 +382,14 @@ def make_plan(model, spec: ResolvedSweep, chunk_points: int, out_path: Path | No
     plan.layout = Layout(s.lead_dims, s.lead_shape, s.chunk_lead, vars_, coords,
                          np.dtype(spec.dtype).str)
     return plan
+
+
+def _position_units(model, positions) -> str:
+    """The units attribute of a position variable: the positions' one unit (UDUNITS), or a
+    pointer to the ``position_unit`` coordinate when they differ (forces in N beside
+    displacements in m)."""
+    units = {cf_units(model.output_units[model.outputs.index(p)]) for p in positions}
+    return units.pop() if len(units) == 1 else "see position_unit"
 
 
 def _coords(model, plan: Plan, s: _Sizes) -> list:
@@ -415,6 +425,14 @@ def _coords(model, plan: Plan, s: _Sizes) -> list:
     if pos:  # not for modes (no position)
         coords.append(Coord("position", "position", len(pos), f"<U{max(map(len, pos))}",
                             {"long_name": "output position"}, lambda a, b: np.array(pos[a:b])))
+        if _position_units(model, pos) not in ("m", "m2"):  # kinds beyond displacements
+            j = [model.outputs.index(p) for p in pos]
+            for what, vals in (("unit", [cf_units(model.output_units[i]) for i in j]),
+                               ("kind", [model.output_kinds[i] for i in j])):
+                coords.append(Coord(f"position_{what}", "position", len(pos),
+                                    f"<U{max(map(len, vals))}",
+                                    {"long_name": f"{what} of the output position's values"},
+                                    lambda a, b, v=vals: np.array(v[a:b])))
     if spec.quantity in ("control-force", "cases"):
         numbers = sorted(s.cases)
         targets = [s.cases[c] for c in numbers]

@@ -209,7 +209,7 @@ class SweepSpec:
 
     def _positions(self, model, prep) -> tuple:
         outputs = model.kernels.OUTPUT_NAMES
-        rated = set(model.rate_maps.rows)  # velocity, acceleration, force: not in the lanes
+        rated = set(model.rate_maps.rows)  # velocity, acceleration, force: when named
         positions = self.positions or tuple(o for j, o in enumerate(outputs) if j not in rated)
         if self.quantity == "modes" or prep is not None and prep.quantity == "order-control":
             return ()  # modes (and the order forces) have no position dimension
@@ -220,8 +220,15 @@ class SweepSpec:
         if len(set(positions)) != len(positions):
             raise ActivemountError("positions: a position is given twice; give distinct "
                                    "positions")
-        return validation.displacement_outputs(model, positions, "positions",
-                                               "the sweep's compiled lane kernels")
+        if self.quantity in ("control-force", "cases"):
+            targets = tuple(case_table(model)[0].values())
+            validation.displacement_outputs(model, targets, "quantity",
+                                            f"{self.quantity} (the compiled zeroing lanes; "
+                                            f"`activemount control` takes any target)")
+            return validation.displacement_outputs(model, positions, "positions",
+                                                   f"{self.quantity} (the compiled zeroing "
+                                                   f"lanes)")
+        return tuple(positions)
 
     def _check_cases(self, model) -> None:
         if not model.actuators:

@@ -538,16 +538,18 @@ def rate_outputs(model, disc, u: np.ndarray, y: np.ndarray, every: bool = False)
         y[:, rows] = X[:, :n] @ Cq[rows].T + X[:, n:] @ Cv[rows].T + held @ D[rows].T
 
 
-def sensor_maps(model, disc, errs) -> tuple | None:
+def sensor_maps(model, disc, errs, feedthrough: bool = False) -> tuple | None:
     """Output maps for a fused adaptive kernel whose error sensors include a force, velocity
     or acceleration output, or None when all are displacements.
 
     The kernel reads its errors as ``L' q'`` with ``q' = Vb' s`` (s the modal state); with
     ``Vb'`` row i the sensor's full state map ``(Cq W[:n] + Cv W[n:])`` and ``L'`` picking
-    row i for that sensor (at an entry the generated map reads), every error is exact.  The
-    other outputs of such a run are recomputed from the state afterwards
-    (:func:`rate_outputs` with ``every``).  A sensor with feedthrough from the inputs (an
-    element's force including its own actuator) cannot be measured so and is refused.
+    row i for that sensor (at an entry the generated map reads), every error's state part is
+    exact.  A sensor's feedthrough from the inputs (``D = Du + La M^-1 B``: an element's force
+    including its own actuator, a body's acceleration under an input) is the kernel's
+    ``feed`` argument, added to the error from the input held up to the sample
+    (:func:`activemount._kernels.timestep.adaptive_blocks`).  The other outputs of such a run
+    are recomputed from the state afterwards (:func:`rate_outputs` with ``every``).
 
     Parameters
     ----------
@@ -557,16 +559,20 @@ def sensor_maps(model, disc, errs) -> tuple | None:
         Its zero-order-hold discretisation (``blocks``).
     errs : sequence of int
         The error sensors' output indices.
+    feedthrough : bool
+        Accept sensors with a feedthrough (the caller's secondary path knows where the
+        kernel reads it: :func:`activemount.adaptive.secondary.secondary_path`); else they
+        are refused.
 
     Returns
     -------
-    tuple of (ndarray, ndarray) or None
-        The coefficient vector and ``Vb'`` to pass to the kernel.
+    tuple of (ndarray, ndarray, ndarray) or None
+        The coefficient vector, ``Vb'`` and ``feed`` (NE, NINPUT) to pass to the kernel.
 
     Raises
     ------
     ActivemountError
-        A sensor with feedthrough, or more sensors than DOFs.
+        A sensor with feedthrough (without ``feedthrough``), or more sensors than DOFs.
     """
     rows, Cq, Cv, D = state_maps(model)
     if not set(rows) & set(int(e) for e in errs):
@@ -578,12 +584,16 @@ def sensor_maps(model, disc, errs) -> tuple | None:
     Lp, Vp, used = np.zeros((k.NOUTPUT, n)), np.zeros((n, 2 * n)), set()
     for e in (int(e) for e in errs):
         name = k.OUTPUT_NAMES[e]
-        if np.any(D[e] != 0):
-            raise ActivemountError(f"error_sensor: {name} includes the force of an input "
-                                   f"declared on its element (a feedthrough), which the "
-                                   f"adaptive loop cannot measure before it acts; use the "
-                                   f"force of a passive element or a displacement")
+        if np.any(D[e] != 0) and not feedthrough:
+            raise ActivemountError(f"error_sensor: {name} includes a feedthrough from the "
+                                   f"inputs (the force of an input declared on its element, "
+                                   f"or an acceleration), which this loop cannot read; use "
+                                   f"the force of a passive element or a displacement")
         free = [i for i in np.flatnonzero(L[e]) if i not in used]
+        if not np.any(L[e]):
+            raise ActivemountError(f"error_sensor: {name} has no displacement part, where the "
+                                   f"compiled loop reads its sensors; use a force, deflection "
+                                   f"or displacement output")
         if not free:
             raise ActivemountError(f"error_sensor: too many error sensors for {name}'s "
                                    f"output map; give fewer sensors")
@@ -593,7 +603,24 @@ def sensor_maps(model, disc, errs) -> tuple | None:
     c = model.coefficients
     c[k.OFF_L:k.OFF_L + k.NOUTPUT * n] = Lp.ravel()
     c[k.OFF_Q:k.OFF_Q + k.NOUTPUT * n * n] = 0.0
-    return c, np.ascontiguousarray(Vp)
+    feed = np.ascontiguousarray(D[np.asarray(errs, np.int64)])
+    return c, np.ascontiguousarray(Vp), feed
+
+
+def no_feedthrough(model, n_sensors: int) -> np.ndarray:
+    """The fused adaptive kernel's ``feed`` argument for sensors without feedthrough: zeros
+    (NE, NINPUT).
+
+    Parameters
+    ----------
+    model : Model
+    n_sensors : int
+
+    Returns
+    -------
+    ndarray
+    """
+    return np.zeros((n_sensors, model.kernels.NINPUT))
 
 
 def _sample_inputs(names, inputs: dict, fs: float, stride: int, nt: int, rows: int):
