@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import load_cell_model
 
 from activemount.design.sensitivity import design_point
 from activemount.design.terms import TERMS, Term, parse_goal
 from activemount.errors import ActivemountError
 
-from .conftest import central5
+from .conftest import central5, step
 
 
 def _point(model, names=("k_em1z",)):
@@ -133,3 +134,37 @@ def test_bad_specs(powertrain, spec, role, match):
     with pytest.raises(ActivemountError, match=match) as exc:
         parse_goal(spec, powertrain, role)
     assert str(exc.value).startswith(f"{role}:")
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("outputs", ["lc_rear+lc_total", "eng_az"])
+def test_rms_of_forces_and_accelerations_includes_the_rate_parts(outputs, seed):
+    """The rms term on load cells (stiffness, damping and the actuator-free rate parts) and an
+    acceleration of the load-cell file at seeded random parameters: its value is the model's
+    frequency response (which adds (i w Lv - w^2 La) x + Du u; round-off, 1e-10), and its
+    gradient in a stiffness, two dampings, a mass and a position matches five-point
+    differences to 1e-6 relative (truncation O(h^4) with h = 1e-3 of the value, 1e-4 m)."""
+    model = load_cell_model(seed)
+    names = ["k_r", "c_r", "c_f", "m_e", "a"]
+    k = model.kernels
+    idx = [k.PARAM_NAMES.index(n) for n in names]
+    g = parse_goal(f"rms:{outputs}:5:90:9", model, "objective")
+    assert g.term.rated
+    p0 = model.params.array()
+    vals, jac = g.term.evaluate(design_point(k, p0, idx))
+    fr = model.frequency_response(freq=np.linspace(5, 90, 9), force=0.0,
+                                  controls={"F_eng": 1.0})
+    cols = [model.outputs.index(o) for o in outputs.split("+")]
+    assert vals[0] == pytest.approx(np.sqrt(np.mean(np.abs(fr.y1[:, cols]) ** 2)), rel=1e-10)
+    for j, name in enumerate(names):
+        i = idx[j]
+
+        def f(x, i=i):
+            p = p0.copy()
+            p[i] = x
+            return g.term.evaluate(design_point(k, p, idx))[0][0]
+
+        fd = central5(f, p0[i], step(model, name, p0[i]))
+        assert jac[0, j] == pytest.approx(fd, rel=1e-6)
+    with pytest.raises(ActivemountError, match="have different units"):
+        parse_goal("rms:lc_rear+sub_z:5:90:9", model, "objective")

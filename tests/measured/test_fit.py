@@ -12,10 +12,19 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import load_cell_model
 
 import activemount as am
 from activemount.errors import ActivemountError
-from activemount.measured import FitSettings, Measurement, fit, model_frf, parse_weights
+from activemount.measured import (
+    FitSettings,
+    Measurement,
+    fit,
+    load_measurement,
+    model_frf,
+    parse_weights,
+)
+from activemount.model.frf import frequency_response_function
 
 from .conftest import numpy_frf
 
@@ -355,3 +364,54 @@ def test_fit_results_stand_when_the_figure_fails(cli, tmp_path, monkeypatch):
     assert err.strip().splitlines() == ["activemount: error: --plot: no figure written "
                                         "(RuntimeError: no display)"]
     assert not (tmp_path / "fit.png").exists()
+
+
+@pytest.mark.filterwarnings("ignore:freq_hz. the phase of:UserWarning")  # a coarse grid
+@pytest.mark.parametrize("suffix", [".nc", ".csv"])
+def test_fit_a_measured_transmitted_force_frf(tmp_path, suffix):
+    """A measured FRF whose outputs are transmitted forces (load cells, N/N: written by
+    ``FRF.save`` at known parameters of the load-cell file) is read with its unit, checked
+    against the outputs' kinds, and fitted from perturbed starts: the stiffness and the
+    damping come back to 1e-6 (noise-free data; the model FRF includes the forces' rate
+    parts, whose gradient is exact); a displacement output named on N/N data is refused."""
+    truth = load_cell_model(7)
+    path = tmp_path / f"force{suffix}"
+    frequency_response_function(truth, "F_eng", ["lc_front", "lc_total"],
+                                np.linspace(4, 80, 40)).save(path)
+    start = truth.with_params(k_r=truth.params["k_r"] * 1.3, c_f=truth.params["c_f"] * 0.7)
+    m = load_measurement(path, start)
+    assert m.unit == "N/N"
+    r = fit(start, m, ["k_r", "c_f"])
+    np.testing.assert_allclose(r.values, [truth.params["k_r"], truth.params["c_f"]],
+                               rtol=1e-6)
+    H, J = model_frf(start, m, ["k_r", "c_f"])
+    assert np.abs(H - m.frf).max() > 1e-3 * np.abs(m.frf).max()  # the start is off
+    wrong = dataclasses.replace(m, outputs=("lc_front", "sub_z"))
+    with pytest.raises(ActivemountError, match=r"holds N/N, but sub_z per unit F_eng is in "
+                                               r"m/N \(displacement\)"):
+        wrong.validate(start)
+
+
+def test_model_frf_of_forces_matches_finite_differences():
+    """dH/dp of load-cell and acceleration channels (rate parts included) against five-point
+    differences of H, to 1e-6 relative (h = 1e-3 of the value, truncation O(h^4))."""
+    model = load_cell_model(8)
+    meas = Measurement(np.linspace(5, 70, 6), np.ones((6, 3), complex),
+                       ("lc_rear", "lc_total", "eng_az"), ("F_eng", "f_act", "F_eng"))
+    names = ["k_r", "c_r", "m_e", "a"]
+    H, J = model_frf(model, meas, names)
+    fr = model.frequency_response(freq=meas.freq_hz, force=0.0, controls={"F_eng": 1.0})
+    np.testing.assert_allclose(H[:, 0], fr["lc_rear"], rtol=1e-10)
+    p0 = model.params.array()
+    for j, n in enumerate(names):
+        i = model.kernels.PARAM_NAMES.index(n)
+        h = 1e-3 * abs(p0[i])
+
+        def f(x, i=i):
+            p = p0.copy()
+            p[i] = x
+            return model_frf(model, meas, (), p)[0]
+
+        fd = (-f(p0[i] + 2 * h) + 8 * f(p0[i] + h) - 8 * f(p0[i] - h) + f(p0[i] - 2 * h)) \
+            / (12 * h)
+        np.testing.assert_allclose(J[..., j], fd, rtol=1e-6, atol=1e-9 * np.abs(fd).max())

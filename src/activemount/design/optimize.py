@@ -28,6 +28,7 @@ from ..model.core import Model
 from ..rigid_body import kinetic_energy_fractions
 from .results import DesignResult, GoalReport
 from .sensitivity import ModalSensitivity, design_point
+from .static_terms import StaticValue
 from .terms import Goal, ResponseRms, parse_goal
 from .variables import design_variables, expand_vary, parameter_vector
 
@@ -303,7 +304,8 @@ def _modes_table(model: Model) -> tuple[np.ndarray, np.ndarray]:
 
 def _recheck(prob, point, out, model_after):
     """The optimiser's modal values against the rebuilt model's own modes (scipy eigh via
-    :meth:`Model.modes`), and its receptance RMS against :meth:`Model.frequency_response`."""
+    :meth:`Model.modes`), its receptance RMS against :meth:`Model.frequency_response` and its
+    static values against :func:`activemount.model.static.static_analysis`."""
     freq, ke = _modes_table(model_after)
     ms: ModalSensitivity = point.modes
     if not (np.allclose(ms.freq_hz, freq, rtol=RECHECK_TOL, atol=0)
@@ -312,6 +314,13 @@ def _recheck(prob, point, out, model_after):
                                "the optimiser's (re-check failed); report this with the "
                                "command line")
     for g, (vals, _) in zip(prob.objectives + prob.constraints, out, strict=True):
+        if isinstance(g.term, StaticValue):
+            again = g.term.recheck(model_after)
+            if not np.allclose(again, vals, rtol=RECHECK_TOL, atol=RECHECK_TOL
+                               * max(float(np.abs(vals).max()), 1e-300)):
+                raise ActivemountError(f"{g.role}: {g.spec}: the re-check of the returned "
+                                       f"design differs ({again} vs {vals})")
+            continue
         if not isinstance(g.term, ResponseRms):
             continue
         fr = model_after.frequency_response(omega=g.term.omega, force=0.0,

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..errors import ActivemountError
 from ..measured.jacobian import frf_jacobian
+from ..model.outputs import rate_maps, rate_part_jacobian
 
 #: relative eigenvalue gap below which two modes count as repeated (their mutual term of the
 #: shape derivative is dropped)
@@ -205,6 +206,10 @@ def _kinetic_energy(M, dM, phi, dphi):
 def receptance_sensitivity(point: DesignPoint, omega, outputs, input_index):
     """Receptances of ``outputs`` to one input over ``omega`` and their derivatives.
 
+    The FRF Jacobian kernel gives the displacement map's part ``L x``; a force, velocity or
+    acceleration output adds its rate part ``(i w Lv - w^2 La) x + Du e`` and its exact
+    derivative (:func:`activemount.model.outputs.rate_part_jacobian`).
+
     Parameters
     ----------
     point : DesignPoint
@@ -231,6 +236,10 @@ def receptance_sensitivity(point: DesignPoint, omega, outputs, input_index):
     frf_jacobian(np.ascontiguousarray(omega, float), point.c, point.dc, k.NDOF, k.NINPUT, offs,
                  np.array([input_index], np.int64), ch_out, np.zeros(nch, np.int64),
                  point.index, H, J)
+    if set(ch_out.tolist()) & set(rate_maps(k, point.p).rows):  # forces, accelerations, ...
+        R, dR = rate_part_jacobian(k, point.p, point.index, omega,
+                                   (ch_out, np.full(nch, input_index, np.int64)))
+        H, J = H + R, J + dR
     return H, J
 
 

@@ -25,7 +25,12 @@ are constraints by themselves, ``SPEC``):
   Objective: minimise 1 - |cos|.
 - ``rms:OUT[+OUT...]:START:STOP:N[:log][@INPUT]`` — the RMS over the frequency grid and the
   outputs of the receptance magnitude |H| of linear outputs to one input (default the first
-  excitation) driven with unit amplitude [output unit per input unit].  Objective: minimise.
+  excitation) driven with unit amplitude [output unit per input unit]; a transmitted force
+  or an acceleration includes its rate part ``(i w Lv - w^2 La) x + Du u`` exactly, in value
+  and gradient (:func:`~.sensitivity.receptance_sensitivity`); the outputs share one unit.
+  Objective: minimise.
+- ``static:NAME[+NAME...][:gravity[=DIR]][:INPUT=VALUE...]`` — static deflections and
+  forces (:mod:`.static_terms`).
 - ``order:OUT[+OUT...]:ORDER:RPM_LO:RPM_HI:N[@INPUT]`` — the same RMS at engine order ORDER
   over N speeds from RPM_LO to RPM_HI (frequencies ORDER rpm / 60, the input's amplitude the
   same at every speed).  Objective: minimise.
@@ -402,8 +407,16 @@ class ResponseRms(Term):
                                    f"{snippet(inp)}{suggest(inp, k.INPUT_NAMES)}")
         self.input = inp
         self.input_index = k.INPUT_NAMES.index(inp)
+        #: whether an output has a rate part (exact in value and gradient, not the map L)
+        self.rated = bool(set(self.outputs) & set(model.rate_maps.rows))
+        units = {model.output_units[j] for j in self.outputs}
+        if len(units) > 1:
+            raise ActivemountError(f"{self.role}: {snippet(spec)}: the outputs have different "
+                                   f"units ({', '.join(sorted(units))}); give outputs of one "
+                                   f"kind")
 
     def evaluate(self, point):
+        # force, velocity, acceleration outputs: with (i w Lv - w^2 La) x + Du u
         H, J = receptance_sensitivity(point, self.omega, self.outputs, self.input_index)
         ms = np.mean(np.abs(H) ** 2)
         rms = math.sqrt(ms)

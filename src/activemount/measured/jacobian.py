@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..model.outputs import rate_maps, rate_part_jacobian
 from .measurement import Measurement
 
 
@@ -140,6 +141,9 @@ def model_frf(model, measurement: Measurement, vary=(), params=None):
     Returns
     -------
     H : ndarray (NW, NCH) complex [m/N]
+        (a force, velocity or acceleration output: in its unit per input unit, with its
+        rate part ``(i w Lv - w^2 La) x + Du e``, :func:`activemount.model.outputs.
+        rate_part_jacobian`)
     J : ndarray (NW, NCH, len(vary)) complex [m/N per SI unit]: dH/dp
     """
     k = model.kernels
@@ -159,4 +163,7 @@ def model_frf(model, measurement: Measurement, vary=(), params=None):
     J = np.empty((nw, nch, prm.size), np.complex128)
     frf_jacobian(np.ascontiguousarray(measurement.omega), c, dc, k.NDOF, k.NINPUT, offs,
                  in_idx, ch_out, ch_in, prm, H, J)
+    if set(ch_out.tolist()) & set(rate_maps(k, p).rows):  # a force, velocity, acceleration
+        R, dR = rate_part_jacobian(k, p, prm, measurement.omega, (ch_out, in_idx[ch_in]))
+        H, J = H + R, J + dR
     return H, J

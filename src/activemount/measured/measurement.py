@@ -17,6 +17,7 @@ import numpy as np
 from .. import validation as vd
 from ..atomic import write_text
 from ..errors import ActivemountError
+from ..model.loads import per_input
 from ..validation import snippet, suggest
 from .files import CELL, fail
 
@@ -41,6 +42,11 @@ class Measurement:
         File name (for messages).
     coherence : ndarray (NW, NCH) or None
         Ordinary coherence of an H1 estimate (or given in the file).
+    unit : str or None
+        The unit of ``frf`` when the file states it (``m/N``; ``N/N`` for a transmitted
+        force, ``m/s^2/N`` for an acceleration; per ``N*m`` for a moment input), checked
+        against each channel's output kind and input by :meth:`validate`; None: the file
+        states none (its values are taken in each channel's own unit).
     """
 
     freq_hz: np.ndarray
@@ -49,6 +55,7 @@ class Measurement:
     inputs: tuple
     source: str = ""
     coherence: np.ndarray | None = field(default=None, repr=False)
+    unit: str | None = None
 
     @property
     def omega(self) -> np.ndarray:
@@ -108,6 +115,14 @@ class Measurement:
                                   f"{', '.join(model.inputs)}")
         if len(set(zip(self.outputs, inputs, strict=True))) != len(inputs):
             fail(self.source, "a channel (output, input) appears twice; keep one")
+        if self.unit is not None:
+            for o, i in zip(self.outputs, inputs, strict=True):
+                want = channel_unit(model, o, i)
+                if want != self.unit:
+                    fail(self.source, f"holds {self.unit}, but {o} per unit {i} is in {want} "
+                                      f"({model.output_kinds[model.outputs.index(o)]}); "
+                                      f"measure the output the file names, or name the "
+                                      f"output that was measured")
         return replace(self, inputs=inputs)
 
     def band(self, fmin: float | None = None, fmax: float | None = None) -> Measurement:
@@ -167,6 +182,25 @@ class Measurement:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_text(path, text)
         return path
+
+
+def channel_unit(model, output: str, input: str) -> str:
+    """The unit of a model FRF channel: ``m/N`` for a displacement per force, the output
+    kind's SI unit per the input's otherwise (``N/N`` for a transmitted force,
+    ``m/s^2/(N*m)`` for an acceleration per moment).
+
+    Parameters
+    ----------
+    model : Model
+    output, input : str
+        An output and an input of ``model``.
+
+    Returns
+    -------
+    str
+    """
+    return per_input(model.output_units[model.outputs.index(output)],
+                     model.input_units.get(input, "N"))
 
 
 def to_receptance(frf: np.ndarray, freq_hz: np.ndarray, quantity: str) -> np.ndarray:

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import ActivemountError
 from ..model.frf import QUANTITIES, frf_dataset_sha256, quantity_unit
+from ..model.loads import per_input
 from ..validation import snippet
 from .files import CELL, check_file, check_finite, check_frequencies, fail, read_csv_columns
 from .measurement import Measurement, to_receptance
@@ -33,9 +34,29 @@ from .measurement import Measurement, to_receptance
 CSV_TAG = "# activemount frf"
 #: ``<out>_magnitude [<unit>]``
 MAG_COLUMN = re.compile(r"^(?P<out>.+)_magnitude \[(?P<unit>[^\]]*)\]$")
-#: unit -> quantity of the FRFs ``activemount frf`` writes
+#: unit -> quantity of the FRFs ``activemount frf`` writes of displacements
 QUANTITY_OF_UNIT = {quantity_unit(q, iu): q for iu in ("N", "N*m") for q in QUANTITIES
                     if q != "dynamic-stiffness"}  # N/m: an element's k* is refused by name
+#: the units of the FRFs of transmitted forces (their receptance: force per unit input)
+FORCE_UNITS = tuple(per_input("N", iu) for iu in ("N", "N*m"))
+
+
+def _quantity(unit: str, recorded: str | None) -> tuple:
+    """(quantity, unit of the values read) of a written FRF's unit and recorded quantity.
+
+    A force output's FRF (N/N) is its receptance as is; so is a velocity's or an
+    acceleration's, whose unit (m/s/N, m/s^2/N) is a displacement's mobility or accelerance
+    unless the file records ``receptance``; a displacement's FRF reads as receptance (m/N,
+    m/(N*m)).  None for a unit no written FRF has."""
+    moment = "N*m" in unit
+    if unit in FORCE_UNITS:
+        return "receptance", unit
+    kind = QUANTITY_OF_UNIT.get(unit)
+    if kind in ("mobility", "accelerance") and recorded == "receptance":
+        return "receptance", unit  # the FRF of a velocity or an acceleration output
+    if kind is None:
+        return None, None
+    return _element_or(kind, recorded), "m/(N*m)" if moment else "m/N"
 
 
 def is_written_csv(header: list[str]) -> bool:
@@ -164,10 +185,11 @@ def read_written_csv(path, input: str | None = None, quantity: str | None = None
         outs.append(m.group("out"))
         units.add(m.group("unit"))
         values.append(mag * np.exp(1j * np.radians(ph)))
-    if len(units) != 1 or next(iter(units)) not in QUANTITY_OF_UNIT:
+    kind, stored = _quantity(next(iter(units)), meta.get("quantity")) if len(units) == 1 \
+        else (None, None)
+    if kind is None:
         fail(path, f"units {', '.join(sorted(units))}: expected one of "
-                   f"{', '.join(QUANTITY_OF_UNIT)} for every output")
-    kind = _element_or(QUANTITY_OF_UNIT[units.pop()], meta.get("quantity"))
+                   f"{', '.join((*QUANTITY_OF_UNIT, *FORCE_UNITS))} for every output")
     if meta.get("quantity") not in (None, kind):
         fail(path, f"its comment line says {snippet(meta['quantity'], CELL)}, its columns "
                    f"{kind}; the file was edited")
@@ -175,7 +197,7 @@ def read_written_csv(path, input: str | None = None, quantity: str | None = None
         fail(path, "an output appears twice; remove the duplicate")
     frf = _receptance(path, np.column_stack(values), f, kind, quantity)
     return Measurement(f, frf, tuple(outs), _inputs(path, meta.get("input"), input, len(outs)),
-                       path.name)
+                       path.name, unit=stored)
 
 
 def is_written_nc(ds) -> bool:
@@ -219,7 +241,8 @@ def read_written_nc(path, ds, input: str | None = None, quantity: str | None = N
     if verify:
         _verify_nc(path, ds)
     kind = str(ds.attrs.get("quantity", ""))
-    if _element_or(QUANTITY_OF_UNIT.get(str(ds.attrs.get("unit", ""))), kind) != kind:
+    got, stored = _quantity(str(ds.attrs.get("unit", "")), kind)
+    if got != kind:
         fail(path, f"attributes quantity {snippet(kind, CELL)} and unit "
                    f"{snippet(str(ds.attrs.get('unit', '')), CELL)} do not match an "
                    f"`activemount frf` file")
@@ -235,4 +258,5 @@ def read_written_nc(path, ds, input: str | None = None, quantity: str | None = N
     outs = tuple(str(o) for o in ds["output"].values)
     frf = _receptance(path, re_ + 1j * im_, f, kind, quantity)
     recorded = str(ds.attrs.get("input", "")) or None
-    return Measurement(f, frf, outs, _inputs(path, recorded, input, len(outs)), path.name)
+    return Measurement(f, frf, outs, _inputs(path, recorded, input, len(outs)), path.name,
+                       unit=stored)

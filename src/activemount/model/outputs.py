@@ -12,9 +12,13 @@ with damping or an actuator) this module gives the frequency-domain part
 
 from __future__ import annotations
 
+import cmath
+import types
 from dataclasses import dataclass
 
 import numpy as np
+
+from ..errors import ActivemountError
 
 #: dB reference of every output kind: (value in the kind's SI unit, how a label states it).
 #: Displacement and deflection re 1 m, velocity re 1 nm/s and acceleration re 1 um/s^2
@@ -195,3 +199,115 @@ def state_maps(model) -> tuple:
     Cv = maps.Lv - maps.La @ Minv @ model.C
     D = maps.Du + maps.La @ Minv @ model.B
     return maps.rows, Cq, Cv, D
+
+
+#: complex-step size of the rate maps' derivatives (d f/dp = Im f(p + i h) / h, exact to
+#: round-off for the polynomial and analytic lines of the generated output_rates: no
+#: difference is taken, so h can be tiny)
+COMPLEX_STEP = 1e-30
+#: the math functions a generated module may call, as their complex versions
+_COMPLEX_MATH = {n: getattr(cmath, n) for n in ("sqrt", "sin", "cos", "tan", "exp")}
+
+
+def rate_maps_derivative(kernels, p: np.ndarray, index) -> tuple:
+    """dLv/dp, dLa/dp, dDu/dp of the outputs' rate parts for the parameters ``index``.
+
+    The generated ``output_rates`` (the Python source of its Numba kernel, with the math
+    functions replaced by their complex versions) evaluated at ``p + i h e_v``, the complex
+    step: ``Im(r) / h`` is the derivative to round-off.
+
+    Parameters
+    ----------
+    kernels : KernelSet
+        The kernel set whose ``output_rates`` is differentiated.
+    p : ndarray (NPARAM,)
+        The SI parameter vector it is differentiated at.
+    index : sequence of int
+        Rows of ``PARAM_NAMES`` to differentiate with respect to.
+
+    Returns
+    -------
+    dLv, dLa : ndarray (NVAR, NOUTPUT, NDOF)
+    dDu : ndarray (NVAR, NOUTPUT, NINPUT)
+
+    Raises
+    ------
+    ActivemountError
+        A rate map that calls a function without a complex version (atan2).
+    """
+    n, no, ni = kernels.NDOF, kernels.NOUTPUT, kernels.NINPUT
+    index = np.asarray(index, np.int64)
+    d = np.zeros((index.size, 2 * no * n + no * ni))
+    fill = getattr(kernels.module, "output_rates", None)
+    if fill is None or not getattr(kernels, "HAS_RATE_OUTPUTS", False):
+        return (d[:, :no * n].reshape(-1, no, n), d[:, :no * n].reshape(-1, no, n).copy(),
+                d[:, 2 * no * n:].reshape(-1, no, ni))
+    fn = getattr(fill, "py_func", fill)
+    fn = types.FunctionType(fn.__code__, {**fn.__globals__, **_COMPLEX_MATH})
+    for v, i in enumerate(index):
+        pc = np.asarray(p, float).astype(complex)
+        pc[i] += 1j * COMPLEX_STEP
+        r = np.zeros(d.shape[1], complex)
+        try:
+            fn(pc, r)
+        except TypeError as exc:
+            raise ActivemountError(f"vary: the rate parts of {kernels.TOPOLOGY}'s outputs call "
+                                   f"a function without a complex derivative ({exc}); vary "
+                                   f"other parameters") from None
+        d[v] = r.imag / COMPLEX_STEP
+    return (d[:, :no * n].reshape(-1, no, n), d[:, no * n:2 * no * n].reshape(-1, no, n),
+            d[:, 2 * no * n:].reshape(-1, no, ni))
+
+
+def rate_part_jacobian(kernels, p: np.ndarray, index, omega, channels) -> tuple:
+    """The rate parts ``(i w Lv - w^2 La) x + Du e`` of channels (output, unit input) over
+    ``omega`` and their derivatives with respect to the parameters ``index``.
+
+    ``x = Z^-1 B e`` and ``dx/dp = Z^-1 (dB/dp e - dZ/dp x)`` with ``Z = K - w^2 M + i w C``
+    (numpy, one LU a frequency); the maps' derivatives from :func:`rate_maps_derivative`.
+
+    Parameters
+    ----------
+    kernels, p, index
+        The kernel set, its SI parameters and the rows differentiated, as
+        :func:`rate_maps_derivative` takes them.
+    omega : ndarray (NW,)
+        Angular frequencies [rad/s].
+    channels : (ndarray, ndarray) of int
+        The output row and the input row of every channel.
+
+    Returns
+    -------
+    R : ndarray (NW, NCH) complex
+    dR : ndarray (NW, NCH, NVAR) complex
+    """
+    k = kernels
+    n, ni = k.NDOF, k.NINPUT
+    rows, ins = (np.asarray(a, np.int64) for a in channels)
+    index = np.asarray(index, np.int64)
+    c, dc = k.coefficient_vector(p), k.jacobian_matrix(p)[index]
+    maps = rate_maps(k, p)
+    dLv, dLa, dDu = rate_maps_derivative(k, p, index)
+
+    def block(arr, off, cols=n):
+        return arr[..., off:off + n * cols].reshape(*arr.shape[:-1], n, cols)
+
+    M, C, K, B = (block(c, k.OFF_M), block(c, k.OFF_C), block(c, k.OFF_K),
+                  block(c, k.OFF_B, ni))
+    dM, dC, dK, dB = (block(dc, k.OFF_M), block(dc, k.OFF_C), block(dc, k.OFF_K),
+                      block(dc, k.OFF_B, ni))
+    Lv, La, du = maps.Lv[rows], maps.La[rows], maps.Du[rows, ins]
+    ddu = dDu[:, rows, ins].T  # (NCH, NVAR)
+    R = np.empty((len(omega), rows.size), complex)
+    dR = np.empty((len(omega), rows.size, index.size), complex)
+    for i, w in enumerate(np.asarray(omega, float)):
+        Z = K - w**2 * M + 1j * w * C
+        dZ = dK - w**2 * dM + 1j * w * dC
+        X = np.linalg.solve(Z, B)  # (NDOF, NINPUT): every input's unit response
+        dX = np.linalg.solve(Z, dB - dZ @ X)  # (NVAR, NDOF, NINPUT)
+        x, dx = X[:, ins], dX[:, :, ins]  # per channel (NDOF, NCH), (NVAR, NDOF, NCH)
+        G = 1j * w * Lv - w**2 * La  # (NCH, NDOF)
+        dG = 1j * w * dLv[:, rows] - w**2 * dLa[:, rows]  # (NVAR, NCH, NDOF)
+        R[i] = np.einsum("cd,dc->c", G, x) + du
+        dR[i] = (np.einsum("cd,vdc->cv", G, dx) + np.einsum("vcd,dc->cv", dG, x) + ddu)
+    return R, dR
