@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import ActivemountError
 from ..measured.jacobian import frf_jacobian
-from ..model.outputs import rate_maps, rate_part_jacobian
+from ..model.outputs import rate_part_jacobian, rate_rows
 
 #: relative eigenvalue gap below which two modes count as repeated (their mutual term of the
 #: shape derivative is dropped)
@@ -236,7 +236,7 @@ def receptance_sensitivity(point: DesignPoint, omega, outputs, input_index):
     frf_jacobian(np.ascontiguousarray(omega, float), point.c, point.dc, k.NDOF, k.NINPUT, offs,
                  np.array([input_index], np.int64), ch_out, np.zeros(nch, np.int64),
                  point.index, H, J)
-    if set(ch_out.tolist()) & set(rate_maps(k, point.p).rows):  # forces, accelerations, ...
+    if set(ch_out.tolist()) & set(rate_rows(k)):  # forces, accelerations, ...
         R, dR = rate_part_jacobian(k, point.p, point.index, omega,
                                    (ch_out, np.full(nch, input_index, np.int64)))
         H, J = H + R, J + dR

@@ -46,6 +46,7 @@ from typing import ClassVar
 import numpy as np
 
 from ..errors import ActivemountError
+from ..model.outputs import rate_rows
 from ..ranges import parse_range
 from ..rigid_body import rigid_bodies
 from ..validation import snippet, suggest
@@ -408,7 +409,7 @@ class ResponseRms(Term):
         self.input = inp
         self.input_index = k.INPUT_NAMES.index(inp)
         #: whether an output has a rate part (exact in value and gradient, not the map L)
-        self.rated = bool(set(self.outputs) & set(model.rate_maps.rows))
+        self.rated = bool(set(self.outputs) & set(rate_rows(model.kernels)))
         units = {model.output_units[j] for j in self.outputs}
         if len(units) > 1:
             raise ActivemountError(f"{self.role}: {snippet(spec)}: the outputs have different "

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..model.outputs import rate_maps, rate_part_jacobian
+from ..model.outputs import rate_part_jacobian, rate_rows
 from .measurement import Measurement
 
 
@@ -163,7 +163,7 @@ def model_frf(model, measurement: Measurement, vary=(), params=None):
     J = np.empty((nw, nch, prm.size), np.complex128)
     frf_jacobian(np.ascontiguousarray(measurement.omega), c, dc, k.NDOF, k.NINPUT, offs,
                  in_idx, ch_out, ch_in, prm, H, J)
-    if set(ch_out.tolist()) & set(rate_maps(k, p).rows):  # a force, velocity, acceleration
+    if set(ch_out.tolist()) & set(rate_rows(k)):  # a force, velocity, acceleration
         R, dR = rate_part_jacobian(k, p, prm, measurement.omega, (ch_out, in_idx[ch_in]))
         H, J = H + R, J + dR
     return H, J

@@ -80,6 +80,27 @@ def output_units(kernels) -> tuple:
     return tuple(KIND_UNITS[k] for k in output_kinds(kernels))
 
 
+#: the output kinds that can have a velocity, acceleration or input part
+RATE_KINDS = ("velocity", "acceleration", "force")
+
+
+def rate_rows(kernels) -> tuple:
+    """The outputs whose kind can carry a rate part (velocities, accelerations, forces), at
+    any parameters: by kind, not by the values of Lv, La, Du at one parameter vector (a
+    force's damping part is zero where its damping is).
+
+    Parameters
+    ----------
+    kernels : KernelSet
+        A topology's kernels.
+
+    Returns
+    -------
+    tuple of int
+    """
+    return tuple(j for j, kind in enumerate(output_kinds(kernels)) if kind in RATE_KINDS)
+
+
 def db_reference(kind: str) -> tuple:
     """(reference value, label) of the dB scale of an output kind.
 

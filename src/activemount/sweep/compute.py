@@ -14,7 +14,7 @@ import numpy as np
 
 from ..model.core import Model
 from ..model.loads import Drive, Loads
-from ..model.outputs import rate_maps
+from ..model.outputs import rate_maps, rate_rows
 from . import orders as order_sweep
 from .spec import case_table, stores_rms
 
@@ -105,7 +105,7 @@ def evaluate_chunk(job: ChunkJob) -> dict:
         shape = (ns, omega.size, pos_idx.size)
         re, im, rms = np.empty(shape), np.empty(shape), np.empty(shape)
         k.response_batch(omega, params, u, pos_idx, re, im, rms)
-        rated = [i for i, j in enumerate(pos_idx) if j in set(model.rate_maps.rows)]
+        rated = [i for i, j in enumerate(pos_idx) if j in set(rate_rows(k))]
         if rated:  # force, velocity, acceleration positions: + (i w Lv - w^2 La) x + Du u
             y = re[..., rated] + 1j * im[..., rated] + rate_parts(k, params, omega, u,
                                                                   pos_idx[rated])
