@@ -92,11 +92,12 @@ def rate_rows(kernels) -> tuple:
     Parameters
     ----------
     kernels : KernelSet
-        A topology's kernels.
+        The kernel set whose ``OUTPUT_KINDS`` are read.
 
     Returns
     -------
     tuple of int
+        Output indices, ascending.
     """
     return tuple(j for j, kind in enumerate(output_kinds(kernels)) if kind in RATE_KINDS)
 
