@@ -27,12 +27,12 @@ import math
 import numpy as np
 
 from ..errors import ActivemountError
+from ..model.loads import constant_inputs
 from ..model.static import (
     GRAVITY_DIRECTIONS,
     STANDARD_GRAVITY,
     StaticLoads,
     gravity_direction,
-    parse_drive,
     static_analysis,
 )
 from ..validation import snippet, suggest
@@ -114,11 +114,12 @@ class StaticValue(Term):
         if not sep:
             raise ActivemountError(f"{self.role}: {snippet(self.spec)}: {snippet(text)} is "
                                    f"neither gravity nor INPUT=VALUE; expected {self.usage}")
-        name, number = parse_drive(text)
-        if name not in k.INPUT_NAMES:
-            raise ActivemountError(f"{self.role}: {snippet(self.spec)}: unknown input "
-                                   f"{snippet(name)}{suggest(name, k.INPUT_NAMES)}")
-        self.u[k.INPUT_NAMES.index(name)] = number
+        try:
+            values = constant_inputs(model, [text])  # the one loads parser, static rules
+        except ActivemountError as exc:
+            raise ActivemountError(f"{self.role}: {snippet(self.spec)}: {exc}") from None
+        for name, number in values.items():
+            self.u[k.INPUT_NAMES.index(name)] = number
 
     def _blocks(self, c):
         """K, L, Q, B and the gravity mass diagonal from a coefficient vector (or rows)."""
