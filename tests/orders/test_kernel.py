@@ -3,10 +3,13 @@ reference loop on seeded random models (2 orders, 2 actuators x 2 sensors, mistu
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 import activemount as am
+from activemount.model.outputs import state_maps
 from activemount.model.statespace import state_space
 from activemount.orders import OrderExcitation, OrderFxLMS, RpmProfile, run_runup
 from activemount.orders.kernel import order_fxlms_reference
@@ -15,6 +18,8 @@ from activemount.timedomain.settings import RunSettings
 from activemount.timedomain.simulate import discretize
 
 FS = 15000.0
+#: an engine on a passive and an active mount on a subframe, load cells under the mounts
+LOAD_CELL = Path(__file__).parents[1] / "data" / "load_cell.toml"
 
 
 @pytest.mark.parametrize("seed", [3])
@@ -80,3 +85,25 @@ def test_kernel_matches_the_numpy_reference_loop(seed):
     assert np.abs(e - e_ref).max() < 1e-10 * np.abs(e_ref).max()
     w = np.stack([r.weights.real, -r.weights.imag], -1)
     assert np.abs(w - w_ref).max() < 1e-10 * np.abs(w_ref).max()
+
+
+@pytest.mark.filterwarnings("ignore:update. the secondary paths have:RuntimeWarning")
+def test_kernel_with_a_load_cell_error_sensor_matches_the_numpy_loop():
+    """A load cell under the active mount as the error sensor (a force output with the
+    actuator's own force as feedthrough): the kernel's full state map and feedthrough (the
+    forces held over the step before the sample) against the dense numpy loop with the state
+    space's C rows and D_err.  Measured 4e-15 relative; 1e-10 as above."""
+    m = am.Model(str(LOAD_CELL))
+    exc = OrderExcitation(RpmProfile.linear(1500, 3000, 0.3), (2.0,), (10.0,))
+    c = OrderFxLMS(step_size=0.003, update="normalized")
+    r = run_runup(m, exc, c, RunSettings(("lc_rear",), ("f_act",)), skip_s=0.0)
+    assert r.divergence_cause is None
+    ss = state_space(m, "linear")
+    disc = discretize(ss, FS, "zoh")
+    j = m.outputs.index("lc_rear")
+    D = state_maps(m)[3][[j]]
+    assert np.abs(D[0, m.inputs.index("f_act")]) > 0  # the sensor does read its actuator
+    acts = [m.inputs.index("f_act")]
+    e_ref, f_ref, _ = order_fxlms_reference(disc.Phi, disc.G[0], ss.C[[j]], (m, acts, D),
+                                            r.track, r.path_table, c)
+    assert np.abs(r.forces - f_ref).max() < 1e-10 * np.abs(f_ref).max()

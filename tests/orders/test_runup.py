@@ -11,6 +11,7 @@ preconditioned update (S^^H S^ + beta I)^-1 S^^H gives both modes the rate mu/2.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -170,6 +171,7 @@ def test_the_default_error_sensor_is_the_topologys_first_linear_output(m5, capsy
 
 
 # --- drives: which excitations the orders excite (a user file with a force and a moment) -----
+LOAD_CELL = str(Path(__file__).parents[1] / "data" / "load_cell.toml")
 TR_DRIVES = ("F_2nd=20", "T_roll=0.5 N*m@90")
 TR_SETTINGS = RunSettings(("m1_c_z", "m2_c_z"), ("f_m1", "f_m2"))
 
@@ -242,3 +244,29 @@ def test_runup_cli_drive_errors(cli, drive, msg):
     code, out, err = cli("runup", "-t", TR4CYL, "--rpm", "1500:3000", "--duration", "1.3",
                          "--drive", drive)
     assert code == 2 and out == "" and msg in err and len(err.strip().splitlines()) == 1
+
+
+def test_runup_with_a_load_cell_error_sensor(cli):
+    """A transmitted force as the error sensor (the load cell under the active mount): the
+    narrowband FxLMS attenuates it (> 20 dB; measured 24.7 dB after the first second of a
+    1500 -> 3000 rpm run-up) and every output of the run equals `simulate` of the same input
+    rows (the excitation and the actuator's force; measured 5e-15 relative, 1e-10 allowed);
+    the JSON and the table give forces in N, accelerations in m/s², lengths in µm."""
+    m = am.Model(LOAD_CELL)
+    exc = OrderExcitation(RpmProfile.linear(1500, 3000, 2.0), (2.0,), (10.0,))
+    r = run_runup(m, exc, OrderFxLMS(), RunSettings(("lc_rear",), ("f_act",)))
+    assert r.divergence_cause is None and r.attenuation_db(2.0) > 20
+    u = r.input_signals()
+    u["f_act"] = r.forces[:, 0]
+    sim = simulate(m, u, r.timepts[-1], r.fs, hold="zoh")
+    assert np.all(np.abs(sim.y - r.y_after) <= 1e-10 * np.abs(sim.y).max(axis=0))
+    doc = r.to_dict()
+    assert doc["positions"]["lc_rear"]["unit"] == "N" and "rms_before_um" in \
+        doc["positions"]["sub_z"]
+    assert doc["orders"]["2"]["max_residual_unit"] == "N"
+    code, out, err = cli("runup", "-t", LOAD_CELL, "--rpm", "1500:3000", "--duration", "2",
+                         "--error-sensor", "lc_rear")
+    assert code == 0, err
+    assert "largest residual" in out and " N at " in out
+    assert [ln.split()[1] for ln in out.splitlines() if ln.strip().startswith(
+        ("lc_rear", "eng_az", "sub_z"))] == ["N", "µm", "m/s²"]

@@ -27,6 +27,7 @@ from ..plotting.orders import (
 from ..timedomain.scenarios import run_scenario, write_timeseries
 from ..timedomain.settings import RunSettings
 from ..timedomain.signals import SIGNALS, drive_signals
+from ..units import display_unit
 from ..validation import number_list
 from .common import (
     add_command,
@@ -511,18 +512,32 @@ def _print_runup(r, doc) -> None:
                  + (f", in the first {r.skip_s:g} s, which the attenuation leaves out)"
                     if e["max_in_startup"]
                     else ")"))
+        top, late = _in_unit(e, "max_residual"), _in_unit(e, "max_residual_after_startup")
         print(f"    order {o:<5} {e['attenuation_db']:7.1f} dB (optimum "
               f"{'zero residual' if opt >= 300 else f'{opt:.1f} dB'})   largest residual "
-              f"{e['max_residual_um']:.4g} µm {where}"
-              + (f"; after it {e['max_residual_after_startup_um']:.4g} µm at "
-                 f"{e['rpm_at_max_after_startup']:,.0f} rpm" if e["max_in_startup"] else ""))
-    print(f"  RMS [µm] after the first {r.skip_s:g} s")
-    print(text_table(["position", "before", "after", "change"],
-                     [[n, f"{e['rms_before_um']:.4g}", f"{e['rms_after_um']:.4g}",
-                       change_cell(e["rms_before_um"], e["rms_after_um"])]
-                      for n, e in doc["positions"].items()]))
+              f"{top} {where}"
+              + (f"; after it {late} at {e['rpm_at_max_after_startup']:,.0f} rpm"
+                 if e["max_in_startup"] else ""))
+    units = any("unit" in e for e in doc["positions"].values())  # a force, an acceleration
+    print(f"  RMS [µm{'; other kinds in their unit' if units else ''}] after the first "
+          f"{r.skip_s:g} s")
+    rows = []
+    for n, e in doc["positions"].items():
+        b, a = (e["rms_before_um"], e["rms_after_um"]) if "unit" not in e else \
+            (e["rms_before"], e["rms_after"])
+        rows.append([n, *([display_unit(e.get("unit", "µm"))] if units else []), f"{b:.4g}",
+                     f"{a:.4g}", change_cell(b, a)])
+    print(text_table(["position", *(["unit"] if units else []), "before", "after", "change"],
+                     rows))
     print(f"  largest actuator force {doc['actuator_force_max_n']:.4g} N "
           f"(limit {c.force_limit:g} N)")
+
+
+def _in_unit(e: dict, key: str) -> str:
+    """``"0.3046 µm"`` (a length's ``KEY_um``) or ``"0.0123 N"`` (``KEY`` in ``KEY_unit``)."""
+    if f"{key}_um" in e:
+        return f"{e[f'{key}_um']:.4g} µm"
+    return f"{e[key]:.4g} {display_unit(e[f'{key}_unit'])}"
 
 
 COMMANDS = {"simulate": cmd_simulate, "nlms": cmd_nlms, "runup": cmd_runup}

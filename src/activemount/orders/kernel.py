@@ -16,6 +16,8 @@ import numpy as np
 from numba import njit
 
 from ..errors import ActivemountError
+from ..model.outputs import state_maps
+from ..timedomain.simulate import rate_outputs
 
 #: Cause codes returned by the kernel.
 CAUSE_NONE, CAUSE_FORCE, CAUSE_NONFINITE = 0, 1, 2
@@ -24,7 +26,7 @@ CAUSE_NONE, CAUSE_FORCE, CAUSE_NONFINITE = 0, 1, 2
 @njit(cache=True, error_model="numpy")  # no fastmath: it would fold the divergence guard
 def order_fxlms_zoh(Ab, g_exc, G_act, Ce, w_exc, theta, rps, orders, S_re, S_im, f0, inv_df,
                     mu, delta, leak, normalized, k_on, f_ff, f_max, s, s_out, e_out, f_out, w,
-                    w_hist, hist_stride):
+                    w_hist, hist_stride, feed_exc, feed_act):
     """Narrowband FxLMS per engine order stepped with the plant in real modal block form.
 
     Plant (ZOH, s = W^-1 x): ``s_{k+1} = blockdiag(Ab) s_k + g_exc w_exc[k] + G_act f_k``
@@ -40,6 +42,10 @@ def order_fxlms_zoh(Ab, g_exc, G_act, Ce, w_exc, theta, rps, orders, S_re, S_im,
     the initial state, left at the final one;
     ``s_out`` (NT, NS), ``e_out`` (NT, NE), ``f_out`` (NT, NA) are filled and
     ``w_hist[k // hist_stride]`` (NH, NA, NO, 2) keeps the weights every ``hist_stride`` steps.
+
+    A sensor with a feedthrough (a load cell under an active mount, an acceleration under an
+    input) adds ``feed_exc (NE, NW)`` times the excitation signals and ``feed_act (NE, NA)``
+    times the forces held over the step before the sample (zeros: displacement sensors).
 
     Returns ``(done, cause)``: the steps completed (NT unless the guard stopped the run: a
     non-finite force, cause 2, or |f_a| > f_max, cause 1) and the cause (0: none).
@@ -62,6 +68,11 @@ def order_fxlms_zoh(Ab, g_exc, G_act, Ce, w_exc, theta, rps, orders, S_re, S_im,
             acc = 0.0
             for r in range(ns):
                 acc += Ce[q, r] * s[r]
+            if k > 0:  # the inputs held over [t_k-1, t_k)
+                for j in range(nw):
+                    acc += feed_exc[q, j] * w_exc[k - 1, j]
+                for a in range(na):
+                    acc += feed_act[q, a] * f[a]
             e[q] = acc
             e_out[k, q] = acc
         for a in range(na):
@@ -140,9 +151,10 @@ def order_fxlms_reference(Phi, G, C_err, inputs, track, table, controller, f_ff=
         The dense ZOH discretisation (NS, NS) and (NS, NINPUT).
     C_err : ndarray (NE, NS)
         The error sensors' rows of C.
-    inputs : (Model, sequence of int)
-        The model (the excitation's input columns, ``OrderTrack.input_columns``) and the
-        actuators' columns.
+    inputs : (Model, sequence of int) or (Model, sequence of int, ndarray)
+        The model (the excitation's input columns, ``OrderTrack.input_columns``), the
+        actuators' columns and optionally the sensors' feedthrough D_err (NE, NINPUT) from the
+        inputs held over the step before each sample.
     track : OrderTrack
         The excitation along the run (:meth:`activemount.orders.profiles.OrderExcitation.track`).
     table : PathTable
@@ -157,7 +169,8 @@ def order_fxlms_reference(Phi, G, C_err, inputs, track, table, controller, f_ff=
     -------
     (e (NT, NE), f (NT, NA), w (NA, NO, 2))
     """
-    model, act_cols = inputs
+    model, act_cols = inputs[:2]
+    D_err = inputs[2] if len(inputs) > 2 else np.zeros((C_err.shape[0], G.shape[1]))
     exc_cols, weights, w_sig = track.input_columns(model)
     w_exc = w_sig @ weights.T  # (NT, NIN_D): each driven input's signal
     theta, rps, orders = track.theta, track.rpm / 60, track.orders
@@ -173,7 +186,7 @@ def order_fxlms_reference(Phi, G, C_err, inputs, track, table, controller, f_ff=
     f_out = np.empty((nt, na))
     u = np.zeros(G.shape[1])
     for k in range(nt):
-        e = C_err @ x
+        e = C_err @ x + D_err @ u  # u: the inputs held over the step before the sample
         e_out[k] = e
         f = np.zeros(na) if f_ff is None else f_ff[k].copy()
         for o in range(no):
@@ -245,19 +258,31 @@ class OrderPlant:
         self.G_act = np.ascontiguousarray(Gb[0][:, self.act_cols])
         self.Vb = Vb
         L = model.L
-        self.Ce = np.ascontiguousarray(L[[model.outputs.index(x) for x in sensors]] @ Vb)
+        rows = [model.outputs.index(x) for x in sensors]
+        self.Ce = np.ascontiguousarray(L[rows] @ Vb)
+        self.D_err = np.zeros((len(rows), k.NINPUT))
+        if set(model.rate_maps.rows) & set(rows):  # force, velocity, acceleration sensors:
+            _, Cq, Cv, D = state_maps(model)       # their full state map and feedthrough
+            W = np.linalg.inv(disc.blocks[3])
+            self.Ce = np.ascontiguousarray(Cq[rows] @ W[:k.NDOF] + Cv[rows] @ W[k.NDOF:])
+            self.D_err = D[rows]
+        self.feed_act = np.ascontiguousarray(self.D_err[:, self.act_cols])
         self.L, self.Q = L, model.Q
         self.quad = [j for j, q in enumerate(k.OUTPUT_IS_QUADRATIC) if q]
         self.sensors, self.actuators = tuple(sensors), tuple(actuators)
         self.ne, self.na = len(sensors), len(actuators)
         self.hist_stride = 1
 
-    def outputs(self, s_out) -> np.ndarray:
-        """Every named position (NT, NOUT) from the block states: y = L q + q^T Q q."""
+    def outputs(self, s_out, u=None) -> np.ndarray:
+        """Every named position (NT, NOUT) from the block states: y = L q + q^T Q q, and the
+        force, velocity and acceleration outputs from the state and the input rows ``u``
+        (NT, NINPUT) (:func:`activemount.timedomain.simulate.rate_outputs`)."""
         q = s_out @ self.Vb.T
         y = q @ self.L.T
         for j in self.quad:
             y[:, j] += np.sum((q @ self.Q[j]) * q, axis=1)
+        if u is not None and self.model.rate_maps.rows:
+            rate_outputs(self.model, self.disc, u, y)
         return y
 
     def run(self, track, controller, k_on: int, table=None, f_ff=None) -> KernelRun:
@@ -287,6 +312,7 @@ class OrderPlant:
         f_out = np.zeros((nt, na))
         w = np.zeros((na, no, 2))
         w_hist = np.zeros((nh, na, no, 2))
+        feed_exc = np.ascontiguousarray(self.D_err[:, cols] @ weights)
         done, cause = order_fxlms_zoh(self.Ab, g_exc, self.G_act, self.Ce, w_exc,
                                       track.theta, track.rpm / 60.0, orders,
                                       np.ascontiguousarray(S.real),
@@ -294,8 +320,14 @@ class OrderPlant:
                                       controller.offset, controller.leakage,
                                       controller.update == "normalized", k_on, f_ff,
                                       controller.force_limit, st, s_out, e_out, f_out, w,
-                                      w_hist, self.hist_stride)
-        y = self.outputs(s_out[:max(done, 1)])
+                                      w_hist, self.hist_stride, feed_exc, self.feed_act)
+        d = max(done, 1)
+        u = None
+        if self.model.rate_maps.rows:  # the input rows the run stepped with
+            u = np.zeros((d, self.model.kernels.NINPUT))
+            u[:, cols] = w_exc[:d] @ weights.T
+            u[:, self.act_cols] = f_out[:d]
+        y = self.outputs(s_out[:d], u)
         if done < nt:
             y = np.concatenate([y, np.full((nt - y.shape[0], y.shape[1]), np.nan)])
         return KernelRun(y, int(done), int(cause), f_out, w, w_hist)

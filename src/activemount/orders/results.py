@@ -343,32 +343,51 @@ class RunupResult:
         ``rpm_at_max``, ``time_at_max_s``, ``sensor_at_max``, ``max_in_startup`` (it lies in
         the first ``skip_s``, the start-up the attenuation leaves out) and
         ``max_residual_after_startup_um`` with ``rpm_at_max_after_startup`` (the largest
-        after ``skip_s``); ``positions[P]``: the RMS of every position over t >= ``skip_s``
-        before and after; ``actuator_force_max_n``: the largest |force| of any actuator over
-        the whole run; ``settings``: the controller's (``update`` resolved,
-        ``update_reason`` why); ``conditioning``: the secondary paths' over the order
-        frequencies (null for a controller without a narrowband update);
+        after ``skip_s``; a sensor that is not a length: ``max_residual`` and
+        ``max_residual_after_startup`` with ``max_residual_unit`` and
+        ``max_residual_after_startup_unit``, e.g. N for a load cell);
+        ``positions[P]``: the RMS of every position over t >= ``skip_s`` before and after
+        (``*_um`` for a length, else ``rms_before``, ``rms_after`` and ``unit``);
+        ``actuator_force_max_n``: the largest |force| of any actuator over the whole run;
+        ``settings``: the controller's (``update`` resolved, ``update_reason`` why);
+        ``conditioning``: the secondary paths' over the order frequencies (null for a
+        controller without a narrowband update);
         ``slow_mode_time_constant_s``.
         """
         self._check()
+        units = dict(zip(self.outputs, getattr(self.model, "output_units", None)
+                         or ("m",) * len(self.outputs), strict=True))
+
+        def value(x_um, sensor, key):  # a length in µm (``key_um``), another kind as it is
+            if units[sensor] == "m":
+                return {f"{key}_um": x_um}
+            return {key: x_um * 1e-6, f"{key}_unit": units[sensor]}
+
         orders = {}
         for o in self.orders:
             top = self.largest_residual(o)
             late = self.largest_residual(o, after_startup=True)
             orders[order_label(o)] = {"attenuation_db": self.attenuation_db(o),
-                                      "max_residual_um": top["residual_um"],
+                                      **value(top["residual_um"], top["sensor"], "max_residual"),
                                       "rpm_at_max": top["rpm"],
                                       "optimum_attenuation_db": self.optimum_attenuation_db(o),
                                       "time_at_max_s": top["time_s"],
                                       "sensor_at_max": top["sensor"],
                                       "max_in_startup": top["in_startup"],
-                                      "max_residual_after_startup_um": late["residual_um"],
+                                      **value(late["residual_um"], late["sensor"],
+                                              "max_residual_after_startup"),
                                       "rpm_at_max_after_startup": late["rpm"]}
         sl = self.timepts >= self.skip_s - 1e-12
         rb = np.sqrt(np.mean(self.y_before[sl] ** 2, axis=0))
         ra = np.sqrt(np.mean(self.y_after[sl] ** 2, axis=0))
-        positions = {p: {"rms_before_um": float(rb[j]) * 1e6, "rms_after_um": float(ra[j]) * 1e6}
-                     for j, p in enumerate(self.outputs)}
+        positions = {}
+        for j, p in enumerate(self.outputs):
+            if units[p] == "m":
+                positions[p] = {"rms_before_um": float(rb[j]) * 1e6,
+                                "rms_after_um": float(ra[j]) * 1e6}
+            else:  # a force in N, an acceleration in m/s^2, ...: "unit"
+                positions[p] = {"rms_before": float(rb[j]), "rms_after": float(ra[j]),
+                                "unit": units[p]}
         fmax = float(np.abs(self.forces).max()) if self.forces.size else 0.0
         return {"topology": self.topology, "orders": orders, "positions": positions,
                 "actuator_force_max_n": fmax,

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..model.outputs import state_maps
+
 #: Relative error (against the largest |S| of the run) of the linearly interpolated
 #: secondary-path table, checked at every midpoint; the grid is refined until it holds.
 SP_TABLE_RTOL = 1e-4
@@ -71,10 +73,19 @@ def secondary_paths(model, freqs_hz, sensors, actuators, fs: float) -> np.ndarra
     """S(f) actuator -> sensor seen by a ZOH controller at ``fs``, (NF, NE, NA) [m/N].
 
     The closed-form H'_j3 times the hold factor, as
-    :func:`activemount.adaptive.secondary.secondary_path`.
+    :func:`activemount.adaptive.secondary.secondary_path`; a sensor's feedthrough D from
+    the actuator (read from the force held over the step before the sample,
+    :class:`activemount.orders.kernel.OrderPlant`) is ``D e^{-i omega T}``, the rest has the
+    hold's factor.
     """
     _, g_act = path_gains(model, freqs_hz, sensors, actuators)
-    return g_act * hold_factor(freqs_hz, fs)[:, None, None]
+    f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
+    if not set(model.rate_maps.rows) & {model.outputs.index(s) for s in sensors}:
+        return g_act * hold_factor(f, fs)[:, None, None]
+    D = state_maps(model)[3][np.ix_([model.outputs.index(s) for s in sensors],
+                                    [model.inputs.index(a) for a in actuators])]
+    delay = np.exp(-2j * np.pi * f / fs)[:, None, None]
+    return (g_act - D) * hold_factor(f, fs)[:, None, None] + D * delay
 
 
 @dataclass
