@@ -101,7 +101,8 @@ def main(argv=None):
     def kernel():
         buf[3][:] = 0
         return k.adaptive_blocks_zoh(Ab, Gb, Vb, coef, u.copy(), acts, errs, refs, xf,
-                                     2, mu, 0.0, 1.0, True, 0, np.zeros((nt, 1)), 1e4, buf[0],
+                                     2, mu, 0.0, 1.0, True, 0, np.zeros((nt, 1)), 1e4,
+                                     np.full(1, np.inf), 0, 0.0, buf[0],
                                      buf[1], buf[2], buf[3], np.zeros(2 * k.NDOF), buf[4])
     kernel()
     t_kernel = min(_time(kernel) for _ in range(5))

@@ -58,8 +58,8 @@ def main(argv=None):
         buf["w"][:] = 0.0
         return order_fxlms_zoh(plant.Ab, plant.g_exc, plant.G_act, plant.Ce, w_exc, theta, rps,
                                orders, S_re, S_im, table.f0, 1 / table.df, s.step_size, 0.0,
-                               1.0, True, 0, f_ff, s.force_limit, buf["s"], buf["s_out"], buf["e"],
-                               buf["f"], buf["w"], w_hist, 8)
+                               1.0, True, 0, f_ff, s.force_limit, *plant.saturation_args(),
+                               buf["s"], buf["s_out"], buf["e"], buf["f"], buf["w"], w_hist, 8)
 
     t0 = time.perf_counter()
     done, cause = kernel()

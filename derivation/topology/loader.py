@@ -16,6 +16,7 @@ import sympy as sp
 
 from ..expr import snippet
 from ..limits import MAX_DOFS, MAX_FILE_BYTES
+from .actuators import read_actuator_limits
 from .reader import FileReader, suggest
 from .sections import (
     check_inertia,
@@ -117,6 +118,8 @@ def load_topology(path: str | Path) -> Topology:
             load = dataclasses.replace(load, quantity=load_quantity(load, dof_axis))
             if section == "excitations":
                 load = read_excitation_defaults(ld, e, f"{section}.{load.name}", load)
+            else:
+                load = read_actuator_limits(ld, e, f"{section}.{load.name}", load)
             read.append(load)
         loads.append(read)
     excitations, actuators = loads

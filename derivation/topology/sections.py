@@ -16,14 +16,15 @@ import sympy as sp
 from ..expr import OUTPUT_FUNCTIONS, ExpressionError, snippet
 from ..limits import MAX_ITEMS
 from ..quantities import KIND_UNITS, QuantityError, to_si, validate
+from .actuators import read_input_quantity
 from .reader import FileReader, suggest
 from .structure import (
+    ACTUATOR_LIMIT_KEYS,
     DAMPING_KEYS,
     DIRECTIONS,
     DOF_AXES,
     EXCITATION_DEFAULT_KEYS,
     GROUND,
-    INPUT_UNITS,
     KINDS,
     ORTHO_TOL,
     ROTATIONS,
@@ -430,7 +431,8 @@ def read_load(ld: FileReader, entry, where: str, points, dof_names, body_names, 
     -------
     Load
     """
-    defaults = set(EXCITATION_DEFAULT_KEYS) if where.startswith("excitations") else set()
+    defaults = set(EXCITATION_DEFAULT_KEYS if where.startswith("excitations")
+                   else ACTUATOR_LIMIT_KEYS)
     ld.check_keys(entry, {"name", "dof", "point", "a", "b", "body", "element", "direction",
                           *defaults}, where)
     name = ld.name(ld.require(entry, "name", where), f"{where}.name")
@@ -529,16 +531,8 @@ def read_excitation_defaults(ld: FileReader, entry: dict, where: str, load: Load
     """
     out = {}
     if "amplitude" in entry:
-        unit = INPUT_UNITS[load.quantity]
-        value = entry["amplitude"]
-        if isinstance(value, bool) or not isinstance(value, int | float | str):
-            ld.fail(f"{where}.amplitude: expected a number in {unit} or a string with units "
-                    f"such as '10 {unit}', got {snippet(value)}")
-        try:
-            out["amplitude"] = validate(f"{where}.amplitude", load.quantity,
-                                        to_si(value, load.quantity, f"{where}.amplitude"))
-        except QuantityError as exc:
-            raise TopologyError(f"{ld.file}: {exc}") from None
+        out["amplitude"] = read_input_quantity(ld, entry["amplitude"], load.quantity,
+                                               f"{where}.amplitude")
     if "phase_deg" in entry:
         value = entry["phase_deg"]
         if (isinstance(value, bool) or not isinstance(value, int | float)

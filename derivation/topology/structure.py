@@ -22,6 +22,8 @@ DIRECTIONS = ("x", "y", "z")
 INPUT_UNITS = {"force": "N", "moment": "N*m"}
 #: the keys an excitation may carry beyond its place: the defaults of a run that drives it
 EXCITATION_DEFAULT_KEYS = ("amplitude", "phase_deg", "frequency")
+#: keys an ``[[actuators]]`` entry may give for its limits (:mod:`.actuators`)
+ACTUATOR_LIMIT_KEYS = ("force_limit",)
 GROUND = "ground"
 TENSOR_KEYS = ("xx", "yy", "zz", "xy", "yz", "zx")
 STIFFNESS_KEYS = ("kx", "ky", "kz", "kxy", "kyz", "kzx")
@@ -110,6 +112,7 @@ class Load:
     amplitude: float | None = None
     phase_deg: float = 0.0
     frequency: float | None = None
+    force_limit: float | None = None
 
 
 @dataclass

@@ -59,14 +59,17 @@ def test_dense_stepping_kernels_vs_numpy_loop(dense, hold):
 
 
 def _reference_adaptive(disc, s, u, acts, errs, refs, xf, length, mu, delta, leak, normalized,
-                        k_on, noise, f_max):
-    """The multi-channel (Fx)(N)LMS loop of adaptive_blocks, written plainly in numpy."""
+                        k_on, noise, f_max, sat=None):
+    """The multi-channel (Fx)(N)LMS loop of adaptive_blocks, written plainly in numpy;
+    ``sat`` (limits, mode, leak): the command clipped, the weights left (0), leaked (1) or
+    rescaled (2) on a saturated sample."""
     n = s["M"].shape[0]
     nt, na, nc = u.shape[0], acts.size, refs.shape[1]
     u = u.copy()
     w = np.zeros((na, nc, length))
     y = np.empty((nt, s["L"].shape[0]))
     f_out = np.zeros((nt, na))
+    cmd = np.zeros(na)
     x = np.zeros(disc.Phi.shape[0])
     for step in range(nt):
         q = x[:n]
@@ -83,11 +86,30 @@ def _reference_adaptive(disc, s, u, acts, errs, refs, xf, length, mu, delta, lea
                     w[a, cc, :len(lags)] -= gain * grad
                 f_out[step, a] = sum(w[a, cc, lag] * refs[step - lag, cc] for cc in range(nc)
                                      for lag in lags)
+            cmd[a] = f_out[step, a]
+            if sat is not None and abs(cmd[a]) > sat[0][a]:
+                w[a] *= (1.0, 1.0 - sat[2], sat[0][a] / abs(cmd[a]))[sat[1]]
+                f_out[step, a] = np.sign(cmd[a]) * sat[0][a]
             u[step, acts[a]] += f_out[step, a]
-        if np.any(np.abs(f_out[step]) > f_max):
+        if np.any(np.abs(cmd) > f_max):
             return y, f_out, step
         x = disc.Phi @ x + disc.G[0] @ u[step]
     return y, f_out, nt
+
+
+def _adaptive_case(k, rng, nt=600):
+    """A seeded random system, its ZOH discretisation at 20x its highest mode, two reference
+    components, random filtered references around them and the excitation on input 0."""
+    p, s = dense_system(k, rng)
+    wmax = np.sqrt(sla.eigh(s["K"], s["M"], eigvals_only=True).max())
+    fs = 20 * wmax
+    disc = _dense_disc(k, p, s, fs, "zoh")
+    t = np.arange(nt) / fs
+    refs = np.column_stack([np.sin(0.05 * wmax * t), np.cos(0.11 * wmax * t)])
+    xf = np.ascontiguousarray(rng.normal(size=(nt, 2, 2, 2)) * 0.1 + refs[:, None, None, :])
+    u0 = np.zeros((nt, k.NINPUT))
+    u0[:, 0] = np.sin(0.05 * wmax * t)
+    return p, s, disc, refs, xf, u0
 
 
 @pytest.mark.parametrize("normalized", [True, False])
@@ -97,19 +119,11 @@ def test_dense_adaptive_loop_vs_numpy(dense, normalized):
     largest output and force; then the force limit stops both at the same step."""
     k = dense
     rng = np.random.default_rng(77)
-    p, s = dense_system(k, rng)
-    wmax = np.sqrt(sla.eigh(s["K"], s["M"], eigvals_only=True).max())
-    fs = 20 * wmax
-    disc = _dense_disc(k, p, s, fs, "zoh")
+    p, s, disc, refs, xf, u0 = _adaptive_case(k, rng)
     Ab, Gb, Vb, _ = disc.blocks
-    nt = 600
-    t = np.arange(nt) / fs
-    refs = np.column_stack([np.sin(0.05 * wmax * t), np.cos(0.11 * wmax * t)])
+    nt = refs.shape[0]
     acts, errs = np.array([1, 2], np.int64), np.array([0, 3], np.int64)
-    xf = np.ascontiguousarray(rng.normal(size=(nt, 2, 2, 2)) * 0.1 + refs[:, None, None, :])
     noise = 1e-6 * rng.normal(size=(nt, 2))
-    u0 = np.zeros((nt, k.NINPUT))
-    u0[:, 0] = np.sin(0.05 * wmax * t)
     mu = 0.05 if normalized else 0.5
 
     def run(f_max):
@@ -117,7 +131,8 @@ def test_dense_adaptive_loop_vs_numpy(dense, normalized):
         f, e = np.zeros((nt, 2)), np.zeros((nt, 2))
         w = np.zeros((2, 2, 3))
         done = k.adaptive_blocks_zoh(Ab, Gb, Vb, p, u0.copy(), acts, errs, refs, xf, 3, mu,
-                                     1e-9, 0.999, normalized, 50, noise, f_max, y, f, e, w,
+                                     1e-9, 0.999, normalized, 50, noise, f_max,
+                                     np.full(2, np.inf), 0, 0.0, y, f, e, w,
                                      np.zeros(k.NSTATE), np.empty(k.NSTATE))
         ref = _reference_adaptive(disc, s, u0, acts, errs, refs, xf, 3, mu, 1e-9, 0.999,
                                   normalized, 50, noise, f_max)
@@ -131,3 +146,35 @@ def test_dense_adaptive_loop_vs_numpy(dense, normalized):
     limit = 0.5 * np.abs(f_ref).max()
     (_, _, done), (_, _, done_ref) = run(limit)
     assert 50 <= done == done_ref < nt
+
+
+@pytest.mark.parametrize("mode", [0, 1, 2])
+def test_adaptive_loop_saturation_vs_numpy(dense, mode):
+    """Saturation in adaptive_blocks_zoh (clip 0, leak 1, rescale 2) against the numpy loop:
+    1e-9 of the largest force (round-off of two summation orders); the applied force never
+    beyond its limit, exactly (the kernel writes +-limit), and at the limit on some samples."""
+    k = dense
+    p, s, disc, refs, xf, u0 = _adaptive_case(k, np.random.default_rng(78))
+    Ab, Gb, Vb, _ = disc.blocks
+    nt = refs.shape[0]
+    acts, errs = np.array([1, 2], np.int64), np.array([0, 3], np.int64)
+    noise = np.zeros((nt, 2))
+
+    def run(lim):
+        y = np.empty((nt, k.NOUTPUT))
+        f, e = np.zeros((nt, 2)), np.zeros((nt, 2))
+        w = np.zeros((2, 2, 3))
+        done = k.adaptive_blocks_zoh(Ab, Gb, Vb, p, u0.copy(), acts, errs, refs, xf, 3, 0.05,
+                                     1e-9, 1.0, True, 50, noise, 1e30, lim, mode, 0.05, y, f,
+                                     e, w, np.zeros(k.NSTATE), np.empty(k.NSTATE))
+        return f, done
+
+    free, _ = run(np.full(2, np.inf))
+    lim = 0.3 * np.abs(free).max(axis=0)
+    f, done = run(lim)
+    _, f_ref, done_ref = _reference_adaptive(disc, s, u0, acts, errs, refs, xf, 3, 0.05, 1e-9,
+                                             1.0, True, 50, noise, 1e30, (lim, mode, 0.05))
+    assert done == done_ref == nt
+    assert np.abs(f - f_ref).max() < 1e-9 * lim.max()
+    assert np.all(np.abs(f) <= lim)
+    assert np.all(np.any(np.abs(f) == lim, axis=0))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -172,7 +173,8 @@ def test_runup_json_is_exactly_the_issue_schema(capsys):
     assert code == 0, err
     doc = json.loads(out)
     assert set(doc) == {"topology", "orders", "positions", "actuator_force_max_n", "settings",
-                        "conditioning", "slow_mode_time_constant_s"}
+                        "conditioning", "slow_mode_time_constant_s", "saturation"}
+    assert doc["saturation"] is None  # the paper declares no actuator limit
     assert doc["topology"] == "paper-5dof" and list(doc["orders"]) == ["2", "4"]
     # one sensor, one actuator: condition number 1, the normalised update
     assert doc["settings"]["update"] == "normalized"
@@ -272,3 +274,48 @@ def test_time_results_stand_when_the_figure_fails(cli, tmp_path, monkeypatch, ar
                                         "(RuntimeError: no display)"]
     assert "RMS" in stdout and f"wrote time series to {out}" in stdout
     assert out.is_file() and not png.exists()
+
+
+# --- actuator limits (a non-paper file with two force-limited actuators) ------------------
+LIMITED = str(Path(__file__).parents[1] / "data" / "two_mount_limits.toml")
+LIMITED_RUN = ["-t", LIMITED, "--error-sensor", "front_z,rear_z", "--actuator", "f_1,f_2",
+               "--fs", "4000"]
+
+
+def test_nlms_actuator_limits_json_and_text(capsys):
+    argv = ["nlms", *LIMITED_RUN, "--algorithm", "fxlms", "--freq", "30", "--mu", "0.02",
+            "--duration", "2", "--window", "1.5:2", "--actuator-limit", "f_1=3",
+            "--actuator-limit", "f_2=1.5 N", "--saturation", "leak"]
+    code, out, err = run(capsys, *argv, "--json")
+    assert code == 0, err
+    sat = json.loads(out)["saturation"]
+    assert sat["strategy"] == "leak" and sat["leak"] == 0.01
+    assert [sat["actuators"][a]["force_limit"] for a in ("f_1", "f_2")] == [3.0, 1.5]
+    assert all(0 < sat["actuators"][a]["saturated_fraction"] < 1 for a in ("f_1", "f_2"))
+    assert sat["attenuation_lost_db"] > 10
+    code, out, err = run(capsys, *argv)
+    assert code == 0 and "saturation (leak): f_1 limit 3 N, saturated" in out
+    assert "attenuation lost to the limits" in out
+
+
+@pytest.mark.parametrize("extra,needle", [
+    (["--actuator-limit", "f_1=0"], "--actuator-limit: f_1: must be finite and > 0"),
+    (["--actuator-limit", "f_1"], "--actuator-limit: cannot read 'f_1'"),
+    (["--actuator-limit", "f_7=2"], "--actuator-limit"),
+    (["--saturation-leak", "2"], "--saturation-leak"),
+])
+def test_actuator_limit_errors_exit_2(capsys, extra, needle):
+    code, out, err = run(capsys, "nlms", *LIMITED_RUN, "--algorithm", "fxlms", "--freq", "30",
+                         "--duration", "0.5", "--window", "0.4:0.5", *extra)
+    assert code == 2 and out == "" and err.count("\n") == 1 and needle in err, err
+
+
+def test_runup_reports_saturation(capsys):
+    code, out, err = run(capsys, "runup", *LIMITED_RUN, "--rpm", "1200:3000", "--duration", "2",
+                         "--actuator-limit", "f_1=0.1", "--actuator-limit", "f_2=0.05",
+                         "--json")
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["actuator_force_max_n"] == 0.1  # clipped exactly at f_1's limit
+    assert doc["saturation"]["strategy"] == "rescale"
+    assert doc["saturation"]["actuators"]["f_2"]["saturated_fraction"] > 0

@@ -161,7 +161,8 @@ def simulate_blocks(Ab, Gb, Vb, c, u, state0, y, state_end):
 
 @kernel()  # no fastmath: it would fold the divergence guard
 def adaptive_blocks(Ab, Gb, Vb, c, u, acts, errs, refs, xf, length, mu, delta, leak,
-                    normalized, k_on, noise, f_max, y, f_out, e_out, w, state0, state_end):
+                    normalized, k_on, noise, f_max, f_lim, sat_mode, sat_leak, y, f_out, e_out,
+                    w, state0, state_end):
     """Closed-loop multi-channel (Fx)(N)LMS stepped with the plant in real modal block form.
 
     NA actuators (input columns ``acts``), NE error sensors (output indices ``errs``), NC
@@ -175,6 +176,10 @@ def adaptive_blocks(Ab, Gb, Vb, c, u, acts, errs, refs, xf, length, mu, delta, l
     ``f_a = sum w[a, cc, l] refs[k - l, cc]`` is added to input ``acts[a]`` and held over
     [t_k, t_k+1).  A non-finite force or |f_a| > f_max stops the run.  The plant arguments
     are those of :func:`simulate_blocks` (zero-order hold: the controller drives a DAC).
+    Saturation (:mod:`activemount.timedomain.saturation`): a command |f_a| > f_lim[a] is
+    applied (and written to ``f_out``) as +-f_lim[a] exactly; ``sat_mode`` 1 then multiplies
+    the actuator's weights by ``1 - sat_leak``, 2 scales them by ``f_lim[a] / |f_a|``, 0
+    leaves them (the divergence guard sees the command).
 
     Returns the number of steps completed (``y.shape[0]`` unless the guard stopped it).
     """
@@ -218,6 +223,17 @@ def adaptive_blocks(Ab, Gb, Vb, c, u, acts, errs, refs, xf, length, mu, delta, l
                             f += w[act, cc, lag] * refs[k - lag, cc]
                 if not (abs(f) <= f_max):
                     stop = True
+                elif abs(f) > f_lim[act]:
+                    scale = 1.0
+                    if sat_mode == 1:
+                        scale = 1.0 - sat_leak
+                    elif sat_mode == 2:
+                        scale = f_lim[act] / abs(f)
+                    if scale != 1.0:
+                        for cc in range(ncomp):
+                            for lag in range(length):
+                                w[act, cc, lag] *= scale
+                    f = f_lim[act] if f > 0.0 else -f_lim[act]
             f_out[k, act] = f
             u[k, acts[act]] += f
         if stop:

@@ -23,6 +23,7 @@ from .. import validation
 from ..atomic import atomic_path, write_columns
 from ..errors import ActivemountError
 from ..plotting.time import error_convergence_plot, spectra_plot
+from ..timedomain.saturation import SaturationReport
 from ..timedomain.simulate import hold_note
 from ..topologies import output_labels
 from ..units import change_db, change_pct, format_change
@@ -211,6 +212,9 @@ class AdaptiveResult:
     diverged_at : float or None
         Time [s] at which the divergence guard stopped the run (outputs after it are not
         computed and are left out of every metric), else None.
+    saturation : SaturationReport or None
+        Actuator limits, the fraction of the run at them and the attenuation lost
+        (:mod:`activemount.timedomain.saturation`); None without limits.
     """
 
     topology: str
@@ -246,6 +250,7 @@ class AdaptiveResult:
     modes: WeightModes | None = field(default=None, repr=False)
     excitation_tones_hz: tuple = ()
     topology_file: dict = field(default_factory=dict, repr=False)
+    saturation: SaturationReport | None = field(default=None, repr=False)
 
     @property
     def secondary_path(self) -> np.ndarray | None:
@@ -533,7 +538,8 @@ class AdaptiveResult:
         the least-squares optimum; ``settings.update`` the filtered-x update the run used
         (``update_reason`` why), ``conditioning`` the secondary-path estimate's (null
         without one); ``settings.secondary_path`` names a measured or online secondary path
-        (the FxLMS ``secondary_path``'s label).
+        (the FxLMS ``secondary_path``'s label); ``saturation`` the actuator limits' report
+        (null without limits).
 
         Parameters
         ----------
@@ -592,7 +598,8 @@ class AdaptiveResult:
                 "positions": pos, "convergence": self.convergence(), "worse": self.worse,
                 "diagnosis": None if diag is None else diag.to_dict(),
                 "conditioning": None if self.conditioning is None else
-                self.conditioning.to_dict()}
+                self.conditioning.to_dict(),
+                "saturation": None if self.saturation is None else self.saturation.to_dict()}
         if path is not None and path.label:  # a measured or online path: what it was
             doc["settings"]["secondary_path"] = path.label
         return doc

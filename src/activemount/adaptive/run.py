@@ -18,6 +18,7 @@ import numpy as np
 
 from ..errors import ActivemountError
 from ..model.statespace import state_space
+from ..timedomain.saturation import error_attenuation_db, saturation_plan, saturation_report
 from ..timedomain.settings import RunSettings, measurement_noise
 from ..timedomain.signals import Signal, build_signal
 from ..timedomain.simulate import discretize, rate_outputs, sensor_maps
@@ -31,7 +32,7 @@ from .convergence import (
 )
 from .diagnosis import ClosedLoop, check_run, check_uncontrolled
 from .online import run_online
-from .results import AdaptiveResult, LoopRun, adaptive_result
+from .results import TAIL_S, AdaptiveResult, LoopRun, adaptive_result
 from .secondary import model_paths
 
 
@@ -81,6 +82,10 @@ def run_adaptive(model, signal: Signal | str, algorithm: AdaptiveAlgorithm,
         loop = replace(loop, excitations={n: np.asarray(g(loop.timepts), dtype=float)
                                           for n, g in drives.items()})
     if getattr(loop.algorithm, "identifies_online", False):
+        if saturation_plan(model, loop.actuators, s).active:
+            raise ActivemountError("actuator_limits: the online secondary-path "
+                                   "identification runs without actuator limits; use a "
+                                   "model or measured `secondary_path`, or no limits")
         result = run_online(loop)
     else:
         result = _run_model_based(loop)
@@ -144,7 +149,9 @@ def _run_model_based(loop: ClosedLoop) -> AdaptiveResult:
     sensed = sensor_maps(model, disc, errs)  # force sensors: exact errors in the kernel
     c_run, Vb_run = (c, Vb) if sensed is None else sensed
 
-    def run(k_on, noise) -> LoopRun:
+    plan = saturation_plan(model, loop.actuators, s)
+
+    def run(k_on, noise, plan=plan) -> LoopRun:
         y = np.empty((nt, k.NOUTPUT))
         f = np.zeros((nt, na))
         e = np.zeros((nt, ne))
@@ -153,8 +160,9 @@ def _run_model_based(loop: ClosedLoop) -> AdaptiveResult:
         u = u0.copy()
         done = k.adaptive_blocks_zoh(Ab, Gb, Vb_run, c_run, u, act_idx, errs, ka.refs, ka.xf,
                                      ka.length, ka.step_size, ka.offset, ka.leakage,
-                                     ka.normalized, k_on, noise, ka.max_force, y, f, e, w,
-                                     np.zeros(2 * k.NDOF), st)
+                                     ka.normalized, k_on, noise, ka.max_force,
+                                     np.ascontiguousarray(plan.limits), plan.code, plan.leak,
+                                     y, f, e, w, np.zeros(2 * k.NDOF), st)
         if model.rate_maps.rows:  # force, velocity, acceleration outputs from the state
             d = max(int(done), 1)
             rate_outputs(model, disc, u[:d], y[:d], every=sensed is not None)
@@ -167,8 +175,17 @@ def _run_model_based(loop: ClosedLoop) -> AdaptiveResult:
     after = run(s.switch_on_step(), noise)
     if after.done < nt:
         after.y[after.done:] = np.nan  # never reported: every metric refuses a diverged run
-    return adaptive_result(loop, before, after, e_b, ka.secondary_path_estimate, noise_rms,
-                           modes)
+    result = adaptive_result(loop, before, after, e_b, ka.secondary_path_estimate, noise_rms,
+                             modes)
+    if not plan.active:
+        return result
+    free = run(s.switch_on_step(), noise, plan.unlimited())
+    tail = (max(nt - max(1, int(TAIL_S * s.fs)), 0), nt)
+    atts = tuple(error_attenuation_db(before.y, r.y, errs, *tail) if r.done == nt else None
+                 for r in (after, free))
+    report = saturation_report(plan, loop.actuators, after.forces,
+                               (s.switch_on_step(), after.done), atts)
+    return replace(result, saturation=report)
 
 
 def loop_modes(loop: ClosedLoop, ka: KernelArguments) -> WeightModes | None:

@@ -382,6 +382,36 @@ def update_args(p: argparse.ArgumentParser) -> None:
                                         "of S^H S (default 0.01)")
 
 
+def saturation_args(p: argparse.ArgumentParser) -> None:
+    """Actuator limits and saturation: --actuator-limit, --saturation, --saturation-leak."""
+    p.add_argument("--actuator-limit", action="append", default=None, metavar="NAME=VALUE",
+                   help="force limit of an actuator (N, or with units: f_a=150 N), replacing "
+                        "its topology's force_limit; repeatable")
+    p.add_argument("--saturation", default="rescale", choices=("clip", "leak", "rescale"),
+                   help="what a command at its actuator's limit does to the weights: nothing "
+                        "(clip: they may wind up), leak them, or rescale them to the limit "
+                        "(default)")
+    p.add_argument("--saturation-leak", type=finite_float("--saturation-leak"), default=0.01,
+                   metavar="G", help="leak: weight leakage per saturated sample, in (0, 1) "
+                                     "(default 0.01)")
+
+
+def saturation_options(args) -> dict:
+    """The :class:`~activemount.timedomain.settings.RunSettings` fields of
+    :func:`saturation_args`.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Returns
+    -------
+    dict
+    """
+    return {"actuator_limits": tuple(args.actuator_limit or ()),
+            "saturation": args.saturation, "saturation_leak": args.saturation_leak}
+
+
 def print_written(*outputs) -> None:
     """``wrote LABEL to PATH`` for every ``(label, path)`` whose path is set."""
     for label, path in outputs:

@@ -59,6 +59,9 @@ FLAGS = {
     "taps": "--taps",
     "update": "--update",
     "regularization": "--regularization",
+    "actuator_limits": "--actuator-limit",
+    "saturation": "--saturation",
+    "saturation_leak": "--saturation-leak",
     # frequency-response functions and export
     "input": "--input",
     "outputs": "--outputs",

@@ -47,6 +47,8 @@ from .common import (
     printed_json,
     run_args,
     run_loads,
+    saturation_args,
+    saturation_options,
     secondary_path_args,
     signal_freq,
     text_table,
@@ -186,6 +188,7 @@ def _add_nlms(sub) -> None:
                    help="measurement noise on the error sensor at this SNR [dB] (default none)")
     secondary_path_args(p)
     update_args(p)
+    saturation_args(p)
     p.add_argument("--secondary-path", default=None, metavar="FILE|A=FILE,...|online",
                    help="FxLMS: a measured S^ (FRF file, interpolated; or FIR taps *.fir.csv/"
                         ".npy at --fs) instead of the model's, or 'online': identified with "
@@ -230,7 +233,8 @@ def cmd_nlms(args) -> int:
     model = load_model(args)
     band = _parse_bands(args.band)
     settings = RunSettings(args.error_sensor, args.actuator or None, args.duration, args.fs,
-                           parse_window(args.window), args.switch_on, args.snr_db, args.seed)
+                           parse_window(args.window), args.switch_on, args.snr_db, args.seed,
+                           **saturation_options(args))
     loads = run_loads(args, model)
     drives = drive_signals(args.signal, loads, settings,
                            freq_hz=signal_freq(args, model, loads) or 1.0, phase=args.phase)
@@ -354,6 +358,8 @@ def _print_adaptive(args, r, doc, band) -> None:
         print("  noise floor: the band RMS before control is below 1e-6 of the position's "
               "RMS (numerical noise and window leakage, not a signal in the band): no change reported")
     _print_convergence(r, cv)
+    for line in [] if r.saturation is None else r.saturation.lines():
+        print(line)
     print_written(("time series", args.out))
 
 
@@ -409,6 +415,7 @@ def _add_runup(sub) -> None:
     p.add_argument("--taps", type=int, default=32, help="broadband FIR taps (default 32)")
     secondary_path_args(p, "")
     update_args(p)
+    saturation_args(p)
     p.add_argument("--force-limit", type=finite_float("--force-limit", positive=True),
                    default=200.0, metavar="N",
                    help="actuator |force| at which the run stops [N] (default 200)")
@@ -442,7 +449,8 @@ def cmd_runup(args) -> int:
         args.mu, taps=args.taps, secondary_path_gain=args.sp_gain,
         secondary_path_phase_deg=args.sp_phase_deg, force_limit=args.force_limit,
         update=args.update, regularization=args.regularization)
-    settings = RunSettings(args.error_sensor, args.actuator or None, fs=args.fs)
+    settings = RunSettings(args.error_sensor, args.actuator or None, fs=args.fs,
+                           **saturation_options(args))
     r = run_runup(model, exc, controller, settings)
     if r.divergence_cause is not None:
         raise ActivemountError(r.divergence_cause)
@@ -510,7 +518,9 @@ def _print_runup(r, doc) -> None:
                        change_cell(e["rms_before_um"], e["rms_after_um"])]
                       for n, e in doc["positions"].items()]))
     print(f"  largest actuator force {doc['actuator_force_max_n']:.4g} N "
-          f"(limit {c.force_limit:g} N)")
+          f"(divergence guard {c.force_limit:g} N)")
+    for line in [] if r.saturation is None else r.saturation.lines():
+        print(line)
 
 
 COMMANDS = {"simulate": cmd_simulate, "nlms": cmd_nlms, "runup": cmd_runup}

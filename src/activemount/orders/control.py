@@ -424,7 +424,8 @@ class BroadbandFxLMS(OrderController):
         done = k.adaptive_blocks_zoh(Ab, Gb, Vb_run, c_run, u, acts, errs, refs,
                                      np.ascontiguousarray(xf), self.taps, self.step_size,
                                      self.offset, self.leakage, True, k_on, np.zeros((nt, ne)),
-                                     self.force_limit, y, f, e, w, np.zeros(2 * k.NDOF),
+                                     self.force_limit, *plant.saturation_args(), y, f, e, w,
+                                     np.zeros(2 * k.NDOF),
                                      np.empty(2 * k.NDOF))
         if model.rate_maps.rows:  # force, velocity, acceleration outputs from the state
             d = max(int(done), 1)

@@ -16,6 +16,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import ActivemountError
+from ..timedomain.saturation import SaturationPlan
 
 #: Cause codes returned by the kernel.
 CAUSE_NONE, CAUSE_FORCE, CAUSE_NONFINITE = 0, 1, 2
@@ -23,8 +24,8 @@ CAUSE_NONE, CAUSE_FORCE, CAUSE_NONFINITE = 0, 1, 2
 
 @njit(cache=True, error_model="numpy")  # no fastmath: it would fold the divergence guard
 def order_fxlms_zoh(Ab, g_exc, G_act, Ce, w_exc, theta, rps, orders, S_re, S_im, f0, inv_df,
-                    mu, delta, leak, normalized, k_on, f_ff, f_max, s, s_out, e_out, f_out, w,
-                    w_hist, hist_stride):
+                    mu, delta, leak, normalized, k_on, f_ff, f_max, f_lim, sat_mode, sat_leak, s,
+                    s_out, e_out, f_out, w, w_hist, hist_stride):
     """Narrowband FxLMS per engine order stepped with the plant in real modal block form.
 
     Plant (ZOH, s = W^-1 x): ``s_{k+1} = blockdiag(Ab) s_k + g_exc w_exc[k] + G_act f_k``;
@@ -41,6 +42,10 @@ def order_fxlms_zoh(Ab, g_exc, G_act, Ce, w_exc, theta, rps, orders, S_re, S_im,
 
     Returns ``(done, cause)``: the steps completed (NT unless the guard stopped the run: a
     non-finite force, cause 2, or |f_a| > f_max, cause 1) and the cause (0: none).
+    Saturation (:mod:`activemount.timedomain.saturation`): a command |f_a| > f_lim[a] is
+    applied (and written to ``f_out``) as +-f_lim[a] exactly; ``sat_mode`` 1 then multiplies
+    the actuator's weights by ``1 - sat_leak``, 2 scales them by ``f_lim[a] / |f_a|``, 0
+    leaves them (the guard sees the command).
     """
     nt = w_exc.shape[0]
     ns = s.shape[0]
@@ -101,6 +106,17 @@ def order_fxlms_zoh(Ab, g_exc, G_act, Ce, w_exc, theta, rps, orders, S_re, S_im,
             f_out[k, a] = f[a]
             if not (abs(f[a]) <= f_max):
                 return k, (CAUSE_FORCE if math.isfinite(f[a]) else CAUSE_NONFINITE)
+            if abs(f[a]) > f_lim[a]:
+                scale = 1.0
+                if sat_mode == 1:
+                    scale = 1.0 - sat_leak
+                elif sat_mode == 2:
+                    scale = f_lim[a] / abs(f[a])
+                for o in range(no):
+                    w[a, o, 0] *= scale
+                    w[a, o, 1] *= scale
+                f[a] = f_lim[a] if f[a] > 0.0 else -f_lim[a]
+                f_out[k, a] = f[a]
         if k == nt - 1:
             break
         u = w_exc[k]
@@ -225,9 +241,12 @@ class OrderPlant:
     disc : Discretization
         ZOH, with real modal blocks.
     sensors, actuators : tuple of str
+    saturation : SaturationPlan or None
+        The actuators' limits and strategy (:mod:`activemount.timedomain.saturation`); None:
+        no limits.
     """
 
-    def __init__(self, model, disc, sensors, actuators):
+    def __init__(self, model, disc, sensors, actuators, saturation=None):
         k = model.kernels
         Ab, Gb, Vb, _ = disc.blocks
         self.model, self.disc = model, disc
@@ -243,6 +262,13 @@ class OrderPlant:
         self.sensors, self.actuators = tuple(sensors), tuple(actuators)
         self.ne, self.na = len(sensors), len(actuators)
         self.hist_stride = 1
+        self.saturation = (saturation if saturation is not None
+                           else SaturationPlan(np.full(self.na, math.inf)))
+
+    def saturation_args(self) -> tuple:
+        """``(f_lim, sat_mode, sat_leak)`` of the kernels."""
+        p = self.saturation
+        return np.ascontiguousarray(p.limits, dtype=float), p.code, float(p.leak)
 
     def outputs(self, s_out) -> np.ndarray:
         """Every named position (NT, NOUT) from the block states: y = L q + q^T Q q."""
@@ -283,7 +309,8 @@ class OrderPlant:
                                       np.ascontiguousarray(S.imag), f0, inv_df, mu,
                                       controller.offset, controller.leakage,
                                       controller.update == "normalized", k_on, f_ff,
-                                      controller.force_limit, st, s_out, e_out, f_out, w,
+                                      controller.force_limit, *self.saturation_args(), st,
+                                      s_out, e_out, f_out, w,
                                       w_hist, self.hist_stride)
         y = self.outputs(s_out[:max(done, 1)])
         if done < nt:

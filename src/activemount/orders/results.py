@@ -15,6 +15,7 @@ from ..adaptive.convergence import Conditioning
 from ..atomic import atomic_path
 from ..errors import ActivemountError
 from ..plotting.orders import order_cuts_plot
+from ..timedomain.saturation import SaturationReport
 from ..views import json_float
 from .analysis import campbell, default_window_revs, tracked_dft
 from .control import OrderController
@@ -74,6 +75,9 @@ class RunupResult:
     slow_time_constant_s : float or None
         The narrowband update's slowest mode [s]
         (:meth:`~activemount.orders.control.OrderController.slow_time_constant_s`).
+    saturation : SaturationReport or None
+        The actuators' limits, the fraction of the run at them and the attenuation lost
+        (:mod:`activemount.timedomain.saturation`); None without limits.
     """
 
     topology: str
@@ -102,6 +106,7 @@ class RunupResult:
     conditioning: Conditioning | None = field(default=None, repr=False)
     update_reason: str = ""
     slow_time_constant_s: float | None = None
+    saturation: SaturationReport | None = None
     _cache: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self):
@@ -336,7 +341,10 @@ class RunupResult:
         the whole run; ``settings``: the controller's (``update`` resolved,
         ``update_reason`` why); ``conditioning``: the secondary paths' over the order
         frequencies (null for a controller without a narrowband update);
-        ``slow_mode_time_constant_s``.
+        ``slow_mode_time_constant_s``; ``saturation``: the actuators' limits, the fraction
+        of the controlled run at them and the attenuation lost against the same run without
+        them (:meth:`~activemount.timedomain.saturation.SaturationReport.to_dict`; null
+        without limits).
         """
         self._check()
         orders = {}
@@ -364,7 +372,8 @@ class RunupResult:
                 "conditioning": None if self.conditioning is None else
                 self.conditioning.to_dict(),
                 "slow_mode_time_constant_s": None if self.slow_time_constant_s is None else
-                json_float(self.slow_time_constant_s)}
+                json_float(self.slow_time_constant_s),
+                "saturation": None if self.saturation is None else self.saturation.to_dict()}
 
     def to_xarray(self):
         """Time series, order cuts and the per-rpm optimum as an :class:`xarray.Dataset`."""

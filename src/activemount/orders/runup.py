@@ -17,6 +17,7 @@ import numpy as np
 from .. import validation
 from ..errors import ActivemountError
 from ..model.statespace import state_space
+from ..timedomain.saturation import error_attenuation_db, saturation_plan, saturation_report
 from ..timedomain.settings import RunSettings
 from ..timedomain.simulate import discretize
 from .control import ALGORITHMS, OrderController, OrderFxLMS, controller_class
@@ -88,9 +89,11 @@ def run_runup(model, excitation, controller: OrderController | str | None = None
                                f"for modal stepping")
     t = np.arange(nt) / fs
     track = excitation.track(t)
-    plant = OrderPlant(model, disc, sensors, acts)
+    plan = saturation_plan(model, acts, s)
+    plant = OrderPlant(model, disc, sensors, acts, saturation=plan)
     before = plant.uncontrolled(track, c)
     run = c.control(plant, track, s.switch_on_step(), before)
+    report = _saturation(plant, track, c, (s.switch_on_step(), skip_s), before, run)
     after, why = run.y, None
     if run.done < nt:
         why = _diagnose(plant, track, c, run.done, run.forces[run.done], run.cause)
@@ -104,7 +107,29 @@ def run_runup(model, excitation, controller: OrderController | str | None = None
                        int(run.done), why, float(skip_s), weights=run.weights,
                        weight_history=w_hist, model=model, path_table=run.path_table,
                        switch_on=float(switch_on), conditioning=cond, update_reason=update_why,
-                       slow_time_constant_s=tau)
+                       slow_time_constant_s=tau, saturation=report)
+
+
+def _saturation(plant: OrderPlant, track, c: OrderController, starts, before, run):
+    """The :class:`~activemount.timedomain.saturation.SaturationReport` of a run-up with
+    actuator limits (None without): the saturated fraction after switch-on and the error
+    sensors' attenuation after ``skip_s`` against the same controller run without limits."""
+    plan = plant.saturation
+    if not plan.active:
+        return None
+    k_on, skip_s = starts
+    nt = track.force.size
+    rows = [plant.model.outputs.index(x) for x in plant.sensors]
+    first = min(nt - 1, int(math.ceil(skip_s * plant.disc.fs - 1e-9)))
+    plant.saturation = plan.unlimited()
+    try:
+        free = c.control(plant, track, k_on, before)
+    finally:
+        plant.saturation = plan
+    free_y = free.y if free.done == nt else None
+    atts = (error_attenuation_db(before, run.y, rows, first, nt) if run.done == nt else None,
+            None if free_y is None else error_attenuation_db(before, free_y, rows, first, nt))
+    return saturation_report(plan, plant.actuators, run.forces, (k_on, run.done), atts)
 
 
 def _controller(controller) -> OrderController:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import validation
+from .saturation import DEFAULT_LEAK, DEFAULT_STRATEGY, STRATEGIES, limit_items
 
 #: sensor-noise SNR range [dB]: below, noise buries the signal; above, it is below round-off
 MIN_SNR_DB, MAX_SNR_DB = -100.0, 3000.0
@@ -50,6 +51,16 @@ class RunSettings:
     seed : int
         Seed of every random draw of the run (noise excitation, measurement noise, auxiliary
         noise), >= 0.
+    actuator_limits : dict, sequence or str
+        Force limits overriding the topology's ``force_limit`` per actuator: name -> value
+        (SI or with units), or ``"NAME=VALUE"`` items
+        (:func:`~activemount.timedomain.saturation.limit_items`); each > 0.  Adaptive runs
+        and run-ups.
+    saturation : {"clip", "leak", "rescale"}
+        What a saturated sample does to the weights
+        (:mod:`~activemount.timedomain.saturation`); default ``rescale``.
+    saturation_leak : float
+        Weight leakage per saturated sample of ``leak``, in (0, 1).
     """
 
     error_sensor: str | tuple | None = None
@@ -60,6 +71,9 @@ class RunSettings:
     switch_on: float = 0.0
     snr_db: float | None = None
     seed: int = 0
+    actuator_limits: tuple = ()
+    saturation: str = DEFAULT_STRATEGY
+    saturation_leak: float = DEFAULT_LEAK
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -76,6 +90,10 @@ class RunSettings:
         if self.snr_db is not None:
             set_(self, "snr_db", check_snr(self.snr_db))
         set_(self, "seed", validation.integer(self.seed, "seed", minimum=0))
+        set_(self, "actuator_limits", limit_items(self.actuator_limits))
+        validation.choice(self.saturation, "saturation", STRATEGIES)
+        set_(self, "saturation_leak", validation.interval(self.saturation_leak,
+                                                          "saturation_leak", 0.0, 1.0, "()"))
 
     def switch_on_step(self) -> int:
         """The first sample at or after :attr:`switch_on`."""
