@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import sympy as sp
 from sympy.polys.rings import sring
 
+from .actuator_models import apply_actuator_models
 from .expr import OUTPUT_FUNCTIONS
 from .topology import GROUND, ROTATIONS, TRANSLATIONS, Topology, TopologyError
 
@@ -388,9 +389,10 @@ def derive(topo: Topology) -> SymbolicModel:
         for axis, dof in b.dofs.items():
             dof_body[index[dof]], dof_axis[index[dof]] = b.name, axis
     tensors = {b.name: b.inertia for b in topo.bodies if b.inertia is not None}
-    return SymbolicModel(topo, q, qd, [topo.symbols[p] for p in topo.parameters], M, C, K, B,
-                         [ld.name for ld in topo.inputs], out_names, L, Qs, mount, T, Pi,
-                         dof_body, dof_axis, tensors, terms, Lv, La, Du, kinds, element_loads)
+    return apply_actuator_models(SymbolicModel(
+        topo, q, qd, [topo.symbols[p] for p in topo.parameters], M, C, K, B,
+        [ld.name for ld in topo.inputs], out_names, L, Qs, mount, T, Pi, dof_body, dof_axis,
+        tensors, terms, Lv, La, Du, kinds, element_loads))
 
 
 def _element_loads(e, inputs) -> list:

@@ -26,6 +26,9 @@ KIND_UNITS = {
     "moment": "N*m",
     "frequency": "Hz",
     "angle": "rad",
+    "voltage": "V",
+    "capacitance": "F",
+    "force_per_voltage": "N/V",
 }
 #: Parameter kinds and the rule each obeys (``positive``: > 0, ``nonneg``: >= 0, ``any``).
 KIND_RULES = {
@@ -42,6 +45,9 @@ KIND_RULES = {
     "frequency": "positive",
     "angle": "any",
     "dimensionless": "any",
+    "voltage": "any",
+    "capacitance": "positive",
+    "force_per_voltage": "positive",
 }
 #: longest unit string read (a value with units is a few dozen characters)
 MAX_QUANTITY_CHARS = 200

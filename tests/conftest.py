@@ -107,7 +107,10 @@ RANGES = {"mass": (0.05, 5.0), "inertia": (1e-3, 0.1), "stiffness": (1e4, 1e7),
           "damping": (1.0, 500.0), "length": (0.01, 0.3),
           # overwritten below with a signed value bounded by the direct terms
           "coupling_stiffness": (1e4, 1e7), "coupling_damping": (1.0, 500.0),
-          "inertia_product": (1e-3, 0.1)}
+          "inertia_product": (1e-3, 0.1),
+          # piezo actuators: stacks from 0.1 to 10 N/V, 0.1 to 10 uF, amplifiers 0.5 to 20 kHz
+          "force_per_voltage": (0.1, 10.0), "capacitance": (1e-7, 1e-5),
+          "frequency": (500.0, 2e4)}
 
 
 def rel_err(got, ref) -> float:

@@ -83,8 +83,13 @@ def constant_sections(model: SymbolicModel, layout: Layout, columns, nnz: int
                   "declared phase of an excitation [deg]"),
             const("INPUT_FREQUENCIES_HZ", tuple(_declared(ld.frequency) for ld in topo.inputs),
                   "declared frequency of an excitation [Hz], nan where none"),
-            const("INPUT_LIMITS", tuple(_declared(ld.force_limit) for ld in topo.inputs),
-                  "an actuator's limit on its command (force_limit; SI, its INPUT_UNITS), nan where none"),
+            const("INPUT_LIMITS", tuple(_declared(ld.voltage_limit if ld.model == "piezo"
+                                                  else ld.force_limit) for ld in topo.inputs),
+                  "an actuator's limit on its command (force_limit, a piezo's voltage_limit; "
+                  "SI, its INPUT_UNITS), nan where none"),
+            const("INPUT_MODELS", tuple(ld.model for ld in topo.inputs),
+                  "actuator model of every input (ideal; piezo: the input is its command "
+                  "voltage)"),
             const("OUTPUT_NAMES", tuple(model.output_names)),
             const("OUTPUT_IS_QUADRATIC", quadratic),
             const("OUTPUT_LABELS", tuple(topo.labels.get(o, o) for o in model.output_names),

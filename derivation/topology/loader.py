@@ -16,7 +16,7 @@ import sympy as sp
 
 from ..expr import snippet
 from ..limits import MAX_DOFS, MAX_FILE_BYTES
-from .actuators import read_actuator_limits
+from .actuators import read_actuator_model
 from .reader import FileReader, suggest
 from .sections import (
     check_inertia,
@@ -119,7 +119,7 @@ def load_topology(path: str | Path) -> Topology:
             if section == "excitations":
                 load = read_excitation_defaults(ld, e, f"{section}.{load.name}", load)
             else:
-                load = read_actuator_limits(ld, e, f"{section}.{load.name}", load)
+                load = read_actuator_model(ld, e, f"{section}.{load.name}", load, pset)
             read.append(load)
         loads.append(read)
     excitations, actuators = loads

@@ -13,17 +13,18 @@ import sympy as sp
 
 #: the parameter kinds a topology file may declare (units: derivation.quantities.KIND_UNITS)
 KINDS = ("mass", "inertia", "inertia_product", "stiffness", "damping", "coupling_stiffness",
-         "coupling_damping", "length", "angle")
+         "coupling_damping", "length", "angle", "frequency", "capacitance", "force_per_voltage")
 TRANSLATIONS = {"x": 0, "y": 1, "z": 2}
 ROTATIONS = {"roll": 0, "pitch": 1, "yaw": 2}
 DOF_AXES = tuple(TRANSLATIONS) + tuple(ROTATIONS)
 DIRECTIONS = ("x", "y", "z")
 #: the SI unit of an input by its quantity (a force, or a moment about an axis)
-INPUT_UNITS = {"force": "N", "moment": "N*m"}
+INPUT_UNITS = {"force": "N", "moment": "N*m", "voltage": "V"}
 #: the keys an excitation may carry beyond its place: the defaults of a run that drives it
 EXCITATION_DEFAULT_KEYS = ("amplitude", "phase_deg", "frequency")
 #: keys an ``[[actuators]]`` entry may give for its limits (:mod:`.actuators`)
-ACTUATOR_LIMIT_KEYS = ("force_limit",)
+ACTUATOR_LIMIT_KEYS = ("force_limit", "model", "stiffness", "blocked_force_per_volt",
+                       "capacitance", "bandwidth", "voltage_limit")
 GROUND = "ground"
 TENSOR_KEYS = ("xx", "yy", "zz", "xy", "yz", "zx")
 STIFFNESS_KEYS = ("kx", "ky", "kz", "kxy", "kyz", "kzx")
@@ -113,6 +114,11 @@ class Load:
     phase_deg: float = 0.0
     frequency: float | None = None
     force_limit: float | None = None
+    #: an actuator's model (:data:`derivation.topology.actuators.ACTUATOR_MODELS`) and its
+    #: constants, ``((key, parameter name), ...)``; ``voltage_limit`` of a piezo [V]
+    model: str = "ideal"
+    constants: tuple = ()
+    voltage_limit: float | None = None
 
 
 @dataclass

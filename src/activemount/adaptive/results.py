@@ -474,7 +474,12 @@ class AdaptiveResult:
                         f"{e['optimum_attenuation_db']:.1f} dB"
                         for x, e in cv["sensors"].items()) if len(self.sensors) > 1 else ""
         arg, why = slow_mode_text(self)
-        if not why:
+        sat = self.saturation
+        if sat is not None and max(sat.saturated_fraction) > 0:  # the limits bound it
+            arg, why = "actuator_limits", (f"the actuators sat at their limits "
+                                           f"{100 * max(sat.saturated_fraction):.0f} % of the "
+                                           f"time; raise `actuator_limits` for more")
+        elif not why:
             arg, why = "step_size", ("raise `step_size` within its stable range, or give a "
                                      "longer `duration`")
         return (f"{arg}: the {self.algorithm.name} run reached {cv['final_attenuation_db']:.1f} "

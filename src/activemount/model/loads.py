@@ -35,7 +35,7 @@ from ..params import to_si
 from ..validation import snippet, suggest
 
 #: the quantity of an input -> its SI unit (as the generated ``INPUT_UNITS``)
-QUANTITY_UNITS = {"force": "N", "moment": "N*m"}
+QUANTITY_UNITS = {"force": "N", "moment": "N*m", "voltage": "V"}
 #: unit text for people (tables, labels): the SI unit as written in JSON -> as printed
 UNIT_TEXT = {"N*m": "N·m"}
 

@@ -1,7 +1,8 @@
 """Actuator limits and saturation of the adaptive and order controllers.
 
-An actuator declares the largest |force| it applies in its topology file
-(``[[actuators]] force_limit``, the generated ``INPUT_LIMITS``); a run may override it
+An actuator declares the largest |command| it takes in its topology file
+(``[[actuators]] force_limit`` of an ideal actuator, ``voltage_limit`` of a piezo's command
+voltage; the generated ``INPUT_LIMITS``, in the input's unit); a run may override it
 (:attr:`~activemount.timedomain.settings.RunSettings.actuator_limits`, ``NAME=VALUE``).
 The controller's command is clipped at the limit, exactly: the force applied to the plant
 is ``sign(f) min(|f|, limit)``, never beyond.  Clipping alone lets an adaptive filter wind
