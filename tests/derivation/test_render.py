@@ -123,7 +123,8 @@ def test_generated_code_is_straight_line():
         defined = {t.id for n in tree.body if isinstance(n, ast.Assign) for t in n.targets
                    if isinstance(t, ast.Name)}
         defined |= {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
-        closed = f.name != "powertrain_3d.py"  # 12 DOF: above CLOSED_FORM_MAX_DOF
+        # above CLOSED_FORM_MAX_DOF (the 3-D powertrains) or with frequency-dependent axes
+        closed = "\nHAS_CLOSED_FORM = True" in f.read_text(encoding="utf-8")
         functions = set(interface.FUNCTIONS) - (set() if closed else
                                                 set(interface.CLOSED_FORM_FUNCTIONS))
         assert set(interface.CONSTANTS) <= defined, f.name
