@@ -108,3 +108,8 @@ def test_fxlms_with_a_load_cell_error_sensor(sensor):
     c = np.linalg.lstsq(X, force, rcond=None)[0]
     optimum = least_squares_control(model, f0, [sensor], force=25.0).forces["f_act"]
     assert abs((c[0] + 1j * c[1]) / optimum - 1) < 2 * np.pi * f0 / fs
+    e = r.to_dict()["positions"][sensor]  # a force in N, not scaled to µm
+    b, a = r.rms()
+    j = model.outputs.index(sensor)
+    assert e["unit"] == "N" and e["rms_before"] == b[j] and e["rms_after"] == a[j]
+    assert r.to_dict()["positions"]["sub_z"]["rms_before_um"] == pytest.approx(1e6 * b[3])

@@ -208,6 +208,9 @@ class AdaptiveResult:
         For a topology file, its path and content sha256 (``topology_file``,
         ``topology_sha256``; :attr:`activemount.Model.topology_file`), also in the netCDF
         attributes; else empty.
+    output_units : tuple of str
+        SI unit of every output (empty: all m); ``to_dict`` gives a length in µm
+        (``*_um`` keys), another unit as it is with ``unit``.
     diverged_at : float or None
         Time [s] at which the divergence guard stopped the run (outputs after it are not
         computed and are left out of every metric), else None.
@@ -246,6 +249,7 @@ class AdaptiveResult:
     modes: WeightModes | None = field(default=None, repr=False)
     excitation_tones_hz: tuple = ()
     topology_file: dict = field(default_factory=dict, repr=False)
+    output_units: tuple = field(default=(), repr=False)
 
     @property
     def secondary_path(self) -> np.ndarray | None:
@@ -552,14 +556,17 @@ class AdaptiveResult:
         floor = self.band_floor()
         quad = self._quadratic()
         pos = {}
+        units = self.output_units or ("m",) * len(self.outputs)
         for j, n in enumerate(self.outputs):
-            pos[n] = {"rms_before_um": float(b[j]) * 1e6, "rms_after_um": float(a[j]) * 1e6,
+            sc, um = (1e6, "_um") if units[j] == "m" else (1.0, "")  # a force: N, "unit"
+            pos[n] = {f"rms_before{um}": float(b[j]) * sc, f"rms_after{um}": float(a[j]) * sc,
                       "change_pct": json_float(change_pct(b[j], a[j])),
-                      "change_db": json_float(change_db(b[j], a[j]))}
+                      "change_db": json_float(change_db(b[j], a[j])),
+                      **({} if um else {"unit": units[j]})}
             if not quad[j]:
                 low = bool(bb[j] < floor[j] or bb[j] == 0)
-                pos[n].update({"band_rms_before_um": float(bb[j]) * 1e6,
-                               "band_rms_after_um": float(ba[j]) * 1e6,
+                pos[n].update({f"band_rms_before{um}": float(bb[j]) * sc,
+                               f"band_rms_after{um}": float(ba[j]) * sc,
                                "band_change_pct": None if low else
                                json_float(change_pct(bb[j], ba[j])),
                                "band_change_db": None if low else
@@ -774,5 +781,5 @@ def adaptive_result(loop: ClosedLoop, before: LoopRun, after: LoopRun, error_bef
         window=s.window, n_done=int(after.done), snr_db=s.snr_db,
         secondary_path_estimate=secondary_path_estimate, errors=after.errors,
         forces=after.forces, quadratic=k.OUTPUT_IS_QUADRATIC, modes=modes,
-        topology_file=loop.model.topology_file,
+        topology_file=loop.model.topology_file, output_units=tuple(loop.model.output_units),
         **diagnostic_fields(loop, before.y[:, errs], noise_rms))

@@ -338,18 +338,20 @@ def _print_adaptive(args, r, doc, band) -> None:
     if args.signal == "sine" and r.phase == "cosine" and phase_note:
         print(f"  {to_flags(phase_note, 'nlms')}")
     print(f"  {r.hold_note}")
-    print(f"  RMS [µm] over {window[0]:g}-{window[1]:g} s; band RMS {describe_bands(band)} "
-          f"over the last 1 s" + ("" if args.band else " (each reference +-12.5 %)"))
+    print(f"  RMS [µm; a force in N] over {window[0]:g}-{window[1]:g} s; band RMS "
+          f"{describe_bands(band)} over the last 1 s"
+          + ("" if args.band else " (each reference +-12.5 %)"))
     rows = []
     for n, e in doc["positions"].items():
-        bb, ba = e.get("band_rms_before_um"), e.get("band_rms_after_um")
+        um = "" if "unit" in e else "_um"  # the keys of a length name its unit (µm)
+        bb, ba = e.get(f"band_rms_before{um}"), e.get(f"band_rms_after{um}")
         band_change = ("noise floor" if e.get("band_at_noise_floor") else
                        change_cell(bb, ba))
-        rows.append([n, f"{e['rms_before_um']:.4g}", f"{e['rms_after_um']:.4g}",
-                     change_cell(e["rms_before_um"], e["rms_after_um"]), num_cell(bb),
-                     num_cell(ba), band_change])
-    print(text_table(["position", "before", "after", "change", "band before", "band after",
-                      "band change"], rows))
+        b, a = e[f"rms_before{um}"], e[f"rms_after{um}"]
+        rows.append([n, e.get("unit", "µm"), f"{b:.4g}", f"{a:.4g}", change_cell(b, a),
+                     num_cell(bb), num_cell(ba), band_change])
+    print(text_table(["position", "unit", "before", "after", "change", "band before",
+                      "band after", "band change"], rows))
     if any(e.get("band_at_noise_floor") for e in doc["positions"].values()):
         print("  noise floor: the band RMS before control is below 1e-6 of the position's "
               "RMS (numerical noise and window leakage, not a signal in the band): no change reported")
