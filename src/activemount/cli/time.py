@@ -338,8 +338,9 @@ def _print_adaptive(args, r, doc, band) -> None:
     if args.signal == "sine" and r.phase == "cosine" and phase_note:
         print(f"  {to_flags(phase_note, 'nlms')}")
     print(f"  {r.hold_note}")
-    print(f"  RMS [µm; a force in N] over {window[0]:g}-{window[1]:g} s; band RMS "
-          f"{describe_bands(band)} over the last 1 s"
+    units = any("unit" in e for e in doc["positions"].values())  # a force, an acceleration
+    print(f"  RMS [µm{'; other kinds in their unit' if units else ''}] over {window[0]:g}-"
+          f"{window[1]:g} s; band RMS {describe_bands(band)} over the last 1 s"
           + ("" if args.band else " (each reference +-12.5 %)"))
     rows = []
     for n, e in doc["positions"].items():
@@ -348,10 +349,10 @@ def _print_adaptive(args, r, doc, band) -> None:
         band_change = ("noise floor" if e.get("band_at_noise_floor") else
                        change_cell(bb, ba))
         b, a = e[f"rms_before{um}"], e[f"rms_after{um}"]
-        rows.append([n, e.get("unit", "µm"), f"{b:.4g}", f"{a:.4g}", change_cell(b, a),
-                     num_cell(bb), num_cell(ba), band_change])
-    print(text_table(["position", "unit", "before", "after", "change", "band before",
-                      "band after", "band change"], rows))
+        rows.append([n, *([e.get("unit", "µm")] if units else []), f"{b:.4g}", f"{a:.4g}",
+                     change_cell(b, a), num_cell(bb), num_cell(ba), band_change])
+    print(text_table(["position", *(["unit"] if units else []), "before", "after", "change",
+                      "band before", "band after", "band change"], rows))
     if any(e.get("band_at_noise_floor") for e in doc["positions"].values()):
         print("  noise floor: the band RMS before control is below 1e-6 of the position's "
               "RMS (numerical noise and window leakage, not a signal in the band): no change reported")
