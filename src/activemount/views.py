@@ -53,6 +53,23 @@ def rms_entry(unit: str, before, after) -> dict:
     return {"unit": unit, "rms_before": conv(before), "rms_after": conv(after)}
 
 
+def units_attr(units) -> dict:
+    """The attributes of a per-output variable: ``units`` the outputs' one unit, or a pointer
+    to the ``unit`` coordinate when they differ (forces beside displacements).
+
+    Parameters
+    ----------
+    units : sequence of str
+        Every output's SI unit.
+
+    Returns
+    -------
+    dict
+    """
+    one = set(units)
+    return {"units": one.pop() if len(one) == 1 else "see the unit coordinate"}
+
+
 def per_position_pct(names, values) -> dict:
     """Position -> % (None where not finite)."""
     return {n: json_float(float(v)) for n, v in zip(names, values, strict=True)}

@@ -228,6 +228,10 @@ def test_least_squares_over_transmitted_forces(seed):
     assert doc["objective_unit"] == "N^2"
     row = next(t for t in doc["table"] if t["position"] == "lc_front")
     assert row["unit"] == "N" and "rms_before_um" not in row
+    ds = r.to_xarray()
+    assert ds["rms_before"].attrs["units"] == "see the unit coordinate"
+    assert ds["unit"].sel(output="lc_front").item() == "N"
+    assert ds["unit"].sel(output="sub_z").item() == "m"
     with pytest.raises(ActivemountError, match=r"^positions: lc_front \[N\], sub_z \[m\] have "
                                                r"different units"):
         least_squares_control(model, freq, ["lc_front", "sub_z"], force=25.0)

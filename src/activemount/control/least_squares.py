@@ -39,7 +39,7 @@ from ..model.core import Model
 from ..model.loads import Loads, resolve_loads
 from ..plotting.time import rms_bars_plot
 from ..units import change_pct
-from ..views import json_float, phase_deg, rms_entry, strings, xarray
+from ..views import json_float, phase_deg, rms_entry, strings, units_attr, xarray
 from .zeroing import actuator_gains, excitation_gains
 
 #: Relative duality gap at which the interior-point solver of the force-limited problem
@@ -186,12 +186,14 @@ class LSControlResult:
 
     def to_xarray(self):
         """An ``xarray.Dataset``: per ``output`` the RMS and fundamental amplitude before/after
-        [m], change [%] and objective weight; per ``actuator`` the commanded, delivered and
+        [m; a force in N: the ``unit`` coordinate], change [%] and objective weight; per
+        ``actuator`` the commanded, delivered and
         unconstrained complex forces [N], authority and force limit [N] (NaN = none)."""
         xr = xarray()
         acts = self.actuators
         o, a = "output", "actuator"
-        m = {"units": "m"}
+        units = self.output_units or ("m",) * len(self.outputs)
+        m = units_attr(units)
         return xr.Dataset(
             {"rms_before": (o, self.rms_before, m), "rms_after": (o, self.rms_after, m),
              "amplitude_before": (o, self.amplitude_before, m),
@@ -211,7 +213,8 @@ class LSControlResult:
                                           else self.force_limit[x] for x in acts]),
                              {"units": "N"}),
              "at_limit": (a, np.array([x in self.active_constraints for x in acts]))},
-            coords={o: (o, strings(self.outputs)), a: (a, strings(acts))},
+            coords={o: (o, strings(self.outputs)), a: (a, strings(acts)),
+                    "unit": (o, strings(units))},
             attrs={"topology": self.topology, "freq_hz": self.freq_hz,
                    **({} if self.excitation_n is None else {"force_n": self.excitation_n}),
                    "objective_before_m2": self.objective_before,

@@ -23,7 +23,7 @@ from ..model.loads import Loads, resolve_loads
 from ..plotting.sweep import control_force_sweep_plot, controlled_response_sweep_plot
 from ..plotting.time import rms_bars_plot
 from ..units import change_pct
-from ..views import json_float, phase_deg, rms_entry, strings, xarray
+from ..views import json_float, phase_deg, rms_entry, strings, units_attr, xarray
 from .least_squares import least_squares_control
 from .zeroing import zeroing_force
 
@@ -176,8 +176,8 @@ class ControlResult:
         return xr.Dataset(
             {"force": ("actuator", np.array(list(self.forces.values()), complex),
                        {"units": "N", "long_name": "complex actuator force amplitude"}),
-             "rms_before": ("output", self.rms_before, {"units": _units_attr(self)}),
-             "rms_after": ("output", self.rms_after, {"units": _units_attr(self)})},
+             "rms_before": ("output", self.rms_before, units_attr(self.output_units)),
+             "rms_after": ("output", self.rms_after, units_attr(self.output_units))},
             coords={"actuator": ("actuator", strings(self.forces)),
                     "output": ("output", strings(self.outputs)),
                     "unit": ("output", strings(self.output_units))},
@@ -318,8 +318,8 @@ class ControlSweep:
             {"force_re": (("freq_hz", "actuator"), self.force.real, {"units": "N"}),
              "force_im": (("freq_hz", "actuator"), self.force.imag, {"units": "N"}),
              "rms_before": (("freq_hz", "output"), self.rms_before,
-                            {"units": _units_attr(self)}),
-             "rms_after": (("freq_hz", "output"), self.rms_after, {"units": _units_attr(self)}),
+                            units_attr(self.output_units)),
+             "rms_after": (("freq_hz", "output"), self.rms_after, units_attr(self.output_units)),
              "residual_before": ("freq_hz", self.residual_before,
                                  {"units": ControlResult._target_unit(self)}),
              "residual_after": ("freq_hz", self.residual_after,
@@ -389,13 +389,6 @@ class ControlSweep:
         first = next(iter(curves))
         return controlled_response_sweep_plot({f"{self.method} ({', '.join(self.actuators)})":
                                                curves[first]}, ax=ax, **kw)
-
-
-def _units_attr(result) -> str:
-    """The units attribute of a per-output variable: the outputs' one unit, or a pointer to
-    the ``unit`` coordinate."""
-    units = set(result.output_units)
-    return units.pop() if len(units) == 1 else "see the unit coordinate"
 
 
 def control(model, freq_hz, settings: ControlSettings):

@@ -14,7 +14,7 @@ from ..model.loads import Loads, resolve_loads
 from ..model.outputs import rate_part
 from ..plotting.sweep import control_force_sweep_plot, controlled_response_sweep_plot
 from ..topologies import output_labels
-from ..views import phase_deg, strings, xarray
+from ..views import phase_deg, strings, units_attr, xarray
 
 #: |H_target,actuator| below this fraction of the actuator's largest response over the named
 #: positions and mount coordinates is "not controllable" (the force would be round-off noise).
@@ -329,10 +329,11 @@ class ZeroingSweep:
             {"force": ("freq_hz", self.force, {"units": "N",
                                                "long_name": f"{self.actuator} zeroing "
                                                             f"{self.target}"}),
-             "rms_before": (dims, self.rms_before, {"units": "m"}),
-             "rms_after": (dims, self.rms_after, {"units": "m"})},
+             "rms_before": (dims, self.rms_before, units_attr(self._units())),
+             "rms_after": (dims, self.rms_after, units_attr(self._units()))},
             coords={"freq_hz": ("freq_hz", self.freq_hz, {"units": "Hz"}),
-                    "output": ("output", strings(self.outputs))},
+                    "output": ("output", strings(self.outputs)),
+                    "unit": ("output", strings(self._units()))},
             attrs={"topology": self.topology, "target": self.target,
                    "actuator": self.actuator, "derivation_hash": self.derivation_hash,
                    **({} if self.excitation_n is None else {"force_n": self.excitation_n})})
