@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import LOAD_CELL
 
 import activemount as am
 from activemount.errors import ActivemountError
@@ -183,3 +184,19 @@ def test_sweep_drives_the_loads_it_is_given():
         {"k_m1z": "2e6:3e6:2"}, "400", force=10.0).resolve(m5).key()
     with pytest.raises(ActivemountError, match="force"):
         SweepSpec({"theta_f": "20 deg:60 deg:2"}, force=3.0, loads=drives).resolve(v4)
+
+
+def test_zeroing_lanes_refuse_force_targets_and_positions(tmp_path):
+    """The compiled zeroing lanes (cases, control-force) read the displacement map alone: a
+    declared case whose target is a transmitted force, or a force position, is refused by
+    name (activemount control solves them); a response sweep takes them."""
+    text = (Path(LOAD_CELL).read_text()
+            + '\n[[cases]]\ntarget = "lc_total"\nactuator = "f_act"\nlabel = "total force"\n')
+    path = tmp_path / "load_cell_cases.toml"
+    path.write_text(text)
+    model = am.Model(str(path))
+    with pytest.raises(ActivemountError, match="^quantity: lc_total is a velocity, "
+                                               "acceleration or force output; cases"):
+        SweepSpec({"k_r": "1e5:2e5:2"}, "40", quantity="cases").resolve(model)
+    spec = SweepSpec({"k_r": "1e5:2e5:2"}, "40", positions=("lc_total",))
+    assert spec.resolve(model).positions == ("lc_total",)
