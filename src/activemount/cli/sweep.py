@@ -16,6 +16,7 @@ from ..errors import ActivemountError
 from ..plotting.base import pyplot, savefig
 from ..plotting.sweep import sweep_plot
 from ..sweep.dask import import_dask
+from ..sweep.modal import METHODS
 from ..sweep.options import CHUNK_POINTS, TABLES, ComputeOptions, StoreOptions
 from ..sweep.orders import OrderSweep
 from ..sweep.run import run_sweep
@@ -91,6 +92,12 @@ def _add_sweep(sub) -> None:
                         "is quadratic (its mean and 2f part)")
     p.add_argument("--dtype", default="float64", choices=DTYPES,
                    help="stored precision (default float64)")
+    p.add_argument("--method", default="auto", choices=METHODS,
+                   help="the response's frequencies by a direct solve each (solve), or from "
+                        "the poles and residues of each parameter set (modal: one "
+                        "eigen-decomposition a set, checked against the solve; agrees to "
+                        "about 1e-9 relative); auto (default): modal from 4096 frequencies "
+                        "per set in a chunk, 10 DOF or more")
     p.add_argument("--out", default=None, metavar="FILE.zarr|FILE.nc",
                    help="FILE.zarr: the chunked store itself; FILE.nc: netCDF4 for MATLAB's "
                         "ncread, exported at the end from FILE.nc.parts.zarr (kept until then "
@@ -133,7 +140,7 @@ def cmd_sweep(args) -> int:
     orders = _orders(args)
     spec = SweepSpec(args.vary, args.freq, args.quantity, args.positions, args.sample,
                      args.count, args.seed, args.force, args.actuator, args.dtype,
-                     args.complex_as, orders, args.drives)
+                     args.complex_as, orders, args.drives, args.method)
     try:
         run = run_sweep(model, spec, store, compute, " ".join(["activemount"] + sys.argv[1:]))
     except KeyboardInterrupt as exc:

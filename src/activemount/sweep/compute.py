@@ -14,6 +14,7 @@ import numpy as np
 
 from ..model.core import Model
 from ..model.loads import Drive, Loads
+from . import modal
 from . import orders as order_sweep
 from .spec import case_table, stores_rms
 
@@ -52,6 +53,9 @@ class ChunkJob:
         Frequencies [Hz] (or engine speeds [rpm]) of the chunk.
     lead : tuple of int
         The chunk's block of the leading dimensions (sets..., frequencies).
+    method : {"auto", "solve", "modal"}
+        How the response's frequencies are computed (:func:`.modal.sweep_method` chooses
+        for the chunk).
     """
 
     topology: str
@@ -66,6 +70,7 @@ class ChunkJob:
     loads: tuple = ()
     freq_hz: np.ndarray | None = None
     lead: tuple = ()
+    method: str = "auto"
 
 
 def evaluate_chunk(job: ChunkJob) -> dict:
@@ -101,9 +106,15 @@ def evaluate_chunk(job: ChunkJob) -> dict:
     u = model.input_vector(job.force) if not job.loads else Loads(
         tuple(Drive(n, a, ph) for n, a, ph in job.loads)).vector(model)
     if job.quantity == "response":
-        shape = (ns, omega.size, pos_idx.size)
-        re, im, rms = np.empty(shape), np.empty(shape), np.empty(shape)
-        k.response_batch(omega, params, u, pos_idx, re, im, rms)
+        def solve(P, re, im, rms):
+            k.response_batch(omega, P, u, pos_idx, re, im, rms)
+
+        if modal.sweep_method(model, job.quantity, omega.size, job.method) == "modal":
+            re, im, rms = modal.response(k, params, omega, u, pos_idx, solve)[:3]
+        else:
+            shape = (ns, omega.size, pos_idx.size)
+            re, im, rms = np.empty(shape), np.empty(shape), np.empty(shape)
+            solve(params, re, im, rms)
         out = ({"response_amp_m": np.hypot(re, im),
                 "response_phase_deg": np.degrees(np.arctan2(im, re))}
                if complex_as == "magphase" else {"response_re_m": re, "response_im_m": im})

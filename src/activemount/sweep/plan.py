@@ -356,7 +356,7 @@ def make_plan(model, spec: ResolvedSweep, chunk_points: int, out_path: Path | No
     base_job = ChunkJob(topology=model.source, quantity=spec.quantity,
                         positions=spec.positions, force=spec.force, actuator=spec.actuator,
                         complex_as=spec.complex_as, dtype=spec.dtype, orders=spec.orders,
-                        loads=spec.loads)
+                        loads=spec.loads, method=spec.method)
     plan = Plan(spec, None, s.set_dims, s.set_shape, freq_hz, axes, model.params.array(),
                 {n: i for i, n in enumerate(k.PARAM_NAMES)}, k, base_job,
                 data_bytes=s.data_bytes, coord_bytes=s.axis_bytes + s.sample_bytes)

@@ -18,6 +18,7 @@ from ..control.zeroing import declared_cases
 from ..errors import ActivemountError
 from ..model.loads import Loads, resolve_loads
 from ..ranges import Range, parse_range
+from . import modal
 from . import orders as order_sweep
 
 QUANTITIES = ("response", "control-force", "cases", "modes")
@@ -86,6 +87,13 @@ class SweepSpec:
         The driven excitations (``NAME=AMPLITUDE[@PHASE_DEG]``,
         :mod:`activemount.model.loads`; not with ``force`` or ``orders``); default the
         topology's first excitation at ``force`` (else its declared amplitude).
+    method : {"auto", "solve", "modal"}
+        How the response's frequencies are computed: a direct solve per frequency, or the
+        poles and residues of each parameter set (:mod:`activemount.sweep.modal`: one
+        eigen-decomposition per set, checked against the solve, agreeing with it to about
+        1e-9 relative); ``auto`` chooses per chunk by the frequencies per set
+        (:func:`~activemount.sweep.modal.sweep_method`).  Not part of the sweep's identity:
+        a store resumes whichever method computed its chunks.
     """
 
     vary: Mapping | tuple = ()
@@ -101,6 +109,7 @@ class SweepSpec:
     complex_as: str | None = None
     orders: order_sweep.OrderSweep | tuple | str | None = None
     loads: Loads | tuple | list | None = None
+    method: str = "auto"
 
     def __post_init__(self):
         if self.orders is not None:
@@ -114,6 +123,7 @@ class SweepSpec:
         validation.choice(self.quantity, "quantity", QUANTITIES)
         validation.choice(self.sample, "sample", SAMPLES)
         validation.choice(self.dtype, "dtype", DTYPES)
+        validation.choice(self.method, "method", modal.METHODS)
         if self.complex_as is not None:
             validation.choice(self.complex_as, "complex_as", COMPLEX)
         count = self.count
@@ -195,7 +205,9 @@ class SweepSpec:
             model.topology, ranges, fr, quantity if prep is None else prep.quantity,
             positions, self.sample, None if grid else int(self.count), self.seed, force,
             self.actuator if prep is None else None, fixed, k.DERIVATION_HASH, self.dtype,
-            complex_as, None if prep is None else prep.doc, drives)
+            complex_as, None if prep is None else prep.doc, drives,
+            modal.check_method(model, quantity if prep is None else prep.quantity,
+                               self.method))
 
     def _loads(self, model) -> Loads:
         """The sweep's loads: ``loads`` (not with ``force``), else the default input."""
@@ -285,6 +297,8 @@ class ResolvedSweep:
     loads : tuple
         ``(input, amplitude, phase_deg)`` of each driven excitation; empty for the default
         input at ``force``.
+    method : str
+        As :class:`SweepSpec` (not in the :meth:`key`).
     """
 
     topology: str
@@ -305,6 +319,7 @@ class ResolvedSweep:
     #: (input, amplitude, phase_deg) of each driven excitation; () for the default input at
     #: ``force``
     loads: tuple = ()
+    method: str = "auto"  # how, not what: not in the key
 
     def key(self) -> str:
         """sha256 of the definition (the sweep's identity in its store and files).
