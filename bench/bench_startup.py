@@ -28,16 +28,22 @@ from pathlib import Path
 from _common import write_results
 
 COMMANDS = {
+    "--help": ["--help"],
+    "sweep --help": ["sweep", "--help"],
     "response": ["response"],
     "cases": ["cases"],
     "simulate": ["simulate"],
 }
 #: issue 12's targets, whole process [s]: (cold, warm); None where there is none
-TARGETS = {"response": (4.0, 0.5), "cases": (4.0, None), "simulate": (None, None)}
+TARGETS = {"--help": (0.15, 0.15), "sweep --help": (None, None), "response": (4.0, 0.5),
+           "cases": (4.0, None), "simulate": (None, None)}
 FLOORS = {
     "python": "pass",
     "import numpy+numba+scipy.linalg": "import numpy, numba, scipy.linalg",
     "import activemount": "import activemount",
+    # the command line's entry point loads neither numpy nor numba (fails the bench if so)
+    "import activemount.cli (no numba)": "import sys, activemount.cli; "
+                                         "sys.exit('numba' in sys.modules)",
 }
 
 

@@ -8,8 +8,8 @@ import sys
 
 from .._version import __version__
 from ..errors import ActivemountError
-from .common import Parser, PlotFailed, fail
 from .flags import to_flags
+from .parsing import Parser, PlotFailed, fail
 from .registry import COMMANDS, module_of
 
 
@@ -52,11 +52,10 @@ def main(argv=None) -> int:
     import gc
     import warnings
 
-    import numpy as np
-
     if argv is None:  # the process's command: what exists now (the imports) lives to the end,
         gc.freeze()   # the collector need not walk it again (nor at exit, once more below)
     args = build_parser(_command_of(argv)).parse_args(argv)
+    import numpy as np  # after the arguments: `activemount --help` answers without it
     failed = False
     # floating-point over/underflow inside the numerics is not a message: every result is
     # checked for finite values before it is printed or written (an error names the input)

@@ -6,7 +6,6 @@ import argparse
 import inspect
 import json
 import math
-import sys
 
 from ..errors import ActivemountError
 from ..extensions import run_default
@@ -15,21 +14,7 @@ from ..model.loads import Loads, resolve_loads, run_frequency
 from ..topologies import DEFAULT_TOPOLOGY
 from ..units import format_change
 from .flags import flag
-
-
-class Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (exit code 2, no usage dump)."""
-
-    def _get_values(self, action, arg_strings):
-        # argparse drops a value "--" (``--force=--``) and then skips the type check
-        if action.option_strings and action.nargs is None and arg_strings == ["--"]:
-            raise argparse.ArgumentError(action, "'--' is not a value")
-        return super()._get_values(action, arg_strings)
-
-    def error(self, message):
-        if "expected one argument" in message:
-            message += "; for a value starting with '-', write it as --option=VALUE"
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+from .parsing import Parser, PlotFailed, fail  # noqa: F401  (the commands' names for them)
 
 
 def add_command(sub, name: str, handler, **fields) -> argparse.ArgumentParser:
@@ -304,11 +289,6 @@ def num_cell(value, fmt: str = ".4g") -> str:
     return "—" if value is None else format(value, fmt)
 
 
-def fail(msg: str) -> int:
-    print(f"activemount: error: {msg}", file=sys.stderr)
-    return 2
-
-
 def run_args(p: argparse.ArgumentParser, switch_on_help: str, duration: float | None = 4.05,
              duration_help: str = "simulated time [s] (default 4.05)",
              window: bool = True, seed: bool = True) -> None:
@@ -387,12 +367,6 @@ def print_written(*outputs) -> None:
     for label, path in outputs:
         if path:
             print(f"wrote {label} to {path}")
-
-
-class PlotFailed(ActivemountError):
-    """A figure could not be drawn after the command's results were printed and its other
-    files written: the results stand (printed, warnings shown), the command exits 2 with this
-    one line."""
 
 
 def plot_step(path, draw, option: str = "--plot") -> None:
