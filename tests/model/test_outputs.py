@@ -13,6 +13,7 @@ from activemount import Model
 from activemount.adaptive import FxLMS, run_adaptive
 from activemount.control.zeroing import zeroing_force
 from activemount.errors import ActivemountError
+from activemount.model import outputs
 from activemount.model.frf import frequency_response_function
 from activemount.model.outputs import DB_REFERENCES, db_reference, output_kinds, state_maps
 from activemount.model.statespace import state_space
@@ -281,3 +282,47 @@ def test_force_error_sensor_in_the_adaptive_loop():
         run_adaptive(model, signals.sine(10.0, 40.0), FxLMS(),
                      RunSettings(error_sensor="f_mr_z", actuator="f_act", duration=0.5,
                                  window=(0.4, 0.5), fs=4000.0))
+
+
+def test_frequency_response_of_rate_outputs_solves_once(monkeypatch):
+    """With rate outputs, Model.frequency_response takes every output from one solve of x a
+    frequency (outputs.frequency_outputs), no kernel solve beside it; the result is the
+    kernel's displacement part plus the rate part of a second solve, as it was (1e-12: two
+    partially pivoted solves of the same systems), quadratic outputs' y0 and y2 included."""
+    m = Model("powertrain-3d")
+    k = m.kernels
+    assert m.rate_maps.rows
+    w = 2 * np.pi * np.geomspace(1.0, 3000.0, 60)
+    u = m.input_vector()
+    y1 = np.empty((w.size, k.NOUTPUT), complex)
+    y0 = np.empty((w.size, k.NOUTPUT))
+    y2 = np.empty((w.size, k.NOUTPUT), complex)
+    k.frequency_response(w, m.params.array(), u, y1, y0, y2)
+    ref1 = y1 + outputs.frequency_part(m, w, u)
+    solves = []
+    real = outputs.dof_phasors
+    monkeypatch.setattr(outputs, "dof_phasors", lambda *a: solves.append(1) or real(*a))
+    fr = m.frequency_response(omega=w)
+    assert len(solves) == 1
+    scale = np.abs(ref1).max(axis=0)
+    assert np.all(np.abs(fr.y1 - ref1) <= 1e-12 * np.where(scale > 0, scale, 1.0))
+    assert np.abs(fr.y0 - y0).max() <= 1e-12 * max(np.abs(y0).max(), 1e-300)
+    assert np.abs(fr.y2 - y2).max() <= 1e-12 * max(np.abs(y2).max(), 1e-300)
+
+
+def test_frequency_outputs_quadratic_parts_match_the_kernel():
+    """y0 = Re(x^H Q x)/2 and y2 = x^T Q x/2 of the quadratic outputs (paper: P3, P5_horiz)
+    from outputs.frequency_outputs against the generated output map, 1e-12 relative."""
+    m = Model("paper")
+    k = m.kernels
+    assert any(k.OUTPUT_IS_QUADRATIC)
+    w = 2 * np.pi * np.linspace(20.0, 2000.0, 50)
+    u = m.input_vector()
+    y1 = np.empty((w.size, k.NOUTPUT), complex)
+    y0 = np.empty((w.size, k.NOUTPUT))
+    y2 = np.empty((w.size, k.NOUTPUT), complex)
+    k.frequency_response(w, m.params.array(), u, y1, y0, y2)
+    f1, f0, f2 = outputs.frequency_outputs(m, w, u)
+    for a, b in ((f1, y1), (f0, y0), (f2, y2)):
+        assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max()
+    assert np.abs(y0).max() > 0 and np.abs(y2).max() > 0

@@ -29,7 +29,7 @@ from .loads import (
     input_units,
     resolve_loads,
 )
-from .outputs import RateMaps, frequency_part, output_kinds, output_units, rate_maps
+from .outputs import RateMaps, frequency_outputs, output_kinds, output_units, rate_maps
 from .results import FrequencyResponse, ModalResult, Mode
 
 
@@ -473,12 +473,13 @@ class Model:
         k = self.kernels
         resolved = resolve_loads(self, loads, force)
         u = self.input_vector(controls=controls, loads=resolved)
-        y1 = np.empty((w.size, k.NOUTPUT), dtype=np.complex128)
-        y0 = np.empty((w.size, k.NOUTPUT))
-        y2 = np.empty((w.size, k.NOUTPUT), dtype=np.complex128)
-        k.response_grid(w, self.params.array(), self._coef, u, y1, y0, y2)
-        if self.rate_maps.rows:  # velocities, accelerations, damping and actuator forces
-            y1 += frequency_part(self, w, u)
+        if self.rate_maps.rows:  # velocities, accelerations, damping and actuator forces:
+            y1, y0, y2 = frequency_outputs(self, w, u)  # every output from one solve of x
+        else:
+            y1 = np.empty((w.size, k.NOUTPUT), dtype=np.complex128)
+            y0 = np.empty((w.size, k.NOUTPUT))
+            y2 = np.empty((w.size, k.NOUTPUT), dtype=np.complex128)
+            k.response_grid(w, self.params.array(), self._coef, u, y1, y0, y2)
         _check_finite(y1, y0, y2)
         self._warn_near_singular(w)
         return FrequencyResponse(self.topology, w, k.OUTPUT_NAMES, y1, y0, y2,

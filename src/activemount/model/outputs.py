@@ -143,9 +143,63 @@ def frequency_part(model, omega: np.ndarray, u: np.ndarray) -> np.ndarray:
     if not maps.rows:
         return out
     w = np.asarray(omega, dtype=float)
-    Z = model.K[None] - w[:, None, None] ** 2 * model.M[None] + 1j * w[:, None, None] * model.C[None]
-    x = np.linalg.solve(Z, np.broadcast_to(model.B @ u, (w.size, model.kernels.NDOF))[..., None])
-    return out + rate_part(model, w, x[..., 0], u)
+    return out + rate_part(model, w, dof_phasors(model, w, u), u)
+
+
+def dof_phasors(model, omega: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """x(w) = kappa(w)^-1 B u, (NW, NDOF) complex: one numpy solve (partial pivoting) a
+    frequency.
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+    omega : ndarray (NW,)
+        Angular frequencies [rad/s].
+    u : ndarray (NINPUT,) complex
+        Input amplitudes.
+
+    Returns
+    -------
+    ndarray (NW, NDOF) complex
+    """
+    w = np.asarray(omega, dtype=float)[:, None, None]
+    Z = model.K[None] - w**2 * model.M[None] + 1j * w * model.C[None]
+    b = np.broadcast_to(model.B @ u, (w.shape[0], model.kernels.NDOF))[..., None]
+    return np.linalg.solve(Z, b)[..., 0]
+
+
+def frequency_outputs(model, omega: np.ndarray, u: np.ndarray) -> tuple:
+    """Every output's fundamental y1 (its rate part included), mean y0 and 2nd harmonic y2
+    from one solve a frequency (:func:`dof_phasors`): ``y1 = L x + (i w Lv - w^2 La) x +
+    Du u``, ``y0 = Re(x^H Q x) / 2``, ``y2 = x^T Q x / 2`` (Q symmetric).
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+    omega : ndarray (NW,)
+        Angular frequencies [rad/s].
+    u : ndarray (NINPUT,) complex
+        Input amplitudes.
+
+    Returns
+    -------
+    y1, y0, y2 : ndarray (NW, NOUTPUT)
+        Complex, float, complex.
+    """
+    w = np.asarray(omega, dtype=float)
+    x = dof_phasors(model, w, u)
+    y1 = x @ model.L.T + rate_part(model, w, x, u)
+    n_out = model.kernels.NOUTPUT
+    y0 = np.zeros((w.size, n_out))
+    y2 = np.zeros((w.size, n_out), dtype=np.complex128)
+    quadratic = np.flatnonzero(model.kernels.OUTPUT_IS_QUADRATIC)
+    if quadratic.size:
+        Q = model.Q[quadratic]
+        y0[:, quadratic] = 0.5 * np.einsum("oij,wi,wj->wo", Q, x.conj(), x).real
+        y2[:, quadratic] = 0.5 * np.einsum("oij,wi,wj->wo", Q, x, x)
+    return y1, y0, y2
 
 
 def rate_part(model, omega, x: np.ndarray, u: np.ndarray) -> np.ndarray:
