@@ -284,20 +284,24 @@ def test_force_error_sensor_in_the_adaptive_loop():
                                  window=(0.4, 0.5), fs=4000.0))
 
 
+def _kernel_outputs(m, w, u):
+    """y1 (L x only), y0, y2 of every output from the generated kernel."""
+    n = (w.size, m.kernels.NOUTPUT)
+    y1, y0, y2 = np.empty(n, complex), np.empty(n), np.empty(n, complex)
+    m.kernels.frequency_response(w, m.params.array(), u, y1, y0, y2)
+    return y1, y0, y2
+
+
 def test_frequency_response_of_rate_outputs_solves_once(monkeypatch):
     """With rate outputs, Model.frequency_response takes every output from one solve of x a
     frequency (outputs.frequency_outputs), no kernel solve beside it; the result is the
-    kernel's displacement part plus the rate part of a second solve, as it was (1e-12: two
-    partially pivoted solves of the same systems), quadratic outputs' y0 and y2 included."""
+    kernel's displacement part plus the rate part of a second solve, as it was (1e-12 of
+    each output's largest value: two partially pivoted solves of the same systems)."""
     m = Model("powertrain-3d")
-    k = m.kernels
     assert m.rate_maps.rows
     w = 2 * np.pi * np.geomspace(1.0, 3000.0, 60)
     u = m.input_vector()
-    y1 = np.empty((w.size, k.NOUTPUT), complex)
-    y0 = np.empty((w.size, k.NOUTPUT))
-    y2 = np.empty((w.size, k.NOUTPUT), complex)
-    k.frequency_response(w, m.params.array(), u, y1, y0, y2)
+    y1, y0, y2 = _kernel_outputs(m, w, u)
     ref1 = y1 + outputs.frequency_part(m, w, u)
     solves = []
     real = outputs.dof_phasors
@@ -318,10 +322,7 @@ def test_frequency_outputs_quadratic_parts_match_the_kernel():
     assert any(k.OUTPUT_IS_QUADRATIC)
     w = 2 * np.pi * np.linspace(20.0, 2000.0, 50)
     u = m.input_vector()
-    y1 = np.empty((w.size, k.NOUTPUT), complex)
-    y0 = np.empty((w.size, k.NOUTPUT))
-    y2 = np.empty((w.size, k.NOUTPUT), complex)
-    k.frequency_response(w, m.params.array(), u, y1, y0, y2)
+    y1, y0, y2 = _kernel_outputs(m, w, u)
     f1, f0, f2 = outputs.frequency_outputs(m, w, u)
     for a, b in ((f1, y1), (f0, y0), (f2, y2)):
         assert np.abs(a - b).max() <= 1e-12 * np.abs(b).max()
