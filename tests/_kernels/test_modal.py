@@ -21,7 +21,7 @@ def _case(seed, nw=300, npos=3, nx=2):
     return lam, R, Rx, d, omega
 
 
-def _run(lam, R, Rx, d, omega, top, Q=None, quad=None):
+def _run(lam, R, Rx, d, omega, top, Q=None, quad=None, kind=None, phase=1.0 + 0j):
     npos = R.shape[1]
     Q = np.zeros((1, 0, Rx.shape[1], Rx.shape[1])) if Q is None else Q
     quad = np.full(npos, -1, np.int64) if quad is None else quad
@@ -30,8 +30,9 @@ def _run(lam, R, Rx, d, omega, top, Q=None, quad=None):
     momx = np.stack([(Rx * lam[:, None, :] ** j).sum(axis=2) for j in range(MOMENTS)], axis=1)
     shape = (1, omega.size, npos)
     re, im, rms = np.empty(shape), np.empty(shape), np.empty(shape)
+    kind = np.zeros(lam.shape, np.int8) if kind is None else kind
     modal_eval(omega, lam, R, R * lp, d, Rx, Rx * lp, Q, quad, np.array([top]), mom, momx,
-               re, im, rms)
+               kind, np.array([phase]), re, im, rms)
     return re[0], im[0], rms[0]
 
 
@@ -69,3 +70,26 @@ def test_quadratic_outputs_from_the_dof_phasors():
     ref = np.sqrt(y0**2 + 0.5 * np.abs(y1) ** 2 + 0.5 * np.abs(y2) ** 2)
     assert np.allclose(rms[:, 1], ref, rtol=1e-12, atol=0)
     assert np.allclose(rms[:, 0], np.hypot(re[:, 0], im[:, 0]) / np.sqrt(2), rtol=1e-12)
+
+
+def test_conjugate_pairs_summed_at_once():
+    """Residues of a real input come in conjugate pairs with their poles: kind 1/2 sums a
+    pair as (a + i b w) / D (one division), the same as the two terms; then the common
+    phase of the inputs multiplies the fundamental."""
+    lam, R, Rx, d, omega = _case(3)
+    R[..., 1] = R[..., 0].conj()  # pairs (0, 1), (2, 3); pole 4 real, its residue real
+    R[..., 3] = R[..., 2].conj()
+    R[..., 4] = R[..., 4].real
+    Rx[..., 1], Rx[..., 3], Rx[..., 4] = Rx[..., 0].conj(), Rx[..., 2].conj(), Rx[..., 4].real
+    kind = np.array([[1, 2, 1, 2, 0]], np.int8)
+    phase = np.exp(0.7j)
+    Q = np.array([[[1.0, 0.5], [0.5, 2.0]]])[None]
+    quad = np.array([-1, 0, -1], np.int64)
+    for top in (np.inf, np.abs(lam).max()):
+        one = _run(lam, R, Rx, d, omega, top, Q, quad)
+        two = _run(lam, R, Rx, d, omega, top, Q, quad, kind, phase)
+        y1 = (one[0] + 1j * one[1] - d[0]) * phase + d[0]
+        assert np.allclose(two[0] + 1j * two[1], y1, rtol=1e-12, atol=1e-12 * np.abs(y1).max())
+        ref = one[2][:, 1] ** 2 - 0.5 * np.abs(one[0][:, 1] + 1j * one[1][:, 1]) ** 2 \
+            + 0.5 * np.abs(two[0][:, 1] + 1j * two[1][:, 1]) ** 2  # rms^2 with the new y1
+        assert np.allclose(two[2][:, 1], np.sqrt(ref), rtol=1e-12)

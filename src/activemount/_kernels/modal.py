@@ -30,6 +30,22 @@ def accumulate(r, rp, hi, er, ei, ar, ai, nb):
 
 
 @njit(inline="always")
+def accumulate_pair(r, rp, lam, hi, er, ei, fr, fi, ar, ai, nb):
+    """ar + i ai += a pole pair's terms, R / (i w - lam) + conj(R) / (i w - conj(lam)) =
+    (a + i b w) / D with a = -2 Re(R conj(lam)), b = 2 Re R (rp for r where hi), from
+    (er + i ei) = 1 / D and (fr + i fi) = w / D."""
+    a = -2.0 * (r.real * lam.real + r.imag * lam.imag)
+    b = 2.0 * r.real
+    ap = -2.0 * (rp.real * lam.real + rp.imag * lam.imag)
+    bp = 2.0 * rp.real
+    for t in range(nb):
+        ca = ap if hi[t] else a
+        cb = bp if hi[t] else b
+        ar[t] += ca * er[t] - cb * fi[t]
+        ai[t] += ca * ei[t] + cb * fr[t]
+
+
+@njit(inline="always")
 def moment_form(v, hi, mom, ar, ai, nb):
     """Where hi: the remainder sums (ar, ai) of every row into sum_j mom_j z^(j+1) +
     z^4 (ar + i ai), z = 1 / (i w) = -i v (v = 1 / w; MOMENTS = 4, written out)."""
@@ -52,12 +68,15 @@ def moment_form(v, hi, mom, ar, ai, nb):
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def modal_eval(omega, lam, R, RP, d, Rx, RxP, Q, quad, top, mom, momx, re, im, rms):
+def modal_eval(omega, lam, R, RP, d, Rx, RxP, Q, quad, top, mom, momx, kind, phase, re, im,
+               rms):
     """Re, Im and RMS (NS, NW, NP) of the positions from the poles ``lam`` (NS, M), the
     residues ``R`` (NS, NP, M) and ``RP = R lam^MOMENTS`` (used from the set's ``top`` =
     max |lam| on, with the Markov parameters ``mom`` (NS, MOMENTS, NP)), the direct part
     ``d`` (NS, NP), and for the quadratic positions (``quad`` >= 0: their index into ``Q``
-    (NS, NQ, NDOF, NDOF)) the DOF phasors from ``Rx``, ``RxP``, ``momx`` likewise.
+    (NS, NQ, NDOF, NDOF)) the DOF phasors from ``Rx``, ``RxP``, ``momx`` likewise.  A pole
+    with ``kind`` 1 is summed with its conjugate partner (``kind`` 2, skipped): residues of a
+    real input, the fundamental then multiplied by ``phase`` (NS,).
     """
     ns, nw, npos = re.shape
     m = lam.shape[1]
@@ -68,6 +87,8 @@ def modal_eval(omega, lam, R, RP, d, Rx, RxP, Q, quad, top, mom, momx, re, im, r
         ei = np.empty(BLOCK)
         hi = np.empty(BLOCK, np.bool_)
         v = np.empty(BLOCK)
+        fr = np.empty(BLOCK)
+        fi = np.empty(BLOCK)
         ar = np.empty((npos, BLOCK))
         ai = np.empty((npos, BLOCK))
         xr = np.empty((nx, BLOCK))
@@ -82,24 +103,48 @@ def modal_eval(omega, lam, R, RP, d, Rx, RxP, Q, quad, top, mom, momx, re, im, r
             xr[:, :] = 0.0
             xi[:, :] = 0.0
             for j in range(m):
+                kd = kind[s, j]
+                if kd == 2:
+                    continue
                 lr = lam[s, j].real
                 li = lam[s, j].imag
-                for t in range(nb):  # 1 / (i omega - lambda)
-                    a = -lr
-                    b = omega[w0 + t] - li
-                    inv = 1.0 / (a * a + b * b)
-                    er[t] = a * inv
-                    ei[t] = -b * inv
+                if kd == 0:
+                    for t in range(nb):  # 1 / (i omega - lambda)
+                        a = -lr
+                        b = omega[w0 + t] - li
+                        inv = 1.0 / (a * a + b * b)
+                        er[t] = a * inv
+                        ei[t] = -b * inv
+                    for o in range(npos):
+                        accumulate(R[s, o, j], RP[s, o, j], hi, er, ei, ar[o], ai[o], nb)
+                    for q in range(nx):
+                        accumulate(Rx[s, q, j], RxP[s, q, j], hi, er, ei, xr[q], xi[q], nb)
+                    continue
+                m2 = lr * lr + li * li
+                for t in range(nb):  # 1 / D, D = (i w - lambda)(i w - conj(lambda))
+                    w = omega[w0 + t]
+                    dr = m2 - w * w
+                    di = -2.0 * w * lr
+                    inv = 1.0 / (dr * dr + di * di)
+                    er[t] = dr * inv
+                    ei[t] = -di * inv
+                    fr[t] = w * er[t]
+                    fi[t] = w * ei[t]
                 for o in range(npos):
-                    accumulate(R[s, o, j], RP[s, o, j], hi, er, ei, ar[o], ai[o], nb)
+                    accumulate_pair(R[s, o, j], RP[s, o, j], lam[s, j], hi, er, ei, fr, fi,
+                                    ar[o], ai[o], nb)
                 for q in range(nx):
-                    accumulate(Rx[s, q, j], RxP[s, q, j], hi, er, ei, xr[q], xi[q], nb)
+                    accumulate_pair(Rx[s, q, j], RxP[s, q, j], lam[s, j], hi, er, ei, fr, fi,
+                                    xr[q], xi[q], nb)
             moment_form(v, hi, mom[s], ar, ai, nb)
             moment_form(v, hi, momx[s], xr, xi, nb)
             for t in range(nb):
-                for o in range(npos):
-                    yr = ar[o, t] + d[s, o].real
-                    yi = ai[o, t] + d[s, o].imag
+                pr = phase[s].real
+                pi = phase[s].imag
+                for o in range(npos):  # the phase of the inputs; the DOF phasors x keep
+                    # theirs (y0 and |y2| do not change with it)
+                    yr = pr * ar[o, t] - pi * ai[o, t] + d[s, o].real
+                    yi = pr * ai[o, t] + pi * ar[o, t] + d[s, o].imag
                     re[s, w0 + t, o] = yr
                     im[s, w0 + t, o] = yi
                     y0 = 0.0

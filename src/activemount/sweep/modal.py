@@ -39,8 +39,9 @@ from ..errors import ActivemountError
 METHODS = ("auto", "solve", "modal")
 #: ``auto`` sweeps a chunk modally from this many frequencies per parameter set on, for
 #: models of at least MODAL_MIN_DOF DOF (bench_modal, 2 cores: the decomposition and check
-#: of a set cost ~1000-2000 direct solves; per frequency the evaluation is ~2.4x cheaper than
-#: the solve at 12 DOF, no cheaper at 6 DOF, where the generated block solver is faster)
+#: of a set cost ~1000-2000 direct solves; per frequency the evaluation takes ~1/3 of the
+#: solve's CPU at 12 DOF, ~0.6 at 6 DOF, where with the check and its arrays the whole path
+#: is no faster than the generated block solver)
 MODAL_MIN_FREQS = 4096
 MODAL_MIN_DOF = 10
 #: a set whose eigenvector matrix has a larger 1-norm condition number is solved directly
@@ -157,6 +158,12 @@ class ModalSets:
         Markov parameters of the positions and of the DOF phasors.
     mats : tuple
         (M, C, K, L, Lv, La, bu, du) per set, for the direct check.
+    kind : ndarray (NS, 2 NDOF) int8
+        1 at the upper pole of a conjugate pair (the pair summed at once: one division, half
+        the multiplications), 2 at its partner, 0 at a pole summed alone.
+    phase : ndarray (NS,) complex
+        The inputs' common phase: the residues are of ``u / phase`` (real when they share
+        one), the fundamental is multiplied by it.
     """
 
     lam: np.ndarray
@@ -170,6 +177,8 @@ class ModalSets:
     mom: np.ndarray
     momx: np.ndarray
     mats: tuple
+    kind: np.ndarray
+    phase: np.ndarray
 
 
 def decompose(k, params: np.ndarray, u: np.ndarray, positions: np.ndarray) -> ModalSets:
@@ -210,7 +219,9 @@ def decompose(k, params: np.ndarray, u: np.ndarray, positions: np.ndarray) -> Mo
     A[:, n:, n:] = -Minv @ C
     bu = B @ u
     mbu = np.einsum("sij,sj->si", Minv, bu)
-    bs = np.concatenate([np.zeros((ns, n), complex), mbu], axis=1)
+    phase, u_core = _common_phase(u)  # u = phase u_core, u_core real where it can be
+    bs = np.concatenate([np.zeros((ns, n), complex),
+                         np.einsum("sij,sj->si", Minv, B @ u_core)], axis=1)
     lam, V = np.linalg.eig(A)
     Vinv, cond = invert(V)
     ok = np.isfinite(cond) & (cond <= COND_MAX) & np.isfinite(lam).all(axis=1)
@@ -233,8 +244,36 @@ def decompose(k, params: np.ndarray, u: np.ndarray, positions: np.ndarray) -> Mo
         momx[:, j] = v[:, :nx]
         v = np.einsum("sij,sj->si", A, v)
     top = np.where(ok, np.abs(lam).max(axis=1), np.inf)
+    kind = _pairs(lam) if np.isrealobj(u_core) else np.zeros(lam.shape, np.int8)
     return ModalSets(lam, R, d, Rx, np.ascontiguousarray(Q), quad, ok, top, mom, momx,
-                     (M, C, K, L, Lv, La, bu, Du @ u))
+                     (M, C, K, L, Lv, La, bu, Du @ u), kind,
+                     np.full(ns, phase, complex))
+
+
+def _common_phase(u: np.ndarray) -> tuple:
+    """(phase, u_core) with u = phase u_core and u_core real when every input shares one
+    phase (a real system's residues then come in conjugate pairs), else (1, u)."""
+    u = np.asarray(u, complex)
+    nz = np.flatnonzero(u)
+    if nz.size == 0:
+        return 1.0 + 0j, u.real.copy()
+    phase = u[nz[0]] / abs(u[nz[0]])
+    core = u * phase.conjugate()
+    if np.abs(core.imag).max() <= 1e-15 * np.abs(core).max():
+        return phase, core.real.copy()
+    return 1.0 + 0j, u
+
+
+def _pairs(lam: np.ndarray) -> np.ndarray:
+    """1 at the upper pole of each conjugate pair (as LAPACK returns them for a real matrix:
+    adjacent, exactly conjugate), 2 at its partner, 0 at a real pole."""
+    kind = np.zeros(lam.shape, np.int8)
+    upper = (lam[:, :-1].imag > 0) & (lam[:, 1:] == lam[:, :-1].conj())
+    for j in range(lam.shape[1] - 1):
+        take = upper[:, j] & (kind[:, j] == 0)
+        kind[take, j] = 1
+        kind[take, j + 1] = 2
+    return kind
 
 
 def invert(V: np.ndarray) -> tuple:
@@ -298,7 +337,7 @@ def evaluate(sets: ModalSets, omega: np.ndarray, re, im, rms) -> None:
     lp = sets.lam[:, None, :] ** MOMENTS
     modal_eval(np.ascontiguousarray(omega, dtype=float), sets.lam, sets.R, sets.R * lp, sets.d,
               sets.Rx, sets.Rx * lp, sets.Q, sets.quad, sets.top, sets.mom, sets.momx,
-              re, im, rms)
+              sets.kind, sets.phase, re, im, rms)
 
 
 def direct(sets: ModalSets, rows: np.ndarray, omega: np.ndarray) -> tuple:
