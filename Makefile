@@ -61,6 +61,7 @@ bench: $(STAMP)        ## speed vs numpy / scipy / python-control baselines (one
 	$(PY) bench/bench_timesim.py
 	$(PY) bench/bench_adaptive.py
 	$(PY) bench/bench_sweep.py
+	$(PY) bench/bench_elements.py
 	$(PY) bench/bench_orders.py
 	$(PY) bench/bench_fit.py
 	$(PY) bench/bench_startup.py

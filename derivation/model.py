@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import sympy as sp
 from sympy.polys.rings import sring
 
+from .element_terms import FrequencyTerms, axis_force_extra, fluid_terms
 from .expr import OUTPUT_FUNCTIONS
 from .topology import GROUND, ROTATIONS, TRANSLATIONS, Topology, TopologyError
 
@@ -104,6 +105,8 @@ class SymbolicModel:
     output_kinds: list = field(default_factory=list)
     #: Per element, the force of every input on its b side in topology axes (3 x NINPUT).
     element_loads: list = field(default_factory=list)
+    #: The frequency-dependent axes (hysteretic, fractional): what the runtime adds.
+    fdep: FrequencyTerms = field(default_factory=lambda: FrequencyTerms())
 
     @property
     def n(self) -> int:
@@ -124,8 +127,9 @@ class SymbolicModel:
 
     @property
     def closed_form_feasible(self) -> bool:
-        """Whether closed-form compliance entries are worth deriving (n <= 8)."""
-        return self.n <= CLOSED_FORM_MAX_DOF
+        """Whether closed-form compliance entries are worth deriving (n <= 8 and no
+        frequency-dependent element: the closed forms are rational in omega)."""
+        return self.n <= CLOSED_FORM_MAX_DOF and not self.fdep.axes
 
     @property
     def kinetic(self) -> sp.Expr:
@@ -237,6 +241,7 @@ def derive(topo: Topology) -> SymbolicModel:
     Kr = [[zero] * n for _ in range(n)]
     Cr = [[zero] * n for _ in range(n)]
     terms = []
+    rows = {}  # element -> the rows of R D over all DOFs (its axial deflections per DOF)
     for e in topo.elements:
         D: dict[int, list] = {}
         for point, sign in ((e.a, 1), (e.b, -1)):
@@ -260,7 +265,10 @@ def derive(topo: Topology) -> SymbolicModel:
             for ja in cols:
                 for jb in cols:
                     mat[ja][jb] += sum((RD[ja][i] * kRD[jb][i] for i in range(3)), zero)
+        rows[e.name] = [[_tidy(RD[j][i].as_expr()) if j in RD else sp.S.Zero for j in range(n)]
+                        for i in range(3)]
     M, C, K = (sp.Matrix(n, n, lambda i, j, m=m: _tidy(m[i][j].as_expr())) for m in (Mr, Cr, Kr))
+    fdep = fluid_terms(topo, rows, index, M, C, K)
 
     # Forcing by virtual work: unit input -> generalised force column.
     cols_b = []
@@ -322,7 +330,11 @@ def derive(topo: Topology) -> SymbolicModel:
                     disp_cache[arg] = disp(arg)
                 rep[sym] = _output_term(fn, arg, disp_cache, elements, terms_by_name,
                                         loads_by_name, q, qd, qdd, us)
+                rep[sym] += axis_force_extra(fn, elements[arg], rows, q, fdep.markers) \
+                    if arg in elements else 0
         expr = sp.expand(raw.xreplace(rep))
+        fdep.output_rows.append([sp.expand(sp.diff(expr, mk)) for mk in fdep.markers.values()])
+        expr = expr.xreplace({mk: 0 for mk in fdep.markers.values()})
         if rated:
             if not expr.is_polynomial(*q, *rates) or sp.Poly(expr, *q, *rates).total_degree() > 1:
                 raise TopologyError(f"{topo.path.name}: {where}: a velocity, acceleration, force "
@@ -387,10 +399,14 @@ def derive(topo: Topology) -> SymbolicModel:
     for b in topo.bodies:
         for axis, dof in b.dofs.items():
             dof_body[index[dof]], dof_axis[index[dof]] = b.name, axis
+    for e in topo.elements:
+        for dof in e.hydraulic.dofs if e.hydraulic is not None else ():
+            dof_body[index[dof]], dof_axis[index[dof]] = e.name, "fluid"
     tensors = {b.name: b.inertia for b in topo.bodies if b.inertia is not None}
     return SymbolicModel(topo, q, qd, [topo.symbols[p] for p in topo.parameters], M, C, K, B,
                          [ld.name for ld in topo.inputs], out_names, L, Qs, mount, T, Pi,
-                         dof_body, dof_axis, tensors, terms, Lv, La, Du, kinds, element_loads)
+                         dof_body, dof_axis, tensors, terms, Lv, La, Du, kinds, element_loads,
+                         fdep)
 
 
 def _element_loads(e, inputs) -> list:

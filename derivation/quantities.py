@@ -26,7 +26,14 @@ KIND_UNITS = {
     "moment": "N*m",
     "frequency": "Hz",
     "angle": "rad",
+    "loss_factor": "dimensionless",
+    "fractional_order": "dimensionless",
+    "fractional_damping": "N*s**alpha/m",
+    "area": "m**2",
+    "compliance": "m**5/N",
 }
+#: kinds whose unit pint cannot express (an exponent that is a parameter): plain SI numbers
+NUMBER_ONLY_KINDS = ("fractional_damping",)
 #: Parameter kinds and the rule each obeys (``positive``: > 0, ``nonneg``: >= 0, ``any``).
 KIND_RULES = {
     "mass": "positive",
@@ -42,11 +49,17 @@ KIND_RULES = {
     "frequency": "positive",
     "angle": "any",
     "dimensionless": "any",
+    "loss_factor": "nonneg",
+    "fractional_order": "open_unit",
+    "fractional_damping": "nonneg",
+    "area": "positive",
+    "compliance": "positive",
 }
 #: longest unit string read (a value with units is a few dozen characters)
 MAX_QUANTITY_CHARS = 200
-#: an integer literal not part of a float or a name (``10`` in ``10**3 kg``, not in ``1e10``)
-_INTEGER = re.compile(r"(?<![\w.])(\d+)(?![\w.])")
+#: an integer literal not part of a float or a name (``10`` in ``10**3 kg``, not in ``1e10``
+#: nor the exponent of ``3e-3``)
+_INTEGER = re.compile(r"(?<![\w.])(?<![eE][+-])(\d+)(?![\w.])")
 _REGISTRY = None
 
 
@@ -135,6 +148,9 @@ def to_si(value, kind: str, field: str) -> float:
         try:
             out = float(text)
         except ValueError:
+            if kind in NUMBER_ONLY_KINDS:
+                raise QuantityError(field, f"a {kind} takes a plain number in SI ({unit}), "
+                                           f"got {snippet(text)}") from None
             out = _parse_quantity(text, unit, kind, field)
     else:
         raise QuantityError(field, f"expected a number or a string such as '1.5 {unit}', got "
@@ -177,7 +193,8 @@ def _parse_quantity(text: str, unit: str, kind: str, field: str) -> float:
 def validate(name: str, kind: str, value: float, field: str | None = None) -> float:
     """Check the physical range of a parameter value by its kind (:data:`KIND_RULES`).
 
-    Masses, inertias and frequencies are > 0, stiffnesses and dampings >= 0, coupling terms,
+    Masses, inertias, frequencies, areas and compliances are > 0, stiffnesses, dampings and
+    loss factors >= 0, fractional orders in (0, 1), coupling terms,
     products of inertia, lengths, forces and angles of either sign; every value finite.
 
     Parameters
@@ -212,4 +229,7 @@ def validate(name: str, kind: str, value: float, field: str | None = None) -> fl
         raise QuantityError(field, f"{kind} must be > 0, got {value:g}; give a positive value")
     if rule == "nonneg" and value < 0:
         raise QuantityError(field, f"{kind} must be >= 0, got {value:g}; give a value >= 0")
+    if rule == "open_unit" and not 0 < value < 1:
+        raise QuantityError(field, f"{kind} must lie in (0, 1), got {value:g}; give a value "
+                                   f"strictly between 0 and 1")
     return value

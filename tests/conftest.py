@@ -107,7 +107,11 @@ RANGES = {"mass": (0.05, 5.0), "inertia": (1e-3, 0.1), "stiffness": (1e4, 1e7),
           "damping": (1.0, 500.0), "length": (0.01, 0.3),
           # overwritten below with a signed value bounded by the direct terms
           "coupling_stiffness": (1e4, 1e7), "coupling_damping": (1.0, 500.0),
-          "inertia_product": (1e-3, 0.1)}
+          "inertia_product": (1e-3, 0.1),
+          # element models (hysteretic, fractional, hydraulic)
+          "loss_factor": (0.01, 0.5), "fractional_order": (0.1, 0.9),
+          "fractional_damping": (10.0, 1e4), "area": (5e-4, 5e-3),
+          "compliance": (1e-11, 1e-9)}
 
 
 def rel_err(got, ref) -> float:

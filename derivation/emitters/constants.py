@@ -100,12 +100,21 @@ def constant_sections(model: SymbolicModel, layout: Layout, columns, nnz: int
             const("FORCE_COLUMNS", tuple(columns),
                   "CG equations (columns of the compliance matrix) that some input loads"),
             const("HAS_CLOSED_FORM", model.closed_form_feasible,
-                  f"closed forms rendered (NDOF <= {CLOSED_FORM_MAX_DOF}); else the runtime "
-                  f"eliminates numerically"))),
+                  f"closed forms rendered (NDOF <= {CLOSED_FORM_MAX_DOF}, no frequency-"
+                  f"dependent element); else the runtime eliminates numerically"),
+            const("FDEP_MODEL", tuple(a[2] for a in model.fdep.axes),
+                  "frequency-dependent axes (rows of F): 1 hysteretic, 2 fractional"),
+            const("FDEP_AXES", tuple(f"{a[0]}.{'xyz'[a[1]]}" for a in model.fdep.axes),
+                  "element.axis of every frequency-dependent axis"),
+            const("HYDRAULIC_AXES", tuple((f"{e.name}.{'xyz'[e.hydraulic.axis]}",
+                                           tuple(e.hydraulic.dofs))
+                                          for e in topo.elements if e.hydraulic is not None),
+                  "(element.axis, fluid DOFs) of every hydraulic axis (rows of Y)"))),
         Section("sizes", (
             const("NPARAM", len(names)), const("NDOF", model.n), const("NINPUT", n_in),
             const("NOUTPUT", len(model.output_names)), const("NCOLUMN", len(columns)),
             const("NSTATE", 2 * model.n, "x = [q, q_dot]"),
+            const("NFDEP", len(model.fdep.axes), "frequency-dependent axes (F, H)"),
             const("SENSITIVITY_NNZ", nnz, "non-zero entries of dc/dp (coefficient_jacobian)"))),
         Section("layout of the coefficient vector c (dense row-major blocks)", (
             *(const(f"OFF_{key.upper()}", off[key], "Q[o] is (NDOF, NDOF)" if key == "Q" else

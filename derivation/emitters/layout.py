@@ -1,7 +1,7 @@
 """The layout of the coefficient vector c: its blocks, their offsets, a label per entry.
 
-c holds M, C, K, L, Q, T, Pi and B as dense row-major blocks (:data:`BLOCK_ORDER`); the
-emitters read and write it through a :class:`Layout`.
+c holds M, C, K, L, Q, T, Pi, B and the element models' F, H, Y as dense row-major blocks
+(:data:`BLOCK_ORDER`); the emitters read and write it through a :class:`Layout`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from ..spec import Line
 #: first, B (NDOF, NINPUT) last, so the offsets every kernel but ``coefficients`` and the
 #: force vector reads do not depend on the number of inputs (a topology that adds an input
 #: to its ``base`` keeps the base's output maps and sweep kernels, imported)
-BLOCK_ORDER = ("M", "C", "K", "L", "Q", "T", "Pi", "B")
+BLOCK_ORDER = ("M", "C", "K", "L", "Q", "T", "Pi", "B", "F", "H", "Y")
 
 
 @dataclass(frozen=True)
@@ -48,14 +48,14 @@ class Layout:
         Pi = model.Pi if model.Pi is not None else sp.eye(n)
         Q = sp.Matrix.vstack(*model.Q) if model.Q else sp.zeros(0, n)  # Q[o] rows o n ... o n + n
         mats = {"M": model.M, "C": model.C, "K": model.K, "B": model.B, "L": model.L, "Q": Q,
-                "T": T, "Pi": Pi}
+                "T": T, "Pi": Pi, **frequency_blocks(model)}
         off, pos = {}, 0
         for key in BLOCK_ORDER:
             off[key] = pos
             pos += mats[key].shape[0] * mats[key].shape[1]
         off["end"] = pos
         entries = []  # in derivation order M, C, K, B, L, Q, T, Pi (that of the CSE over c)
-        for key in ("M", "C", "K", "B", "L", "Q", "T", "Pi"):
+        for key in ("M", "C", "K", "B", "L", "Q", "T", "Pi", "F", "H", "Y"):
             mat, cols = mats[key], mats[key].shape[1]
             entries += [(off[key] + i * cols + j, mat[i, j],
                          f"Q[{i // n}][{i % n}, {j}]" if key == "Q" else f"{key}[{i}, {j}]")
@@ -120,6 +120,35 @@ class Layout:
         keys = (*BLOCK_ORDER, "end")
         return [(self.off[a], self.off[b] - self.off[a]) for a, b in zip(keys, keys[1:],
                                                                           strict=False)]
+
+
+def frequency_blocks(model: SymbolicModel) -> dict:
+    """The blocks of the element models (all empty without them).
+
+    F (NFDEP, 4 + NDOF): per frequency-dependent axis its model code (1 hysteretic, 2
+    fractional), its k, its second and third parameters (hysteretic: eta, 0; fractional: c,
+    alpha) and its deflection per DOF g; H (NOUTPUT, NFDEP): the coefficient of each axis's
+    extra force in every output; Y (NHYDRAULIC, 5): per hydraulic axis A_p, C1, C2, A_t, A_d
+    (0 without a decoupler).
+
+    Parameters
+    ----------
+    model : SymbolicModel
+        The derived model.
+
+    Returns
+    -------
+    dict
+        ``{"F": Matrix, "H": Matrix, "Y": Matrix}``.
+    """
+    fd, n = model.fdep, model.n
+    F = sp.Matrix([[code, k, second, third, *g] for (_, _, code, k, second, third), g
+                   in zip(fd.axes, fd.g, strict=True)]) if fd.axes else sp.zeros(0, 4 + n)
+    H = sp.Matrix(fd.output_rows) if fd.axes else sp.zeros(len(model.output_names), 0)
+    hyd = [e.hydraulic for e in model.topology.elements if e.hydraulic is not None]
+    Y = sp.Matrix([[h.pumping_area, h.upper_compliance, h.lower_compliance, h.track_area,
+                    h.decoupler_area] for h in hyd]) if hyd else sp.zeros(0, 5)
+    return {"F": F, "H": H, "Y": Y}
 
 
 def force_columns(model: SymbolicModel) -> list[int]:

@@ -100,12 +100,17 @@ def load_topology(path: str | Path) -> Topology:
             ld.fail(f"{d!r} is both a parameter and a DOF; rename one")
     if len(dof_names) > MAX_DOFS:
         ld.fail(f"{len(dof_names)} DOFs (limit {MAX_DOFS})")
-    dof_names = _dof_order(ld, raw, dof_names)
-    dof_symbols = {d: sp.Symbol(d, real=True) for d in dof_names}
     body_names = [b.name for b in bodies]
-
     points = read_points(ld, raw, symbols, body_names)
     elements = read_elements(ld, raw, points, pset)
+    for e in elements:  # a hydraulic mount's fluid coordinates are DOFs of their own
+        for d in e.hydraulic.dofs if e.hydraulic is not None else ():
+            if d in dof_names or d in params:
+                ld.fail(f"elements.{e.name}.hydraulic: fluid coordinate {d!r} is already a "
+                        f"DOF or a parameter; name it with track = / decoupler = ...")
+            dof_names.append(d)
+    dof_names = _dof_order(ld, raw, dof_names)
+    dof_symbols = {d: sp.Symbol(d, real=True) for d in dof_names}
     element_map = {e.name: e for e in elements}
     loads = []
     dof_axis = {dof: axis for b in bodies for axis, dof in b.dofs.items()}

@@ -16,6 +16,7 @@ import sympy as sp
 from ..expr import OUTPUT_FUNCTIONS, ExpressionError, snippet
 from ..limits import MAX_ITEMS
 from ..quantities import KIND_UNITS, QuantityError, to_si, validate
+from .element_models import MODEL_KEYS, read_models
 from .reader import FileReader, suggest
 from .structure import (
     DAMPING_KEYS,
@@ -286,7 +287,8 @@ def read_points(ld: FileReader, raw, symbols, body_names) -> dict[str, Point]:
 
 
 def read_elements(ld: FileReader, raw, points, pset: ParameterSet) -> list[Element]:
-    """The ``[[elements]]``: Kelvin-Voigt elements between points (or ground).
+    """The ``[[elements]]``: elements between points (or ground), Kelvin-Voigt or the
+    axis models of :mod:`.element_models`.
 
     Parameters
     ----------
@@ -307,7 +309,8 @@ def read_elements(ld: FileReader, raw, points, pset: ParameterSet) -> list[Eleme
     elements: list[Element] = []
     for i, e in enumerate(ld.items(raw, "elements", list)):
         where = f"elements[{i}]"
-        ld.check_keys(e, {"name", "a", "b", "axes", *STIFFNESS_KEYS, *DAMPING_KEYS}, where)
+        ld.check_keys(e, {"name", "a", "b", "axes", *STIFFNESS_KEYS, *DAMPING_KEYS, *MODEL_KEYS},
+                      where)
         ename = ld.name(ld.require(e, "name", where), f"{where}.name")
         where = f"elements.{ename}"
         for end in ("a", "b"):
@@ -324,7 +327,8 @@ def read_elements(ld: FileReader, raw, points, pset: ParameterSet) -> list[Eleme
         R = None
         if "axes" in e:
             R = _frame(ld, e["axes"], pset, f"{where}.axes")
-        elements.append(Element(ename, e["a"], e["b"], mats[0], mats[1], R))
+        k, c, fdep, hydraulic = read_models(ld, e, where, mats, pset)
+        elements.append(Element(ename, e["a"], e["b"], k, c, R, fdep, hydraulic))
     if len({e.name for e in elements}) != len(elements):
         ld.fail("two elements share a name")
     return elements

@@ -13,7 +13,13 @@ import sympy as sp
 
 #: the parameter kinds a topology file may declare (units: derivation.quantities.KIND_UNITS)
 KINDS = ("mass", "inertia", "inertia_product", "stiffness", "damping", "coupling_stiffness",
-         "coupling_damping", "length", "angle")
+         "coupling_damping", "length", "angle", "loss_factor", "fractional_order",
+         "fractional_damping", "area", "compliance")
+#: element models of an axis (``model`` of an element): Kelvin-Voigt k + i w c (the default),
+#: hysteretic k (1 + i eta), fractional k + c (i w)^alpha, hydraulic (an inertia track)
+ELEMENT_MODELS = ("kelvin-voigt", "hysteretic", "fractional", "hydraulic")
+#: code of every frequency-dependent model in the generated FDEP_MODEL
+FDEP_CODES = {"hysteretic": 1, "fractional": 2}
 TRANSLATIONS = {"x": 0, "y": 1, "z": 2}
 ROTATIONS = {"roll": 0, "pitch": 1, "yaw": 2}
 DOF_AXES = tuple(TRANSLATIONS) + tuple(ROTATIONS)
@@ -85,6 +91,40 @@ class Element:
     k: sp.Matrix
     c: sp.Matrix
     R: sp.Matrix | None
+    #: axis index (0, 1, 2) -> (model, second, third) of the frequency-dependent axes:
+    #: hysteretic (eta, 0), fractional (c, alpha); the axis's k stays in ``k``, its c is 0
+    fdep: dict = field(default_factory=dict)
+    #: the inertia-track fluid of a hydraulic axis, or None
+    hydraulic: Hydraulic | None = None
+
+
+@dataclass(frozen=True)
+class Hydraulic:
+    """A hydraulic mount's inertia track along one axis of its element.
+
+    Fluid coordinates (displacements of the fluid columns [m]): ``track`` and, with a
+    decoupler, ``decoupler``.  With the axial deflection d of the element,
+    T = 1/2 m_t x_t'^2 (+ 1/2 m_d x_d'^2), V = 1/2 (A_p d - A_t x_t - A_d x_d)^2 / C1
+    + 1/2 (A_t x_t + A_d x_d)^2 / C2, dissipation 1/2 R_t x_t'^2 (+ 1/2 R_d x_d'^2).
+    """
+
+    axis: int
+    track: str
+    mass: sp.Expr
+    resistance: sp.Expr
+    pumping_area: sp.Expr
+    track_area: sp.Expr
+    upper_compliance: sp.Expr
+    lower_compliance: sp.Expr
+    decoupler: str | None = None
+    decoupler_mass: sp.Expr = sp.S.Zero
+    decoupler_resistance: sp.Expr = sp.S.Zero
+    decoupler_area: sp.Expr = sp.S.Zero
+
+    @property
+    def dofs(self) -> list[str]:
+        """The fluid coordinates, track first."""
+        return [self.track] + ([self.decoupler] if self.decoupler else [])
 
 
 @dataclass(frozen=True)

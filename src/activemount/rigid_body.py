@@ -284,6 +284,28 @@ def element_matrices(model, offsets, axes) -> list:
 REASSEMBLY_RTOL = 1e-9
 
 
+def _fluid_parts(model, G: list) -> tuple:
+    """The stiffness and damping of the hydraulic axes' fluid (``HYDRAULIC_AXES``, the Y block
+    of c: A_p, C1, C2, A_t, A_d): (A_p g - a)(A_p g - a)^T / C1 + a a^T / C2 and the track
+    resistances (the model's own fluid block of C), zeros without hydraulic axes."""
+    k = model.kernels
+    K = np.zeros((k.NDOF, k.NDOF))
+    C = np.zeros((k.NDOF, k.NDOF))
+    names = tuple(getattr(k, "ELEMENT_NAMES", ()))
+    c = model.coefficients
+    for h, (name, dofs) in enumerate(getattr(k, "HYDRAULIC_AXES", ())):
+        el, _, ax = name.rpartition(".")
+        A_p, C1, C2, A_t, A_d = c[k.OFF_Y + 5 * h:k.OFF_Y + 5 * h + 5]
+        idx = [k.DOF_NAMES.index(d) for d in dofs]
+        a = np.zeros(k.NDOF)
+        a[idx] = [A_t, A_d][:len(idx)]
+        v1 = A_p * G[names.index(el)]["xyz".index(ax)] - a
+        K += np.outer(v1, v1) / C1 + np.outer(a, a) / C2
+        sub = np.ix_(idx, idx)
+        C[sub] = model.C[sub]
+    return K, C
+
+
 def element_rates(model) -> tuple[list, np.ndarray, list]:
     """Every element's own stiffness and damping (the generated ``element_rates`` kernel,
     :func:`element_matrices`), checked against the model: K and C reassembled from them,
@@ -322,9 +344,10 @@ def element_rates(model) -> tuple[list, np.ndarray, list]:
     zero = np.zeros((3, k.NDOF))
     G = [axes[i] @ (motion.get(a, zero) - motion.get(b, zero))
          for i, (a, b) in enumerate(k.ELEMENT_POINTS)]
+    fluid = _fluid_parts(model, G)
     for which, full, what in ((0, model.K, "stiffness"), (1, model.C, "damping")):
         again = sum((g.T @ r[which] @ g for g, r in zip(G, rates, strict=True)),
-                    np.zeros_like(full))
+                    fluid[which].copy())
         scale = max(np.abs(full).max(), 1e-300)
         if np.abs(again - full).max() > REASSEMBLY_RTOL * scale:
             raise ActivemountError(

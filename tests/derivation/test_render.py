@@ -123,10 +123,11 @@ def test_generated_code_is_straight_line():
         defined = {t.id for n in tree.body if isinstance(n, ast.Assign) for t in n.targets
                    if isinstance(t, ast.Name)}
         defined |= {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
-        closed = f.name != "powertrain_3d.py"  # 12 DOF: above CLOSED_FORM_MAX_DOF
+        # 12 and 13 DOF: above CLOSED_FORM_MAX_DOF
+        closed = f.name not in ("powertrain_3d.py", "powertrain_3d_hydro.py")
         functions = set(interface.FUNCTIONS) - (set() if closed else
                                                 set(interface.CLOSED_FORM_FUNCTIONS))
-        assert set(interface.CONSTANTS) <= defined, f.name
+        assert set(interface.CONSTANTS) | set(interface.OPTIONAL_CONSTANTS) <= defined, f.name
         # functions defined here or imported from the base topology's generated module
         # (identical derived code): the required ones, the interface's optional ones and
         # the dynamics helpers, nothing else; only generated modules are imported from

@@ -1,6 +1,8 @@
 """activemount.measured.jacobian: model receptances and their parameter derivatives against
 numpy solves and central differences, and the generated dc/dp they are built on."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -71,3 +73,33 @@ def test_frf_and_jacobian_match_numpy_and_finite_differences(topology):
             assert np.abs(fd).max() <= 1e-12 * np.abs(ref).max() / abs(p[i]), n
             continue
         assert np.max(np.abs(fd - J[..., i])) <= 1e-5 * scale, n
+
+
+def test_frequency_dependent_axes_in_the_frf_and_its_jacobian():
+    """A topology with hysteretic and fractional axes (and a hydraulic one): H equals the
+    model's own frequency response (the compiled kernels' add_fdep) to 1e-10, and dH/dp for
+    the loss factor, fractional order and coefficient, and the stiffnesses they multiply,
+    equals central differences to 1e-5 (as above)."""
+    m = am.Model(str(Path(__file__).parent.parent / "data" / "cab_mount_models.toml"))
+    chans = (("front_z", "F_front"), ("front_z", "f_act"), ("d_mf_z", "M_frame"))
+    freq = np.geomspace(2.0, 300.0, 40)
+    meas = Measurement(freq, np.ones((freq.size, 3), complex), *zip(*chans, strict=True))
+    names = ("eta_mz", "alpha_mx", "cf_mx", "k_mz", "k_mx", "C_1")
+    H, J = model_frf(m, meas, names)
+    for j, (o, i) in enumerate(chans):
+        u = m.input_vector(controls=None, loads=None) * 0
+        u[list(m.inputs).index(i)] = 1.0
+        y = np.empty((freq.size, m.kernels.NOUTPUT), complex)
+        m.kernels.frequency_response(2 * np.pi * freq, m.params.array(), u, y,
+                                     np.empty((freq.size, m.kernels.NOUTPUT)), y.copy())
+        ref = y[:, list(m.outputs).index(o)]
+        assert np.max(np.abs(H[:, j] - ref)) <= 1e-10 * np.abs(ref).max()
+    p = m.params.array()
+    for a, n in enumerate(names):
+        i = list(m.params.names).index(n)
+        h = 1e-6 * abs(p[i])
+        pp, pm = p.copy(), p.copy()
+        pp[i] += h
+        pm[i] -= h
+        fd = (model_frf(m, meas, (), pp)[0] - model_frf(m, meas, (), pm)[0]) / (2 * h)
+        assert np.max(np.abs(fd - J[..., a])) <= 1e-5 * np.abs(J[..., a]).max(), n

@@ -134,6 +134,8 @@ class KernelSet:
         self.module = module
         self.tag = tag
         namespace = {n: getattr(module, n) for n in interface.CONSTANTS + functions}
+        namespace.update({n: getattr(module, n, v)
+                          for n, v in interface.OPTIONAL_CONSTANTS.items()})
         namespace.update({n: getattr(module, n) for n in interface.OPTIONAL_FUNCTIONS
                           if hasattr(module, n)})
         for n, v in getattr(module, "__dict__", {}).items():  # further topology constants
@@ -210,9 +212,10 @@ class KernelSet:
         partial-pivoting re-solves run as plain Python (:func:`.binding.interpreted` of
         ``force_vector``, ``solve_lu``, ``output_phasors``; CPython's complex arithmetic is
         Numba's), so a first answer does not wait for ``frequency_response`` to compile.
-        Returns the number of frequencies re-solved with pivoting."""
+        Frequency-dependent axes (``NFDEP``) always take the compiled kernel.  Returns the
+        number of frequencies re-solved with pivoting."""
         blocks = -(-omega.shape[0] // self.WBLOCK)
-        if (PLAIN_IS_NUMBA and self._py_blocks + blocks <= PY_BLOCKS
+        if (PLAIN_IS_NUMBA and self._py_blocks + blocks <= PY_BLOCKS and not self.NFDEP
                 and not self.frequency_response.signatures):
             self._py_blocks += blocks
             try:

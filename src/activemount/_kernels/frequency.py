@@ -20,10 +20,12 @@ from .interface import (
     NCOEF,
     NCOLUMN,
     NDOF,
+    NFDEP,
     NINPUT,
     NOUTPUT,
     OFF_B,
     OFF_C,
+    OFF_F,
     OFF_K,
     OFF_M,
     OFF_T,
@@ -66,15 +68,45 @@ def store_phasors_lane(y1, y0, y2, blk, t, wblock, head, stride):
         blk[r + 4 * wblock] = y2[o].imag
 
 
+@kernel(inline="always")
+def fdep_delta(omega, c, a):
+    """k*(omega) - k of frequency-dependent axis a (row a of the F block of c): hysteretic
+    i eta k, fractional c (i omega)^alpha = c omega^alpha (cos(alpha pi/2) + i sin(alpha pi/2))."""
+    r = OFF_F + a * (4 + NDOF)
+    if c[r] == 1.0:
+        return complex(0.0, c[r + 2] * c[r + 1])
+    w = abs(omega)
+    alpha = c[r + 3]
+    mag = c[r + 2] * w ** alpha if w > 0.0 else 0.0
+    return complex(mag * np.cos(0.5 * np.pi * alpha), mag * np.sin(0.5 * np.pi * alpha))
+
+
+@kernel(inline="always")
+def add_fdep(omega, c, A):
+    """A += sum_a (k*_a(omega) - k_a) g_a g_a^T over the frequency-dependent axes (none: a
+    no-op compiled away)."""
+    for a in range(NFDEP):
+        d = fdep_delta(omega, c, a)
+        r = OFF_F + a * (4 + NDOF) + 4
+        for i in range(NDOF):
+            gi = c[r + i]
+            if gi != 0.0:
+                f = d * gi
+                for j in range(NDOF):
+                    A[i, j] += f * c[r + j]
+
+
 @kernel()
 def dynamic_stiffness(omega, p, out):
-    """kappa(omega) = -omega^2 M + i omega C + K into out (NDOF, NDOF) complex; omega [rad/s]."""
+    """kappa(omega) = -omega^2 M + i omega C + K (+ the frequency-dependent axes, add_fdep)
+    into out (NDOF, NDOF) complex; omega [rad/s]."""
     c = np.empty(NCOEF)
     coefficients(p, c)
     for i in range(NDOF):
         for j in range(NDOF):
             out[i, j] = complex(c[OFF_K + i * NDOF + j] - omega * omega * c[OFF_M + i * NDOF + j],
                                 omega * c[OFF_C + i * NDOF + j])
+    add_fdep(omega, c, out)
 
 
 @kernel()
@@ -161,6 +193,7 @@ def solve_lu(omega, c, b0, A, b, x):
         for j in range(NDOF):
             A[i, j] = complex(c[OFF_K + i * NDOF + j] - w2 * c[OFF_M + i * NDOF + j],
                               omega * c[OFF_C + i * NDOF + j])
+    add_fdep(omega, c, A)
     for k in range(NDOF):
         p = k
         best = A[k, k].real * A[k, k].real + A[k, k].imag * A[k, k].imag
@@ -239,10 +272,15 @@ def frequency_sweep_set(omega, c, b0, y1, y0, y2, positions, re, im, rms, mode):
         m = min(WBLOCK, nw - w0)
         for t in range(WBLOCK):  # a partial last block repeats its last frequency
             blk[t] = omega[w0 + min(t, m - 1)]
-        solve_sym_block(c, b0, blk)
+        if NFDEP == 0:
+            solve_sym_block(c, b0, blk)
         for t in range(m):
             w = w0 + t
-            if not (blk[WBLOCK + t] <= PIVOT_GROWTH2):
+            if NFDEP > 0:  # frequency-dependent axes: every frequency by solve_lu
+                solve_lu(omega[w], c, b0, A, b, x)
+                output_phasors(c, x, z1, z0, z2)
+                store_phasors_lane(z1, z0, z2, blk, t, WBLOCK, BLOCK_HEAD, BLOCK_STRIDE)
+            elif not (blk[WBLOCK + t] <= PIVOT_GROWTH2):
                 nfb += 1
                 solve_lu(omega[w], c, b0, A, b, x)
                 output_phasors(c, x, z1, z0, z2)

@@ -19,6 +19,10 @@ CONSTANTS = ("TOPOLOGY", "DESCRIPTION", "DERIVATION_HASH", "PARAM_NAMES",
              "NDOF", "NINPUT", "NOUTPUT", "NCOLUMN", "NSTATE", "OFF_M", "OFF_C", "OFF_K",
              "OFF_B", "OFF_L", "OFF_Q", "OFF_T", "OFF_PI", "NCOEF", "HAS_CLOSED_FORM",
              "DOF_BODY", "DOF_AXIS", "WBLOCK", "BLOCK_HEAD", "BLOCK_STRIDE", "NBLOCK")
+#: names every generated module defines, their values when a module lacks them (a module
+#: without element models: no frequency-dependent or hydraulic axes)
+OPTIONAL_CONSTANTS = {"NFDEP": 0, "FDEP_MODEL": (), "FDEP_AXES": (), "HYDRAULIC_AXES": (),
+                      "OFF_F": 0, "OFF_H": 0, "OFF_Y": 0}
 
 NDOF = 0  # degrees of freedom q (CG coordinates)
 NINPUT = 0  # inputs u: excitations, then actuators
@@ -42,6 +46,16 @@ DOF_AXIS = ()  # axis (x, y, z, roll, pitch, yaw) of every DOF
 # Q (NOUTPUT, NDOF, NDOF), T and Pi (NDOF, NDOF), starting at these offsets (laid out M, C, K,
 # L, Q, T, Pi, B: only OFF_B and NCOEF depend on NINPUT)
 OFF_M = OFF_C = OFF_K = OFF_B = OFF_L = OFF_Q = OFF_T = OFF_PI = 0
+#: frequency-dependent axes (hysteretic 1, fractional 2): F (NFDEP, 4 + NDOF) holds per axis
+#: its model code, k, its second and third parameters and its deflection per DOF g; H (NOUTPUT, NFDEP) the
+#: coefficient of each axis's extra force (k*(w) - k) g.x in every output
+NFDEP = 0
+FDEP_MODEL = ()
+FDEP_AXES = ()  # element.axis of every frequency-dependent axis
+#: (element.axis, fluid DOFs) of every hydraulic axis; Y (NHYDRAULIC, 5) at OFF_Y holds its
+#: A_p, C1, C2, A_t, A_d
+HYDRAULIC_AXES = ()
+OFF_F = OFF_H = OFF_Y = 0
 
 # --- generated functions -----------------------------------------------------------------------
 #: names a generated module must define (the closed forms only when HAS_CLOSED_FORM)

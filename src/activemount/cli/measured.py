@@ -8,6 +8,7 @@ from ..errors import ActivemountError
 from ..measured.fit import LOSSES, FitSettings, fit, parse_bounds
 from ..measured.frf import load_measurement, read_dataset
 from ..measured.identify import IdentifySettings, identify_mount
+from ..measured.mount_models import comparison_table
 from ..measured.measurement import QUANTITIES
 from .common import (
     add_command,
@@ -163,7 +164,8 @@ def cmd_identify_mount(args) -> int:
     Single-mount identification from a chirp test record (force and
     displacement/velocity/acceleration of the mass on the mount, as the paper's rig):
     dynamic stiffness k* = k' + i k'', loss factor, and k, c by least squares and by the
-    half-power method."""
+    half-power method; and the Kelvin-Voigt, hysteretic and fractional element models
+    fitted to k* (parameters, standard errors, residual, parameter count, AIC)."""
 
     check_output(args.plot, PLOT_SUFFIXES, "--plot")
     settings = IdentifySettings(band=parse_band(args.band), coherence_min=args.coherence_min,
@@ -192,6 +194,10 @@ def _mount_text(r, doc: dict) -> str:
                      f"{hp['damping_ratio']:.5g}, k = {hp['k']:.6g} N/m, c = {hp['c']:.6g} N s/m")
     else:
         lines.append("  half-power: needs --mass (the moving mass) for a resonance")
+    if r.models:
+        lines.append(f"  element models fitted to k* over the band (best AIC first: "
+                     f"{r.models[0].model}):")
+        lines.append(comparison_table(r.models))
     return "\n".join(lines)
 
 

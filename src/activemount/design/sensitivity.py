@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ActivemountError
-from ..measured.jacobian import frf_jacobian
+from ..measured.jacobian import frf_jacobian, jacobian_offsets
 
 #: relative eigenvalue gap below which two modes count as repeated (their mutual term of the
 #: shape derivative is dropped)
@@ -227,7 +227,7 @@ def receptance_sensitivity(point: DesignPoint, omega, outputs, input_index):
     nw, nch = len(omega), ch_out.size
     H = np.empty((nw, nch), np.complex128)
     J = np.empty((nw, nch, point.index.size), np.complex128)
-    offs = np.array([k.OFF_M, k.OFF_C, k.OFF_K, k.OFF_B, k.OFF_L], np.int64)
+    offs = jacobian_offsets(k)
     frf_jacobian(np.ascontiguousarray(omega, float), point.c, point.dc, k.NDOF, k.NINPUT, offs,
                  np.array([input_index], np.int64), ch_out, np.zeros(nch, np.int64),
                  point.index, H, J)

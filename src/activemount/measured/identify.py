@@ -30,6 +30,7 @@ from ..errors import ActivemountError
 from ..plotting.measured import dynamic_stiffness_plot
 from ..validation import snippet
 from .measurement import band_hz
+from .mount_models import compare_models
 from .records import FORCE_COLUMN, h1_estimate, read_time_record
 
 RESPONSE_COLUMNS = {"displacement": 0, "velocity": 1, "acceleration": 2}
@@ -85,6 +86,9 @@ class MountIdentification:
         (None when m = 0: no resonance).
     band_hz : tuple of float
         The identification band (LO, HI) [Hz].
+    models : list of ModelFit
+        Kelvin-Voigt, hysteretic and fractional models fitted to k* over the band (weighted
+        by the coherence), lowest AIC first (:func:`.mount_models.compare_models`).
     """
 
     source: str
@@ -96,6 +100,8 @@ class MountIdentification:
     direct: dict = field(default_factory=dict)
     half_power: dict | None = None
     band_hz: tuple = ()
+    #: every element model fitted to k* over the band (:mod:`.mount_models`), best AIC first
+    models: list = field(default_factory=list)
 
     @property
     def dynamic_stiffness(self) -> np.ndarray:
@@ -116,7 +122,8 @@ class MountIdentification:
         dict
             ``file``, ``fs_hz``, ``mass_kg``, ``band_hz``, ``frequencies`` (in the band),
             ``direct``, ``half_power``, ``loss_factor_mean``, ``coherence_min`` (the
-            smallest coherence in the band).
+            smallest coherence in the band), ``models`` (each model's parameters, standard
+            errors, residual, parameter count and AIC, best first) and ``best_model``.
         """
         sel = self.in_band
         ks = self.dynamic_stiffness[sel]
@@ -124,7 +131,9 @@ class MountIdentification:
                 "band_hz": list(self.band_hz), "frequencies": int(sel.sum()),
                 "direct": dict(self.direct), "half_power": self.half_power,
                 "loss_factor_mean": float(np.mean(ks.imag / ks.real)),
-                "coherence_min": float(self.coherence[sel].min())}
+                "coherence_min": float(self.coherence[sel].min()),
+                "models": [m.to_dict() for m in self.models],
+                "best_model": self.models[0].model if self.models else None}
 
     @property
     def in_band(self) -> np.ndarray:
@@ -308,4 +317,6 @@ def identify_mount(path, mass: float | None = None, fs: float | None = None,
     hp = None
     if mass > 0:
         hp = half_power(f[sel], H[sel], mass)
-    return MountIdentification(p.name, fs, float(mass), f, H, coh, direct, hp, (lo, hi))
+    models = compare_models(f[use], ks, coh[use])
+    return MountIdentification(p.name, fs, float(mass), f, H, coh, direct, hp, (lo, hi),
+                               models)

@@ -7,6 +7,8 @@ Its derivative with respect to a parameter p is exact::
     dx/dp = Z^-1 (dB_m/dp - dZ/dp x),    dH/dp = dL_o/dp x + L_o dx/dp,
     dZ/dp = dK/dp - omega^2 dM/dp + i omega dC/dp,
 
+(plus, for hysteretic and fractional axes, delta_a(omega) g_a g_a^T in Z and its derivative),
+
 where dM/dp, dC/dp, dK/dp, dB/dp, dL/dp are the symbolically derived sensitivities of the
 generated ``coefficient_jacobian`` kernel (derivation/sensitivity.py): one LU factorisation
 of Z per frequency serves H and every parameter's derivative (:func:`frf_jacobian`).
@@ -72,14 +74,52 @@ def _lu_solve(A, piv, X):
 
 
 @njit(cache=True, error_model="numpy")
+def _axis_delta(wv, code, k, s, t, dk, ds, dt):
+    """k*(w) - k of a frequency-dependent axis (code 1 hysteretic i s k, 2 fractional
+    s (i w)^t) and its derivative from the derivatives dk, ds, dt of its parameters."""
+    if code == 1.0:
+        return complex(0.0, s * k), complex(0.0, ds * k + s * dk)
+    w = abs(wv)
+    if w == 0.0:
+        return 0j, 0j
+    base = w**t * complex(np.cos(0.5 * np.pi * t), np.sin(0.5 * np.pi * t))
+    return s * base, ds * base + s * base * complex(np.log(w), 0.5 * np.pi) * dt
+
+
+@njit(cache=True, error_model="numpy")
+def _add_fdep(wv, c, dc, q, n, of, nf, Z):
+    """Z += sum_a delta_a g_a g_a^T (q < 0), or its derivative with respect to parameter row
+    q of dc (q >= 0): the frequency-dependent axes (F block at ``of``, ``nf`` rows)."""
+    for a in range(nf):
+        r = of + a * (4 + n)
+        if q < 0:
+            d, _ = _axis_delta(wv, c[r], c[r + 1], c[r + 2], c[r + 3], 0.0, 0.0, 0.0)
+            for i in range(n):
+                for j in range(n):
+                    Z[i, j] += d * c[r + 4 + i] * c[r + 4 + j]
+            continue
+        d, dd = _axis_delta(wv, c[r], c[r + 1], c[r + 2], c[r + 3], dc[q, r + 1],
+                            dc[q, r + 2], dc[q, r + 3])
+        for i in range(n):
+            gi, dgi = c[r + 4 + i], dc[q, r + 4 + i]
+            for j in range(n):
+                gj, dgj = c[r + 4 + j], dc[q, r + 4 + j]
+                Z[i, j] += dd * gi * gj + d * (dgi * gj + gi * dgj)
+
+
+@njit(cache=True, error_model="numpy")
 def frf_jacobian(omega, c, dc, n, nin, offs, in_idx, ch_out, ch_in, prm, H, J):
     """Receptances H (NW, NCH) and their derivatives J (NW, NCH, NP) for channels
     (output ``ch_out[j]``, input ``in_idx[ch_in[j]]``) over ``omega`` [rad/s].
 
     c (NCOEF,) from ``coefficients``; dc (NPARAM, NCOEF) from ``coefficient_jacobian``;
-    offs = [OFF_M, OFF_C, OFF_K, OFF_B, OFF_L]; prm (NP,) the parameter rows of dc.
+    offs = [OFF_M, OFF_C, OFF_K, OFF_B, OFF_L, OFF_F, NFDEP]; prm (NP,) the parameter rows of
+    dc.  Frequency-dependent axes (NFDEP > 0) add delta_a(w) g_a g_a^T to Z and its exact
+    derivative to dZ/dp.
     """
     om, oc, ok, ob, ol = offs[0], offs[1], offs[2], offs[3], offs[4]
+    of, nf = offs[5], offs[6]
+    DZ = np.empty((n, n), np.complex128)
     nu = in_idx.shape[0]
     npar = prm.shape[0]
     nch = ch_out.shape[0]
@@ -96,17 +136,21 @@ def frf_jacobian(omega, c, dc, n, nin, offs, in_idx, ch_out, ch_in, prm, H, J):
                                   wv * c[oc + i * n + j])
             for m in range(nu):
                 X[i, m] = c[ob + i * nin + in_idx[m]]
+        _add_fdep(wv, c, dc, -1, n, of, nf, Z)
         _lu_factor(Z, piv)
         _lu_solve(Z, piv, X)
         for a in range(npar):
             q = prm[a]
             for i in range(n):
+                for j in range(n):
+                    DZ[i, j] = complex(dc[q, ok + i * n + j] - w2 * dc[q, om + i * n + j],
+                                       wv * dc[q, oc + i * n + j])
+            _add_fdep(wv, c, dc, q, n, of, nf, DZ)
+            for i in range(n):
                 for m in range(nu):
                     acc = complex(dc[q, ob + i * nin + in_idx[m]], 0.0)
                     for j in range(n):
-                        dz = complex(dc[q, ok + i * n + j] - w2 * dc[q, om + i * n + j],
-                                     wv * dc[q, oc + i * n + j])
-                        acc -= dz * X[j, m]
+                        acc -= DZ[i, j] * X[j, m]
                     R[i, m + nu * a] = acc
         _lu_solve(Z, piv, R)
         for ch in range(nch):
@@ -122,6 +166,24 @@ def frf_jacobian(omega, c, dc, n, nin, offs, in_idx, ch_out, ch_in, prm, H, J):
                 for i in range(n):
                     acc += dc[q, ol + o * n + i] * X[i, m] + c[ol + o * n + i] * R[i, m + nu * a]
                 J[w, ch, a] = acc
+
+
+def jacobian_offsets(kernels) -> np.ndarray:
+    """The ``offs`` of :func:`frf_jacobian` for a topology's kernels.
+
+    Parameters
+    ----------
+    kernels : KernelSet
+        A topology's kernels.
+
+    Returns
+    -------
+    ndarray (7,) int64
+        OFF_M, OFF_C, OFF_K, OFF_B, OFF_L, OFF_F, NFDEP.
+    """
+    k = kernels
+    return np.array([k.OFF_M, k.OFF_C, k.OFF_K, k.OFF_B, k.OFF_L, getattr(k, "OFF_F", 0),
+                     getattr(k, "NFDEP", 0)], np.int64)
 
 
 def model_frf(model, measurement: Measurement, vary=(), params=None):
@@ -153,7 +215,7 @@ def model_frf(model, measurement: Measurement, vary=(), params=None):
     ch_out = np.array([k.OUTPUT_NAMES.index(o) for o in measurement.outputs], np.int64)
     ch_in = np.array([ins.index(i) for i in measurement.inputs], np.int64)
     prm = np.array([k.PARAM_NAMES.index(v) for v in vary], np.int64)
-    offs = np.array([k.OFF_M, k.OFF_C, k.OFF_K, k.OFF_B, k.OFF_L], np.int64)
+    offs = jacobian_offsets(k)
     nw, nch = measurement.freq_hz.size, ch_out.size
     H = np.empty((nw, nch), np.complex128)
     J = np.empty((nw, nch, prm.size), np.complex128)

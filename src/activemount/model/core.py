@@ -20,6 +20,7 @@ from ..params import KIND_UNITS, Parameters, default_parameters
 from ..rigid_body import damped_modes, kinetic_energy_fractions, rigid_bodies
 from ..topologies import DEFAULT_TOPOLOGY, check_topology, file_identity, kernels
 from ..validation import finite_result, frequency_grid, positive, suggest
+from .elements import dynamic_stiffness_grid
 from .export import to_statespace
 from .loads import (
     Loads,
@@ -502,8 +503,7 @@ class Model:
         ndarray (NW,)
             The 2-norm condition number per frequency (huge or inf where Z is singular).
         """
-        w = np.atleast_1d(np.asarray(omega, dtype=float))[:, None, None]
-        Z = self.K[None] - w**2 * self.M[None] + 1j * w * self.C[None]
+        Z = dynamic_stiffness_grid(self, omega)
         d = np.sqrt(np.abs(np.einsum("fii->fi", Z)))
         d[d == 0] = 1.0
         with np.errstate(all="ignore"):

@@ -50,6 +50,7 @@ from ..ranges import parse_range
 from ..rigid_body import element_rates, geometry_arrays
 from ..units import ascii_unit, db20, db_reference, display_unit
 from ..validation import suggest
+from .elements import axis_extra_stiffness
 from .loads import Loads, input_units, per_input
 from .outputs import KIND_UNITS
 
@@ -503,7 +504,9 @@ def element_dynamic_stiffness(model, element: str | None, freq_hz) -> FRF:
     k*(omega) = K_e + i omega C_e [N/m] along the element's own axes (entries x, y, z and
     the couplings xy, yz, zx that are not zero), with K_e, C_e its local stiffness and
     damping read off the model (:func:`activemount.rigid_body.element_rates`; for a
-    Kelvin-Voigt element k + i omega c per axis).  The force is the one the element carries
+    Kelvin-Voigt element k + i omega c per axis; a hysteretic, fractional or hydraulic
+    axis adds its model's part, :func:`activemount.model.elements.axis_extra_stiffness`).
+    The force is the one the element carries
     between its points a and b, F = k* delta with delta = u(a) - u(b) in its axes.
 
     A mount with an actuator (``[[actuators]]`` with ``element``, or ``a``/``b`` at its
@@ -550,14 +553,18 @@ def element_dynamic_stiffness(model, element: str | None, freq_hz) -> FRF:
     i = names.index(element)
     K_e, C_e = rates[i]
     scale = max(np.abs(K_e).max(), np.abs(C_e).max() * 2 * np.pi * f[-1], 1e-300)
+    extras = axis_extra_stiffness(model, element, 2 * np.pi * f)  # axis models' parts
     pairs = [(r, c) for (r, c) in _AXIS_PAIRS
-             if max(abs(K_e[r, c]), abs(C_e[r, c]) * 2 * np.pi * f[-1]) > 1e-9 * scale]
+             if max(abs(K_e[r, c]), abs(C_e[r, c]) * 2 * np.pi * f[-1]) > 1e-9 * scale
+             or (r == c and r in extras)]
     if not pairs:
         raise ActivemountError(f"element: the model has no stiffness or damping of "
                                f"{element} (no DOF deflects it); choose another element")
     w = 2 * np.pi * f[:, None]
     values = np.array([K_e[r, c] for r, c in pairs])[None, :] \
         + 1j * w * np.array([C_e[r, c] for r, c in pairs])[None, :]
+    for axis, extra in extras.items():
+        values[:, pairs.index((axis, axis))] += extra  # hysteretic, fractional, hydraulic
     if not np.all(np.isfinite(values)):
         raise ActivemountError("freq_hz: the dynamic stiffness is not finite (floating-point "
                                "overflow); use a smaller frequency range")

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .elements import dynamic_stiffness_grid, output_extra, output_extra_rows
+
 #: dB reference of every output kind: (value in the kind's SI unit, how a label states it).
 #: Displacement and deflection re 1 m, velocity re 1 nm/s and acceleration re 1 um/s^2
 #: (ISO 1683), force re 1 N.
@@ -109,14 +111,16 @@ def rate_maps(kernels, p: np.ndarray) -> RateMaps:
     fill = getattr(kernels.module, "output_rates", None)
     if fill is None or not getattr(kernels, "HAS_RATE_OUTPUTS", False):
         z = np.zeros((n_out, n))
-        return RateMaps(z, z.copy(), np.zeros((n_out, n_in)), ())
+        rows = tuple(int(o) for o in np.flatnonzero(output_extra_rows(kernels, p)))
+        return RateMaps(z, z.copy(), np.zeros((n_out, n_in)), rows)
     r = np.empty(2 * n_out * n + n_out * n_in)
     fill(np.ascontiguousarray(p, dtype=float), r)
     Lv = r[:n_out * n].reshape(n_out, n).copy()
     La = r[n_out * n:2 * n_out * n].reshape(n_out, n).copy()
     Du = r[2 * n_out * n:].reshape(n_out, n_in).copy()
+    extra = output_extra_rows(kernels, p)
     rows = tuple(int(o) for o in np.flatnonzero(np.abs(Lv).sum(1) + np.abs(La).sum(1)
-                                                 + np.abs(Du).sum(1)))
+                                                 + np.abs(Du).sum(1) + extra))
     return RateMaps(Lv, La, Du, rows)
 
 
@@ -143,7 +147,7 @@ def frequency_part(model, omega: np.ndarray, u: np.ndarray) -> np.ndarray:
     if not maps.rows:
         return out
     w = np.asarray(omega, dtype=float)
-    Z = model.K[None] - w[:, None, None] ** 2 * model.M[None] + 1j * w[:, None, None] * model.C[None]
+    Z = dynamic_stiffness_grid(model, w)
     x = np.linalg.solve(Z, np.broadcast_to(model.B @ u, (w.size, model.kernels.NDOF))[..., None])
     return out + rate_part(model, w, x[..., 0], u)
 
@@ -169,7 +173,10 @@ def rate_part(model, omega, x: np.ndarray, u: np.ndarray) -> np.ndarray:
     """
     maps = model.rate_maps
     w = np.asarray(omega, dtype=float)[..., None]
-    return 1j * w * (x @ maps.Lv.T) - w**2 * (x @ maps.La.T) + maps.Du @ u
+    out = 1j * w * (x @ maps.Lv.T) - w**2 * (x @ maps.La.T) + maps.Du @ u
+    if getattr(model.kernels, "NFDEP", 0):  # frequency-dependent axes' extra forces
+        out = out + output_extra(model, np.atleast_1d(omega), x).reshape(out.shape)
+    return out
 
 
 def state_maps(model) -> tuple:

@@ -85,11 +85,19 @@ def state_space(model, quadratic: str | None = None) -> StateSpace:
     Raises
     ------
     ActivemountError
-        An unknown ``quadratic``.
+        An unknown ``quadratic``, or a topology with hysteretic or fractional element axes
+        (frequency-dependent: no finite state space).
     """
     if quadratic is not None:
         validation.choice(quadratic, "quadratic", QUADRATIC_MODES)
     k = model.kernels
+    if getattr(k, "NFDEP", 0):
+        axes = ", ".join(f"{a} ({'hysteretic' if m == 1 else 'fractional'})"
+                         for a, m in zip(k.FDEP_AXES, k.FDEP_MODEL, strict=True))
+        raise validation.fail("topology", f"{model.topology} has frequency-dependent element "
+                                          f"axes {axes}, which have no state-space model; "
+                                          f"use the frequency-domain commands, or make "
+                                          f"those axes kelvin-voigt or hydraulic")
     ns = 2 * k.NDOF
     A = np.empty((ns, ns))
     B = np.empty((ns, k.NINPUT))
