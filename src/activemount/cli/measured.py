@@ -8,8 +8,8 @@ from ..errors import ActivemountError
 from ..measured.fit import LOSSES, FitSettings, fit, parse_bounds
 from ..measured.frf import load_measurement, read_dataset
 from ..measured.identify import IdentifySettings, identify_mount
-from ..measured.mount_models import comparison_table
 from ..measured.measurement import QUANTITIES
+from ..measured.mount_models import comparison_table
 from .common import (
     add_command,
     check_output,
