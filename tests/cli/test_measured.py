@@ -11,6 +11,7 @@ import zarr
 
 from activemount.cli.measured import _fit_text, _mount_text, parse_band
 from activemount.errors import ActivemountError
+from activemount.measured.mount_models import compare_models
 
 
 @pytest.mark.parametrize("text, band", [(None, None), ("50:200", (50.0, 200.0)),
@@ -70,7 +71,7 @@ def test_fit_report_table_and_correlations():
 
 
 def test_mount_report_with_and_without_the_mass():
-    r = SimpleNamespace(band_hz=(50.0, 200.0), fs=4096.0, mass=0.5)
+    r = SimpleNamespace(band_hz=(50.0, 200.0), fs=4096.0, mass=0.5, models=[])
     doc = {"file": "rig.csv", "frequencies": 120, "coherence_min": 0.9,
            "direct": {"k": 2.0004e5, "c": 20.02}, "loss_factor_mean": 0.0631,
            "half_power": {"natural_frequency_hz": 100.68, "f1_hz": 97.5, "f2_hz": 103.9,
@@ -83,6 +84,11 @@ def test_mount_report_with_and_without_the_mass():
     doc["half_power"] = None
     assert _mount_text(r, doc).splitlines()[2] == ("  half-power: needs --mass (the moving "
                                                    "mass) for a resonance")
+    f = np.geomspace(50.0, 200.0, 20)
+    r.models = compare_models(f, 2e5 * (1 + 0.1j) + 0 * f)
+    lines = _mount_text(r, doc).splitlines()
+    assert lines[3].endswith("(best AIC first: hysteretic):") and "AIC" in lines[4]
+    assert lines[5].lstrip().startswith("hysteretic")
 
 
 def test_fit_verifies_a_sweep_dataset_and_reads_it_only_with_no_verify(cli, tmp_path):

@@ -17,8 +17,8 @@ def test_the_package_names_its_public_api():
 
 
 def test_every_module_says_its_job():
-    assert MODULES == ["files", "fit", "frf", "identify", "jacobian", "measurement", "records",
-                       "secondary", "written"]
+    assert MODULES == ["files", "fit", "frf", "identify", "jacobian", "measurement",
+                       "mount_models", "records", "secondary", "written"]
     for name in MODULES:
         mod = importlib.import_module(f"activemount.measured.{name}")
         assert mod.__doc__ and mod.__doc__.strip().splitlines()[0], name
