@@ -134,3 +134,25 @@ def test_importing_quantities_imports_no_sympy():
     loaded = _modules_after("from derivation.quantities import to_si\n"
                             "assert to_si('5 kN/mm', 'stiffness', 'k') == 5e6")
     assert "pint" in loaded and "sympy" not in loaded and "activemount" not in loaded
+
+
+def test_negative_exponent_in_a_value_with_units_is_kept():
+    """'3e-3 m' is 3 mm: the integer-literal rewrite (which guards pint's powers) must not
+    take the exponent's digits (it read such values as 0)."""
+    assert to_si("3e-3 m", "length", "x") == pytest.approx(3e-3, rel=1e-15)
+    assert to_si("2.5e+3 mm", "length", "x") == pytest.approx(2.5, rel=1e-15)
+    assert to_si("3e-11 m**5/N", "compliance", "C1") == pytest.approx(3e-11, rel=1e-15)
+    assert to_si("10**3 kg", "mass", "m") == pytest.approx(1e3, rel=1e-15)
+
+
+def test_element_model_kinds():
+    assert validate("a", "fractional_order", 0.5) == 0.5
+    for bad in (0.0, 1.0, -0.2):
+        with pytest.raises(QuantityError, match="0, 1"):
+            validate("a", "fractional_order", bad)
+    with pytest.raises(QuantityError, match=">= 0"):
+        validate("eta", "loss_factor", -0.1)
+    with pytest.raises(QuantityError, match="> 0"):
+        validate("C1", "compliance", 0.0)
+    with pytest.raises(QuantityError, match="plain number"):
+        to_si("5 N*s/m", "fractional_damping", "c")

@@ -15,6 +15,7 @@ import pytest
 
 import activemount as am
 from activemount.model import Model
+from activemount.model.frf import element_dynamic_stiffness
 
 DATA = Path(__file__).parent.parent / "data"
 MODELS = DATA / "cab_mount_models.toml"
@@ -170,8 +171,6 @@ def _network_stiffness(v: dict, w: np.ndarray, decoupler: bool) -> np.ndarray:
 def test_hydraulic_dynamic_stiffness_matches_the_network(pair, seed):
     """The element's dynamic stiffness (frf's dynamic-stiffness, from the derived fluid DOFs)
     against the network: both are exact, so to round-off (1e-9 of the largest value)."""
-    from activemount.model.frf import element_dynamic_stiffness
-
     rng = np.random.default_rng(seed)
     base = pair[0]
     names = ("m_tr", "R_tr", "A_p", "A_tr", "C_1", "C_2", "m_dc", "R_dc", "A_dc", "k_s", "c_s")
@@ -189,8 +188,6 @@ def test_hydraulic_notch_and_peak_at_their_closed_forms(pair):
     w_n^2 = (k S + A_p^2 A_t^2 / (C1 C2)) / (m_t (k + A_p^2 / C1)) and its peak at the
     track resonance w_p^2 = S / m_t, S = A_t^2 (1/C1 + 1/C2) (the undamped closed forms;
     the small damping moves them by well under the 0.5 % grid-and-damping tolerance)."""
-    from activemount.model.frf import element_dynamic_stiffness
-
     base = pair[0]
     v = {n: base.params[n] for n in ("k_s", "A_p", "A_tr", "C_1", "C_2", "m_tr")}
     model = base.with_params(R_tr=0.05, c_s=0.0, R_dc=1e9)  # a decoupler that does not flow
@@ -208,8 +205,6 @@ def test_hydraulic_notch_and_peak_at_their_closed_forms(pair):
 
 
 def test_hysteretic_and_fractional_element_stiffness_closed_forms(pair):
-    from activemount.model.frf import element_dynamic_stiffness
-
     m = pair[0]
     f = np.geomspace(1.0, 500.0, 30)
     w = 2 * np.pi * f
