@@ -140,6 +140,14 @@ def apply_actuator_models(model):
         model, topology=new_topo, q=[*model.q, *charges],
         qd=[*model.qd, *(sp.Symbol(x + "_dot", real=True) for x in names)],
         M=M, C=C, K=K, B=B, L=L, Q=Q, T=T, Pi=Pi, mount_names=mount, Lv=Lv, La=La, Du=Du,
-        element_loads=loads,
+        element_loads=loads, fdep=_grown_fdep(getattr(model, "fdep", None), len(piezos)),
         dof_body=[*model.dof_body, *(ld.name for _, ld in piezos)],
         dof_axis=[*model.dof_axis, *(["charge"] * len(piezos))])
+
+
+def _grown_fdep(fdep, extra: int):
+    """The frequency-dependent axes with their deflection per DOF over the added charge
+    coordinates too (zero: a stack's charge deflects no element)."""
+    if fdep is None or not fdep.axes:
+        return fdep
+    return dataclasses.replace(fdep, g=[list(g) + [sp.S.Zero] * extra for g in fdep.g])

@@ -145,7 +145,11 @@ RANGES = {"mass": (0.05, 5.0), "inertia": (1e-3, 0.1), "stiffness": (1e4, 1e7),
           "inertia_product": (1e-3, 0.1),
           # piezo actuators: stacks from 0.1 to 10 N/V, 0.1 to 10 uF, amplifiers 0.5 to 20 kHz
           "force_per_voltage": (0.1, 10.0), "capacitance": (1e-7, 1e-5),
-          "frequency": (500.0, 2e4)}
+          "frequency": (500.0, 2e4),
+          # element models (hysteretic, fractional, hydraulic)
+          "loss_factor": (0.01, 0.5), "fractional_order": (0.1, 0.9),
+          "fractional_damping": (10.0, 1e4), "area": (5e-4, 5e-3),
+          "compliance": (1e-11, 1e-9)}
 
 
 def rel_err(got, ref) -> float:

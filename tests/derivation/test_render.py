@@ -127,7 +127,7 @@ def test_generated_code_is_straight_line():
         closed = "\nHAS_CLOSED_FORM = True" in f.read_text(encoding="utf-8")
         functions = set(interface.FUNCTIONS) - (set() if closed else
                                                 set(interface.CLOSED_FORM_FUNCTIONS))
-        assert set(interface.CONSTANTS) <= defined, f.name
+        assert set(interface.CONSTANTS) | set(interface.OPTIONAL_CONSTANTS) <= defined, f.name
         # functions defined here or imported from the base topology's generated module
         # (identical derived code): the required ones, the interface's optional ones and
         # the dynamics helpers, nothing else; only generated modules are imported from

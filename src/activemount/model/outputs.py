@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ActivemountError
+from .elements import dynamic_stiffness_grid, output_extra, output_extra_rows
 
 #: dB reference of every output kind: (value in the kind's SI unit, how a label states it).
 #: Displacement and deflection re 1 m, velocity re 1 nm/s and acceleration re 1 um/s^2
@@ -135,14 +136,16 @@ def rate_maps(kernels, p: np.ndarray) -> RateMaps:
     fill = getattr(kernels.module, "output_rates", None)
     if fill is None or not getattr(kernels, "HAS_RATE_OUTPUTS", False):
         z = np.zeros((n_out, n))
-        return RateMaps(z, z.copy(), np.zeros((n_out, n_in)), ())
+        rows = tuple(int(o) for o in np.flatnonzero(output_extra_rows(kernels, p)))
+        return RateMaps(z, z.copy(), np.zeros((n_out, n_in)), rows)
     r = np.empty(2 * n_out * n + n_out * n_in)
     fill(np.ascontiguousarray(p, dtype=float), r)
     Lv = r[:n_out * n].reshape(n_out, n).copy()
     La = r[n_out * n:2 * n_out * n].reshape(n_out, n).copy()
     Du = r[2 * n_out * n:].reshape(n_out, n_in).copy()
+    extra = output_extra_rows(kernels, p)
     rows = tuple(int(o) for o in np.flatnonzero(np.abs(Lv).sum(1) + np.abs(La).sum(1)
-                                                 + np.abs(Du).sum(1)))
+                                                 + np.abs(Du).sum(1) + extra))
     return RateMaps(Lv, La, Du, rows)
 
 
@@ -189,9 +192,9 @@ def dof_phasors(model, omega: np.ndarray, u: np.ndarray) -> np.ndarray:
     -------
     ndarray (NW, NDOF) complex
     """
-    w = np.asarray(omega, dtype=float)[:, None, None]
-    Z = model.K[None] - w**2 * model.M[None] + 1j * w * model.C[None]
-    b = np.broadcast_to(model.B @ u, (w.shape[0], model.kernels.NDOF))[..., None]
+    w = np.asarray(omega, dtype=float)
+    Z = dynamic_stiffness_grid(model, w)  # K - w^2 M + i w C + the frequency-dependent axes
+    b = np.broadcast_to(model.B @ u, (w.size, model.kernels.NDOF))[..., None]
     return np.linalg.solve(Z, b)[..., 0]
 
 
@@ -249,7 +252,10 @@ def rate_part(model, omega, x: np.ndarray, u: np.ndarray) -> np.ndarray:
     """
     maps = model.rate_maps
     w = np.asarray(omega, dtype=float)[..., None]
-    return 1j * w * (x @ maps.Lv.T) - w**2 * (x @ maps.La.T) + maps.Du @ u
+    out = 1j * w * (x @ maps.Lv.T) - w**2 * (x @ maps.La.T) + maps.Du @ u
+    if getattr(model.kernels, "NFDEP", 0):  # frequency-dependent axes' extra forces
+        out = out + output_extra(model, np.atleast_1d(omega), x).reshape(out.shape)
+    return out
 
 
 def state_maps(model) -> tuple:

@@ -56,8 +56,9 @@ def frequency_dependent(model) -> bool:
     """Whether ``model`` has frequency-dependent parts (its M, C, K change with omega), which
     a constant first-order system cannot represent: then only ``solve`` is exact.
 
-    The one place the sweep asks (a generated module may declare
-    ``HAS_FREQUENCY_DEPENDENT``; without the flag the model has none).
+    The one place the sweep asks: a generated module's ``NFDEP`` counts its hysteretic and
+    fractional axes (0 or absent: none; a hydraulic mount is rational, its fluid DOFs are
+    in M, C, K).
 
     Parameters
     ----------
@@ -68,7 +69,7 @@ def frequency_dependent(model) -> bool:
     -------
     bool
     """
-    return bool(getattr(model.kernels, "HAS_FREQUENCY_DEPENDENT", False))
+    return bool(getattr(model.kernels, "NFDEP", 0))
 
 
 def check_method(model, quantity: str, method: str) -> str:
