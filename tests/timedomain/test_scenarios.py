@@ -1,6 +1,8 @@
 """activemount.timedomain.scenarios: an excitation with a force zeroing any linear position, its
 JSON (`simulate`'s) and xarray views."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from conftest import as_json, cli_json
@@ -56,3 +58,28 @@ def test_simulation_and_scenario_to_xarray(m5):
     assert np.array_equal(ds["rms_after"].values, sc.rms_after)
     assert ds["u"].sel(input="f_ac1").values.any()  # the controlled run's inputs
     assert ds.attrs["control_actuator"] == "f_ac1"
+
+
+def test_simulate_gives_forces_in_newtons_and_accelerations_in_m_s2(cli):
+    """A user file with load cells and an acceleration output: the steady-state RMS of the
+    transmitted forces [N] and the acceleration [m/s²] from the time simulation equal the
+    phasor RMS |y1|/sqrt 2 (measured <= 2.0e-10 over the last 0.5 s of a 12 s run, 9e-5 after
+    4 s: the start-up transient's remainder; 1e-8 allowed), lengths stay in µm, and the
+    table has a unit column."""
+    path = str(Path(__file__).parents[1] / "data" / "load_cell.toml")
+    m = am.Model(path)
+    sc = run_scenario(m, signals.sine(25.0, 30.0),
+                      RunSettings(duration=12.0, window=(11.5, 12.0)))
+    doc = sc.to_dict()
+    assert doc["units"] == {"lc_rear": "N", "lc_front": "N", "lc_total": "N",
+                            "eng_az": "m/s^2"}
+    y1 = m.frequency_response(freq=30.0, force=25.0).y1[0]
+    for n in doc["units"]:
+        assert doc["rms_before"][n] == pytest.approx(abs(y1[m.outputs.index(n)]) / np.sqrt(2),
+                                                     rel=1e-8)
+    assert "sub_z" in doc["rms_before_um"] and "lc_rear" not in doc["rms_before_um"]
+    code, out, err = cli("simulate", "-t", path, "--freq", "30", "--duration", "1",
+                         "--window", "0.8:1")
+    assert code == 0, err
+    rows = {ln.split()[0]: ln.split()[1] for ln in out.splitlines()[3:] if ln.strip()}
+    assert (rows["lc_rear"], rows["eng_az"], rows["sub_z"]) == ("N", "m/s²", "µm")

@@ -124,7 +124,9 @@ def _print_scenario(sc, doc) -> None:
     print(f"topology {sc.topology}: {sc.signal} excitation {sc.excitation}"
           + (f" (--phase {sc.phase})" if sc.phase else "")
           + f", {sc.before.timepts[-1]:g} s at {sc.before.fs:g} Hz ({sc.before.hold} hold, "
-          f"{sc.before.method} stepping); RMS [µm] over {window[0]:g}-{window[1]:g} s")
+          f"{sc.before.method} stepping); RMS [µm"
+          f"{'; other kinds in their unit' if doc.get('units') else ''}] over "
+          f"{window[0]:g}-{window[1]:g} s")
     if sc.hold_note:
         print(f"  {sc.hold_note}")
     if sc.control is not None:
@@ -132,13 +134,17 @@ def _print_scenario(sc, doc) -> None:
         print(f"control {sc.control_name}: zero {c.target} with {c.actuator}, "
               f"{c.amplitude_n:.4f} N at {c.phase_deg:.2f} deg, {c.freq_hz:g} Hz"
               + (f", on from {sc.switch_on:g} s" if sc.switch_on > 0 else ""))
-    header, rows = ["position", "before [µm]"], []
+    units = doc.get("units", {})  # outputs that are not lengths, in their SI unit
+    um = "" if units else " [µm]"
+    header, rows = ["position", *(["unit"] if units else []), f"before{um}"], []
     if sc.control is not None:
-        header += ["after [µm]", "change"] + (["settle [s]"] if sc.settling_time else [])
-    for n, b in doc["rms_before_um"].items():
-        row = [n, f"{b:.4g}"]
+        header += [f"after{um}", "change"] + (["settle [s]"] if sc.settling_time else [])
+    for n in sc.outputs:
+        key = "" if n in units else "_um"
+        b = doc[f"rms_before{key}"][n]
+        row = [n, *([display_unit(units.get(n, "µm"))] if units else []), f"{b:.4g}"]
         if sc.control is not None:
-            a = doc["rms_after_um"][n]
+            a = doc[f"rms_after{key}"][n]
             row += [f"{a:.4g}", change_cell(b, a)]
             if sc.settling_time:
                 row.append(num_cell(sc.settling_time[n], ".4f"))

@@ -75,6 +75,8 @@ class ScenarioResult:
         The carrier's phase name.
     carrier_hz : float or None
         The (carrier) frequency [Hz] the hold note speaks of (None for noise and files).
+    output_units : tuple of str
+        The SI unit of every output (``Model.output_units``; empty: every output a length).
     """
 
     topology: str
@@ -91,6 +93,7 @@ class ScenarioResult:
     excitation: str = ""
     phase: str | None = None
     carrier_hz: float | None = None
+    output_units: tuple = ()
 
     @property
     def outputs(self) -> tuple:
@@ -106,19 +109,33 @@ class ScenarioResult:
 
     def to_dict(self) -> dict:
         """The JSON document of ``activemount simulate``: run settings, RMS per position [µm]
-        before (and after) control, the control force, the change in % and dB (``change_db``,
-        20 log10(after / before)) and settling times [s]."""
+        before (and after) control (``rms_before_um``; outputs that are not lengths in
+        ``rms_before``/``rms_after`` in their SI unit, given in ``units``), the control force,
+        the change in % and dB (``change_db``, 20 log10(after / before)) and settling times
+        [s]."""
         names, b = self.outputs, self.before
         out = {"topology": self.topology, "signal": self.signal, "control": self.control_name,
                "fs_hz": b.fs, "duration_s": float(b.timepts[-1]), "hold": b.hold,
                "method": b.method, "window_s": list(self.window),
                "excitation": self.excitation, "phase": self.phase,
-               "hold_note": self.hold_note,
-               "rms_before_um": per_position_um(names, self.rms_before)}
+               "hold_note": self.hold_note}
+        units = self.output_units or ("m",) * len(names)
+        lengths = [n for n, u in zip(names, units, strict=True) if u == "m"]
+        others = {n: u for n, u in zip(names, units, strict=True) if u != "m"}
+
+        def rms(values, key):  # lengths in µm (``key_um``), other kinds in their SI unit
+            v = dict(zip(names, values, strict=True))
+            out[f"{key}_um"] = per_position_um(lengths, [v[n] for n in lengths])
+            if others:
+                out[key] = {n: float(v[n]) for n in others}
+
+        rms(self.rms_before, "rms_before")
+        if others:
+            out["units"] = others
         if self.control is not None:
             cf = self.control.to_dict()
             out["control_force"] = {k: cf[k] for k in ("actuator", "freq_hz", *FORCE_KEYS)}
-            out["rms_after_um"] = per_position_um(names, self.rms_after)
+            rms(self.rms_after, "rms_after")
             out["change_pct"] = per_position_pct(names, self.change_pct)
             out["change_db"] = per_position_db(names, self.rms_before, self.rms_after)
             out["switch_on_s"] = self.switch_on
@@ -221,7 +238,8 @@ def run_scenario(model, signal: sg.Signal | str, settings: RunSettings | None = 
     validation.sampling_rate(s.fs, max((getattr(g, "max_freq_hz", None) or 0.0)
                                        for g in drives.values()) or None)
     carrier = _carrier(signal)
-    meta = {"excitation": sg.drives_formula(drives, model.input_units), "phase": sg.phase_name(signal),
+    meta = {"excitation": sg.drives_formula(drives, model.input_units),
+            "output_units": tuple(model.output_units), "phase": sg.phase_name(signal),
             "carrier_hz": None if carrier is None else carrier[0]}
     t0, t1 = s.window
     disc = discretize(state_space(model, "linear"), s.fs, hold)
