@@ -10,6 +10,7 @@ output's peak, where the kernel's solver and LAPACK's differ by 1e-10 themselves
 """
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -151,7 +152,7 @@ def test_sweep_method_is_chosen_in_one_place(monkeypatch):
     assert modal.sweep_method(m, "response", 10 * n, "solve") == "solve"
     with pytest.raises(ActivemountError, match=r"^method: modal computes quantity response"):
         modal.sweep_method(m, "cases", 10 * n, "modal")
-    monkeypatch.setattr(type(m.kernels), "HAS_FREQUENCY_DEPENDENT", True, raising=False)
+    monkeypatch.setattr(m.kernels, "NFDEP", 1, raising=False)  # a hysteretic axis
     assert modal.frequency_dependent(m)
     assert modal.sweep_method(m, "response", 10 * n) == "solve"
     with pytest.raises(ActivemountError, match=r"^method: .* frequency-dependent"):
@@ -175,3 +176,13 @@ def test_the_chunk_job_carries_the_method():
     a = evaluate_chunk(job)
     b = evaluate_chunk(dataclasses.replace(job, method="solve"))
     assert k.NDOF and np.max(_rel(a["response_re_m"], b["response_re_m"])) < RTOL
+
+
+def test_a_file_with_hysteretic_and_fractional_axes_sweeps_by_solve():
+    """The element models' file (hysteretic, fractional and hydraulic axes): its NFDEP axes
+    make the pole-residue sum inexact, so `auto` solves and `modal` is refused."""
+    m = am.Model(str(Path(__file__).parents[1] / "data" / "cab_mount_models.toml"))
+    assert modal.frequency_dependent(m)
+    assert modal.sweep_method(m, "response", 10 * modal.MODAL_MIN_FREQS) == "solve"
+    with pytest.raises(ActivemountError, match=r"^method: .* frequency-dependent"):
+        modal.check_method(m, "response", "modal")
