@@ -124,8 +124,7 @@ def _print_scenario(sc, doc) -> None:
     print(f"topology {sc.topology}: {sc.signal} excitation {sc.excitation}"
           + (f" (--phase {sc.phase})" if sc.phase else "")
           + f", {sc.before.timepts[-1]:g} s at {sc.before.fs:g} Hz ({sc.before.hold} hold, "
-          f"{sc.before.method} stepping); RMS [µm"
-          f"{'; other kinds in their unit' if doc.get('units') else ''}] over "
+          f"{sc.before.method} stepping); {_rms_label(bool(doc.get('units')))} over "
           f"{window[0]:g}-{window[1]:g} s")
     if sc.hold_note:
         print(f"  {sc.hold_note}")
@@ -350,7 +349,7 @@ def _print_adaptive(args, r, doc, band) -> None:
         print(f"  {to_flags(phase_note, 'nlms')}")
     print(f"  {r.hold_note}")
     units = any("unit" in e for e in doc["positions"].values())  # a force, an acceleration
-    print(f"  RMS [µm{'; other kinds in their unit' if units else ''}] over {window[0]:g}-"
+    print(f"  {_rms_label(units)} over {window[0]:g}-"
           f"{window[1]:g} s; band RMS {describe_bands(band)} over the last 1 s"
           + ("" if args.band else " (each reference +-12.5 %)"))
     rows = []
@@ -359,8 +358,8 @@ def _print_adaptive(args, r, doc, band) -> None:
         bb, ba = e.get(f"band_rms_before{um}"), e.get(f"band_rms_after{um}")
         band_change = ("noise floor" if e.get("band_at_noise_floor") else
                        change_cell(bb, ba))
-        b, a = e[f"rms_before{um}"], e[f"rms_after{um}"]
-        rows.append([n, *([e.get("unit", "µm")] if units else []), f"{b:.4g}", f"{a:.4g}",
+        unit, b, a = _rms_cells(e)
+        rows.append([n, *([unit] if units else []), f"{b:.4g}", f"{a:.4g}",
                      change_cell(b, a), num_cell(bb), num_cell(ba), band_change])
     print(text_table(["position", *(["unit"] if units else []), "before", "after", "change",
                       "band before", "band after", "band change"], rows))
@@ -536,20 +535,31 @@ def _print_runup(r, doc) -> None:
               + (f"; after it {late} at {e['rpm_at_max_after_startup']:,.0f} rpm"
                  if e["max_in_startup"] else ""))
     units = any("unit" in e for e in doc["positions"].values())  # a force, an acceleration
-    print(f"  RMS [µm{'; other kinds in their unit' if units else ''}] after the first "
-          f"{r.skip_s:g} s")
+    print(f"  {_rms_label(units)} after the first {r.skip_s:g} s")
     rows = []
     for n, e in doc["positions"].items():
-        b, a = (e["rms_before_um"], e["rms_after_um"]) if "unit" not in e else \
-            (e["rms_before"], e["rms_after"])
-        rows.append([n, *([display_unit(e.get("unit", "µm"))] if units else []), f"{b:.4g}",
-                     f"{a:.4g}", change_cell(b, a)])
+        unit, b, a = _rms_cells(e)
+        rows.append([n, *([unit] if units else []), f"{b:.4g}", f"{a:.4g}",
+                     change_cell(b, a)])
     print(text_table(["position", *(["unit"] if units else []), "before", "after", "change"],
                      rows))
     print(f"  largest actuator force {doc['actuator_force_max_n']:.4g} N "
           f"(divergence guard {c.force_limit:g} N)")
     for line in [] if r.saturation is None else r.saturation.lines():
         print(line)
+
+
+def _rms_label(other_units: bool) -> str:
+    """``RMS [µm]``, or ``RMS [µm; other kinds in their unit]`` beside a unit column."""
+    return f"RMS [µm{'; other kinds in their unit' if other_units else ''}]"
+
+
+def _rms_cells(e: dict) -> tuple:
+    """(unit as printed, before, after) of one position's RMS entry
+    (:func:`activemount.views.rms_entry`: ``*_um`` keys for a length, else ``unit``)."""
+    if "unit" not in e:
+        return "µm", e["rms_before_um"], e["rms_after_um"]
+    return display_unit(e["unit"]), e["rms_before"], e["rms_after"]
 
 
 def _in_unit(e: dict, key: str) -> str:

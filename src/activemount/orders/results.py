@@ -16,7 +16,7 @@ from ..atomic import atomic_path
 from ..errors import ActivemountError
 from ..plotting.orders import order_cuts_plot
 from ..timedomain.saturation import SaturationReport
-from ..views import json_float
+from ..views import json_float, rms_entry
 from .analysis import campbell, default_window_revs, tracked_dft
 from .control import OrderController
 from .profiles import OrderTrack, order_label
@@ -388,14 +388,7 @@ class RunupResult:
         sl = self.timepts >= self.skip_s - 1e-12
         rb = np.sqrt(np.mean(self.y_before[sl] ** 2, axis=0))
         ra = np.sqrt(np.mean(self.y_after[sl] ** 2, axis=0))
-        positions = {}
-        for j, p in enumerate(self.outputs):
-            if units[p] == "m":
-                positions[p] = {"rms_before_um": float(rb[j]) * 1e6,
-                                "rms_after_um": float(ra[j]) * 1e6}
-            else:  # a force in N, an acceleration in m/s^2, ...: "unit"
-                positions[p] = {"rms_before": float(rb[j]), "rms_after": float(ra[j]),
-                                "unit": units[p]}
+        positions = {p: rms_entry(units[p], rb[j], ra[j]) for j, p in enumerate(self.outputs)}
         fmax = float(np.abs(self.forces).max()) if self.forces.size else 0.0
         return {"topology": self.topology, "orders": orders, "positions": positions,
                 "actuator_force_max_n": fmax,
